@@ -1,0 +1,165 @@
+//! Full-system model with the drones as bodies of the tree (§3.2.4, E3.38–E3.48),
+//! for robots whose drones are not attached at their centre of mass:
+//!
+//! `M q̈ + c = Jᵀ w = J_vᵀ f + J_ωᵀ m` (E3.40, E3.42), `q̇_a = Ψ q̇` (E3.44),
+//! `A_m = Ψ M⁻¹ J_ωᵀ` (E3.45), and the moments solving the attitude inverse model
+//! `m = A_m⁺ (q̈_a − Ψ M⁻¹ J_vᵀ f + Ψ M⁻¹ c)` (E3.48).
+//!
+//! Here `J` is the Jacobian of each drone's rotor frame `F_d` (origin `D` at the
+//! centre of the rotor cross, `z_d` the thrust axis), twists `[v(D); ω]` expressed
+//! in `F_d`, so the rotor wrench `Q Ω` of E1.4 applies directly. The thesis writes
+//! `J` at the joint frames `F_i` instead; [`crate::allocation::wrench_map_at`] gives the
+//! matching `Q_i` (E3.49) — `Jᵀ w` is the same in both.
+
+use crate::data::Data;
+use crate::dynamics::{bias_forces, mass_matrix};
+use crate::error::{DimensionError, check_len};
+use crate::kinematics::{body_point, point_jacobian, update};
+use crate::linalg::{LinalgError, cholesky, cholesky_solve_mat, cholesky_solve_vec};
+use crate::model::{Attachment, InertiaSet, Model};
+use nalgebra::{DMatrix, Matrix3, Vector3};
+
+/// Why the full model could not be evaluated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FullModelError {
+    /// An argument has the wrong length.
+    Dimension(DimensionError),
+    /// A drone is attached by a spherical joint (not a body of the tree).
+    SphericalDrone,
+    /// `M` is not positive definite at this configuration.
+    Singular(LinalgError),
+}
+
+impl core::fmt::Display for FullModelError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Dimension(e) => e.fmt(f),
+            Self::SphericalDrone => {
+                f.write_str("the full model needs every drone to be a body of the tree")
+            }
+            Self::Singular(e) => write!(f, "generalized inertia matrix: {e}"),
+        }
+    }
+}
+
+impl core::error::Error for FullModelError {}
+
+impl From<DimensionError> for FullModelError {
+    fn from(e: DimensionError) -> Self {
+        Self::Dimension(e)
+    }
+}
+
+/// Rotor frame of drone `i` in the world: `(R_d, D)`. Needs forward kinematics.
+pub fn rotor_frame(model: &Model, data: &Data, i: usize) -> Option<(Matrix3<f64>, Vector3<f64>)> {
+    match &model.drones[i].attachment {
+        Attachment::Rigid {
+            body,
+            rotation,
+            origin,
+        } => Some((
+            data.rotations[*body] * rotation,
+            body_point(data, *body, origin),
+        )),
+        Attachment::Spherical { .. } => None,
+    }
+}
+
+/// Evaluates `M`, `c`, `J`, `J_v`, `J_ω`, `M⁻¹J_ωᵀ`, `M⁻¹J_vᵀ`, `M⁻¹c` and `A_m`
+/// at `(q, q̇)` into `data`. No allocation.
+pub fn evaluate(
+    model: &Model,
+    data: &mut Data,
+    q: &[f64],
+    qd: &[f64],
+) -> Result<(), FullModelError> {
+    if model.n_spherical() > 0 {
+        return Err(FullModelError::SphericalDrone);
+    }
+    check_len("q", model.nq(), q.len())?;
+    update(model, data, q, qd)?;
+    mass_matrix(model, data, InertiaSet::Full);
+    data.m.copy_from(&data.mass_matrix);
+    bias_forces(model, data, InertiaSet::Full, qd);
+    data.c.copy_from(&data.tau);
+    let nq = model.nq();
+    for i in 0..model.n_drones() {
+        let Some((r, d)) = rotor_frame(model, data, i) else {
+            continue;
+        };
+        let Attachment::Rigid { body, .. } = model.drones[i].attachment else {
+            continue;
+        };
+        // World twist Jacobian at D, then rotate both halves into F_d.
+        let mut jw = core::mem::take(&mut data.joint_jacobians[i]);
+        point_jacobian(model, data, body, &d, &mut jw);
+        for c in 0..nq {
+            let lin = Vector3::new(jw[(0, c)], jw[(1, c)], jw[(2, c)]);
+            let ang = Vector3::new(jw[(3, c)], jw[(4, c)], jw[(5, c)]);
+            let (l, a) = (r.transpose() * lin, r.transpose() * ang);
+            for k in 0..3 {
+                data.j[(6 * i + k, c)] = l[k];
+                data.j[(6 * i + 3 + k, c)] = a[k];
+                data.j_v[(3 * i + k, c)] = l[k];
+                data.j_w[(3 * i + k, c)] = a[k];
+            }
+        }
+        data.joint_jacobians[i] = jw;
+    }
+    cholesky(&data.m, &mut data.chol).map_err(FullModelError::Singular)?;
+    data.minv_jwt.tr_copy_from(&data.j_w);
+    cholesky_solve_mat(&data.chol, &mut data.minv_jwt);
+    data.minv_jvt.tr_copy_from(&data.j_v);
+    cholesky_solve_mat(&data.chol, &mut data.minv_jvt);
+    data.minv_c.copy_from(&data.c);
+    cholesky_solve_vec(&data.chol, &mut data.minv_c);
+    data.a_m.gemm(1.0, &model.psi, &data.minv_jwt, 0.0);
+    Ok(())
+}
+
+/// Lever-arm force `p_i` of drone `i` (E3.34–E3.37) in the world frame, N:
+/// `m_i (ω̇ × r + ω × (ω × r))` with `r` from the joint point `O_i` to the drone's
+/// centre of mass, `ω` the drone's angular velocity (from the last
+/// [`update`]) and `omega_dot` its angular acceleration (rad/s², world frame).
+/// In the vertical plane (`ω = φ̇ x`, `r = ℓ_G y_i`) it reduces to
+/// `R_i [−m ℓ_G φ̇², m ℓ_G φ̈]` of E3.35. Returns `None` for spherical drones (`p = 0`).
+pub fn lever_arm_force(
+    model: &Model,
+    data: &Data,
+    i: usize,
+    omega_dot: &Vector3<f64>,
+) -> Option<Vector3<f64>> {
+    let d = &model.drones[i];
+    let Attachment::Rigid { body, .. } = d.attachment else {
+        return None;
+    };
+    let bi = &model.bodies[body].inertia;
+    let com = body_point(data, body, &(bi.ms / bi.mass));
+    let o = body_point(data, d.joint_body, &d.joint_point);
+    let r = com - o;
+    let w = data.omega[body];
+    Some((omega_dot.cross(&r) + w.cross(&w.cross(&r))) * bi.mass)
+}
+
+/// Moments solving E3.48 with the minimum-norm pseudo-inverse
+/// `A_m⁺ = A_mᵀ (A_m A_mᵀ)⁻¹`: `m = A_m⁺ (q̈_a − Ψ M⁻¹ J_vᵀ f + Ψ M⁻¹ c)`.
+/// `qdd_a` (length `n_a`) and thrust forces `f` (3 per drone, in `F_d`).
+/// Allocates (verification helper; the controller issue provides the per-tick form).
+pub fn attitude_inverse_dynamics(
+    model: &Model,
+    data: &Data,
+    qdd_a: &[f64],
+    f: &[f64],
+) -> Option<nalgebra::DVector<f64>> {
+    let na = model.psi.nrows();
+    let n3 = 3 * model.n_drones();
+    if qdd_a.len() != na || f.len() != n3 {
+        return None;
+    }
+    let fv = nalgebra::DVector::from_column_slice(f);
+    let rhs = nalgebra::DVector::from_column_slice(qdd_a) - &model.psi * (&data.minv_jvt * fv)
+        + &model.psi * &data.minv_c;
+    let aat: DMatrix<f64> = &data.a_m * data.a_m.transpose();
+    let y = aat.cholesky()?.solve(&rhs);
+    Some(data.a_m.transpose() * y)
+}

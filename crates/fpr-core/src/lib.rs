@@ -1,0 +1,66 @@
+//! # fpr-core — models of flying parallel robots
+//!
+//! A *flying parallel robot* is a passive articulated mechanism moved by the
+//! quadrotors attached to it (D. Six, *Conception et commande de robots
+//! parallèles volants*, ECN 2018 — "the thesis"; equation numbers such as
+//! E2.17 are the thesis's own).
+//!
+//! This crate is `#![no_std]` (+ `alloc`): pure math, no clocks, no I/O.
+//! It follows the Pinocchio split between constants and workspace:
+//!
+//! * [`Model`] — constants of one robot (DHKK tree, inertias, drones), built
+//!   from a [`description::RobotDescription`] (parsed from `robots/*.toml` by
+//!   [`parse`] behind the `std` feature);
+//! * [`Data`] — a workspace preallocated for one model;
+//! * free functions `f(&Model, &mut Data, …)` that check sizes first and never
+//!   allocate: [`kinematics`], [`dynamics`], [`decoupled`], [`attitude`],
+//!   [`full_model`].
+//!
+//! Plus [`allocation`] (rotor wrench maps), [`two_drone`] (closed-form
+//! geometric model of the Biglide-like robot) and [`singularity`].
+//!
+//! ## Conventions
+//! * World frame `F_o`, `z_o` up, gravity `[0, 0, −g]`; SI units, radians.
+//! * Matrices are nalgebra column-major; vectors of generalized coordinates
+//!   follow the order of the robot file's `coordinates` list.
+//! * Body frames are Khalil–Kleinfinger modified Denavit–Hartenberg (DHKK)
+//!   frames; body inertial parameters are Khalil's standard parameters
+//!   (first moments `MS = m·OG` and inertia about the frame origin, in the
+//!   body frame).
+//! * Rotations: each function says which convention it uses
+//!   ([`rotation::bryant_xyz`] for chapter 2, [`rotation::zyx`] for §3.2).
+
+#![no_std]
+#![warn(missing_docs)]
+
+extern crate alloc;
+#[cfg(feature = "std")]
+extern crate std;
+
+pub mod allocation;
+pub mod attitude;
+pub mod data;
+pub mod decoupled;
+pub mod description;
+pub mod dynamics;
+pub mod error;
+#[cfg(feature = "std")]
+mod expr;
+pub mod fmath;
+pub mod full_model;
+pub mod kinematics;
+pub mod linalg;
+pub mod model;
+#[cfg(feature = "std")]
+pub mod parse;
+pub mod rotation;
+pub mod singularity;
+pub mod spatial;
+pub mod two_drone;
+
+pub use data::Data;
+pub use error::{DimensionError, ModelError};
+pub use model::Model;
+
+/// Standard gravity used when a robot file does not give one, m/s².
+pub const STANDARD_GRAVITY: f64 = 9.81;

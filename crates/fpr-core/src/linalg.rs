@@ -1,0 +1,236 @@
+//! Small dense linear algebra that works in place on preallocated storage
+//! (nalgebra's decompositions of dynamic matrices allocate).
+
+use crate::fmath::{abs, sqrt};
+use nalgebra::{DMatrix, DVector};
+
+/// Why a factorisation failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LinalgError {
+    /// The matrix is not (numerically) symmetric positive definite.
+    NotPositiveDefinite,
+    /// Sizes do not match.
+    Dimension,
+}
+
+impl core::fmt::Display for LinalgError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::NotPositiveDefinite => f.write_str("matrix is not symmetric positive definite"),
+            Self::Dimension => f.write_str("matrix sizes do not match"),
+        }
+    }
+}
+
+impl core::error::Error for LinalgError {}
+
+/// Cholesky factorisation `A = L Lᵀ` of the symmetric positive-definite `a` into the
+/// lower triangle of `l` (same size; upper triangle zeroed).
+pub fn cholesky(a: &DMatrix<f64>, l: &mut DMatrix<f64>) -> Result<(), LinalgError> {
+    let n = a.nrows();
+    if a.ncols() != n || l.shape() != (n, n) {
+        return Err(LinalgError::Dimension);
+    }
+    for j in 0..n {
+        let mut d = a[(j, j)];
+        for k in 0..j {
+            d -= l[(j, k)] * l[(j, k)];
+        }
+        if d.is_nan() || d <= 0.0 {
+            return Err(LinalgError::NotPositiveDefinite);
+        }
+        let d = sqrt(d);
+        l[(j, j)] = d;
+        for i in (j + 1)..n {
+            let mut s = a[(i, j)];
+            for k in 0..j {
+                s -= l[(i, k)] * l[(j, k)];
+            }
+            l[(i, j)] = s / d;
+        }
+        for i in 0..j {
+            l[(i, j)] = 0.0;
+        }
+    }
+    Ok(())
+}
+
+/// Solves `L Lᵀ x = b` in place on `b` (a vector) with a factor from [`cholesky`].
+pub fn cholesky_solve_vec(l: &DMatrix<f64>, b: &mut DVector<f64>) {
+    let n = l.nrows();
+    for i in 0..n {
+        let mut s = b[i];
+        for k in 0..i {
+            s -= l[(i, k)] * b[k];
+        }
+        b[i] = s / l[(i, i)];
+    }
+    for i in (0..n).rev() {
+        let mut s = b[i];
+        for k in (i + 1)..n {
+            s -= l[(k, i)] * b[k];
+        }
+        b[i] = s / l[(i, i)];
+    }
+}
+
+/// Solves `L Lᵀ X = B` in place on every column of `b`.
+pub fn cholesky_solve_mat(l: &DMatrix<f64>, b: &mut DMatrix<f64>) {
+    let n = l.nrows();
+    for c in 0..b.ncols() {
+        for i in 0..n {
+            let mut s = b[(i, c)];
+            for k in 0..i {
+                s -= l[(i, k)] * b[(k, c)];
+            }
+            b[(i, c)] = s / l[(i, i)];
+        }
+        for i in (0..n).rev() {
+            let mut s = b[(i, c)];
+            for k in (i + 1)..n {
+                s -= l[(k, i)] * b[(k, c)];
+            }
+            b[(i, c)] = s / l[(i, i)];
+        }
+    }
+}
+
+/// One-sided Jacobi SVD (Hestenes) of the `m × n` matrix held in `u`, in place:
+/// on return `u` holds `U Σ` normalised to `U` (columns of zero singular value are
+/// left zero), `s` the singular values (length `n`, descending) and `v` the `n × n`
+/// right singular vectors, so that `A = U diag(s) Vᵀ`. Accurate to working precision
+/// even for nearly rank-deficient matrices (the reason to prefer it here).
+/// Returns the number of sweeps used.
+pub fn svd_jacobi(
+    u: &mut DMatrix<f64>,
+    s: &mut DVector<f64>,
+    v: &mut DMatrix<f64>,
+) -> Result<usize, LinalgError> {
+    let (m, n) = u.shape();
+    if s.len() != n || v.shape() != (n, n) {
+        return Err(LinalgError::Dimension);
+    }
+    v.fill_with_identity();
+    let mut sweeps = 0;
+    for sweep in 0..60 {
+        sweeps = sweep + 1;
+        let mut rotated = false;
+        for p in 0..n {
+            for q in (p + 1)..n {
+                let (mut alpha, mut beta, mut gamma) = (0.0, 0.0, 0.0);
+                for i in 0..m {
+                    let (a, b) = (u[(i, p)], u[(i, q)]);
+                    alpha += a * a;
+                    beta += b * b;
+                    gamma += a * b;
+                }
+                if gamma == 0.0 || abs(gamma) <= 1e-15 * sqrt(alpha * beta) {
+                    continue;
+                }
+                rotated = true;
+                let zeta = (beta - alpha) / (2.0 * gamma);
+                let t = zeta.signum() / (abs(zeta) + sqrt(1.0 + zeta * zeta));
+                let t = if zeta == 0.0 { 1.0 } else { t };
+                let c = 1.0 / sqrt(1.0 + t * t);
+                let sn = c * t;
+                for i in 0..m {
+                    let (a, b) = (u[(i, p)], u[(i, q)]);
+                    u[(i, p)] = c * a - sn * b;
+                    u[(i, q)] = sn * a + c * b;
+                }
+                for i in 0..n {
+                    let (a, b) = (v[(i, p)], v[(i, q)]);
+                    v[(i, p)] = c * a - sn * b;
+                    v[(i, q)] = sn * a + c * b;
+                }
+            }
+        }
+        if !rotated {
+            break;
+        }
+    }
+    for j in 0..n {
+        let mut nrm = 0.0;
+        for i in 0..m {
+            nrm += u[(i, j)] * u[(i, j)];
+        }
+        s[j] = sqrt(nrm);
+    }
+    // Sort descending (selection sort: n is small), swapping columns of U and V.
+    for j in 0..n {
+        let mut best = j;
+        for k in (j + 1)..n {
+            if s[k] > s[best] {
+                best = k;
+            }
+        }
+        if best != j {
+            s.swap_rows(j, best);
+            u.swap_columns(j, best);
+            v.swap_columns(j, best);
+        }
+    }
+    let tiny = s.get(0).copied().unwrap_or(0.0) * 1e-14;
+    for j in 0..n {
+        if s[j] > tiny && s[j] > 0.0 {
+            let inv = 1.0 / s[j];
+            for i in 0..m {
+                u[(i, j)] *= inv;
+            }
+        } else {
+            for i in 0..m {
+                u[(i, j)] = 0.0;
+            }
+        }
+    }
+    Ok(sweeps)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn svd_reconstructs_and_orders() {
+        let a = DMatrix::from_row_slice(
+            4,
+            3,
+            &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.5, -1.0, 0.5, 2.0],
+        );
+        let mut u = a.clone();
+        let mut s = DVector::zeros(3);
+        let mut v = DMatrix::zeros(3, 3);
+        svd_jacobi(&mut u, &mut s, &mut v).unwrap();
+        let rec = &u * DMatrix::from_diagonal(&s) * v.transpose();
+        assert!((rec - &a).norm() < 1e-12);
+        assert!(s[0] >= s[1] && s[1] >= s[2]);
+        // Independent reference: eigenvalues of AᵀA.
+        let mut ev: alloc::vec::Vec<f64> = (a.transpose() * &a)
+            .symmetric_eigen()
+            .eigenvalues
+            .iter()
+            .map(|x| x.sqrt())
+            .collect();
+        ev.sort_by(|x, y| y.total_cmp(x));
+        for k in 0..3 {
+            assert!((ev[k] - s[k]).abs() < 1e-10 * ev[0]);
+        }
+    }
+
+    #[test]
+    fn cholesky_solves() {
+        let a = DMatrix::from_row_slice(3, 3, &[4.0, 1.0, 0.5, 1.0, 3.0, 0.2, 0.5, 0.2, 2.0]);
+        let mut l = DMatrix::zeros(3, 3);
+        cholesky(&a, &mut l).unwrap();
+        let b = DVector::from_row_slice(&[1.0, -2.0, 0.5]);
+        let mut x = b.clone();
+        cholesky_solve_vec(&l, &mut x);
+        assert!((&a * x - b).norm() < 1e-13);
+        let bad = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0]);
+        let mut l2 = DMatrix::zeros(2, 2);
+        assert_eq!(
+            cholesky(&bad, &mut l2),
+            Err(LinalgError::NotPositiveDefinite)
+        );
+    }
+}

@@ -1,0 +1,562 @@
+//! Robot description files (`robots/*.toml`, feature `std`).
+//!
+//! Human-written TOML, SI units. Angles and lengths may be numbers or simple
+//! expressions in strings (`"pi/2"`, `"-2*pi/3"`). Every table refuses unknown
+//! keys; every error names the file, the field and the value. Layout:
+//!
+//! ```toml
+//! name = "three_drones"
+//! gravity = 9.81                       # optional, m/s², default 9.81
+//! coordinates = ["x", "y", "z", "phi", "theta", "psi", "q1", "q2", "q3"]
+//!
+//! [[body]]                             # one per DHKK row
+//! name = "V1"
+//! ant = "world"                        # antecedent body, or "world"
+//! joint = "prismatic"                  # "revolute" | "prismatic" | "fixed"
+//! q = "z"                              # coordinate moved by the joint (not for "fixed")
+//! gamma = 0.0                          # DHKK γ, b, α, d, θ, r (default 0; θ, r constant parts)
+//! alpha = "-pi/2"
+//! part = "passive"                     # or "drone" (default "passive")
+//! [body.inertia]                       # optional (virtual bodies have none)
+//! mass = 0.6
+//! first_moment = [0.24, 0.0, 0.0]      # Khalil MX MY MZ (kg·m), with
+//! inertia = [1e-5, 0.106, 0.106, 0, 0, 0]  # XX YY ZZ XY XZ YZ at the frame origin
+//! # or: com = [0.4, 0, 0] and inertia_com = [...] at the centre of mass
+//!
+//! [[drone]]
+//! name = "D1"
+//! attachment = "spherical"             # at the drone's centre of mass O_i ...
+//! body = "B1"
+//! point = [0.8, 0.0, 0.0]              # O_i in the body frame
+//! mass = 1.5
+//! inertia = [0.015, 0.015, 0.03, 0, 0, 0]  # at O_i, drone frame
+//! # ... or attachment = "rigid": body = "<drone body>", origin, x_axis, z_axis of F_d
+//! [drone.rotors]
+//! k_t = 1.5e-5                         # N·s²
+//! k_d = 5e-7                           # N·m·s²
+//! d = 0.3                              # adjacent-rotor distance, m
+//! spin = [1, 1, -1, -1]                # default: rotors 1, 2 direct (§1.1.1)
+//! speed_min = 100.0                    # rad/s
+//! speed_max = 900.0
+//!
+//! [passive]                            # optional: q_p subset and force axes
+//! coordinates = ["y", "z", "phi", "q2"]
+//! force_axes = ["y", "z"]
+//!
+//! [[attitude]]                         # optional: rows of Ψ (§3.2.4)
+//! name = "phi2"
+//! terms = { phi = 1, q2 = 1, q3 = 1 }
+//!
+//! [controller]                         # free-form, read by the controllers
+//! ```
+
+use crate::description::*;
+use crate::error::ModelError;
+use crate::model::Model;
+use std::borrow::ToOwned;
+use std::fmt;
+use std::format;
+use std::path::Path;
+use std::string::{String, ToString};
+use std::vec::Vec;
+use toml::{Table, Value};
+
+/// What went wrong loading a robot file.
+#[derive(Debug)]
+pub enum LoadErrorKind {
+    /// The file could not be read.
+    Io(std::io::Error),
+    /// The file is not valid TOML.
+    Syntax(String),
+    /// A field is missing, unknown, or of the wrong type.
+    Field {
+        /// Field path, e.g. `body.B1.alpha`.
+        field: String,
+        /// The value as written (or `(missing)`).
+        value: String,
+        /// What was expected.
+        message: String,
+    },
+    /// The description is well formed but refused by [`Model::from_description`].
+    Model(ModelError),
+}
+
+/// Error loading a robot file: the file and what is wrong in it.
+#[derive(Debug)]
+pub struct LoadError {
+    /// The file (as given).
+    pub file: String,
+    /// What is wrong.
+    pub kind: LoadErrorKind,
+}
+
+impl fmt::Display for LoadError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match &self.kind {
+            LoadErrorKind::Io(e) => write!(f, "{}: cannot read: {e}", self.file),
+            LoadErrorKind::Syntax(e) => write!(f, "{}: invalid TOML: {e}", self.file),
+            LoadErrorKind::Field {
+                field,
+                value,
+                message,
+            } => {
+                write!(f, "{}: field `{field}` = {value}: {message}", self.file)
+            }
+            LoadErrorKind::Model(e) => write!(f, "{}: {e}", self.file),
+        }
+    }
+}
+
+impl std::error::Error for LoadError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match &self.kind {
+            LoadErrorKind::Io(e) => Some(e),
+            LoadErrorKind::Model(e) => Some(e),
+            _ => None,
+        }
+    }
+}
+
+/// A parsed robot file.
+#[derive(Debug, Clone)]
+pub struct RobotFile {
+    /// The robot description.
+    pub description: RobotDescription,
+    /// The `[controller]` table, kept raw for the controllers (empty if absent).
+    pub controller: Table,
+}
+
+/// Loads, parses and validates a robot file into a [`Model`] (and its raw controller table).
+pub fn load(path: impl AsRef<Path>) -> Result<(Model, RobotFile), LoadError> {
+    let path = path.as_ref();
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| LoadError {
+        file: file.clone(),
+        kind: LoadErrorKind::Io(e),
+    })?;
+    load_str(&text, &file)
+}
+
+/// Like [`load`] from the file's text; `file` names it in errors.
+pub fn load_str(text: &str, file: &str) -> Result<(Model, RobotFile), LoadError> {
+    let rf = parse_str(text, file)?;
+    let model = Model::from_description(&rf.description).map_err(|e| LoadError {
+        file: file.to_owned(),
+        kind: LoadErrorKind::Model(e),
+    })?;
+    Ok((model, rf))
+}
+
+/// Parses a robot file's text into a description (no semantic validation).
+pub fn parse_str(text: &str, file: &str) -> Result<RobotFile, LoadError> {
+    let table: Table = text.parse().map_err(|e: toml::de::Error| LoadError {
+        file: file.to_owned(),
+        kind: LoadErrorKind::Syntax(e.to_string()),
+    })?;
+    parse_table(&table).map_err(|(field, value, message)| LoadError {
+        file: file.to_owned(),
+        kind: LoadErrorKind::Field {
+            field,
+            value,
+            message,
+        },
+    })
+}
+
+type FieldErr = (String, String, String);
+
+fn err<T>(field: &str, value: impl fmt::Display, message: &str) -> Result<T, FieldErr> {
+    Err((field.to_owned(), value.to_string(), message.to_owned()))
+}
+
+struct Tab<'a> {
+    t: &'a Table,
+    path: String,
+}
+
+impl<'a> Tab<'a> {
+    fn new(t: &'a Table, path: impl Into<String>) -> Self {
+        Self {
+            t,
+            path: path.into(),
+        }
+    }
+    fn f(&self, key: &str) -> String {
+        if self.path.is_empty() {
+            key.to_owned()
+        } else {
+            format!("{}.{key}", self.path)
+        }
+    }
+    fn keys(&self, allowed: &[&str]) -> Result<(), FieldErr> {
+        for k in self.t.keys() {
+            if !allowed.contains(&k.as_str()) {
+                return err(
+                    &self.f(k),
+                    "…",
+                    &format!("unknown key (allowed here: {})", allowed.join(", ")),
+                );
+            }
+        }
+        Ok(())
+    }
+    fn get(&self, key: &str) -> Option<&'a Value> {
+        self.t.get(key)
+    }
+    fn string(&self, key: &str) -> Result<String, FieldErr> {
+        match self.get(key) {
+            Some(Value::String(s)) => Ok(s.clone()),
+            Some(v) => err(&self.f(key), v, "expected a string"),
+            None => err(&self.f(key), "(missing)", "required"),
+        }
+    }
+    fn opt_string(&self, key: &str) -> Result<Option<String>, FieldErr> {
+        match self.get(key) {
+            None => Ok(None),
+            Some(_) => self.string(key).map(Some),
+        }
+    }
+    fn num(&self, key: &str) -> Result<f64, FieldErr> {
+        match self.get(key) {
+            Some(v) => number(&self.f(key), v),
+            None => err(&self.f(key), "(missing)", "required"),
+        }
+    }
+    fn opt_num(&self, key: &str, default: f64) -> Result<f64, FieldErr> {
+        match self.get(key) {
+            Some(v) => number(&self.f(key), v),
+            None => Ok(default),
+        }
+    }
+    fn array<const N: usize>(&self, key: &str) -> Result<[f64; N], FieldErr> {
+        let field = self.f(key);
+        match self.get(key) {
+            Some(Value::Array(a)) if a.len() == N => {
+                let mut out = [0.0; N];
+                for (i, v) in a.iter().enumerate() {
+                    out[i] = number(&format!("{field}[{i}]"), v)?;
+                }
+                Ok(out)
+            }
+            Some(v) => err(&field, v, &format!("expected an array of {N} numbers")),
+            None => err(&field, "(missing)", "required"),
+        }
+    }
+    fn strings(&self, key: &str) -> Result<Vec<String>, FieldErr> {
+        let field = self.f(key);
+        match self.get(key) {
+            None => Ok(Vec::new()),
+            Some(Value::Array(a)) => a
+                .iter()
+                .enumerate()
+                .map(|(i, v)| match v {
+                    Value::String(s) => Ok(s.clone()),
+                    _ => err(&format!("{field}[{i}]"), v, "expected a string"),
+                })
+                .collect(),
+            Some(v) => err(&field, v, "expected an array of strings"),
+        }
+    }
+    fn table(&self, key: &str) -> Result<Option<Tab<'a>>, FieldErr> {
+        match self.get(key) {
+            None => Ok(None),
+            Some(Value::Table(t)) => Ok(Some(Tab::new(t, self.f(key)))),
+            Some(v) => err(&self.f(key), v, "expected a table"),
+        }
+    }
+    fn tables(&self, key: &str) -> Result<Vec<&'a Table>, FieldErr> {
+        match self.get(key) {
+            None => Ok(Vec::new()),
+            Some(Value::Array(a)) => a
+                .iter()
+                .enumerate()
+                .map(|(i, v)| match v {
+                    Value::Table(t) => Ok(t),
+                    _ => err(
+                        &format!("{}[{i}]", self.f(key)),
+                        v,
+                        "expected a table ([[{key}]])",
+                    ),
+                })
+                .collect(),
+            Some(v) => err(
+                &self.f(key),
+                v,
+                &format!("expected an array of tables ([[{key}]])"),
+            ),
+        }
+    }
+}
+
+fn number(field: &str, v: &Value) -> Result<f64, FieldErr> {
+    match v {
+        Value::Float(x) => Ok(*x),
+        Value::Integer(i) => Ok(*i as f64),
+        Value::String(s) => match crate::expr::eval(s) {
+            Some(x) => Ok(x),
+            None => err(
+                field,
+                v,
+                "expected a number or an expression such as \"-2*pi/3\"",
+            ),
+        },
+        _ => err(field, v, "expected a number"),
+    }
+}
+
+fn parse_table(t: &Table) -> Result<RobotFile, FieldErr> {
+    let root = Tab::new(t, "");
+    root.keys(&[
+        "name",
+        "description",
+        "gravity",
+        "coordinates",
+        "body",
+        "drone",
+        "passive",
+        "attitude",
+        "controller",
+    ])?;
+    let name = root.string("name")?;
+    if let Some(v) = root.get("description")
+        && !v.is_str()
+    {
+        return err("description", v, "expected a string");
+    }
+    let gravity = root.opt_num("gravity", crate::STANDARD_GRAVITY)?;
+    let coordinates = root.strings("coordinates")?;
+    if coordinates.is_empty() {
+        return err(
+            "coordinates",
+            "[]",
+            "required: the generalized coordinates, in order",
+        );
+    }
+    let mut bodies = Vec::new();
+    for (i, bt) in root.tables("body")?.into_iter().enumerate() {
+        bodies.push(parse_body(i, bt)?);
+    }
+    if bodies.is_empty() {
+        return err("body", "(missing)", "at least one [[body]] is required");
+    }
+    let mut drones = Vec::new();
+    for (i, dt) in root.tables("drone")?.into_iter().enumerate() {
+        drones.push(parse_drone(i, dt)?);
+    }
+    if drones.is_empty() {
+        return err("drone", "(missing)", "at least one [[drone]] is required");
+    }
+    let passive = match root.table("passive")? {
+        None => PassiveModelDescription {
+            coordinates: Vec::new(),
+            force_axes: Vec::new(),
+        },
+        Some(p) => {
+            p.keys(&["coordinates", "force_axes"])?;
+            PassiveModelDescription {
+                coordinates: p.strings("coordinates")?,
+                force_axes: p.strings("force_axes")?,
+            }
+        }
+    };
+    let mut attitude = Vec::new();
+    for (i, at) in root.tables("attitude")?.into_iter().enumerate() {
+        let a = Tab::new(at, format!("attitude[{i}]"));
+        a.keys(&["name", "terms"])?;
+        let name = a.string("name")?;
+        let Some(terms) = a.table("terms")? else {
+            return err(&a.f("terms"), "(missing)", "required");
+        };
+        let mut v = Vec::new();
+        for (k, val) in terms.t {
+            v.push((k.clone(), number(&terms.f(k), val)?));
+        }
+        attitude.push(AttitudeCoordinateDescription { name, terms: v });
+    }
+    let controller = match root.table("controller")? {
+        Some(c) => c.t.clone(),
+        None => Table::new(),
+    };
+    Ok(RobotFile {
+        description: RobotDescription {
+            name,
+            gravity,
+            coordinates,
+            bodies,
+            drones,
+            passive,
+            attitude,
+        },
+        controller,
+    })
+}
+
+fn parse_body(i: usize, bt: &Table) -> Result<BodyDescription, FieldErr> {
+    let tmp = Tab::new(bt, format!("body[{i}]"));
+    let name = tmp.string("name")?;
+    let b = Tab::new(bt, format!("body.{name}"));
+    b.keys(&[
+        "name", "ant", "joint", "q", "mu", "gamma", "b", "alpha", "d", "theta", "r", "inertia",
+        "part", "note",
+    ])?;
+    let joint = match b.string("joint")?.as_str() {
+        "revolute" => JointKind::Revolute,
+        "prismatic" => JointKind::Prismatic,
+        "fixed" => JointKind::Fixed,
+        other => {
+            return err(
+                &b.f("joint"),
+                format!("\"{other}\""),
+                "expected \"revolute\", \"prismatic\" or \"fixed\"",
+            );
+        }
+    };
+    let part = match b.opt_string("part")?.as_deref() {
+        None | Some("passive") => BodyPart::Passive,
+        Some("drone") => BodyPart::Drone,
+        Some(other) => {
+            return err(
+                &b.f("part"),
+                format!("\"{other}\""),
+                "expected \"passive\" or \"drone\"",
+            );
+        }
+    };
+    let actuated = match b.get("mu") {
+        None => false,
+        Some(Value::Integer(0)) => false,
+        Some(Value::Integer(1)) => true,
+        Some(v) => return err(&b.f("mu"), v, "expected 0 (passive) or 1 (actuated)"),
+    };
+    let inertia = match b.table("inertia")? {
+        None => InertialParameters::default(),
+        Some(it) => {
+            it.keys(&["mass", "first_moment", "inertia", "com", "inertia_com"])?;
+            let mass = it.num("mass")?;
+            let khalil = it.get("first_moment").is_some() || it.get("inertia").is_some();
+            let com = it.get("com").is_some() || it.get("inertia_com").is_some();
+            match (khalil, com) {
+                (true, false) => InertialParameters {
+                    mass,
+                    first_moment: it.array("first_moment")?,
+                    inertia: it.array("inertia")?,
+                },
+                (false, true) => {
+                    InertialParameters::from_com(mass, it.array("com")?, it.array("inertia_com")?)
+                }
+                _ => {
+                    return err(
+                        &it.f("inertia"),
+                        "…",
+                        "give either first_moment + inertia (Khalil, at the frame origin) or com + inertia_com",
+                    );
+                }
+            }
+        }
+    };
+    Ok(BodyDescription {
+        name,
+        ant: b.string("ant")?,
+        joint,
+        coordinate: b.opt_string("q")?,
+        actuated,
+        gamma: b.opt_num("gamma", 0.0)?,
+        b: b.opt_num("b", 0.0)?,
+        alpha: b.opt_num("alpha", 0.0)?,
+        d: b.opt_num("d", 0.0)?,
+        theta: b.opt_num("theta", 0.0)?,
+        r: b.opt_num("r", 0.0)?,
+        inertia,
+        part,
+    })
+}
+
+fn parse_drone(i: usize, dt: &Table) -> Result<DroneDescription, FieldErr> {
+    let tmp = Tab::new(dt, format!("drone[{i}]"));
+    let name = tmp.string("name")?;
+    let d = Tab::new(dt, format!("drone.{name}"));
+    let kind = d.string("attachment")?;
+    let attachment = match kind.as_str() {
+        "spherical" => {
+            d.keys(&[
+                "name",
+                "attachment",
+                "body",
+                "point",
+                "mass",
+                "inertia",
+                "rotors",
+                "note",
+            ])?;
+            AttachmentDescription::Spherical {
+                body: d.string("body")?,
+                point: d.array("point")?,
+                mass: d.num("mass")?,
+                inertia: d.array("inertia")?,
+            }
+        }
+        "rigid" => {
+            d.keys(&[
+                "name",
+                "attachment",
+                "body",
+                "origin",
+                "x_axis",
+                "z_axis",
+                "rotors",
+                "note",
+            ])?;
+            AttachmentDescription::Rigid {
+                body: d.string("body")?,
+                origin: d.array("origin")?,
+                x_axis: d.array("x_axis")?,
+                z_axis: d.array("z_axis")?,
+            }
+        }
+        other => {
+            return err(
+                &d.f("attachment"),
+                format!("\"{other}\""),
+                "expected \"spherical\" or \"rigid\"",
+            );
+        }
+    };
+    let Some(r) = d.table("rotors")? else {
+        return err(&d.f("rotors"), "(missing)", "required");
+    };
+    r.keys(&["k_t", "k_d", "d", "spin", "speed_min", "speed_max"])?;
+    let spin = match r.get("spin") {
+        None => [1, 1, -1, -1],
+        Some(Value::Array(a)) if a.len() == 4 => {
+            let mut s = [0i8; 4];
+            for (k, v) in a.iter().enumerate() {
+                s[k] = match v {
+                    Value::Integer(1) => 1,
+                    Value::Integer(-1) => -1,
+                    _ => {
+                        return err(
+                            &format!("{}[{k}]", r.f("spin")),
+                            v,
+                            "expected 1 (direct) or -1",
+                        );
+                    }
+                };
+            }
+            s
+        }
+        Some(v) => return err(&r.f("spin"), v, "expected an array of 4 spins (1 or -1)"),
+    };
+    let rotors = RotorsDescription {
+        k_t: r.num("k_t")?,
+        k_d: r.num("k_d")?,
+        d: r.num("d")?,
+        spin,
+        speed_min: r.num("speed_min")?,
+        speed_max: r.num("speed_max")?,
+    };
+    Ok(DroneDescription {
+        name,
+        attachment,
+        rotors,
+    })
+}

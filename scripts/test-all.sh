@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# The README's test command: installs what it needs, then runs every check.
+# Usage: scripts/test-all.sh        (from anywhere; CI=true makes warnings fatal the same way)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+step() { printf '\n==> %s\n' "$*"; }
+
+step "toolchain components"
+rustup component add rustfmt clippy >/dev/null 2>&1 || echo "warning: could not add rustfmt/clippy with rustup (assuming present)"
+
+step "format check"
+cargo fmt --all -- --check
+
+step "clippy (all targets, warnings are errors)"
+cargo clippy --workspace --all-targets -- -D warnings
+
+step "tests (Rust workspace)"
+cargo test --workspace --exclude fpr-py
+
+step "no_std cross build of fpr-core (thumbv7em-none-eabihf)"
+if rustup target add thumbv7em-none-eabihf >/dev/null 2>&1 || rustup target list --installed | grep -q thumbv7em-none-eabihf; then
+    cargo build -p fpr-core --no-default-features --target thumbv7em-none-eabihf
+else
+    echo "!!!!!!!! WARNING: could not install the thumbv7em-none-eabihf target: the no_std build was NOT checked !!!!!!!!"
+fi
+
+step "benchmarks compile"
+cargo bench --workspace --exclude fpr-py --no-run
+
+printf '\nall checks passed\n'
