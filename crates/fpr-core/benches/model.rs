@@ -42,18 +42,12 @@ fn benches(c: &mut Criterion) {
     let mut d2 = Data::new(&m2);
     let q2 = [0.0, 0.01, 1.2, 0.02, -0.03, 0.4, 1.2, -0.3, 0.2, 0.05];
     let qd2 = [0.1, -0.1, 0.2, 0.05, 0.02, 0.3, -0.2, 0.1, 0.1, 0.0];
-    c.bench_function(
-        "two_drones_prototype/full_model (M, c, J, J_v, J_w, A_m)",
-        |b| b.iter(|| full_model::evaluate(&m2, &mut d2, black_box(&q2), black_box(&qd2)).unwrap()),
-    );
+    c.bench_function("two_drones_prototype/full_model (M, c, J, J_v, J_w, A_m)", |b| {
+        b.iter(|| full_model::evaluate(&m2, &mut d2, black_box(&q2), black_box(&qd2)).unwrap())
+    });
     c.bench_function(
         "two_drones_prototype/decoupled_model (planar M_t, c_t, J_p, R_r)",
-        |b| {
-            b.iter(|| {
-                decoupled::evaluate(&m2, &mut d2, black_box(&q2), black_box(&qd2), &[], &[])
-                    .unwrap()
-            })
-        },
+        |b| b.iter(|| decoupled::evaluate(&m2, &mut d2, black_box(&q2), black_box(&qd2), &[], &[]).unwrap()),
     );
 }
 

@@ -22,11 +22,7 @@ pub fn omega_squared(rotors: &Rotors, f_z: f64, m: &Vector3<f64>) -> Vector4<f64
 /// `Q` expressed in another frame `F` (E3.49's `Q_i` at the joint frames): `rotation`
 /// has the axes of `F_d` as columns expressed in `F`, `origin` is `D` in `F` (m).
 /// Force `R f`, moment about `F`'s origin `R m + D × R f`.
-pub fn wrench_map_at(
-    rotors: &Rotors,
-    rotation: &Matrix3<f64>,
-    origin: &Vector3<f64>,
-) -> Matrix6x4<f64> {
+pub fn wrench_map_at(rotors: &Rotors, rotation: &Matrix3<f64>, origin: &Vector3<f64>) -> Matrix6x4<f64> {
     let q = &rotors.allocation;
     let mut out = Matrix6x4::zeros();
     let s = skew(origin);

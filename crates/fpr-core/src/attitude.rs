@@ -14,12 +14,7 @@ use nalgebra::Vector3;
 
 /// `M_a`, `c_a` of the spherical drones into `data.m_a`, `data.c_a`.
 /// `eta`, `eta_dot`: 3 Bryant angles (rad) and rates (rad/s) per spherical drone.
-pub fn attitude_dynamics(
-    model: &Model,
-    data: &mut Data,
-    eta: &[f64],
-    eta_dot: &[f64],
-) -> Result<(), DimensionError> {
+pub fn attitude_dynamics(model: &Model, data: &mut Data, eta: &[f64], eta_dot: &[f64]) -> Result<(), DimensionError> {
     let ns = model.n_spherical();
     check_len("eta", 3 * ns, eta.len())?;
     check_len("eta_dot", 3 * ns, eta_dot.len())?;

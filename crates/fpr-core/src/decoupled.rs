@@ -115,10 +115,7 @@ pub fn evaluate(
 /// `M_t`, `c_t` by the explicit sums of E2.15–E2.17 from `M_p`, `c_p` and the joint
 /// Jacobians: returns `(M_t, c_t)` on `q_p`. Allocates; meant for verification.
 /// Needs [`update`], [`joint_jacobians`] and [`passive_dynamics`].
-pub fn explicit_lumping(
-    model: &Model,
-    data: &Data,
-) -> (nalgebra::DMatrix<f64>, nalgebra::DVector<f64>) {
+pub fn explicit_lumping(model: &Model, data: &Data) -> (nalgebra::DMatrix<f64>, nalgebra::DVector<f64>) {
     let np = model.np();
     let mut mt = data.m_p.clone();
     let mut ct = data.c_p.clone();

@@ -98,11 +98,7 @@ pub fn rnea(
     debug_assert_eq!(qd.len(), model.nq());
     debug_assert_eq!(out.len(), model.nq());
     let inertias = model.inertias(set);
-    let g0 = if gravity {
-        -model.gravity
-    } else {
-        Vector3::zeros()
-    };
+    let g0 = if gravity { -model.gravity } else { Vector3::zeros() };
     let nb = model.bodies.len();
     for k in 0..nb {
         let b = &model.bodies[k];

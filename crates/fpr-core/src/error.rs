@@ -62,23 +62,15 @@ impl fmt::Display for ModelErrorKind {
         let s = match self {
             Self::NonFinite => "must be a finite number",
             Self::UnknownAntecedent => "names no body of the robot (nor `world`)",
-            Self::Cycle => {
-                "closes a cycle in the antecedent relation (the passive structure must be a tree)"
-            }
+            Self::Cycle => "closes a cycle in the antecedent relation (the passive structure must be a tree)",
             Self::Duplicate => "is defined twice",
             Self::NonPositiveMass => "mass must be strictly positive",
             Self::NegativeMass => "mass must not be negative",
             Self::NotPositiveDefinite => "inertia at the centre of mass is not positive definite",
-            Self::TriangleInequality => {
-                "principal moments of inertia violate the triangle inequality I1 + I2 >= I3"
-            }
+            Self::TriangleInequality => "principal moments of inertia violate the triangle inequality I1 + I2 >= I3",
             Self::MissingBody => "names no body of the robot",
-            Self::RotorLimits => {
-                "rotor limits must satisfy 0 <= min < max and rotor constants must be positive"
-            }
-            Self::Coordinate => {
-                "is not a valid generalized coordinate (unknown, missing or used twice)"
-            }
+            Self::RotorLimits => "rotor limits must satisfy 0 <= min < max and rotor constants must be positive",
+            Self::Coordinate => "is not a valid generalized coordinate (unknown, missing or used twice)",
             Self::Frame => "must be a unit vector / orthonormal frame",
             Self::Invalid(why) => why,
         };
@@ -119,11 +111,7 @@ impl core::error::Error for DimensionError {}
 
 /// Checks that `got == expected`.
 #[inline]
-pub(crate) fn check_len(
-    argument: &'static str,
-    expected: usize,
-    got: usize,
-) -> Result<(), DimensionError> {
+pub(crate) fn check_len(argument: &'static str, expected: usize, got: usize) -> Result<(), DimensionError> {
     if expected == got {
         Ok(())
     } else {

@@ -7,11 +7,7 @@ pub(crate) fn eval(s: &str) -> Option<f64> {
     let mut p = Parser { b, i: 0 };
     let v = p.sum()?;
     p.ws();
-    if p.i == b.len() && v.is_finite() {
-        Some(v)
-    } else {
-        None
-    }
+    if p.i == b.len() && v.is_finite() { Some(v) } else { None }
 }
 
 struct Parser<'a> {
@@ -95,19 +91,14 @@ impl Parser<'_> {
         let start = self.i;
         while self.i < self.b.len() {
             let c = self.b[self.i];
-            let exp_sign = (c == b'-' || c == b'+')
-                && self.i > start
-                && matches!(self.b[self.i - 1], b'e' | b'E');
+            let exp_sign = (c == b'-' || c == b'+') && self.i > start && matches!(self.b[self.i - 1], b'e' | b'E');
             if c.is_ascii_digit() || c == b'.' || c == b'e' || c == b'E' || exp_sign {
                 self.i += 1;
             } else {
                 break;
             }
         }
-        core::str::from_utf8(&self.b[start..self.i])
-            .ok()?
-            .parse()
-            .ok()
+        core::str::from_utf8(&self.b[start..self.i]).ok()?.parse().ok()
     }
 }
 

@@ -34,9 +34,7 @@ impl core::fmt::Display for FullModelError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             Self::Dimension(e) => e.fmt(f),
-            Self::SphericalDrone => {
-                f.write_str("the full model needs every drone to be a body of the tree")
-            }
+            Self::SphericalDrone => f.write_str("the full model needs every drone to be a body of the tree"),
             Self::Singular(e) => write!(f, "generalized inertia matrix: {e}"),
         }
     }
@@ -54,25 +52,15 @@ impl From<DimensionError> for FullModelError {
 pub fn rotor_frame(model: &Model, data: &Data, i: usize) -> Option<(Matrix3<f64>, Vector3<f64>)> {
     match &model.drones[i].attachment {
         Attachment::Rigid {
-            body,
-            rotation,
-            origin,
-        } => Some((
-            data.rotations[*body] * rotation,
-            body_point(data, *body, origin),
-        )),
+            body, rotation, origin, ..
+        } => Some((data.rotations[*body] * rotation, body_point(data, *body, origin))),
         Attachment::Spherical { .. } => None,
     }
 }
 
 /// Evaluates `M`, `c`, `J`, `J_v`, `J_ω`, `M⁻¹J_ωᵀ`, `M⁻¹J_vᵀ`, `M⁻¹c` and `A_m`
 /// at `(q, q̇)` into `data`. No allocation.
-pub fn evaluate(
-    model: &Model,
-    data: &mut Data,
-    q: &[f64],
-    qd: &[f64],
-) -> Result<(), FullModelError> {
+pub fn evaluate(model: &Model, data: &mut Data, q: &[f64], qd: &[f64]) -> Result<(), FullModelError> {
     if model.n_spherical() > 0 {
         return Err(FullModelError::SphericalDrone);
     }
@@ -123,12 +111,7 @@ pub fn evaluate(
 /// [`update`]) and `omega_dot` its angular acceleration (rad/s², world frame).
 /// In the vertical plane (`ω = φ̇ x`, `r = ℓ_G y_i`) it reduces to
 /// `R_i [−m ℓ_G φ̇², m ℓ_G φ̈]` of E3.35. Returns `None` for spherical drones (`p = 0`).
-pub fn lever_arm_force(
-    model: &Model,
-    data: &Data,
-    i: usize,
-    omega_dot: &Vector3<f64>,
-) -> Option<Vector3<f64>> {
+pub fn lever_arm_force(model: &Model, data: &Data, i: usize, omega_dot: &Vector3<f64>) -> Option<Vector3<f64>> {
     let d = &model.drones[i];
     let Attachment::Rigid { body, .. } = d.attachment else {
         return None;
@@ -157,8 +140,8 @@ pub fn attitude_inverse_dynamics(
         return None;
     }
     let fv = nalgebra::DVector::from_column_slice(f);
-    let rhs = nalgebra::DVector::from_column_slice(qdd_a) - &model.psi * (&data.minv_jvt * fv)
-        + &model.psi * &data.minv_c;
+    let rhs =
+        nalgebra::DVector::from_column_slice(qdd_a) - &model.psi * (&data.minv_jvt * fv) + &model.psi * &data.minv_c;
     let aat: DMatrix<f64> = &data.a_m * data.a_m.transpose();
     let y = aat.cholesky()?.solve(&rhs);
     Some(data.a_m.transpose() * y)

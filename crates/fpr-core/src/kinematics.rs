@@ -58,8 +58,7 @@ pub fn update(model: &Model, data: &mut Data, q: &[f64], qd: &[f64]) -> Result<(
         let r = data.positions[k] - p_a;
         let qdk = b.coordinate.map_or(0.0, |c| qd[c]);
         let war = w_a.cross(&r);
-        let (mut w, mut v, mut dw, mut acc) =
-            (w_a, v_a + war, dw_a, a_a + dw_a.cross(&r) + w_a.cross(&war));
+        let (mut w, mut v, mut dw, mut acc) = (w_a, v_a + war, dw_a, a_a + dw_a.cross(&r) + w_a.cross(&war));
         match b.joint {
             JointKind::Revolute => {
                 w += z * qdk;
@@ -88,13 +87,7 @@ pub fn body_point(data: &Data, body: usize, local: &Vector3<f64>) -> Vector3<f64
 /// at world point `p` (E1.4–E1.9 of annex A): column `j` of a movable ancestor is
 /// `[z_j × (p − o_j); z_j]` (revolute) or `[z_j; 0]` (prismatic); other columns are zero.
 /// Needs forward kinematics.
-pub fn point_jacobian(
-    model: &Model,
-    data: &Data,
-    body: usize,
-    p: &Vector3<f64>,
-    out: &mut DMatrix<f64>,
-) {
+pub fn point_jacobian(model: &Model, data: &Data, body: usize, p: &Vector3<f64>, out: &mut DMatrix<f64>) {
     debug_assert_eq!(out.shape(), (6, model.nq()));
     out.fill(0.0);
     for &j in model.chain(body) {

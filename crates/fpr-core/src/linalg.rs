@@ -101,11 +101,7 @@ pub fn cholesky_solve_mat(l: &DMatrix<f64>, b: &mut DMatrix<f64>) {
 /// right singular vectors, so that `A = U diag(s) Vᵀ`. Accurate to working precision
 /// even for nearly rank-deficient matrices (the reason to prefer it here).
 /// Returns the number of sweeps used.
-pub fn svd_jacobi(
-    u: &mut DMatrix<f64>,
-    s: &mut DVector<f64>,
-    v: &mut DMatrix<f64>,
-) -> Result<usize, LinalgError> {
+pub fn svd_jacobi(u: &mut DMatrix<f64>, s: &mut DVector<f64>, v: &mut DMatrix<f64>) -> Result<usize, LinalgError> {
     let (m, n) = u.shape();
     if s.len() != n || v.shape() != (n, n) {
         return Err(LinalgError::Dimension);
@@ -192,11 +188,7 @@ mod tests {
 
     #[test]
     fn svd_reconstructs_and_orders() {
-        let a = DMatrix::from_row_slice(
-            4,
-            3,
-            &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.5, -1.0, 0.5, 2.0],
-        );
+        let a = DMatrix::from_row_slice(4, 3, &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.5, -1.0, 0.5, 2.0]);
         let mut u = a.clone();
         let mut s = DVector::zeros(3);
         let mut v = DMatrix::zeros(3, 3);
@@ -228,9 +220,6 @@ mod tests {
         assert!((&a * x - b).norm() < 1e-13);
         let bad = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0]);
         let mut l2 = DMatrix::zeros(2, 2);
-        assert_eq!(
-            cholesky(&bad, &mut l2),
-            Err(LinalgError::NotPositiveDefinite)
-        );
+        assert_eq!(cholesky(&bad, &mut l2), Err(LinalgError::NotPositiveDefinite));
     }
 }

@@ -1,8 +1,7 @@
 //! The validated, precomputed model of one robot.
 
 use crate::description::{
-    AttachmentDescription, BodyPart, InertialParameters, JointKind, RobotDescription,
-    RotorsDescription,
+    AttachmentDescription, BodyPart, InertialParameters, JointKind, RobotDescription, RotorsDescription,
 };
 use crate::error::{ModelError, ModelErrorKind as K};
 use crate::rotation::{rot_x, rot_z};
@@ -84,6 +83,8 @@ pub enum Attachment {
         rotation: Matrix3<f64>,
         /// Rotor-frame origin `D` in the body frame, m.
         origin: Vector3<f64>,
+        /// First body of the drone's chain (its joint with the passive architecture).
+        root: usize,
     },
 }
 
@@ -227,11 +228,7 @@ fn fmt_slice(v: &[f64]) -> String {
 }
 
 /// Checks mass and inertia of a body; `allow_zero` for virtual bodies.
-pub(crate) fn check_inertia(
-    field: &str,
-    p: &BodyInertia,
-    allow_zero: bool,
-) -> Result<(), ModelError> {
+pub(crate) fn check_inertia(field: &str, p: &BodyInertia, allow_zero: bool) -> Result<(), ModelError> {
     let mf = format!("{field}.mass");
     if p.mass < 0.0 || (!allow_zero && p.mass == 0.0) {
         let kind = if allow_zero {
@@ -256,32 +253,19 @@ pub(crate) fn check_inertia(
     let eig = ig.symmetric_eigen().eigenvalues;
     let mut e = [eig[0], eig[1], eig[2]];
     e.sort_by(|a, b| a.total_cmp(b));
-    let value = fmt_slice(&[
-        ig[(0, 0)],
-        ig[(1, 1)],
-        ig[(2, 2)],
-        ig[(0, 1)],
-        ig[(0, 2)],
-        ig[(1, 2)],
-    ]);
+    let value = fmt_slice(&[ig[(0, 0)], ig[(1, 1)], ig[(2, 2)], ig[(0, 1)], ig[(0, 2)], ig[(1, 2)]]);
     let scale = e[2].abs().max(1e-300);
     if sym > 1e-12 * scale || e[0] <= 1e-12 * scale {
         return Err(ModelError::new(
             format!("{field}.inertia"),
-            format!(
-                "{value} at the centre of mass (principal moments {})",
-                fmt_slice(&e)
-            ),
+            format!("{value} at the centre of mass (principal moments {})", fmt_slice(&e)),
             K::NotPositiveDefinite,
         ));
     }
     if e[0] + e[1] < e[2] * (1.0 - 1e-9) {
         return Err(ModelError::new(
             format!("{field}.inertia"),
-            format!(
-                "{value} at the centre of mass (principal moments {})",
-                fmt_slice(&e)
-            ),
+            format!("{value} at the centre of mass (principal moments {})", fmt_slice(&e)),
             K::TriangleInequality,
         ));
     }
@@ -426,11 +410,7 @@ fn build(desc: &RobotDescription) -> Result<Model, ModelError> {
         if order.len() == before {
             let i = (0..nb).find(|&i| !placed[i]).unwrap_or(0);
             let b = &desc.bodies[i];
-            return Err(ModelError::new(
-                format!("body.{}.ant", b.name),
-                b.ant.clone(),
-                K::Cycle,
-            ));
+            return Err(ModelError::new(format!("body.{}.ant", b.name), b.ant.clone(), K::Cycle));
         }
     }
     let mut new_index = vec![0usize; nb];
@@ -442,10 +422,7 @@ fn build(desc: &RobotDescription) -> Result<Model, ModelError> {
     for &i in &order {
         let b = &desc.bodies[i];
         let f = format!("body.{}", b.name);
-        finite_all(
-            &format!("{f}.dhkk"),
-            &[b.gamma, b.b, b.alpha, b.d, b.theta, b.r],
-        )?;
+        finite_all(&format!("{f}.dhkk"), &[b.gamma, b.b, b.alpha, b.d, b.theta, b.r])?;
         let p = &b.inertia;
         finite_all(&format!("{f}.inertia"), &[p.mass])?;
         finite_all(&format!("{f}.inertia"), &p.first_moment)?;
@@ -462,11 +439,7 @@ fn build(desc: &RobotDescription) -> Result<Model, ModelError> {
                 ));
             }
             (_, None) => {
-                return Err(ModelError::new(
-                    format!("{f}.q"),
-                    "(missing)",
-                    K::Coordinate,
-                ));
+                return Err(ModelError::new(format!("{f}.q"), "(missing)", K::Coordinate));
             }
             (_, Some(c)) => {
                 let k = desc
@@ -528,7 +501,7 @@ fn build(desc: &RobotDescription) -> Result<Model, ModelError> {
     }
     // Drones.
     let mut drones = Vec::with_capacity(desc.drones.len());
-    let mut inertia_passive: Vec<BodyInertia> = bodies
+    let inertia_passive: Vec<BodyInertia> = bodies
         .iter()
         .map(|b| {
             if b.part == BodyPart::Passive {
@@ -544,17 +517,14 @@ fn build(desc: &RobotDescription) -> Result<Model, ModelError> {
     for (di, d) in desc.drones.iter().enumerate() {
         let f = format!("drone.{}", d.name);
         if desc.drones[..di].iter().any(|o| o.name == d.name) {
-            return Err(ModelError::new(
-                format!("{f}.name"),
-                d.name.clone(),
-                K::Duplicate,
-            ));
+            return Err(ModelError::new(format!("{f}.name"), d.name.clone(), K::Duplicate));
         }
         let rotors = build_rotors(&format!("{f}.rotors"), &d.rotors)?;
         let find = |name: &str, field: &str| -> Result<usize, ModelError> {
-            bodies.iter().position(|b| b.name == name).ok_or_else(|| {
-                ModelError::new(format!("{f}.{field}"), String::from(name), K::MissingBody)
-            })
+            bodies
+                .iter()
+                .position(|b| b.name == name)
+                .ok_or_else(|| ModelError::new(format!("{f}.{field}"), String::from(name), K::MissingBody))
         };
         let drone = match &d.attachment {
             AttachmentDescription::Spherical {
@@ -619,10 +589,7 @@ fn build(desc: &RobotDescription) -> Result<Model, ModelError> {
                 finite_all(&format!("{f}.z_axis"), z_axis)?;
                 let x = Vector3::from(*x_axis);
                 let z = Vector3::from(*z_axis);
-                if (x.norm() - 1.0).abs() > 1e-9
-                    || (z.norm() - 1.0).abs() > 1e-9
-                    || x.dot(&z).abs() > 1e-9
-                {
+                if (x.norm() - 1.0).abs() > 1e-9 || (z.norm() - 1.0).abs() > 1e-9 || x.dot(&z).abs() > 1e-9 {
                     return Err(ModelError::new(
                         format!("{f}.x_axis/z_axis"),
                         format!("{} / {}", fmt_slice(x_axis), fmt_slice(z_axis)),
@@ -675,6 +642,7 @@ fn build(desc: &RobotDescription) -> Result<Model, ModelError> {
                         body: bi,
                         rotation,
                         origin: Vector3::from(*origin),
+                        root,
                     },
                     rotors,
                     joint_body: jb,
@@ -687,10 +655,7 @@ fn build(desc: &RobotDescription) -> Result<Model, ModelError> {
     }
     // Drone bodies must belong to some drone (or their mass would vanish from M_t).
     for k in 0..nb {
-        if bodies[k].part == BodyPart::Drone
-            && drone_of_body[k].is_none()
-            && bodies[k].inertia.mass > 0.0
-        {
+        if bodies[k].part == BodyPart::Drone && drone_of_body[k].is_none() && bodies[k].inertia.mass > 0.0 {
             return Err(ModelError::new(
                 format!("body.{}.part", bodies[k].name),
                 "drone",
@@ -701,11 +666,6 @@ fn build(desc: &RobotDescription) -> Result<Model, ModelError> {
     let mut inertia_lumped = inertia_passive.clone();
     for (b, p) in &lumps {
         inertia_lumped[*b] = inertia_lumped[*b].add(p);
-    }
-    for (k, b) in bodies.iter().enumerate() {
-        if b.part == BodyPart::Drone {
-            inertia_passive[k] = BodyInertia::ZERO;
-        }
     }
     // Passive model.
     let passive_coordinates: Vec<usize> = if desc.passive.coordinates.is_empty() {
@@ -726,11 +686,7 @@ fn build(desc: &RobotDescription) -> Result<Model, ModelError> {
                 .ok_or_else(|| ModelError::new("passive.coordinates", c.clone(), K::Coordinate))?;
             let b = bodies.iter().find(|b| b.coordinate == Some(k));
             if b.is_none_or(|b| b.part != BodyPart::Passive) || v.contains(&k) {
-                return Err(ModelError::new(
-                    "passive.coordinates",
-                    c.clone(),
-                    K::Coordinate,
-                ));
+                return Err(ModelError::new("passive.coordinates", c.clone(), K::Coordinate));
             }
             v.push(k);
         }
@@ -741,19 +697,10 @@ fn build(desc: &RobotDescription) -> Result<Model, ModelError> {
     } else {
         let mut v = Vec::new();
         for a in &desc.passive.force_axes {
-            let k = axis_name(a).ok_or_else(|| {
-                ModelError::new(
-                    "passive.force_axes",
-                    a.clone(),
-                    K::Invalid("axes are x, y or z"),
-                )
-            })?;
+            let k = axis_name(a)
+                .ok_or_else(|| ModelError::new("passive.force_axes", a.clone(), K::Invalid("axes are x, y or z")))?;
             if v.contains(&k) {
-                return Err(ModelError::new(
-                    "passive.force_axes",
-                    a.clone(),
-                    K::Duplicate,
-                ));
+                return Err(ModelError::new("passive.force_axes", a.clone(), K::Duplicate));
             }
             v.push(k);
         }
@@ -765,11 +712,7 @@ fn build(desc: &RobotDescription) -> Result<Model, ModelError> {
     let mut attitude_names = Vec::new();
     for (row, a) in desc.attitude.iter().enumerate() {
         if attitude_names.contains(&a.name) {
-            return Err(ModelError::new(
-                "attitude.name",
-                a.name.clone(),
-                K::Duplicate,
-            ));
+            return Err(ModelError::new("attitude.name", a.name.clone(), K::Duplicate));
         }
         attitude_names.push(a.name.clone());
         for (c, w) in &a.terms {
@@ -777,9 +720,7 @@ fn build(desc: &RobotDescription) -> Result<Model, ModelError> {
                 .coordinates
                 .iter()
                 .position(|x| x == c)
-                .ok_or_else(|| {
-                    ModelError::new(format!("attitude.{}", a.name), c.clone(), K::Coordinate)
-                })?;
+                .ok_or_else(|| ModelError::new(format!("attitude.{}", a.name), c.clone(), K::Coordinate))?;
             finite(&format!("attitude.{}.{c}", a.name), *w)?;
             psi[(row, k)] += *w;
         }

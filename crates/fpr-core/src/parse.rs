@@ -95,11 +95,7 @@ impl fmt::Display for LoadError {
         match &self.kind {
             LoadErrorKind::Io(e) => write!(f, "{}: cannot read: {e}", self.file),
             LoadErrorKind::Syntax(e) => write!(f, "{}: invalid TOML: {e}", self.file),
-            LoadErrorKind::Field {
-                field,
-                value,
-                message,
-            } => {
+            LoadErrorKind::Field { field, value, message } => {
                 write!(f, "{}: field `{field}` = {value}: {message}", self.file)
             }
             LoadErrorKind::Model(e) => write!(f, "{}: {e}", self.file),
@@ -155,11 +151,7 @@ pub fn parse_str(text: &str, file: &str) -> Result<RobotFile, LoadError> {
     })?;
     parse_table(&table).map_err(|(field, value, message)| LoadError {
         file: file.to_owned(),
-        kind: LoadErrorKind::Field {
-            field,
-            value,
-            message,
-        },
+        kind: LoadErrorKind::Field { field, value, message },
     })
 }
 
@@ -176,10 +168,7 @@ struct Tab<'a> {
 
 impl<'a> Tab<'a> {
     fn new(t: &'a Table, path: impl Into<String>) -> Self {
-        Self {
-            t,
-            path: path.into(),
-        }
+        Self { t, path: path.into() }
     }
     fn f(&self, key: &str) -> String {
         if self.path.is_empty() {
@@ -272,18 +261,10 @@ impl<'a> Tab<'a> {
                 .enumerate()
                 .map(|(i, v)| match v {
                     Value::Table(t) => Ok(t),
-                    _ => err(
-                        &format!("{}[{i}]", self.f(key)),
-                        v,
-                        "expected a table ([[{key}]])",
-                    ),
+                    _ => err(&format!("{}[{i}]", self.f(key)), v, "expected a table ([[{key}]])"),
                 })
                 .collect(),
-            Some(v) => err(
-                &self.f(key),
-                v,
-                &format!("expected an array of tables ([[{key}]])"),
-            ),
+            Some(v) => err(&self.f(key), v, &format!("expected an array of tables ([[{key}]])")),
         }
     }
 }
@@ -294,11 +275,7 @@ fn number(field: &str, v: &Value) -> Result<f64, FieldErr> {
         Value::Integer(i) => Ok(*i as f64),
         Value::String(s) => match crate::expr::eval(s) {
             Some(x) => Ok(x),
-            None => err(
-                field,
-                v,
-                "expected a number or an expression such as \"-2*pi/3\"",
-            ),
+            None => err(field, v, "expected a number or an expression such as \"-2*pi/3\""),
         },
         _ => err(field, v, "expected a number"),
     }
@@ -326,11 +303,7 @@ fn parse_table(t: &Table) -> Result<RobotFile, FieldErr> {
     let gravity = root.opt_num("gravity", crate::STANDARD_GRAVITY)?;
     let coordinates = root.strings("coordinates")?;
     if coordinates.is_empty() {
-        return err(
-            "coordinates",
-            "[]",
-            "required: the generalized coordinates, in order",
-        );
+        return err("coordinates", "[]", "required: the generalized coordinates, in order");
     }
     let mut bodies = Vec::new();
     for (i, bt) in root.tables("body")?.into_iter().enumerate() {
@@ -396,8 +369,7 @@ fn parse_body(i: usize, bt: &Table) -> Result<BodyDescription, FieldErr> {
     let name = tmp.string("name")?;
     let b = Tab::new(bt, format!("body.{name}"));
     b.keys(&[
-        "name", "ant", "joint", "q", "mu", "gamma", "b", "alpha", "d", "theta", "r", "inertia",
-        "part", "note",
+        "name", "ant", "joint", "q", "mu", "gamma", "b", "alpha", "d", "theta", "r", "inertia", "part", "note",
     ])?;
     let joint = match b.string("joint")?.as_str() {
         "revolute" => JointKind::Revolute,
@@ -441,9 +413,7 @@ fn parse_body(i: usize, bt: &Table) -> Result<BodyDescription, FieldErr> {
                     first_moment: it.array("first_moment")?,
                     inertia: it.array("inertia")?,
                 },
-                (false, true) => {
-                    InertialParameters::from_com(mass, it.array("com")?, it.array("inertia_com")?)
-                }
+                (false, true) => InertialParameters::from_com(mass, it.array("com")?, it.array("inertia_com")?),
                 _ => {
                     return err(
                         &it.f("inertia"),
@@ -534,11 +504,7 @@ fn parse_drone(i: usize, dt: &Table) -> Result<DroneDescription, FieldErr> {
                     Value::Integer(1) => 1,
                     Value::Integer(-1) => -1,
                     _ => {
-                        return err(
-                            &format!("{}[{k}]", r.f("spin")),
-                            v,
-                            "expected 1 (direct) or -1",
-                        );
+                        return err(&format!("{}[{k}]", r.f("spin")), v, "expected 1 (direct) or -1");
                     }
                 };
             }

@@ -9,10 +9,11 @@
 use crate::data::Data;
 use crate::description::JointKind;
 use crate::fmath::{atan2, sin_cos, sqrt};
+use crate::full_model::rotor_frame;
 use crate::kinematics::point_jacobian;
 use crate::linalg::{cholesky, cholesky_solve_vec};
-use crate::model::Model;
-use crate::rotation::zyx;
+use crate::model::{Attachment, Model};
+use crate::rotation::{zyx, zyx_angles};
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
 /// Arm lengths of the robot, m.
@@ -52,17 +53,27 @@ pub enum AssemblyMode {
     Negative,
 }
 
-/// Measured drone poses: joint points and `F_1`, `F_2` angles (ZYX, E3.16).
+/// Measured drone poses at the joints: `F_1` at `O_1` and drone 2's frame at `O_3`
+/// (`F_2 R_y(q_4)` when drone 2 has the extra pivot of §3.2.6, else `F_2`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DronePoses {
     /// `O_1` (joint ①) in `F_o`, m.
     pub r1: Vector3<f64>,
-    /// `[ψ_1, θ_1, φ_1]` of `F_1`, rad.
-    pub angles1: Vector3<f64>,
+    /// `⁰R` of `F_1`.
+    pub rotation1: Matrix3<f64>,
     /// `O_3` (joint ③) in `F_o`, m.
     pub r2: Vector3<f64>,
-    /// `φ_2` of `F_2`, rad (`ψ_2`, `θ_2` equal `ψ_1`, `θ_1` by E3.17).
-    pub phi2: f64,
+    /// `⁰R` of `F_2 R_y(q_4)`.
+    pub rotation2: Matrix3<f64>,
+}
+
+/// Output of [`geometric_model`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Solution {
+    /// `q = [y, x, z, ψ, θ, φ, q_2, q_3, φ_1]`.
+    pub q: [f64; 9],
+    /// Extra-pivot angle `q_4` of drone 2 (≈ 0 for robots without the pivot), rad.
+    pub pivot: f64,
 }
 
 /// Why the geometric model has no solution.
@@ -78,10 +89,7 @@ pub enum GeometryError {
 impl core::fmt::Display for GeometryError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
-            Self::Unreachable(d) => write!(
-                f,
-                "drones {d} m apart (in the robot plane): no assembly reaches that"
-            ),
+            Self::Unreachable(d) => write!(f, "drones {d} m apart (in the robot plane): no assembly reaches that"),
             Self::NonFinite => f.write_str("drone pose is not finite"),
         }
     }
@@ -93,8 +101,10 @@ fn wrap(a: f64) -> f64 {
     atan2(sin_cos(a).0, sin_cos(a).1)
 }
 
-/// Direct geometric model (E3.18–E3.22): `q = [y, x, z, ψ, θ, φ, q_2, q_3, φ_1]`
-/// from the drone poses, in the requested assembly mode.
+/// Direct geometric model (E3.18–E3.22): `q = [y, x, z, ψ, θ, φ, q_2, q_3, φ_1]` and
+/// the pivot angle from the drone poses, in the requested assembly mode.
+/// `ψ, θ, φ_1` are the ZYX angles of `F_1` (E3.16; E3.17 makes drone 2 share `ψ, θ`),
+/// and `R_y(θ)ᵀR_z(ψ)ᵀ ⁰R_2 = R_x(φ_2) R_y(q_4)` gives `φ_2` and `q_4`.
 ///
 /// `O_2` is the intersection of the circles `(O_1, ℓ_1)` and `(O_3, ℓ_2)` in the plane
 /// `P_p`. We solve it in the symmetric form `O_1O_2 = (a/δ²) δ ± h δ^⊥` rather than
@@ -102,22 +112,23 @@ fn wrap(a: f64) -> f64 {
 /// both give the same points (E3.20 also misprints `D = (−B ± √Δ)/(2A)`).
 /// At `δ = 0` or `h = 0` (arms aligned, `q_2 = kπ`, the parallel singularity) the two
 /// modes coincide.
-pub fn geometric_model(
-    g: &Geometry,
-    poses: &DronePoses,
-    mode: AssemblyMode,
-) -> Result<[f64; 9], GeometryError> {
+pub fn geometric_model(g: &Geometry, poses: &DronePoses, mode: AssemblyMode) -> Result<Solution, GeometryError> {
     let finite = poses
         .r1
         .iter()
         .chain(poses.r2.iter())
-        .chain(poses.angles1.iter())
+        .chain(poses.rotation1.iter())
+        .chain(poses.rotation2.iter())
         .all(|x| x.is_finite());
-    if !finite || !poses.phi2.is_finite() {
+    if !finite {
         return Err(GeometryError::NonFinite);
     }
-    let (psi, theta, phi1) = (poses.angles1[0], poses.angles1[1], poses.angles1[2]);
+    let a1 = zyx_angles(&poses.rotation1);
+    let (psi, theta, phi1) = (a1[0], a1[1], a1[2]);
     let rp: Matrix3<f64> = zyx(psi, theta, 0.0); // E3.18
+    let n = rp.transpose() * poses.rotation2;
+    let phi2 = atan2(n[(2, 1)], n[(1, 1)]);
+    let pivot = atan2(n[(0, 2)], n[(0, 0)]);
     let p = rp.transpose() * (poses.r2 - poses.r1); // E3.19
     let (dy, dz) = (p[1], p[2]);
     let dd = dy * dy + dz * dz;
@@ -129,11 +140,11 @@ pub fn geometric_model(
     let a = (g.l1 * g.l1 - g.l2 * g.l2 + dd) / 2.0;
     let h = sqrt((g.l1 * g.l1 - a * a / dd).max(0.0));
     let (ey, ez) = (dy / dist, dz / dist);
-    let base = (a / dist, 0.0);
+    let along = a / dist;
     let mut best = None;
     for s in [1.0, -1.0] {
-        let y2 = base.0 * ey - s * h * ez;
-        let z2 = base.0 * ez + s * h * ey;
+        let y2 = along * ey - s * h * ez;
+        let z2 = along * ez + s * h * ey;
         let phi = atan2(z2, y2); // E3.21
         let q2 = wrap(atan2(dz - z2, dy - y2) - phi);
         let ok = match mode {
@@ -145,18 +156,11 @@ pub fn geometric_model(
         }
     }
     let (phi, q2) = best.unwrap_or((atan2(dz, dy), 0.0));
-    let q3 = wrap(poses.phi2 - phi - q2); // E3.22
-    Ok([
-        poses.r1[1],
-        poses.r1[0],
-        poses.r1[2],
-        psi,
-        theta,
-        phi,
-        q2,
-        q3,
-        phi1,
-    ])
+    let q3 = wrap(phi2 - phi - q2); // E3.22
+    Ok(Solution {
+        q: [poses.r1[1], poses.r1[0], poses.r1[2], psi, theta, phi, q2, q3, phi1],
+        pivot,
+    })
 }
 
 /// Joint frame `F_i` of a drone chain root body (T3.3 frames permuted): origin the
@@ -185,28 +189,76 @@ pub fn joint_frame_jacobian(model: &Model, data: &Data, body: usize, out: &mut D
     }
 }
 
-/// Joint rates from the drone twists (E3.24–E3.25): `q̇ = J⁺ [¹t_1; ²t_2]` with
-/// `J⁺ = (JᵀJ)⁻¹Jᵀ`, `J` stacking [`joint_frame_jacobian`] of `bodies` (the chain root
-/// bodies of the drones) and `twists` their measured twists `[v; ω]` in `F_i` (6 each).
-/// Returns `None` at a singularity (`JᵀJ` not positive definite) or on a size mismatch.
-/// Allocates (estimation helper).
-pub fn joint_rates(
-    model: &Model,
-    data: &Data,
-    bodies: &[usize],
-    twists: &[f64],
-) -> Option<DVector<f64>> {
+/// How the measured rotor frames `F_d1`, `F_d2` of a two-drone robot relate to the
+/// thesis's joint frames `F_1`, `F_2` (read from the model at `q = 0`):
+/// `R_{F_i} = R_{d,i} C_i` and `O_i = D_i + R_{d,i} o_i`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Layout {
+    /// Arm lengths.
+    pub geometry: Geometry,
+    /// `C_1`, `C_2`: joint-frame axes expressed in the rotor frame.
+    pub c: [Matrix3<f64>; 2],
+    /// `o_1`, `o_2`: joint origin in the rotor frame, m.
+    pub o: [Vector3<f64>; 2],
+}
+
+impl Layout {
+    /// Reads the layout from a two-drone model (two rigid drones, coordinates `q2`,
+    /// `q3`). Drone 2 may carry the extra pivot of §3.2.6 about `y_2`; `C_2` is then taken
+    /// at pivot angle 0. `None` if the model is not of this family.
+    pub fn from_model(model: &Model) -> Option<Self> {
+        let geometry = Geometry::from_model(model)?;
+        if model.n_drones() != 2 {
+            return None;
+        }
+        let mut data = Data::new(model);
+        let q = alloc::vec![0.0; model.nq()];
+        crate::kinematics::forward_kinematics(model, &mut data, &q).ok()?;
+        let mut c = [Matrix3::identity(); 2];
+        let mut o = [Vector3::zeros(); 2];
+        for i in 0..2 {
+            let Attachment::Rigid { root, .. } = model.drones[i].attachment else {
+                return None;
+            };
+            let (rd, d) = rotor_frame(model, &data, i)?;
+            let (rf, of) = joint_frame(&data, root);
+            c[i] = rd.transpose() * rf;
+            o[i] = rd.transpose() * (of - d);
+        }
+        Some(Self { geometry, c, o })
+    }
+
+    /// Drone poses for [`geometric_model`] from the measured rotor frames
+    /// `(R_{d,i}, D_i)` of both drones (world frame; what motion capture gives).
+    pub fn poses_from_rotor_frames(
+        &self,
+        r_d1: &Matrix3<f64>,
+        d1: &Vector3<f64>,
+        r_d2: &Matrix3<f64>,
+        d2: &Vector3<f64>,
+    ) -> DronePoses {
+        DronePoses {
+            r1: d1 + r_d1 * self.o[0],
+            rotation1: r_d1 * self.c[0],
+            r2: d2 + r_d2 * self.o[1],
+            rotation2: r_d2 * self.c[1],
+        }
+    }
+}
+
+/// Joint rates from the drone twists (E3.24–E3.25): `q̇ = J⁺ t` with
+/// `J⁺ = (JᵀJ)⁻¹Jᵀ`, `J` the rotor-frame Jacobian of the full model (twists `[v(D_i); ω_i]`
+/// in `F_{d,i}`, 6 per drone, as measured) — the thesis writes the same relation at
+/// the joint frames. Needs [`crate::full_model::evaluate`] (for `data.j`) at `q`.
+/// Returns `None` at a singularity (`JᵀJ` not positive definite: `q_2 = kπ` or
+/// `θ = ±π/2`) or on a size mismatch. Allocates (estimation helper).
+pub fn joint_rates(model: &Model, data: &Data, twists: &[f64]) -> Option<DVector<f64>> {
     let nq = model.nq();
-    if twists.len() != 6 * bodies.len() {
+    if twists.len() != 6 * model.n_drones() || data.j.shape() != (6 * model.n_drones(), nq) {
         return None;
     }
-    let mut j = DMatrix::zeros(6 * bodies.len(), nq);
-    let mut blk = DMatrix::zeros(6, nq);
-    for (i, &b) in bodies.iter().enumerate() {
-        joint_frame_jacobian(model, data, b, &mut blk);
-        j.view_mut((6 * i, 0), (6, nq)).copy_from(&blk);
-    }
-    let jtj = j.transpose() * &j;
+    let j = &data.j;
+    let jtj = j.transpose() * j;
     let mut l = DMatrix::zeros(nq, nq);
     cholesky(&jtj, &mut l).ok()?;
     let mut x = j.transpose() * DVector::from_column_slice(twists);

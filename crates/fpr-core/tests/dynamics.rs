@@ -21,12 +21,7 @@ fn axpy(q: &[f64], h: f64, dir: &[f64]) -> Vec<f64> {
 type MassPoint = (f64, Vector3<f64>, Matrix3<f64>, Matrix3<f64>);
 
 /// Centres of mass (world) and rotations of all bodies of `set` at q, plus lumped points.
-fn mass_points(
-    m: &Model,
-    d: &mut Data,
-    set: InertiaSet,
-    q: &[f64],
-) -> Vec<MassPoint> {
+fn mass_points(m: &Model, d: &mut Data, set: InertiaSet, q: &[f64]) -> Vec<MassPoint> {
     forward_kinematics(m, d, q).unwrap();
     let mut out = Vec::new();
     for (k, bi) in m.inertias(set).iter().enumerate() {
@@ -83,9 +78,7 @@ fn mass_matrix_is_the_hessian_of_the_kinetic_energy() {
                 let mm = mass_matrix_at(&m, &q, set);
                 let n = m.nq();
                 assert!((&mm - mm.transpose()).norm() < 1e-12);
-                let e = |i: usize| -> Vec<f64> {
-                    (0..n).map(|k| if k == i { 1.0 } else { 0.0 }).collect()
-                };
+                let e = |i: usize| -> Vec<f64> { (0..n).map(|k| if k == i { 1.0 } else { 0.0 }).collect() };
                 let scale = mm.norm();
                 for i in 0..n {
                     let mii = 2.0 * kinetic_energy_fd(&m, &q, &e(i), set);
@@ -145,8 +138,7 @@ fn bias_forces_satisfy_lagranges_equations() {
                 let h = 1e-6;
                 let qdv = DVector::from_column_slice(&qd);
                 // c = Ṁ q̇ − ∂T/∂q + ∂U/∂q.
-                let mdot = (mass_matrix_at(&m, &axpy(&q, h, &qd), set)
-                    - mass_matrix_at(&m, &axpy(&q, -h, &qd), set))
+                let mdot = (mass_matrix_at(&m, &axpy(&q, h, &qd), set) - mass_matrix_at(&m, &axpy(&q, -h, &qd), set))
                     / (2.0 * h);
                 let mut lag = &mdot * &qdv;
                 for k in 0..n {
@@ -160,18 +152,13 @@ fn bias_forces_satisfy_lagranges_equations() {
                     lag[k] += -(tp - tm) / (2.0 * h) + du;
                 }
                 let scale = 1.0 + c.norm();
-                assert!(
-                    (&c - &lag).norm() < 1e-6 * scale,
-                    "{name} {set:?}\n{c}\n{lag}"
-                );
+                assert!((&c - &lag).norm() < 1e-6 * scale, "{name} {set:?}\n{c}\n{lag}");
                 // RNEA with q̈ gives M q̈ + c.
                 let qdd = rng.vec(n, 1.0);
                 let mut tau = DVector::zeros(n);
                 rnea(&m, &mut d, set, &qd, Some(&qdd), true, &mut tau);
                 let mm = mass_matrix_at(&m, &q, set);
-                assert!(
-                    (tau - (&mm * DVector::from_column_slice(&qdd) + &c)).norm() < 1e-10 * scale
-                );
+                assert!((tau - (&mm * DVector::from_column_slice(&qdd) + &c)).norm() < 1e-10 * scale);
             }
         }
     }
@@ -252,10 +239,7 @@ fn free_dynamics_conserve_energy_and_momentum() {
         let m = robot(name);
         let (e1, p1) = free_flight_drift(&m, set, 1e-3);
         let (e2, p2) = free_flight_drift(&m, set, 5e-4);
-        assert!(
-            e1 < 1e-7 && p1 < 1e-7,
-            "{name}: energy drift {e1}, momentum drift {p1}"
-        );
+        assert!(e1 < 1e-7 && p1 < 1e-7, "{name}: energy drift {e1}, momentum drift {p1}");
         assert!(
             e2 < e1 / 8.0 || e1 < 1e-12,
             "{name}: energy drift {e1} -> {e2} when halving dt"
@@ -274,11 +258,7 @@ fn static_balance_of_the_three_drone_robot() {
     let m = robot("three_drones");
     let mut d = data(&m);
     let mut rng = Rng(8);
-    let m_total: f64 = m
-        .inertias(InertiaSet::Full)
-        .iter()
-        .map(|b| b.mass)
-        .sum::<f64>()
+    let m_total: f64 = m.inertias(InertiaSet::Full).iter().map(|b| b.mass).sum::<f64>()
         + m.drones.iter().map(|dr| dr.mass).sum::<f64>();
     assert!((m_total - 7.3).abs() < 1e-12);
     for _ in 0..10 {
@@ -303,10 +283,7 @@ fn static_balance_of_the_three_drone_robot() {
             weight_moment += c.cross(&(m.gravity * *mass));
         }
         assert!((force + m.gravity * m_total).norm() < 1e-10, "{force}");
-        assert!(
-            (moment + weight_moment).norm() < 1e-10,
-            "{moment} vs {weight_moment}"
-        );
+        assert!((moment + weight_moment).norm() < 1e-10, "{moment} vs {weight_moment}");
     }
 }
 

@@ -4,9 +4,7 @@
 mod common;
 use common::{Rng, data, random_state, robot};
 use fpr_core::decoupled;
-use fpr_core::kinematics::{
-    body_point, forward_kinematics, joint_jacobians, point_jacobian, update,
-};
+use fpr_core::kinematics::{body_point, forward_kinematics, joint_jacobians, point_jacobian, update};
 use fpr_core::rotation::{bryant_xyz, zyx, zyx_angles};
 use fpr_core::two_drone::joint_frame;
 use fpr_core::{Data, Model};
@@ -84,10 +82,7 @@ fn joint_jacobians_and_jdot_qdot_match_finite_differences() {
                 point_jacobian(&m, &dm, m.drones[i].joint_body, &bm, &mut jm);
                 let jdot_fd = (jp - jm) / (2.0 * h) * nalgebra::DVector::from_column_slice(&qd);
                 for k in 0..6 {
-                    assert!(
-                        (jdqd[k] - jdot_fd[k]).abs() < 1e-5,
-                        "{name} drone {i} jdot[{k}]"
-                    );
+                    assert!((jdqd[k] - jdot_fd[k]).abs() < 1e-5, "{name} drone {i} jdot[{k}]");
                 }
             }
         }
@@ -106,11 +101,7 @@ fn virtual_chain_t2_1_places_the_platform_with_bryant_angles() {
         // q = [x y z φ θ ψ …], E2.1: R_p = R_x(φ)R_y(θ)R_z(ψ).
         assert!((d.positions[p] - Vector3::new(q[0], q[1], q[2])).norm() < 1e-14);
         let r = bryant_xyz(&Vector3::new(q[3], q[4], q[5]));
-        assert!(
-            (d.rotations[p] - r).norm() < 1e-14,
-            "{}",
-            d.rotations[p] - r
-        );
+        assert!((d.rotations[p] - r).norm() < 1e-14, "{}", d.rotations[p] - r);
     }
 }
 
@@ -119,11 +110,7 @@ fn three_drone_legs_follow_t3_1_and_the_sign_convention() {
     let m = robot("three_drones");
     let mut d = data(&m);
     let mut q = vec![0.0; 9];
-    let g = [
-        0.0,
-        2.0 * std::f64::consts::PI / 3.0,
-        -2.0 * std::f64::consts::PI / 3.0,
-    ];
+    let g = [0.0, 2.0 * std::f64::consts::PI / 3.0, -2.0 * std::f64::consts::PI / 3.0];
     for (i, qi) in [0.3, -0.4, 0.9].iter().enumerate() {
         q[6 + i] = *qi;
     }
@@ -137,11 +124,7 @@ fn three_drone_legs_follow_t3_1_and_the_sign_convention() {
         // O_i at 0.8 m along the leg; q_i > 0 raises the drone.
         let o = body_point(&d, b, &m.drones[i].joint_point);
         let qi = q[6 + i];
-        let expect = Vector3::new(
-            c * (0.1 + 0.8 * qi.cos()),
-            s * (0.1 + 0.8 * qi.cos()),
-            0.8 * qi.sin(),
-        );
+        let expect = Vector3::new(c * (0.1 + 0.8 * qi.cos()), s * (0.1 + 0.8 * qi.cos()), 0.8 * qi.sin());
         assert!((o - expect).norm() < 1e-14, "leg {i}: {o} vs {expect}");
     }
 }
@@ -176,11 +159,7 @@ fn two_drone_frames_satisfy_e3_16_and_e3_17() {
             let a2 = zyx_angles(&r2);
             assert!((a2[0] - psi).abs() < 1e-12 && (a2[1] - theta).abs() < 1e-12);
             // Drone 1's centre of mass lies towards +y_1 (MX_D1 > 0, SPEC §9 on T3.3).
-            let com = body_point(
-                &d,
-                d1,
-                &(m.bodies[d1].inertia.ms / m.bodies[d1].inertia.mass),
-            );
+            let com = body_point(&d, d1, &(m.bodies[d1].inertia.ms / m.bodies[d1].inertia.mass));
             assert!((com - o1).dot(&r1.column(1)) > 0.24);
         }
     }
@@ -252,25 +231,13 @@ fn two_drone_jp_matches_e3_29_and_j1_matches_e3_24() {
                     assert!((j1[(r, c)] - rows[r][c]).abs() < 1e-13);
                 }
                 for c in 3..m.nq() {
-                    assert!(
-                        j1[(r, c)].abs() < 1e-13,
-                        "O1 moves only with the platform translation"
-                    );
+                    assert!(j1[(r, c)].abs() < 1e-13, "O1 moves only with the platform translation");
                 }
             }
             // Angular rows 4–6 of E3.24: ω_1 in F_1 = [φ̇1 − Sθ ψ̇, …].
-            assert!(
-                (j1[(3, ix("phi1"))] - 1.0).abs() < 1e-13
-                    && (j1[(3, ix("psi"))] + st).abs() < 1e-13
-            );
-            assert!(
-                (j1[(4, ix("psi"))] - sf * ct).abs() < 1e-13
-                    && (j1[(4, ix("theta"))] - cf).abs() < 1e-13
-            );
-            assert!(
-                (j1[(5, ix("psi"))] - cf * ct).abs() < 1e-13
-                    && (j1[(5, ix("theta"))] + sf).abs() < 1e-13
-            );
+            assert!((j1[(3, ix("phi1"))] - 1.0).abs() < 1e-13 && (j1[(3, ix("psi"))] + st).abs() < 1e-13);
+            assert!((j1[(4, ix("psi"))] - sf * ct).abs() < 1e-13 && (j1[(4, ix("theta"))] - cf).abs() < 1e-13);
+            assert!((j1[(5, ix("psi"))] - cf * ct).abs() < 1e-13 && (j1[(5, ix("theta"))] + sf).abs() < 1e-13);
         }
     }
 }

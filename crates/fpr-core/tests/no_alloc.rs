@@ -1,0 +1,76 @@
+//! Evaluating the model into a preallocated `Data` never allocates: a counting
+//! global allocator proves it.
+#![allow(unsafe_code)]
+
+mod common;
+use common::{data, robot};
+use fpr_core::singularity::{SvdWorkspace, jp_singular_values, platform_det_d};
+use fpr_core::{decoupled, full_model};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+struct Counting;
+
+thread_local! {
+    static ALLOCS: Cell<u64> = const { Cell::new(0) };
+}
+
+// SAFETY: forwards to the system allocator; only counts calls on this thread.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        unsafe { System.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
+        unsafe { System.realloc(p, l, n) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocations<F: FnMut()>(mut f: F) -> u64 {
+    let before = ALLOCS.with(|c| c.get());
+    f();
+    ALLOCS.with(|c| c.get()) - before
+}
+
+#[test]
+fn model_evaluation_does_not_allocate() {
+    let three = robot("three_drones");
+    let mut d3 = data(&three);
+    let mut ws = SvdWorkspace::new(&three);
+    let q = [0.1, -0.2, 1.0, 0.05, -0.04, 0.3, -0.4, -0.5, -0.6];
+    let qd = [0.2, 0.1, -0.1, 0.3, -0.2, 0.1, 0.4, -0.3, 0.2];
+    let eta = [0.05, -0.02, 0.1, 0.03, 0.02, -0.1, -0.04, 0.01, 0.2];
+    // The counter works: a Vec allocates.
+    assert!(allocations(|| drop(std::hint::black_box(vec![1.0f64; 16]))) >= 1);
+    let n = allocations(|| {
+        for _ in 0..10 {
+            decoupled::evaluate(&three, &mut d3, &q, &qd, &eta, &eta).unwrap();
+            decoupled::passive_dynamics(&three, &mut d3, &qd);
+            std::hint::black_box(platform_det_d(&three, &d3));
+            std::hint::black_box(jp_singular_values(&d3, &mut ws));
+        }
+    });
+    assert_eq!(n, 0, "three_drones evaluation allocated {n} times");
+
+    for name in ["two_drones_sim", "two_drones_prototype"] {
+        let two = robot(name);
+        let mut d2 = data(&two);
+        let q2 = [0.0, 0.01, 1.2, 0.02, -0.03, 0.4, 1.2, -0.3, 0.2, 0.05];
+        let qd2 = [0.1, -0.1, 0.2, 0.05, 0.02, 0.3, -0.2, 0.1, 0.1, 0.0];
+        let n = allocations(|| {
+            for _ in 0..10 {
+                full_model::evaluate(&two, &mut d2, &q2, &qd2).unwrap();
+                decoupled::evaluate(&two, &mut d2, &q2, &qd2, &[], &[]).unwrap();
+                std::hint::black_box(full_model::lever_arm_force(&two, &d2, 0, &nalgebra::Vector3::zeros()));
+            }
+        });
+        assert_eq!(n, 0, "{name} evaluation allocated {n} times");
+    }
+}
