@@ -52,4 +52,41 @@ fn benches(c: &mut Criterion) {
 }
 
 criterion_group!(model, benches);
-criterion_main!(model);
+
+fn parts(c: &mut Criterion) {
+    use fpr_core::model::InertiaSet;
+    let m = robot("three_drones");
+    let mut d = Data::new(&m);
+    let q = [0.1, -0.2, 1.0, 0.05, -0.04, 0.3, -0.4, -0.5, -0.6];
+    let qd = [0.2, 0.1, -0.1, 0.3, -0.2, 0.1, 0.4, -0.3, 0.2];
+    let eta = [0.05, -0.02, 0.1, 0.03, 0.02, -0.1, -0.04, 0.01, 0.2];
+    let mut g = c.benchmark_group("three_drones/parts");
+    g.bench_function("fk", |b| {
+        b.iter(|| fpr_core::kinematics::forward_kinematics(&m, &mut d, black_box(&q)).unwrap())
+    });
+    g.bench_function("update", |b| {
+        b.iter(|| fpr_core::kinematics::update(&m, &mut d, black_box(&q), &qd).unwrap())
+    });
+    g.bench_function("jacobians", |b| {
+        b.iter(|| fpr_core::kinematics::joint_jacobians(&m, &mut d))
+    });
+    g.bench_function("crba", |b| {
+        b.iter(|| {
+            fpr_core::kinematics::forward_kinematics(&m, &mut d, black_box(&q)).unwrap();
+            fpr_core::dynamics::mass_matrix(&m, &mut d, InertiaSet::Lumped)
+        })
+    });
+    let mut tau = nalgebra::DVector::zeros(9);
+    g.bench_function("rnea", |b| {
+        b.iter(|| fpr_core::dynamics::rnea(&m, &mut d, InertiaSet::Lumped, &qd, None, true, &mut tau))
+    });
+    g.bench_function("rotations+attitude", |b| {
+        b.iter(|| {
+            decoupled::drone_rotations(&m, &mut d, black_box(&eta)).unwrap();
+            fpr_core::attitude::attitude_dynamics(&m, &mut d, &eta, &eta).unwrap()
+        })
+    });
+    g.finish();
+}
+criterion_group!(model_parts, parts);
+criterion_main!(model, model_parts);

@@ -4,7 +4,7 @@
 use crate::model::{Attachment, Model};
 use alloc::vec;
 use alloc::vec::Vec;
-use nalgebra::{DMatrix, DVector, Matrix3, Matrix6, Vector3, Vector6};
+use nalgebra::{DMatrix, DVector, Matrix3, Vector3, Vector6};
 
 /// Workspace and results of the model algorithms. Create it once per model with
 /// [`Data::new`]; fields are public so callers can read results without copies.
@@ -81,7 +81,18 @@ pub struct Data {
     /// Cholesky factor of the last factorised matrix (scratch), `n_q × n_q`.
     pub(crate) chol: DMatrix<f64>,
 
-    pub(crate) composite: Vec<Matrix6<f64>>,
+    /// Motion subspace of every body's joint in `F_o` at the world origin, `[ω; v_O]`
+    /// (set by forward kinematics).
+    pub(crate) subspace: Vec<Vector6<f64>>,
+    /// Incremented by every forward-kinematics call (cache key).
+    pub(crate) generation: u64,
+    /// `(generation, set)` the world inertias below were computed for.
+    pub(crate) inertia_cache: Option<(u64, crate::model::InertiaSet)>,
+    /// First moment `⁰R ms` of every body in `F_o`, kg·m.
+    pub(crate) world_ms: Vec<Vector3<f64>>,
+    /// Inertia about the body origin in `F_o` axes, kg·m².
+    pub(crate) world_inertia: Vec<Matrix3<f64>>,
+    pub(crate) composite: Vec<crate::dynamics::Composite>,
     pub(crate) force: Vec<Vector3<f64>>,
     pub(crate) moment: Vec<Vector3<f64>>,
     pub(crate) acc: Vec<Vector3<f64>>,
@@ -135,7 +146,12 @@ impl Data {
             minv_jvt: DMatrix::zeros(nq, 3 * n),
             minv_c: DVector::zeros(nq),
             chol: DMatrix::zeros(nq, nq),
-            composite: vec![Matrix6::zeros(); nb],
+            subspace: vec![Vector6::zeros(); nb],
+            generation: 0,
+            inertia_cache: None,
+            world_ms: vec![Vector3::zeros(); nb],
+            world_inertia: vec![Matrix3::zeros(); nb],
+            composite: vec![crate::dynamics::Composite::ZERO; nb],
             force: vec![Vector3::zeros(); nb],
             moment: vec![Vector3::zeros(); nb],
             acc: vec![Vector3::zeros(); nb],

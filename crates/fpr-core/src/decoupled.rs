@@ -9,6 +9,10 @@
 //! mass moved to its joint point `O_i` (the equivalence the thesis states after
 //! E2.17); [`explicit_lumping`] evaluates the sum form instead, for checks.
 //!
+//! Thrusts `f_z ≥ 0` act along each drone's rotor axis `z_d` (for the two-drone robot
+//! the thesis writes drone 1's thrust as `f_z,1 < 0` along its joint frame's
+//! `z_1 = −z_d`; the column of `R_r` here is `z_d`, so both conventions give the same force).
+//!
 //! Coordinates outside `q_p` are frozen: the model is the `q_p` block of the
 //! tree's dynamics at the given `(q, q̇)`.
 
@@ -72,7 +76,7 @@ pub fn drone_rotations(model: &Model, data: &mut Data, eta: &[f64]) -> Result<()
     check_len("eta", 3 * model.n_spherical(), eta.len())?;
     let na = model.force_axes.len();
     let mut s = 0;
-    data.r_r.fill(0.0);
+    data.r_r.as_mut_slice().fill(0.0);
     for (i, d) in model.drones.iter().enumerate() {
         let r = match &d.attachment {
             Attachment::Spherical { .. } => {

@@ -9,74 +9,92 @@
 use crate::data::Data;
 use crate::description::JointKind;
 use crate::model::{InertiaSet, Model};
-use crate::rotation::skew;
-use nalgebra::{DMatrix, DVector, Matrix3, Matrix6, Vector3, Vector6};
+use nalgebra::{DMatrix, DVector, Matrix3, Vector3, Vector6};
 
-/// Motion subspace of body `k`'s joint in `F_o` at the world origin, ordered `[ω; v_O]`.
-#[inline]
-fn motion_subspace(model: &Model, data: &Data, k: usize) -> Vector6<f64> {
-    let z: Vector3<f64> = data.rotations[k].column(2).into_owned();
-    match model.bodies[k].joint {
-        JointKind::Revolute => {
-            let v = data.positions[k].cross(&z);
-            Vector6::new(z[0], z[1], z[2], v[0], v[1], v[2])
+/// World-frame first moments and inertias (about each body origin) of `set`,
+/// cached per forward-kinematics call.
+fn world_inertias(model: &Model, data: &mut Data, set: InertiaSet) {
+    if data.inertia_cache == Some((data.generation, set)) {
+        return;
+    }
+    for (k, bi) in model.inertias(set).iter().enumerate() {
+        if bi.mass > 0.0 {
+            let r = data.rotations[k];
+            data.world_ms[k] = r * bi.ms;
+            data.world_inertia[k] = r * bi.i_o * r.transpose();
+        } else {
+            data.world_ms[k] = Vector3::zeros();
+            data.world_inertia[k] = Matrix3::zeros();
         }
-        JointKind::Prismatic => Vector6::new(0.0, 0.0, 0.0, z[0], z[1], z[2]),
-        JointKind::Fixed => Vector6::zeros(),
+    }
+    data.inertia_cache = Some((data.generation, set));
+}
+
+/// Composite inertia about the world origin: mass `m`, first moment `h = m c` and
+/// rotational inertia `I_O` (the spatial inertia `[[I_O, [h]×], [[h]×ᵀ, m]]` in 13 numbers).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Composite {
+    pub(crate) mass: f64,
+    pub(crate) h: Vector3<f64>,
+    pub(crate) i_o: Matrix3<f64>,
+}
+
+impl Composite {
+    pub(crate) const ZERO: Self = Self {
+        mass: 0.0,
+        h: Vector3::new(0.0, 0.0, 0.0),
+        i_o: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    };
+
+    /// Spatial force (momentum) `[I_O ω + h × v; m v − h × ω]` of motion `s = [ω; v]`.
+    #[inline]
+    fn apply(&self, s: &Vector6<f64>) -> Vector6<f64> {
+        let w = Vector3::new(s[0], s[1], s[2]);
+        let v = Vector3::new(s[3], s[4], s[5]);
+        let n = self.i_o * w + self.h.cross(&v);
+        let f = v * self.mass - self.h.cross(&w);
+        Vector6::new(n[0], n[1], n[2], f[0], f[1], f[2])
     }
 }
 
 /// Generalized inertia matrix `M(q)` (`n_q × n_q`) of the bodies of `set`, into
 /// `data.mass_matrix` (CRBA). Needs forward kinematics at `q`.
 pub fn mass_matrix(model: &Model, data: &mut Data, set: InertiaSet) {
+    world_inertias(model, data, set);
     let inertias = model.inertias(set);
     let nb = model.bodies.len();
-    // Spatial inertia of each body about the world origin, ordering [ω; v].
     for k in 0..nb {
-        let bi = &inertias[k];
-        let r = data.rotations[k];
+        let mass = inertias[k].mass;
+        if mass <= 0.0 {
+            data.composite[k] = Composite::ZERO;
+            continue;
+        }
         let p = data.positions[k];
-        let ms = r * bi.ms;
-        let i_body = r * bi.i_o * r.transpose();
-        let h = p * bi.mass + ms;
-        // I_G = I_B + m[c−p]×², I_O = I_G − m[c]×², with m(c−p) = ms, m c = h.
-        let i_o = if bi.mass > 0.0 {
-            let cp = ms / bi.mass;
-            let c = h / bi.mass;
-            let scp = skew(&cp);
-            let sc = skew(&c);
-            i_body + (scp * scp - sc * sc) * bi.mass
-        } else {
-            Matrix3::zeros()
-        };
-        let sh = skew(&h);
-        let mut s = Matrix6::zeros();
-        s.fixed_view_mut::<3, 3>(0, 0).copy_from(&i_o);
-        s.fixed_view_mut::<3, 3>(0, 3).copy_from(&sh);
-        s.fixed_view_mut::<3, 3>(3, 0).copy_from(&sh.transpose());
-        s.fixed_view_mut::<3, 3>(3, 3)
-            .copy_from(&(Matrix3::identity() * bi.mass));
-        data.composite[k] = s;
+        let ms = data.world_ms[k];
+        let h = p * mass + ms;
+        // I_O = I_B + m([c−p]×² − [c]×²) with m(c−p) = ms, m c = h (Huygens twice);
+        // [a]×² = a aᵀ − |a|² 1.
+        let i_o = data.world_inertia[k]
+            + (ms * ms.transpose() - h * h.transpose()) / mass
+            + Matrix3::identity() * ((h.norm_squared() - ms.norm_squared()) / mass);
+        data.composite[k] = Composite { mass, h, i_o };
     }
     for k in (0..nb).rev() {
         if let Some(a) = model.bodies[k].parent {
             let ck = data.composite[k];
-            data.composite[a] += ck;
+            let ca = &mut data.composite[a];
+            ca.mass += ck.mass;
+            ca.h += ck.h;
+            ca.i_o += ck.i_o;
         }
     }
-    data.mass_matrix.fill(0.0);
+    data.mass_matrix.as_mut_slice().fill(0.0);
     for k in 0..nb {
-        let Some(ck) = model.bodies[k].coordinate else {
-            continue;
-        };
-        let sk = motion_subspace(model, data, k);
-        let f = data.composite[k] * sk;
+        let Some(ck) = model.bodies[k].coordinate else { continue };
+        let f = data.composite[k].apply(&data.subspace[k]);
         for &j in model.chain(k) {
-            let Some(cj) = model.bodies[j].coordinate else {
-                continue;
-            };
-            let sj = motion_subspace(model, data, j);
-            let v = sj.dot(&f);
+            let Some(cj) = model.bodies[j].coordinate else { continue };
+            let v = data.subspace[j].dot(&f);
             data.mass_matrix[(cj, ck)] = v;
             data.mass_matrix[(ck, cj)] = v;
         }
@@ -97,6 +115,7 @@ pub fn rnea(
 ) {
     debug_assert_eq!(qd.len(), model.nq());
     debug_assert_eq!(out.len(), model.nq());
+    world_inertias(model, data, set);
     let inertias = model.inertias(set);
     let g0 = if gravity { -model.gravity } else { Vector3::zeros() };
     let nb = model.bodies.len();
@@ -121,13 +140,17 @@ pub fn rnea(
         }
         data.acc_w[k] = dw;
         data.acc[k] = acc;
-        let bi = &inertias[k];
-        let rot = data.rotations[k];
-        let w = data.omega[k];
-        let ms = rot * bi.ms;
-        let iw = rot * bi.i_o * rot.transpose();
-        data.force[k] = acc * bi.mass + dw.cross(&ms) + w.cross(&w.cross(&ms));
-        data.moment[k] = iw * dw + w.cross(&(iw * w)) + ms.cross(&acc);
+        let mass = inertias[k].mass;
+        if mass > 0.0 {
+            let w = data.omega[k];
+            let ms = data.world_ms[k];
+            let iw = data.world_inertia[k];
+            data.force[k] = acc * mass + dw.cross(&ms) + w.cross(&w.cross(&ms));
+            data.moment[k] = iw * dw + w.cross(&(iw * w)) + ms.cross(&acc);
+        } else {
+            data.force[k] = Vector3::zeros();
+            data.moment[k] = Vector3::zeros();
+        }
     }
     for k in (0..nb).rev() {
         let b = &model.bodies[k];

@@ -28,7 +28,17 @@ pub fn forward_kinematics(model: &Model, data: &mut Data, q: &[f64]) -> Result<(
                 data.rotations[k] = ra * r;
             }
         }
+        let z: Vector3<f64> = data.rotations[k].column(2).into_owned();
+        data.subspace[k] = match b.joint {
+            JointKind::Revolute => {
+                let v = data.positions[k].cross(&z);
+                Vector6::new(z[0], z[1], z[2], v[0], v[1], v[2])
+            }
+            JointKind::Prismatic => Vector6::new(0.0, 0.0, 0.0, z[0], z[1], z[2]),
+            JointKind::Fixed => Vector6::zeros(),
+        };
     }
+    data.generation = data.generation.wrapping_add(1);
     Ok(())
 }
 
@@ -89,26 +99,17 @@ pub fn body_point(data: &Data, body: usize, local: &Vector3<f64>) -> Vector3<f64
 /// Needs forward kinematics.
 pub fn point_jacobian(model: &Model, data: &Data, body: usize, p: &Vector3<f64>, out: &mut DMatrix<f64>) {
     debug_assert_eq!(out.shape(), (6, model.nq()));
-    out.fill(0.0);
+    out.as_mut_slice().fill(0.0);
+    let cols = out.as_mut_slice();
     for &j in model.chain(body) {
-        let b = &model.bodies[j];
-        let Some(c) = b.coordinate else { continue };
-        let z = data.rotations[j].column(2);
-        match b.joint {
-            JointKind::Revolute => {
-                let lin = z.cross(&(p - data.positions[j]));
-                for i in 0..3 {
-                    out[(i, c)] = lin[i];
-                    out[(3 + i, c)] = z[i];
-                }
-            }
-            JointKind::Prismatic => {
-                for i in 0..3 {
-                    out[(i, c)] = z[i];
-                }
-            }
-            JointKind::Fixed => {}
-        }
+        let Some(c) = model.bodies[j].coordinate else { continue };
+        // Motion subspace [ω; v_O] at the world origin, moved to p: v_p = v_O + ω × p.
+        let s = &data.subspace[j];
+        let w = Vector3::new(s[0], s[1], s[2]);
+        let v = Vector3::new(s[3], s[4], s[5]) + w.cross(p);
+        let col = &mut cols[6 * c..6 * c + 6];
+        col[..3].copy_from_slice(v.as_slice());
+        col[3..].copy_from_slice(w.as_slice());
     }
 }
 

@@ -30,6 +30,8 @@ pub struct Body {
     pub fixed_rotation: Matrix3<f64>,
     /// Translation `Rot(z,γ) [d, 0, b]` of the constant part, m, antecedent frame.
     pub fixed_translation: Vector3<f64>,
+    /// `Rot(z,γ) Rot(x,α) Rot(z,θ)` for joints that do not rotate (prismatic, fixed).
+    pub constant_rotation: Matrix3<f64>,
     /// Inertia (Khalil's parameters) in the body frame.
     pub inertia: BodyInertia,
     /// Passive architecture or drone.
@@ -46,8 +48,16 @@ impl Body {
             JointKind::Prismatic => (self.dhkk[4], self.dhkk[5] + q),
             JointKind::Fixed => (self.dhkk[4], self.dhkk[5]),
         };
-        let rot = self.fixed_rotation * rot_z(theta);
-        let p = self.fixed_translation + self.fixed_rotation.column(2) * r;
+        let f = &self.fixed_rotation;
+        let rot = if self.joint == JointKind::Revolute {
+            // R_f Rot(z,θ) by columns: [c·x_f + s·y_f, −s·x_f + c·y_f, z_f].
+            let (s, c) = crate::fmath::sin_cos(theta);
+            let (x, y) = (f.column(0), f.column(1));
+            Matrix3::from_columns(&[x * c + y * s, y * c - x * s, f.column(2).into_owned()])
+        } else {
+            self.constant_rotation
+        };
+        let p = self.fixed_translation + f.column(2) * r;
         (rot, p)
     }
 }
@@ -462,6 +472,7 @@ fn build(desc: &RobotDescription) -> Result<Model, ModelError> {
             coordinate,
             dhkk: [b.gamma, b.b, b.alpha, b.d, b.theta, b.r],
             fixed_rotation: rz * rot_x(b.alpha),
+            constant_rotation: rz * rot_x(b.alpha) * rot_z(b.theta),
             fixed_translation: rz * Vector3::new(b.d, 0.0, b.b),
             inertia,
             part: b.part,

@@ -29,7 +29,20 @@ pub fn rot_z(a: f64) -> Matrix3<f64> {
 
 /// Bryant angles (chapter 2): `R = R_x(φ) R_y(θ) R_z(ψ)` for `η = [φ, θ, ψ]` (E2.2).
 pub fn bryant_xyz(eta: &Vector3<f64>) -> Matrix3<f64> {
-    rot_x(eta[0]) * rot_y(eta[1]) * rot_z(eta[2])
+    let (sf, cf) = sin_cos(eta[0]);
+    let (st, ct) = sin_cos(eta[1]);
+    let (sp, cp) = sin_cos(eta[2]);
+    Matrix3::new(
+        ct * cp,
+        -ct * sp,
+        st,
+        cf * sp + cp * sf * st,
+        cf * cp - sf * st * sp,
+        -ct * sf,
+        sf * sp - cf * cp * st,
+        cp * sf + cf * st * sp,
+        cf * ct,
+    )
 }
 
 /// Inverse of [`bryant_xyz`]: `η = [φ, θ, ψ]` with `θ ∈ [−π/2, π/2]`.
@@ -89,6 +102,13 @@ pub fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn e2_2_closed_form_is_the_product_of_elementary_rotations() {
+        let eta = Vector3::new(0.7, -1.1, 2.3);
+        let prod = rot_x(eta[0]) * rot_y(eta[1]) * rot_z(eta[2]);
+        assert!((bryant_xyz(&eta) - prod).norm() < 1e-15);
+    }
 
     #[test]
     fn e2_2_third_column_matches_e2_25() {
