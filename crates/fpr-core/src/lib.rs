@@ -39,6 +39,7 @@ extern crate std;
 
 pub mod allocation;
 pub mod attitude;
+pub mod control;
 pub mod data;
 pub mod decoupled;
 pub mod description;
