@@ -182,6 +182,129 @@ pub fn svd_jacobi(u: &mut DMatrix<f64>, s: &mut DVector<f64>, v: &mut DMatrix<f6
     Ok(sweeps)
 }
 
+/// How the last [`PseudoInverse::solve_transpose`] was computed.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PinvReport {
+    /// The Gram matrix was ill-conditioned: the SVD path was used.
+    pub via_svd: bool,
+    /// Smallest singular value (exact on the SVD path; on the Cholesky path a lower
+    /// bound-style estimate `√(min pivot)` of the Gram matrix factor).
+    pub sigma_min: f64,
+    /// Largest singular value estimate (`√(max Gram diagonal)` on the Cholesky path).
+    pub sigma_max: f64,
+    /// Singular values below the damping threshold were damped.
+    pub damped: bool,
+}
+
+/// Preallocated minimum-norm solver of `Aᵀ x = b` for a tall `m × n` matrix `A`
+/// (`x = (Aᵀ)⁺ b`, E2.29), robust near rank loss.
+///
+/// Regular case: `x = A (AᵀA)⁻¹ b` by Cholesky (exact Moore–Penrose solution, cheap).
+/// When the Cholesky pivots reveal `cond(A) ≳ 1/√switch_ratio` it switches to the
+/// one-sided Jacobi SVD `A = U S Vᵀ`, `x = U S⁺ Vᵀ b` with `s⁺ = 1/s` for
+/// `s ≥ λ = damping·s_max` and `s⁺ = s/λ²` below (continuous, bounded by `1/λ`):
+/// near a singularity the solution stays bounded instead of diverging.
+#[derive(Debug, Clone)]
+pub struct PseudoInverse {
+    gram: DMatrix<f64>,
+    chol: DMatrix<f64>,
+    y: DVector<f64>,
+    u: DMatrix<f64>,
+    s: DVector<f64>,
+    v: DMatrix<f64>,
+    /// Pivot ratio `min/max` of the Cholesky factor of `AᵀA` below which the SVD path is
+    /// used (default `1e-6`, i.e. `cond(A)` above ~1e3).
+    pub switch_ratio: f64,
+    /// Relative damping `λ/s_max` of the SVD path (default `1e-3`).
+    pub damping: f64,
+}
+
+impl PseudoInverse {
+    /// Workspace for `m × n` matrices.
+    pub fn new(m: usize, n: usize) -> Self {
+        Self {
+            gram: DMatrix::zeros(n, n),
+            chol: DMatrix::zeros(n, n),
+            y: DVector::zeros(n),
+            u: DMatrix::zeros(m, n),
+            s: DVector::zeros(n),
+            v: DMatrix::zeros(n, n),
+            switch_ratio: 1e-6,
+            damping: 1e-3,
+        }
+    }
+
+    /// `x = (Aᵀ)⁺ b` into `out` (length `m`). Sizes must match the workspace
+    /// (checked in debug builds). No allocation.
+    pub fn solve_transpose(&mut self, a: &DMatrix<f64>, b: &DVector<f64>, out: &mut DVector<f64>) -> PinvReport {
+        let (m, n) = a.shape();
+        debug_assert_eq!(self.u.shape(), (m, n));
+        debug_assert_eq!(b.len(), n);
+        debug_assert_eq!(out.len(), m);
+        self.gram.gemm_tr(1.0, a, a, 0.0);
+        let mut max_diag: f64 = 0.0;
+        for j in 0..n {
+            max_diag = max_diag.max(self.gram[(j, j)]);
+        }
+        if cholesky(&self.gram, &mut self.chol).is_ok() {
+            let (mut pmin, mut pmax) = (f64::INFINITY, 0.0f64);
+            for j in 0..n {
+                let d = self.chol[(j, j)] * self.chol[(j, j)];
+                pmin = pmin.min(d);
+                pmax = pmax.max(d);
+            }
+            if pmax > 0.0 && pmin >= self.switch_ratio * pmax {
+                self.y.copy_from(b);
+                cholesky_solve_vec(&self.chol, &mut self.y);
+                out.gemv(1.0, a, &self.y, 0.0);
+                return PinvReport {
+                    via_svd: false,
+                    sigma_min: sqrt(pmin),
+                    sigma_max: sqrt(max_diag),
+                    damped: false,
+                };
+            }
+        }
+        self.u.copy_from(a);
+        if svd_jacobi(&mut self.u, &mut self.s, &mut self.v).is_err() {
+            out.fill(0.0);
+            return PinvReport {
+                via_svd: true,
+                sigma_min: 0.0,
+                sigma_max: 0.0,
+                damped: true,
+            };
+        }
+        let smax = if n > 0 { self.s[0] } else { 0.0 };
+        let lam = self.damping * smax;
+        let mut damped = false;
+        // y = S⁺ Vᵀ b, then x = U y.
+        for j in 0..n {
+            let mut vb = 0.0;
+            for i in 0..n {
+                vb += self.v[(i, j)] * b[i];
+            }
+            let sj = self.s[j];
+            let inv = if sj >= lam && sj > 0.0 {
+                1.0 / sj
+            } else if lam > 0.0 {
+                damped = true;
+                sj / (lam * lam)
+            } else {
+                0.0
+            };
+            self.y[j] = inv * vb;
+        }
+        out.gemv(1.0, &self.u, &self.y, 0.0);
+        PinvReport {
+            via_svd: true,
+            sigma_min: if n > 0 { self.s[n - 1] } else { 0.0 },
+            sigma_max: smax,
+            damped,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -207,6 +330,38 @@ mod tests {
         for k in 0..3 {
             assert!((ev[k] - s[k]).abs() < 1e-10 * ev[0]);
         }
+    }
+
+    #[test]
+    fn pseudo_inverse_is_moore_penrose_and_bounded_near_rank_loss() {
+        let a = DMatrix::from_row_slice(4, 3, &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.5, -1.0, 0.5, 2.0]);
+        let b = DVector::from_row_slice(&[0.3, -1.0, 2.0]);
+        let mut p = PseudoInverse::new(4, 3);
+        let mut x = DVector::zeros(4);
+        let r = p.solve_transpose(&a, &b, &mut x);
+        assert!(!r.via_svd);
+        let reference = a.transpose().pseudo_inverse(1e-14).unwrap() * &b;
+        assert!(
+            (&x - &reference).norm() < 1e-10 * reference.norm(),
+            "{x} vs {reference}"
+        );
+        // Forced SVD path gives the same answer on a regular matrix.
+        p.switch_ratio = 2.0;
+        let r = p.solve_transpose(&a, &b, &mut x);
+        assert!(r.via_svd && !r.damped);
+        assert!(
+            (&x - &reference).norm() < 1e-10 * reference.norm(),
+            "{x} vs {reference}"
+        );
+        // Rank-deficient: third column = first + second.
+        let mut s = a.clone();
+        for i in 0..4 {
+            s[(i, 2)] = s[(i, 0)] + s[(i, 1)];
+        }
+        let mut p = PseudoInverse::new(4, 3);
+        let r = p.solve_transpose(&s, &b, &mut x);
+        assert!(r.via_svd && r.damped && x.iter().all(|v| v.is_finite()));
+        assert!(x.norm() < 1e4 * b.norm());
     }
 
     #[test]

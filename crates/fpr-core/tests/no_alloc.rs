@@ -59,6 +59,39 @@ fn model_evaluation_does_not_allocate() {
     });
     assert_eq!(n, 0, "three_drones evaluation allocated {n} times");
 
+    // One full chapter-2 controller tick (model evaluation included), PID and adaptive.
+    use fpr_core::control::cascade::{self, CascadeEstimate, CascadeParams, CascadeSetpoint, CascadeState, OuterLaw};
+    let mut params = CascadeParams::thesis(&three, 1e-3).unwrap();
+    let mut cs = CascadeState::new(&three);
+    let z3 = [0.0; 3];
+    let z9 = [0.0; 9];
+    let qr = [0.0, 0.0, 1.0, 0.0, 0.0, 0.0, -0.5, -0.5, -0.5];
+    for adaptive in [false, true] {
+        if adaptive {
+            params.outer = OuterLaw::Adaptive(fpr_core::control::adaptive::AdaptiveParams::thesis());
+        }
+        let n = allocations(|| {
+            for _ in 0..10 {
+                let sp = CascadeSetpoint {
+                    q: &qr,
+                    qd: &z9,
+                    qdd: &z9,
+                    psi: &z3,
+                    psi_d: &z3,
+                    psi_dd: &z3,
+                };
+                let est = CascadeEstimate {
+                    q: &q,
+                    qd: &qd,
+                    eta: &eta,
+                    eta_dot: &eta,
+                };
+                std::hint::black_box(cascade::step(&params, &three, &mut cs, &sp, &est, 1e-3));
+            }
+        });
+        assert_eq!(n, 0, "cascade tick (adaptive = {adaptive}) allocated {n} times");
+    }
+
     for name in ["two_drones_sim", "two_drones_prototype"] {
         let two = robot(name);
         let mut d2 = data(&two);

@@ -5,5 +5,11 @@
 //! (internal signals for logging) and a `step(&Params, &mut State, setpoint,
 //! estimate, dt)` that neither allocates nor panics.
 
+pub mod adaptive;
 pub mod butterworth;
+pub mod cascade;
+pub mod pid;
+pub mod rotor_command;
+pub mod sliding_mode;
+pub mod thrust_direction;
 pub mod trajectory;

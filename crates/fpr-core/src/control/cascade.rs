@@ -1,0 +1,518 @@
+//! The whole cascade controller of chapter 2 (Fig. 2.8) for robots whose drones are
+//! attached by spherical joints at their centres of mass (e.g. `three_drones`):
+//!
+//! 1. outer loop on `q_p` — computed-torque PID (E2.33–E2.37) or the adaptive law
+//!    (E2.50–E2.66) — giving `ν = M_t ν_p + c_t`;
+//! 2. `ν_J = (J_pᵀ)⁺ ν` (E2.29, or `J_{p,α}` when adaptive), robust near rank loss;
+//! 3. per drone, thrust and tilt (E2.31–E2.32); `ψ_i^d` from the setpoint;
+//! 4. Butterworth filters on `φ^d, θ^d` giving consistent rates and accelerations;
+//! 5. sliding-mode attitude loop (E2.40–E2.49), `m = M_a ν_a + c_a`;
+//! 6. rotor speeds by E1.5 with saturation (thrust first, then roll/pitch, then yaw).
+//!
+//! Robustness (per tick, no allocation, no panic): a non-finite estimate or
+//! setpoint, a wrong length or `dt ≤ 0` holds the last valid rotor command (idle
+//! speeds if there was none) and raises a flag; setpoints outside the declared
+//! workspace are clamped and flagged; a desired vertical force below
+//! `min_vertical_thrust` is raised to it and flagged.
+
+use super::adaptive::{self, AdaptiveParams, AdaptiveState};
+use super::butterworth::{Butterworth, FilterState};
+use super::pid::{self, PidParams, PidState};
+use super::rotor_command::{RotorCommand, rotor_speeds};
+use super::sliding_mode::{self, SlidingModeParams, SlidingModeState};
+use super::thrust_direction::thrust_direction;
+use crate::data::Data;
+use crate::decoupled;
+use crate::fmath::{atan2, cos, sin};
+use crate::linalg::{PinvReport, PseudoInverse, cholesky, cholesky_solve_vec};
+use crate::model::{Attachment, Model};
+use alloc::vec;
+use alloc::vec::Vec;
+use nalgebra::{DMatrix, DVector, Vector3};
+
+/// The outer-loop law.
+#[derive(Debug, Clone, PartialEq)]
+pub enum OuterLaw {
+    /// Computed-torque PID (E2.36).
+    Pid(PidParams),
+    /// Adaptive sliding law with thrust-ratio estimates (E2.54, E2.65).
+    Adaptive(AdaptiveParams),
+}
+
+/// Why cascade parameters were refused.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CascadeParamsError {
+    /// The model has a drone that is not attached by a spherical joint, or force axes other than x, y, z.
+    UnsupportedModel,
+    /// A vector has the wrong length: `(name, expected, got)`.
+    Length(&'static str, usize, usize),
+    /// A gain or limit is invalid.
+    Invalid(&'static str),
+}
+
+impl core::fmt::Display for CascadeParamsError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::UnsupportedModel => f.write_str("the chapter-2 cascade needs spherical drones with 3-D forces"),
+            Self::Length(n, e, g) => write!(f, "`{n}` has {g} entries, the model needs {e}"),
+            Self::Invalid(why) => f.write_str(why),
+        }
+    }
+}
+
+impl core::error::Error for CascadeParamsError {}
+
+/// Controller constants.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CascadeParams {
+    /// Outer loop.
+    pub outer: OuterLaw,
+    /// Inner loop, `3n` angles ordered `[φ_1, θ_1, ψ_1, φ_2, …]`.
+    pub inner: SlidingModeParams,
+    /// Low-pass filter on `φ_i^d, θ_i^d` (thesis: 3rd order, 5 Hz).
+    pub filter: Butterworth,
+    /// Smallest accepted vertical component of each desired drone force, N (> 0).
+    pub min_vertical_thrust: f64,
+    /// Workspace of the setpoint `q_p^d`: lower bounds (use −∞ for none).
+    pub q_min: Vec<f64>,
+    /// Workspace of the setpoint `q_p^d`: upper bounds (use +∞ for none).
+    pub q_max: Vec<f64>,
+}
+
+impl CascadeParams {
+    /// The gains of §3.1.3: `K_p, K_d, K_i = 4, 4, 1`; `Λ, Λ_i, K_s = 15, 0, 15`, `ε = 1`;
+    /// 3rd-order Butterworth at 5 Hz; minimum vertical force 1 N; unbounded workspace.
+    pub fn thesis(model: &Model, dt: f64) -> Result<Self, CascadeParamsError> {
+        let np = model.np();
+        let n = model.n_drones();
+        let inner = SlidingModeParams::uniform(3 * n, 15.0, 0.0, 15.0, 1.0);
+        let p = Self {
+            outer: OuterLaw::Pid(PidParams::uniform(np, 4.0, 4.0, 1.0)),
+            inner,
+            filter: Butterworth::new(3, 5.0, dt).map_err(|_| CascadeParamsError::Invalid("filter design failed"))?,
+            min_vertical_thrust: 1.0,
+            q_min: vec![f64::NEG_INFINITY; np],
+            q_max: vec![f64::INFINITY; np],
+        };
+        p.validate(model)?;
+        Ok(p)
+    }
+
+    /// Checks the parameters against the model.
+    pub fn validate(&self, model: &Model) -> Result<(), CascadeParamsError> {
+        if model.n_spherical() != model.n_drones() || model.force_axes != [0, 1, 2] {
+            return Err(CascadeParamsError::UnsupportedModel);
+        }
+        let (np, n) = (model.np(), model.n_drones());
+        match &self.outer {
+            OuterLaw::Pid(p) => {
+                if p.len() != np {
+                    return Err(CascadeParamsError::Length("outer gains", np, p.len()));
+                }
+                p.validate().map_err(CascadeParamsError::Invalid)?;
+            }
+            OuterLaw::Adaptive(a) => a.validate().map_err(CascadeParamsError::Invalid)?,
+        }
+        if self.inner.len() != 3 * n {
+            return Err(CascadeParamsError::Length("inner gains", 3 * n, self.inner.len()));
+        }
+        self.inner.validate().map_err(CascadeParamsError::Invalid)?;
+        if self.q_min.len() != np || self.q_max.len() != np {
+            return Err(CascadeParamsError::Length(
+                "workspace bounds",
+                np,
+                self.q_min.len().min(self.q_max.len()),
+            ));
+        }
+        if self.q_min.iter().zip(&self.q_max).any(|(a, b)| !(a <= b)) {
+            return Err(CascadeParamsError::Invalid(
+                "workspace bounds must satisfy q_min <= q_max",
+            ));
+        }
+        if !(self.min_vertical_thrust.is_finite() && self.min_vertical_thrust > 0.0) {
+            return Err(CascadeParamsError::Invalid("min_vertical_thrust must be positive"));
+        }
+        Ok(())
+    }
+}
+
+/// Setpoint of one tick: `q_p^d` and derivatives (length `n_p`), yaw references (length `n`).
+#[derive(Debug, Clone, Copy)]
+pub struct CascadeSetpoint<'a> {
+    /// `q_p^d`.
+    pub q: &'a [f64],
+    /// `q̇_p^d`.
+    pub qd: &'a [f64],
+    /// `q̈_p^d`.
+    pub qdd: &'a [f64],
+    /// `ψ_i^d`, rad.
+    pub psi: &'a [f64],
+    /// `ψ̇_i^d`, rad/s.
+    pub psi_d: &'a [f64],
+    /// `ψ̈_i^d`, rad/s².
+    pub psi_dd: &'a [f64],
+}
+
+/// Estimate of one tick: robot coordinates (length `n_q`) and drone Bryant angles (length `3n`).
+#[derive(Debug, Clone, Copy)]
+pub struct CascadeEstimate<'a> {
+    /// `q`.
+    pub q: &'a [f64],
+    /// `q̇`.
+    pub qd: &'a [f64],
+    /// `η = [φ_1, θ_1, ψ_1, …]`, rad.
+    pub eta: &'a [f64],
+    /// `η̇`, rad/s.
+    pub eta_dot: &'a [f64],
+}
+
+/// Flags raised during the last tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct CascadeFlags {
+    /// An input was non-finite, had the wrong length, or `dt ≤ 0`: the last valid command was held.
+    pub invalid_input: bool,
+    /// The setpoint was outside the workspace and was clamped.
+    pub setpoint_clamped: bool,
+    /// A desired vertical force was below the minimum and was raised.
+    pub vertical_thrust_clamped: bool,
+    /// A rotor limit was active on some drone.
+    pub rotor_saturated: bool,
+    /// `J_p` was ill-conditioned: the SVD path of the pseudo-inverse was used.
+    pub near_singular: bool,
+    /// `M_t` could not be factorised (adaptation skipped this tick).
+    pub model_singular: bool,
+}
+
+/// Internal signals of the last tick, for logging and plotting.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CascadeStatus {
+    /// `e_p = q_p − q_p^d`.
+    pub e_p: Vec<f64>,
+    /// `ė_p`.
+    pub ed_p: Vec<f64>,
+    /// Outer sliding variable `σ_p` (adaptive law; zeros for PID).
+    pub sigma_p: Vec<f64>,
+    /// `ν_p`.
+    pub nu_p: Vec<f64>,
+    /// `ν = M_t ν_p + c_t`.
+    pub nu: Vec<f64>,
+    /// `ν_J` (world forces at each `O_i`, N), `3n`.
+    pub nu_j: Vec<f64>,
+    /// Desired thrusts `f_{z,i}` from E2.32, N.
+    pub thrust_desired: Vec<f64>,
+    /// Thrusts after rotor saturation, N.
+    pub thrust: Vec<f64>,
+    /// Unfiltered desired angles `[φ^d, θ^d, ψ^d]` per drone.
+    pub qa_desired_raw: Vec<f64>,
+    /// Filtered desired angles `q_a^d`.
+    pub qa_desired: Vec<f64>,
+    /// `q̇_a^d`.
+    pub qa_desired_rate: Vec<f64>,
+    /// `q̈_a^d`.
+    pub qa_desired_accel: Vec<f64>,
+    /// `e_a = q_a − q_a^d` (yaw wrapped).
+    pub e_a: Vec<f64>,
+    /// Sliding variables `σ`.
+    pub sigma_a: Vec<f64>,
+    /// Commanded moments (body frame, N·m), `3n`.
+    pub moment: Vec<f64>,
+    /// `α̂_i` (ones for PID).
+    pub alpha_hat: Vec<f64>,
+    /// Rotor commands.
+    pub rotors: Vec<RotorCommand>,
+    /// Pseudo-inverse diagnostics.
+    pub pinv: PinvReport,
+    /// Flags.
+    pub flags: CascadeFlags,
+}
+
+/// Controller state: integrators, filters, estimates, the model workspace and scratch.
+#[derive(Debug, Clone)]
+pub struct CascadeState {
+    /// Model workspace (results of the last evaluation are readable here).
+    pub data: Data,
+    pid: PidState,
+    adaptive: AdaptiveState,
+    smc: SlidingModeState,
+    filters: Vec<FilterState>,
+    pinv: PseudoInverse,
+    j_alpha: DMatrix<f64>,
+    nu_vec: DVector<f64>,
+    nu_j_vec: DVector<f64>,
+    chol: DMatrix<f64>,
+    minv_sigma: DVector<f64>,
+    qd_ref: Vec<f64>,
+    q_ref: Vec<f64>,
+    rates: Vec<f64>,
+    va: Vec<f64>,
+    has_command: bool,
+    /// Signals of the last tick.
+    pub status: CascadeStatus,
+}
+
+impl CascadeState {
+    /// State sized for `model`.
+    pub fn new(model: &Model) -> Self {
+        let (np, n, nf) = (model.np(), model.n_drones(), model.n_force_rows());
+        let idle = |d: &crate::model::Drone| {
+            let w = d.rotors.params.speed_min;
+            RotorCommand {
+                omega: [w; 4],
+                tilt_scale: 1.0,
+                yaw_scale: 1.0,
+                ..Default::default()
+            }
+        };
+        Self {
+            data: Data::new(model),
+            pid: PidState::new(np),
+            adaptive: AdaptiveState::new(np, n),
+            smc: SlidingModeState::new(3 * n),
+            filters: vec![FilterState::default(); 2 * n],
+            pinv: PseudoInverse::new(nf, np),
+            j_alpha: DMatrix::zeros(nf, np),
+            nu_vec: DVector::zeros(np),
+            nu_j_vec: DVector::zeros(nf),
+            chol: DMatrix::zeros(np, np),
+            minv_sigma: DVector::zeros(np),
+            qd_ref: vec![0.0; np],
+            q_ref: vec![0.0; np],
+            rates: vec![0.0; n],
+            va: vec![0.0; 3 * n],
+            has_command: false,
+            status: CascadeStatus {
+                e_p: vec![0.0; np],
+                ed_p: vec![0.0; np],
+                sigma_p: vec![0.0; np],
+                nu_p: vec![0.0; np],
+                nu: vec![0.0; np],
+                nu_j: vec![0.0; nf],
+                thrust_desired: vec![0.0; n],
+                thrust: vec![0.0; n],
+                qa_desired_raw: vec![0.0; 3 * n],
+                qa_desired: vec![0.0; 3 * n],
+                qa_desired_rate: vec![0.0; 3 * n],
+                qa_desired_accel: vec![0.0; 3 * n],
+                e_a: vec![0.0; 3 * n],
+                sigma_a: vec![0.0; 3 * n],
+                moment: vec![0.0; 3 * n],
+                alpha_hat: vec![1.0; n],
+                rotors: model.drones.iter().map(idle).collect(),
+                pinv: PinvReport::default(),
+                flags: CascadeFlags::default(),
+            },
+        }
+    }
+
+    /// Clears integrators, filters and estimates (α̂ = 1); the next tick starts afresh.
+    pub fn reset(&mut self) {
+        self.pid.reset();
+        self.adaptive.reset();
+        self.smc.reset();
+        for f in &mut self.filters {
+            f.reset();
+        }
+        self.has_command = false;
+    }
+
+    /// Rotor speeds of the last tick, one `[ω_1..ω_4]` (rad/s) per drone.
+    pub fn rotor_speeds(&self) -> impl Iterator<Item = [f64; 4]> + '_ {
+        self.status.rotors.iter().map(|r| r.omega)
+    }
+}
+
+fn wrap(a: f64) -> f64 {
+    atan2(sin(a), cos(a))
+}
+
+fn finite(x: &[f64]) -> bool {
+    x.iter().all(|v| v.is_finite())
+}
+
+/// One control tick (estimate + setpoint + `dt` → rotor speeds in `state.status.rotors`).
+/// Returns the flags of the tick. No allocation, no panic.
+pub fn step(
+    p: &CascadeParams,
+    model: &Model,
+    s: &mut CascadeState,
+    sp: &CascadeSetpoint<'_>,
+    est: &CascadeEstimate<'_>,
+    dt: f64,
+) -> CascadeFlags {
+    let (np, n, nq) = (model.np(), model.n_drones(), model.nq());
+    let mut flags = CascadeFlags::default();
+    let sizes_ok = sp.q.len() == np
+        && sp.qd.len() == np
+        && sp.qdd.len() == np
+        && sp.psi.len() == n
+        && sp.psi_d.len() == n
+        && sp.psi_dd.len() == n
+        && est.q.len() == nq
+        && est.qd.len() == nq
+        && est.eta.len() == 3 * n
+        && est.eta_dot.len() == 3 * n
+        && s.status.e_p.len() == np
+        && s.status.rotors.len() == n;
+    let inputs_ok = sizes_ok
+        && dt.is_finite()
+        && dt > 0.0
+        && finite(sp.q)
+        && finite(sp.qd)
+        && finite(sp.qdd)
+        && finite(sp.psi)
+        && finite(sp.psi_d)
+        && finite(sp.psi_dd)
+        && finite(est.q)
+        && finite(est.qd)
+        && finite(est.eta)
+        && finite(est.eta_dot);
+    if !inputs_ok || decoupled::evaluate(model, &mut s.data, est.q, est.qd, est.eta, est.eta_dot).is_err() {
+        flags.invalid_input = true;
+        s.status.flags = flags;
+        return flags; // status.rotors still holds the last valid (or idle) command
+    }
+    // Setpoint inside the workspace.
+    for i in 0..np {
+        let c = sp.q[i].clamp(p.q_min[i], p.q_max[i]);
+        flags.setpoint_clamped |= c != sp.q[i];
+        s.q_ref[i] = c;
+        s.qd_ref[i] = if c != sp.q[i] { 0.0 } else { sp.qd[i] };
+    }
+    // Outer loop.
+    let st = &mut s.status;
+    for (k, &c) in model.passive_coordinates.iter().enumerate() {
+        st.e_p[k] = est.q[c] - s.q_ref[k];
+        st.ed_p[k] = est.qd[c] - s.qd_ref[k];
+    }
+    match &p.outer {
+        OuterLaw::Pid(g) => {
+            pid::step(g, &mut s.pid, &st.e_p, &st.ed_p, sp.qdd, dt, &mut st.nu_p);
+            st.sigma_p.fill(0.0);
+        }
+        OuterLaw::Adaptive(g) => adaptive::outer_step(
+            g,
+            &mut s.adaptive,
+            &st.e_p,
+            &st.ed_p,
+            sp.qdd,
+            dt,
+            &mut st.sigma_p,
+            &mut st.nu_p,
+        ),
+    }
+    let d = &s.data;
+    for i in 0..np {
+        let mut acc = d.c_t[i];
+        for j in 0..np {
+            acc += d.m_t[(i, j)] * st.nu_p[j];
+        }
+        st.nu[i] = acc;
+        s.nu_vec[i] = acc;
+    }
+    // ν_J = (J_pᵀ)⁺ ν, with J_{p,α} for the adaptive law.
+    s.j_alpha.copy_from(&d.j_p);
+    if matches!(p.outer, OuterLaw::Adaptive(_)) {
+        for i in 0..n {
+            let a = s.adaptive.alpha_hat[i];
+            for r in 0..3 {
+                for c in 0..np {
+                    s.j_alpha[(3 * i + r, c)] *= a;
+                }
+            }
+        }
+    }
+    st.pinv = s.pinv.solve_transpose(&s.j_alpha, &s.nu_vec, &mut s.nu_j_vec);
+    flags.near_singular = st.pinv.via_svd;
+    // Thrust and tilt per drone, filters, sliding mode, rotors.
+    for i in 0..n {
+        let nu = [s.nu_j_vec[3 * i], s.nu_j_vec[3 * i + 1], s.nu_j_vec[3 * i + 2]];
+        st.nu_j[3 * i..3 * i + 3].copy_from_slice(&nu);
+        let td = thrust_direction(nu, p.min_vertical_thrust);
+        flags.vertical_thrust_clamped |= td.vertical_clamped;
+        st.thrust_desired[i] = td.thrust;
+        st.qa_desired_raw[3 * i] = td.phi;
+        st.qa_desired_raw[3 * i + 1] = td.theta;
+        st.qa_desired_raw[3 * i + 2] = sp.psi[i];
+        for (k, raw) in [td.phi, td.theta].into_iter().enumerate() {
+            let f = p.filter.step(&mut s.filters[2 * i + k], raw);
+            st.qa_desired[3 * i + k] = f.value;
+            st.qa_desired_rate[3 * i + k] = f.rate;
+            st.qa_desired_accel[3 * i + k] = f.accel;
+        }
+        st.qa_desired[3 * i + 2] = sp.psi[i];
+        st.qa_desired_rate[3 * i + 2] = sp.psi_d[i];
+        st.qa_desired_accel[3 * i + 2] = sp.psi_dd[i];
+        for k in 0..3 {
+            let j = 3 * i + k;
+            let e = est.eta[j] - st.qa_desired[j];
+            st.e_a[j] = if k == 2 { wrap(e) } else { e };
+        }
+    }
+    let mut ed_a = [0.0; 3];
+    for i in 0..n {
+        for k in 0..3 {
+            ed_a[k] = est.eta_dot[3 * i + k] - st.qa_desired_rate[3 * i + k];
+        }
+        let r = 3 * i..3 * i + 3;
+        sliding_mode::step(
+            &p.inner,
+            &mut s.smc,
+            3 * i,
+            &st.e_a[r.clone()],
+            &ed_a,
+            &st.qa_desired_accel[r.clone()],
+            dt,
+            &mut st.sigma_a[r.clone()],
+            &mut s.va[r.clone()],
+        );
+        // m = M_a ν_a + c_a (E2.49).
+        let mut m = Vector3::zeros();
+        for a in 0..3 {
+            let mut acc = d.c_a[3 * i + a];
+            for b in 0..3 {
+                acc += d.m_a[(3 * i + a, 3 * i + b)] * s.va[3 * i + b];
+            }
+            m[a] = acc;
+        }
+        st.moment[r].copy_from_slice(m.as_slice());
+        let cmd = rotor_speeds(&model.drones[i].rotors, st.thrust_desired[i], &m);
+        flags.rotor_saturated |= cmd.saturated();
+        st.thrust[i] = cmd.thrust;
+        st.rotors[i] = cmd;
+    }
+    // Adaptation (E2.65) with the thrust the rotors actually produce (f̄ = k̂_t Σω²).
+    if let OuterLaw::Adaptive(g) = &p.outer {
+        if cholesky(&d.m_t, &mut s.chol).is_ok() {
+            s.minv_sigma.copy_from_slice(&st.sigma_p);
+            cholesky_solve_vec(&s.chol, &mut s.minv_sigma);
+            for i in 0..n {
+                let z: Vector3<f64> = d.drone_rotations[i].column(2).into_owned();
+                let mut acc = 0.0;
+                for r in 0..3 {
+                    let mut jw = 0.0;
+                    for c in 0..np {
+                        jw += d.j_p[(3 * i + r, c)] * s.minv_sigma[c];
+                    }
+                    acc += z[r] * jw;
+                }
+                s.rates[i] = acc * st.thrust[i];
+            }
+            adaptive::adapt(g, &mut s.adaptive, &s.rates, dt);
+        } else {
+            flags.model_singular = true;
+        }
+        st.alpha_hat.copy_from_slice(&s.adaptive.alpha_hat);
+    }
+    s.has_command = true;
+    st.flags = flags;
+    flags
+}
+
+/// Whether the chapter-2 cascade applies to `model` (spherical drones, 3-D forces).
+pub fn supports(model: &Model) -> bool {
+    model
+        .drones
+        .iter()
+        .all(|d| matches!(d.attachment, Attachment::Spherical { .. }))
+        && model.force_axes == [0, 1, 2]
+}
