@@ -56,5 +56,22 @@ fn benches(c: &mut Criterion) {
     }
 }
 
-criterion_group!(control, benches);
+fn two_drone(c: &mut Criterion) {
+    use fpr_core::control::two_drone::{self, TwoDroneParams, TwoDroneSetpoint, TwoDroneState};
+    let m = robot("two_drones_prototype");
+    let p = TwoDroneParams::thesis(&m, 1e-3).unwrap();
+    let mut s = TwoDroneState::new(&m);
+    let q = [0.01, 0.005, 1.21, 0.02, -0.01, -1.04, 2.09, -1.05, 3.13, 0.01];
+    let qd = [0.02, 0.01, -0.01, 0.03, -0.02, 0.01, 0.04, -0.03, 0.02, 0.0];
+    let sp = TwoDroneSetpoint {
+        q: [0.0, 1.2, 0.356 + 0.428, 1.2],
+        ..Default::default()
+    };
+    c.bench_function(
+        "two_drones_prototype/controller_tick (full + planar models, adaptive outer, lateral, E3.57 inner, rotors)",
+        |b| b.iter(|| two_drone::step(&p, &m, &mut s, &sp, black_box(&q), &qd, 1e-3)),
+    );
+}
+
+criterion_group!(control, benches, two_drone);
 criterion_main!(control);

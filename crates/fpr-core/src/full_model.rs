@@ -146,3 +146,33 @@ pub fn attitude_inverse_dynamics(
     let y = aat.cholesky()?.solve(&rhs);
     Some(data.a_m.transpose() * y)
 }
+
+/// Total mass (kg), centre of mass (m, `F_o`) and its velocity (m/s) of every body of
+/// the tree (the full model's bodies, drones included). Needs [`update`].
+pub fn center_of_mass(model: &Model, data: &Data) -> (f64, Vector3<f64>, Vector3<f64>) {
+    let mut m = 0.0;
+    let mut p = Vector3::zeros();
+    let mut v = Vector3::zeros();
+    for (k, bi) in model.inertias(InertiaSet::Full).iter().enumerate() {
+        if bi.mass > 0.0 {
+            let r = data.rotations[k] * (bi.ms / bi.mass);
+            m += bi.mass;
+            p += (data.positions[k] + r) * bi.mass;
+            v += (data.velocity[k] + data.omega[k].cross(&r)) * bi.mass;
+        }
+    }
+    if m > 0.0 { (m, p / m, v / m) } else { (0.0, p, v) }
+}
+
+/// Centre of mass (m, `F_o`) of drone `i`'s body (rigid drones), or its joint point
+/// `O_i` for spherical drones. Needs forward kinematics.
+pub fn drone_center_of_mass(model: &Model, data: &Data, i: usize) -> Vector3<f64> {
+    let d = &model.drones[i];
+    match d.attachment {
+        Attachment::Rigid { body, .. } => {
+            let bi = &model.bodies[body].inertia;
+            body_point(data, body, &(bi.ms / bi.mass))
+        }
+        Attachment::Spherical { .. } => body_point(data, d.joint_body, &d.joint_point),
+    }
+}

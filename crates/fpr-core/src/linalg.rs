@@ -55,43 +55,42 @@ pub fn cholesky(a: &DMatrix<f64>, l: &mut DMatrix<f64>) -> Result<(), LinalgErro
     Ok(())
 }
 
+/// Solves `L Lᵀ x = b` in place on the contiguous slice `x` (column-oriented: every
+/// inner loop walks a column of the column-major factor).
+#[inline]
+fn llt_solve_slice(l: &[f64], n: usize, x: &mut [f64]) {
+    // L y = b (forward, by columns).
+    for k in 0..n {
+        let col = &l[k * n..(k + 1) * n];
+        let xk = x[k] / col[k];
+        x[k] = xk;
+        for i in (k + 1)..n {
+            x[i] -= col[i] * xk;
+        }
+    }
+    // Lᵀ x = y (backward, dot products with columns of L).
+    for i in (0..n).rev() {
+        let col = &l[i * n..(i + 1) * n];
+        let mut s = x[i];
+        for k in (i + 1)..n {
+            s -= col[k] * x[k];
+        }
+        x[i] = s / col[i];
+    }
+}
+
 /// Solves `L Lᵀ x = b` in place on `b` (a vector) with a factor from [`cholesky`].
 pub fn cholesky_solve_vec(l: &DMatrix<f64>, b: &mut DVector<f64>) {
     let n = l.nrows();
-    for i in 0..n {
-        let mut s = b[i];
-        for k in 0..i {
-            s -= l[(i, k)] * b[k];
-        }
-        b[i] = s / l[(i, i)];
-    }
-    for i in (0..n).rev() {
-        let mut s = b[i];
-        for k in (i + 1)..n {
-            s -= l[(k, i)] * b[k];
-        }
-        b[i] = s / l[(i, i)];
-    }
+    llt_solve_slice(l.as_slice(), n, b.as_mut_slice());
 }
 
 /// Solves `L Lᵀ X = B` in place on every column of `b`.
 pub fn cholesky_solve_mat(l: &DMatrix<f64>, b: &mut DMatrix<f64>) {
     let n = l.nrows();
-    for c in 0..b.ncols() {
-        for i in 0..n {
-            let mut s = b[(i, c)];
-            for k in 0..i {
-                s -= l[(i, k)] * b[(k, c)];
-            }
-            b[(i, c)] = s / l[(i, i)];
-        }
-        for i in (0..n).rev() {
-            let mut s = b[(i, c)];
-            for k in (i + 1)..n {
-                s -= l[(k, i)] * b[(k, c)];
-            }
-            b[(i, c)] = s / l[(i, i)];
-        }
+    let ls = l.as_slice();
+    for col in b.as_mut_slice().chunks_exact_mut(n) {
+        llt_solve_slice(ls, n, col);
     }
 }
 

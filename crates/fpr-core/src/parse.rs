@@ -526,3 +526,247 @@ fn parse_drone(i: usize, dt: &Table) -> Result<DroneDescription, FieldErr> {
         rotors,
     })
 }
+
+// ---------------------------------------------------------------------------
+// Controller parameters from the `[controller]` table.
+
+use crate::control::adaptive::AdaptiveParams;
+use crate::control::butterworth::Butterworth;
+use crate::control::cascade::{CascadeParams, OuterLaw};
+use crate::control::pid::PidParams;
+use crate::control::sliding_mode::SlidingModeParams;
+use crate::control::two_drone::{LateralParams, TwoDroneParams};
+
+/// A number or an array of `n` numbers (a scalar is repeated).
+fn per_coordinate(t: &Tab<'_>, key: &str, n: usize, default: Option<f64>) -> Result<Vec<f64>, FieldErr> {
+    let field = t.f(key);
+    match t.get(key) {
+        None => match default {
+            Some(d) => Ok(std::vec![d; n]),
+            None => err(&field, "(missing)", "required"),
+        },
+        Some(Value::Array(a)) => {
+            if a.len() != n {
+                return err(
+                    &field,
+                    format!("{} entries", a.len()),
+                    &format!("expected {n} entries (or one number)"),
+                );
+            }
+            a.iter()
+                .enumerate()
+                .map(|(i, v)| number(&format!("{field}[{i}]"), v))
+                .collect()
+        }
+        Some(v) => Ok(std::vec![number(&field, v)?; n]),
+    }
+}
+
+fn filter_from(t: &Tab<'_>, dt: f64) -> Result<Butterworth, FieldErr> {
+    t.keys(&["order", "cutoff_hz"])?;
+    let order = t.num("order")?;
+    if order.fract() != 0.0 || order < 1.0 {
+        return err(&t.f("order"), order, "expected a positive integer");
+    }
+    let fc = t.num("cutoff_hz")?;
+    Butterworth::new(order as usize, fc, dt).map_err(|e| (t.f("cutoff_hz"), fc.to_string(), e.to_string()))
+}
+
+fn adaptive_from(t: &Tab<'_>) -> Result<AdaptiveParams, FieldErr> {
+    t.keys(&[
+        "lambda_p",
+        "lambda_i",
+        "k_sigma",
+        "gamma",
+        "alpha_min",
+        "alpha_max",
+        "integral_limit",
+    ])?;
+    let d = AdaptiveParams::thesis();
+    let a = AdaptiveParams {
+        lambda_p: t.opt_num("lambda_p", d.lambda_p)?,
+        lambda_i: t.opt_num("lambda_i", d.lambda_i)?,
+        k_sigma: t.opt_num("k_sigma", d.k_sigma)?,
+        gamma: t.opt_num("gamma", d.gamma)?,
+        alpha_min: t.opt_num("alpha_min", d.alpha_min)?,
+        alpha_max: t.opt_num("alpha_max", d.alpha_max)?,
+        integral_limit: t.opt_num("integral_limit", d.integral_limit)?,
+    };
+    a.validate()
+        .map_err(|e| (t.path.clone(), "…".to_owned(), e.to_owned()))?;
+    Ok(a)
+}
+
+fn inner_from(t: &Tab<'_>, n: usize) -> Result<SlidingModeParams, FieldErr> {
+    t.keys(&["lambda", "lambda_i", "ks", "epsilon"])?;
+    let p = SlidingModeParams {
+        lambda: per_coordinate(t, "lambda", n, None)?,
+        lambda_i: per_coordinate(t, "lambda_i", n, Some(0.0))?,
+        ks: per_coordinate(t, "ks", n, None)?,
+        epsilon: per_coordinate(t, "epsilon", n, None)?,
+    };
+    p.validate()
+        .map_err(|e| (t.path.clone(), "…".to_owned(), e.to_owned()))?;
+    Ok(p)
+}
+
+fn controller_err(e: FieldErr) -> LoadError {
+    LoadError {
+        file: String::new(),
+        kind: LoadErrorKind::Field {
+            field: e.0,
+            value: e.1,
+            message: e.2,
+        },
+    }
+}
+
+/// Chapter-2 cascade parameters (spherical-drone robots) from the file's
+/// `[controller]` table, thesis defaults for absent keys. Keys: `outer = { kp, kd, ki,
+/// integral_limit }` (numbers or one per `q_p` coordinate), `law = "pid" | "adaptive"`,
+/// `adaptive = { lambda_p, … }`, `inner = { lambda, lambda_i, ks, epsilon }` (one per
+/// drone angle or a number), `filter = { order, cutoff_hz }`, `min_vertical_thrust`,
+/// `workspace = { q_min, q_max }`. `file_name` names the file in errors.
+pub fn cascade_params(file: &RobotFile, model: &Model, dt: f64, file_name: &str) -> Result<CascadeParams, LoadError> {
+    let name = |mut e: LoadError| {
+        e.file = file_name.to_owned();
+        e
+    };
+    let mut p = CascadeParams::thesis(model, dt)
+        .map_err(|e| name(controller_err(("controller".into(), "…".into(), e.to_string()))))?;
+    let c = Tab::new(&file.controller, "controller");
+    let res: Result<(), FieldErr> = (|| {
+        c.keys(&[
+            "outer",
+            "law",
+            "adaptive",
+            "inner",
+            "filter",
+            "min_vertical_thrust",
+            "workspace",
+        ])?;
+        let np = model.np();
+        if let Some(o) = c.table("outer")? {
+            o.keys(&["kp", "kd", "ki", "integral_limit"])?;
+            let g = PidParams {
+                kp: per_coordinate(&o, "kp", np, None)?,
+                kd: per_coordinate(&o, "kd", np, None)?,
+                ki: per_coordinate(&o, "ki", np, Some(0.0))?,
+                integral_limit: per_coordinate(&o, "integral_limit", np, Some(f64::INFINITY))?,
+            };
+            g.validate()
+                .map_err(|e| (o.path.clone(), "…".to_owned(), e.to_owned()))?;
+            p.outer = OuterLaw::Pid(g);
+        }
+        match c.opt_string("law")?.as_deref() {
+            None | Some("pid") => {}
+            Some("adaptive") => {
+                let a = match c.table("adaptive")? {
+                    Some(t) => adaptive_from(&t)?,
+                    None => AdaptiveParams::thesis(),
+                };
+                p.outer = OuterLaw::Adaptive(a);
+            }
+            Some(o) => return err(&c.f("law"), format!("\"{o}\""), "expected \"pid\" or \"adaptive\""),
+        }
+        if let Some(i) = c.table("inner")? {
+            p.inner = inner_from(&i, 3 * model.n_drones())?;
+        }
+        if let Some(f) = c.table("filter")? {
+            p.filter = filter_from(&f, dt)?;
+        }
+        p.min_vertical_thrust = c.opt_num("min_vertical_thrust", p.min_vertical_thrust)?;
+        if let Some(w) = c.table("workspace")? {
+            w.keys(&["q_min", "q_max"])?;
+            p.q_min = per_coordinate(&w, "q_min", np, Some(f64::NEG_INFINITY))?;
+            p.q_max = per_coordinate(&w, "q_max", np, Some(f64::INFINITY))?;
+        }
+        Ok(())
+    })();
+    res.map_err(|e| name(controller_err(e)))?;
+    p.validate(model)
+        .map_err(|e| name(controller_err(("controller".into(), "…".into(), e.to_string()))))?;
+    Ok(p)
+}
+
+/// Two-drone controller parameters from the file's `[controller]` table (thesis
+/// defaults for absent keys). Keys: `lateral = { kp_x, kd_x, kp_psi, kd_psi,
+/// handover_close, handover_far }`, `outer_adaptive = { lambda_p, … }` or `outer_pid
+/// = { kp, kd, ki }`, `inner = { lambda, lambda_i, ks, epsilon }` (rows θ1, φ1, φ2, θ2),
+/// `filter_theta`, `filter_phi = { order, cutoff_hz }`, `min_vertical_thrust`,
+/// `workspace = { q_min, q_max }` (on `q_x`).
+pub fn two_drone_params(
+    file: &RobotFile,
+    model: &Model,
+    dt: f64,
+    file_name: &str,
+) -> Result<TwoDroneParams, LoadError> {
+    let name = |mut e: LoadError| {
+        e.file = file_name.to_owned();
+        e
+    };
+    let mut p = TwoDroneParams::thesis(model, dt)
+        .map_err(|e| name(controller_err(("controller".into(), "…".into(), e.to_string()))))?;
+    let c = Tab::new(&file.controller, "controller");
+    let res: Result<(), FieldErr> = (|| {
+        c.keys(&[
+            "lateral",
+            "outer_adaptive",
+            "outer_pid",
+            "inner",
+            "filter_theta",
+            "filter_phi",
+            "min_vertical_thrust",
+            "workspace",
+        ])?;
+        if let Some(l) = c.table("lateral")? {
+            l.keys(&["kp_x", "kd_x", "kp_psi", "kd_psi", "handover_close", "handover_far"])?;
+            let d = LateralParams::thesis();
+            p.lateral = LateralParams {
+                kp_x: l.opt_num("kp_x", d.kp_x)?,
+                kd_x: l.opt_num("kd_x", d.kd_x)?,
+                kp_psi: l.opt_num("kp_psi", d.kp_psi)?,
+                kd_psi: l.opt_num("kd_psi", d.kd_psi)?,
+                handover_close: l.opt_num("handover_close", d.handover_close)?,
+                handover_far: l.opt_num("handover_far", d.handover_far)?,
+            };
+        }
+        if let Some(a) = c.table("outer_adaptive")? {
+            p.outer = OuterLaw::Adaptive(adaptive_from(&a)?);
+        }
+        if let Some(o) = c.table("outer_pid")? {
+            if c.get("outer_adaptive").is_some() {
+                return err(&c.f("outer_pid"), "…", "give either outer_adaptive or outer_pid");
+            }
+            o.keys(&["kp", "kd", "ki", "integral_limit"])?;
+            p.outer = OuterLaw::Pid(PidParams {
+                kp: per_coordinate(&o, "kp", 4, None)?,
+                kd: per_coordinate(&o, "kd", 4, None)?,
+                ki: per_coordinate(&o, "ki", 4, Some(0.0))?,
+                integral_limit: per_coordinate(&o, "integral_limit", 4, Some(f64::INFINITY))?,
+            });
+        }
+        if let Some(i) = c.table("inner")? {
+            p.inner = inner_from(&i, 4)?;
+        }
+        if let Some(f) = c.table("filter_theta")? {
+            p.filter_theta = filter_from(&f, dt)?;
+        }
+        if let Some(f) = c.table("filter_phi")? {
+            p.filter_phi = filter_from(&f, dt)?;
+        }
+        p.min_vertical_thrust = c.opt_num("min_vertical_thrust", p.min_vertical_thrust)?;
+        if let Some(w) = c.table("workspace")? {
+            w.keys(&["q_min", "q_max"])?;
+            let lo = per_coordinate(&w, "q_min", 4, Some(f64::NEG_INFINITY))?;
+            let hi = per_coordinate(&w, "q_max", 4, Some(f64::INFINITY))?;
+            p.q_min.copy_from_slice(&lo);
+            p.q_max.copy_from_slice(&hi);
+        }
+        Ok(())
+    })();
+    res.map_err(|e| name(controller_err(e)))?;
+    p.validate(model)
+        .map_err(|e| name(controller_err(("controller".into(), "…".into(), e.to_string()))))?;
+    Ok(p)
+}

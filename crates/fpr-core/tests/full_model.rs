@@ -128,17 +128,17 @@ fn attitude_inverse_model_e3_48_realises_the_requested_accelerations() {
         let m = robot(name);
         let mut d = data(&m);
         let mut rng = Rng(91);
-        assert_eq!(m.psi.nrows(), 4);
+        assert_eq!(m.psi.nrows(), 5);
         for _ in 0..20 {
             let (q, qd) = random_state(&m, &mut rng, 0.8);
             full_model::evaluate(&m, &mut d, &q, &qd).unwrap();
-            // A_m = Ψ M⁻¹ J_ωᵀ has rank 4 (E3.47) away from θ = ±π/2.
+            // A_m = Ψ M⁻¹ J_ωᵀ has full row rank (4 in E3.47; 5 here with the pivot and ψ).
             let sv = d.a_m.clone().svd(false, false).singular_values;
             assert!(sv.min() > 1e-6 * sv.max(), "{sv}");
             let f: Vec<f64> = (0..6)
                 .map(|k| if k % 3 == 2 { 18.0 + rng.next() } else { 0.0 })
                 .collect();
-            let qdd_a: Vec<f64> = rng.vec(4, 2.0);
+            let qdd_a: Vec<f64> = rng.vec(5, 2.0);
             let mo = attitude_inverse_dynamics(&m, &d, &qdd_a, &f).unwrap();
             // Full dynamics with these moments: Ψ q̈ = q̈_a.
             let mut w = DVector::zeros(12);
@@ -150,7 +150,7 @@ fn attitude_inverse_model_e3_48_realises_the_requested_accelerations() {
             }
             let qdd = d.m.clone().cholesky().unwrap().solve(&(d.j.transpose() * &w - &d.c));
             let got = &m.psi * qdd;
-            for k in 0..4 {
+            for k in 0..5 {
                 assert!(
                     (got[k] - qdd_a[k]).abs() < 1e-8,
                     "{name} q̈_a[{k}] {} vs {}",

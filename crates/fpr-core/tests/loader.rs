@@ -214,3 +214,89 @@ fn a_new_architecture_needs_only_a_file() {
     let fz: f64 = (0..4).map(|i| f[3 * i + 2]).sum();
     assert!((fz - 9.81 * (1.0 + 4.0 * 0.3 + 4.0 * 1.2)).abs() < 1e-9, "{fz}");
 }
+
+#[test]
+fn controller_tables_give_the_thesis_gains_and_refuse_bad_keys() {
+    use fpr_core::control::cascade::OuterLaw;
+    use fpr_core::parse::{cascade_params, two_drone_params};
+    let (m, f) = load(path("three_drones.toml")).unwrap();
+    let p = cascade_params(&f, &m, 1e-3, "three_drones.toml").unwrap();
+    let OuterLaw::Pid(g) = &p.outer else {
+        panic!("PID expected")
+    };
+    assert_eq!((g.kp[0], g.kd[8], g.ki[4]), (4.0, 4.0, 1.0));
+    assert_eq!(
+        (
+            p.inner.lambda[0],
+            p.inner.lambda_i[3],
+            p.inner.ks[8],
+            p.inner.epsilon[2]
+        ),
+        (15.0, 0.0, 15.0, 1.0)
+    );
+    assert_eq!((p.filter.order(), p.filter.cutoff_hz()), (3, 5.0));
+    for (file, ks0, eps0) in [
+        ("two_drones_sim.toml", 20.0, 1.33),
+        ("two_drones_prototype.toml", 9.0, 3.89),
+    ] {
+        let (m, f) = load(path(file)).unwrap();
+        let p = two_drone_params(&f, &m, 1e-3, file).unwrap();
+        let OuterLaw::Adaptive(a) = &p.outer else {
+            panic!("adaptive expected")
+        };
+        assert_eq!((a.lambda_p, a.lambda_i, a.k_sigma, a.gamma), (2.0, 0.5, 3.0, 0.01));
+        assert_eq!(
+            (p.lateral.kp_x, p.lateral.kd_x, p.lateral.kp_psi, p.lateral.kd_psi),
+            (1.0, 2.0, 2.0, 3.0)
+        );
+        assert_eq!(
+            (
+                p.inner.ks[0],
+                p.inner.epsilon[0],
+                p.inner.lambda[3],
+                p.inner.lambda_i[2]
+            ),
+            (ks0, eps0, 10.0, 2.0)
+        );
+        assert_eq!(
+            (
+                p.filter_theta.order(),
+                p.filter_theta.cutoff_hz(),
+                p.filter_phi.order(),
+                p.filter_phi.cutoff_hz()
+            ),
+            (4, 1.0, 3, 3.0)
+        );
+    }
+    // Refusals name the file, the field and the value.
+    let three = text("three_drones.toml");
+    for (from, to, needles) in [
+        (
+            "kp = 4.0",
+            "kq = 4.0",
+            vec!["three.toml", "controller.outer.kq", "unknown key"],
+        ),
+        (
+            "ks = 15.0",
+            "ks = -1.0",
+            vec!["three.toml", "controller.inner", "positive"],
+        ),
+        (
+            "cutoff_hz = 5.0",
+            "cutoff_hz = 900.0",
+            vec!["three.toml", "controller.filter.cutoff_hz", "900"],
+        ),
+        (
+            "kp = 4.0",
+            "kp = [4.0, 4.0]",
+            vec!["controller.outer.kp", "2 entries", "expected 9"],
+        ),
+    ] {
+        let t = three.replacen(from, to, 1);
+        let (m, f) = load_str(&t, "three.toml").unwrap();
+        let e = cascade_params(&f, &m, 1e-3, "three.toml").unwrap_err().to_string();
+        for n in needles {
+            assert!(e.contains(n), "`{n}` not in: {e}");
+        }
+    }
+}

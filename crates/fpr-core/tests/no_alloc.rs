@@ -105,5 +105,20 @@ fn model_evaluation_does_not_allocate() {
             }
         });
         assert_eq!(n, 0, "{name} evaluation allocated {n} times");
+        // One full two-drone controller tick (full + planar models, both loops).
+        use fpr_core::control::two_drone::{self, TwoDroneParams, TwoDroneSetpoint, TwoDroneState};
+        let p = TwoDroneParams::thesis(&two, 1e-3).unwrap();
+        let mut ts = TwoDroneState::new(&two);
+        let hover = [0.0, 0.0, 1.2, 0.0, 0.0, -1.0472, 2.0944, -1.0472, 3.1416, 0.0];
+        let sp = TwoDroneSetpoint {
+            q: [0.0, 1.2, 0.856, 1.2],
+            ..Default::default()
+        };
+        let n = allocations(|| {
+            for _ in 0..10 {
+                std::hint::black_box(two_drone::step(&p, &two, &mut ts, &sp, &hover, &qd2, 1e-3));
+            }
+        });
+        assert_eq!(n, 0, "{name} two-drone tick allocated {n} times");
     }
 }

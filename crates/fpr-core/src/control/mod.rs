@@ -13,3 +13,4 @@ pub mod rotor_command;
 pub mod sliding_mode;
 pub mod thrust_direction;
 pub mod trajectory;
+pub mod two_drone;

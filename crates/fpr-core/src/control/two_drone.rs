@@ -1,0 +1,645 @@
+//! Controller of the two-drone robot with the extra pivot on drone 2 (§3.2.5–§3.2.6,
+//! Fig. 3.20), one tick = estimate + setpoint + `dt` → rotor speeds:
+//!
+//! 1. **outer loop in drone coordinates** `q_x = [y_1 z_1 y_2 z_2]` (joint points
+//!    `O_1`, `O_3` in the vertical plane, E3.58–E3.61): PID or the adaptive law of
+//!    §2.4.5 on `q_x`, `ν = M_t J_p⁻¹(ν_x − J̇_p q̇_p) + c_t`, `ν_J = (J_{p,α}ᵀ)⁺ ν`.
+//!    For the adaptive law in `q_x` the Lyapunov argument of E2.55–E2.65 gives
+//!    `dα̂_i/dt = γ σ_xᵀ J_p M_t⁻¹ J_{v,i}ᵀ R_{r,i} f̄_i` (re-derived; `J_p` maps `q̇_p` to `q̇_x`);
+//! 2. **lateral control** (E3.62–E3.68): PD laws on `x_G` and `ψ` give the drones'
+//!    lateral forces `f_{x,1}, f_{x,2}`; when the drones come close (horizontal
+//!    distance of their centres of mass below `handover_far`) the `ψ` share of the
+//!    lateral forces fades out with the smooth step `Q_s(r) = 35r⁴ − 84r⁵ + 70r⁶ − 20r⁷`
+//!    (E5.12's) and drag moments take over: `ψ` stays a row of the attitude inverse
+//!    model with `ψ̈^d = ν_ψ`, so the moments supply exactly what the lateral forces
+//!    do not (≈ nothing far apart, everything close) — one continuous law;
+//! 3. **thrust and angles** per drone from `[f_x, ν_y, ν_z]` (E3.69–E3.70, re-derived
+//!    in [`super::thrust_direction::planar_thrust_direction`]);
+//! 4. Butterworth filters on `θ_i^d` and `φ_i^d` (thesis: 4th order 1 Hz and 3rd order 3 Hz);
+//! 5. **inner loop**: sliding mode on the angle rows of `q_a` and the attitude inverse
+//!    model with the thrust coupling (E3.57) `m = A_m⁺(ν_a − Ψ M⁻¹ J_vᵀ f + Ψ M⁻¹ c)`;
+//! 6. rotor speeds with prioritised saturation.
+//!
+//! The model must be a two-drone robot (coordinates `q2`, `q3`, two rigid drones, a
+//! planar passive model `[y z φ q2]` with force axes `y, z`) whose attitude rows are
+//! named `theta1, phi1, phi2, theta2` and, optionally, `psi`.
+
+use super::adaptive::{self, AdaptiveState};
+use super::butterworth::{Butterworth, FilterState};
+use super::cascade::OuterLaw;
+use super::pid::{self, PidState};
+use super::rotor_command::{RotorCommand, rotor_speeds};
+use super::sliding_mode::{self, SlidingModeParams, SlidingModeState};
+use super::thrust_direction::planar_thrust_direction;
+use crate::data::Data;
+use crate::fmath::{abs, atan2, cos, sin};
+use crate::linalg::{PinvReport, PseudoInverse, cholesky, cholesky_solve_vec};
+use crate::model::Model;
+use crate::{decoupled, full_model, kinematics};
+use nalgebra::{DMatrix, DVector, Vector3};
+
+/// Why two-drone controller parameters were refused.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TwoDroneParamsError {
+    /// The model is not a two-drone robot with the expected coordinates and rows.
+    UnsupportedModel(&'static str),
+    /// A vector has the wrong length: `(name, expected, got)`.
+    Length(&'static str, usize, usize),
+    /// A gain or limit is invalid.
+    Invalid(&'static str),
+}
+
+impl core::fmt::Display for TwoDroneParamsError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::UnsupportedModel(w) => write!(f, "not a two-drone robot with the extra pivot: {w}"),
+            Self::Length(n, e, g) => write!(f, "`{n}` has {g} entries, the controller needs {e}"),
+            Self::Invalid(w) => f.write_str(w),
+        }
+    }
+}
+
+impl core::error::Error for TwoDroneParamsError {}
+
+/// Gains of the lateral laws (§3.2.6) and of the hand-over.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LateralParams {
+    /// `k_{p,x}`, 1/s².
+    pub kp_x: f64,
+    /// `k_{d,x}`, 1/s.
+    pub kd_x: f64,
+    /// `k_{p,ψ}`, 1/s².
+    pub kp_psi: f64,
+    /// `k_{d,ψ}`, 1/s.
+    pub kd_psi: f64,
+    /// Horizontal distance between the drones' centres of mass below which `ψ` is
+    /// controlled by drag moments only, m.
+    pub handover_close: f64,
+    /// Distance above which `ψ` is controlled by lateral forces only, m.
+    pub handover_far: f64,
+}
+
+impl LateralParams {
+    /// Thesis gains (§3.2.7, §4.3.1); hand-over between 0.2 m and 0.4 m (not in the
+    /// thesis, which gives no numbers).
+    pub fn thesis() -> Self {
+        Self {
+            kp_x: 1.0,
+            kd_x: 2.0,
+            kp_psi: 2.0,
+            kd_psi: 3.0,
+            handover_close: 0.2,
+            handover_far: 0.4,
+        }
+    }
+}
+
+/// Controller constants.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TwoDroneParams {
+    /// Outer law on `q_x` (4 coordinates).
+    pub outer: OuterLaw,
+    /// Lateral laws.
+    pub lateral: LateralParams,
+    /// Sliding-mode gains on `[θ_1, φ_1, φ_2, θ_2]`.
+    pub inner: SlidingModeParams,
+    /// Filter on `θ_1^d, θ_2^d`.
+    pub filter_theta: Butterworth,
+    /// Filter on `φ_1^d, φ_2^d`.
+    pub filter_phi: Butterworth,
+    /// Smallest accepted vertical force per drone, N.
+    pub min_vertical_thrust: f64,
+    /// Workspace of the setpoint `q_x^d`, lower bounds, m.
+    pub q_min: [f64; 4],
+    /// Workspace of the setpoint `q_x^d`, upper bounds, m.
+    pub q_max: [f64; 4],
+}
+
+impl TwoDroneParams {
+    /// The gains of §3.2.7 (adaptive outer loop `λ_p, λ_i, k_σ, γ = 2, 0.5, 3, 0.01`;
+    /// inner `Λ, Λ_i, K_s = 10, 2, 20`, `ε = 1.33`; filters 4th order 1 Hz on θ, 3rd
+    /// order 3 Hz on φ); minimum vertical force 1 N; unbounded workspace.
+    pub fn thesis(model: &Model, dt: f64) -> Result<Self, TwoDroneParamsError> {
+        let p = Self {
+            outer: OuterLaw::Adaptive(super::adaptive::AdaptiveParams::thesis()),
+            lateral: LateralParams::thesis(),
+            inner: SlidingModeParams::uniform(4, 10.0, 2.0, 20.0, 1.33),
+            filter_theta: Butterworth::new(4, 1.0, dt).map_err(|_| TwoDroneParamsError::Invalid("filter design"))?,
+            filter_phi: Butterworth::new(3, 3.0, dt).map_err(|_| TwoDroneParamsError::Invalid("filter design"))?,
+            min_vertical_thrust: 1.0,
+            q_min: [f64::NEG_INFINITY; 4],
+            q_max: [f64::INFINITY; 4],
+        };
+        p.validate(model)?;
+        Ok(p)
+    }
+
+    /// Checks the parameters and the model.
+    pub fn validate(&self, model: &Model) -> Result<(), TwoDroneParamsError> {
+        Layout::of(model)?;
+        match &self.outer {
+            OuterLaw::Pid(g) => {
+                if g.len() != 4 {
+                    return Err(TwoDroneParamsError::Length("outer gains", 4, g.len()));
+                }
+                g.validate().map_err(TwoDroneParamsError::Invalid)?;
+            }
+            OuterLaw::Adaptive(a) => a.validate().map_err(TwoDroneParamsError::Invalid)?,
+        }
+        if self.inner.len() != 4 {
+            return Err(TwoDroneParamsError::Length("inner gains", 4, self.inner.len()));
+        }
+        self.inner.validate().map_err(TwoDroneParamsError::Invalid)?;
+        let l = &self.lateral;
+        let ok = |x: f64| x.is_finite() && x > 0.0;
+        if !(ok(l.kp_x) && ok(l.kd_x) && ok(l.kp_psi) && ok(l.kd_psi)) {
+            return Err(TwoDroneParamsError::Invalid("lateral gains must be positive"));
+        }
+        if !(l.handover_close >= 0.0 && l.handover_far > l.handover_close && l.handover_far.is_finite()) {
+            return Err(TwoDroneParamsError::Invalid(
+                "hand-over distances must satisfy 0 <= close < far",
+            ));
+        }
+        if !(self.min_vertical_thrust > 0.0 && self.min_vertical_thrust.is_finite()) {
+            return Err(TwoDroneParamsError::Invalid("min_vertical_thrust must be positive"));
+        }
+        if (0..4).any(|i| !(self.q_min[i] <= self.q_max[i])) {
+            return Err(TwoDroneParamsError::Invalid(
+                "workspace bounds must satisfy q_min <= q_max",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Indices the controller needs, read from the model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Layout {
+    /// Attitude rows of θ1, φ1, φ2, θ2.
+    rows: [usize; 4],
+    /// Attitude row of ψ, if the model has one.
+    psi_row: Option<usize>,
+    /// Coordinate indices of ψ.
+    psi: usize,
+    /// Whether each drone's joint frame is reversed (thrust along −z).
+    reversed: [bool; 2],
+}
+
+impl Layout {
+    fn of(model: &Model) -> Result<Self, TwoDroneParamsError> {
+        let u = TwoDroneParamsError::UnsupportedModel;
+        if model.n_drones() != 2 || model.n_spherical() != 0 {
+            return Err(u("two rigid drones are needed"));
+        }
+        if model.force_axes != [1, 2] || model.np() != 4 {
+            return Err(u("the passive model must be planar: q_p = [y z φ q2], force axes y, z"));
+        }
+        let row = |n: &str| model.attitude_names.iter().position(|x| x == n);
+        let rows = [row("theta1"), row("phi1"), row("phi2"), row("theta2")];
+        if rows.iter().any(|r| r.is_none()) {
+            return Err(u("attitude rows theta1, phi1, phi2, theta2 are required"));
+        }
+        let psi = model.coordinate_index("psi").ok_or(u("coordinate psi is required"))?;
+        let layout = crate::two_drone::Layout::from_model(model).ok_or(u("not a two-drone (Biglide) layout"))?;
+        Ok(Self {
+            rows: rows.map(|r| r.unwrap_or(0)),
+            psi_row: row("psi"),
+            psi,
+            reversed: [layout.c[0][(2, 2)] < 0.0, layout.c[1][(2, 2)] < 0.0],
+        })
+    }
+}
+
+/// Setpoint of one tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TwoDroneSetpoint {
+    /// `q_x^d = [y_1, z_1, y_2, z_2]` (joint points in the plane), m.
+    pub q: [f64; 4],
+    /// `q̇_x^d`, m/s.
+    pub qd: [f64; 4],
+    /// `q̈_x^d`, m/s².
+    pub qdd: [f64; 4],
+    /// `x_G^d`, m (normally 0: the plane of the robot).
+    pub x_g: f64,
+    /// `ψ^d`, rad.
+    pub psi: f64,
+    /// `ψ̇^d`, rad/s.
+    pub psi_d: f64,
+    /// `ψ̈^d`, rad/s².
+    pub psi_dd: f64,
+}
+
+/// Flags raised during the last tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct TwoDroneFlags {
+    /// Invalid input (non-finite, wrong length, `dt ≤ 0`, model not evaluable): command held.
+    pub invalid_input: bool,
+    /// Setpoint clamped to the workspace.
+    pub setpoint_clamped: bool,
+    /// A desired vertical force was raised to the minimum.
+    pub vertical_thrust_clamped: bool,
+    /// A rotor limit was active.
+    pub rotor_saturated: bool,
+    /// `J_p` ill-conditioned (arms nearly aligned, `q_2 ≈ kπ`).
+    pub near_singular: bool,
+}
+
+/// Internal signals of the last tick.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct TwoDroneStatus {
+    /// `q_x` (measured through the model), m.
+    pub q_x: [f64; 4],
+    /// `e_x = q_x − q_x^d`, m.
+    pub e_x: [f64; 4],
+    /// `ė_x`, m/s.
+    pub ed_x: [f64; 4],
+    /// Outer sliding variable (adaptive law), m/s.
+    pub sigma_x: [f64; 4],
+    /// `ν_x`, m/s².
+    pub nu_x: [f64; 4],
+    /// `ν` (generalized forces on `q_p`).
+    pub nu: [f64; 4],
+    /// `ν_J` (in-plane forces at `O_1`, `O_3`: `[y_1, z_1, y_2, z_2]`), N.
+    pub nu_j: [f64; 4],
+    /// Lateral forces `f_{x,1}, f_{x,2}`, N.
+    pub f_x: [f64; 2],
+    /// Lateral share of the ψ control (1: lateral forces only, 0: drag moments only).
+    pub handover: f64,
+    /// `x_G`, m, and `ẋ_G`, m/s.
+    pub x_g: [f64; 2],
+    /// `ψ − ψ^d` (wrapped), rad.
+    pub e_psi: f64,
+    /// `ν_ψ`, rad/s².
+    pub nu_psi: f64,
+    /// Desired thrusts along the rotor axes, N.
+    pub thrust_desired: [f64; 2],
+    /// Thrusts after saturation, N.
+    pub thrust: [f64; 2],
+    /// Unfiltered `[θ_1^d, φ_1^d, φ_2^d, θ_2^d]`, rad.
+    pub qa_desired_raw: [f64; 4],
+    /// Filtered `q_a^d`, rad.
+    pub qa_desired: [f64; 4],
+    /// `q̇_a^d`, rad/s.
+    pub qa_desired_rate: [f64; 4],
+    /// `q̈_a^d`, rad/s².
+    pub qa_desired_accel: [f64; 4],
+    /// `e_a` (wrapped), rad.
+    pub e_a: [f64; 4],
+    /// Sliding variables, rad/s.
+    pub sigma_a: [f64; 4],
+    /// Moments per drone at `D` in `F_d`, N·m.
+    pub moment: [[f64; 3]; 2],
+    /// `α̂_1, α̂_2`.
+    pub alpha_hat: [f64; 2],
+    /// Rotor commands.
+    pub rotors: [RotorCommand; 2],
+    /// Pseudo-inverse diagnostics of `ν_J`.
+    pub pinv: PinvReport,
+    /// Flags.
+    pub flags: TwoDroneFlags,
+}
+
+/// Controller state.
+#[derive(Debug, Clone)]
+pub struct TwoDroneState {
+    /// Model workspace.
+    pub data: Data,
+    layout: Option<Layout>,
+    pid: PidState,
+    adaptive: AdaptiveState,
+    smc: SlidingModeState,
+    filters: [FilterState; 4],
+    prev_raw: [f64; 4],
+    started: bool,
+    pinv_jp: PseudoInverse,
+    pinv_nu: PseudoInverse,
+    pinv_am: PseudoInverse,
+    jpt: DMatrix<f64>,
+    j_alpha: DMatrix<f64>,
+    amt: DMatrix<f64>,
+    v4: DVector<f64>,
+    w4: DVector<f64>,
+    nu4: DVector<f64>,
+    nuj4: DVector<f64>,
+    rhs_a: DVector<f64>,
+    moments: DVector<f64>,
+    f6: DVector<f64>,
+    tmp_q: DVector<f64>,
+    chol4: DMatrix<f64>,
+    /// Signals of the last tick.
+    pub status: TwoDroneStatus,
+}
+
+impl TwoDroneState {
+    /// State sized for `model`.
+    pub fn new(model: &Model) -> Self {
+        let na = model.psi.nrows();
+        let nq = model.nq();
+        let idle = |i: usize| {
+            let w = model.drones.get(i).map_or(0.0, |d| d.rotors.params.speed_min);
+            RotorCommand {
+                omega: [w; 4],
+                tilt_scale: 1.0,
+                yaw_scale: 1.0,
+                ..Default::default()
+            }
+        };
+        Self {
+            data: Data::new(model),
+            layout: Layout::of(model).ok(),
+            pid: PidState::new(4),
+            adaptive: AdaptiveState::new(4, 2),
+            smc: SlidingModeState::new(4),
+            filters: [FilterState::default(); 4],
+            prev_raw: [0.0; 4],
+            started: false,
+            pinv_jp: PseudoInverse::new(4, 4),
+            pinv_nu: PseudoInverse::new(4, 4),
+            pinv_am: PseudoInverse::new(6, na),
+            jpt: DMatrix::zeros(4, 4),
+            j_alpha: DMatrix::zeros(4, 4),
+            amt: DMatrix::zeros(6, na),
+            v4: DVector::zeros(4),
+            w4: DVector::zeros(4),
+            nu4: DVector::zeros(4),
+            nuj4: DVector::zeros(4),
+            rhs_a: DVector::zeros(na),
+            moments: DVector::zeros(6),
+            f6: DVector::zeros(6),
+            tmp_q: DVector::zeros(nq),
+            chol4: DMatrix::zeros(4, 4),
+            status: TwoDroneStatus {
+                alpha_hat: [1.0; 2],
+                rotors: [idle(0), idle(1)],
+                ..Default::default()
+            },
+        }
+    }
+
+    /// Clears integrators, filters and estimates.
+    pub fn reset(&mut self) {
+        self.pid.reset();
+        self.adaptive.reset();
+        self.smc.reset();
+        for f in &mut self.filters {
+            f.reset();
+        }
+        self.started = false;
+    }
+}
+
+fn wrap(a: f64) -> f64 {
+    atan2(sin(a), cos(a))
+}
+
+/// `Q_s(r) = 35r⁴ − 84r⁵ + 70r⁶ − 20r⁷` on `[0, 1]` (E5.12), C³ smooth step.
+pub fn smoothstep7(r: f64) -> f64 {
+    let r = r.clamp(0.0, 1.0);
+    let r4 = r * r * r * r;
+    r4 * (35.0 - 84.0 * r + 70.0 * r * r - 20.0 * r * r * r)
+}
+
+/// One control tick. `q`, `qd`: the robot's coordinates (length `n_q`). Returns the
+/// flags; rotor speeds are in `state.status.rotors`. No allocation, no panic.
+pub fn step(
+    p: &TwoDroneParams,
+    model: &Model,
+    s: &mut TwoDroneState,
+    sp: &TwoDroneSetpoint,
+    q: &[f64],
+    qd: &[f64],
+    dt: f64,
+) -> TwoDroneFlags {
+    let mut flags = TwoDroneFlags::default();
+    let nq = model.nq();
+    let Some(lay) = s.layout else {
+        flags.invalid_input = true;
+        s.status.flags = flags;
+        return flags;
+    };
+    let sp_ok =
+        sp.q.iter()
+            .chain(&sp.qd)
+            .chain(&sp.qdd)
+            .chain(&[sp.x_g, sp.psi, sp.psi_d, sp.psi_dd])
+            .all(|x| x.is_finite());
+    let ok = q.len() == nq
+        && qd.len() == nq
+        && dt.is_finite()
+        && dt > 0.0
+        && sp_ok
+        && q.iter().chain(qd).all(|x| x.is_finite());
+    if !ok || full_model::evaluate(model, &mut s.data, q, qd).is_err() {
+        flags.invalid_input = true;
+        s.status.flags = flags;
+        return flags;
+    }
+    // Decoupled planar model at the same kinematics (no second forward pass).
+    kinematics::joint_jacobians(model, &mut s.data);
+    decoupled::lumped_dynamics(model, &mut s.data, qd);
+    decoupled::passive_jacobian(model, &mut s.data);
+    if decoupled::drone_rotations(model, &mut s.data, &[]).is_err() {
+        flags.invalid_input = true;
+        s.status.flags = flags;
+        return flags;
+    }
+    let d = &s.data;
+    let st = &mut s.status;
+    // q_x, q̇_x = J_p q̇_p, and J̇_p q̇ (in-plane rows).
+    let mut jdqd = [0.0; 4];
+    for i in 0..2 {
+        st.q_x[2 * i] = d.joint_points[i][1];
+        st.q_x[2 * i + 1] = d.joint_points[i][2];
+        jdqd[2 * i] = d.joint_jdot_qdot[i][1];
+        jdqd[2 * i + 1] = d.joint_jdot_qdot[i][2];
+    }
+    let mut qx_ref = [0.0; 4];
+    let mut qdx_ref = [0.0; 4];
+    for k in 0..4 {
+        let mut v = 0.0;
+        for (c, &ci) in model.passive_coordinates.iter().enumerate() {
+            v += d.j_p[(k, c)] * qd[ci];
+        }
+        let c = sp.q[k].clamp(p.q_min[k], p.q_max[k]);
+        flags.setpoint_clamped |= c != sp.q[k];
+        qx_ref[k] = c;
+        qdx_ref[k] = if c != sp.q[k] { 0.0 } else { sp.qd[k] };
+        st.e_x[k] = st.q_x[k] - qx_ref[k];
+        st.ed_x[k] = v - qdx_ref[k];
+    }
+    match &p.outer {
+        OuterLaw::Pid(g) => {
+            pid::step(g, &mut s.pid, &st.e_x, &st.ed_x, &sp.qdd, dt, &mut st.nu_x);
+            st.sigma_x = [0.0; 4];
+        }
+        OuterLaw::Adaptive(g) => adaptive::outer_step(
+            g,
+            &mut s.adaptive,
+            &st.e_x,
+            &st.ed_x,
+            &sp.qdd,
+            dt,
+            &mut st.sigma_x,
+            &mut st.nu_x,
+        ),
+    }
+    // ν = M_t J_p⁻¹ (ν_x − J̇_p q̇_p) + c_t (E3.61).
+    s.jpt.tr_copy_from(&d.j_p);
+    for k in 0..4 {
+        s.v4[k] = st.nu_x[k] - jdqd[k];
+    }
+    let r1 = s.pinv_jp.solve_transpose(&s.jpt, &s.v4, &mut s.w4); // (J_pᵀᵀ)⁺ = J_p⁺
+    s.nu4.gemv(1.0, &d.m_t, &s.w4, 0.0);
+    s.nu4 += &d.c_t;
+    for k in 0..4 {
+        st.nu[k] = s.nu4[k];
+    }
+    // ν_J = (J_{p,α}ᵀ)⁺ ν.
+    s.j_alpha.copy_from(&d.j_p);
+    if matches!(p.outer, OuterLaw::Adaptive(_)) {
+        for i in 0..2 {
+            for r in 0..2 {
+                for c in 0..4 {
+                    s.j_alpha[(2 * i + r, c)] *= s.adaptive.alpha_hat[i];
+                }
+            }
+        }
+    }
+    st.pinv = s.pinv_nu.solve_transpose(&s.j_alpha, &s.nu4, &mut s.nuj4);
+    flags.near_singular = st.pinv.via_svd || r1.via_svd;
+    for k in 0..4 {
+        st.nu_j[k] = s.nuj4[k];
+    }
+    // Lateral laws (E3.62–E3.68) with the hand-over to drag moments.
+    let (m_t, g_pos, g_vel) = full_model::center_of_mass(model, d);
+    st.x_g = [g_pos[0], g_vel[0]];
+    let nu_xg = -p.lateral.kp_x * (g_pos[0] - sp.x_g) - p.lateral.kd_x * g_vel[0];
+    st.e_psi = wrap(q[lay.psi] - sp.psi);
+    st.nu_psi = sp.psi_dd - p.lateral.kp_psi * st.e_psi - p.lateral.kd_psi * (qd[lay.psi] - sp.psi_d);
+    let y1 = full_model::drone_center_of_mass(model, d, 0)[1];
+    let y2 = full_model::drone_center_of_mass(model, d, 1)[1];
+    let dist = abs(y2 - y1);
+    let l = &p.lateral;
+    st.handover = smoothstep7((dist - l.handover_close) / (l.handover_far - l.handover_close));
+    let arm = st.handover * (y2 - y1) / 4.0;
+    st.f_x = [
+        m_t * (nu_xg / 2.0 + arm * st.nu_psi),
+        m_t * (nu_xg / 2.0 - arm * st.nu_psi),
+    ];
+    // Thrust and angles per drone (E3.69–E3.70), then filters.
+    let mut raw = [0.0; 4];
+    for i in 0..2 {
+        let t = planar_thrust_direction(
+            st.f_x[i],
+            st.nu_j[2 * i],
+            st.nu_j[2 * i + 1],
+            lay.reversed[i],
+            p.min_vertical_thrust,
+        );
+        flags.vertical_thrust_clamped |= t.vertical_clamped;
+        st.thrust_desired[i] = t.thrust;
+        // q_a order: θ1, φ1, φ2, θ2.
+        if i == 0 {
+            raw[0] = t.theta;
+            raw[1] = t.phi;
+        } else {
+            raw[2] = t.phi;
+            raw[3] = t.theta;
+        }
+    }
+    for k in 0..4 {
+        // Unwrap against the previous raw value so the filters never see a 2π jump.
+        if s.started {
+            raw[k] = s.prev_raw[k] + wrap(raw[k] - s.prev_raw[k]);
+        }
+        s.prev_raw[k] = raw[k];
+        st.qa_desired_raw[k] = raw[k];
+        let filt = if k == 0 || k == 3 {
+            &p.filter_theta
+        } else {
+            &p.filter_phi
+        };
+        let o = filt.step(&mut s.filters[k], raw[k]);
+        st.qa_desired[k] = o.value;
+        st.qa_desired_rate[k] = o.rate;
+        st.qa_desired_accel[k] = o.accel;
+    }
+    s.started = true;
+    // Inner loop: sliding mode on the four angle rows, ψ row (if any) ν_ψ; E3.57.
+    let mut e_a = [0.0; 4];
+    let mut ed_a = [0.0; 4];
+    for (k, &row) in lay.rows.iter().enumerate() {
+        let (mut a, mut ad) = (0.0, 0.0);
+        for c in 0..nq {
+            a += model.psi[(row, c)] * q[c];
+            ad += model.psi[(row, c)] * qd[c];
+        }
+        e_a[k] = wrap(a - st.qa_desired[k]);
+        ed_a[k] = ad - st.qa_desired_rate[k];
+    }
+    st.e_a = e_a;
+    let mut nu_a = [0.0; 4];
+    sliding_mode::step(
+        &p.inner,
+        &mut s.smc,
+        0,
+        &e_a,
+        &ed_a,
+        &st.qa_desired_accel,
+        dt,
+        &mut st.sigma_a,
+        &mut nu_a,
+    );
+    for v in s.rhs_a.iter_mut() {
+        *v = 0.0;
+    }
+    for (k, &row) in lay.rows.iter().enumerate() {
+        s.rhs_a[row] = nu_a[k];
+    }
+    if let Some(r) = lay.psi_row {
+        s.rhs_a[r] = st.nu_psi;
+    }
+    // rhs = ν_a − Ψ M⁻¹ J_vᵀ f + Ψ M⁻¹ c, f = thrusts along each rotor axis.
+    s.f6.fill(0.0);
+    s.f6[2] = st.thrust_desired[0];
+    s.f6[5] = st.thrust_desired[1];
+    s.tmp_q.gemv(1.0, &d.minv_jvt, &s.f6, 0.0);
+    s.tmp_q -= &d.minv_c;
+    s.rhs_a.gemv(-1.0, &model.psi, &s.tmp_q, 1.0);
+    s.amt.tr_copy_from(&d.a_m);
+    s.pinv_am.solve_transpose(&s.amt, &s.rhs_a, &mut s.moments); // A_m⁺ rhs
+    for i in 0..2 {
+        let m = Vector3::new(s.moments[3 * i], s.moments[3 * i + 1], s.moments[3 * i + 2]);
+        st.moment[i] = [m[0], m[1], m[2]];
+        let cmd = rotor_speeds(&model.drones[i].rotors, st.thrust_desired[i], &m);
+        flags.rotor_saturated |= cmd.saturated();
+        st.thrust[i] = cmd.thrust;
+        st.rotors[i] = cmd;
+    }
+    // Adaptation: dα̂_i/dt = γ f̄_i R_{r,i}ᵀ J_{v,i} M_t⁻¹ J_pᵀ σ_x.
+    if let OuterLaw::Adaptive(g) = &p.outer {
+        if cholesky(&d.m_t, &mut s.chol4).is_ok() {
+            for k in 0..4 {
+                s.v4[k] = st.sigma_x[k];
+            }
+            s.w4.gemv_tr(1.0, &d.j_p, &s.v4, 0.0);
+            cholesky_solve_vec(&s.chol4, &mut s.w4);
+            let mut rates = [0.0; 2];
+            for i in 0..2 {
+                let mut acc = 0.0;
+                for r in 0..2 {
+                    let mut jw = 0.0;
+                    for c in 0..4 {
+                        jw += d.j_p[(2 * i + r, c)] * s.w4[c];
+                    }
+                    acc += d.r_r[(2 * i + r, i)] * jw;
+                }
+                rates[i] = acc * st.thrust[i];
+            }
+            adaptive::adapt(g, &mut s.adaptive, &rates, dt);
+        }
+        st.alpha_hat = [s.adaptive.alpha_hat[0], s.adaptive.alpha_hat[1]];
+    }
+    st.flags = flags;
+    flags
+}
