@@ -109,7 +109,8 @@ fn model_evaluation_does_not_allocate() {
         use fpr_core::control::two_drone::{self, TwoDroneParams, TwoDroneSetpoint, TwoDroneState};
         let p = TwoDroneParams::thesis(&two, 1e-3).unwrap();
         let mut ts = TwoDroneState::new(&two);
-        let hover = [0.0, 0.0, 1.2, 0.0, 0.0, -1.0472, 2.0944, -1.0472, 3.1416, 0.0];
+        use std::f64::consts::PI;
+        let hover = [0.0, 0.0, 1.2, 0.0, 0.0, -PI / 3.0, 2.0 * PI / 3.0, -PI / 3.0, PI, 0.0];
         let sp = TwoDroneSetpoint {
             q: [0.0, 1.2, 0.856, 1.2],
             ..Default::default()

@@ -30,7 +30,7 @@ fn accel(m: &Model, d: &mut Data, q: &[f64], qd: &[f64], omega: &[[f64; 4]; 2], 
     d.m.clone().cholesky().unwrap().solve(&(d.j.transpose() * w - &d.c))
 }
 
-fn rk4(m: &Model, d: &mut Data, q: &mut Vec<f64>, qd: &mut Vec<f64>, omega: &[[f64; 4]; 2], kt: f64, dt: f64) {
+fn rk4(m: &Model, d: &mut Data, q: &mut [f64], qd: &mut [f64], omega: &[[f64; 4]; 2], kt: f64, dt: f64) {
     let n = q.len();
     let a1 = accel(m, d, q, qd, omega, kt);
     let q2: Vec<f64> = (0..n).map(|i| q[i] + 0.5 * dt * qd[i]).collect();
