@@ -173,3 +173,55 @@ fn refusals() {
         Err(TrajectoryError::NonFinite(1))
     );
 }
+
+#[test]
+fn thesis_trajectory_files_load_and_respect_their_workspaces() {
+    let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../trajectories");
+    let load = |f: &str| fpr_core::parse::load_trajectory(dir.join(f)).unwrap_or_else(|e| panic!("{e}"));
+    let t = load("three_drones_17s.toml");
+    assert_eq!((t.trajectory.span(), t.trajectory.dim()), ((0.0, 17.0), 9));
+    let mut o = vec![[0.0; 6]; 9];
+    for k in 0..=1700 {
+        t.trajectory.eval(k as f64 * 0.01, &mut o);
+        for leg in 6..9 {
+            assert!(
+                (-std::f64::consts::FRAC_PI_2..-0.1).contains(&o[leg][0]),
+                "leg {leg} leaves the singularity-free box"
+            );
+        }
+    }
+    for (f, span, reach) in [
+        ("two_drones_60s.toml", (0.0, 60.0), (0.0, 1.712)),
+        ("experiment_54s.toml", (0.0, 76.0), (0.5, 1.212)),
+        ("experiment_34s.toml", (0.0, 56.0), (0.5, 1.212)),
+        ("experiment_26s.toml", (0.0, 48.0), (0.5, 1.212)),
+    ] {
+        let t = load(f);
+        assert_eq!((t.trajectory.span(), t.coordinates.len()), (span, 4), "{f}");
+        let mut o = vec![[0.0; 6]; 4];
+        for k in 0..=(span.1 * 10.0) as usize {
+            t.trajectory.eval(k as f64 * 0.1, &mut o);
+            let dist = ((o[2][0] - o[0][0]).powi(2) + (o[3][0] - o[1][0]).powi(2)).sqrt();
+            assert!(
+                dist > reach.0 + 0.15 && dist < reach.1 - 0.1,
+                "{f}: drones {dist} m apart at {} s",
+                k as f64 * 0.1
+            );
+        }
+    }
+    // Errors name the file and the field.
+    let bad =
+        "name = \"x\"\ncoordinates = [\"a\"]\n[[waypoint]]\nt = 1.0\nq = [0.0]\n[[waypoint]]\nt = 0.5\nq = [1.0]\n";
+    let e = fpr_core::parse::parse_trajectory(bad, "bad.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("bad.toml") && e.contains("waypoint[1].t") && e.contains("0.5"),
+        "{e}"
+    );
+    let bad = "name = \"x\"\ncoordinates = [\"a\", \"b\"]\n[[waypoint]]\nt = 0.0\nq = [0.0, 1.0, 2.0]\n";
+    let e = fpr_core::parse::parse_trajectory(bad, "bad.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("waypoint[0].q") && e.contains("expected 2"), "{e}");
+}
