@@ -105,7 +105,8 @@ fn fly(name: &str, kt_scale: f64, seconds: f64, excite: bool) -> (f64, f64, f64,
     let mut s = TwoDroneState::new(&m);
     let mut d = data(&m);
     let mut q = hover_q();
-    let mut qd = vec![0.0; 10];
+    q.truncate(m.nq());
+    let mut qd = vec![0.0; m.nq()];
     full_model::evaluate(&m, &mut d, &q, &qd).unwrap();
     let o = [
         fpr_core::kinematics::body_point(&d, m.drones[0].joint_body, &m.drones[0].joint_point),
@@ -160,7 +161,7 @@ fn fly(name: &str, kt_scale: f64, seconds: f64, excite: bool) -> (f64, f64, f64,
 
 #[test]
 fn two_drone_controller_stabilises_the_full_model_from_level_drones() {
-    for name in ["two_drones_sim", "two_drones_prototype"] {
+    for name in ["two_drones_sim", "two_drones_prototype", "two_drones_nopivot"] {
         let (e, xg, psi, _) = fly(name, 1.0, 25.0, false);
         assert!(e < 5e-3, "{name}: |e_x| up to {e} over the last 3 s");
         assert!(xg < 5e-3 && psi < 5e-3, "{name}: x_G {xg}, ψ {psi}");

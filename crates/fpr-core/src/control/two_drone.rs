@@ -1,12 +1,16 @@
-//! Controller of the two-drone robot with the extra pivot on drone 2 (§3.2.5–§3.2.6,
-//! Fig. 3.20), one tick = estimate + setpoint + `dt` → rotor speeds:
+//! Controller of the two-drone robot (§3.2.5–§3.2.6, Fig. 3.18 and 3.20), with or
+//! without the extra pivot on drone 2; one tick = estimate + setpoint + `dt` → rotor
+//! speeds:
 //!
 //! 1. **outer loop in drone coordinates** `q_x = [y_1 z_1 y_2 z_2]` (joint points
 //!    `O_1`, `O_3` in the vertical plane, E3.58–E3.61): PID or the adaptive law of
 //!    §2.4.5 on `q_x`, `ν = M_t J_p⁻¹(ν_x − J̇_p q̇_p) + c_t`, `ν_J = (J_{p,α}ᵀ)⁺ ν`.
 //!    For the adaptive law in `q_x` the Lyapunov argument of E2.55–E2.65 gives
 //!    `dα̂_i/dt = γ σ_xᵀ J_p M_t⁻¹ J_{v,i}ᵀ R_{r,i} f̄_i` (re-derived; `J_p` maps `q̇_p` to `q̇_x`);
-//! 2. **lateral control** (E3.62–E3.68): PD laws on `x_G` and `ψ` give the drones'
+//! 2. **lateral control** — without the pivot, `x_G` through the common pitch
+//!    `θ^d = asin(m_t ν_{xG} / Σ vertical forces)` (E3.52, E3.55–E3.56; the printed E3.56
+//!    divides by `m_t` instead of multiplying) and `ψ` by the drag moments; with the
+//!    pivot (E3.62–E3.68), PD laws on `x_G` and `ψ` give the drones'
 //!    lateral forces `f_{x,1}, f_{x,2}`; when the drones come close (horizontal
 //!    distance of their centres of mass below `handover_far`) the `ψ` share of the
 //!    lateral forces fades out with the smooth step `Q_s(r) = 35r⁴ − 84r⁵ + 70r⁶ − 20r⁷`
@@ -22,7 +26,8 @@
 //!
 //! The model must be a two-drone robot (coordinates `q2`, `q3`, two rigid drones, a
 //! planar passive model `[y z φ q2]` with force axes `y, z`) whose attitude rows are
-//! named `theta1, phi1, phi2, theta2` and, optionally, `psi`.
+//! named `theta1, phi1, phi2, theta2` (+ optional `psi`) with the pivot, or `psi,
+//! theta, phi1, phi2` without it.
 
 use super::adaptive::{self, AdaptiveState};
 use super::butterworth::{Butterworth, FilterState};
@@ -32,7 +37,7 @@ use super::rotor_command::{RotorCommand, rotor_speeds};
 use super::sliding_mode::{self, SlidingModeParams, SlidingModeState};
 use super::thrust_direction::planar_thrust_direction;
 use crate::data::Data;
-use crate::fmath::{abs, atan2, cos, sin};
+use crate::fmath::{abs, asin, atan2, cos, sin};
 use crate::linalg::{PinvReport, PseudoInverse, cholesky, cholesky_solve_vec};
 use crate::model::Model;
 use crate::{decoupled, full_model, kinematics};
@@ -101,7 +106,8 @@ pub struct TwoDroneParams {
     pub outer: OuterLaw,
     /// Lateral laws.
     pub lateral: LateralParams,
-    /// Sliding-mode gains on `[θ_1, φ_1, φ_2, θ_2]`.
+    /// Sliding-mode gains, one per angle row of the model other than `ψ`, in the
+    /// model's order (`θ_1, φ_1, φ_2, θ_2` with the pivot; `θ, φ_1, φ_2` without).
     pub inner: SlidingModeParams,
     /// Filter on `θ_1^d, θ_2^d`.
     pub filter_theta: Butterworth,
@@ -120,10 +126,11 @@ impl TwoDroneParams {
     /// inner `Λ, Λ_i, K_s = 10, 2, 20`, `ε = 1.33`; filters 4th order 1 Hz on θ, 3rd
     /// order 3 Hz on φ); minimum vertical force 1 N; unbounded workspace.
     pub fn thesis(model: &Model, dt: f64) -> Result<Self, TwoDroneParamsError> {
+        let n_angles = Layout::of(model)?.n_angles;
         let p = Self {
             outer: OuterLaw::Adaptive(super::adaptive::AdaptiveParams::thesis()),
             lateral: LateralParams::thesis(),
-            inner: SlidingModeParams::uniform(4, 10.0, 2.0, 20.0, 1.33),
+            inner: SlidingModeParams::uniform(n_angles, 10.0, 2.0, 20.0, 1.33),
             filter_theta: Butterworth::new(4, 1.0, dt).map_err(|_| TwoDroneParamsError::Invalid("filter design"))?,
             filter_phi: Butterworth::new(3, 3.0, dt).map_err(|_| TwoDroneParamsError::Invalid("filter design"))?,
             min_vertical_thrust: 1.0,
@@ -136,7 +143,7 @@ impl TwoDroneParams {
 
     /// Checks the parameters and the model.
     pub fn validate(&self, model: &Model) -> Result<(), TwoDroneParamsError> {
-        Layout::of(model)?;
+        let n_angles = Layout::of(model)?.n_angles;
         match &self.outer {
             OuterLaw::Pid(g) => {
                 if g.len() != 4 {
@@ -146,8 +153,8 @@ impl TwoDroneParams {
             }
             OuterLaw::Adaptive(a) => a.validate().map_err(TwoDroneParamsError::Invalid)?,
         }
-        if self.inner.len() != 4 {
-            return Err(TwoDroneParamsError::Length("inner gains", 4, self.inner.len()));
+        if self.inner.len() != n_angles {
+            return Err(TwoDroneParamsError::Length("inner gains", n_angles, self.inner.len()));
         }
         self.inner.validate().map_err(TwoDroneParamsError::Invalid)?;
         let l = &self.lateral;
@@ -172,17 +179,36 @@ impl TwoDroneParams {
     }
 }
 
+/// What an attitude row of the model controls.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Angle {
+    /// Drone 1's pitch (pivot robot).
+    Theta1,
+    /// Drone 2's pitch about its pivot.
+    Theta2,
+    /// The common pitch of both drones (no pivot, E3.17).
+    Theta,
+    /// Drone 1's roll in the plane.
+    Phi1,
+    /// Drone 2's roll in the plane.
+    Phi2,
+}
+
 /// Indices the controller needs, read from the model.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Layout {
-    /// Attitude rows of θ1, φ1, φ2, θ2.
-    rows: [usize; 4],
+    /// Controlled angle rows (sliding mode), in the model's row order.
+    angles: [(usize, Angle); 4],
+    /// Number of valid entries of `angles`.
+    n_angles: usize,
     /// Attitude row of ψ, if the model has one.
     psi_row: Option<usize>,
-    /// Coordinate indices of ψ.
+    /// Coordinate index of ψ.
     psi: usize,
     /// Whether each drone's joint frame is reversed (thrust along −z).
     reversed: [bool; 2],
+    /// Drone 2 has the extra pivot (lateral-force control of x_G and ψ).
+    pivot: bool,
 }
 
 impl Layout {
@@ -194,18 +220,50 @@ impl Layout {
         if model.force_axes != [1, 2] || model.np() != 4 {
             return Err(u("the passive model must be planar: q_p = [y z φ q2], force axes y, z"));
         }
-        let row = |n: &str| model.attitude_names.iter().position(|x| x == n);
-        let rows = [row("theta1"), row("phi1"), row("phi2"), row("theta2")];
-        if rows.iter().any(|r| r.is_none()) {
-            return Err(u("attitude rows theta1, phi1, phi2, theta2 are required"));
+        let mut angles = [(0, Angle::Phi1); 4];
+        let mut n_angles = 0;
+        let mut psi_row = None;
+        for (r, name) in model.attitude_names.iter().enumerate() {
+            let a = match name.as_str() {
+                "theta1" => Angle::Theta1,
+                "theta2" => Angle::Theta2,
+                "theta" => Angle::Theta,
+                "phi1" => Angle::Phi1,
+                "phi2" => Angle::Phi2,
+                "psi" => {
+                    psi_row = Some(r);
+                    continue;
+                }
+                _ => return Err(u("attitude rows must be theta1/theta2 or theta, phi1, phi2 and psi")),
+            };
+            if n_angles == 4 || angles[..n_angles].iter().any(|(_, b)| *b == a) {
+                return Err(u("an attitude row is repeated"));
+            }
+            angles[n_angles] = (r, a);
+            n_angles += 1;
+        }
+        let has = |a: Angle| angles[..n_angles].iter().any(|(_, b)| *b == a);
+        let pivot = has(Angle::Theta1) && has(Angle::Theta2) && !has(Angle::Theta);
+        let plain = has(Angle::Theta) && !has(Angle::Theta1) && !has(Angle::Theta2);
+        if !(has(Angle::Phi1) && has(Angle::Phi2) && (pivot || plain)) {
+            return Err(u(
+                "attitude rows: theta1, phi1, phi2, theta2 (pivot) or theta, phi1, phi2 (no pivot)",
+            ));
+        }
+        if plain && psi_row.is_none() {
+            return Err(u(
+                "without the pivot, ψ must be an attitude row (drag-moment yaw control)",
+            ));
         }
         let psi = model.coordinate_index("psi").ok_or(u("coordinate psi is required"))?;
         let layout = crate::two_drone::Layout::from_model(model).ok_or(u("not a two-drone (Biglide) layout"))?;
         Ok(Self {
-            rows: rows.map(|r| r.unwrap_or(0)),
-            psi_row: row("psi"),
+            angles,
+            n_angles,
+            psi_row,
             psi,
             reversed: [layout.c[0][(2, 2)] < 0.0, layout.c[1][(2, 2)] < 0.0],
+            pivot,
         })
     }
 }
@@ -275,7 +333,7 @@ pub struct TwoDroneStatus {
     pub thrust_desired: [f64; 2],
     /// Thrusts after saturation, N.
     pub thrust: [f64; 2],
-    /// Unfiltered `[θ_1^d, φ_1^d, φ_2^d, θ_2^d]`, rad.
+    /// Unfiltered desired angles of the angle rows (model order), rad.
     pub qa_desired_raw: [f64; 4],
     /// Filtered `q_a^d`, rad.
     pub qa_desired: [f64; 4],
@@ -510,24 +568,32 @@ pub fn step(
     for k in 0..4 {
         st.nu_j[k] = s.nuj4[k];
     }
-    // Lateral laws (E3.62–E3.68) with the hand-over to drag moments.
+    // Lateral laws: with the pivot, lateral forces for x_G and ψ (E3.62–E3.68) with
+    // the hand-over to drag moments; without it, x_G through θ (E3.55–E3.56) and ψ by
+    // drag moments.
     let (m_t, g_pos, g_vel) = full_model::center_of_mass(model, d);
     st.x_g = [g_pos[0], g_vel[0]];
     let nu_xg = -p.lateral.kp_x * (g_pos[0] - sp.x_g) - p.lateral.kd_x * g_vel[0];
     st.e_psi = wrap(q[lay.psi] - sp.psi);
     st.nu_psi = sp.psi_dd - p.lateral.kp_psi * st.e_psi - p.lateral.kd_psi * (qd[lay.psi] - sp.psi_d);
-    let y1 = full_model::drone_center_of_mass(model, d, 0)[1];
-    let y2 = full_model::drone_center_of_mass(model, d, 1)[1];
-    let dist = abs(y2 - y1);
-    let l = &p.lateral;
-    st.handover = smoothstep7((dist - l.handover_close) / (l.handover_far - l.handover_close));
-    let arm = st.handover * (y2 - y1) / 4.0;
-    st.f_x = [
-        m_t * (nu_xg / 2.0 + arm * st.nu_psi),
-        m_t * (nu_xg / 2.0 - arm * st.nu_psi),
-    ];
-    // Thrust and angles per drone (E3.69–E3.70), then filters.
-    let mut raw = [0.0; 4];
+    if lay.pivot {
+        let y1 = full_model::drone_center_of_mass(model, d, 0)[1];
+        let y2 = full_model::drone_center_of_mass(model, d, 1)[1];
+        let l = &p.lateral;
+        st.handover = smoothstep7((abs(y2 - y1) - l.handover_close) / (l.handover_far - l.handover_close));
+        let arm = st.handover * (y2 - y1) / 4.0;
+        st.f_x = [
+            m_t * (nu_xg / 2.0 + arm * st.nu_psi),
+            m_t * (nu_xg / 2.0 - arm * st.nu_psi),
+        ];
+    } else {
+        st.handover = 0.0;
+        st.f_x = [0.0; 2];
+    }
+    // Thrust and angles per drone (E3.69–E3.70, or E3.53–E3.54 without lateral force).
+    let mut th = [0.0; 2];
+    let mut ph = [0.0; 2];
+    let mut vertical = 0.0;
     for i in 0..2 {
         let t = planar_thrust_direction(
             st.f_x[i],
@@ -538,26 +604,31 @@ pub fn step(
         );
         flags.vertical_thrust_clamped |= t.vertical_clamped;
         st.thrust_desired[i] = t.thrust;
-        // q_a order: θ1, φ1, φ2, θ2.
-        if i == 0 {
-            raw[0] = t.theta;
-            raw[1] = t.phi;
-        } else {
-            raw[2] = t.phi;
-            raw[3] = t.theta;
-        }
+        th[i] = t.theta;
+        ph[i] = t.phi;
+        vertical += st.nu_j[2 * i + 1].max(p.min_vertical_thrust);
     }
-    for k in 0..4 {
+    // E3.52/E3.56 without the pivot: m_t ẍ_G = sin θ Σ(vertical forces), so
+    // θ^d = asin(m_t ν_xG / Σ) (E3.56 prints m_t in the denominator: a misprint).
+    let theta_common = asin(m_t * nu_xg / vertical);
+    let mut raw = [0.0; 4];
+    for k in 0..lay.n_angles {
+        raw[k] = match lay.angles[k].1 {
+            Angle::Theta1 => th[0],
+            Angle::Theta2 => th[1],
+            Angle::Theta => theta_common,
+            Angle::Phi1 => ph[0],
+            Angle::Phi2 => ph[1],
+        };
         // Unwrap against the previous raw value so the filters never see a 2π jump.
         if s.started {
             raw[k] = s.prev_raw[k] + wrap(raw[k] - s.prev_raw[k]);
         }
         s.prev_raw[k] = raw[k];
         st.qa_desired_raw[k] = raw[k];
-        let filt = if k == 0 || k == 3 {
-            &p.filter_theta
-        } else {
-            &p.filter_phi
+        let filt = match lay.angles[k].1 {
+            Angle::Theta1 | Angle::Theta2 | Angle::Theta => &p.filter_theta,
+            Angle::Phi1 | Angle::Phi2 => &p.filter_phi,
         };
         let o = filt.step(&mut s.filters[k], raw[k]);
         st.qa_desired[k] = o.value;
@@ -565,10 +636,12 @@ pub fn step(
         st.qa_desired_accel[k] = o.accel;
     }
     s.started = true;
-    // Inner loop: sliding mode on the four angle rows, ψ row (if any) ν_ψ; E3.57.
+    // Inner loop: sliding mode on the angle rows, ψ row (if any) ν_ψ; E3.57.
+    let na = lay.n_angles;
     let mut e_a = [0.0; 4];
     let mut ed_a = [0.0; 4];
-    for (k, &row) in lay.rows.iter().enumerate() {
+    for k in 0..na {
+        let row = lay.angles[k].0;
         let (mut a, mut ad) = (0.0, 0.0);
         for c in 0..nq {
             a += model.psi[(row, c)] * q[c];
@@ -583,18 +656,18 @@ pub fn step(
         &p.inner,
         &mut s.smc,
         0,
-        &e_a,
-        &ed_a,
-        &st.qa_desired_accel,
+        &e_a[..na],
+        &ed_a[..na],
+        &st.qa_desired_accel[..na],
         dt,
-        &mut st.sigma_a,
-        &mut nu_a,
+        &mut st.sigma_a[..na],
+        &mut nu_a[..na],
     );
     for v in s.rhs_a.iter_mut() {
         *v = 0.0;
     }
-    for (k, &row) in lay.rows.iter().enumerate() {
-        s.rhs_a[row] = nu_a[k];
+    for k in 0..na {
+        s.rhs_a[lay.angles[k].0] = nu_a[k];
     }
     if let Some(r) = lay.psi_row {
         s.rhs_a[r] = st.nu_psi;
