@@ -61,6 +61,23 @@ pub fn rotor_frame(model: &Model, data: &Data, i: usize) -> Option<(Matrix3<f64>
 /// Evaluates `M`, `c`, `J`, `J_v`, `J_ω`, `M⁻¹J_ωᵀ`, `M⁻¹J_vᵀ`, `M⁻¹c` and `A_m`
 /// at `(q, q̇)` into `data`. No allocation.
 pub fn evaluate(model: &Model, data: &mut Data, q: &[f64], qd: &[f64]) -> Result<(), FullModelError> {
+    evaluate_with(model, data, q, qd, true)
+}
+
+/// Solves `M x = b` in place with the factor of the last [`evaluate`].
+pub fn solve_mass(data: &Data, b: &mut nalgebra::DVector<f64>) {
+    cholesky_solve_vec(&data.chol, b);
+}
+
+/// [`evaluate`], optionally skipping `M⁻¹J_vᵀ` (`data.minv_jvt` is then stale; use
+/// [`solve_mass`] on `J_vᵀ f` when only one thrust combination is needed).
+pub fn evaluate_with(
+    model: &Model,
+    data: &mut Data,
+    q: &[f64],
+    qd: &[f64],
+    with_minv_jvt: bool,
+) -> Result<(), FullModelError> {
     if model.n_spherical() > 0 {
         return Err(FullModelError::SphericalDrone);
     }
@@ -97,8 +114,10 @@ pub fn evaluate(model: &Model, data: &mut Data, q: &[f64], qd: &[f64]) -> Result
     cholesky(&data.m, &mut data.chol).map_err(FullModelError::Singular)?;
     data.minv_jwt.tr_copy_from(&data.j_w);
     cholesky_solve_mat(&data.chol, &mut data.minv_jwt);
-    data.minv_jvt.tr_copy_from(&data.j_v);
-    cholesky_solve_mat(&data.chol, &mut data.minv_jvt);
+    if with_minv_jvt {
+        data.minv_jvt.tr_copy_from(&data.j_v);
+        cholesky_solve_mat(&data.chol, &mut data.minv_jvt);
+    }
     data.minv_c.copy_from(&data.c);
     cholesky_solve_vec(&data.chol, &mut data.minv_c);
     data.a_m.gemm(1.0, &model.psi, &data.minv_jwt, 0.0);

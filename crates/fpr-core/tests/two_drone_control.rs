@@ -180,3 +180,63 @@ fn two_drone_adaptive_loop_recovers_a_thrust_coefficient_error() {
         "tracking while adapting: e_x {e}, x_G {xg}, ψ {psi}"
     );
 }
+
+#[test]
+fn two_drone_invalid_inputs_hold_the_command_and_setpoints_are_clamped() {
+    let m = robot("two_drones_prototype");
+    let (_, file) = fpr_core::parse::load(
+        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../robots/two_drones_prototype.toml"),
+    )
+    .unwrap();
+    let p = fpr_core::parse::two_drone_params(&file, &m, 1e-3, "two_drones_prototype.toml").unwrap();
+    let mut s = TwoDroneState::new(&m);
+    let q = hover_q();
+    let qd = vec![0.0; 10];
+    let sp = TwoDroneSetpoint {
+        q: [-0.3, 1.2, 0.5, 1.2],
+        ..Default::default()
+    };
+    let f = two_drone::step(&p, &m, &mut s, &sp, &q[..9], &qd, 1e-3);
+    assert!(f.invalid_input);
+    assert_eq!(s.status.rotors[0].omega, [115.0; 4], "idle before any valid tick");
+    two_drone::step(&p, &m, &mut s, &sp, &q, &qd, 1e-3);
+    let good = s.status.rotors.map(|r| r.omega);
+    let mut nan = q.clone();
+    nan[4] = f64::NAN;
+    for (case, f) in [
+        ("nan", two_drone::step(&p, &m, &mut s, &sp, &nan, &qd, 1e-3)),
+        ("dt", two_drone::step(&p, &m, &mut s, &sp, &q, &qd, -1e-3)),
+        (
+            "setpoint",
+            two_drone::step(
+                &p,
+                &m,
+                &mut s,
+                &TwoDroneSetpoint {
+                    psi: f64::INFINITY,
+                    ..sp
+                },
+                &q,
+                &qd,
+                1e-3,
+            ),
+        ),
+    ] {
+        assert!(f.invalid_input, "{case}");
+        assert_eq!(s.status.rotors.map(|r| r.omega), good, "{case}");
+    }
+    let f = two_drone::step(
+        &p,
+        &m,
+        &mut s,
+        &TwoDroneSetpoint {
+            q: [-0.3, 0.1, 0.5, 1.2],
+            ..sp
+        },
+        &q,
+        &qd,
+        1e-3,
+    );
+    assert!(f.setpoint_clamped && !f.invalid_input);
+    assert!(s.status.rotors.iter().flat_map(|r| r.omega).all(|w| w.is_finite()));
+}

@@ -487,7 +487,7 @@ pub fn step(
         && dt > 0.0
         && sp_ok
         && q.iter().chain(qd).all(|x| x.is_finite());
-    if !ok || full_model::evaluate(model, &mut s.data, q, qd).is_err() {
+    if !ok || full_model::evaluate_with(model, &mut s.data, q, qd, false).is_err() {
         flags.invalid_input = true;
         s.status.flags = flags;
         return flags;
@@ -676,7 +676,8 @@ pub fn step(
     s.f6.fill(0.0);
     s.f6[2] = st.thrust_desired[0];
     s.f6[5] = st.thrust_desired[1];
-    s.tmp_q.gemv(1.0, &d.minv_jvt, &s.f6, 0.0);
+    s.tmp_q.gemv_tr(1.0, &d.j_v, &s.f6, 0.0); // J_vᵀ f
+    full_model::solve_mass(d, &mut s.tmp_q); // M⁻¹ J_vᵀ f
     s.tmp_q -= &d.minv_c;
     s.rhs_a.gemv(-1.0, &model.psi, &s.tmp_q, 1.0);
     s.amt.tr_copy_from(&d.a_m);
