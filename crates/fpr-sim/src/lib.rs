@@ -1,7 +1,16 @@
 //! `fpr-sim`: simulator of flying parallel robots.
 //!
-//! Placeholder member of the workspace: the rapier3d plant, sensor models,
-//! closed-loop scenarios and the `fpr` command arrive with their own issue.
-//! It re-exports the core model so downstream code can already depend on it.
+//! * [`plant`] — the robot as an independent rapier3d (f64) multibody built from any
+//!   [`fpr_core::Model`]: free-floating first body, revolute/spherical joints, rotor
+//!   thrusts and drag moments as external forces, state read back in the model's
+//!   generalized coordinates.
+//!
+//! Sensors, closed-loop scenarios, logs and the `fpr` command arrive with their own issues.
+//! The core model is re-exported as [`core`].
 
 pub use fpr_core as core;
+
+mod convert;
+pub mod plant;
+
+pub use plant::{Plant, PlantError, PlantOptions, PlantState};
