@@ -45,3 +45,20 @@ pub fn random_state(model: &Model, rng: &mut Rng, scale: f64, rate: f64) -> (Vec
 pub fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
 }
+
+/// Hover reference configuration of each robot: 1 m up, legs bent down (three drones,
+/// `q_i = −0.5`), arms in a "low" V for the two-drone robots (`q2 = 1`, `q3 = −1`).
+pub fn reference_q(model: &Model) -> Vec<f64> {
+    model
+        .coordinates
+        .iter()
+        .map(|c| match c.as_str() {
+            "z" => 1.0,
+            "q1" | "q3" if model.n_spherical() == 3 => -0.5,
+            "q2" if model.n_spherical() == 3 => -0.5,
+            "q2" => 1.0,
+            "q3" => -1.0,
+            _ => 0.0,
+        })
+        .collect()
+}
