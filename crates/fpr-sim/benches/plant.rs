@@ -1,5 +1,5 @@
-//! Plant benchmarks: one 1 ms rapier multibody step (rotor forces + integration), and
-//! the step followed by the state readout (what a 1 kHz closed loop pays).
+//! Plant benchmarks: one 1 ms step of the rapier multibody (rotor forces, integration and
+//! the state readout in fpr-core coordinates — what a 1 kHz closed loop pays).
 //!
 //! Run with `cargo bench -p fpr-sim --bench plant`. The robot starts at its hover trim
 //! and is put back there every 1000 steps (outside the timed region) so the benchmark
@@ -30,8 +30,8 @@ fn reference_q(m: &fpr_core::Model) -> Vec<f64> {
         .collect()
 }
 
-/// Times `iters` steps (plus a state readout if `read`), resetting every 1000 steps.
-fn run(p: &mut Plant, h: &trim::Hover, iters: u64, read: bool) -> Duration {
+/// Times `iters` steps, resetting every 1000 steps.
+fn run(p: &mut Plant, h: &trim::Hover, iters: u64) -> Duration {
     let qd = vec![0.0; h.q.len()];
     let etad = vec![0.0; h.eta.len()];
     let mut total = Duration::ZERO;
@@ -42,9 +42,7 @@ fn run(p: &mut Plant, h: &trim::Hover, iters: u64, read: bool) -> Duration {
         let t0 = Instant::now();
         for _ in 0..n {
             p.step(1e-3);
-            if read {
-                std::hint::black_box(p.state());
-            }
+            std::hint::black_box(p.state());
         }
         total += t0.elapsed();
         left -= n;
@@ -68,13 +66,8 @@ fn benches(c: &mut Criterion) {
                 p.set_rotor_speeds(i, *s);
             }
             c.bench_function(&format!("{name}/step 1 ms, {substeps} substep(s)"), |b| {
-                b.iter_custom(|iters| run(&mut p, &h, iters, false))
+                b.iter_custom(|iters| run(&mut p, &h, iters))
             });
-            if substeps == 1 {
-                c.bench_function(&format!("{name}/step 1 ms + state()"), |b| {
-                    b.iter_custom(|iters| run(&mut p, &h, iters, true))
-                });
-            }
         }
     }
 }

@@ -182,7 +182,8 @@ pub struct Plant {
     root_chain: [usize; 6],
     jac: DMatrix<f64>,
     state: PlantState,
-    fresh: bool,
+    /// Pose error left by the last root-coordinate Newton solve.
+    readout_error: f64,
     mb_handle: MultibodyJointHandle,
     bodies: RigidBodySet,
     colliders: ColliderSet,
@@ -572,7 +573,7 @@ impl Plant {
             root_chain,
             jac: DMatrix::zeros(6, nq),
             state: PlantState::default(),
-            fresh: false,
+            readout_error: 0.0,
             mb_handle,
             bodies,
             colliders,
@@ -685,7 +686,8 @@ impl Plant {
             eta: eta.to_vec(),
             eta_dot: eta_dot.to_vec(),
         };
-        self.fresh = false;
+        // Read back from rapier (poses, joint coordinates, velocities), seeded with the input.
+        self.read_state();
         Ok(())
     }
 
@@ -750,16 +752,36 @@ impl Plant {
             &(),
         );
         self.state.time += dt;
-        self.fresh = false;
+        // Read every step: the Newton solve of the root coordinates is seeded with the
+        // previous reading (about 1 µs), which keeps angles continuous.
+        self.read_state();
     }
 
-    /// The state read from rapier (see [`PlantState`]); computed once per step.
-    pub fn state(&mut self) -> &PlantState {
-        if !self.fresh {
-            self.read_state();
-            self.fresh = true;
-        }
+    /// The state read from rapier after the last step (see [`PlantState`]).
+    pub fn state(&self) -> &PlantState {
         &self.state
+    }
+
+    /// Pose error (m and rad, combined norm) left by the Newton solve that recovered the
+    /// root's coordinates at the last step: about 1e-15 normally, large only near a
+    /// representation singularity of the root's angles (e.g. `θ = ±π/2`).
+    pub fn readout_error(&self) -> f64 {
+        self.readout_error
+    }
+
+    /// Velocity of the centre of mass and angular velocity (world) of drone `i`'s body.
+    pub fn drone_twist(&self, i: usize) -> (Vector3<f64>, Vector3<f64>) {
+        let li = self.drones[i].link;
+        let Some((mb, _)) = self.multibody_joints.get(self.mb_handle) else {
+            return (Vector3::zeros(), Vector3::zeros());
+        };
+        let t = mb.body_jacobian(li) * mb.generalized_velocity();
+        (Vector3::new(t[0], t[1], t[2]), Vector3::new(t[3], t[4], t[5]))
+    }
+
+    /// World centre of mass of drone `i`'s body, m.
+    pub fn drone_center_of_mass(&self, i: usize) -> Vector3<f64> {
+        self.link_com(self.drones[i].link)
     }
 
     fn read_state(&mut self) {
@@ -771,7 +793,7 @@ impl Plant {
         let root_pose = to_iso(self.bodies[self.links[0].handle].position());
         let target = root_pose * iso_root;
         let st = &mut self.state;
-        solve_root(
+        self.readout_error = solve_root(
             &self.model,
             &mut self.data,
             &mut self.jac,

@@ -15,7 +15,7 @@ fn state_after_construction_reproduces_q0_qd0() {
         let m = robot(name);
         for trial in 0..20 {
             let (q, qd, eta, etad) = random_state(&m, &mut rng, 1.2, 2.0);
-            let mut p = Plant::new(&m, &q, &qd, &eta, &etad).unwrap();
+            let p = Plant::new(&m, &q, &qd, &eta, &etad).unwrap();
             let s = p.state().clone();
             let (eq, eqd) = (max_abs_diff(&s.q, &q), max_abs_diff(&s.qd, &qd));
             let (ee, eed) = (max_abs_diff(&s.eta, &eta), max_abs_diff(&s.eta_dot, &etad));
@@ -108,6 +108,7 @@ fn poses_after_motion_match_the_model_at_the_read_state() {
             p.step(1e-3);
             if k % 50 == 49 {
                 let s = p.state().clone();
+                assert!(p.readout_error() < 1e-12, "{name}: readout error {}", p.readout_error());
                 assert_poses_match_model(name, &m, &p, &s.q, &s.eta, 1e-10);
             }
         }
@@ -115,4 +116,21 @@ fn poses_after_motion_match_the_model_at_the_read_state() {
         eprintln!("{name}: after 0.5 s q = {:?}", s.q);
         assert!(max_abs_diff(&s.q, &q) > 0.1, "{name}: the robot did not move");
     }
+}
+
+#[test]
+fn wrong_lengths_are_refused_and_the_multibody_has_the_model_dofs() {
+    let m = robot("three_drones");
+    let z = vec![0.0; 9];
+    let e = Plant::new(&m, &z[..8], &z, &z, &z).unwrap_err();
+    assert_eq!(e.to_string(), "q: expected length 9, got 8");
+    assert!(Plant::new(&m, &z, &z, &z[..6], &z).is_err());
+    // Free root (6) + three legs (1 each) + three spherical drones (3 each).
+    assert_eq!(Plant::new(&m, &z, &z, &z, &z).unwrap().ndofs(), 18);
+    let m2 = robot("two_drones_prototype");
+    let z2 = vec![0.0; m2.nq()];
+    // Free root B1 (6) + q2, q3, q4, φ1 — the same count as the model's coordinates.
+    let p = Plant::new(&m2, &z2, &z2, &[], &[]).unwrap();
+    assert_eq!(p.ndofs(), m2.nq());
+    assert_eq!(p.n_links(), 5);
 }
