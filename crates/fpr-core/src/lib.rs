@@ -17,7 +17,36 @@
 //!   [`full_model`].
 //!
 //! Plus [`allocation`] (rotor wrench maps), [`two_drone`] (closed-form
-//! geometric model of the Biglide-like robot) and [`singularity`].
+//! geometric model of the Biglide-like robot), [`singularity`], and [`control`]: the
+//! thesis's controllers (chapter-2 cascade with PID or adaptive outer loop, the
+//! two-drone controller with or without the extra pivot), Butterworth filters with
+//! consistent derivatives and polynomial trajectories.
+//!
+//! ## Example
+//!
+//! ```
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! use fpr_core::control::cascade::{self, CascadeEstimate, CascadeSetpoint, CascadeState};
+//! let (model, file) = fpr_core::parse::load("../../robots/three_drones.toml")?;
+//! let mut data = fpr_core::Data::new(&model); // preallocated workspace
+//! let q = [0.0, 0.0, 1.0, 0.0, 0.0, 0.0, -0.5, -0.5, -0.5]; // x y z φ θ ψ q1 q2 q3
+//! let zero = [0.0; 9];
+//! fpr_core::decoupled::evaluate(&model, &mut data, &q, &zero, &zero, &zero)?; // no allocation
+//! assert_eq!(data.m_t.shape(), (9, 9));
+//!
+//! // One tick of the thesis's cascade controller (gains from the file's [controller]).
+//! let params = fpr_core::parse::cascade_params(&file, &model, 1e-3, "three_drones.toml")?;
+//! let mut state = CascadeState::new(&model);
+//! let z3 = [0.0; 3];
+//! let setpoint = CascadeSetpoint { q: &q, qd: &zero, qdd: &zero, psi: &z3, psi_d: &z3, psi_dd: &z3 };
+//! let estimate = CascadeEstimate { q: &q, qd: &zero, eta: &zero, eta_dot: &zero };
+//! let flags = cascade::step(&params, &model, &mut state, &setpoint, &estimate, 1e-3);
+//! assert!(!flags.invalid_input);
+//! let omega: Vec<[f64; 4]> = state.rotor_speeds().collect(); // rad/s per rotor
+//! assert!(omega.iter().flatten().all(|w| (100.0..=1000.0).contains(w)));
+//! # Ok(())
+//! # }
+//! ```
 //!
 //! ## Conventions
 //! * World frame `F_o`, `z_o` up, gravity `[0, 0, −g]`; SI units, radians.
