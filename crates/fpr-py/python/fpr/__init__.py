@@ -1,0 +1,52 @@
+"""fpr — models of flying parallel robots.
+
+Several quadrotors attached through passive joints to an articulated mechanism
+(D. Six, *Conception et commande de robots parallèles volants*, ECN 2018; equation
+numbers such as E2.17 are the thesis's). The numerics are the Rust crate ``fpr-core``;
+this package exposes them on numpy ``float64`` arrays.
+
+>>> import fpr, numpy as np
+>>> robot = fpr.Robot.load("robots/three_drones.toml")        # doctest: +SKIP
+>>> dyn = robot.dynamics(np.zeros(robot.n_q), np.zeros(robot.n_q))  # doctest: +SKIP
+>>> dyn.m_t.shape                                               # doctest: +SKIP
+(9, 9)
+
+Conventions: SI units, radians, world frame ``z`` up, gravity ``[0, 0, -g]``; arrays
+are C-ordered, matrices indexed ``[row, column]``; batched methods (``*_batch``) add a
+leading axis of length ``N`` to every input and output.
+
+Errors: every exception raised by fpr derives from :class:`FprError`
+(:class:`LoadError`, :class:`DimensionError`, :class:`ModelError`, :class:`GeometryError`).
+"""
+
+from ._fpr import (
+    DimensionError,
+    Drone,
+    Dynamics,
+    FprError,
+    FullModel,
+    GeometricSolution,
+    GeometryError,
+    Kinematics,
+    LoadError,
+    ModelError,
+    Robot,
+    Singularity,
+    __version__,
+)
+
+__all__ = [
+    "DimensionError",
+    "Drone",
+    "Dynamics",
+    "FprError",
+    "FullModel",
+    "GeometricSolution",
+    "GeometryError",
+    "Kinematics",
+    "LoadError",
+    "ModelError",
+    "Robot",
+    "Singularity",
+    "__version__",
+]

@@ -1,0 +1,269 @@
+"""Type stubs of the extension module ``fpr._fpr`` (pyo3).
+
+Shape notation: ``n_q`` generalized coordinates, ``n_p`` passive coordinates, ``n`` drones,
+``n_s`` spherical drones, ``n_b`` bodies, ``n_f = n * len(force_axes)`` force rows,
+``n_a`` attitude coordinates, ``N`` batch size. All arrays are numpy ``float64``, C order.
+Batched methods return the same classes with a leading axis ``N`` on every field
+(scalars become ``(N,)`` arrays).
+"""
+
+import os
+from typing import Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+
+__version__: str
+
+ArrayLike = npt.ArrayLike
+FloatArray = npt.NDArray[np.float64]
+DroneRef = int | str
+
+class FprError(Exception):
+    """Base class of every error raised by fpr."""
+
+class LoadError(FprError):
+    """A robot file could not be read, parsed or validated."""
+
+    file: str
+    field: str | None
+    value: str | None
+
+class DimensionError(FprError, ValueError):
+    """An array argument has the wrong shape (``None`` in ``expected``: any length)."""
+
+    argument: str
+    expected: tuple[int | None, ...]
+    got: tuple[int, ...]
+
+class ModelError(FprError):
+    """The operation is not defined for this robot or at this configuration."""
+
+class GeometryError(FprError, ValueError):
+    """No assembly of the two-drone robot reaches the given drone poses."""
+
+    distance: float | None
+
+class _Result:
+    fields: tuple[str, ...]
+    def as_dict(self) -> dict[str, Any]: ...
+
+class Kinematics(_Result):
+    """Kinematics at ``q`` (and ``qd``), world frame, SI units."""
+
+    positions: FloatArray
+    """Body-frame origins, ``(n_b, 3)``, m."""
+    rotations: FloatArray
+    """Body rotations ``⁰R_k``, ``(n_b, 3, 3)`` (columns: body axes in ``F_o``)."""
+    com_positions: FloatArray
+    """Body centres of mass, ``(n_b, 3)``, m (frame origin for massless bodies)."""
+    joint_points: FloatArray
+    """Drone joint points ``O_i``, ``(n, 3)``, m."""
+    joint_jacobians: FloatArray
+    """``J_i`` (E2.3), twist ``[v(O_i); ω]`` Jacobians, ``(n, 6, n_q)``."""
+    rotor_rotations: FloatArray
+    """Rotor frames ``F_d`` of rigid drones, ``(n, 3, 3)`` (NaN for spherical drones)."""
+    rotor_origins: FloatArray
+    """Rotor-frame origins ``D`` of rigid drones, ``(n, 3)``, m (NaN for spherical drones)."""
+    velocities: FloatArray | None
+    """Body-origin linear velocities, ``(n_b, 3)``, m/s (None without ``qd``)."""
+    angular_velocities: FloatArray | None
+    """Body angular velocities, ``(n_b, 3)``, rad/s (None without ``qd``)."""
+    jdot_qdot: FloatArray | None
+    """``J̇_i q̇`` = ``[a(O_i); ω̇]`` with ``q̈ = 0``, no gravity, ``(n, 6)`` (None without ``qd``)."""
+
+class Dynamics(_Result):
+    """Decoupled model: ``M_t q̈_p + c_t = J_pᵀ R_r f_z`` (E2.17, E2.25), ``M_a q̈_a + c_a = m`` (E2.22)."""
+
+    m_t: FloatArray
+    """``M_t``, ``(n_p, n_p)``."""
+    c_t: FloatArray
+    """``c_t``, ``(n_p,)``."""
+    j_p: FloatArray
+    """``J_p``, ``(n_f, n_p)``."""
+    r_r: FloatArray
+    """``R_r``, ``(n_f, n)``."""
+    drone_rotations: FloatArray
+    """``R_i``, ``(n, 3, 3)``."""
+    m_p: FloatArray
+    """``M_p`` (E2.10, passive structure alone), ``(n_p, n_p)``."""
+    c_p: FloatArray
+    """``c_p`` (E2.10), ``(n_p,)``."""
+    m_a: FloatArray
+    """``M_a``, ``(3 n_s, 3 n_s)``."""
+    c_a: FloatArray
+    """``c_a``, ``(3 n_s,)``."""
+
+class FullModel(_Result):
+    """Full model: ``M q̈ + c = J_vᵀ f + J_ωᵀ m`` (E3.40), ``A_m = Ψ M⁻¹ J_ωᵀ`` (E3.45)."""
+
+    m: FloatArray
+    """``M``, ``(n_q, n_q)``."""
+    c: FloatArray
+    """``c``, ``(n_q,)``."""
+    j: FloatArray
+    """``J``: rotor-frame twists ``[v(D_i); ω_i]`` in ``F_d``, ``(6 n, n_q)``."""
+    j_v: FloatArray
+    """Linear rows of ``J``, ``(3 n, n_q)``."""
+    j_w: FloatArray
+    """Angular rows of ``J``, ``(3 n, n_q)``."""
+    a_m: FloatArray
+    """``A_m``, ``(n_a, 3 n)``."""
+    psi: FloatArray
+    """``Ψ``, ``(n_a, n_q)``."""
+
+class Singularity(_Result):
+    """Singularity measures (§3.1.2)."""
+
+    det_d: float | FloatArray | None
+    """``det D`` (E3.8–E3.9), m; None unless the robot has three spherical drones."""
+    jp_singular_values: FloatArray
+    """Singular values of ``J_p``, descending, ``(n_p,)``."""
+    jp_condition: float | FloatArray
+    """``σ_max / σ_min`` of ``J_p`` (inf at rank loss)."""
+    jp_kernel: FloatArray
+    """Right singular vector of the smallest singular value, ``(n_p,)``."""
+
+class GeometricSolution(_Result):
+    """Two-drone direct geometric model (E3.18–E3.22)."""
+
+    q: FloatArray
+    """Configuration in the robot's coordinate order, ``(n_q,)``."""
+    q_thesis: FloatArray
+    """``[y, x, z, ψ, θ, φ, q_2, q_3, φ_1]``, ``(9,)``."""
+    pivot: float
+    """Extra-pivot angle ``q_4`` of drone 2, rad."""
+
+class Drone:
+    """One drone: attachment, mass, rotors (E1.3–E1.5)."""
+
+    name: str
+    index: int
+    attachment: Literal["spherical", "rigid"]
+    mass: float
+    """kg (whole drone chain for rigid drones)."""
+    joint_body: str
+    joint_point: FloatArray
+    """``O_i`` in the frame of ``joint_body``, ``(3,)``, m."""
+    k_t: float
+    """Thrust constant, N·s²."""
+    k_d: float
+    """Drag-moment constant, N·m·s²."""
+    arm: float
+    """Distance between adjacent rotors, m."""
+    spin: tuple[int, int, int, int]
+    speed_min: float
+    """rad/s."""
+    speed_max: float
+    """rad/s."""
+    rotor_positions: FloatArray
+    """Rotor positions in ``F_d``, ``(4, 3)``, m."""
+    allocation: FloatArray
+    """``Q`` (E1.4), ``(6, 4)``: ``[f; m] = Q Ω``."""
+    allocation_inverse: FloatArray
+    """``Q_r⁻¹`` (E1.5), ``(4, 4)``: ``Ω = Q_r⁻¹ [f_z; m]``."""
+
+class Robot:
+    """A flying parallel robot loaded from a robot description file."""
+
+    @staticmethod
+    def load(path: str | os.PathLike[str]) -> Robot:
+        """Loads and validates a robot file (raises :class:`LoadError`)."""
+    @staticmethod
+    def loads(text: str, file: str = "<string>") -> Robot:
+        """Builds a robot from a robot file's text; ``file`` names it in errors."""
+    @property
+    def name(self) -> str: ...
+    @property
+    def path(self) -> os.PathLike[str] | None: ...
+    @property
+    def coordinates(self) -> list[str]:
+        """Names of the generalized coordinates, in the order of ``q``."""
+    @property
+    def n_q(self) -> int: ...
+    @property
+    def n_p(self) -> int: ...
+    @property
+    def n_drones(self) -> int: ...
+    @property
+    def n_spherical(self) -> int: ...
+    @property
+    def n_bodies(self) -> int: ...
+    @property
+    def passive_coordinates(self) -> list[str]: ...
+    @property
+    def passive_indices(self) -> list[int]:
+        """``q_p = q[robot.passive_indices]``."""
+    @property
+    def force_axes(self) -> list[Literal["x", "y", "z"]]: ...
+    @property
+    def attitude_coordinates(self) -> list[str]: ...
+    @property
+    def psi(self) -> FloatArray:
+        """``Ψ`` (E3.44), ``(n_a, n_q)``."""
+    @property
+    def gravity(self) -> FloatArray:
+        """``[0, 0, -g]``, m/s², ``(3,)``."""
+    @property
+    def body_names(self) -> list[str]: ...
+    @property
+    def body_parents(self) -> list[int | None]: ...
+    @property
+    def body_masses(self) -> FloatArray:
+        """``(n_b,)``, kg."""
+    @property
+    def body_coms(self) -> FloatArray:
+        """Centres of mass in the body frames, ``(n_b, 3)``, m."""
+    @property
+    def body_inertias(self) -> FloatArray:
+        """Inertias about the centres of mass, body axes, ``(n_b, 3, 3)``, kg·m²."""
+    @property
+    def drone_names(self) -> list[str]: ...
+    @property
+    def drone_masses(self) -> FloatArray:
+        """``(n,)``, kg."""
+    @property
+    def drone_attachments(self) -> list[Literal["spherical", "rigid"]]: ...
+    @property
+    def drones(self) -> list[Drone]: ...
+    def kinematics(self, q: ArrayLike, qd: ArrayLike | None = None) -> Kinematics:
+        """Kinematics at ``q`` ``(n_q,)`` and optional ``qd`` ``(n_q,)``."""
+    def kinematics_batch(self, q: ArrayLike, qd: ArrayLike | None = None) -> Kinematics:
+        """Batched :meth:`kinematics`: ``q``, ``qd`` ``(N, n_q)``; releases the GIL."""
+    def dynamics(
+        self,
+        q: ArrayLike,
+        qd: ArrayLike,
+        eta: ArrayLike | None = None,
+        eta_dot: ArrayLike | None = None,
+    ) -> Dynamics:
+        """Decoupled model; ``eta``, ``eta_dot`` ``(3 n_s,)`` Bryant angles/rates (default 0)."""
+    def dynamics_batch(
+        self,
+        q: ArrayLike,
+        qd: ArrayLike,
+        eta: ArrayLike | None = None,
+        eta_dot: ArrayLike | None = None,
+    ) -> Dynamics:
+        """Batched :meth:`dynamics`: ``(N, n_q)`` and ``(N, 3 n_s)`` inputs; releases the GIL."""
+    def full_model(self, q: ArrayLike, qd: ArrayLike) -> FullModel:
+        """Full model (raises :class:`ModelError` for robots with spherical drones)."""
+    def full_model_batch(self, q: ArrayLike, qd: ArrayLike) -> FullModel:
+        """Batched :meth:`full_model`; releases the GIL."""
+    def singularity(self, q: ArrayLike) -> Singularity:
+        """``det D`` (three-legged platform) and singular values of ``J_p`` at ``q``."""
+    def singularity_batch(self, q: ArrayLike) -> Singularity:
+        """Batched :meth:`singularity`; releases the GIL."""
+    def omega_squared(self, drone: DroneRef, thrust: ArrayLike, moments: ArrayLike) -> FloatArray:
+        """``Ω = Q_r⁻¹ [f_z; m]``: float + ``(3,)`` → ``(4,)``; ``(N,)`` + ``(N, 3)`` → ``(N, 4)``."""
+    def wrench(self, drone: DroneRef, omega_squared: ArrayLike) -> FloatArray:
+        """``[f; m] = Q Ω``: ``(4,)`` → ``(6,)``; ``(N, 4)`` → ``(N, 6)``."""
+    def geometric_model(
+        self,
+        rotor_rotations: ArrayLike,
+        rotor_origins: ArrayLike,
+        mode: Literal["positive", "negative"] = "positive",
+    ) -> GeometricSolution:
+        """Two-drone geometric model from rotor frames ``(2, 3, 3)`` and origins ``(2, 3)``."""
+    def __reduce__(self) -> tuple[Any, tuple[str, str]]: ...
+

@@ -1,0 +1,302 @@
+//! The exception hierarchy of the `fpr` package and the conversion of Rust errors into it.
+//!
+//! ```text
+//! FprError(Exception)
+//! ├── LoadError                      robot file unreadable / invalid: .file .field .value
+//! ├── DimensionError(…, ValueError)  an array has the wrong shape: .argument .expected .got
+//! ├── ModelError                     the operation is not defined for this robot or configuration
+//! └── GeometryError(…, ValueError)   no assembly reaches the given drone poses: .distance
+//! ```
+//!
+//! The classes are made at module initialisation with `type(name, bases, dict)` so that
+//! `DimensionError` can also be a `ValueError` (one base only with `create_exception!`).
+//! Errors raised while the GIL is released are kept as [`Error`] and converted afterwards.
+
+use fpr_core::parse::{LoadError as CoreLoadError, LoadErrorKind};
+use pyo3::exceptions::{PyException, PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::sync::PyOnceLock;
+use pyo3::types::{PyDict, PyTuple, PyType};
+
+/// The exception classes, created once per interpreter.
+pub(crate) struct Exceptions {
+    pub(crate) fpr: Py<PyType>,
+    pub(crate) load: Py<PyType>,
+    pub(crate) dimension: Py<PyType>,
+    pub(crate) model: Py<PyType>,
+    pub(crate) geometry: Py<PyType>,
+}
+
+static EXCEPTIONS: PyOnceLock<Exceptions> = PyOnceLock::new();
+
+fn make_type(py: Python<'_>, name: &str, bases: &[Bound<'_, PyType>], doc: &str) -> PyResult<Py<PyType>> {
+    let dict = PyDict::new(py);
+    dict.set_item("__module__", "fpr")?;
+    dict.set_item("__doc__", doc)?;
+    let bases = PyTuple::new(py, bases)?;
+    let ty = py.get_type::<PyType>().call1((name, bases, dict))?;
+    Ok(ty.cast_into::<PyType>()?.unbind())
+}
+
+fn build(py: Python<'_>) -> PyResult<Exceptions> {
+    let fpr = make_type(
+        py,
+        "FprError",
+        &[py.get_type::<PyException>()],
+        "Base class of every error raised by fpr.",
+    )?;
+    let base = fpr.bind(py).clone();
+    let load = make_type(
+        py,
+        "LoadError",
+        std::slice::from_ref(&base),
+        "A robot file could not be read, parsed or validated.\n\n\
+         Attributes: ``file`` (str), ``field`` (str or None: the field path such as\n\
+         ``body.B1.inertia.mass``), ``value`` (str or None: the offending value as written).",
+    )?;
+    let dimension = make_type(
+        py,
+        "DimensionError",
+        &[base.clone(), py.get_type::<PyValueError>()],
+        "An array argument has the wrong shape.\n\n\
+         Attributes: ``argument`` (str), ``expected`` (tuple; None stands for any length),\n\
+         ``got`` (tuple).",
+    )?;
+    let model = make_type(
+        py,
+        "ModelError",
+        std::slice::from_ref(&base),
+        "The operation is not defined for this robot (e.g. the full model of a robot with\n\
+         spherical drones) or at this configuration (e.g. a singular inertia matrix).",
+    )?;
+    let geometry = make_type(
+        py,
+        "GeometryError",
+        &[base.clone(), py.get_type::<PyValueError>()],
+        "The two-drone geometric model has no solution for the given drone poses.\n\n\
+         Attribute: ``distance`` (float or None: the joint distance in the robot plane, m).",
+    )?;
+    Ok(Exceptions {
+        fpr,
+        load,
+        dimension,
+        model,
+        geometry,
+    })
+}
+
+/// The exception classes (created on first use).
+pub(crate) fn exceptions(py: Python<'_>) -> PyResult<&'static Exceptions> {
+    EXCEPTIONS.get_or_try_init(py, || build(py))
+}
+
+/// Adds the exception classes to the module.
+pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    let py = m.py();
+    let e = exceptions(py)?;
+    m.add("FprError", e.fpr.clone_ref(py))?;
+    m.add("LoadError", e.load.clone_ref(py))?;
+    m.add("DimensionError", e.dimension.clone_ref(py))?;
+    m.add("ModelError", e.model.clone_ref(py))?;
+    m.add("GeometryError", e.geometry.clone_ref(py))?;
+    Ok(())
+}
+
+/// A dimension in an expected shape: a fixed length or any length (a batch size).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Len {
+    Any,
+    Is(usize),
+}
+
+/// An error of the binding layer, convertible to a Python exception without the GIL held
+/// until the conversion.
+#[derive(Debug)]
+pub(crate) enum Error {
+    /// An array argument has the wrong shape.
+    Dimension {
+        argument: String,
+        expected: Vec<Len>,
+        got: Vec<usize>,
+        /// Extra context (e.g. the batch row), appended to the message.
+        context: String,
+    },
+    /// A robot file was refused.
+    Load(CoreLoadError),
+    /// The operation is not defined for this robot or configuration.
+    Model(String),
+    /// The geometric model has no solution.
+    Geometry { message: String, distance: Option<f64> },
+    /// A plain `ValueError` (bad option string, out-of-range index).
+    Value(String),
+}
+
+pub(crate) type Result<T, E = Error> = std::result::Result<T, E>;
+
+fn shape_str(dims: impl Iterator<Item = String>) -> String {
+    let v: Vec<String> = dims.collect();
+    if v.len() == 1 {
+        format!("({},)", v[0])
+    } else {
+        format!("({})", v.join(", "))
+    }
+}
+
+impl Error {
+    /// Wrong shape of `argument`.
+    pub(crate) fn dimension(argument: &str, expected: Vec<Len>, got: &[usize]) -> Self {
+        Self::Dimension {
+            argument: argument.to_owned(),
+            expected,
+            got: got.to_vec(),
+            context: String::new(),
+        }
+    }
+
+    /// The same error, mentioning batch row `row`.
+    pub(crate) fn at_row(self, row: usize) -> Self {
+        match self {
+            Self::Dimension {
+                argument,
+                expected,
+                got,
+                context,
+            } => Self::Dimension {
+                argument,
+                expected,
+                got,
+                context: format!("{context} (batch row {row})"),
+            },
+            Self::Model(m) => Self::Model(format!("{m} (batch row {row})")),
+            Self::Geometry { message, distance } => Self::Geometry {
+                message: format!("{message} (batch row {row})"),
+                distance,
+            },
+            other => other,
+        }
+    }
+
+    fn message(&self) -> String {
+        match self {
+            Self::Dimension {
+                argument,
+                expected,
+                got,
+                context,
+            } => {
+                let exp = shape_str(expected.iter().map(|l| match l {
+                    Len::Any => "N".to_owned(),
+                    Len::Is(n) => n.to_string(),
+                }));
+                let got = shape_str(got.iter().map(|n| n.to_string()));
+                format!("argument `{argument}` has shape {got}, the robot expects {exp}{context}")
+            }
+            Self::Load(e) => e.to_string(),
+            Self::Model(m) | Self::Value(m) => m.clone(),
+            Self::Geometry { message, .. } => message.clone(),
+        }
+    }
+
+    fn to_pyerr(&self, py: Python<'_>) -> PyResult<PyErr> {
+        let exc = exceptions(py)?;
+        let msg = self.message();
+        let err = match self {
+            Self::Dimension {
+                argument,
+                expected,
+                got,
+                ..
+            } => {
+                let err = PyErr::from_type(exc.dimension.bind(py).clone(), msg);
+                let v = err.value(py);
+                v.setattr("argument", argument)?;
+                let exp: Vec<Option<usize>> = expected
+                    .iter()
+                    .map(|l| match l {
+                        Len::Any => None,
+                        Len::Is(n) => Some(*n),
+                    })
+                    .collect();
+                v.setattr("expected", PyTuple::new(py, exp)?)?;
+                v.setattr("got", PyTuple::new(py, got)?)?;
+                err
+            }
+            Self::Load(e) => {
+                let err = PyErr::from_type(exc.load.bind(py).clone(), msg);
+                let v = err.value(py);
+                v.setattr("file", &e.file)?;
+                let (field, value) = match &e.kind {
+                    LoadErrorKind::Field { field, value, .. } => (Some(field.clone()), Some(value.clone())),
+                    LoadErrorKind::Model(m) => (Some(m.field.clone()), Some(m.value.clone())),
+                    _ => (None, None),
+                };
+                v.setattr("field", field)?;
+                v.setattr("value", value)?;
+                err
+            }
+            Self::Model(_) => PyErr::from_type(exc.model.bind(py).clone(), msg),
+            Self::Geometry { distance, .. } => {
+                let err = PyErr::from_type(exc.geometry.bind(py).clone(), msg);
+                err.value(py).setattr("distance", *distance)?;
+                err
+            }
+            Self::Value(_) => PyValueError::new_err(msg),
+        };
+        Ok(err)
+    }
+}
+
+impl From<Error> for PyErr {
+    fn from(e: Error) -> Self {
+        Python::attach(|py| {
+            e.to_pyerr(py)
+                .unwrap_or_else(|inner| PyRuntimeError::new_err(format!("{}: {inner}", e.message())))
+        })
+    }
+}
+
+impl From<CoreLoadError> for Error {
+    fn from(e: CoreLoadError) -> Self {
+        Self::Load(e)
+    }
+}
+
+impl From<fpr_core::DimensionError> for Error {
+    fn from(e: fpr_core::DimensionError) -> Self {
+        Self::Dimension {
+            argument: e.argument.to_owned(),
+            expected: vec![Len::Is(e.expected)],
+            got: vec![e.got],
+            context: String::new(),
+        }
+    }
+}
+
+impl From<fpr_core::full_model::FullModelError> for Error {
+    fn from(e: fpr_core::full_model::FullModelError) -> Self {
+        use fpr_core::full_model::FullModelError as F;
+        match e {
+            F::Dimension(d) => d.into(),
+            F::SphericalDrone => Self::Model(
+                "the full model needs every drone to be a body of the tree (attachment = \"rigid\"); \
+                 this robot has spherical drones: use dynamics() (the decoupled model) instead"
+                    .to_owned(),
+            ),
+            F::Singular(_) => Self::Model(format!("full model: {e}")),
+        }
+    }
+}
+
+impl From<fpr_core::two_drone::GeometryError> for Error {
+    fn from(e: fpr_core::two_drone::GeometryError) -> Self {
+        use fpr_core::two_drone::GeometryError as G;
+        let distance = match e {
+            G::Unreachable(d) => Some(d),
+            G::NonFinite => None,
+        };
+        Self::Geometry {
+            message: format!("geometric model: {e}"),
+            distance,
+        }
+    }
+}
