@@ -6,6 +6,7 @@ use crate::convert::{
 use crate::errors::{Error, Len, Result};
 use crate::eval::{DynamicsRecord, FullModelRecord, KinematicsRecord, SingularityRecord, local_com, rows};
 use crate::results::{Dynamics, FullModel, GeometricSolution, Kinematics, Singularity};
+use fpr_core::description::BodyPart;
 use fpr_core::model::Attachment;
 use fpr_core::two_drone::{AssemblyMode, Layout, geometric_model};
 use fpr_core::{Data, Model, allocation, parse};
@@ -241,6 +242,20 @@ impl Robot {
     #[getter]
     fn body_parents(&self) -> Vec<Option<usize>> {
         self.model.bodies.iter().map(|b| b.parent).collect()
+    }
+
+    /// Part of the robot each body belongs to: ``"passive"`` (the articulated mechanism)
+    /// or ``"drone"`` (a rigid drone's chain).
+    #[getter]
+    fn body_parts(&self) -> Vec<&'static str> {
+        self.model
+            .bodies
+            .iter()
+            .map(|b| match b.part {
+                BodyPart::Passive => "passive",
+                BodyPart::Drone => "drone",
+            })
+            .collect()
     }
 
     /// Mass of every body, kg, shape ``(n_b,)`` (drone bodies included; spherical drones
@@ -602,6 +617,10 @@ pub struct Drone {
     /// Joint point ``O_i`` in the frame of :attr:`joint_body`, m, shape ``(3,)``.
     #[pyo3(get)]
     joint_point: Py<PyAny>,
+    /// Inertia about the centre of mass in the drone frame ``F_i``, kg·m², ``(3, 3)``, for
+    /// spherical drones (None for rigid drones: their bodies are in ``Robot.body_inertias``).
+    #[pyo3(get)]
+    inertia: Py<PyAny>,
     /// Thrust constant ``k_t``, N·s² (rotor thrust ``k_t ω²``).
     #[pyo3(get)]
     k_t: f64,
@@ -649,6 +668,10 @@ impl Drone {
             mass: d.mass,
             joint_body: model.bodies[d.joint_body].name.clone(),
             joint_point: slice_to_py(py, d.joint_point.as_slice())?,
+            inertia: match &d.attachment {
+                Attachment::Spherical { inertia } => matrix_to_py(py, inertia)?,
+                Attachment::Rigid { .. } => py.None(),
+            },
             k_t: p.k_t,
             k_d: p.k_d,
             arm: p.d,

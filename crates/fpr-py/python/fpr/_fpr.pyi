@@ -145,6 +145,8 @@ class Drone:
     joint_body: str
     joint_point: FloatArray
     """``O_i`` in the frame of ``joint_body``, ``(3,)``, m."""
+    inertia: FloatArray | None
+    """Spherical drones: inertia at the centre of mass in ``F_i``, ``(3, 3)``, kg·m² (None for rigid)."""
     k_t: float
     """Thrust constant, N·s²."""
     k_d: float
@@ -208,6 +210,8 @@ class Robot:
     def body_names(self) -> list[str]: ...
     @property
     def body_parents(self) -> list[int | None]: ...
+    @property
+    def body_parts(self) -> list[Literal["passive", "drone"]]: ...
     @property
     def body_masses(self) -> FloatArray:
         """``(n_b,)``, kg."""
