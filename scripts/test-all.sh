@@ -18,6 +18,20 @@ cargo clippy --workspace --all-targets -- -D warnings
 step "tests (Rust workspace)"
 cargo test --workspace --exclude fpr-py
 
+step "Python package fpr (venv target/pyenv, pip install ./crates/fpr-py, pytest)"
+# The venv is kept between runs: the second run only rebuilds what changed (~5 s).
+# Needs PyPI once (maturin, numpy, pytest); --no-build-isolation builds with the venv's
+# maturin instead of fetching it again for every build.
+PYENV="$PWD/target/pyenv"
+if [ ! -x "$PYENV/bin/python" ]; then
+    python3 -m venv "$PYENV"
+fi
+"$PYENV/bin/python" -m pip install -q --disable-pip-version-check "maturin>=1.9,<2" numpy pytest
+# The maturin build backend runs the `maturin` executable from PATH.
+PATH="$PYENV/bin:$PATH" "$PYENV/bin/python" -m pip install -q --disable-pip-version-check \
+    --no-build-isolation ./crates/fpr-py
+"$PYENV/bin/python" -m pytest -q crates/fpr-py/tests
+
 step "no_std cross build of fpr-core (thumbv7em-none-eabihf)"
 if rustup target add thumbv7em-none-eabihf >/dev/null 2>&1 || rustup target list --installed | grep -q thumbv7em-none-eabihf; then
     cargo build -p fpr-core --no-default-features --target thumbv7em-none-eabihf
