@@ -120,11 +120,16 @@ impl Robot {
         }
     }
 
-    /// Builds a robot from the text of a robot file; ``file`` names it in error messages.
+    /// Builds a robot from the text of a robot file; ``file`` names it in error messages
+    /// (default ``"<string>"``).
     #[staticmethod]
-    #[pyo3(signature = (text, file = "<string>".to_owned()))]
-    fn loads(text: String, file: String) -> PyResult<Self> {
-        Ok(Self::from_text(text, file, None)?)
+    #[pyo3(signature = (text, file = None))]
+    fn loads(text: String, file: Option<String>) -> PyResult<Self> {
+        Ok(Self::from_text(
+            text,
+            file.unwrap_or_else(|| "<string>".to_owned()),
+            None,
+        )?)
     }
 
     fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (String, String))> {

@@ -8,16 +8,32 @@ Batched methods return the same classes with a leading axis ``N`` on every field
 """
 
 import os
-from typing import Any, Literal
+from typing import Any, Literal, final
 
 import numpy as np
 import numpy.typing as npt
 
 __version__: str
 
-ArrayLike = npt.ArrayLike
-FloatArray = npt.NDArray[np.float64]
-DroneRef = int | str
+__all__ = [
+    "DimensionError",
+    "Drone",
+    "Dynamics",
+    "FprError",
+    "FullModel",
+    "GeometricSolution",
+    "GeometryError",
+    "Kinematics",
+    "LoadError",
+    "ModelError",
+    "Robot",
+    "Singularity",
+    "__version__",
+]
+
+_ArrayLike = npt.ArrayLike
+_FloatArray = npt.NDArray[np.float64]
+_DroneRef = int | str
 
 class FprError(Exception):
     """Base class of every error raised by fpr."""
@@ -48,92 +64,98 @@ class _Result:
     fields: tuple[str, ...]
     def as_dict(self) -> dict[str, Any]: ...
 
+@final
 class Kinematics(_Result):
     """Kinematics at ``q`` (and ``qd``), world frame, SI units."""
 
-    positions: FloatArray
+    positions: _FloatArray
     """Body-frame origins, ``(n_b, 3)``, m."""
-    rotations: FloatArray
+    rotations: _FloatArray
     """Body rotations ``⁰R_k``, ``(n_b, 3, 3)`` (columns: body axes in ``F_o``)."""
-    com_positions: FloatArray
+    com_positions: _FloatArray
     """Body centres of mass, ``(n_b, 3)``, m (frame origin for massless bodies)."""
-    joint_points: FloatArray
+    joint_points: _FloatArray
     """Drone joint points ``O_i``, ``(n, 3)``, m."""
-    joint_jacobians: FloatArray
+    joint_jacobians: _FloatArray
     """``J_i`` (E2.3), twist ``[v(O_i); ω]`` Jacobians, ``(n, 6, n_q)``."""
-    rotor_rotations: FloatArray
+    rotor_rotations: _FloatArray
     """Rotor frames ``F_d`` of rigid drones, ``(n, 3, 3)`` (NaN for spherical drones)."""
-    rotor_origins: FloatArray
+    rotor_origins: _FloatArray
     """Rotor-frame origins ``D`` of rigid drones, ``(n, 3)``, m (NaN for spherical drones)."""
-    velocities: FloatArray | None
+    velocities: _FloatArray | None
     """Body-origin linear velocities, ``(n_b, 3)``, m/s (None without ``qd``)."""
-    angular_velocities: FloatArray | None
+    angular_velocities: _FloatArray | None
     """Body angular velocities, ``(n_b, 3)``, rad/s (None without ``qd``)."""
-    jdot_qdot: FloatArray | None
+    jdot_qdot: _FloatArray | None
     """``J̇_i q̇`` = ``[a(O_i); ω̇]`` with ``q̈ = 0``, no gravity, ``(n, 6)`` (None without ``qd``)."""
 
+@final
 class Dynamics(_Result):
     """Decoupled model: ``M_t q̈_p + c_t = J_pᵀ R_r f_z`` (E2.17, E2.25), ``M_a q̈_a + c_a = m`` (E2.22)."""
 
-    m_t: FloatArray
+    m_t: _FloatArray
     """``M_t``, ``(n_p, n_p)``."""
-    c_t: FloatArray
+    c_t: _FloatArray
     """``c_t``, ``(n_p,)``."""
-    j_p: FloatArray
+    j_p: _FloatArray
     """``J_p``, ``(n_f, n_p)``."""
-    r_r: FloatArray
+    r_r: _FloatArray
     """``R_r``, ``(n_f, n)``."""
-    drone_rotations: FloatArray
+    drone_rotations: _FloatArray
     """``R_i``, ``(n, 3, 3)``."""
-    m_p: FloatArray
+    m_p: _FloatArray
     """``M_p`` (E2.10, passive structure alone), ``(n_p, n_p)``."""
-    c_p: FloatArray
+    c_p: _FloatArray
     """``c_p`` (E2.10), ``(n_p,)``."""
-    m_a: FloatArray
+    m_a: _FloatArray
     """``M_a``, ``(3 n_s, 3 n_s)``."""
-    c_a: FloatArray
+    c_a: _FloatArray
     """``c_a``, ``(3 n_s,)``."""
 
+@final
 class FullModel(_Result):
     """Full model: ``M q̈ + c = J_vᵀ f + J_ωᵀ m`` (E3.40), ``A_m = Ψ M⁻¹ J_ωᵀ`` (E3.45)."""
 
-    m: FloatArray
+    m: _FloatArray
     """``M``, ``(n_q, n_q)``."""
-    c: FloatArray
+    c: _FloatArray
     """``c``, ``(n_q,)``."""
-    j: FloatArray
+    j: _FloatArray
     """``J``: rotor-frame twists ``[v(D_i); ω_i]`` in ``F_d``, ``(6 n, n_q)``."""
-    j_v: FloatArray
+    j_v: _FloatArray
     """Linear rows of ``J``, ``(3 n, n_q)``."""
-    j_w: FloatArray
+    j_w: _FloatArray
     """Angular rows of ``J``, ``(3 n, n_q)``."""
-    a_m: FloatArray
+    a_m: _FloatArray
     """``A_m``, ``(n_a, 3 n)``."""
-    psi: FloatArray
+    psi: _FloatArray
     """``Ψ``, ``(n_a, n_q)``."""
 
+@final
 class Singularity(_Result):
     """Singularity measures (§3.1.2)."""
 
-    det_d: float | FloatArray | None
+    det_d: float | _FloatArray | None
     """``det D`` (E3.8–E3.9), m; None unless the robot has three spherical drones."""
-    jp_singular_values: FloatArray
+    jp_singular_values: _FloatArray
     """Singular values of ``J_p``, descending, ``(n_p,)``."""
-    jp_condition: float | FloatArray
+    jp_condition: float | _FloatArray
     """``σ_max / σ_min`` of ``J_p`` (inf at rank loss)."""
-    jp_kernel: FloatArray
+    jp_kernel: _FloatArray
     """Right singular vector of the smallest singular value, ``(n_p,)``."""
 
+@final
 class GeometricSolution(_Result):
     """Two-drone direct geometric model (E3.18–E3.22)."""
 
-    q: FloatArray
+    q: _FloatArray
     """Configuration in the robot's coordinate order, ``(n_q,)``."""
-    q_thesis: FloatArray
+    q_thesis: _FloatArray
     """``[y, x, z, ψ, θ, φ, q_2, q_3, φ_1]``, ``(9,)``."""
     pivot: float
     """Extra-pivot angle ``q_4`` of drone 2, rad."""
 
+@final
 class Drone:
     """One drone: attachment, mass, rotors (E1.3–E1.5)."""
 
@@ -143,9 +165,9 @@ class Drone:
     mass: float
     """kg (whole drone chain for rigid drones)."""
     joint_body: str
-    joint_point: FloatArray
+    joint_point: _FloatArray
     """``O_i`` in the frame of ``joint_body``, ``(3,)``, m."""
-    inertia: FloatArray | None
+    inertia: _FloatArray | None
     """Spherical drones: inertia at the centre of mass in ``F_i``, ``(3, 3)``, kg·m² (None for rigid)."""
     k_t: float
     """Thrust constant, N·s²."""
@@ -158,13 +180,14 @@ class Drone:
     """rad/s."""
     speed_max: float
     """rad/s."""
-    rotor_positions: FloatArray
+    rotor_positions: _FloatArray
     """Rotor positions in ``F_d``, ``(4, 3)``, m."""
-    allocation: FloatArray
+    allocation: _FloatArray
     """``Q`` (E1.4), ``(6, 4)``: ``[f; m] = Q Ω``."""
-    allocation_inverse: FloatArray
+    allocation_inverse: _FloatArray
     """``Q_r⁻¹`` (E1.5), ``(4, 4)``: ``Ω = Q_r⁻¹ [f_z; m]``."""
 
+@final
 class Robot:
     """A flying parallel robot loaded from a robot description file."""
 
@@ -172,8 +195,8 @@ class Robot:
     def load(path: str | os.PathLike[str]) -> Robot:
         """Loads and validates a robot file (raises :class:`LoadError`)."""
     @staticmethod
-    def loads(text: str, file: str = "<string>") -> Robot:
-        """Builds a robot from a robot file's text; ``file`` names it in errors."""
+    def loads(text: str, file: str | None = None) -> Robot:
+        """Builds a robot from a robot file's text; ``file`` names it in errors (default ``"<string>"``)."""
     @property
     def name(self) -> str: ...
     @property
@@ -201,10 +224,10 @@ class Robot:
     @property
     def attitude_coordinates(self) -> list[str]: ...
     @property
-    def psi(self) -> FloatArray:
+    def psi(self) -> _FloatArray:
         """``Ψ`` (E3.44), ``(n_a, n_q)``."""
     @property
-    def gravity(self) -> FloatArray:
+    def gravity(self) -> _FloatArray:
         """``[0, 0, -g]``, m/s², ``(3,)``."""
     @property
     def body_names(self) -> list[str]: ...
@@ -213,59 +236,59 @@ class Robot:
     @property
     def body_parts(self) -> list[Literal["passive", "drone"]]: ...
     @property
-    def body_masses(self) -> FloatArray:
+    def body_masses(self) -> _FloatArray:
         """``(n_b,)``, kg."""
     @property
-    def body_coms(self) -> FloatArray:
+    def body_coms(self) -> _FloatArray:
         """Centres of mass in the body frames, ``(n_b, 3)``, m."""
     @property
-    def body_inertias(self) -> FloatArray:
+    def body_inertias(self) -> _FloatArray:
         """Inertias about the centres of mass, body axes, ``(n_b, 3, 3)``, kg·m²."""
     @property
     def drone_names(self) -> list[str]: ...
     @property
-    def drone_masses(self) -> FloatArray:
+    def drone_masses(self) -> _FloatArray:
         """``(n,)``, kg."""
     @property
     def drone_attachments(self) -> list[Literal["spherical", "rigid"]]: ...
     @property
     def drones(self) -> list[Drone]: ...
-    def kinematics(self, q: ArrayLike, qd: ArrayLike | None = None) -> Kinematics:
+    def kinematics(self, q: _ArrayLike, qd: _ArrayLike | None = None) -> Kinematics:
         """Kinematics at ``q`` ``(n_q,)`` and optional ``qd`` ``(n_q,)``."""
-    def kinematics_batch(self, q: ArrayLike, qd: ArrayLike | None = None) -> Kinematics:
+    def kinematics_batch(self, q: _ArrayLike, qd: _ArrayLike | None = None) -> Kinematics:
         """Batched :meth:`kinematics`: ``q``, ``qd`` ``(N, n_q)``; releases the GIL."""
     def dynamics(
         self,
-        q: ArrayLike,
-        qd: ArrayLike,
-        eta: ArrayLike | None = None,
-        eta_dot: ArrayLike | None = None,
+        q: _ArrayLike,
+        qd: _ArrayLike,
+        eta: _ArrayLike | None = None,
+        eta_dot: _ArrayLike | None = None,
     ) -> Dynamics:
         """Decoupled model; ``eta``, ``eta_dot`` ``(3 n_s,)`` Bryant angles/rates (default 0)."""
     def dynamics_batch(
         self,
-        q: ArrayLike,
-        qd: ArrayLike,
-        eta: ArrayLike | None = None,
-        eta_dot: ArrayLike | None = None,
+        q: _ArrayLike,
+        qd: _ArrayLike,
+        eta: _ArrayLike | None = None,
+        eta_dot: _ArrayLike | None = None,
     ) -> Dynamics:
         """Batched :meth:`dynamics`: ``(N, n_q)`` and ``(N, 3 n_s)`` inputs; releases the GIL."""
-    def full_model(self, q: ArrayLike, qd: ArrayLike) -> FullModel:
+    def full_model(self, q: _ArrayLike, qd: _ArrayLike) -> FullModel:
         """Full model (raises :class:`ModelError` for robots with spherical drones)."""
-    def full_model_batch(self, q: ArrayLike, qd: ArrayLike) -> FullModel:
+    def full_model_batch(self, q: _ArrayLike, qd: _ArrayLike) -> FullModel:
         """Batched :meth:`full_model`; releases the GIL."""
-    def singularity(self, q: ArrayLike) -> Singularity:
+    def singularity(self, q: _ArrayLike) -> Singularity:
         """``det D`` (three-legged platform) and singular values of ``J_p`` at ``q``."""
-    def singularity_batch(self, q: ArrayLike) -> Singularity:
+    def singularity_batch(self, q: _ArrayLike) -> Singularity:
         """Batched :meth:`singularity`; releases the GIL."""
-    def omega_squared(self, drone: DroneRef, thrust: ArrayLike, moments: ArrayLike) -> FloatArray:
+    def omega_squared(self, drone: _DroneRef, thrust: _ArrayLike, moments: _ArrayLike) -> _FloatArray:
         """``Ω = Q_r⁻¹ [f_z; m]``: float + ``(3,)`` → ``(4,)``; ``(N,)`` + ``(N, 3)`` → ``(N, 4)``."""
-    def wrench(self, drone: DroneRef, omega_squared: ArrayLike) -> FloatArray:
+    def wrench(self, drone: _DroneRef, omega_squared: _ArrayLike) -> _FloatArray:
         """``[f; m] = Q Ω``: ``(4,)`` → ``(6,)``; ``(N, 4)`` → ``(N, 6)``."""
     def geometric_model(
         self,
-        rotor_rotations: ArrayLike,
-        rotor_origins: ArrayLike,
+        rotor_rotations: _ArrayLike,
+        rotor_origins: _ArrayLike,
         mode: Literal["positive", "negative"] = "positive",
     ) -> GeometricSolution:
         """Two-drone geometric model from rotor frames ``(2, 3, 3)`` and origins ``(2, 3)``."""

@@ -1,0 +1,58 @@
+"""The type stubs (fpr/_fpr.pyi) describe the runtime module: same names, fields, methods."""
+
+import ast
+import inspect
+from pathlib import Path
+
+import fpr
+import fpr._fpr as ext
+
+STUB = Path(fpr.__file__).with_name("_fpr.pyi")
+
+
+def stub_classes():
+    tree = ast.parse(STUB.read_text())
+    out = {}
+    for node in tree.body:
+        if isinstance(node, ast.ClassDef) and not node.name.startswith("_"):
+            attrs, methods = [], []
+            for item in node.body:
+                if isinstance(item, ast.AnnAssign) and isinstance(item.target, ast.Name):
+                    attrs.append(item.target.id)
+                elif isinstance(item, ast.FunctionDef):
+                    methods.append(item.name)
+            out[node.name] = (attrs, methods)
+    return out
+
+
+def test_stub_is_shipped():
+    assert STUB.is_file()
+    assert Path(fpr.__file__).with_name("py.typed").is_file()
+
+
+def test_module_names_match():
+    classes = stub_classes()
+    runtime = {n for n, v in vars(ext).items() if inspect.isclass(v)}
+    assert set(classes) == runtime
+    assert sorted(fpr.__all__) == sorted([*classes, "__version__"])
+
+
+def test_members_exist():
+    for name, (attrs, methods) in stub_classes().items():
+        cls = getattr(ext, name)
+        for m in [*attrs, *methods]:
+            if issubclass(cls, BaseException):
+                continue  # attributes are set on instances when raised
+            assert hasattr(cls, m), f"{name}.{m} is in the stub but not at runtime"
+
+
+def test_result_fields_match_stub():
+    classes = stub_classes()
+    for cls in (fpr.Kinematics, fpr.Dynamics, fpr.FullModel, fpr.Singularity, fpr.GeometricSolution):
+        assert list(cls.fields) == classes[cls.__name__][0]
+
+
+def test_runtime_properties_are_in_stub():
+    attrs, methods = stub_classes()["Robot"]
+    public = {n for n in dir(fpr.Robot) if not n.startswith("_")}
+    assert public <= set(attrs) | set(methods)
