@@ -44,3 +44,9 @@ pub fn asin(x: f64) -> f64 {
 pub fn abs(x: f64) -> f64 {
     <f64 as ComplexField>::abs(x)
 }
+
+/// `a` wrapped to `(−π, π]`, rad.
+#[inline]
+pub fn wrap_angle(a: f64) -> f64 {
+    atan2(sin(a), cos(a))
+}

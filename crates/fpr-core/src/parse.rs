@@ -562,6 +562,19 @@ fn per_coordinate(t: &Tab<'_>, key: &str, n: usize, default: Option<f64>) -> Res
     }
 }
 
+fn pid_from(o: &Tab<'_>, n: usize) -> Result<PidParams, FieldErr> {
+    o.keys(&["kp", "kd", "ki", "integral_limit"])?;
+    let g = PidParams {
+        kp: per_coordinate(o, "kp", n, None)?,
+        kd: per_coordinate(o, "kd", n, None)?,
+        ki: per_coordinate(o, "ki", n, Some(0.0))?,
+        integral_limit: per_coordinate(o, "integral_limit", n, Some(f64::INFINITY))?,
+    };
+    g.validate()
+        .map_err(|e| (o.path.clone(), "…".to_owned(), e.to_owned()))?;
+    Ok(g)
+}
+
 fn filter_from(t: &Tab<'_>, dt: f64) -> Result<Butterworth, FieldErr> {
     t.keys(&["order", "cutoff_hz"])?;
     let order = t.num("order")?;
@@ -647,16 +660,7 @@ pub fn cascade_params(file: &RobotFile, model: &Model, dt: f64, file_name: &str)
         ])?;
         let np = model.np();
         if let Some(o) = c.table("outer")? {
-            o.keys(&["kp", "kd", "ki", "integral_limit"])?;
-            let g = PidParams {
-                kp: per_coordinate(&o, "kp", np, None)?,
-                kd: per_coordinate(&o, "kd", np, None)?,
-                ki: per_coordinate(&o, "ki", np, Some(0.0))?,
-                integral_limit: per_coordinate(&o, "integral_limit", np, Some(f64::INFINITY))?,
-            };
-            g.validate()
-                .map_err(|e| (o.path.clone(), "…".to_owned(), e.to_owned()))?;
-            p.outer = OuterLaw::Pid(g);
+            p.outer = OuterLaw::Pid(pid_from(&o, np)?);
         }
         match c.opt_string("law")?.as_deref() {
             None | Some("pid") => {}
@@ -738,13 +742,7 @@ pub fn two_drone_params(
             if c.get("outer_adaptive").is_some() {
                 return err(&c.f("outer_pid"), "…", "give either outer_adaptive or outer_pid");
             }
-            o.keys(&["kp", "kd", "ki", "integral_limit"])?;
-            p.outer = OuterLaw::Pid(PidParams {
-                kp: per_coordinate(&o, "kp", 4, None)?,
-                kd: per_coordinate(&o, "kd", 4, None)?,
-                ki: per_coordinate(&o, "ki", 4, Some(0.0))?,
-                integral_limit: per_coordinate(&o, "integral_limit", 4, Some(f64::INFINITY))?,
-            });
+            p.outer = OuterLaw::Pid(pid_from(&o, 4)?);
         }
         if let Some(i) = c.table("inner")? {
             p.inner = inner_from(&i, 4)?;

@@ -8,7 +8,7 @@
 
 use crate::data::Data;
 use crate::description::JointKind;
-use crate::fmath::{atan2, sin_cos, sqrt};
+use crate::fmath::{atan2, sqrt, wrap_angle};
 use crate::full_model::rotor_frame;
 use crate::kinematics::point_jacobian;
 use crate::linalg::{cholesky, cholesky_solve_vec};
@@ -97,10 +97,6 @@ impl core::fmt::Display for GeometryError {
 
 impl core::error::Error for GeometryError {}
 
-fn wrap(a: f64) -> f64 {
-    atan2(sin_cos(a).0, sin_cos(a).1)
-}
-
 /// Direct geometric model (E3.18–E3.22): `q = [y, x, z, ψ, θ, φ, q_2, q_3, φ_1]` and
 /// the pivot angle from the drone poses, in the requested assembly mode.
 /// `ψ, θ, φ_1` are the ZYX angles of `F_1` (E3.16; E3.17 makes drone 2 share `ψ, θ`),
@@ -146,7 +142,7 @@ pub fn geometric_model(g: &Geometry, poses: &DronePoses, mode: AssemblyMode) -> 
         let y2 = along * ey - s * h * ez;
         let z2 = along * ez + s * h * ey;
         let phi = atan2(z2, y2); // E3.21
-        let q2 = wrap(atan2(dz - z2, dy - y2) - phi);
+        let q2 = wrap_angle(atan2(dz - z2, dy - y2) - phi);
         let ok = match mode {
             AssemblyMode::Positive => q2 >= 0.0,
             AssemblyMode::Negative => q2 <= 0.0,
@@ -156,7 +152,7 @@ pub fn geometric_model(g: &Geometry, poses: &DronePoses, mode: AssemblyMode) -> 
         }
     }
     let (phi, q2) = best.unwrap_or((atan2(dz, dy), 0.0));
-    let q3 = wrap(phi2 - phi - q2); // E3.22
+    let q3 = wrap_angle(phi2 - phi - q2); // E3.22
     Ok(Solution {
         q: [poses.r1[1], poses.r1[0], poses.r1[2], psi, theta, phi, q2, q3, phi1],
         pivot,

@@ -23,7 +23,7 @@ use super::sliding_mode::{self, SlidingModeParams, SlidingModeState};
 use super::thrust_direction::thrust_direction;
 use crate::data::Data;
 use crate::decoupled;
-use crate::fmath::{atan2, cos, sin};
+use crate::fmath::wrap_angle;
 use crate::linalg::{PinvReport, PseudoInverse, cholesky, cholesky_solve_vec};
 use crate::model::{Attachment, Model};
 use alloc::vec;
@@ -254,15 +254,6 @@ impl CascadeState {
     /// State sized for `model`.
     pub fn new(model: &Model) -> Self {
         let (np, n, nf) = (model.np(), model.n_drones(), model.n_force_rows());
-        let idle = |d: &crate::model::Drone| {
-            let w = d.rotors.params.speed_min;
-            RotorCommand {
-                omega: [w; 4],
-                tilt_scale: 1.0,
-                yaw_scale: 1.0,
-                ..Default::default()
-            }
-        };
         Self {
             data: Data::new(model),
             pid: PidState::new(np),
@@ -297,7 +288,7 @@ impl CascadeState {
                 sigma_a: vec![0.0; 3 * n],
                 moment: vec![0.0; 3 * n],
                 alpha_hat: vec![1.0; n],
-                rotors: model.drones.iter().map(idle).collect(),
+                rotors: model.drones.iter().map(|d| RotorCommand::idle(&d.rotors)).collect(),
                 pinv: PinvReport::default(),
                 flags: CascadeFlags::default(),
             },
@@ -319,10 +310,6 @@ impl CascadeState {
     pub fn rotor_speeds(&self) -> impl Iterator<Item = [f64; 4]> + '_ {
         self.status.rotors.iter().map(|r| r.omega)
     }
-}
-
-fn wrap(a: f64) -> f64 {
-    atan2(sin(a), cos(a))
 }
 
 fn finite(x: &[f64]) -> bool {
@@ -445,7 +432,7 @@ pub fn step(
         for k in 0..3 {
             let j = 3 * i + k;
             let e = est.eta[j] - st.qa_desired[j];
-            st.e_a[j] = if k == 2 { wrap(e) } else { e };
+            st.e_a[j] = if k == 2 { wrap_angle(e) } else { e };
         }
     }
     let mut ed_a = [0.0; 3];

@@ -34,6 +34,18 @@ pub struct RotorCommand {
 }
 
 impl RotorCommand {
+    /// Every rotor at its idle speed `ω_min` (the command before any valid tick).
+    pub fn idle(rotors: &Rotors) -> Self {
+        let p = &rotors.params;
+        Self {
+            omega: [p.speed_min; 4],
+            thrust: 4.0 * p.k_t * p.speed_min * p.speed_min,
+            tilt_scale: 1.0,
+            yaw_scale: 1.0,
+            ..Default::default()
+        }
+    }
+
     /// Whether any limit was active.
     pub fn saturated(&self) -> bool {
         self.thrust_clamped || self.tilt_scale < 1.0 || self.yaw_scale < 1.0

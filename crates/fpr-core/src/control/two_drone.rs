@@ -37,7 +37,7 @@ use super::rotor_command::{RotorCommand, rotor_speeds};
 use super::sliding_mode::{self, SlidingModeParams, SlidingModeState};
 use super::thrust_direction::planar_thrust_direction;
 use crate::data::Data;
-use crate::fmath::{abs, asin, atan2, cos, sin};
+use crate::fmath::{abs, asin, wrap_angle};
 use crate::linalg::{PinvReport, PseudoInverse, cholesky, cholesky_solve_vec};
 use crate::model::Model;
 use crate::{decoupled, full_model, kinematics};
@@ -393,15 +393,6 @@ impl TwoDroneState {
     pub fn new(model: &Model) -> Self {
         let na = model.psi.nrows();
         let nq = model.nq();
-        let idle = |i: usize| {
-            let w = model.drones.get(i).map_or(0.0, |d| d.rotors.params.speed_min);
-            RotorCommand {
-                omega: [w; 4],
-                tilt_scale: 1.0,
-                yaw_scale: 1.0,
-                ..Default::default()
-            }
-        };
         Self {
             data: Data::new(model),
             layout: Layout::of(model).ok(),
@@ -428,7 +419,12 @@ impl TwoDroneState {
             chol4: DMatrix::zeros(4, 4),
             status: TwoDroneStatus {
                 alpha_hat: [1.0; 2],
-                rotors: [idle(0), idle(1)],
+                rotors: core::array::from_fn(|i| {
+                    model
+                        .drones
+                        .get(i)
+                        .map_or_else(RotorCommand::default, |d| RotorCommand::idle(&d.rotors))
+                }),
                 ..Default::default()
             },
         }
@@ -444,10 +440,6 @@ impl TwoDroneState {
         }
         self.started = false;
     }
-}
-
-fn wrap(a: f64) -> f64 {
-    atan2(sin(a), cos(a))
 }
 
 /// `Q_s(r) = 35r⁴ − 84r⁵ + 70r⁶ − 20r⁷` on `[0, 1]` (E5.12), C³ smooth step.
@@ -574,7 +566,7 @@ pub fn step(
     let (m_t, g_pos, g_vel) = full_model::center_of_mass(model, d);
     st.x_g = [g_pos[0], g_vel[0]];
     let nu_xg = -p.lateral.kp_x * (g_pos[0] - sp.x_g) - p.lateral.kd_x * g_vel[0];
-    st.e_psi = wrap(q[lay.psi] - sp.psi);
+    st.e_psi = wrap_angle(q[lay.psi] - sp.psi);
     st.nu_psi = sp.psi_dd - p.lateral.kp_psi * st.e_psi - p.lateral.kd_psi * (qd[lay.psi] - sp.psi_d);
     if lay.pivot {
         let y1 = full_model::drone_center_of_mass(model, d, 0)[1];
@@ -622,7 +614,7 @@ pub fn step(
         };
         // Unwrap against the previous raw value so the filters never see a 2π jump.
         if s.started {
-            raw[k] = s.prev_raw[k] + wrap(raw[k] - s.prev_raw[k]);
+            raw[k] = s.prev_raw[k] + wrap_angle(raw[k] - s.prev_raw[k]);
         }
         s.prev_raw[k] = raw[k];
         st.qa_desired_raw[k] = raw[k];
@@ -647,7 +639,7 @@ pub fn step(
             a += model.psi[(row, c)] * q[c];
             ad += model.psi[(row, c)] * qd[c];
         }
-        e_a[k] = wrap(a - st.qa_desired[k]);
+        e_a[k] = wrap_angle(a - st.qa_desired[k]);
         ed_a[k] = ad - st.qa_desired_rate[k];
     }
     st.e_a = e_a;
