@@ -245,7 +245,6 @@ pub struct CascadeState {
     q_ref: Vec<f64>,
     rates: Vec<f64>,
     va: Vec<f64>,
-    has_command: bool,
     /// Signals of the last tick.
     pub status: CascadeStatus,
 }
@@ -270,7 +269,6 @@ impl CascadeState {
             q_ref: vec![0.0; np],
             rates: vec![0.0; n],
             va: vec![0.0; 3 * n],
-            has_command: false,
             status: CascadeStatus {
                 e_p: vec![0.0; np],
                 ed_p: vec![0.0; np],
@@ -303,7 +301,6 @@ impl CascadeState {
         for f in &mut self.filters {
             f.reset();
         }
-        self.has_command = false;
     }
 
     /// Rotor speeds of the last tick, one `[ω_1..ω_4]` (rad/s) per drone.
@@ -490,7 +487,6 @@ pub fn step(
         }
         st.alpha_hat.copy_from_slice(&s.adaptive.alpha_hat);
     }
-    s.has_command = true;
     st.flags = flags;
     flags
 }
