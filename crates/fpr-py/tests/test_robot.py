@@ -43,8 +43,8 @@ def test_two_drones_properties(two):
     assert two.force_axes == ["y", "z"]
     assert two.drone_attachments == ["rigid", "rigid"]
     assert two.n_spherical == 0
-    assert two.attitude_coordinates == ["theta1", "phi1", "phi2", "theta2"]
-    assert two.psi.shape == (4, 10)
+    assert two.attitude_coordinates == ["theta1", "phi1", "phi2", "theta2", "psi"]
+    assert two.psi.shape == (5, 10)
     parts = dict(zip(two.body_names, two.body_parts))
     assert parts["B1"] == "passive" and parts["D1"] == "drone"
     # A rigid drone's mass is its chain's mass.
