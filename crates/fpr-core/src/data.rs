@@ -78,6 +78,9 @@ pub struct Data {
     pub minv_jvt: DMatrix<f64>,
     /// `M⁻¹ c`, `n_q`.
     pub minv_c: DVector<f64>,
+    /// `M⁻¹ Ψᵀ` (`n_q × n_a`; `Ψ M⁻¹` is its transpose since `M` is symmetric): with it
+    /// `A_m = (M⁻¹Ψᵀ)ᵀ J_ωᵀ` and every `Ψ M⁻¹ x` of E3.48 costs a product, not a solve.
+    pub minv_psit: DMatrix<f64>,
     /// Cholesky factor of the last factorised matrix (scratch), `n_q × n_q`.
     pub(crate) chol: DMatrix<f64>,
 
@@ -145,6 +148,7 @@ impl Data {
             minv_jwt: DMatrix::zeros(nq, 3 * n),
             minv_jvt: DMatrix::zeros(nq, 3 * n),
             minv_c: DVector::zeros(nq),
+            minv_psit: DMatrix::zeros(nq, na),
             chol: DMatrix::zeros(nq, nq),
             subspace: vec![Vector6::zeros(); nb],
             generation: 0,

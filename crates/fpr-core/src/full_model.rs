@@ -58,8 +58,8 @@ pub fn rotor_frame(model: &Model, data: &Data, i: usize) -> Option<(Matrix3<f64>
     }
 }
 
-/// Evaluates `M`, `c`, `J`, `J_v`, `J_ω`, `M⁻¹J_ωᵀ`, `M⁻¹J_vᵀ`, `M⁻¹c` and `A_m`
-/// at `(q, q̇)` into `data`. No allocation.
+/// Evaluates `M`, `c`, `J`, `J_v`, `J_ω`, `M⁻¹J_ωᵀ`, `M⁻¹J_vᵀ`, `M⁻¹c`, `M⁻¹Ψᵀ` and
+/// `A_m` at `(q, q̇)` into `data`. No allocation.
 pub fn evaluate(model: &Model, data: &mut Data, q: &[f64], qd: &[f64]) -> Result<(), FullModelError> {
     evaluate_with(model, data, q, qd, true)
 }
@@ -69,14 +69,15 @@ pub fn solve_mass(data: &Data, b: &mut nalgebra::DVector<f64>) {
     cholesky_solve_vec(&data.chol, b);
 }
 
-/// [`evaluate`], optionally skipping `M⁻¹J_vᵀ` (`data.minv_jvt` is then stale; use
-/// [`solve_mass`] on `J_vᵀ f` when only one thrust combination is needed).
+/// [`evaluate`], optionally skipping `M⁻¹J_ωᵀ`, `M⁻¹J_vᵀ` and `M⁻¹c` (`with_minv =
+/// false`: those fields are then stale). `M⁻¹Ψᵀ` and `A_m` are always computed: a
+/// controller needs only them (`n_a` solves instead of `6n + 1`).
 pub fn evaluate_with(
     model: &Model,
     data: &mut Data,
     q: &[f64],
     qd: &[f64],
-    with_minv_jvt: bool,
+    with_minv: bool,
 ) -> Result<(), FullModelError> {
     if model.n_spherical() > 0 {
         return Err(FullModelError::SphericalDrone);
@@ -112,15 +113,28 @@ pub fn evaluate_with(
         data.joint_jacobians[i] = jw;
     }
     cholesky(&data.m, &mut data.chol).map_err(FullModelError::Singular)?;
-    data.minv_jwt.tr_copy_from(&data.j_w);
-    cholesky_solve_mat(&data.chol, &mut data.minv_jwt);
-    if with_minv_jvt {
+    // M⁻¹ Ψᵀ (n_a solves), then A_m = (M⁻¹Ψᵀ)ᵀ J_ωᵀ.
+    data.minv_psit.tr_copy_from(&model.psi);
+    cholesky_solve_mat(&data.chol, &mut data.minv_psit);
+    let (na, n3) = data.a_m.shape();
+    for r in 0..na {
+        let col = data.minv_psit.column(r);
+        for c in 0..n3 {
+            let mut acc = 0.0;
+            for k in 0..nq {
+                acc += col[k] * data.j_w[(c, k)];
+            }
+            data.a_m[(r, c)] = acc;
+        }
+    }
+    if with_minv {
+        data.minv_jwt.tr_copy_from(&data.j_w);
+        cholesky_solve_mat(&data.chol, &mut data.minv_jwt);
         data.minv_jvt.tr_copy_from(&data.j_v);
         cholesky_solve_mat(&data.chol, &mut data.minv_jvt);
+        data.minv_c.copy_from(&data.c);
+        cholesky_solve_vec(&data.chol, &mut data.minv_c);
     }
-    data.minv_c.copy_from(&data.c);
-    cholesky_solve_vec(&data.chol, &mut data.minv_c);
-    data.a_m.gemm(1.0, &model.psi, &data.minv_jwt, 0.0);
     Ok(())
 }
 

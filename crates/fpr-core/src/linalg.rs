@@ -31,25 +31,33 @@ pub fn cholesky(a: &DMatrix<f64>, l: &mut DMatrix<f64>) -> Result<(), LinalgErro
     if a.ncols() != n || l.shape() != (n, n) {
         return Err(LinalgError::Dimension);
     }
+    // Left-looking, column by column: every inner loop is an axpy on contiguous
+    // columns of the column-major factor.
+    let av = a.as_slice();
+    let lv = l.as_mut_slice();
     for j in 0..n {
-        let mut d = a[(j, j)];
+        let (done, rest) = lv.split_at_mut(j * n);
+        let col = &mut rest[..n];
+        col[..j].fill(0.0);
+        col[j..].copy_from_slice(&av[j * n + j..(j + 1) * n]);
         for k in 0..j {
-            d -= l[(j, k)] * l[(j, k)];
+            let ck = &done[k * n..(k + 1) * n];
+            let ljk = ck[j];
+            if ljk != 0.0 {
+                for (ci, lk) in col[j..].iter_mut().zip(&ck[j..]) {
+                    *ci -= ljk * lk;
+                }
+            }
         }
+        let d = col[j];
         if d.is_nan() || d <= 0.0 {
             return Err(LinalgError::NotPositiveDefinite);
         }
         let d = sqrt(d);
-        l[(j, j)] = d;
+        col[j] = d;
+        let inv = 1.0 / d;
         for i in (j + 1)..n {
-            let mut s = a[(i, j)];
-            for k in 0..j {
-                s -= l[(i, k)] * l[(j, k)];
-            }
-            l[(i, j)] = s / d;
-        }
-        for i in 0..j {
-            l[(i, j)] = 0.0;
+            col[i] *= inv;
         }
     }
     Ok(())
@@ -59,23 +67,21 @@ pub fn cholesky(a: &DMatrix<f64>, l: &mut DMatrix<f64>) -> Result<(), LinalgErro
 /// inner loop walks a column of the column-major factor).
 #[inline]
 fn llt_solve_slice(l: &[f64], n: usize, x: &mut [f64]) {
+    let x = &mut x[..n];
     // L y = b (forward, by columns).
     for k in 0..n {
         let col = &l[k * n..(k + 1) * n];
         let xk = x[k] / col[k];
         x[k] = xk;
-        for i in (k + 1)..n {
-            x[i] -= col[i] * xk;
+        for (xi, li) in x[k + 1..].iter_mut().zip(&col[k + 1..]) {
+            *xi -= li * xk;
         }
     }
     // Lᵀ x = y (backward, dot products with columns of L).
     for i in (0..n).rev() {
         let col = &l[i * n..(i + 1) * n];
-        let mut s = x[i];
-        for k in (i + 1)..n {
-            s -= col[k] * x[k];
-        }
-        x[i] = s / col[i];
+        let dot: f64 = col[i + 1..].iter().zip(&x[i + 1..]).map(|(a, b)| a * b).sum();
+        x[i] = (x[i] - dot) / col[i];
     }
 }
 

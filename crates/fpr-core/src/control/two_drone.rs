@@ -664,14 +664,13 @@ pub fn step(
     if let Some(r) = lay.psi_row {
         s.rhs_a[r] = st.nu_psi;
     }
-    // rhs = ν_a − Ψ M⁻¹ J_vᵀ f + Ψ M⁻¹ c, f = thrusts along each rotor axis.
+    // rhs = ν_a − Ψ M⁻¹ (J_vᵀ f − c), f = thrusts along each rotor axis.
     s.f6.fill(0.0);
     s.f6[2] = st.thrust_desired[0];
     s.f6[5] = st.thrust_desired[1];
     s.tmp_q.gemv_tr(1.0, &d.j_v, &s.f6, 0.0); // J_vᵀ f
-    full_model::solve_mass(d, &mut s.tmp_q); // M⁻¹ J_vᵀ f
-    s.tmp_q -= &d.minv_c;
-    s.rhs_a.gemv(-1.0, &model.psi, &s.tmp_q, 1.0);
+    s.tmp_q -= &d.c;
+    s.rhs_a.gemv_tr(-1.0, &d.minv_psit, &s.tmp_q, 1.0);
     s.amt.tr_copy_from(&d.a_m);
     s.pinv_am.solve_transpose(&s.amt, &s.rhs_a, &mut s.moments); // A_m⁺ rhs
     for i in 0..2 {
