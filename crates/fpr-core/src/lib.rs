@@ -74,6 +74,7 @@ pub mod decoupled;
 pub mod description;
 pub mod dynamics;
 pub mod error;
+pub mod estimation;
 #[cfg(feature = "std")]
 mod expr;
 pub mod fmath;

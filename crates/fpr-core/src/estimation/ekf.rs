@@ -1,0 +1,675 @@
+//! Per-drone extended Kalman filter of annex B.2: IMU prediction (1 kHz), motion-capture
+//! pose correction (250 Hz), 15 error states.
+//!
+//! # Model (re-derived from E2.6–E2.13)
+//! IMU at the origin `D` of the drone's rotor frame `F_d`, axes along `F_d` (the frame
+//! motion capture tracks). With `R` the attitude (`ᵒv = R ᵈv`), `g = [0, 0, −g]`:
+//!
+//! * gyroscope `ω_m = ᵈω + b_ω + n_ω` (rad/s), accelerometer (specific force)
+//!   `a_m = Rᵀ(ξ̈ − g) + b_a + n_a` (m/s²) — E2.6 up to the sign convention of the
+//!   noises (which does not matter for white noise);
+//! * `ξ̇ = v`, `v̇ = R(a_m − b_a − n_a) + g`, `Ṙ = R[ω_m − b_ω − n_ω]×`,
+//!   `ḃ_ω = n_bω`, `ḃ_a = n_ba` (E2.8, E2.11);
+//! * motion capture `y = (ξ, R) ⊕ v` (E2.13).
+//!
+//! # Attitude representation (why not the thesis's angles)
+//! The thesis integrates the angles `η` with `T⁻¹(η)` (E2.11), whose Jacobian
+//! `∂T⁻¹/∂η` is singular at `θ = ±π/2` and whose attitude covariance depends on where on
+//! the sphere the drone is. Here the nominal attitude is a unit quaternion and the filter
+//! runs on the **error state** `δx = [δξ, δv, δϑ, δb_ω, δb_a]` (15, matching the
+//! thesis's 15 states — E2.16/E2.18 print `I_16`, it is `I_15`) with the attitude error
+//! a rotation vector in the drone frame: `R = R̂ Exp(δϑ)`. Near any attitude, `δϑ` and the
+//! thesis's `δη` are related by the invertible `T(η)` of the chosen angle set, so the
+//! filter is the same to first order; it just has no representation singularity. The
+//! angles are exposed with [`Ekf::angles_zyx`] (the two-drone convention
+//! `R = R_z(ψ)R_y(θ)R_x(φ)`, E3.16, returned `[ψ, θ, φ]` like [`crate::rotation::zyx_angles`]).
+//!
+//! Error dynamics (`ω̂ = ω_m − b̂_ω`, `f̂ = a_m − b̂_a`):
+//! `δξ̇ = δv`, `δv̇ = −R̂[f̂]× δϑ − R̂ δb_a − R̂ n_a`, `δϑ̇ = −[ω̂]× δϑ − δb_ω − n_ω`,
+//! `δḃ = n_b` — the analogue of the thesis's `F`, `G` (B.2.2). Discretised over `T`:
+//! `Φ = I + F T` with the exact `Exp(−ω̂T)` in the attitude block and the `T²/2` terms of
+//! the position row; `Q_d = diag(0, σ_a² T, σ_ω² T, σ_bω² T, σ_ba² T)` from noise
+//! *densities* (the thesis's `T² G Q Gᵀ` with `Q` the per-sample variances `σ²/T` is the
+//! same thing).
+//!
+//! # Correction
+//! Residual `r = [y_ξ − ξ̂; Log(R̂ᵀ R_y)]`, `H = [I 0 0 0 0; 0 0 I 0 0]` (E2.15),
+//! `S = H P Hᵀ + R_v`, Mahalanobis gate `rᵀS⁻¹r ≤ gate` (χ² with 6 degrees of freedom),
+//! `K = P Hᵀ S⁻¹`, Joseph form `P ← (I − KH) P (I − KH)ᵀ + K R_v Kᵀ` (E2.21 is not
+//! guaranteed to stay symmetric positive), injection `R̂ ← R̂ Exp(δϑ)` and the reset
+//! Jacobian `I − [δϑ/2]×` on the attitude block. The motion-capture attitude noise is a
+//! rotation vector in `F_d` (`R_y = R Exp(v_ϑ)`).
+//!
+//! # Latency
+//! Every prediction stores a snapshot (time, nominal state, `P`, the IMU sample) in a
+//! ring buffer of [`EkfParams::history_len`] entries, allocated in [`Ekf::new`]. A pose
+//! measured at time `t_m` (its [`PoseMeasurement::time`], filter clock) is applied to the
+//! snapshot nearest in time (within half an IMU period when the clocks are aligned), then
+//! the stored IMU samples are re-integrated up to now. Measurements older than the buffer
+//! are refused ([`EkfStatus::rejected_too_old`]); measurements must arrive in time order.
+//!
+//! Nothing here allocates or panics after [`Ekf::new`].
+
+use crate::rotation::{skew, zyx_angles};
+use alloc::vec::Vec;
+use nalgebra::{Matrix3, Quaternion, Rotation3, SMatrix, SVector, UnitQuaternion, Vector3};
+
+/// 15 × 15 error-state covariance, order `[δξ, δv, δϑ, δb_ω, δb_a]`.
+pub type Covariance = SMatrix<f64, 15, 15>;
+/// 15-vector of the error state.
+pub type ErrorVector = SVector<f64, 15>;
+
+/// One IMU sample, in the drone's rotor frame `F_d`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ImuSample {
+    /// Angular rate `ω_m`, rad/s, `F_d`.
+    pub gyro: Vector3<f64>,
+    /// Specific force `a_m = Rᵀ(ξ̈ − g)` (+ bias, noise), m/s², `F_d` (≈ `[0, 0, +g]` at rest).
+    pub accel: Vector3<f64>,
+}
+
+/// One motion-capture pose of the drone's rotor frame `F_d` in the world `F_o`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseMeasurement {
+    /// Time at which the pose was true (the filter's clock, s) — the arrival time minus
+    /// the latency.
+    pub time: f64,
+    /// Origin `D`, m, `F_o`.
+    pub position: Vector3<f64>,
+    /// `ᵒR_d` (maps `F_d` vectors to `F_o`); normalised on use.
+    pub rotation: Matrix3<f64>,
+}
+
+/// Filter constants. Noise figures are one-sigma **densities** of continuous white noise.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EkfParams {
+    /// Gravity vector in `F_o`, m/s² (`[0, 0, −9.81]`).
+    pub gravity: Vector3<f64>,
+    /// Gyroscope white noise, rad/s/√Hz.
+    pub gyro_noise: f64,
+    /// Accelerometer white noise, m/s²/√Hz.
+    pub accel_noise: f64,
+    /// Gyroscope bias random walk, rad/s²/√Hz.
+    pub gyro_bias_walk: f64,
+    /// Accelerometer bias random walk, m/s³/√Hz.
+    pub accel_bias_walk: f64,
+    /// Motion-capture position noise (one sigma per axis), m.
+    pub mocap_position_noise: f64,
+    /// Motion-capture attitude noise (one sigma per rotation-vector axis, `F_d`), rad.
+    pub mocap_attitude_noise: f64,
+    /// Initial standard deviations `[position m, velocity m/s, attitude rad,
+    /// gyro bias rad/s, accel bias m/s²]` (diagonal initial `P`).
+    pub initial_std: [f64; 5],
+    /// Mahalanobis gate on `rᵀS⁻¹r` (χ², 6 degrees of freedom: 22.46 is the 99.9 % point).
+    pub gate: f64,
+    /// After this many consecutive gated measurements the filter re-initialises its pose
+    /// on the next one (recovery from divergence); 0 disables.
+    pub reinit_after_rejections: u32,
+    /// Number of snapshots kept for late measurements (covers `history_len` IMU periods).
+    pub history_len: usize,
+}
+
+impl Default for EkfParams {
+    /// Figures of a small-drone MEMS IMU and a motion-capture room: gyro 3e-3 rad/s/√Hz,
+    /// accel 3e-2 m/s²/√Hz, bias walks 1e-4 / 1e-3, mocap 1 mm and 5 mrad, 64 ms history.
+    fn default() -> Self {
+        Self {
+            gravity: Vector3::new(0.0, 0.0, -crate::STANDARD_GRAVITY),
+            gyro_noise: 3e-3,
+            accel_noise: 3e-2,
+            gyro_bias_walk: 1e-4,
+            accel_bias_walk: 1e-3,
+            mocap_position_noise: 1e-3,
+            mocap_attitude_noise: 5e-3,
+            initial_std: [0.01, 0.1, 0.02, 0.05, 0.3],
+            gate: 22.46,
+            reinit_after_rejections: 50,
+            history_len: 64,
+        }
+    }
+}
+
+/// Why [`EkfParams`] were refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EkfParamsError {
+    /// A noise figure or initial deviation is negative or not finite (names which).
+    BadNoise(&'static str),
+    /// The measurement noises must be strictly positive (else `S` may be singular).
+    ZeroMeasurementNoise,
+    /// The gate must be positive (or `+∞` to disable gating).
+    BadGate,
+    /// `history_len` must be at least 1.
+    EmptyHistory,
+    /// Gravity is not finite.
+    BadGravity,
+}
+
+impl core::fmt::Display for EkfParamsError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::BadNoise(w) => write!(f, "EKF parameter {w} must be finite and non-negative"),
+            Self::ZeroMeasurementNoise => f.write_str("EKF motion-capture noises must be positive"),
+            Self::BadGate => f.write_str("EKF gate must be positive"),
+            Self::EmptyHistory => f.write_str("EKF history_len must be at least 1"),
+            Self::BadGravity => f.write_str("EKF gravity must be finite"),
+        }
+    }
+}
+
+impl core::error::Error for EkfParamsError {}
+
+impl EkfParams {
+    /// Checks every figure.
+    pub fn validate(&self) -> Result<(), EkfParamsError> {
+        let ok = |x: f64| x.is_finite() && x >= 0.0;
+        for (name, x) in [
+            ("gyro_noise", self.gyro_noise),
+            ("accel_noise", self.accel_noise),
+            ("gyro_bias_walk", self.gyro_bias_walk),
+            ("accel_bias_walk", self.accel_bias_walk),
+            ("mocap_position_noise", self.mocap_position_noise),
+            ("mocap_attitude_noise", self.mocap_attitude_noise),
+        ] {
+            if !ok(x) {
+                return Err(EkfParamsError::BadNoise(name));
+            }
+        }
+        if !self.initial_std.iter().all(|&x| ok(x)) {
+            return Err(EkfParamsError::BadNoise("initial_std"));
+        }
+        if !(self.mocap_position_noise > 0.0 && self.mocap_attitude_noise > 0.0) {
+            return Err(EkfParamsError::ZeroMeasurementNoise);
+        }
+        if !(self.gate > 0.0) {
+            return Err(EkfParamsError::BadGate);
+        }
+        if self.history_len == 0 {
+            return Err(EkfParamsError::EmptyHistory);
+        }
+        if !self.gravity.iter().all(|x| x.is_finite()) {
+            return Err(EkfParamsError::BadGravity);
+        }
+        Ok(())
+    }
+}
+
+/// Counters and the last correction's figures.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct EkfStatus {
+    /// Whether the filter has a state (after [`Ekf::initialize`] or the first pose).
+    pub initialized: bool,
+    /// Predictions done (re-integrations of late measurements not counted).
+    pub predictions: u64,
+    /// Measurements applied.
+    pub corrections: u64,
+    /// Measurements refused by the Mahalanobis gate.
+    pub rejected_outliers: u64,
+    /// Consecutive gated measurements (reset by an accepted one).
+    pub consecutive_rejections: u32,
+    /// IMU samples with a non-finite component (the last valid sample was used instead)
+    /// or non-positive/non-finite `dt` (step skipped).
+    pub rejected_imu: u64,
+    /// Pose measurements with a non-finite component.
+    pub rejected_mocap: u64,
+    /// Pose measurements older than the history (or later than now).
+    pub rejected_too_old: u64,
+    /// Re-initialisations after too many consecutive rejections.
+    pub reinitializations: u64,
+    /// Normalised innovation squared `rᵀS⁻¹r` of the last measurement (gated or not).
+    pub last_nis: f64,
+    /// Delay between the last applied measurement and the filter time, s.
+    pub last_delay: f64,
+}
+
+/// Nominal (full) state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Nominal {
+    p: Vector3<f64>,
+    v: Vector3<f64>,
+    q: UnitQuaternion<f64>,
+    bg: Vector3<f64>,
+    ba: Vector3<f64>,
+}
+
+impl Nominal {
+    fn zero() -> Self {
+        Self {
+            p: Vector3::zeros(),
+            v: Vector3::zeros(),
+            q: UnitQuaternion::identity(),
+            bg: Vector3::zeros(),
+            ba: Vector3::zeros(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Snapshot {
+    time: f64,
+    x: Nominal,
+    p: Covariance,
+    /// IMU sample and period that led to this snapshot from the previous one.
+    imu: ImuSample,
+    dt: f64,
+}
+
+/// The filter (see the [module documentation](self)).
+#[derive(Debug, Clone)]
+pub struct Ekf {
+    params: EkfParams,
+    p0: Covariance,
+    q_std: [f64; 4],
+    time: f64,
+    x: Nominal,
+    p: Covariance,
+    last_imu: ImuSample,
+    have_imu: bool,
+    history: Vec<Snapshot>,
+    head: usize,
+    len: usize,
+    status: EkfStatus,
+}
+
+/// `Exp(v)` of a rotation vector, as a unit quaternion.
+fn exp(v: &Vector3<f64>) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_scaled_axis(*v)
+}
+
+/// `Log(q)`: rotation vector with angle in `[0, π]`.
+fn log(q: &UnitQuaternion<f64>) -> Vector3<f64> {
+    // Take the short way round (w ≥ 0).
+    let q = if q.w < 0.0 {
+        UnitQuaternion::new_unchecked(-q.into_inner())
+    } else {
+        *q
+    };
+    q.scaled_axis()
+}
+
+impl Ekf {
+    /// A filter with validated parameters, not yet initialised. Allocates the history.
+    pub fn new(params: EkfParams) -> Result<Self, EkfParamsError> {
+        params.validate()?;
+        let s = params.initial_std;
+        let mut p0 = Covariance::zeros();
+        for b in 0..5 {
+            for k in 0..3 {
+                p0[(3 * b + k, 3 * b + k)] = s[b] * s[b];
+            }
+        }
+        let snap = Snapshot {
+            time: 0.0,
+            x: Nominal::zero(),
+            p: p0,
+            imu: ImuSample::default(),
+            dt: 0.0,
+        };
+        let history = alloc::vec![snap; params.history_len];
+        Ok(Self {
+            q_std: [
+                params.accel_noise,
+                params.gyro_noise,
+                params.gyro_bias_walk,
+                params.accel_bias_walk,
+            ],
+            p0,
+            time: 0.0,
+            x: Nominal::zero(),
+            p: p0,
+            last_imu: ImuSample::default(),
+            have_imu: false,
+            history,
+            head: 0,
+            len: 0,
+            status: EkfStatus::default(),
+            params,
+        })
+    }
+
+    /// Forgets the state (uninitialised again), the history and the counters; the
+    /// clock restarts at `time` (s).
+    pub fn reset(&mut self, time: f64) {
+        self.time = time;
+        self.x = Nominal::zero();
+        self.p = self.p0;
+        self.have_imu = false;
+        self.head = 0;
+        self.len = 0;
+        self.status = EkfStatus::default();
+    }
+
+    /// Sets the state at the current filter time: rotor-frame origin (m, `F_o`), attitude
+    /// `ᵒR_d`, velocity (m/s, `F_o`); biases zero, covariance the initial one. Clears the
+    /// history.
+    pub fn initialize(&mut self, position: &Vector3<f64>, rotation: &Matrix3<f64>, velocity: &Vector3<f64>) {
+        self.x = Nominal {
+            p: *position,
+            v: *velocity,
+            q: quat_of(rotation),
+            bg: Vector3::zeros(),
+            ba: Vector3::zeros(),
+        };
+        self.p = self.p0;
+        self.len = 0;
+        self.status.initialized = true;
+        self.status.consecutive_rejections = 0;
+        self.push_snapshot(ImuSample::default(), 0.0);
+    }
+
+    /// Parameters.
+    pub fn params(&self) -> &EkfParams {
+        &self.params
+    }
+    /// Counters.
+    pub fn status(&self) -> &EkfStatus {
+        &self.status
+    }
+    /// Filter time (s): the last initialisation/reset time plus the predicted periods.
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+    /// Estimated rotor-frame origin `D`, m, `F_o`.
+    pub fn position(&self) -> Vector3<f64> {
+        self.x.p
+    }
+    /// Estimated velocity of `D`, m/s, `F_o`.
+    pub fn velocity(&self) -> Vector3<f64> {
+        self.x.v
+    }
+    /// Estimated attitude `ᵒR_d` as a unit quaternion.
+    pub fn quaternion(&self) -> UnitQuaternion<f64> {
+        self.x.q
+    }
+    /// Estimated attitude `ᵒR_d` (maps `F_d` vectors to `F_o`).
+    pub fn rotation(&self) -> Matrix3<f64> {
+        self.x.q.to_rotation_matrix().into_inner()
+    }
+    /// Estimated attitude as ZYX angles `[ψ, θ, φ]`, `R = R_z(ψ)R_y(θ)R_x(φ)` (E3.16),
+    /// `θ ∈ [−π/2, π/2]`, rad.
+    pub fn angles_zyx(&self) -> Vector3<f64> {
+        zyx_angles(&self.rotation())
+    }
+    /// Estimated gyroscope bias, rad/s, `F_d`.
+    pub fn gyro_bias(&self) -> Vector3<f64> {
+        self.x.bg
+    }
+    /// Estimated accelerometer bias, m/s², `F_d`.
+    pub fn accel_bias(&self) -> Vector3<f64> {
+        self.x.ba
+    }
+    /// Bias-corrected angular velocity `ᵈω = ω_m − b̂_ω` from the last IMU sample, rad/s, `F_d`.
+    pub fn angular_velocity(&self) -> Vector3<f64> {
+        self.last_imu.gyro - self.x.bg
+    }
+    /// Error-state covariance, order `[δξ (m), δv (m/s), δϑ (rad, rotation vector in
+    /// `F_d`), δb_ω (rad/s), δb_a (m/s²)]`.
+    pub fn covariance(&self) -> &Covariance {
+        &self.p
+    }
+    /// Error state of this estimate with respect to a true state (position m, velocity
+    /// m/s, `ᵒR_d`, biases): `[ξ − ξ̂, v − v̂, Log(R̂ᵀR), b_ω − b̂_ω, b_a − b̂_a]`, for
+    /// consistency checks (`δxᵀP⁻¹δx`).
+    pub fn error_to(
+        &self,
+        position: &Vector3<f64>,
+        velocity: &Vector3<f64>,
+        rotation: &Matrix3<f64>,
+        gyro_bias: &Vector3<f64>,
+        accel_bias: &Vector3<f64>,
+    ) -> ErrorVector {
+        let dth = log(&(self.x.q.inverse() * quat_of(rotation)));
+        let mut e = ErrorVector::zeros();
+        for k in 0..3 {
+            e[k] = position[k] - self.x.p[k];
+            e[3 + k] = velocity[k] - self.x.v[k];
+            e[6 + k] = dth[k];
+            e[9 + k] = gyro_bias[k] - self.x.bg[k];
+            e[12 + k] = accel_bias[k] - self.x.ba[k];
+        }
+        e
+    }
+
+    fn idx(&self, i: usize) -> usize {
+        (self.head + i) % self.history.len()
+    }
+
+    fn push_snapshot(&mut self, imu: ImuSample, dt: f64) {
+        let n = self.history.len();
+        let slot = if self.len < n {
+            self.len += 1;
+            self.idx(self.len - 1)
+        } else {
+            let s = self.head;
+            self.head = (self.head + 1) % n;
+            s
+        };
+        self.history[slot] = Snapshot {
+            time: self.time,
+            x: self.x,
+            p: self.p,
+            imu,
+            dt,
+        };
+    }
+
+    /// Propagates `(x, p)` over `dt` with one IMU sample (held constant over the period).
+    fn propagate(&self, x: &mut Nominal, p: &mut Covariance, imu: &ImuSample, dt: f64) {
+        let w = imu.gyro - x.bg;
+        let f = imu.accel - x.ba;
+        let r0 = x.q.to_rotation_matrix().into_inner();
+        let dq = exp(&(w * dt));
+        let q_mid = x.q * exp(&(w * (0.5 * dt)));
+        let a = q_mid * f + self.params.gravity;
+        x.p += x.v * dt + a * (0.5 * dt * dt);
+        x.v += a * dt;
+        x.q *= dq;
+        x.q.renormalize_fast();
+        // Φ = I + F dt (exact attitude block), blocks of 3: 0 ξ, 1 v, 2 ϑ, 3 b_ω, 4 b_a.
+        let rf = r0 * skew(&f);
+        let mut phi = Covariance::identity();
+        let i3 = Matrix3::<f64>::identity();
+        phi.fixed_view_mut::<3, 3>(0, 3).copy_from(&(i3 * dt));
+        phi.fixed_view_mut::<3, 3>(0, 6).copy_from(&(rf * (-0.5 * dt * dt)));
+        phi.fixed_view_mut::<3, 3>(0, 12).copy_from(&(r0 * (-0.5 * dt * dt)));
+        phi.fixed_view_mut::<3, 3>(3, 6).copy_from(&(rf * (-dt)));
+        phi.fixed_view_mut::<3, 3>(3, 12).copy_from(&(r0 * (-dt)));
+        phi.fixed_view_mut::<3, 3>(6, 6)
+            .copy_from(&dq.inverse().to_rotation_matrix().into_inner());
+        phi.fixed_view_mut::<3, 3>(6, 9).copy_from(&(i3 * (-dt)));
+        let mut np = phi * *p * phi.transpose();
+        for (b, s) in self.q_std.iter().enumerate() {
+            let var = s * s * dt;
+            for k in 0..3 {
+                np[(3 * (b + 1) + k, 3 * (b + 1) + k)] += var;
+            }
+        }
+        *p = (np + np.transpose()) * 0.5;
+    }
+
+    /// Prediction over `dt` seconds (the IMU period, 1e-3 at 1 kHz) with one sample.
+    /// A sample with a non-finite component is replaced by the last valid one (counted);
+    /// a non-finite or non-positive `dt` skips the step (counted). Before initialisation
+    /// only the clock advances.
+    pub fn predict(&mut self, imu: &ImuSample, dt: f64) {
+        if !(dt.is_finite() && dt > 0.0) {
+            self.status.rejected_imu += 1;
+            return;
+        }
+        let finite = imu.gyro.iter().chain(imu.accel.iter()).all(|v| v.is_finite());
+        let sample = if finite {
+            self.last_imu = *imu;
+            self.have_imu = true;
+            *imu
+        } else {
+            self.status.rejected_imu += 1;
+            self.last_imu
+        };
+        self.time += dt;
+        if !self.status.initialized {
+            return;
+        }
+        let (mut x, mut p) = (self.x, self.p);
+        self.propagate(&mut x, &mut p, &sample, dt);
+        self.x = x;
+        self.p = p;
+        self.status.predictions += 1;
+        self.push_snapshot(sample, dt);
+    }
+
+    /// Correction with one motion-capture pose (applied at its [`PoseMeasurement::time`],
+    /// see the module's *Latency*). Initialises the filter on the first valid pose. Returns
+    /// whether the measurement was applied.
+    pub fn correct(&mut self, m: &PoseMeasurement) -> bool {
+        let finite =
+            m.time.is_finite() && m.position.iter().all(|v| v.is_finite()) && m.rotation.iter().all(|v| v.is_finite());
+        if !finite {
+            self.status.rejected_mocap += 1;
+            return false;
+        }
+        if !self.status.initialized {
+            self.initialize(&m.position, &m.rotation, &Vector3::zeros());
+            return true;
+        }
+        // Nearest snapshot in time.
+        let mut best = None;
+        let mut best_gap = f64::INFINITY;
+        for i in 0..self.len {
+            let gap = (self.history[self.idx(i)].time - m.time).abs();
+            if gap < best_gap {
+                best_gap = gap;
+                best = Some(i);
+            }
+        }
+        let Some(j) = best else {
+            self.status.rejected_too_old += 1;
+            return false;
+        };
+        let snap = self.history[self.idx(j)];
+        // A gap larger than one IMU period means the measurement is outside the history
+        // (too old) or in the future.
+        let period = if snap.dt > 0.0 { snap.dt } else { self.last_dt() };
+        if best_gap > 0.5 * period + 1e-9 && !(j + 1 == self.len && best_gap < 1.5 * period) {
+            self.status.rejected_too_old += 1;
+            return false;
+        }
+        let (mut x, mut p) = (snap.x, snap.p);
+        let q_m = quat_of(&m.rotation);
+        let force = self.params.reinit_after_rejections > 0
+            && self.status.consecutive_rejections >= self.params.reinit_after_rejections;
+        if force {
+            x.p = m.position;
+            x.q = q_m;
+            x.v = Vector3::zeros();
+            p = self.p0;
+            self.status.reinitializations += 1;
+            self.status.consecutive_rejections = 0;
+        } else if !self.update(&mut x, &mut p, &m.position, &q_m) {
+            return false;
+        }
+        self.status.last_delay = self.time - snap.time;
+        // Store the corrected snapshot and re-integrate the later IMU samples.
+        let sj = self.idx(j);
+        self.history[sj].x = x;
+        self.history[sj].p = p;
+        for i in j + 1..self.len {
+            let s = self.idx(i);
+            let (imu, dt) = (self.history[s].imu, self.history[s].dt);
+            self.propagate(&mut x, &mut p, &imu, dt);
+            self.history[s].x = x;
+            self.history[s].p = p;
+        }
+        self.x = x;
+        self.p = p;
+        self.status.corrections += 1;
+        true
+    }
+
+    fn last_dt(&self) -> f64 {
+        if self.len == 0 {
+            return 0.0;
+        }
+        self.history[self.idx(self.len - 1)].dt
+    }
+
+    /// Kalman update of `(x, p)` with a pose; false if gated.
+    fn update(&mut self, x: &mut Nominal, p: &mut Covariance, pos: &Vector3<f64>, q_m: &UnitQuaternion<f64>) -> bool {
+        let rp = pos - x.p;
+        let ra = log(&(x.q.inverse() * q_m));
+        let r6 = SVector::<f64, 6>::new(rp[0], rp[1], rp[2], ra[0], ra[1], ra[2]);
+        // H selects rows/columns 0..3 and 6..9.
+        let sel = [0usize, 1, 2, 6, 7, 8];
+        let (sp, sa) = (
+            self.params.mocap_position_noise * self.params.mocap_position_noise,
+            self.params.mocap_attitude_noise * self.params.mocap_attitude_noise,
+        );
+        let mut s = SMatrix::<f64, 6, 6>::zeros();
+        let mut pht = SMatrix::<f64, 15, 6>::zeros();
+        for (c, &k) in sel.iter().enumerate() {
+            for r in 0..15 {
+                pht[(r, c)] = p[(r, k)];
+            }
+        }
+        for (r, &k) in sel.iter().enumerate() {
+            for c in 0..6 {
+                s[(r, c)] = pht[(k, c)];
+            }
+            s[(r, r)] += if r < 3 { sp } else { sa };
+        }
+        let Some(chol) = s.cholesky() else {
+            self.status.rejected_outliers += 1;
+            self.status.consecutive_rejections += 1;
+            return false;
+        };
+        let nis = r6.dot(&chol.solve(&r6));
+        self.status.last_nis = nis;
+        if !(nis <= self.params.gate) {
+            self.status.rejected_outliers += 1;
+            self.status.consecutive_rejections += 1;
+            return false;
+        }
+        self.status.consecutive_rejections = 0;
+        // K = P Hᵀ S⁻¹  (Kᵀ = S⁻¹ H P).
+        let k: SMatrix<f64, 15, 6> = chol.solve(&pht.transpose()).transpose();
+        let dx = k * r6;
+        // Joseph form: (I − KH) P (I − KH)ᵀ + K R Kᵀ.
+        let mut ikh = Covariance::identity();
+        for (c, &col) in sel.iter().enumerate() {
+            for r in 0..15 {
+                ikh[(r, col)] -= k[(r, c)];
+            }
+        }
+        let mut krk = SMatrix::<f64, 15, 6>::zeros();
+        for c in 0..6 {
+            let v = if c < 3 { sp } else { sa };
+            for r in 0..15 {
+                krk[(r, c)] = k[(r, c)] * v;
+            }
+        }
+        let mut np = ikh * *p * ikh.transpose() + krk * k.transpose();
+        // Inject.
+        let dth = Vector3::new(dx[6], dx[7], dx[8]);
+        for i in 0..3 {
+            x.p[i] += dx[i];
+            x.v[i] += dx[3 + i];
+            x.bg[i] += dx[9 + i];
+            x.ba[i] += dx[12 + i];
+        }
+        x.q *= exp(&dth);
+        x.q.renormalize_fast();
+        // Reset Jacobian on the attitude block: G = I − [δϑ/2]×.
+        let mut g = Covariance::identity();
+        g.fixed_view_mut::<3, 3>(6, 6)
+            .copy_from(&(Matrix3::identity() - skew(&(dth * 0.5))));
+        np = g * np * g.transpose();
+        *p = (np + np.transpose()) * 0.5;
+        true
+    }
+}
+
+/// Unit quaternion of a (near-)rotation matrix.
+fn quat_of(r: &Matrix3<f64>) -> UnitQuaternion<f64> {
+    let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(*r));
+    // Normalise (the matrix may be slightly off orthonormal).
+    let inner: Quaternion<f64> = q.into_inner();
+    UnitQuaternion::new_normalize(inner)
+}

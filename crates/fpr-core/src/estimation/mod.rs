@@ -1,0 +1,15 @@
+//! State estimation (annex B.2 and §4.1.2 of the thesis): per-drone inertial/motion
+//! capture fusion ([`ekf`]) and the two-drone robot's joint coordinates from the drone
+//! estimates ([`two_drone`]).
+//!
+//! The set-up of §4.1.2: each drone carries an IMU (gyroscope and accelerometer, 1 kHz)
+//! and is tracked by motion capture (pose of its rotor frame `F_d`, 250 Hz, with a few
+//! milliseconds of latency). [`ekf::Ekf`] fuses both per drone (15 states: position,
+//! velocity, attitude, gyro and accelerometer biases); [`two_drone::TwoDroneEstimator`]
+//! turns the two drones' estimates into `q` and `q̇` of the Biglide-like robot through the
+//! closed-form geometric model ([`crate::two_drone::geometric_model`]).
+
+pub mod ekf;
+pub mod two_drone;
+
+pub use ekf::{Ekf, EkfParams, EkfParamsError, EkfStatus, ImuSample, PoseMeasurement};

@@ -1,0 +1,173 @@
+//! Joint coordinates of the two-drone robot (§3.2) from the two drones' estimates:
+//! rotor-frame poses → [`Layout::poses_from_rotor_frames`] → [`geometric_model`] (in a
+//! given assembly mode) → `q`; `q̇` from the drone twists by the least squares of
+//! E3.24–E3.25, `q̇ = (JᵀJ)⁻¹ Jᵀ t` with `J` the full model's rotor-frame Jacobian
+//! (the same relation as [`crate::two_drone::joint_rates`], here without allocation).
+//!
+//! Coordinates: the model's `q` must start with `[y, x, z, ψ, θ, φ, q_2, q_3, φ_1]`
+//! (the order of [`crate::two_drone::Solution::q`], that of every `robots/two_drones_*.toml`),
+//! followed by the pivot `q_4` for robots with the extra pivot (`n_q = 10`). Angles:
+//! ZYX, `R = R_z(ψ)R_y(θ)R_x(φ)` (E3.16).
+
+use crate::data::Data;
+use crate::full_model::{FullModelError, evaluate_with};
+use crate::linalg::{cholesky, cholesky_solve_vec};
+use crate::model::Model;
+use crate::two_drone::{AssemblyMode, GeometryError, Layout, geometric_model};
+use alloc::vec;
+use alloc::vec::Vec;
+use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+
+/// One drone's estimated state, as [`super::Ekf`] gives it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DroneEstimate {
+    /// Rotor-frame origin `D`, m, `F_o`.
+    pub position: Vector3<f64>,
+    /// `ᵒR_d`.
+    pub rotation: Matrix3<f64>,
+    /// Velocity of `D`, m/s, `F_o`.
+    pub velocity: Vector3<f64>,
+    /// Angular velocity, rad/s, in `F_d`.
+    pub angular_velocity: Vector3<f64>,
+}
+
+impl DroneEstimate {
+    /// From a filter's current estimate.
+    pub fn from_ekf(ekf: &super::Ekf) -> Self {
+        Self {
+            position: ekf.position(),
+            rotation: ekf.rotation(),
+            velocity: ekf.velocity(),
+            angular_velocity: ekf.angular_velocity(),
+        }
+    }
+}
+
+/// Why the robot's coordinates could not be computed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TwoDroneEstimateError {
+    /// The model is not a two-drone robot of §3.2 (no [`Layout`], or `n_q` not 9 or 10).
+    NotTwoDrone,
+    /// The geometric model has no solution for these poses.
+    Geometry(GeometryError),
+    /// The full model could not be evaluated (for `J`).
+    Model(FullModelError),
+    /// `JᵀJ` is not positive definite (parallel singularity `q_2 = kπ` or `θ = ±π/2`):
+    /// `q` is valid, `q̇` is not.
+    Singular,
+}
+
+impl core::fmt::Display for TwoDroneEstimateError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::NotTwoDrone => f.write_str("the model is not a two-drone robot"),
+            Self::Geometry(e) => write!(f, "geometric model: {e}"),
+            Self::Model(e) => write!(f, "full model: {e}"),
+            Self::Singular => f.write_str("joint rates undefined at a singularity"),
+        }
+    }
+}
+
+impl core::error::Error for TwoDroneEstimateError {}
+
+/// Preallocated estimator of `q`, `q̇` for one two-drone model.
+#[derive(Debug, Clone)]
+pub struct TwoDroneEstimator {
+    layout: Layout,
+    mode: AssemblyMode,
+    data: Data,
+    jtj: DMatrix<f64>,
+    chol: DMatrix<f64>,
+    twist: DVector<f64>,
+    rhs: DVector<f64>,
+    zeros: Vec<f64>,
+    q: Vec<f64>,
+    qd: Vec<f64>,
+}
+
+impl TwoDroneEstimator {
+    /// For `model` in assembly `mode`. Allocates the workspaces.
+    pub fn new(model: &Model, mode: AssemblyMode) -> Result<Self, TwoDroneEstimateError> {
+        let layout = Layout::from_model(model).ok_or(TwoDroneEstimateError::NotTwoDrone)?;
+        let nq = model.nq();
+        if nq != 9 && nq != 10 {
+            return Err(TwoDroneEstimateError::NotTwoDrone);
+        }
+        Ok(Self {
+            layout,
+            mode,
+            data: Data::new(model),
+            jtj: DMatrix::zeros(nq, nq),
+            chol: DMatrix::zeros(nq, nq),
+            twist: DVector::zeros(12),
+            rhs: DVector::zeros(nq),
+            zeros: vec![0.0; nq],
+            q: vec![0.0; nq],
+            qd: vec![0.0; nq],
+        })
+    }
+
+    /// Assembly mode used.
+    pub fn mode(&self) -> AssemblyMode {
+        self.mode
+    }
+    /// Changes the assembly mode (e.g. after a planned singularity crossing).
+    pub fn set_mode(&mut self, mode: AssemblyMode) {
+        self.mode = mode;
+    }
+    /// Layout read from the model.
+    pub fn layout(&self) -> &Layout {
+        &self.layout
+    }
+    /// Last `q` (model order), rad and m.
+    pub fn q(&self) -> &[f64] {
+        &self.q
+    }
+    /// Last `q̇` (model order), rad/s and m/s.
+    pub fn qd(&self) -> &[f64] {
+        &self.qd
+    }
+
+    /// Computes `q` only (geometric model). No allocation.
+    pub fn coordinates(&mut self, d1: &DroneEstimate, d2: &DroneEstimate) -> Result<&[f64], TwoDroneEstimateError> {
+        let poses = self
+            .layout
+            .poses_from_rotor_frames(&d1.rotation, &d1.position, &d2.rotation, &d2.position);
+        let sol = geometric_model(&self.layout.geometry, &poses, self.mode).map_err(TwoDroneEstimateError::Geometry)?;
+        self.q[..9].copy_from_slice(&sol.q);
+        if self.q.len() == 10 {
+            self.q[9] = sol.pivot;
+        }
+        Ok(&self.q)
+    }
+
+    /// Computes `q` (geometric model) then `q̇` (least squares on the rotor-frame twists
+    /// `[ᵈv(D); ᵈω]` of both drones, in `F_d`). No allocation. On
+    /// [`TwoDroneEstimateError::Singular`] `q` is updated and `q̇` is left unchanged.
+    pub fn update(
+        &mut self,
+        model: &Model,
+        d1: &DroneEstimate,
+        d2: &DroneEstimate,
+    ) -> Result<(&[f64], &[f64]), TwoDroneEstimateError> {
+        self.coordinates(d1, d2)?;
+        evaluate_with(model, &mut self.data, &self.q, &self.zeros, false).map_err(TwoDroneEstimateError::Model)?;
+        for (i, d) in [d1, d2].iter().enumerate() {
+            let v = d.rotation.transpose() * d.velocity;
+            for k in 0..3 {
+                self.twist[6 * i + k] = v[k];
+                self.twist[6 * i + 3 + k] = d.angular_velocity[k];
+            }
+        }
+        let j = &self.data.j;
+        self.jtj.gemm_tr(1.0, j, j, 0.0);
+        cholesky(&self.jtj, &mut self.chol).map_err(|_| TwoDroneEstimateError::Singular)?;
+        self.rhs.gemv_tr(1.0, j, &self.twist, 0.0);
+        cholesky_solve_vec(&self.chol, &mut self.rhs);
+        if !self.rhs.iter().all(|x| x.is_finite()) {
+            return Err(TwoDroneEstimateError::Singular);
+        }
+        self.qd.copy_from_slice(self.rhs.as_slice());
+        Ok((&self.q, &self.qd))
+    }
+}

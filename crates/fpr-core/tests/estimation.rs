@@ -1,0 +1,441 @@
+//! Estimation: the per-drone EKF (annex B.2) against exact IMU / motion-capture samples
+//! of an analytic trajectory (convergence, bias estimation, consistency, gating, latency,
+//! invalid inputs, no allocation), and the two-drone robot's coordinates from drone
+//! estimates (round trips through forward kinematics).
+#![allow(unsafe_code)]
+
+mod common;
+use common::{Rng, data, random_state, robot};
+use fpr_core::estimation::two_drone::{DroneEstimate, TwoDroneEstimator};
+use fpr_core::estimation::{Ekf, EkfParams, ImuSample, PoseMeasurement};
+use fpr_core::full_model::{self, rotor_frame};
+use fpr_core::kinematics::forward_kinematics;
+use fpr_core::rotation::zyx;
+use fpr_core::two_drone::AssemblyMode;
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::collections::VecDeque;
+
+struct Counting;
+thread_local! {
+    static ALLOCS: Cell<u64> = const { Cell::new(0) };
+}
+// SAFETY: forwards to the system allocator; only counts calls on this thread.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        unsafe { System.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
+        unsafe { System.realloc(p, l, n) }
+    }
+}
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+fn allocations<F: FnMut()>(mut f: F) -> u64 {
+    let before = ALLOCS.with(|c| c.get());
+    f();
+    ALLOCS.with(|c| c.get()) - before
+}
+
+/// Standard normal samples (Box–Muller on the shared xorshift).
+struct Gauss(Rng);
+impl Gauss {
+    fn n(&mut self) -> f64 {
+        let u1 = (0.5 * (self.0.next() + 1.0)).max(1e-300);
+        let u2 = 0.5 * (self.0.next() + 1.0);
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+    fn v(&mut self, s: f64) -> Vector3<f64> {
+        Vector3::new(self.n(), self.n(), self.n()) * s
+    }
+}
+
+const G: Vector3<f64> = Vector3::new(0.0, 0.0, -9.81);
+
+/// Analytic flight: position, velocity, acceleration (F_o) and attitude (ZYX angles).
+fn truth(t: f64) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>, Matrix3<f64>) {
+    let (a, w) = ([0.5, 0.3, 0.2], [0.7, 0.5, 0.9]);
+    let p = Vector3::new(
+        a[0] * (w[0] * t).sin(),
+        a[1] * (w[1] * t).cos(),
+        1.0 + a[2] * (w[2] * t).sin(),
+    );
+    let v = Vector3::new(
+        a[0] * w[0] * (w[0] * t).cos(),
+        -a[1] * w[1] * (w[1] * t).sin(),
+        a[2] * w[2] * (w[2] * t).cos(),
+    );
+    let acc = Vector3::new(
+        -a[0] * w[0] * w[0] * (w[0] * t).sin(),
+        -a[1] * w[1] * w[1] * (w[1] * t).cos(),
+        -a[2] * w[2] * w[2] * (w[2] * t).sin(),
+    );
+    let r = zyx(
+        0.6 * (0.4 * t).sin(),
+        0.2 * (0.6 * t + 1.0).sin(),
+        0.25 * (0.8 * t).sin(),
+    );
+    (p, v, acc, r)
+}
+
+/// Body angular velocity from `[ω]× = RᵀṘ` (central differences).
+fn body_rate(t: f64) -> Vector3<f64> {
+    let h = 1e-5;
+    let w = truth(t).3.transpose() * (truth(t + h).3 - truth(t - h).3) / (2.0 * h);
+    Vector3::new(w[(2, 1)] - w[(1, 2)], w[(0, 2)] - w[(2, 0)], w[(1, 0)] - w[(0, 1)]) * 0.5
+}
+
+struct Run {
+    pos_rms: f64,
+    vel_rms: f64,
+    att_rms: f64,
+    bg_err: f64,
+    ba_err: f64,
+    anees: f64,
+    nis_mean: f64,
+    ekf: Ekf,
+}
+
+struct Options {
+    seconds: f64,
+    seed: u64,
+    delay_steps: usize,
+    /// Tell the filter the true measurement time (else pretend there is no delay).
+    honest_time: bool,
+    outlier_every: usize,
+}
+
+/// Flies the analytic trajectory with noisy IMU (1 kHz) and mocap (250 Hz), metrics over
+/// the second half.
+fn fly(p: &EkfParams, o: &Options) -> Run {
+    let mut g = Gauss(Rng(o.seed));
+    let dt = 1e-3;
+    let mut ekf = Ekf::new(p.clone()).unwrap();
+    let mut bg = Vector3::new(0.02, -0.01, 0.015);
+    let mut ba = Vector3::new(0.1, -0.15, 0.2);
+    // Start 1 cm / 20 mrad off, at rest assumed (true velocity is not zero).
+    let (p0, _, _, r0) = truth(0.0);
+    ekf.initialize(
+        &(p0 + Vector3::new(0.01, -0.01, 0.005)),
+        &(r0 * UnitQuaternion::from_scaled_axis(Vector3::new(0.02, -0.01, 0.01))
+            .to_rotation_matrix()
+            .into_inner()),
+        &Vector3::zeros(),
+    );
+    let steps = (o.seconds / dt).round() as usize;
+    let mut queue: VecDeque<(usize, PoseMeasurement)> = VecDeque::new();
+    let (mut sp, mut sv, mut sa, mut n) = (0.0, 0.0, 0.0, 0usize);
+    let (mut nees, mut nees_n, mut nis, mut nis_n) = (0.0, 0usize, 0.0, 0usize);
+    let mut mocap_count = 0usize;
+    for k in 0..steps {
+        let t_mid = (k as f64 + 0.5) * dt;
+        let (_, _, acc, r) = truth(t_mid);
+        bg += g.v(p.gyro_bias_walk * dt.sqrt());
+        ba += g.v(p.accel_bias_walk * dt.sqrt());
+        let imu = ImuSample {
+            gyro: body_rate(t_mid) + bg + g.v(p.gyro_noise / dt.sqrt()),
+            accel: r.transpose() * (acc - G) + ba + g.v(p.accel_noise / dt.sqrt()),
+        };
+        ekf.predict(&imu, dt);
+        let t = (k + 1) as f64 * dt;
+        if (k + 1) % 4 == 0 {
+            let (pt, _, _, rt) = truth(t);
+            mocap_count += 1;
+            let mut pos = pt + g.v(p.mocap_position_noise);
+            if o.outlier_every > 0 && mocap_count.is_multiple_of(o.outlier_every) {
+                pos += Vector3::new(0.3, -0.2, 0.1);
+            }
+            let rot = rt
+                * UnitQuaternion::from_scaled_axis(g.v(p.mocap_attitude_noise))
+                    .to_rotation_matrix()
+                    .into_inner();
+            queue.push_back((
+                k + 1 + o.delay_steps,
+                PoseMeasurement {
+                    time: t,
+                    position: pos,
+                    rotation: rot,
+                },
+            ));
+        }
+        while queue.front().is_some_and(|(due, _)| *due <= k + 1) {
+            let (_, mut m) = queue.pop_front().unwrap();
+            if !o.honest_time {
+                m.time = t;
+            }
+            let before = ekf.status().corrections;
+            ekf.correct(&m);
+            if ekf.status().corrections > before && t > o.seconds / 2.0 {
+                nis += ekf.status().last_nis;
+                nis_n += 1;
+            }
+        }
+        if t > o.seconds / 2.0 {
+            let (pt, vt, _, rt) = truth(t);
+            let e = ekf.error_to(&pt, &vt, &rt, &bg, &ba);
+            sp += e.fixed_rows::<3>(0).norm_squared();
+            sv += e.fixed_rows::<3>(3).norm_squared();
+            sa += e.fixed_rows::<3>(6).norm_squared();
+            n += 1;
+            if k % 20 == 0 {
+                let pinv = ekf.covariance().try_inverse().unwrap();
+                nees += (e.transpose() * pinv * e)[0];
+                nees_n += 1;
+            }
+        }
+    }
+    let n = n as f64;
+    Run {
+        pos_rms: (sp / n).sqrt(),
+        vel_rms: (sv / n).sqrt(),
+        att_rms: (sa / n).sqrt(),
+        bg_err: (ekf.gyro_bias() - bg).norm(),
+        ba_err: (ekf.accel_bias() - ba).norm(),
+        anees: nees / nees_n as f64,
+        nis_mean: nis / nis_n.max(1) as f64,
+        ekf,
+    }
+}
+
+fn opts(seconds: f64, seed: u64) -> Options {
+    Options {
+        seconds,
+        seed,
+        delay_steps: 0,
+        honest_time: true,
+        outlier_every: 0,
+    }
+}
+
+#[test]
+fn ekf_converges_and_estimates_the_biases() {
+    let p = EkfParams::default();
+    let r = fly(&p, &opts(20.0, 7));
+    eprintln!(
+        "EKF, analytic flight 20 s: RMS position {:.2e} m, velocity {:.2e} m/s, attitude {:.2e} rad; \
+         |b_ω error| {:.1e} rad/s, |b_a error| {:.1e} m/s², ANEES {:.2} (15 expected), mean NIS {:.2} (6)",
+        r.pos_rms, r.vel_rms, r.att_rms, r.bg_err, r.ba_err, r.anees, r.nis_mean
+    );
+    assert!(r.pos_rms < 1e-3, "position RMS {}", r.pos_rms);
+    assert!(r.vel_rms < 2e-2, "velocity RMS {}", r.vel_rms);
+    assert!(r.att_rms < 3e-3, "attitude RMS {}", r.att_rms);
+    // Biases: from 0.025 rad/s and 0.29 m/s² initially.
+    assert!(r.bg_err < 2e-3, "gyro bias error {}", r.bg_err);
+    assert!(r.ba_err < 3e-2, "accel bias error {}", r.ba_err);
+    assert!(r.ekf.angles_zyx().iter().all(|x| x.is_finite()));
+    let s = r.ekf.status();
+    assert_eq!(s.predictions, 20_000);
+    // The 99.9 % gate refuses about 0.1 % of good poses.
+    assert_eq!(s.corrections + s.rejected_outliers, 5_000);
+    assert!(s.rejected_outliers < 15, "{s:?}");
+    // Covariance symmetric, positive definite.
+    let c = r.ekf.covariance();
+    assert!((c - c.transpose()).amax() == 0.0);
+    assert!(c.symmetric_eigenvalues().min() > 0.0);
+}
+
+#[test]
+fn ekf_is_consistent_over_monte_carlo_runs() {
+    let p = EkfParams::default();
+    let (mut anees, mut nis) = (0.0, 0.0);
+    let runs = 8;
+    for seed in 0..runs {
+        let r = fly(&p, &opts(8.0, 100 + seed));
+        anees += r.anees;
+        nis += r.nis_mean;
+    }
+    anees /= runs as f64;
+    nis /= runs as f64;
+    eprintln!("EKF consistency over {runs} runs: ANEES {anees:.2} (15 expected), mean NIS {nis:.2} (6 expected)");
+    assert!((10.0..22.0).contains(&anees), "ANEES {anees}");
+    assert!((5.0..7.0).contains(&nis), "NIS {nis}");
+}
+
+#[test]
+fn ekf_gates_injected_outliers() {
+    let p = EkfParams::default();
+    let mut o = opts(10.0, 3);
+    o.outlier_every = 25; // 100 jumps of 0.37 m among 2500 poses
+    let r = fly(&p, &o);
+    let s = *r.ekf.status();
+    eprintln!("outliers: {s:?}, position RMS {:.2e}", r.pos_rms);
+    assert!(s.rejected_outliers >= 100 && s.rejected_outliers < 110, "{s:?}");
+    assert_eq!(s.reinitializations, 0);
+    assert!(r.pos_rms < 1e-3);
+    // Without the gate the jumps pull the estimate.
+    let ungated = fly(
+        &EkfParams {
+            gate: f64::INFINITY,
+            ..p.clone()
+        },
+        &o,
+    );
+    eprintln!("ungated position RMS {:.2e}", ungated.pos_rms);
+    assert!(ungated.pos_rms > 5.0 * r.pos_rms);
+}
+
+#[test]
+fn ekf_applies_late_measurements_at_their_time() {
+    let p = EkfParams::default();
+    let base = fly(&p, &opts(8.0, 11));
+    let mut o = opts(8.0, 11);
+    o.delay_steps = 12; // 12 ms motion-capture latency
+    let late = fly(&p, &o);
+    o.honest_time = false;
+    let naive = fly(&p, &o);
+    eprintln!(
+        "latency 12 ms: position RMS {:.2e} (no latency {:.2e}, delay ignored {:.2e}); attitude {:.2e} ({:.2e}, {:.2e})",
+        late.pos_rms, base.pos_rms, naive.pos_rms, late.att_rms, base.att_rms, naive.att_rms
+    );
+    assert!((late.ekf.status().last_delay - 0.012).abs() < 1e-9);
+    assert!(late.pos_rms < 1.5 * base.pos_rms);
+    assert!(naive.pos_rms > 3.0 * late.pos_rms);
+    // Older than the history (64 ms): refused.
+    let mut e = late.ekf.clone();
+    let (pt, _, _, rt) = truth(e.time());
+    let old = PoseMeasurement {
+        time: e.time() - 0.1,
+        position: pt,
+        rotation: rt,
+    };
+    assert!(!e.correct(&old));
+    assert_eq!(e.status().rejected_too_old, 1);
+}
+
+#[test]
+fn ekf_rejects_non_finite_inputs_and_bad_params() {
+    let mut e = Ekf::new(EkfParams::default()).unwrap();
+    let (p0, _, _, r0) = truth(0.0);
+    e.initialize(&p0, &r0, &Vector3::zeros());
+    let good = ImuSample {
+        gyro: Vector3::zeros(),
+        accel: Vector3::new(0.0, 0.0, 9.81),
+    };
+    e.predict(&good, 1e-3);
+    e.predict(
+        &ImuSample {
+            gyro: Vector3::new(f64::NAN, 0.0, 0.0),
+            ..good
+        },
+        1e-3,
+    );
+    e.predict(&good, f64::NAN);
+    e.predict(&good, -1e-3);
+    let bad = PoseMeasurement {
+        time: e.time(),
+        position: Vector3::new(0.0, f64::INFINITY, 0.0),
+        rotation: r0,
+    };
+    assert!(!e.correct(&bad));
+    assert_eq!(e.status().rejected_imu, 3);
+    assert_eq!(e.status().rejected_mocap, 1);
+    assert_eq!(e.status().predictions, 2);
+    assert!(e.position().iter().all(|x| x.is_finite()) && e.covariance().iter().all(|x| x.is_finite()));
+    // Parameters.
+    for bad in [
+        EkfParams {
+            gyro_noise: -1.0,
+            ..EkfParams::default()
+        },
+        EkfParams {
+            mocap_position_noise: 0.0,
+            ..EkfParams::default()
+        },
+        EkfParams {
+            gate: f64::NAN,
+            ..EkfParams::default()
+        },
+        EkfParams {
+            history_len: 0,
+            ..EkfParams::default()
+        },
+    ] {
+        assert!(Ekf::new(bad).is_err());
+    }
+    // Uninitialised: the first pose initialises.
+    let mut u = Ekf::new(EkfParams::default()).unwrap();
+    u.predict(&good, 1e-3);
+    assert!(!u.status().initialized);
+    assert!(u.correct(&PoseMeasurement {
+        time: u.time(),
+        position: p0,
+        rotation: r0
+    }));
+    assert!(u.status().initialized && (u.position() - p0).norm() == 0.0);
+}
+
+#[test]
+fn ekf_steps_do_not_allocate() {
+    let p = EkfParams::default();
+    let mut e = Ekf::new(p).unwrap();
+    let (p0, _, _, r0) = truth(0.0);
+    e.initialize(&p0, &r0, &Vector3::zeros());
+    let imu = ImuSample {
+        gyro: Vector3::new(0.01, 0.0, 0.0),
+        accel: Vector3::new(0.0, 0.0, 9.81),
+    };
+    let mut t = 0.0;
+    let n = allocations(|| {
+        for k in 0..400 {
+            e.predict(&imu, 1e-3);
+            t += 1e-3;
+            if k % 4 == 3 {
+                e.correct(&PoseMeasurement {
+                    time: t - 0.01,
+                    position: p0,
+                    rotation: r0,
+                });
+            }
+        }
+    });
+    assert_eq!(n, 0, "EKF allocated {n} times");
+    assert!(e.status().corrections > 90);
+}
+
+#[test]
+fn robot_coordinates_from_drone_estimates_round_trip() {
+    for name in ["two_drones_sim", "two_drones_prototype", "two_drones_nopivot"] {
+        let m = robot(name);
+        let mut d = data(&m);
+        let mut rng = Rng(77);
+        for mode in [AssemblyMode::Positive, AssemblyMode::Negative] {
+            let mut est = TwoDroneEstimator::new(&m, mode).unwrap();
+            for _ in 0..20 {
+                let (mut q, qd) = random_state(&m, &mut rng, 1.0);
+                let s = if mode == AssemblyMode::Positive { 1.0 } else { -1.0 };
+                q[6] = s * (0.2 + 2.0 * q[6].abs());
+                // Drone twists from the full model's rotor-frame Jacobian.
+                full_model::evaluate(&m, &mut d, &q, &qd).unwrap();
+                forward_kinematics(&m, &mut d, &q).unwrap();
+                let mut drones = Vec::new();
+                for i in 0..2 {
+                    let (r, o) = rotor_frame(&m, &d, i).unwrap();
+                    let t: Vec<f64> = (0..6)
+                        .map(|row| (0..m.nq()).map(|c| d.j[(6 * i + row, c)] * qd[c]).sum())
+                        .collect();
+                    drones.push(DroneEstimate {
+                        position: o,
+                        rotation: r,
+                        velocity: r * Vector3::new(t[0], t[1], t[2]),
+                        angular_velocity: Vector3::new(t[3], t[4], t[5]),
+                    });
+                }
+                let n = allocations(|| {
+                    est.update(&m, &drones[0], &drones[1]).unwrap();
+                });
+                assert_eq!(n, 0, "{name}: estimator allocated");
+                for k in 0..m.nq() {
+                    let dq = (est.q()[k] - q[k]).sin().abs();
+                    assert!(dq < 1e-9, "{name} q[{k}] {} vs {}", est.q()[k], q[k]);
+                    assert!((est.qd()[k] - qd[k]).abs() < 1e-8, "{name} q̇[{k}]");
+                }
+            }
+        }
+    }
+}
