@@ -1,0 +1,382 @@
+//! Sensor models of the experiment set-up (§4.1.2), driven by the [`Plant`]'s ground
+//! truth: per drone, an IMU at 1 kHz (one sample per plant step) and motion capture of
+//! the rotor frame `F_d` at 250 Hz with noise, latency and dropouts. Seeded and
+//! deterministic (own xoshiro256** generator, Box–Muller normals).
+//!
+//! # IMU
+//! Mounted at the rotor-frame origin `D`, axes along `F_d` (what [`fpr_core::estimation::Ekf`]
+//! assumes). After each [`Plant::step`] of `dt`:
+//! * gyro `ω_m = R_dᵀ ᵒω + b_ω + n_ω`, `ᵒω` the drone body's angular velocity;
+//! * accelerometer `a_m = R_dᵀ (a_D − g) + b_a + n_a` with `a_D = (v_D(t) − v_D(t − dt)) / dt`
+//!   the acceleration of `D` over the step (exact for the plant's semi-implicit Euler
+//!   velocity update), `v_D = v_G + ω × (D − G)`; the very first sample uses `a_D = 0`;
+//! * white noises of density `σ` are sampled with standard deviation `σ/√dt`; biases are a
+//!   constant drawn once per drone (`N(0, σ_b0²)` per axis) plus a random walk
+//!   (`σ_w √dt` per step).
+//!
+//! # Motion capture
+//! Every [`MocapParams::period`] the pose of each drone's `F_d` is measured,
+//! `p_m = p + n_p`, `R_m = R Exp(n_ϑ)` (noise as a rotation vector in `F_d`, the EKF's
+//! convention); with probability [`MocapParams::dropout`] a sample is lost. The reading is
+//! delivered [`MocapParams::latency`] later, stamped with the time it was true.
+
+use crate::plant::Plant;
+use fpr_core::estimation::{ImuSample, PoseMeasurement};
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use std::collections::VecDeque;
+use std::fmt;
+
+/// IMU figures (per drone, every axis). Densities are one-sigma of continuous white noise.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImuParams {
+    /// Gyroscope white noise, rad/s/√Hz.
+    pub gyro_noise: f64,
+    /// Accelerometer white noise, m/s²/√Hz.
+    pub accel_noise: f64,
+    /// Gyroscope bias random walk, rad/s²/√Hz.
+    pub gyro_bias_walk: f64,
+    /// Accelerometer bias random walk, m/s³/√Hz.
+    pub accel_bias_walk: f64,
+    /// Standard deviation of the constant gyroscope bias drawn per drone, rad/s.
+    pub gyro_bias_std: f64,
+    /// Standard deviation of the constant accelerometer bias drawn per drone, m/s².
+    pub accel_bias_std: f64,
+}
+
+impl Default for ImuParams {
+    /// The figures of [`fpr_core::estimation::EkfParams::default`], constant biases of
+    /// 0.02 rad/s and 0.2 m/s² (one sigma).
+    fn default() -> Self {
+        Self {
+            gyro_noise: 3e-3,
+            accel_noise: 3e-2,
+            gyro_bias_walk: 1e-4,
+            accel_bias_walk: 1e-3,
+            gyro_bias_std: 0.02,
+            accel_bias_std: 0.2,
+        }
+    }
+}
+
+/// Motion-capture figures.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MocapParams {
+    /// Sampling period, s (0.004: 250 Hz).
+    pub period: f64,
+    /// Delay between the instant a pose is true and its delivery, s.
+    pub latency: f64,
+    /// Position noise, one sigma per axis, m.
+    pub position_noise: f64,
+    /// Attitude noise, one sigma per rotation-vector axis (`F_d`), rad.
+    pub attitude_noise: f64,
+    /// Probability that a sample is lost, in `[0, 1)`.
+    pub dropout: f64,
+}
+
+impl Default for MocapParams {
+    /// 250 Hz, 8 ms latency, 1 mm, 5 mrad, no dropouts.
+    fn default() -> Self {
+        Self {
+            period: 0.004,
+            latency: 0.008,
+            position_noise: 1e-3,
+            attitude_noise: 5e-3,
+            dropout: 0.0,
+        }
+    }
+}
+
+/// All sensor figures and the seed.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SensorParams {
+    /// IMU of every drone.
+    pub imu: ImuParams,
+    /// Motion capture.
+    pub mocap: MocapParams,
+    /// Seed of the noise generator (same seed, same readings).
+    pub seed: u64,
+}
+
+/// Why sensor parameters were refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SensorError {
+    /// A noise figure is negative or not finite (names which).
+    BadNoise(&'static str),
+    /// The motion-capture period must be positive and the latency non-negative.
+    BadTiming,
+    /// The dropout probability must be in `[0, 1)`.
+    BadDropout,
+}
+
+impl fmt::Display for SensorError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::BadNoise(w) => write!(f, "sensor parameter {w} must be finite and non-negative"),
+            Self::BadTiming => f.write_str("motion-capture period must be positive and latency non-negative"),
+            Self::BadDropout => f.write_str("motion-capture dropout probability must be in [0, 1)"),
+        }
+    }
+}
+
+impl std::error::Error for SensorError {}
+
+impl SensorParams {
+    /// Checks every figure.
+    pub fn validate(&self) -> Result<(), SensorError> {
+        let i = &self.imu;
+        let m = &self.mocap;
+        for (name, x) in [
+            ("imu.gyro_noise", i.gyro_noise),
+            ("imu.accel_noise", i.accel_noise),
+            ("imu.gyro_bias_walk", i.gyro_bias_walk),
+            ("imu.accel_bias_walk", i.accel_bias_walk),
+            ("imu.gyro_bias_std", i.gyro_bias_std),
+            ("imu.accel_bias_std", i.accel_bias_std),
+            ("mocap.position_noise", m.position_noise),
+            ("mocap.attitude_noise", m.attitude_noise),
+        ] {
+            if !(x.is_finite() && x >= 0.0) {
+                return Err(SensorError::BadNoise(name));
+            }
+        }
+        if !(m.period.is_finite() && m.period > 0.0 && m.latency.is_finite() && m.latency >= 0.0) {
+            return Err(SensorError::BadTiming);
+        }
+        if !(0.0..1.0).contains(&m.dropout) {
+            return Err(SensorError::BadDropout);
+        }
+        Ok(())
+    }
+}
+
+/// xoshiro256** with splitmix64 seeding; standard normals by Box–Muller.
+#[derive(Debug, Clone)]
+struct Rng {
+    s: [u64; 4],
+    spare: Option<f64>,
+}
+
+impl Rng {
+    fn new(seed: u64) -> Self {
+        let mut z = seed;
+        let mut next = || {
+            z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut x = z;
+            x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            x ^ (x >> 31)
+        };
+        Self {
+            s: [next(), next(), next(), next()],
+            spare: None,
+        }
+    }
+    fn next_u64(&mut self) -> u64 {
+        let r = self.s[1].wrapping_mul(5).rotate_left(7).wrapping_mul(9);
+        let t = self.s[1] << 17;
+        self.s[2] ^= self.s[0];
+        self.s[3] ^= self.s[1];
+        self.s[1] ^= self.s[2];
+        self.s[0] ^= self.s[3];
+        self.s[2] ^= t;
+        self.s[3] = self.s[3].rotate_left(45);
+        r
+    }
+    /// Uniform in `[0, 1)`.
+    fn uniform(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn normal(&mut self) -> f64 {
+        if let Some(x) = self.spare.take() {
+            return x;
+        }
+        let u1 = 1.0 - self.uniform(); // (0, 1]
+        let u2 = self.uniform();
+        let r = (-2.0 * u1.ln()).sqrt();
+        let (s, c) = (std::f64::consts::TAU * u2).sin_cos();
+        self.spare = Some(r * s);
+        r * c
+    }
+    fn vec(&mut self, sigma: f64) -> Vector3<f64> {
+        Vector3::new(self.normal(), self.normal(), self.normal()) * sigma
+    }
+}
+
+/// A motion-capture reading delivered this tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MocapReading {
+    /// Drone index.
+    pub drone: usize,
+    /// Plant time at delivery, s.
+    pub arrival: f64,
+    /// The pose, stamped with the plant time it was true ([`PoseMeasurement::time`]).
+    pub pose: PoseMeasurement,
+}
+
+/// Ground truth of one drone at the last [`Sensors::sample`] (for error metrics).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DroneTruth {
+    /// Rotor-frame origin `D`, m, `F_o`.
+    pub position: Vector3<f64>,
+    /// Velocity of `D`, m/s, `F_o`.
+    pub velocity: Vector3<f64>,
+    /// `ᵒR_d`.
+    pub rotation: Matrix3<f64>,
+    /// Angular velocity, rad/s, `F_d`.
+    pub angular_velocity: Vector3<f64>,
+    /// Current gyroscope bias, rad/s, `F_d`.
+    pub gyro_bias: Vector3<f64>,
+    /// Current accelerometer bias, m/s², `F_d`.
+    pub accel_bias: Vector3<f64>,
+}
+
+/// The sensors of every drone of one plant (see the [module documentation](self)).
+#[derive(Debug, Clone)]
+pub struct Sensors {
+    params: SensorParams,
+    rng: Rng,
+    truth: Vec<DroneTruth>,
+    primed: bool,
+    imu: Vec<ImuSample>,
+    next_mocap: f64,
+    pending: VecDeque<MocapReading>,
+    delivered: Vec<MocapReading>,
+    dropped: u64,
+}
+
+impl Sensors {
+    /// Sensors for `n_drones` drones; constant biases drawn from the seed. The first
+    /// motion-capture sample is taken at the first [`Sensors::sample`] at or after
+    /// `start_time` (s, plant clock).
+    pub fn new(n_drones: usize, params: SensorParams, start_time: f64) -> Result<Self, SensorError> {
+        params.validate()?;
+        let mut rng = Rng::new(params.seed);
+        let truth = (0..n_drones)
+            .map(|_| DroneTruth {
+                position: Vector3::zeros(),
+                velocity: Vector3::zeros(),
+                rotation: Matrix3::identity(),
+                angular_velocity: Vector3::zeros(),
+                gyro_bias: rng.vec(params.imu.gyro_bias_std),
+                accel_bias: rng.vec(params.imu.accel_bias_std),
+            })
+            .collect();
+        let per_tick = (params.mocap.latency / params.mocap.period).ceil() as usize + 2;
+        Ok(Self {
+            params,
+            rng,
+            truth,
+            primed: false,
+            imu: vec![ImuSample::default(); n_drones],
+            next_mocap: start_time,
+            pending: VecDeque::with_capacity(n_drones * per_tick),
+            delivered: Vec::with_capacity(n_drones * per_tick),
+            dropped: 0,
+        })
+    }
+
+    /// Parameters.
+    pub fn params(&self) -> &SensorParams {
+        &self.params
+    }
+
+    /// Reads the plant after a step of `dt` seconds (call once per [`Plant::step`]):
+    /// updates the IMU samples ([`Sensors::imu`]) and the motion-capture readings
+    /// delivered at this time ([`Sensors::mocap`]).
+    pub fn sample(&mut self, plant: &Plant, dt: f64) {
+        let g = plant.model().gravity;
+        let t = plant.time();
+        let ip = self.params.imu;
+        let sq = dt.sqrt();
+        for i in 0..self.truth.len() {
+            let frame = plant.rotor_frame(i);
+            let r = frame.rotation.to_rotation_matrix().into_inner();
+            let d = frame.translation.vector;
+            let (v_g, w) = plant.drone_twist(i);
+            let v_d = v_g + w.cross(&(d - plant.drone_center_of_mass(i)));
+            let tr = &mut self.truth[i];
+            let a = if self.primed && dt > 0.0 {
+                (v_d - tr.velocity) / dt
+            } else {
+                Vector3::zeros()
+            };
+            tr.position = d;
+            tr.velocity = v_d;
+            tr.rotation = r;
+            tr.angular_velocity = r.transpose() * w;
+            if dt > 0.0 {
+                tr.gyro_bias += self.rng.vec(ip.gyro_bias_walk * sq);
+                tr.accel_bias += self.rng.vec(ip.accel_bias_walk * sq);
+            }
+            let (gyro_n, accel_n) = if dt > 0.0 {
+                (ip.gyro_noise / sq, ip.accel_noise / sq)
+            } else {
+                (0.0, 0.0)
+            };
+            let tr = self.truth[i];
+            self.imu[i] = ImuSample {
+                gyro: tr.angular_velocity + tr.gyro_bias + self.rng.vec(gyro_n),
+                accel: r.transpose() * (a - g) + tr.accel_bias + self.rng.vec(accel_n),
+            };
+        }
+        self.primed = true;
+        // Motion capture: sample, delay, deliver.
+        let mp = self.params.mocap;
+        let eps = 1e-9;
+        if t + eps >= self.next_mocap {
+            self.next_mocap += mp.period * ((t + eps - self.next_mocap) / mp.period).floor().max(0.0) + mp.period;
+            for i in 0..self.truth.len() {
+                if mp.dropout > 0.0 && self.rng.uniform() < mp.dropout {
+                    self.dropped += 1;
+                    continue;
+                }
+                let tr = self.truth[i];
+                let noise = UnitQuaternion::from_scaled_axis(self.rng.vec(mp.attitude_noise));
+                self.pending.push_back(MocapReading {
+                    drone: i,
+                    arrival: t + mp.latency,
+                    pose: PoseMeasurement {
+                        time: t,
+                        position: tr.position + self.rng.vec(mp.position_noise),
+                        rotation: tr.rotation * noise.to_rotation_matrix().into_inner(),
+                    },
+                });
+            }
+        }
+        self.delivered.clear();
+        while let Some(m) = self.pending.front() {
+            if m.arrival > t + eps {
+                break;
+            }
+            let mut m = *m;
+            m.arrival = t;
+            self.pending.pop_front();
+            self.delivered.push(m);
+        }
+    }
+
+    /// IMU sample of each drone from the last [`Sensors::sample`] (`F_d`).
+    pub fn imu(&self) -> &[ImuSample] {
+        &self.imu
+    }
+
+    /// Motion-capture readings delivered at the last [`Sensors::sample`], in time order.
+    pub fn mocap(&self) -> &[MocapReading] {
+        &self.delivered
+    }
+
+    /// Ground truth of drone `i` at the last [`Sensors::sample`] (biases included).
+    pub fn truth(&self, i: usize) -> &DroneTruth {
+        &self.truth[i]
+    }
+
+    /// Motion-capture readings taken but not yet delivered (latency).
+    pub fn in_flight(&self) -> usize {
+        self.pending.len()
+    }
+
+    /// Motion-capture samples lost to dropouts so far.
+    pub fn dropped(&self) -> u64 {
+        self.dropped
+    }
+}

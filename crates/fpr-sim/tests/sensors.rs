@@ -1,0 +1,239 @@
+//! Sensors on the rapier plant, and the EKF they feed: IMU readings at hover, motion
+//! capture cadence/latency/dropouts, determinism, and the per-drone EKF plus the
+//! two-drone coordinate estimator tracking the plant's ground truth in a pushed flight.
+
+mod common;
+use common::*;
+use fpr_core::estimation::two_drone::{DroneEstimate, TwoDroneEstimator};
+use fpr_core::estimation::{Ekf, EkfParams};
+use fpr_core::two_drone::AssemblyMode;
+use fpr_sim::sensors::{MocapParams, SensorParams, Sensors};
+use fpr_sim::{Plant, trim};
+use nalgebra::{UnitQuaternion, Vector3};
+
+fn hover_plant(name: &str) -> (fpr_core::Model, Plant) {
+    let m = robot(name);
+    let h = trim::hover(&m, &reference_q(&m)).unwrap();
+    let nq = m.nq();
+    let ns = h.eta.len();
+    let mut p = Plant::new(&m, &h.q, &vec![0.0; nq], &h.eta, &vec![0.0; ns]).unwrap();
+    for (i, s) in h.speeds.iter().enumerate() {
+        p.set_rotor_speeds(i, *s);
+    }
+    (m, p)
+}
+
+#[test]
+fn sensors_at_hover_read_gravity_biases_and_deliver_late_poses() {
+    let (m, mut p) = hover_plant("two_drones_prototype");
+    let params = SensorParams {
+        mocap: MocapParams {
+            dropout: 0.1,
+            ..MocapParams::default()
+        },
+        seed: 5,
+        ..SensorParams::default()
+    };
+    let mut s = Sensors::new(m.n_drones(), params, p.time()).unwrap();
+    let mut s2 = Sensors::new(m.n_drones(), params, p.time()).unwrap();
+    let dt = 1e-3;
+    let mut acc_mean = [Vector3::zeros(); 2];
+    let mut gyro_mean = [Vector3::zeros(); 2];
+    let mut delivered = [0usize; 2];
+    let n = 2000;
+    for _ in 0..n {
+        p.step(dt);
+        s.sample(&p, dt);
+        s2.sample(&p, dt);
+        assert_eq!(s.imu(), s2.imu(), "same seed, same readings");
+        assert_eq!(s.mocap(), s2.mocap());
+        for i in 0..2 {
+            acc_mean[i] += s.imu()[i].accel / n as f64;
+            gyro_mean[i] += s.imu()[i].gyro / n as f64;
+        }
+        for r in s.mocap() {
+            delivered[r.drone] += 1;
+            assert!((r.arrival - r.pose.time - 0.008).abs() < 1e-9, "latency");
+            assert!((r.pose.position - s.truth(r.drone).position).norm() < 0.01);
+        }
+    }
+    for i in 0..2 {
+        let t = s.truth(i);
+        let expect = t.rotation.transpose() * -m.gravity + t.accel_bias;
+        // White noise σ/√dt ≈ 0.95 m/s² per sample averages to ~0.02 over 2000 samples.
+        eprintln!(
+            "drone {i}: mean specific force {:?} expected {:?}; gyro {:?} bias {:?}; {} poses",
+            acc_mean[i].as_slice(),
+            expect.as_slice(),
+            gyro_mean[i].as_slice(),
+            t.gyro_bias.as_slice(),
+            delivered[i]
+        );
+        assert!((acc_mean[i] - expect).amax() < 0.1);
+        assert!((gyro_mean[i] - t.gyro_bias).amax() < 0.01);
+    }
+    // Samples on the 4 ms grid from the start time (the first at the first step, 1 ms):
+    // 0.001, 0.004, …, 2.000 s = 501 per drone, 10 % lost, the last two still in flight
+    // (8 ms latency).
+    let total = delivered[0] + delivered[1];
+    assert!((850..950).contains(&total), "{total} poses, {} dropped", s.dropped());
+    assert!(s.in_flight() <= 4);
+    assert_eq!(total as u64 + s.dropped() + s.in_flight() as u64, 2 * 501);
+    // Another seed, other readings.
+    let mut s3 = Sensors::new(m.n_drones(), SensorParams { seed: 6, ..params }, 0.0).unwrap();
+    s3.sample(&p, dt);
+    assert_ne!(s3.imu(), s.imu());
+    assert!(
+        Sensors::new(
+            2,
+            SensorParams {
+                mocap: MocapParams {
+                    period: 0.0,
+                    ..MocapParams::default()
+                },
+                ..params
+            },
+            0.0
+        )
+        .is_err()
+    );
+}
+
+/// RMS accumulator.
+#[derive(Default)]
+struct Rms(f64, usize);
+impl Rms {
+    fn add(&mut self, e2: f64) {
+        self.0 += e2;
+        self.1 += 1;
+    }
+    fn get(&self) -> f64 {
+        (self.0 / self.1.max(1) as f64).sqrt()
+    }
+}
+
+#[test]
+fn ekf_fed_by_the_sensors_tracks_a_pushed_plant() {
+    let (m, mut p) = hover_plant("two_drones_prototype");
+    let sp = SensorParams {
+        mocap: MocapParams {
+            dropout: 0.02,
+            ..MocapParams::default()
+        },
+        seed: 42,
+        ..SensorParams::default()
+    };
+    let mut sensors = Sensors::new(2, sp, p.time()).unwrap();
+    let ep = EkfParams {
+        gravity: m.gravity,
+        gyro_noise: sp.imu.gyro_noise,
+        accel_noise: sp.imu.accel_noise,
+        gyro_bias_walk: sp.imu.gyro_bias_walk,
+        accel_bias_walk: sp.imu.accel_bias_walk,
+        mocap_position_noise: sp.mocap.position_noise,
+        mocap_attitude_noise: sp.mocap.attitude_noise,
+        ..EkfParams::default()
+    };
+    let mut ekfs = [Ekf::new(ep.clone()).unwrap(), Ekf::new(ep).unwrap()];
+    for e in &mut ekfs {
+        e.reset(p.time());
+    }
+    let q0 = p.state().q.clone();
+    let mode = if q0[6] > 0.0 {
+        AssemblyMode::Positive
+    } else {
+        AssemblyMode::Negative
+    };
+    let mut robot_est = TwoDroneEstimator::new(&m, mode).unwrap();
+    let dt = 1e-3;
+    let seconds = 6.0;
+    let (mut pos, mut vel, mut att, mut qe, mut qde) = (
+        Rms::default(),
+        Rms::default(),
+        Rms::default(),
+        Rms::default(),
+        Rms::default(),
+    );
+    let mut qmax: f64 = 0.0;
+    for k in 0..(seconds / dt) as usize {
+        let t = k as f64 * dt;
+        // Pushes: drone 0 sideways for 0.3 s at t = 1 s, drone 1 up-and-twist at t = 2.5 s.
+        let (f0, f1) = if (1.0..1.3).contains(&t) {
+            (Vector3::new(0.0, 0.1, 0.0), Vector3::zeros())
+        } else if (2.5..2.8).contains(&t) {
+            (Vector3::zeros(), Vector3::new(0.05, 0.0, 0.1))
+        } else {
+            (Vector3::zeros(), Vector3::zeros())
+        };
+        p.set_drone_external_wrench(0, f0, Vector3::new(0.0, 0.0, 0.002 * (3.0 * t).sin()));
+        p.set_drone_external_wrench(1, f1, Vector3::zeros());
+        p.step(dt);
+        sensors.sample(&p, dt);
+        for (i, e) in ekfs.iter_mut().enumerate() {
+            e.predict(&sensors.imu()[i], dt);
+        }
+        for r in sensors.mocap() {
+            ekfs[r.drone].correct(&r.pose);
+        }
+        if p.time() < 2.0 {
+            continue; // convergence of the biases
+        }
+        for (i, e) in ekfs.iter().enumerate() {
+            let tr = sensors.truth(i);
+            pos.add((e.position() - tr.position).norm_squared());
+            vel.add((e.velocity() - tr.velocity).norm_squared());
+            let rel = UnitQuaternion::from_matrix(&(e.rotation().transpose() * tr.rotation));
+            att.add(rel.angle().powi(2));
+        }
+        let d = [DroneEstimate::from_ekf(&ekfs[0]), DroneEstimate::from_ekf(&ekfs[1])];
+        let (q, qd) = robot_est.update(&m, &d[0], &d[1]).unwrap();
+        let s = p.state();
+        for j in 0..9 {
+            let e = (q[j] - s.q[j]).sin();
+            qe.add(e * e / 9.0);
+            qmax = qmax.max(e.abs());
+            qde.add((qd[j] - s.qd[j]).powi(2) / 9.0);
+        }
+    }
+    let s = p.state();
+    let moved = (0..9).map(|j| (s.q[j] - q0[j]).abs()).fold(0.0, f64::max);
+    eprintln!(
+        "two_drones_prototype, {seconds} s pushed flight (state moved up to {moved:.3}): EKF RMS position {:.2e} m, \
+         velocity {:.2e} m/s, attitude {:.2e} rad; robot q RMS {:.2e} (max {:.2e}), q̇ RMS {:.2e}",
+        pos.get(),
+        vel.get(),
+        att.get(),
+        qe.get(),
+        qmax,
+        qde.get()
+    );
+    for (i, e) in ekfs.iter().enumerate() {
+        let tr = sensors.truth(i);
+        let c = e.covariance();
+        let sd = |k: usize| (c[(k, k)] + c[(k + 1, k + 1)] + c[(k + 2, k + 2)]).sqrt();
+        let (ebg, eba) = (
+            (e.gyro_bias() - tr.gyro_bias).norm(),
+            (e.accel_bias() - tr.accel_bias).norm(),
+        );
+        eprintln!(
+            "drone {i}: gyro bias error {ebg:.1e} rad/s (filter σ {:.1e}), accel bias error {eba:.1e} m/s² \
+             (σ {:.1e}), from {:.1e} and {:.1e}; status {:?}",
+            sd(9),
+            sd(12),
+            tr.gyro_bias.norm(),
+            tr.accel_bias.norm(),
+            e.status()
+        );
+        // Within 3σ of the filter's own uncertainty (and well below the initial biases).
+        assert!(ebg < 3.0 * sd(9) && ebg < 0.2 * tr.gyro_bias.norm(), "gyro bias");
+        assert!(eba < 3.0 * sd(12) && eba < 0.2 * tr.accel_bias.norm(), "accel bias");
+        // The first pose initialises the filter on arrival; the poses measured before that
+        // instant (at most latency / period = 2) are older than the history.
+        assert!(e.status().rejected_too_old <= 2 && e.status().rejected_outliers < 10);
+    }
+    assert!(moved > 0.01, "the pushes moved the robot");
+    assert!(pos.get() < 1.5e-3, "position RMS {}", pos.get());
+    assert!(vel.get() < 3e-2, "velocity RMS {}", vel.get());
+    assert!(att.get() < 5e-3, "attitude RMS {}", att.get());
+    assert!(qe.get() < 1e-2, "q RMS {}", qe.get());
+}
