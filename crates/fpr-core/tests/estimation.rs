@@ -439,3 +439,73 @@ fn robot_coordinates_from_drone_estimates_round_trip() {
         }
     }
 }
+
+/// Per-step cost (run with `cargo test --release -p fpr-core --test estimation -- --ignored --nocapture`).
+#[test]
+#[ignore = "timing; run in release"]
+fn estimation_step_cost() {
+    use std::time::Instant;
+    let mut e = Ekf::new(EkfParams::default()).unwrap();
+    let (p0, _, _, r0) = truth(0.0);
+    e.initialize(&p0, &r0, &Vector3::zeros());
+    // At rest (so that every correction, late or not, passes the gate).
+    let imu = ImuSample {
+        gyro: Vector3::zeros(),
+        accel: r0.transpose() * Vector3::new(0.0, 0.0, 9.81),
+    };
+    let n = 200_000;
+    let t0 = Instant::now();
+    for _ in 0..n {
+        e.predict(std::hint::black_box(&imu), 1e-3);
+    }
+    let predict = t0.elapsed().as_secs_f64() / n as f64;
+    let mut corr = [0.0; 2];
+    for (c, delay) in [(0usize, 0.0), (1, 0.008)] {
+        let t0 = Instant::now();
+        for _ in 0..n / 4 {
+            for _ in 0..4 {
+                e.predict(&imu, 1e-3);
+            }
+            e.correct(&PoseMeasurement {
+                time: e.time() - delay,
+                position: p0,
+                rotation: r0,
+            });
+        }
+        corr[c] = t0.elapsed().as_secs_f64() / (n / 4) as f64 - 4.0 * predict;
+    }
+    assert_eq!(e.status().corrections, n as u64 / 2, "{:?}", e.status());
+    let m = robot("two_drones_prototype");
+    let mut est = TwoDroneEstimator::new(&m, AssemblyMode::Positive).unwrap();
+    let mut d = data(&m);
+    let mut q = vec![0.0; m.nq()];
+    q[2] = 1.0;
+    q[6] = 1.0;
+    q[7] = -1.0;
+    forward_kinematics(&m, &mut d, &q).unwrap();
+    let drones: Vec<DroneEstimate> = (0..2)
+        .map(|i| {
+            let (r, o) = rotor_frame(&m, &d, i).unwrap();
+            DroneEstimate {
+                position: o,
+                rotation: r,
+                velocity: Vector3::zeros(),
+                angular_velocity: Vector3::zeros(),
+            }
+        })
+        .collect();
+    let k = 20_000;
+    let t0 = Instant::now();
+    for _ in 0..k {
+        est.update(&m, &drones[0], &drones[1]).unwrap();
+    }
+    let robot_step = t0.elapsed().as_secs_f64() / k as f64;
+    eprintln!(
+        "EKF predict {:.2} µs, correct {:.2} µs (no delay) / {:.2} µs (8 ms delay, re-integration included); \
+         two-drone q, q̇ {:.2} µs",
+        predict * 1e6,
+        corr[0] * 1e6,
+        corr[1] * 1e6,
+        robot_step * 1e6
+    );
+}

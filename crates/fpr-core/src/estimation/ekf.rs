@@ -44,9 +44,12 @@
 //! Every prediction stores a snapshot (time, nominal state, `P`, the IMU sample) in a
 //! ring buffer of [`EkfParams::history_len`] entries, allocated in [`Ekf::new`]. A pose
 //! measured at time `t_m` (its [`PoseMeasurement::time`], filter clock) is applied to the
-//! snapshot nearest in time (within half an IMU period when the clocks are aligned), then
-//! the stored IMU samples are re-integrated up to now. Measurements older than the buffer
-//! are refused ([`EkfStatus::rejected_too_old`]); measurements must arrive in time order.
+//! snapshot nearest in time (within half an IMU period when the clocks are aligned; up to
+//! 1.5 periods after the newest snapshot, for a pose stamped just ahead of the last
+//! prediction), then the stored IMU samples are re-integrated up to now. Measurements
+//! older than the buffer (or further ahead) are refused
+//! ([`EkfStatus::rejected_too_old`]); measurements must arrive in time order. The cost
+//! of a late measurement is one update plus one prediction per IMU period of delay.
 //!
 //! Nothing here allocates or panics after [`Ekf::new`].
 
@@ -263,7 +266,6 @@ pub struct Ekf {
     x: Nominal,
     p: Covariance,
     last_imu: ImuSample,
-    have_imu: bool,
     history: Vec<Snapshot>,
     head: usize,
     len: usize,
@@ -317,7 +319,6 @@ impl Ekf {
             x: Nominal::zero(),
             p: p0,
             last_imu: ImuSample::default(),
-            have_imu: false,
             history,
             head: 0,
             len: 0,
@@ -332,7 +333,6 @@ impl Ekf {
         self.time = time;
         self.x = Nominal::zero();
         self.p = self.p0;
-        self.have_imu = false;
         self.head = 0;
         self.len = 0;
         self.status = EkfStatus::default();
@@ -498,7 +498,6 @@ impl Ekf {
         let finite = imu.gyro.iter().chain(imu.accel.iter()).all(|v| v.is_finite());
         let sample = if finite {
             self.last_imu = *imu;
-            self.have_imu = true;
             *imu
         } else {
             self.status.rejected_imu += 1;
