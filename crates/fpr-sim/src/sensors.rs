@@ -6,10 +6,18 @@
 //! # IMU
 //! Mounted at the rotor-frame origin `D`, axes along `F_d` (what [`fpr_core::estimation::Ekf`]
 //! assumes). After each [`Plant::step`] of `dt`:
-//! * gyro `ω_m = R_dᵀ ᵒω + b_ω + n_ω`, `ᵒω` the drone body's angular velocity;
+//! * gyro `ω_m = ᵈω + b_ω + n_ω` with `ᵈω = Log(R_d(t − dt)ᵀ R_d(t)) / dt`, the body rate
+//!   over the step (the first sample uses `R_dᵀ ᵒω` from [`Plant::drone_twist`]);
 //! * accelerometer `a_m = R_dᵀ (a_D − g) + b_a + n_a` with `a_D = (v_D(t) − v_D(t − dt)) / dt`
-//!   the acceleration of `D` over the step (exact for the plant's semi-implicit Euler
-//!   velocity update), `v_D = v_G + ω × (D − G)`; the very first sample uses `a_D = 0`;
+//!   and `v_D(t) = (D(t) − D(t − dt)) / dt`: the second difference of the positions of `D`,
+//!   i.e. the acceleration consistent with the pose trajectory (for a semi-implicit Euler
+//!   step this is the step's acceleration). The first sample uses `a_D = 0` and
+//!   `v_D = v_G + ω × (D − G)` from [`Plant::drone_twist`]. (Why not the twist every step:
+//!   on the three-drone plant in fast open-loop motion the twist-based `v_D` of a drone
+//!   link differs from the position differences by up to 0.27 m/s at 6 m/s, and the
+//!   twist's rate from the rotation differences enough to bias the gyro estimate 3×
+//!   beyond its σ: IMU and motion capture then disagree. Differences of the poses keep
+//!   the two sensors consistent with one trajectory.)
 //! * white noises of density `σ` are sampled with standard deviation `σ/√dt`; biases are a
 //!   constant drawn once per drone (`N(0, σ_b0²)` per axis) plus a random walk
 //!   (`σ_w √dt` per step).
@@ -218,11 +226,11 @@ pub struct MocapReading {
 pub struct DroneTruth {
     /// Rotor-frame origin `D`, m, `F_o`.
     pub position: Vector3<f64>,
-    /// Velocity of `D`, m/s, `F_o`.
+    /// Velocity of `D`, m/s, `F_o` (position difference over the last step).
     pub velocity: Vector3<f64>,
     /// `ᵒR_d`.
     pub rotation: Matrix3<f64>,
-    /// Angular velocity, rad/s, `F_d`.
+    /// Angular velocity, rad/s, `F_d` (rotation over the last step).
     pub angular_velocity: Vector3<f64>,
     /// Current gyroscope bias, rad/s, `F_d`.
     pub gyro_bias: Vector3<f64>,
@@ -293,17 +301,29 @@ impl Sensors {
             let r = frame.rotation.to_rotation_matrix().into_inner();
             let d = frame.translation.vector;
             let (v_g, w) = plant.drone_twist(i);
-            let v_d = v_g + w.cross(&(d - plant.drone_center_of_mass(i)));
             let tr = &mut self.truth[i];
+            // Velocity of D from the positions (consistent with the pose trajectory that
+            // motion capture sees); the twist-based value only before the first step.
+            let v_d = if self.primed && dt > 0.0 {
+                (d - tr.position) / dt
+            } else {
+                v_g + w.cross(&(d - plant.drone_center_of_mass(i)))
+            };
             let a = if self.primed && dt > 0.0 {
                 (v_d - tr.velocity) / dt
             } else {
                 Vector3::zeros()
             };
+            // Likewise the body rate from the rotation over the step, `Log(R(t−dt)ᵀR(t))/dt`.
+            let w_d = if self.primed && dt > 0.0 {
+                nalgebra::Rotation3::from_matrix_unchecked(tr.rotation.transpose() * r).scaled_axis() / dt
+            } else {
+                r.transpose() * w
+            };
             tr.position = d;
             tr.velocity = v_d;
             tr.rotation = r;
-            tr.angular_velocity = r.transpose() * w;
+            tr.angular_velocity = w_d;
             if dt > 0.0 {
                 tr.gyro_bias += self.rng.vec(ip.gyro_bias_walk * sq);
                 tr.accel_bias += self.rng.vec(ip.accel_bias_walk * sq);

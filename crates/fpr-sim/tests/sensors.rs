@@ -114,7 +114,18 @@ impl Rms {
 
 #[test]
 fn ekf_fed_by_the_sensors_tracks_a_pushed_plant() {
-    let (m, mut p) = hover_plant("two_drones_prototype");
+    for name in ["three_drones", "two_drones_prototype", "two_drones_sim"] {
+        pushed_flight(name);
+    }
+}
+
+/// A hovering robot pushed twice (open loop: the three-drone robot then falls and folds,
+/// moving metres); EKF per drone (and `q`, `q̇` for two-drone robots).
+fn pushed_flight(name: &str) {
+    let (m, mut p) = hover_plant(name);
+    let nd = m.n_drones();
+    let two = TwoDroneEstimator::new(&m, AssemblyMode::Positive).is_ok();
+    let mut wmax: f64 = 0.0;
     let sp = SensorParams {
         mocap: MocapParams {
             dropout: 0.02,
@@ -123,7 +134,7 @@ fn ekf_fed_by_the_sensors_tracks_a_pushed_plant() {
         seed: 42,
         ..SensorParams::default()
     };
-    let mut sensors = Sensors::new(2, sp, p.time()).unwrap();
+    let mut sensors = Sensors::new(nd, sp, p.time()).unwrap();
     let ep = EkfParams {
         gravity: m.gravity,
         gyro_noise: sp.imu.gyro_noise,
@@ -134,17 +145,17 @@ fn ekf_fed_by_the_sensors_tracks_a_pushed_plant() {
         mocap_attitude_noise: sp.mocap.attitude_noise,
         ..EkfParams::default()
     };
-    let mut ekfs = [Ekf::new(ep.clone()).unwrap(), Ekf::new(ep).unwrap()];
+    let mut ekfs: Vec<Ekf> = (0..nd).map(|_| Ekf::new(ep.clone()).unwrap()).collect();
     for e in &mut ekfs {
         e.reset(p.time());
     }
     let q0 = p.state().q.clone();
-    let mode = if q0[6] > 0.0 {
+    let mode = if !two || q0[6] > 0.0 {
         AssemblyMode::Positive
     } else {
         AssemblyMode::Negative
     };
-    let mut robot_est = TwoDroneEstimator::new(&m, mode).unwrap();
+    let mut robot_est = two.then(|| TwoDroneEstimator::new(&m, mode).unwrap());
     let dt = 1e-3;
     let seconds = 6.0;
     let (mut pos, mut vel, mut att, mut qe, mut qde) = (
@@ -175,6 +186,9 @@ fn ekf_fed_by_the_sensors_tracks_a_pushed_plant() {
         for r in sensors.mocap() {
             ekfs[r.drone].correct(&r.pose);
         }
+        for i in 0..nd {
+            wmax = wmax.max(sensors.truth(i).angular_velocity.norm());
+        }
         if p.time() < 2.0 {
             continue; // convergence of the biases
         }
@@ -185,6 +199,9 @@ fn ekf_fed_by_the_sensors_tracks_a_pushed_plant() {
             let rel = UnitQuaternion::from_matrix(&(e.rotation().transpose() * tr.rotation));
             att.add(rel.angle().powi(2));
         }
+        let Some(robot_est) = robot_est.as_mut() else {
+            continue;
+        };
         let d = [DroneEstimate::from_ekf(&ekfs[0]), DroneEstimate::from_ekf(&ekfs[1])];
         let (q, qd) = robot_est.update(&m, &d[0], &d[1]).unwrap();
         let s = p.state();
@@ -196,9 +213,9 @@ fn ekf_fed_by_the_sensors_tracks_a_pushed_plant() {
         }
     }
     let s = p.state();
-    let moved = (0..9).map(|j| (s.q[j] - q0[j]).abs()).fold(0.0, f64::max);
+    let moved = (0..m.nq()).map(|j| (s.q[j] - q0[j]).abs()).fold(0.0, f64::max);
     eprintln!(
-        "two_drones_prototype, {seconds} s pushed flight (state moved up to {moved:.3}): EKF RMS position {:.2e} m, \
+        "{name}, {seconds} s pushed flight (state moved up to {moved:.3}, |ω| up to {wmax:.2} rad/s): EKF RMS position {:.2e} m, \
          velocity {:.2e} m/s, attitude {:.2e} rad; robot q RMS {:.2e} (max {:.2e}), q̇ RMS {:.2e}",
         pos.get(),
         vel.get(),
@@ -235,5 +252,8 @@ fn ekf_fed_by_the_sensors_tracks_a_pushed_plant() {
     assert!(pos.get() < 1.5e-3, "position RMS {}", pos.get());
     assert!(vel.get() < 3e-2, "velocity RMS {}", vel.get());
     assert!(att.get() < 5e-3, "attitude RMS {}", att.get());
-    assert!(qe.get() < 1e-2, "q RMS {}", qe.get());
+    if two {
+        assert!(qe.get() < 1e-2, "q RMS {}", qe.get());
+        assert!(qde.get() < 0.1, "q̇ RMS {}", qde.get());
+    }
 }
