@@ -210,6 +210,19 @@ impl Rng {
     }
 }
 
+/// Rotation vector of a (near-)rotation matrix, accurate at small angles (through the
+/// quaternion, `2 atan2(|v|, w) v/|v|`; never NaN for finite input).
+fn log_rotation(r: &Matrix3<f64>) -> Vector3<f64> {
+    let q = UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(*r));
+    let (w, v) = (q.scalar(), q.vector().into_owned());
+    let (w, v) = if w < 0.0 { (-w, -v) } else { (w, v) };
+    let s = v.norm();
+    if s < 1e-300 {
+        return Vector3::zeros();
+    }
+    v * (2.0 * s.atan2(w) / s)
+}
+
 /// A motion-capture reading delivered this tick.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MocapReading {
@@ -316,7 +329,7 @@ impl Sensors {
             };
             // Likewise the body rate from the rotation over the step, `Log(R(t−dt)ᵀR(t))/dt`.
             let w_d = if self.primed && dt > 0.0 {
-                nalgebra::Rotation3::from_matrix_unchecked(tr.rotation.transpose() * r).scaled_axis() / dt
+                log_rotation(&(tr.rotation.transpose() * r)) / dt
             } else {
                 r.transpose() * w
             };

@@ -46,6 +46,11 @@ fn sensors_at_hover_read_gravity_biases_and_deliver_late_poses() {
         s.sample(&p, dt);
         s2.sample(&p, dt);
         assert_eq!(s.imu(), s2.imu(), "same seed, same readings");
+        assert!(
+            s.imu()
+                .iter()
+                .all(|m| m.gyro.iter().chain(m.accel.iter()).all(|x| x.is_finite()))
+        );
         assert_eq!(s.mocap(), s2.mocap());
         for i in 0..2 {
             acc_mean[i] += s.imu()[i].accel / n as f64;
