@@ -27,8 +27,12 @@
 //! `p_m = p + n_p`, `R_m = R Exp(n_ϑ)` (noise as a rotation vector in `F_d`, the EKF's
 //! convention); with probability [`MocapParams::dropout`] a sample is lost. The reading is
 //! delivered [`MocapParams::latency`] later, stamped with the time it was true.
+//!
+//! # Full-state measurement (the thesis's simulation mode, §3.1.3)
+//! [`FullStateSensor`]: every coordinate of the plant state (`q`, `q̇`, `η`, `η̇`) with
+//! uniform noise in `[−a, a]` (the thesis uses `a = 10⁻²`), every step.
 
-use crate::plant::Plant;
+use crate::plant::{Plant, PlantState};
 use fpr_core::estimation::{ImuSample, PoseMeasurement};
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use std::collections::VecDeque;
@@ -411,5 +415,43 @@ impl Sensors {
     /// Motion-capture samples lost to dropouts so far.
     pub fn dropped(&self) -> u64 {
         self.dropped
+    }
+}
+
+/// The thesis's simulation-mode sensor (§3.1.3): the full state with uniform noise.
+#[derive(Debug, Clone)]
+pub struct FullStateSensor {
+    amplitude: f64,
+    rng: Rng,
+}
+
+impl FullStateSensor {
+    /// Noise uniform in `[−amplitude, amplitude]` (units of each coordinate: m, rad, m/s,
+    /// rad/s), seeded.
+    pub fn new(amplitude: f64, seed: u64) -> Result<Self, SensorError> {
+        if !(amplitude.is_finite() && amplitude >= 0.0) {
+            return Err(SensorError::BadNoise("full_state.amplitude"));
+        }
+        Ok(Self {
+            amplitude,
+            rng: Rng::new(seed),
+        })
+    }
+
+    /// Writes the noisy measurement of `truth` into `out` (same lengths; `out` is resized
+    /// only if they differ — preallocate it with `truth.clone()` to avoid allocating).
+    pub fn measure(&mut self, truth: &PlantState, out: &mut PlantState) {
+        out.time = truth.time;
+        for (src, dst) in [
+            (&truth.q, &mut out.q),
+            (&truth.qd, &mut out.qd),
+            (&truth.eta, &mut out.eta),
+            (&truth.eta_dot, &mut out.eta_dot),
+        ] {
+            dst.resize(src.len(), 0.0);
+            for (d, x) in dst.iter_mut().zip(src) {
+                *d = x + self.amplitude * (2.0 * self.rng.uniform() - 1.0);
+            }
+        }
     }
 }

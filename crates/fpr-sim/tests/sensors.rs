@@ -7,7 +7,7 @@ use common::*;
 use fpr_core::estimation::two_drone::{DroneEstimate, TwoDroneEstimator};
 use fpr_core::estimation::{Ekf, EkfParams};
 use fpr_core::two_drone::AssemblyMode;
-use fpr_sim::sensors::{MocapParams, SensorParams, Sensors};
+use fpr_sim::sensors::{FullStateSensor, MocapParams, SensorParams, Sensors};
 use fpr_sim::{Plant, trim};
 use nalgebra::{UnitQuaternion, Vector3};
 
@@ -261,4 +261,41 @@ fn pushed_flight(name: &str) {
         assert!(qe.get() < 1e-2, "q RMS {}", qe.get());
         assert!(qde.get() < 0.1, "q̇ RMS {}", qde.get());
     }
+}
+
+#[test]
+fn full_state_sensor_adds_bounded_uniform_noise() {
+    let (_, p) = hover_plant("three_drones");
+    let truth = p.state().clone();
+    let mut a = FullStateSensor::new(1e-2, 9).unwrap();
+    let mut b = FullStateSensor::new(1e-2, 9).unwrap();
+    let (mut ma, mut mb) = (truth.clone(), truth.clone());
+    let (mut sum, mut sq, mut n, mut max) = (0.0, 0.0, 0usize, 0.0f64);
+    for _ in 0..2000 {
+        a.measure(&truth, &mut ma);
+        b.measure(&truth, &mut mb);
+        assert_eq!(ma, mb, "deterministic");
+        for (m, t) in [
+            (&ma.q, &truth.q),
+            (&ma.qd, &truth.qd),
+            (&ma.eta, &truth.eta),
+            (&ma.eta_dot, &truth.eta_dot),
+        ] {
+            for (x, y) in m.iter().zip(t.iter()) {
+                let e = x - y;
+                sum += e;
+                sq += e * e;
+                max = max.max(e.abs());
+                n += 1;
+            }
+        }
+    }
+    let (mean, rms) = (sum / n as f64, (sq / n as f64).sqrt());
+    eprintln!(
+        "full-state noise: mean {mean:.1e}, RMS {rms:.3e} (uniform ±1e-2: {:.3e}), max {max:.3e}",
+        1e-2 / 3f64.sqrt()
+    );
+    assert!(max <= 1e-2 && max > 0.99e-2);
+    assert!(mean.abs() < 2e-4 && (rms - 1e-2 / 3f64.sqrt()).abs() < 1e-4);
+    assert!(FullStateSensor::new(-1.0, 0).is_err());
 }
