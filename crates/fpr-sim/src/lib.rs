@@ -5,14 +5,26 @@
 //!   thrusts and drag moments as external forces, state read back in the model's
 //!   generalized coordinates.
 //! * [`trim`] — rotor speeds and drone attitudes that hold a robot still (static hover).
+//! * [`actuator`] — motor lag and delay, rotor limits, thrust drift, aerodynamic drag.
+//! * [`sensing`] — what the controller sees ([`sensing::Sensing`] modes).
+//! * [`scenario`] — scenarios as data (`scenarios/*.toml`), embedded defaults.
+//! * [`sim`] — the 1 kHz lock-step closed loop and the T4.6 error table.
+//! * [`log`] — MCAP logs for Foxglove.
+//! * [`run`] — a whole flight (progress, logging), as the `fpr fly` command runs it.
 //!
-//! Sensors, closed-loop scenarios, logs and the `fpr` command arrive with their own issues.
 //! The core model is re-exported as [`core`].
 
 pub use fpr_core as core;
 
+pub mod actuator;
 mod convert;
+pub mod log;
 pub mod plant;
+pub mod rng;
+pub mod run;
+pub mod scenario;
+pub mod sensing;
+pub mod sim;
 pub mod trim;
 
 pub use plant::{Plant, PlantError, PlantOptions, PlantState};

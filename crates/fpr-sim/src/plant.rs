@@ -163,6 +163,8 @@ struct DroneLink {
     rotor_frame: Isometry3<f64>,
     rotors: Rotors,
     speeds: [f64; 4],
+    /// True thrust coefficient over the model's (battery drift, identification error).
+    thrust_scale: f64,
     /// Extra external force and moment (world frame, at the link's centre of mass).
     extra: (Vector3<f64>, Vector3<f64>),
 }
@@ -231,6 +233,7 @@ fn unwrap_near(x: f64, reference: f64) -> f64 {
 /// Rotor force (world) and moment about `com` (world) of one quadrotor.
 fn rotor_wrench(
     rotors: &Rotors,
+    thrust_scale: f64,
     speeds: &[f64; 4],
     frame: &Isometry3<f64>,
     com: &Vector3<f64>,
@@ -241,7 +244,7 @@ fn rotor_wrench(
     let (mut force, mut torque) = (Vector3::zeros(), Vector3::zeros());
     for j in 0..4 {
         let w2 = speeds[j] * speeds[j];
-        let f = z * (rotors.params.k_t * w2);
+        let f = z * (rotors.params.k_t * thrust_scale * w2);
         let at = d + r * rotors.positions[j];
         force += f;
         torque += (at - com).cross(&f) - z * (rotors.params.spin[j] as f64 * rotors.params.k_d * w2);
@@ -489,6 +492,7 @@ impl Plant {
                 rotor_frame,
                 rotors: d.rotors.clone(),
                 speeds: [0.0; 4],
+                thrust_scale: 1.0,
                 extra: (Vector3::zeros(), Vector3::zeros()),
             });
         }
@@ -696,6 +700,13 @@ impl Plant {
         self.drones[i].speeds = speeds;
     }
 
+    /// Sets the true thrust coefficient of drone `i`'s rotors as a multiple of the
+    /// model's `k_t` (default 1; battery discharge makes it drift below 1). The drag
+    /// moment coefficient `k_d` is not scaled.
+    pub fn set_thrust_scale(&mut self, i: usize, scale: f64) {
+        self.drones[i].thrust_scale = scale;
+    }
+
     /// Current rotor speeds of drone `i`, rad/s.
     pub fn rotor_speeds(&self, i: usize) -> [f64; 4] {
         self.drones[i].speeds
@@ -714,7 +725,13 @@ impl Plant {
         let d = &self.drones[i];
         let pose = self.link_pose(d.link);
         let com = pose * nalgebra::Point3::from(self.links[d.link].com);
-        rotor_wrench(&d.rotors, &d.speeds, &(pose * d.rotor_frame), &com.coords)
+        rotor_wrench(
+            &d.rotors,
+            d.thrust_scale,
+            &d.speeds,
+            &(pose * d.rotor_frame),
+            &com.coords,
+        )
     }
 
     /// Advances the simulation by `dt` seconds.

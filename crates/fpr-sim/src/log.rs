@@ -1,0 +1,329 @@
+//! MCAP logs of a flight, readable by Foxglove.
+//!
+//! Channels (log time = simulated time):
+//! * `/tf` — `foxglove.FrameTransforms` (protobuf schema of the foxglove crate): the
+//!   pose of every built body of the robot (`world` → body name), each drone's rotor
+//!   frame (`<drone>_rotors`) and the reference frame `reference` (platform or
+//!   joint ①), for the 3D panel;
+//! * JSON channels (JSON schema) for the Plot panel, one named number per field:
+//!   `/reference` (setpoint), `/measurement` (what the controller saw), `/truth` (the
+//!   plant's state), `/error` (true tracking errors, T4.6 names), `/status`
+//!   (controller signals: thrusts, α̂, handover, flags…), `/rotors` (commanded and
+//!   applied rotor speeds, thrust scales).
+//!
+//! Logging only reads the simulation: results are bitwise identical with and without it.
+
+use crate::sim::{Controller, Simulation};
+use foxglove::Encode;
+use foxglove::messages::{FrameTransform, FrameTransforms, Quaternion, Timestamp, Vector3};
+use mcap::records::MessageHeader;
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::io::{Seek, Write};
+
+/// Topics of the JSON channels.
+pub const JSON_TOPICS: [&str; 6] = ["/reference", "/measurement", "/truth", "/error", "/status", "/rotors"];
+
+struct JsonChannel {
+    id: u16,
+    names: Vec<String>,
+    seq: u32,
+}
+
+/// An MCAP log being written.
+pub struct Logger<W: Write + Seek> {
+    writer: mcap::Writer<W>,
+    tf: u16,
+    tf_seq: u32,
+    json: Vec<JsonChannel>,
+    buf: Vec<u8>,
+    text: String,
+    values: Vec<f64>,
+    body_names: Vec<(usize, String)>,
+    /// Messages written.
+    pub messages: u64,
+}
+
+fn schema_for(names: &[String]) -> String {
+    let mut s = String::from(r#"{"type":"object","properties":{"#);
+    for (k, n) in names.iter().enumerate() {
+        if k > 0 {
+            s.push(',');
+        }
+        let _ = write!(s, r#""{n}":{{"type":"number"}}"#);
+    }
+    s.push_str("}}");
+    s
+}
+
+fn status_names(sim: &Simulation) -> Vec<String> {
+    let n = sim.model.n_drones();
+    let mut v = Vec::new();
+    let per = |v: &mut Vec<String>, base: &str, k: usize| {
+        for i in 0..k {
+            v.push(format!("{base}{}", i + 1));
+        }
+    };
+    match &sim.controller {
+        Controller::Cascade(..) => {
+            per(&mut v, "thrust_desired_", n);
+            per(&mut v, "thrust_", n);
+            per(&mut v, "alpha_hat_", n);
+            per(&mut v, "qa_desired_", 3 * n);
+            per(&mut v, "sigma_a_", 3 * n);
+            per(&mut v, "moment_", 3 * n);
+        }
+        Controller::TwoDrone(..) => {
+            per(&mut v, "thrust_desired_", 2);
+            per(&mut v, "thrust_", 2);
+            per(&mut v, "alpha_hat_", 2);
+            per(&mut v, "f_x_", 2);
+            v.push("handover".into());
+            v.push("x_G".into());
+            v.push("e_psi".into());
+            per(&mut v, "qa_desired_", 4);
+            per(&mut v, "sigma_a_", 4);
+            per(&mut v, "sigma_x_", 4);
+        }
+    }
+    for f in ["flag_saturated", "flag_near_singular", "flag_clamped", "flag_invalid"] {
+        v.push(f.into());
+    }
+    v
+}
+
+fn state_names(sim: &Simulation) -> Vec<String> {
+    let mut v: Vec<String> = sim.model.coordinates.clone();
+    v.extend(sim.model.coordinates.iter().map(|c| format!("{c}_dot")));
+    for d in &sim.model.drones[..sim.model.n_spherical()] {
+        for a in ["phi", "theta", "psi"] {
+            v.push(format!("{a}_{}", d.name));
+        }
+    }
+    for d in &sim.model.drones[..sim.model.n_spherical()] {
+        for a in ["phi", "theta", "psi"] {
+            v.push(format!("{a}_{}_dot", d.name));
+        }
+    }
+    v
+}
+
+fn rotor_names(sim: &Simulation) -> Vec<String> {
+    let mut v = Vec::new();
+    for d in &sim.model.drones {
+        for j in 1..=4 {
+            v.push(format!("{}_cmd_{j}", d.name));
+        }
+        for j in 1..=4 {
+            v.push(format!("{}_omega_{j}", d.name));
+        }
+        v.push(format!("{}_kt_scale", d.name));
+    }
+    v
+}
+
+fn b(x: bool) -> f64 {
+    if x { 1.0 } else { 0.0 }
+}
+
+impl<W: Write + Seek> Logger<W> {
+    /// Starts a log of `sim` on `w` (schemas and channels written now).
+    pub fn new(w: W, sim: &Simulation) -> Result<Self, mcap::McapError> {
+        let mut writer = mcap::Writer::new(w)?;
+        let schema = FrameTransforms::get_schema().ok_or(mcap::McapError::UnexpectedEof)?;
+        let sid = writer.add_schema(&schema.name, &schema.encoding, &schema.data)?;
+        let mut meta = BTreeMap::new();
+        let tf = writer.add_channel(sid, "/tf", "protobuf", &meta)?;
+        let groups = [
+            sim.reference.names.clone(),
+            state_names(sim),
+            state_names(sim),
+            sim.metrics.names.clone(),
+            status_names(sim),
+            rotor_names(sim),
+        ];
+        let mut json = Vec::new();
+        for (topic, names) in JSON_TOPICS.iter().zip(groups) {
+            let s = writer.add_schema(&topic[1..], "jsonschema", schema_for(&names).as_bytes())?;
+            let id = writer.add_channel(s, topic, "json", &meta)?;
+            json.push(JsonChannel { id, names, seq: 0 });
+        }
+        meta.insert("scenario".to_owned(), sim.scenario.name.clone());
+        meta.insert("robot".to_owned(), sim.model.name.clone());
+        meta.insert("seed".to_owned(), sim.scenario.seed.to_string());
+        writer.write_metadata(&mcap::records::Metadata {
+            name: "fpr".into(),
+            metadata: meta,
+        })?;
+        let body_names = (0..sim.model.bodies.len())
+            .filter(|&k| sim.plant.body_pose(k).is_some())
+            .map(|k| (k, sim.model.bodies[k].name.clone()))
+            .collect();
+        Ok(Self {
+            writer,
+            tf,
+            tf_seq: 0,
+            json,
+            buf: Vec::with_capacity(4096),
+            text: String::with_capacity(4096),
+            values: Vec::with_capacity(256),
+            body_names,
+            messages: 0,
+        })
+    }
+
+    fn header(channel_id: u16, sequence: u32, t: f64) -> MessageHeader {
+        let ns = (t * 1e9).round().max(0.0) as u64;
+        MessageHeader {
+            channel_id,
+            sequence,
+            log_time: ns,
+            publish_time: ns,
+        }
+    }
+
+    fn write_json(&mut self, k: usize, t: f64) -> Result<(), mcap::McapError> {
+        let ch = &mut self.json[k];
+        self.text.clear();
+        self.text.push('{');
+        for (i, (n, v)) in ch.names.iter().zip(&self.values).enumerate() {
+            if i > 0 {
+                self.text.push(',');
+            }
+            if v.is_finite() {
+                let _ = write!(self.text, "\"{n}\":{v}");
+            } else {
+                let _ = write!(self.text, "\"{n}\":null");
+            }
+        }
+        self.text.push('}');
+        let h = Self::header(ch.id, ch.seq, t);
+        ch.seq += 1;
+        self.writer.write_to_known_channel(&h, self.text.as_bytes())?;
+        self.messages += 1;
+        Ok(())
+    }
+
+    /// Records the simulation's current tick (call after [`Simulation::step`]).
+    pub fn record(&mut self, sim: &Simulation) -> Result<(), mcap::McapError> {
+        let t = sim.time();
+        let ns = (t * 1e9).round() as u64;
+        let stamp = Timestamp::new((ns / 1_000_000_000) as u32, (ns % 1_000_000_000) as u32);
+        let tf = |parent: &str, child: String, p: &nalgebra::Isometry3<f64>| {
+            let q = p.rotation;
+            FrameTransform {
+                timestamp: Some(stamp),
+                parent_frame_id: parent.to_owned(),
+                child_frame_id: child,
+                translation: Some(Vector3 {
+                    x: p.translation.vector[0],
+                    y: p.translation.vector[1],
+                    z: p.translation.vector[2],
+                }),
+                rotation: Some(Quaternion {
+                    x: q.i,
+                    y: q.j,
+                    z: q.k,
+                    w: q.w,
+                }),
+            }
+        };
+        let mut transforms = Vec::with_capacity(self.body_names.len() + sim.model.n_drones() + 1);
+        for (k, name) in &self.body_names {
+            if let Some(p) = sim.plant.body_pose(*k) {
+                transforms.push(tf("world", name.clone(), &p));
+            }
+        }
+        for (i, d) in sim.model.drones.iter().enumerate() {
+            transforms.push(tf("world", format!("{}_rotors", d.name), &sim.plant.rotor_frame(i)));
+        }
+        let msg = FrameTransforms { transforms };
+        self.buf.clear();
+        msg.encode(&mut self.buf).map_err(|_| mcap::McapError::UnexpectedEof)?;
+        let h = Self::header(self.tf, self.tf_seq, t);
+        self.tf_seq += 1;
+        self.writer.write_to_known_channel(&h, &self.buf)?;
+        self.messages += 1;
+
+        // /reference
+        self.values.clear();
+        self.values.extend_from_slice(&sim.reference.q);
+        self.write_json(0, t)?;
+        // /measurement
+        let m = &sim.sensor.measurement;
+        self.values.clear();
+        for v in [&m.q, &m.qd, &m.eta, &m.eta_dot] {
+            self.values.extend_from_slice(v);
+        }
+        self.write_json(1, t)?;
+        // /truth
+        let s = sim.plant.state();
+        self.values.clear();
+        for v in [&s.q, &s.qd, &s.eta, &s.eta_dot] {
+            self.values.extend_from_slice(v);
+        }
+        self.write_json(2, t)?;
+        // /error
+        self.values.clear();
+        self.values.extend_from_slice(&sim.errors);
+        self.write_json(3, t)?;
+        // /status
+        self.values.clear();
+        match &sim.controller {
+            Controller::Cascade(_, c) => {
+                let st = &c.status;
+                for v in [
+                    &st.thrust_desired,
+                    &st.thrust,
+                    &st.alpha_hat,
+                    &st.qa_desired,
+                    &st.sigma_a,
+                    &st.moment,
+                ] {
+                    self.values.extend_from_slice(v);
+                }
+                let f = st.flags;
+                self.values.extend([
+                    b(f.rotor_saturated),
+                    b(f.near_singular),
+                    b(f.setpoint_clamped || f.vertical_thrust_clamped),
+                    b(f.invalid_input),
+                ]);
+            }
+            Controller::TwoDrone(_, c) => {
+                let st = &c.status;
+                self.values.extend_from_slice(&st.thrust_desired);
+                self.values.extend_from_slice(&st.thrust);
+                self.values.extend_from_slice(&st.alpha_hat);
+                self.values.extend_from_slice(&st.f_x);
+                self.values.extend([st.handover, st.x_g[0], st.e_psi]);
+                self.values.extend_from_slice(&st.qa_desired);
+                self.values.extend_from_slice(&st.sigma_a);
+                self.values.extend_from_slice(&st.sigma_x);
+                let f = st.flags;
+                self.values.extend([
+                    b(f.rotor_saturated),
+                    b(f.near_singular),
+                    b(f.setpoint_clamped || f.vertical_thrust_clamped),
+                    b(f.invalid_input),
+                ]);
+            }
+        }
+        self.write_json(4, t)?;
+        // /rotors
+        self.values.clear();
+        for i in 0..sim.model.n_drones() {
+            self.values.extend_from_slice(&sim.commands[i]);
+            self.values.extend_from_slice(&sim.actuators.speeds[i]);
+            self.values.push(sim.actuators.thrust_scale[i]);
+        }
+        self.write_json(5, t)?;
+        Ok(())
+    }
+
+    /// Finishes the file (summary, indexes) and returns the writer's sink.
+    pub fn finish(mut self) -> Result<(), mcap::McapError> {
+        self.writer.finish()?;
+        Ok(())
+    }
+}

@@ -1,0 +1,490 @@
+//! Scenarios as data (`scenarios/*.toml`): which robot flies which trajectory, for how
+//! long, with which sensing, initial perturbations and actuator models.
+//!
+//! ```toml
+//! name = "three_drones_thesis"
+//! description = "…"
+//! robot = "../robots/three_drones.toml"        # relative to the scenario file
+//! trajectory = "../trajectories/three_drones_17s.toml"
+//! duration = 17.0                              # s (default: end of the trajectory)
+//! seed = 1                                     # noise seed
+//! metrics_from = 0.0                           # start of the error statistics, s
+//! [sensing]
+//! mode = "thesis"                              # "perfect" | "thesis"
+//! noise = 0.01                                 # ± uniform, every coordinate
+//! [initial]
+//! assembly = "low"                             # two-drone robots: "low" (q2 > 0) | "high"
+//! q_offset = { q1 = 0.1 }                      # added to the start configuration
+//! drone_tilt = 0.15                            # spherical drones: off the static attitude, rad
+//! drone_yaw = 0.2
+//! [actuators]
+//! motor_tau = 0.03                             # s
+//! motor_delay = 0.02                           # s
+//! kt_drift = [-0.08, -0.04]                    # relative k_t change over the flight
+//! kt_scale = [1.0, 1.0]                        # true k_t over the model's at start
+//! drag = 1.0                                   # A (kg/s), or [A_x, A_y, A_z] in F_i
+//! [log]
+//! every = 10                                   # log every N ticks (1 kHz / N)
+//! ```
+//!
+//! Files that are not found on disk are looked up by file name among the files
+//! embedded in the binary (`robots/`, `trajectories/`, `scenarios/` of the repository),
+//! so bare `fpr fly` works from any directory.
+
+use crate::actuator::ActuatorOptions;
+use crate::sensing::Sensing;
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+/// Files embedded in the binary: `(directory, file name, text)`.
+pub const EMBEDDED: &[(&str, &str, &str)] = &[
+    (
+        "robots",
+        "three_drones.toml",
+        include_str!("../../../robots/three_drones.toml"),
+    ),
+    (
+        "robots",
+        "two_drones_sim.toml",
+        include_str!("../../../robots/two_drones_sim.toml"),
+    ),
+    (
+        "robots",
+        "two_drones_prototype.toml",
+        include_str!("../../../robots/two_drones_prototype.toml"),
+    ),
+    (
+        "robots",
+        "two_drones_nopivot.toml",
+        include_str!("../../../robots/two_drones_nopivot.toml"),
+    ),
+    (
+        "trajectories",
+        "three_drones_17s.toml",
+        include_str!("../../../trajectories/three_drones_17s.toml"),
+    ),
+    (
+        "trajectories",
+        "two_drones_60s.toml",
+        include_str!("../../../trajectories/two_drones_60s.toml"),
+    ),
+    (
+        "trajectories",
+        "experiment_54s.toml",
+        include_str!("../../../trajectories/experiment_54s.toml"),
+    ),
+    (
+        "trajectories",
+        "experiment_34s.toml",
+        include_str!("../../../trajectories/experiment_34s.toml"),
+    ),
+    (
+        "trajectories",
+        "experiment_26s.toml",
+        include_str!("../../../trajectories/experiment_26s.toml"),
+    ),
+    (
+        "scenarios",
+        "three_drones_thesis.toml",
+        include_str!("../../../scenarios/three_drones_thesis.toml"),
+    ),
+    (
+        "scenarios",
+        "two_drones_thesis.toml",
+        include_str!("../../../scenarios/two_drones_thesis.toml"),
+    ),
+    (
+        "scenarios",
+        "experiment_54s_low.toml",
+        include_str!("../../../scenarios/experiment_54s_low.toml"),
+    ),
+    (
+        "scenarios",
+        "experiment_54s_high.toml",
+        include_str!("../../../scenarios/experiment_54s_high.toml"),
+    ),
+    (
+        "scenarios",
+        "experiment_34s_low.toml",
+        include_str!("../../../scenarios/experiment_34s_low.toml"),
+    ),
+    (
+        "scenarios",
+        "experiment_34s_high.toml",
+        include_str!("../../../scenarios/experiment_34s_high.toml"),
+    ),
+    (
+        "scenarios",
+        "experiment_26s_low.toml",
+        include_str!("../../../scenarios/experiment_26s_low.toml"),
+    ),
+    (
+        "scenarios",
+        "experiment_26s_high.toml",
+        include_str!("../../../scenarios/experiment_26s_high.toml"),
+    ),
+];
+
+/// Names of the shipped scenarios.
+pub fn shipped_scenarios() -> impl Iterator<Item = &'static str> {
+    EMBEDDED
+        .iter()
+        .filter(|e| e.0 == "scenarios")
+        .map(|e| e.1.trim_end_matches(".toml"))
+}
+
+/// The embedded text of `dir/name` (name with or without `.toml`).
+pub fn embedded(dir: &str, name: &str) -> Option<&'static str> {
+    let base = Path::new(name).file_name()?.to_str()?;
+    EMBEDDED
+        .iter()
+        .find(|e| e.0 == dir && (e.1 == base || e.1.trim_end_matches(".toml") == base))
+        .map(|e| e.2)
+}
+
+/// Why a scenario could not be loaded.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScenarioError {
+    /// The file (as given or as embedded).
+    pub file: String,
+    /// What is wrong (names the field and the value).
+    pub message: String,
+}
+
+impl fmt::Display for ScenarioError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.file, self.message)
+    }
+}
+
+impl std::error::Error for ScenarioError {}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct File {
+    name: String,
+    #[serde(default)]
+    description: String,
+    robot: String,
+    trajectory: String,
+    duration: Option<f64>,
+    #[serde(default = "one")]
+    seed: u64,
+    #[serde(default)]
+    metrics_from: f64,
+    #[serde(default)]
+    sensing: SensingFile,
+    #[serde(default)]
+    initial: InitialFile,
+    #[serde(default)]
+    actuators: ActuatorFile,
+    #[serde(default)]
+    log: LogFile,
+}
+
+fn one() -> u64 {
+    1
+}
+
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct SensingFile {
+    mode: Option<String>,
+    noise: Option<f64>,
+}
+
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct InitialFile {
+    assembly: Option<String>,
+    #[serde(default)]
+    q_offset: BTreeMap<String, f64>,
+    #[serde(default)]
+    drone_tilt: f64,
+    #[serde(default)]
+    drone_yaw: f64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+enum Drag {
+    Scalar(f64),
+    Axes([f64; 3]),
+}
+
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct ActuatorFile {
+    #[serde(default)]
+    motor_tau: f64,
+    #[serde(default)]
+    motor_delay: f64,
+    #[serde(default)]
+    kt_drift: Vec<f64>,
+    #[serde(default)]
+    kt_scale: Vec<f64>,
+    drag: Option<Drag>,
+}
+
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct LogFile {
+    every: Option<usize>,
+}
+
+/// Assembly mode of a two-drone robot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Assembly {
+    /// Joint ② below the drones (`q_2 > 0`).
+    Low,
+    /// Joint ② above the drones (`q_2 < 0`).
+    High,
+}
+
+/// Where a robot or trajectory file comes from.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Source {
+    /// Name for messages (path or `embedded:<name>`).
+    pub name: String,
+    /// Text.
+    pub text: String,
+}
+
+/// A loaded scenario.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scenario {
+    /// Name.
+    pub name: String,
+    /// Free text.
+    pub description: String,
+    /// The robot file.
+    pub robot: Source,
+    /// The trajectory file.
+    pub trajectory: Source,
+    /// Flight duration, s (`None`: the trajectory's end).
+    pub duration: Option<f64>,
+    /// Tick, s (1 kHz).
+    pub dt: f64,
+    /// Noise seed.
+    pub seed: u64,
+    /// Error statistics start here, s.
+    pub metrics_from: f64,
+    /// Sensing mode.
+    pub sensing: Sensing,
+    /// Assembly mode (two-drone robots).
+    pub assembly: Assembly,
+    /// Offsets added to the start configuration, by coordinate name.
+    pub q_offset: Vec<(String, f64)>,
+    /// Spherical drones: roll and pitch offset from the static attitude, rad.
+    pub drone_tilt: f64,
+    /// Spherical drones: yaw offset, rad.
+    pub drone_yaw: f64,
+    /// Actuators and aerodynamics.
+    pub actuators: ActuatorOptions,
+    /// Log every this many ticks.
+    pub log_every: usize,
+}
+
+fn read_source(dir: &str, name: &str, base: Option<&Path>, owner: &str) -> Result<Source, ScenarioError> {
+    let p = match base {
+        Some(b) => b.join(name),
+        None => PathBuf::from(name),
+    };
+    if p.is_file() {
+        return std::fs::read_to_string(&p)
+            .map(|text| Source {
+                name: p.display().to_string(),
+                text,
+            })
+            .map_err(|e| ScenarioError {
+                file: p.display().to_string(),
+                message: format!("cannot read: {e}"),
+            });
+    }
+    match embedded(dir, name) {
+        Some(t) => Ok(Source {
+            name: format!(
+                "embedded:{dir}/{}",
+                Path::new(name).file_name().and_then(|s| s.to_str()).unwrap_or(name)
+            ),
+            text: t.to_owned(),
+        }),
+        None => Err(ScenarioError {
+            file: owner.to_owned(),
+            message: format!(
+                "field `{}` = \"{name}\": no such file ({}) and no embedded {dir} file of that name",
+                if dir == "robots" { "robot" } else { "trajectory" },
+                p.display()
+            ),
+        }),
+    }
+}
+
+/// Resolves a robot given on the command line: a path, or the name of an embedded robot.
+pub fn robot_source(name: &str) -> Result<Source, ScenarioError> {
+    let p = Path::new(name);
+    if p.exists() {
+        return std::fs::read_to_string(p)
+            .map(|text| Source {
+                name: name.to_owned(),
+                text,
+            })
+            .map_err(|e| ScenarioError {
+                file: name.to_owned(),
+                message: format!("cannot read: {e}"),
+            });
+    }
+    if let Some(t) = embedded("robots", name) {
+        return Ok(Source {
+            name: format!("embedded:robots/{name}"),
+            text: t.to_owned(),
+        });
+    }
+    let known: Vec<&str> = EMBEDDED.iter().filter(|e| e.0 == "robots").map(|e| e.1).collect();
+    Err(ScenarioError {
+        file: name.to_owned(),
+        message: format!("no such robot file, and not an embedded robot ({})", known.join(", ")),
+    })
+}
+
+impl Scenario {
+    /// Loads a scenario file (a path, or the name of a shipped scenario).
+    pub fn load(name: &str) -> Result<Self, ScenarioError> {
+        let p = Path::new(name);
+        if p.exists() {
+            let text = std::fs::read_to_string(p).map_err(|e| ScenarioError {
+                file: name.to_owned(),
+                message: format!("cannot read: {e}"),
+            })?;
+            return Self::parse(&text, name, p.parent());
+        }
+        match embedded("scenarios", name) {
+            Some(t) => Self::parse(t, &format!("embedded:scenarios/{name}"), None),
+            None => Err(ScenarioError {
+                file: name.to_owned(),
+                message: format!(
+                    "no such scenario file, and not a shipped scenario ({})",
+                    shipped_scenarios().collect::<Vec<_>>().join(", ")
+                ),
+            }),
+        }
+    }
+
+    /// Parses a scenario's text; `file` names it in errors, `base` resolves its paths
+    /// (`None`: embedded files only).
+    pub fn parse(text: &str, file: &str, base: Option<&Path>) -> Result<Self, ScenarioError> {
+        let err = |message: String| ScenarioError {
+            file: file.to_owned(),
+            message,
+        };
+        let f: File = toml::from_str(text).map_err(|e| err(e.to_string().trim_end().replace('\n', " | ")))?;
+        let robot = read_source("robots", &f.robot, base, file)?;
+        let trajectory = read_source("trajectories", &f.trajectory, base, file)?;
+        let positive = |field: &str, v: f64| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(v)
+            } else {
+                Err(err(format!("field `{field}` = {v}: expected a finite number >= 0")))
+            }
+        };
+        if let Some(d) = f.duration
+            && !(d.is_finite() && d > 0.0)
+        {
+            {
+                return Err(err(format!(
+                    "field `duration` = {d}: expected a positive number of seconds"
+                )));
+            }
+        }
+        positive("metrics_from", f.metrics_from)?;
+        let sensing = match f.sensing.mode.as_deref() {
+            None | Some("thesis") => Sensing::Thesis {
+                noise: positive("sensing.noise", f.sensing.noise.unwrap_or(0.01))?,
+            },
+            Some("perfect") => Sensing::Perfect,
+            Some(m) => {
+                return Err(err(format!(
+                    "field `sensing.mode` = \"{m}\": expected \"perfect\" or \"thesis\" (experiment-mode EKF sensing is not available yet)"
+                )));
+            }
+        };
+        let assembly = match f.initial.assembly.as_deref() {
+            None | Some("low") => Assembly::Low,
+            Some("high") => Assembly::High,
+            Some(a) => {
+                return Err(err(format!(
+                    "field `initial.assembly` = \"{a}\": expected \"low\" or \"high\""
+                )));
+            }
+        };
+        for (k, v) in &f.initial.q_offset {
+            if !v.is_finite() {
+                return Err(err(format!(
+                    "field `initial.q_offset.{k}` = {v}: expected a finite number"
+                )));
+            }
+        }
+        let a = &f.actuators;
+        positive("actuators.motor_tau", a.motor_tau)?;
+        positive("actuators.motor_delay", a.motor_delay)?;
+        for v in &a.kt_drift {
+            if !(v.is_finite() && *v > -1.0) {
+                return Err(err(format!("field `actuators.kt_drift` = {v}: expected a number > -1")));
+            }
+        }
+        for v in &a.kt_scale {
+            if !(v.is_finite() && *v > 0.0) {
+                return Err(err(format!(
+                    "field `actuators.kt_scale` = {v}: expected a positive number"
+                )));
+            }
+        }
+        let drag = match a.drag {
+            None => [0.0; 3],
+            Some(Drag::Scalar(x)) => [x; 3],
+            Some(Drag::Axes(v)) => v,
+        };
+        for v in drag {
+            positive("actuators.drag", v)?;
+        }
+        let log_every = f.log.every.unwrap_or(10);
+        if log_every == 0 {
+            return Err(err("field `log.every` = 0: expected at least 1".into()));
+        }
+        Ok(Self {
+            name: f.name,
+            description: f.description,
+            robot,
+            trajectory,
+            duration: f.duration,
+            dt: 1e-3,
+            seed: f.seed,
+            metrics_from: f.metrics_from,
+            sensing,
+            assembly,
+            q_offset: f.initial.q_offset.into_iter().collect(),
+            drone_tilt: f.initial.drone_tilt,
+            drone_yaw: f.initial.drone_yaw,
+            actuators: ActuatorOptions {
+                tau: a.motor_tau,
+                delay: a.motor_delay,
+                kt_drift: a.kt_drift.clone(),
+                kt_scale: a.kt_scale.clone(),
+                drag,
+            },
+            log_every,
+        })
+    }
+
+    /// The default scenario of a robot (by the robot's `name`), if one is shipped.
+    pub fn default_for_robot(robot_name: &str) -> Option<&'static str> {
+        match robot_name {
+            "three_drones" => Some("three_drones_thesis"),
+            "two_drones_sim" => Some("two_drones_thesis"),
+            "two_drones_prototype" | "two_drones_nopivot" => Some("experiment_54s_low"),
+            _ => None,
+        }
+    }
+}

@@ -1,0 +1,488 @@
+//! The lock-step closed loop at 1 kHz: plant ↔ sensing ↔ controller (fpr-core), with
+//! the actuator models in between, tracking errors in the format of thesis T4.6.
+//!
+//! One tick at `t = k dt`: evaluate the reference, measure the plant ([`Sensor`]),
+//! run the controller, pass its rotor commands through the [`Actuators`] (delay, lag,
+//! limits, thrust drift, drag), accumulate the true tracking errors at `t`, step the
+//! plant to `t + dt`. Everything is deterministic for a scenario's seed.
+
+use crate::actuator::Actuators;
+use crate::scenario::{Assembly, Scenario};
+use crate::sensing::Sensor;
+use crate::{Plant, trim};
+use fpr_core::control::cascade::{self, CascadeEstimate, CascadeParams, CascadeSetpoint, CascadeState};
+use fpr_core::control::trajectory::Trajectory;
+use fpr_core::control::two_drone::{self, TwoDroneParams, TwoDroneSetpoint, TwoDroneState};
+use fpr_core::parse::{self, TrajectoryFile};
+use fpr_core::two_drone::{AssemblyMode, DronePoses, Geometry, geometric_model};
+use fpr_core::{Data, Model, kinematics};
+use nalgebra::{Matrix3, Vector3};
+use std::f64::consts::PI;
+use std::fmt;
+
+/// Why a simulation could not be set up.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SetupError(pub String);
+
+impl fmt::Display for SetupError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for SetupError {}
+
+/// The controller flying the robot.
+#[derive(Debug, Clone)]
+pub enum Controller {
+    /// Chapter-2 cascade (spherical drones, e.g. `three_drones`).
+    Cascade(Box<CascadeParams>, Box<CascadeState>),
+    /// Two-drone controller (§3.2.5–§3.2.6).
+    TwoDrone(Box<TwoDroneParams>, Box<TwoDroneState>),
+}
+
+/// Mean and max absolute error per coordinate (T4.6).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Metrics {
+    /// Coordinate names.
+    pub names: Vec<String>,
+    /// Units (`m` or `rad`).
+    pub units: Vec<&'static str>,
+    /// Σ |e|.
+    pub sum: Vec<f64>,
+    /// max |e|.
+    pub max: Vec<f64>,
+    /// Number of samples.
+    pub count: u64,
+}
+
+impl Metrics {
+    fn new(names: Vec<String>, units: Vec<&'static str>) -> Self {
+        let n = names.len();
+        Self {
+            names,
+            units,
+            sum: vec![0.0; n],
+            max: vec![0.0; n],
+            count: 0,
+        }
+    }
+
+    fn add(&mut self, e: &[f64]) {
+        for (k, v) in e.iter().enumerate() {
+            let a = v.abs();
+            self.sum[k] += a;
+            // NaN propagates into the table (a diverged run must not look good).
+            if a > self.max[k] || a.is_nan() {
+                self.max[k] = a;
+            }
+        }
+        self.count += 1;
+    }
+
+    /// Mean |e| per coordinate.
+    pub fn mean(&self) -> Vec<f64> {
+        self.sum.iter().map(|s| s / self.count.max(1) as f64).collect()
+    }
+
+    /// Mean and max of coordinate `name`.
+    pub fn get(&self, name: &str) -> Option<(f64, f64)> {
+        let k = self.names.iter().position(|n| n == name)?;
+        Some((self.sum[k] / self.count.max(1) as f64, self.max[k]))
+    }
+
+    /// The table in the format of T4.6 (mean and max |error| per coordinate).
+    pub fn table(&self) -> String {
+        let mean = self.mean();
+        let mut s = format!(
+            "{:<10} {:>5} {:>12} {:>12}\n",
+            "coordinate", "unit", "mean |e|", "max |e|"
+        );
+        s.push_str(&format!("{}\n", "-".repeat(42)));
+        for k in 0..self.names.len() {
+            s.push_str(&format!(
+                "{:<10} {:>5} {:>12.5} {:>12.5}\n",
+                self.names[k], self.units[k], mean[k], self.max[k]
+            ));
+        }
+        s
+    }
+}
+
+/// The reference of the current tick.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Reference {
+    /// Names of the referenced coordinates (`q_p` or `q_x`).
+    pub names: Vec<String>,
+    /// Position, velocity, acceleration per coordinate.
+    pub q: Vec<f64>,
+    /// Rates.
+    pub qd: Vec<f64>,
+    /// Accelerations.
+    pub qdd: Vec<f64>,
+}
+
+/// A closed-loop simulation of one scenario.
+pub struct Simulation {
+    /// The scenario.
+    pub scenario: Scenario,
+    /// The robot model.
+    pub model: Model,
+    /// The plant.
+    pub plant: Plant,
+    /// The controller.
+    pub controller: Controller,
+    /// The sensor.
+    pub sensor: Sensor,
+    /// The actuators.
+    pub actuators: Actuators,
+    /// The reference trajectory.
+    pub trajectory: Trajectory,
+    /// Duration of the flight, s.
+    pub duration: f64,
+    /// Tick, s.
+    pub dt: f64,
+    /// Ticks done.
+    pub tick: u64,
+    /// The reference of the last tick.
+    pub reference: Reference,
+    /// Rotor commands of the last tick, rad/s.
+    pub commands: Vec<[f64; 4]>,
+    /// True tracking errors of the last tick (names in `metrics.names`).
+    pub errors: Vec<f64>,
+    /// Error statistics from `scenario.metrics_from`.
+    pub metrics: Metrics,
+    data: Data,
+    traj_buf: Vec<[f64; 6]>,
+    /// Trajectory coordinate → position in the controller's reference vector.
+    traj_map: Vec<usize>,
+    psi_index: usize,
+}
+
+impl fmt::Debug for Simulation {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Simulation")
+            .field("scenario", &self.scenario.name)
+            .field("tick", &self.tick)
+            .finish_non_exhaustive()
+    }
+}
+
+fn wrap(a: f64) -> f64 {
+    a.sin().atan2(a.cos())
+}
+
+impl Simulation {
+    /// Sets up the simulation of `scenario` (robot, trajectory, initial state, controller).
+    pub fn new(scenario: Scenario) -> Result<Self, SetupError> {
+        let e = |x: &dyn fmt::Display| SetupError(x.to_string());
+        let (model, file) = parse::load_str(&scenario.robot.text, &scenario.robot.name).map_err(|x| e(&x))?;
+        let traj: TrajectoryFile =
+            parse::parse_trajectory(&scenario.trajectory.text, &scenario.trajectory.name).map_err(|x| e(&x))?;
+        let dt = scenario.dt;
+        let duration = scenario.duration.unwrap_or(traj.trajectory.span().1);
+        let mut data = Data::new(&model);
+        let nq = model.nq();
+        let mut traj_buf = vec![[0.0; 6]; traj.coordinates.len()];
+        traj.trajectory.eval(0.0, &mut traj_buf);
+        let spherical = cascade::supports(&model) && model.n_spherical() == model.n_drones();
+        let mut q0 = vec![0.0; nq];
+        let mut eta0 = vec![0.0; 3 * model.n_spherical()];
+        let mut traj_map = Vec::new();
+        let controller;
+        let names: Vec<String>;
+        let psi_index;
+        if spherical {
+            // Reference q_p (+ ψ_i = 0): map trajectory coordinates to q_p by name.
+            let pnames: Vec<&str> = model
+                .passive_coordinates
+                .iter()
+                .map(|&c| model.coordinates[c].as_str())
+                .collect();
+            for c in &traj.coordinates {
+                let k = pnames.iter().position(|p| p == c).ok_or_else(|| {
+                    SetupError(format!(
+                        "{}: coordinate `{c}` is not a passive coordinate of robot {} ({})",
+                        scenario.trajectory.name,
+                        model.name,
+                        pnames.join(", ")
+                    ))
+                })?;
+                traj_map.push(k);
+            }
+            if traj_map.len() != pnames.len() {
+                return Err(SetupError(format!(
+                    "{}: the trajectory gives {} of the {} coordinates q_p = [{}]",
+                    scenario.trajectory.name,
+                    traj_map.len(),
+                    pnames.len(),
+                    pnames.join(", ")
+                )));
+            }
+            for (i, &k) in traj_map.iter().enumerate() {
+                q0[model.passive_coordinates[k]] = traj_buf[i][0];
+            }
+            let p = parse::cascade_params(&file, &model, dt, &scenario.robot.name).map_err(|x| e(&x))?;
+            controller = Controller::Cascade(Box::new(p), Box::new(CascadeState::new(&model)));
+            names = pnames.iter().map(|s| s.to_string()).collect();
+            psi_index = 0;
+        } else {
+            // Two-drone robot: reference q_x = [y1 z1 y2 z2] (+ x_G = 0, ψ = 0).
+            let want = ["y1", "z1", "y2", "z2"];
+            if traj.coordinates.iter().map(String::as_str).ne(want) {
+                return Err(SetupError(format!(
+                    "{}: coordinates = {:?}: a two-drone robot needs q_x = {want:?}",
+                    scenario.trajectory.name, traj.coordinates
+                )));
+            }
+            traj_map = vec![0, 1, 2, 3];
+            let g = Geometry::from_model(&model)
+                .ok_or_else(|| SetupError(format!("robot {}: not a two-drone robot", model.name)))?;
+            // Drones level (F_1 turned by φ_1 = π, F_2 level), joints at the first point.
+            let poses = DronePoses {
+                r1: Vector3::new(0.0, traj_buf[0][0], traj_buf[1][0]),
+                rotation1: fpr_core::rotation::zyx(0.0, 0.0, PI),
+                r2: Vector3::new(0.0, traj_buf[2][0], traj_buf[3][0]),
+                rotation2: Matrix3::identity(),
+            };
+            let mode = match scenario.assembly {
+                Assembly::Low => AssemblyMode::Positive,
+                Assembly::High => AssemblyMode::Negative,
+            };
+            let sol = geometric_model(&g, &poses, mode)
+                .map_err(|x| SetupError(format!("{}: first point: {x}", scenario.trajectory.name)))?;
+            q0[..9].copy_from_slice(&sol.q);
+            let p = parse::two_drone_params(&file, &model, dt, &scenario.robot.name).map_err(|x| e(&x))?;
+            controller = Controller::TwoDrone(Box::new(p), Box::new(TwoDroneState::new(&model)));
+            names = want.iter().map(|s| s.to_string()).collect();
+            psi_index = model
+                .coordinate_index("psi")
+                .ok_or_else(|| SetupError("no coordinate psi".into()))?;
+        }
+        for (c, v) in &scenario.q_offset {
+            let k = model.coordinate_index(c).ok_or_else(|| {
+                SetupError(format!(
+                    "{}: field `initial.q_offset.{c}` = {v}: robot {} has no coordinate `{c}`",
+                    scenario.name, model.name
+                ))
+            })?;
+            q0[k] += v;
+        }
+        if spherical {
+            // Static attitude of the unperturbed start, then the perturbation.
+            let mut q_ref = q0.clone();
+            for (c, v) in &scenario.q_offset {
+                if let Some(k) = model.coordinate_index(c) {
+                    q_ref[k] -= v;
+                }
+            }
+            let h = trim::hover(&model, &q_ref).map_err(|x| e(&x))?;
+            for (k, v) in h.eta.iter().enumerate() {
+                eta0[k] = v + if k % 3 == 2 {
+                    scenario.drone_yaw
+                } else {
+                    scenario.drone_tilt
+                };
+            }
+        }
+        let zq = vec![0.0; nq];
+        let ze = vec![0.0; eta0.len()];
+        let plant = Plant::new(&model, &q0, &zq, &eta0, &ze).map_err(|x| e(&x))?;
+        // Error names: reference coordinates, then x_G, ψ (two-drone), drone angles.
+        let mut names = names;
+        let mut units: Vec<&'static str> = names
+            .iter()
+            .map(|n| {
+                if ["x", "y", "z", "y1", "z1", "y2", "z2"].contains(&n.as_str()) {
+                    "m"
+                } else {
+                    "rad"
+                }
+            })
+            .collect();
+        if spherical {
+            for d in &model.drones {
+                for a in ["phi", "theta", "psi"] {
+                    names.push(format!("{a}_{}", d.name));
+                    units.push("rad");
+                }
+            }
+        } else {
+            names.push("x_G".into());
+            units.push("m");
+            names.push("psi".into());
+            units.push("rad");
+            for a in model.attitude_names.iter().filter(|a| a.as_str() != "psi") {
+                names.push(a.clone());
+                units.push("rad");
+            }
+        }
+        let n_err = names.len();
+        let n = model.n_drones();
+        let mut sim = Self {
+            sensor: Sensor::new(scenario.sensing, scenario.seed),
+            actuators: Actuators::new(&plant, scenario.actuators.clone(), dt, duration, &vec![[0.0; 4]; n]),
+            scenario,
+            plant,
+            controller,
+            trajectory: traj.trajectory,
+            duration,
+            dt,
+            tick: 0,
+            reference: Reference {
+                names: traj.coordinates.clone(),
+                q: vec![0.0; traj_map.len()],
+                qd: vec![0.0; traj_map.len()],
+                qdd: vec![0.0; traj_map.len()],
+            },
+            commands: vec![[0.0; 4]; n],
+            errors: vec![0.0; n_err],
+            metrics: Metrics::new(names, units),
+            data: Data::new(&model),
+            model,
+            traj_buf,
+            traj_map,
+            psi_index,
+        };
+        // Rotors start at the controller's first command (motors spun up, delay line full).
+        sim.control(0.0);
+        let first = sim.commands.clone();
+        sim.actuators = Actuators::new(&sim.plant, sim.scenario.actuators.clone(), dt, duration, &first);
+        sim.controller_reset();
+        let _ = &mut data;
+        Ok(sim)
+    }
+
+    fn controller_reset(&mut self) {
+        match &mut self.controller {
+            Controller::Cascade(_, s) => s.reset(),
+            Controller::TwoDrone(_, s) => s.reset(),
+        }
+        self.sensor = Sensor::new(self.scenario.sensing, self.scenario.seed);
+    }
+
+    /// Number of ticks of the flight.
+    pub fn ticks(&self) -> u64 {
+        (self.duration / self.dt).round() as u64
+    }
+
+    /// Simulated time, s.
+    pub fn time(&self) -> f64 {
+        self.tick as f64 * self.dt
+    }
+
+    /// Whether the flight is over.
+    pub fn done(&self) -> bool {
+        self.tick >= self.ticks()
+    }
+
+    fn control(&mut self, t: f64) {
+        self.trajectory.eval(t, &mut self.traj_buf);
+        for (i, &k) in self.traj_map.iter().enumerate() {
+            self.reference.q[k] = self.traj_buf[i][0];
+            self.reference.qd[k] = self.traj_buf[i][1];
+            self.reference.qdd[k] = self.traj_buf[i][2];
+        }
+        let m = self.sensor.measure(self.plant.state());
+        let dt = self.dt;
+        match &mut self.controller {
+            Controller::Cascade(p, s) => {
+                let z = [0.0; 16];
+                let n = self.model.n_drones();
+                cascade::step(
+                    p,
+                    &self.model,
+                    s,
+                    &CascadeSetpoint {
+                        q: &self.reference.q,
+                        qd: &self.reference.qd,
+                        qdd: &self.reference.qdd,
+                        psi: &z[..n],
+                        psi_d: &z[..n],
+                        psi_dd: &z[..n],
+                    },
+                    &CascadeEstimate {
+                        q: &m.q,
+                        qd: &m.qd,
+                        eta: &m.eta,
+                        eta_dot: &m.eta_dot,
+                    },
+                    dt,
+                );
+                for (c, w) in self.commands.iter_mut().zip(s.rotor_speeds()) {
+                    *c = w;
+                }
+            }
+            Controller::TwoDrone(p, s) => {
+                let r = &self.reference;
+                let sp = TwoDroneSetpoint {
+                    q: [r.q[0], r.q[1], r.q[2], r.q[3]],
+                    qd: [r.qd[0], r.qd[1], r.qd[2], r.qd[3]],
+                    qdd: [r.qdd[0], r.qdd[1], r.qdd[2], r.qdd[3]],
+                    ..Default::default()
+                };
+                two_drone::step(p, &self.model, s, &sp, &m.q, &m.qd, dt);
+                for i in 0..2 {
+                    self.commands[i] = s.status.rotors[i].omega;
+                }
+            }
+        }
+    }
+
+    /// True tracking errors at the current state (into `self.errors`).
+    fn compute_errors(&mut self) {
+        let st = self.plant.state();
+        let e = &mut self.errors;
+        match &self.controller {
+            Controller::Cascade(_, s) => {
+                let np = self.model.np();
+                for (k, &c) in self.model.passive_coordinates.iter().enumerate() {
+                    e[k] = st.q[c] - self.reference.q[k];
+                }
+                for j in 0..st.eta.len() {
+                    let d = st.eta[j] - s.status.qa_desired[j];
+                    e[np + j] = if j % 3 == 2 { wrap(d) } else { d };
+                }
+            }
+            Controller::TwoDrone(_, s) => {
+                let _ = kinematics::forward_kinematics(&self.model, &mut self.data, &st.q);
+                for i in 0..2 {
+                    let d = &self.model.drones[i];
+                    let o = kinematics::body_point(&self.data, d.joint_body, &d.joint_point);
+                    e[2 * i] = o[1] - self.reference.q[2 * i];
+                    e[2 * i + 1] = o[2] - self.reference.q[2 * i + 1];
+                }
+                e[4] = self.plant.center_of_mass()[0];
+                e[5] = wrap(st.q[self.psi_index]);
+                let mut k = 0;
+                for (row, a) in self.model.attitude_names.iter().enumerate() {
+                    if a == "psi" {
+                        continue;
+                    }
+                    let v: f64 = (0..self.model.nq()).map(|c| self.model.psi[(row, c)] * st.q[c]).sum();
+                    e[6 + k] = wrap(v - s.status.qa_desired[k]);
+                    k += 1;
+                }
+            }
+        }
+    }
+
+    /// One tick (see the [module documentation](self)).
+    pub fn step(&mut self) {
+        let t = self.time();
+        self.control(t);
+        self.actuators.apply(&mut self.plant, t, &self.commands);
+        self.compute_errors();
+        if t >= self.scenario.metrics_from - 1e-12 {
+            self.metrics.add(&self.errors);
+        }
+        self.plant.step(self.dt);
+        self.tick += 1;
+    }
+
+    /// Whether the state is still finite and the robot within 100 m of the origin.
+    pub fn healthy(&self) -> bool {
+        let s = self.plant.state();
+        s.q.iter().chain(&s.qd).all(|v| v.is_finite()) && s.q.iter().take(3).all(|v| v.abs() < 100.0)
+    }
+}
