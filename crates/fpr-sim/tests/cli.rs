@@ -1,0 +1,101 @@
+//! The `fpr` command: errors for missing or invalid files, a short flight with a log.
+
+use std::process::Command;
+
+fn fpr(args: &[&str], dir: &std::path::Path) -> (bool, String, String) {
+    let o = Command::new(env!("CARGO_BIN_EXE_fpr"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .unwrap();
+    (
+        o.status.success(),
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+fn tmp(tag: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("fpr-cli-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn bad_files_give_clear_errors() {
+    let d = tmp("bad");
+    let (ok, _, err) = fpr(&["fly", "--scenario", "nope.toml"], &d);
+    assert!(
+        !ok && err.contains("nope.toml") && err.contains("no such scenario"),
+        "{err}"
+    );
+    let (ok, _, err) = fpr(&["fly", "no_robot.toml"], &d);
+    assert!(
+        !ok && err.contains("no_robot.toml") && err.contains("no such robot"),
+        "{err}"
+    );
+    // Invalid scenario: wrong type, unknown field, bad value, missing robot file.
+    std::fs::write(
+        d.join("s1.toml"),
+        "name = \"s\"\nrobot = \"three_drones.toml\"\ntrajectory = \"three_drones_17s.toml\"\nduration = \"long\"\n",
+    )
+    .unwrap();
+    let (ok, _, err) = fpr(&["fly", "--scenario", "s1.toml"], &d);
+    assert!(!ok && err.contains("s1.toml") && err.contains("duration"), "{err}");
+    std::fs::write(
+        d.join("s2.toml"),
+        "name = \"s\"\nrobot = \"three_drones.toml\"\ntrajectory = \"three_drones_17s.toml\"\nspeed = 3\n",
+    )
+    .unwrap();
+    let (ok, _, err) = fpr(&["fly", "--scenario", "s2.toml"], &d);
+    assert!(!ok && err.contains("s2.toml") && err.contains("speed"), "{err}");
+    std::fs::write(d.join("s3.toml"), "name = \"s\"\nrobot = \"three_drones.toml\"\ntrajectory = \"three_drones_17s.toml\"\n[sensing]\nmode = \"sonar\"\n").unwrap();
+    let (ok, _, err) = fpr(&["fly", "--scenario", "s3.toml"], &d);
+    assert!(!ok && err.contains("sensing.mode") && err.contains("sonar"), "{err}");
+    std::fs::write(
+        d.join("s4.toml"),
+        "name = \"s\"\nrobot = \"mine.toml\"\ntrajectory = \"three_drones_17s.toml\"\n",
+    )
+    .unwrap();
+    let (ok, _, err) = fpr(&["fly", "--scenario", "s4.toml"], &d);
+    assert!(
+        !ok && err.contains("s4.toml") && err.contains("robot") && err.contains("mine.toml"),
+        "{err}"
+    );
+    // Invalid robot file: the loader names file, field and value.
+    std::fs::write(
+        d.join("bad_robot.toml"),
+        "name = \"x\"\ncoordinates = [\"x\"]\ngravity = \"up\"\n",
+    )
+    .unwrap();
+    let (ok, _, err) = fpr(&["fly", "bad_robot.toml", "--scenario", "three_drones_thesis"], &d);
+    assert!(
+        !ok && err.contains("bad_robot.toml") && err.contains("gravity"),
+        "{err}"
+    );
+    let (ok, _, err) = fpr(&["fly", "--duration", "-1"], &d);
+    assert!(!ok && err.contains("--duration"), "{err}");
+    let (ok, _, err) = fpr(&["jump"], &d);
+    assert!(!ok && err.contains("unknown command"), "{err}");
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+#[test]
+fn fly_prints_the_table_and_writes_the_log_from_any_directory() {
+    let d = tmp("fly");
+    let (ok, out, err) = fpr(&["fly", "--duration", "0.5", "--out", "run.mcap", "--seed", "3"], &d);
+    assert!(ok, "{err}");
+    assert!(
+        out.contains("mean |e|") && out.contains("q1") && out.contains("theta_D3"),
+        "{out}"
+    );
+    let bytes = std::fs::read(d.join("run.mcap")).unwrap();
+    assert!(mcap::MessageStream::new(&bytes).unwrap().count() > 0);
+    // A robot name picks its default scenario.
+    let (ok, out, err) = fpr(&["fly", "two_drones_prototype", "--duration", "0.3", "--no-log"], &d);
+    assert!(
+        ok && out.contains("experiment_54s_low") && out.contains("x_G"),
+        "{out}{err}"
+    );
+    std::fs::remove_dir_all(&d).unwrap();
+}

@@ -1,0 +1,230 @@
+//! Closed-loop flights of the shipped scenarios (plant + sensing + controller +
+//! actuators at 1 kHz), determinism, logging neutrality and the MCAP content.
+//!
+//! Error bounds (mean and max |error| over the flight, T4.6 format):
+//! * two-drone robots: the joint positions `q_x` no worse than the thesis's experiment
+//!   (T4.6: means 0.8–1.7 cm, maxima 3.3–5.8 cm) → mean < 1.7 cm, max < 6 cm; the lateral
+//!   `x_G` no worse than the experiment's 4–5 cm mean, 13–16 cm max → mean < 5 cm, max <
+//!   16 cm; `ψ` and the drone angles mean < 0.012 rad (the experiment's upper φ mean).
+//!   These bounds hold with the thesis's sensing noise (±1 cm, ±0.01 rad) and the
+//!   experiment's actuator lag, which is why the thesis bounds are the right scale.
+//! * three drones (§3.1.3, no experiment): after the 5 s stabilisation phase, platform
+//!   position mean < 1 cm and max < 5 cm, angles mean < 0.02 rad and max < 0.1 rad, on
+//!   the scale of the ±1e-2 measurement noise the controller sees; over the whole run
+//!   every error stays below the initial perturbation's scale (0.25 rad, 10 cm).
+//!
+//! Debug builds (plain `cargo test`) fly the first 20 s of each scenario (stabilisation
+//! and the first motions); release builds (`cargo test --release`) fly them whole.
+
+use fpr_sim::log::{JSON_TOPICS, Logger};
+use fpr_sim::scenario::{self, Scenario};
+use fpr_sim::sim::Simulation;
+use std::collections::BTreeMap;
+use std::io::Cursor;
+
+fn horizon(sc: &Scenario) -> f64 {
+    let full = sc.duration.unwrap_or(f64::INFINITY);
+    if cfg!(debug_assertions) { full.min(20.0) } else { full }
+}
+
+fn fly(name: &str, metrics_from: f64) -> Simulation {
+    let mut sc = Scenario::load(name).unwrap();
+    sc.duration = Some(horizon(&sc));
+    sc.metrics_from = metrics_from;
+    let mut sim = Simulation::new(sc).unwrap();
+    let r = fpr_sim::run::fly::<Cursor<Vec<u8>>>(&mut sim, None, false).unwrap();
+    eprintln!(
+        "{name}: {:.0}x real time\n{}",
+        r.real_time_factor(),
+        sim.metrics.table()
+    );
+    assert!(r.healthy, "{name} diverged");
+    sim
+}
+
+fn check(sim: &Simulation, name: &str, mean_max: f64, max_max: f64) {
+    let (mean, max) = sim.metrics.get(name).unwrap();
+    assert!(
+        mean < mean_max && max < max_max,
+        "{}: {name} mean {mean:.4} (bound {mean_max}), max {max:.4} (bound {max_max})",
+        sim.scenario.name
+    );
+}
+
+fn check_two_drone(name: &str) -> Simulation {
+    let sim = fly(name, 0.0);
+    for c in ["y1", "z1", "y2", "z2"] {
+        check(&sim, c, 0.017, 0.06);
+    }
+    check(&sim, "x_G", 0.05, 0.16);
+    for c in ["psi", "theta1", "phi1", "phi2", "theta2"] {
+        check(&sim, c, 0.012, 0.1);
+    }
+    sim
+}
+
+#[test]
+fn three_drones_thesis_converges_and_tracks() {
+    let sim = fly("three_drones_thesis", 5.0);
+    for c in ["x", "y", "z"] {
+        check(&sim, c, 0.01, 0.05);
+    }
+    for c in ["phi", "theta", "psi", "q1", "q2", "q3"] {
+        check(&sim, c, 0.02, 0.1);
+    }
+    let all = fly("three_drones_thesis", 0.0);
+    for (k, n) in all.metrics.names.iter().enumerate() {
+        let bound = if all.metrics.units[k] == "m" { 0.1 } else { 0.25 };
+        assert!(
+            all.metrics.max[k] < bound,
+            "{n}: max {} over the whole run",
+            all.metrics.max[k]
+        );
+    }
+}
+
+#[test]
+fn two_drones_thesis_converges_and_tracks() {
+    check_two_drone("two_drones_thesis");
+}
+
+#[test]
+fn experiment_54s_both_modes() {
+    let low = check_two_drone("experiment_54s_low");
+    let high = check_two_drone("experiment_54s_high");
+    let q2 = low.model.coordinate_index("q2").unwrap();
+    assert!(low.plant.state().q[q2] > 0.0, "low mode: q2 > 0");
+    assert!(high.plant.state().q[q2] < 0.0, "high mode: q2 < 0");
+}
+
+#[test]
+fn experiment_34s_both_modes() {
+    check_two_drone("experiment_34s_low");
+    check_two_drone("experiment_34s_high");
+}
+
+#[test]
+fn experiment_26s_both_modes() {
+    check_two_drone("experiment_26s_low");
+    check_two_drone("experiment_26s_high");
+}
+
+fn short(name: &str, seconds: f64, seed: Option<u64>) -> Simulation {
+    let mut sc = Scenario::load(name).unwrap();
+    sc.duration = Some(seconds);
+    if let Some(s) = seed {
+        sc.seed = s;
+    }
+    Simulation::new(sc).unwrap()
+}
+
+fn bits(sim: &Simulation) -> Vec<u64> {
+    let s = sim.plant.state();
+    s.q.iter().chain(&s.qd).chain(&s.eta).map(|x| x.to_bits()).collect()
+}
+
+#[test]
+fn a_seed_determines_the_flight() {
+    for name in ["three_drones_thesis", "experiment_26s_low"] {
+        let run = |seed| {
+            let mut sim = short(name, 1.0, seed);
+            fpr_sim::run::fly::<Cursor<Vec<u8>>>(&mut sim, None, false).unwrap();
+            (bits(&sim), sim.metrics.mean())
+        };
+        let (a, ma) = run(Some(7));
+        let (b, mb) = run(Some(7));
+        let (c, _) = run(Some(8));
+        assert_eq!(a, b, "{name}: same seed, different flight");
+        assert_eq!(ma, mb);
+        assert_ne!(a, c, "{name}: the seed must change the noise");
+    }
+}
+
+#[test]
+fn logging_does_not_change_the_flight_and_every_channel_has_content() {
+    for name in ["three_drones_thesis", "experiment_34s_high"] {
+        let mut plain = short(name, 1.0, None);
+        fpr_sim::run::fly::<Cursor<Vec<u8>>>(&mut plain, None, false).unwrap();
+        let mut logged = short(name, 1.0, None);
+        let mut buf = Cursor::new(Vec::new());
+        let flight = fpr_sim::run::fly(&mut logged, Some(&mut buf), false).unwrap();
+        assert_eq!(bits(&plain), bits(&logged), "{name}: logging changed the result");
+        assert_eq!(plain.metrics, logged.metrics);
+        let bytes = buf.into_inner();
+        // Decode again with the mcap crate: every channel, every message.
+        let summary = mcap::Summary::read(&bytes).unwrap().expect("summary");
+        let topics: Vec<String> = summary.channels.values().map(|c| c.topic.clone()).collect();
+        assert!(topics.contains(&"/tf".to_owned()));
+        for t in JSON_TOPICS {
+            assert!(topics.contains(&t.to_owned()), "{name}: no channel {t}");
+        }
+        let mut per: BTreeMap<String, usize> = BTreeMap::new();
+        let expected = 1000 / logged.scenario.log_every;
+        for m in mcap::MessageStream::new(&bytes).unwrap() {
+            let m = m.unwrap();
+            let topic = m.channel.topic.clone();
+            *per.entry(topic.clone()).or_default() += 1;
+            if topic == "/tf" {
+                assert_eq!(m.channel.schema.as_ref().unwrap().name, "foxglove.FrameTransforms");
+                let tf = <foxglove::messages::FrameTransforms as foxglove::Decode>::decode(&m.data[..]).unwrap();
+                // Every built body plus one rotor frame per drone, all finite.
+                let n_bodies = (0..logged.model.bodies.len())
+                    .filter(|&k| logged.plant.body_pose(k).is_some())
+                    .count();
+                assert_eq!(tf.transforms.len(), n_bodies + logged.model.n_drones());
+                for f in &tf.transforms {
+                    let p = f.translation.as_ref().unwrap();
+                    let r = f.rotation.as_ref().unwrap();
+                    assert!(f.parent_frame_id == "world" && !f.child_frame_id.is_empty());
+                    assert!([p.x, p.y, p.z].iter().all(|v| v.is_finite()));
+                    let n = r.x * r.x + r.y * r.y + r.z * r.z + r.w * r.w;
+                    assert!((n - 1.0).abs() < 1e-9);
+                }
+            } else {
+                assert_eq!(m.channel.message_encoding, "json");
+                let schema = m.channel.schema.as_ref().unwrap();
+                assert_eq!(schema.encoding, "jsonschema");
+                let s: serde_json::Value = serde_json::from_slice(&schema.data).unwrap();
+                let fields = s["properties"].as_object().unwrap();
+                let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+                let obj = v.as_object().unwrap();
+                assert!(!obj.is_empty(), "{topic}: empty message");
+                assert_eq!(obj.len(), fields.len(), "{topic}: fields vs schema");
+                for (k, x) in obj {
+                    assert!(fields.contains_key(k), "{topic}: {k} not in the schema");
+                    assert!(x.as_f64().is_some_and(f64::is_finite), "{topic}.{k} = {x}");
+                }
+            }
+        }
+        for t in std::iter::once("/tf").chain(JSON_TOPICS) {
+            assert_eq!(per.get(t).copied().unwrap_or(0), expected, "{name}: messages on {t}");
+        }
+        assert_eq!(flight.messages as usize, expected * (1 + JSON_TOPICS.len()));
+    }
+}
+
+#[test]
+fn logger_writes_to_a_file_too() {
+    let sim = short("three_drones_thesis", 0.1, None);
+    let dir = std::env::temp_dir().join(format!("fpr-sim-log-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("a.mcap");
+    let f = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
+    let mut l = Logger::new(f, &sim).unwrap();
+    l.record(&sim).unwrap();
+    l.finish().unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    assert_eq!(mcap::MessageStream::new(&bytes).unwrap().count(), 7);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn every_shipped_scenario_loads_and_names_its_files() {
+    let names: Vec<&str> = scenario::shipped_scenarios().collect();
+    assert_eq!(names.len(), 8);
+    for n in names {
+        let sc = Scenario::load(n).unwrap();
+        assert_eq!(sc.name, n);
+        Simulation::new(sc).unwrap();
+    }
+}
