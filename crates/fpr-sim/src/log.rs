@@ -129,7 +129,10 @@ fn b(x: bool) -> f64 {
 impl<W: Write + Seek> Logger<W> {
     /// Starts a log of `sim` on `w` (schemas and channels written now).
     pub fn new(w: W, sim: &Simulation) -> Result<Self, mcap::McapError> {
-        let mut writer = mcap::Writer::new(w)?;
+        // LZ4 chunks: several times cheaper to write than zstd, files ~1.5x larger.
+        let mut writer = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Lz4))
+            .create(w)?;
         let schema = FrameTransforms::get_schema().ok_or(mcap::McapError::UnexpectedEof)?;
         let sid = writer.add_schema(&schema.name, &schema.encoding, &schema.data)?;
         let mut meta = BTreeMap::new();

@@ -13,8 +13,8 @@
 //!   the scale of the ±1e-2 measurement noise the controller sees; over the whole run
 //!   every error stays below the initial perturbation's scale (0.25 rad, 10 cm).
 //!
-//! Debug builds (plain `cargo test`) fly the first 20 s of each scenario (stabilisation
-//! and the first motions); release builds (`cargo test --release`) fly them whole.
+//! Every scenario is flown whole (437 s of flight in all, about 10 s of test time on
+//! two cores: the dependencies are optimised in test builds).
 
 use fpr_sim::log::{JSON_TOPICS, Logger};
 use fpr_sim::scenario::{self, Scenario};
@@ -22,14 +22,8 @@ use fpr_sim::sim::Simulation;
 use std::collections::BTreeMap;
 use std::io::Cursor;
 
-fn horizon(sc: &Scenario) -> f64 {
-    let full = sc.duration.unwrap_or(f64::INFINITY);
-    if cfg!(debug_assertions) { full.min(20.0) } else { full }
-}
-
 fn fly(name: &str, metrics_from: f64) -> Simulation {
     let mut sc = Scenario::load(name).unwrap();
-    sc.duration = Some(horizon(&sc));
     sc.metrics_from = metrics_from;
     let mut sim = Simulation::new(sc).unwrap();
     let r = fpr_sim::run::fly::<Cursor<Vec<u8>>>(&mut sim, None, false).unwrap();
