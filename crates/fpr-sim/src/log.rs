@@ -11,6 +11,7 @@
 //!   (controller signals: thrusts, α̂, handover, flags…), `/rotors` (commanded and
 //!   applied rotor speeds, thrust scales).
 //!
+//! JSON numbers are written as `<integer>e-9` (absolute resolution 1e-9 in SI units).
 //! Logging only reads the simulation: results are bitwise identical with and without it.
 
 use crate::sim::{Controller, Simulation};
@@ -26,8 +27,27 @@ pub const JSON_TOPICS: [&str; 6] = ["/reference", "/measurement", "/truth", "/er
 
 struct JsonChannel {
     id: u16,
-    names: Vec<String>,
+    /// `"name":` of each field, ready to append.
+    keys: Vec<String>,
     seq: u32,
+}
+
+/// Appends `v` as a JSON number: `<integer>e-9` (absolute resolution 1e-9, integer
+/// formatting is several times cheaper than shortest-round-trip float formatting),
+/// plain float formatting for huge values, `null` when not finite.
+fn push_number(s: &mut String, v: f64) {
+    if !v.is_finite() {
+        s.push_str("null");
+    } else if v.abs() < 9e9 {
+        let n = (v * 1e9).round() as i64;
+        if n == 0 {
+            s.push('0');
+        } else {
+            let _ = write!(s, "{n}e-9");
+        }
+    } else {
+        let _ = write!(s, "{v}");
+    }
 }
 
 /// An MCAP log being written.
@@ -149,7 +169,11 @@ impl<W: Write + Seek> Logger<W> {
         for (topic, names) in JSON_TOPICS.iter().zip(groups) {
             let s = writer.add_schema(&topic[1..], "jsonschema", schema_for(&names).as_bytes())?;
             let id = writer.add_channel(s, topic, "json", &meta)?;
-            json.push(JsonChannel { id, names, seq: 0 });
+            json.push(JsonChannel {
+                id,
+                keys: names.iter().map(|n| format!("\"{n}\":")).collect(),
+                seq: 0,
+            });
         }
         meta.insert("scenario".to_owned(), sim.scenario.name.clone());
         meta.insert("robot".to_owned(), sim.model.name.clone());
@@ -189,15 +213,12 @@ impl<W: Write + Seek> Logger<W> {
         let ch = &mut self.json[k];
         self.text.clear();
         self.text.push('{');
-        for (i, (n, v)) in ch.names.iter().zip(&self.values).enumerate() {
+        for (i, (key, v)) in ch.keys.iter().zip(&self.values).enumerate() {
             if i > 0 {
                 self.text.push(',');
             }
-            if v.is_finite() {
-                let _ = write!(self.text, "\"{n}\":{v}");
-            } else {
-                let _ = write!(self.text, "\"{n}\":null");
-            }
+            self.text.push_str(key);
+            push_number(&mut self.text, *v);
         }
         self.text.push('}');
         let h = Self::header(ch.id, ch.seq, t);
