@@ -5,7 +5,7 @@ use fpr_sim::sim::Simulation;
 use std::process::ExitCode;
 
 const USAGE: &str =
-    "usage: fpr fly [ROBOT] [--scenario S] [--out FILE.mcap] [--no-log] [--duration T] [--seed N] [--quiet]
+    "usage: fpr fly [ROBOT] [--scenario S] [--out FILE.mcap] [--no-log] [--duration T] [--seed N] [--metrics-from T] [--quiet]
 
   ROBOT        robot file or embedded robot name (three_drones, two_drones_sim,
                two_drones_prototype); without --scenario, flies that robot's default scenario
@@ -14,6 +14,7 @@ const USAGE: &str =
   --no-log     do not write a log
   --duration   flight duration, s (default: the scenario's)
   --seed       noise seed (default: the scenario's)
+  --metrics-from  start of the error statistics, s (default: the scenario's)
   --quiet      no progress indication
 
 shipped scenarios: ";
@@ -25,6 +26,7 @@ struct Args {
     no_log: bool,
     duration: Option<f64>,
     seed: Option<u64>,
+    metrics_from: Option<f64>,
     quiet: bool,
 }
 
@@ -43,6 +45,7 @@ fn parse_args(args: &[String]) -> Result<Args, String> {
         no_log: false,
         duration: None,
         seed: None,
+        metrics_from: None,
         quiet: false,
     };
     let mut it = args.iter();
@@ -60,6 +63,14 @@ fn parse_args(args: &[String]) -> Result<Args, String> {
                     return Err(format!("--duration {v}: expected a positive number of seconds"));
                 }
                 a.duration = Some(d);
+            }
+            "--metrics-from" => {
+                let v = value("--metrics-from")?;
+                let d: f64 = v.parse().map_err(|_| format!("--metrics-from {v}: not a number"))?;
+                if !(d.is_finite() && d >= 0.0) {
+                    return Err(format!("--metrics-from {v}: expected a time >= 0 s"));
+                }
+                a.metrics_from = Some(d);
             }
             "--seed" => {
                 let v = value("--seed")?;
@@ -109,6 +120,9 @@ fn fly(a: Args) -> Result<(), String> {
     }
     if let Some(s) = a.seed {
         sc.seed = s;
+    }
+    if let Some(t) = a.metrics_from {
+        sc.metrics_from = t;
     }
     let mut sim = Simulation::new(sc).map_err(|e| e.to_string())?;
     let out = if a.no_log {
