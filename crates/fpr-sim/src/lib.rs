@@ -7,15 +7,27 @@
 //! * [`trim`] — rotor speeds and drone attitudes that hold a robot still (static hover).
 //! * [`sensors`] — IMU (1 kHz) and motion capture (250 Hz, latency, dropouts) per drone,
 //!   seeded, from the plant's ground truth (for [`fpr_core::estimation`]).
+//! * [`actuator`] — motor lag and delay, rotor limits, thrust drift, aerodynamic drag.
+//! * [`sensing`] — what the controller sees ([`sensing::Sensing`] modes).
+//! * [`scenario`] — scenarios as data (`scenarios/*.toml`), embedded defaults.
+//! * [`sim`] — the 1 kHz lock-step closed loop and the T4.6 error table.
+//! * [`log`] — MCAP logs for Foxglove.
+//! * [`run`] — a whole flight (progress, logging), as the `fpr fly` command runs it.
 //!
-//! Sensors, closed-loop scenarios, logs and the `fpr` command arrive with their own issues.
 //! The core model is re-exported as [`core`].
 
 pub use fpr_core as core;
 
+pub mod actuator;
 mod convert;
+pub mod log;
 pub mod plant;
+pub mod rng;
+pub mod run;
+pub mod scenario;
+pub mod sensing;
 pub mod sensors;
+pub mod sim;
 pub mod trim;
 
 pub use plant::{Plant, PlantError, PlantOptions, PlantState};
