@@ -2,10 +2,9 @@
 //! of an analytic trajectory (convergence, bias estimation, consistency, gating, latency,
 //! invalid inputs, no allocation), and the two-drone robot's coordinates from drone
 //! estimates (round trips through forward kinematics).
-#![allow(unsafe_code)]
 
 mod common;
-use common::{Rng, data, random_state, robot};
+use common::{Rng, allocations, data, random_state, robot};
 use fpr_core::estimation::two_drone::{DroneEstimate, TwoDroneEstimator};
 use fpr_core::estimation::{Ekf, EkfParams, ImuSample, PoseMeasurement};
 use fpr_core::full_model::{self, rotor_frame};
@@ -13,35 +12,7 @@ use fpr_core::kinematics::forward_kinematics;
 use fpr_core::rotation::zyx;
 use fpr_core::two_drone::AssemblyMode;
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::collections::VecDeque;
-
-struct Counting;
-thread_local! {
-    static ALLOCS: Cell<u64> = const { Cell::new(0) };
-}
-// SAFETY: forwards to the system allocator; only counts calls on this thread.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
-        unsafe { System.realloc(p, l, n) }
-    }
-}
-#[global_allocator]
-static GLOBAL: Counting = Counting;
-fn allocations<F: FnMut()>(mut f: F) -> u64 {
-    let before = ALLOCS.with(|c| c.get());
-    f();
-    ALLOCS.with(|c| c.get()) - before
-}
 
 /// Standard normal samples (Box–Muller on the shared xorshift).
 struct Gauss(Rng);
