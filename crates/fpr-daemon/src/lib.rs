@@ -1,7 +1,28 @@
-//! `fpr-daemon`: the real-time flight process beside hardware drivers.
+//! `fpr-daemon`: the real-time flight process beside the hardware drivers.
 //!
-//! Placeholder member of the workspace: the iceoryx2 services, the mode
-//! machine and the failsafes arrive with their own issue. No control law
-//! lives here; it only wires `fpr-core` to shared memory.
+//! It subscribes to the sensor services (motion capture, IMUs) over iceoryx2 shared
+//! memory, runs the estimator and the controller of `fpr-core` at 1 kHz and publishes
+//! the motor commands; a mode machine with failsafes decides what the controller
+//! tracks. No control law lives here: it only wires `fpr-core` to shared memory.
+//!
+//! * [`messages`] — every message type (shared with drivers, simulator and Python);
+//! * [`services`] — service names and how every process opens them;
+//! * [`mode`] — the mode machine and failsafes (pure);
+//! * [`validate`] — sensor sample rejection and counters (pure);
+//! * [`schedule`] — the loop's deadline arithmetic (pure);
+//! * [`reference`] — take-off, landing and hold references (pure);
+//! * [`config`] — the configuration file;
+//! * [`log`] — the MCAP log thread;
+//! * [`clock`] — `CLOCK_MONOTONIC`.
 
 pub use fpr_core as core;
+
+pub mod clock;
+pub mod config;
+pub mod log;
+pub mod messages;
+pub mod mode;
+pub mod reference;
+pub mod schedule;
+pub mod services;
+pub mod validate;

@@ -13,6 +13,7 @@
 //! * [`sim`] — the 1 kHz lock-step closed loop and the T4.6 error table.
 //! * [`log`] — MCAP logs for Foxglove.
 //! * [`run`] — a whole flight (progress, logging), as the `fpr fly` command runs it.
+//! * [`sitl`] — the simulator as the hardware driver of `fpr-daemon` (`fpr-sitl`).
 //!
 //! The core model is re-exported as [`core`].
 
@@ -28,6 +29,7 @@ pub mod scenario;
 pub mod sensing;
 pub mod sensors;
 pub mod sim;
+pub mod sitl;
 pub mod trim;
 
 pub use plant::{Plant, PlantError, PlantOptions, PlantState};

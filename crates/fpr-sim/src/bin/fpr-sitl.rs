@@ -1,0 +1,39 @@
+//! `fpr-sitl [--scenario S] [--root R] [--lockstep] …`: the simulator as the hardware
+//! driver of `fpr-daemon` (see [`fpr_sim::sitl`]). Prints the tracking errors (T4.6
+//! format) on stderr and a JSON report as the last line of stdout.
+
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let o = match fpr_sim::sitl::SitlOptions::parse(&args) {
+        Ok(o) => o,
+        Err(e) => {
+            eprintln!("{e}");
+            return ExitCode::from(2);
+        }
+    };
+    match fpr_sim::sitl::run(&o) {
+        Ok(r) => {
+            if !o.quiet {
+                eprintln!(
+                    "fpr-sitl: {} ticks ({:.1} s simulated in {:.1} s), {} tracking ticks, {} command timeouts",
+                    r.ticks, r.simulated, r.wall, r.tracking_ticks, r.timeouts
+                );
+                eprintln!(
+                    "{:<10} {:>5} {:>12} {:>12}",
+                    "coordinate", "unit", "mean |e|", "max |e|"
+                );
+                for (k, name) in ["y1", "z1", "y2", "z2"].iter().enumerate() {
+                    eprintln!("{:<10} {:>5} {:>12.5} {:>12.5}", name, "m", r.mean[k], r.max[k]);
+                }
+            }
+            println!("{}", r.json());
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("fpr-sitl: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,379 @@
+//! Software in the loop: the simulator plays the hardware for `fpr-daemon` over the
+//! same iceoryx2 services (the `fpr-sitl` binary runs [`run`]).
+//!
+//! Each 1 ms tick the driver samples the plant with the [`Sensors`] models (IMU of each
+//! drone at 1 kHz, motion capture at 250 Hz with latency and noise), publishes the IMU
+//! samples and the motion-capture poses delivered at this instant, waits for the
+//! daemon's motor commands answering the IMU samples (`sample_seq`), passes them
+//! through the [`Actuators`] (delay, lag, limits, thrust drift, drag) and steps the
+//! plant. Modes:
+//!
+//! * **lock-step** (`--lockstep`): the driver waits for the answer (up to 2 s of wall
+//!   clock, then keeps the last command, counted as a timeout) — deterministic timing,
+//!   as fast as both processes go; sensor timestamps are the simulated time;
+//! * **real time**: ticks on `CLOCK_MONOTONIC` every millisecond, waits at most 0.8 ms
+//!   for the answer; sensor timestamps are `CLOCK_MONOTONIC`.
+//!
+//! Ground: there is no floor in the plant; while the daemon is disarmed or armed (on
+//! the ground), the driver holds the plant at its pose (the initial one, then the
+//! touch-down pose). Tracking errors (true joint points against the daemon's reference,
+//! while it tracks) are reported in the format of thesis T4.6.
+
+use crate::actuator::Actuators;
+use crate::scenario::Scenario;
+use crate::sensors::{SensorParams, Sensors};
+use crate::sim::Simulation;
+use fpr_core::{Data, kinematics};
+use fpr_daemon::clock::{monotonic_ns, sleep_until};
+use fpr_daemon::messages::{DaemonStatus, ImuSample, MocapPose, MotorCommand};
+use fpr_daemon::mode::Mode;
+use fpr_daemon::services::{self, DRIVER_NODE_PREFIX, recv, send};
+use nalgebra::UnitQuaternion;
+use std::time::{Duration, Instant};
+
+/// Options of a SITL run.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SitlOptions {
+    /// Scenario file or shipped scenario name.
+    pub scenario: String,
+    /// iceoryx2 root path.
+    pub root: Option<String>,
+    /// Lock-step mode.
+    pub lockstep: bool,
+    /// Simulated duration, s (default: the scenario's + 20 s for take-off and landing).
+    pub duration: Option<f64>,
+    /// Motion capture withheld over `[start, start + length)` (s, simulated time).
+    pub freeze_mocap: Option<(f64, f64)>,
+    /// Noise seed (default: the scenario's).
+    pub seed: Option<u64>,
+    /// Exit once the daemon disarms after a flight.
+    pub exit_on_landed: bool,
+    /// Print nothing but errors and the report.
+    pub quiet: bool,
+    /// Record the timing of every answered tick ([`SitlReport::latency_ns`]).
+    pub timing: bool,
+    /// Hold the plant at its initial pose even in flight (benchmarks of the daemon's
+    /// loop: the controller runs, the robot stays put).
+    pub hold_plant: bool,
+}
+
+/// Usage text.
+pub const USAGE: &str = "usage: fpr-sitl [--scenario S] [--root IOX2_ROOT] [--lockstep] [--duration T] \
+[--freeze-mocap START:LENGTH] [--seed N] [--exit-on-landed] [--quiet]";
+
+impl SitlOptions {
+    /// Parses the arguments (without the program name).
+    pub fn parse(args: &[String]) -> Result<Self, String> {
+        let mut o = Self {
+            scenario: "experiment_54s_low".into(),
+            ..Default::default()
+        };
+        let mut it = args.iter();
+        let num = |v: &str, name: &str| v.parse::<f64>().map_err(|_| format!("{name}: `{v}` is not a number"));
+        while let Some(a) = it.next() {
+            let mut val = |name: &str| {
+                it.next()
+                    .cloned()
+                    .ok_or_else(|| format!("{name} needs a value\n{USAGE}"))
+            };
+            match a.as_str() {
+                "--scenario" => o.scenario = val("--scenario")?,
+                "--root" => o.root = Some(val("--root")?),
+                "--lockstep" => o.lockstep = true,
+                "--duration" => o.duration = Some(num(&val("--duration")?, "--duration")?),
+                "--freeze-mocap" => {
+                    let v = val("--freeze-mocap")?;
+                    let (a, b) = v
+                        .split_once(':')
+                        .ok_or_else(|| format!("--freeze-mocap: `{v}` is not START:LENGTH"))?;
+                    o.freeze_mocap = Some((num(a, "--freeze-mocap")?, num(b, "--freeze-mocap")?));
+                }
+                "--seed" => {
+                    let v = val("--seed")?;
+                    o.seed = Some(v.parse().map_err(|_| format!("--seed: `{v}` is not an integer"))?);
+                }
+                "--exit-on-landed" => o.exit_on_landed = true,
+                "--quiet" => o.quiet = true,
+                "-h" | "--help" => return Err(USAGE.into()),
+                x => return Err(format!("unknown argument `{x}`\n{USAGE}")),
+            }
+        }
+        Ok(o)
+    }
+}
+
+/// What a SITL run measured.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct SitlReport {
+    /// Ticks run.
+    pub ticks: u64,
+    /// Simulated time, s.
+    pub simulated: f64,
+    /// Wall-clock time, s.
+    pub wall: f64,
+    /// Ticks spent tracking (error statistics).
+    pub tracking_ticks: u64,
+    /// Mean |error| of `[y1 z1 y2 z2]` while tracking, m.
+    pub mean: [f64; 4],
+    /// Max |error| while tracking, m.
+    pub max: [f64; 4],
+    /// Ticks whose command did not arrive in time.
+    pub timeouts: u64,
+    /// Highest daemon mode seen per tick, as names of the modes visited in order.
+    pub modes: Vec<String>,
+    /// Last daemon status received.
+    pub last_failsafe: u32,
+    /// Whether the plant stayed finite.
+    pub healthy: bool,
+    /// With [`SitlOptions::timing`]: per answered tick, IMU publication to the arrival
+    /// of the last motor command answering it, ns (`CLOCK_MONOTONIC`).
+    pub latency_ns: Vec<u64>,
+    /// With [`SitlOptions::timing`]: arrival instant of each answered tick's commands, ns.
+    pub arrival_ns: Vec<u64>,
+    /// With [`SitlOptions::timing`]: the daemon's mode at each answered tick.
+    pub arrival_mode: Vec<u32>,
+}
+
+impl SitlReport {
+    /// One JSON line (what the binary prints last on stdout).
+    pub fn json(&self) -> String {
+        let f = |v: &[f64; 4]| {
+            v.iter()
+                .map(|x| {
+                    if x.is_finite() {
+                        format!("{x:.6}")
+                    } else {
+                        "null".into()
+                    }
+                })
+                .collect::<Vec<_>>()
+                .join(",")
+        };
+        format!(
+            "{{\"ticks\":{},\"simulated\":{:.3},\"wall\":{:.3},\"tracking_ticks\":{},\"mean\":[{}],\"max\":[{}],\"timeouts\":{},\"modes\":[{}],\"last_failsafe\":{},\"healthy\":{}}}",
+            self.ticks,
+            self.simulated,
+            self.wall,
+            self.tracking_ticks,
+            f(&self.mean),
+            f(&self.max),
+            self.timeouts,
+            self.modes
+                .iter()
+                .map(|m| format!("\"{m}\""))
+                .collect::<Vec<_>>()
+                .join(","),
+            self.last_failsafe,
+            self.healthy
+        )
+    }
+}
+
+/// Runs the driver (see the [module documentation](self)).
+pub fn run(o: &SitlOptions) -> Result<SitlReport, Box<dyn std::error::Error>> {
+    let mut scenario = Scenario::load(&o.scenario)?;
+    if let Some(s) = o.seed {
+        scenario.seed = s;
+    }
+    let sim = Simulation::new(scenario)?;
+    let duration = o.duration.unwrap_or(sim.duration + 20.0);
+    let dt = sim.dt;
+    let model = sim.model.clone();
+    let mut plant = sim.plant;
+    let n = model.n_drones();
+    let seed = sim.scenario.seed;
+    let mut actuators = Actuators::new(&plant, sim.scenario.actuators.clone(), dt, duration, &vec![[0.0; 4]; n]);
+    let mut sensors = Sensors::new(
+        n,
+        SensorParams {
+            seed,
+            ..Default::default()
+        },
+        0.0,
+    )?;
+    let ipc = services::config(o.root.as_deref())?;
+    let node = services::node(&ipc, &format!("{DRIVER_NODE_PREFIX}-sitl"))?;
+    let imu_pub = services::publisher::<ImuSample>(&node, services::IMU)?;
+    let mocap_pub = services::publisher::<MocapPose>(&node, services::MOCAP)?;
+    let cmd_sub = services::subscriber::<MotorCommand>(&node, services::MOTOR_COMMAND)?;
+    let status_sub = services::subscriber::<DaemonStatus>(&node, services::STATUS)?;
+    // Wait for the daemon (its status heartbeat), up to 20 s.
+    let t0 = Instant::now();
+    let mut status = loop {
+        if let Some(s) = recv(&status_sub) {
+            break s;
+        }
+        if t0.elapsed() > Duration::from_secs(20) {
+            return Err("no fpr-daemon status within 20 s (is the daemon running with the same --root?)".into());
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    };
+    if !o.quiet {
+        eprintln!(
+            "fpr-sitl: scenario {}, {} s, {}",
+            sim.scenario.name,
+            duration,
+            if o.lockstep { "lock-step" } else { "real time" }
+        );
+    }
+    let period_ns = (dt * 1e9).round() as u64;
+    let base = if o.lockstep {
+        1_000_000_000
+    } else {
+        monotonic_ns() + period_ns
+    };
+    let wait = if o.lockstep {
+        Duration::from_secs(2)
+    } else {
+        Duration::from_micros(800)
+    };
+    let ticks = (duration / dt).round() as u64;
+    let st0 = plant.state().clone();
+    let zq = vec![0.0; st0.qd.len()];
+    let ze = vec![0.0; st0.eta_dot.len()];
+    let mut pin: Option<Vec<f64>> = Some(st0.q.clone());
+    let mut commands = vec![[0.0; 4]; n];
+    let mut data = Data::new(&model);
+    let mut rep = SitlReport {
+        healthy: true,
+        ..Default::default()
+    };
+    let mut flown = false;
+    let mut last_mode = Mode::from_u32(status.mode).unwrap_or_default();
+    rep.modes.push(last_mode.name().into());
+    let wall0 = Instant::now();
+    for k in 0..ticks {
+        let t = k as f64 * dt;
+        if !o.lockstep {
+            sleep_until(base + k * period_ns);
+        }
+        sensors.sample(&plant, if k == 0 { 0.0 } else { dt });
+        let seq = k + 1;
+        let ts = base + (t * 1e9).round() as u64;
+        let sent = monotonic_ns();
+        for (i, s) in sensors.imu().iter().enumerate() {
+            send(
+                &imu_pub,
+                ImuSample {
+                    timestamp_ns: ts,
+                    seq,
+                    drone: i as u32,
+                    reserved: 0,
+                    gyro_rad_s: s.gyro.into(),
+                    accel_m_s2: s.accel.into(),
+                },
+            )?;
+        }
+        let frozen = o.freeze_mocap.is_some_and(|(a, l)| t >= a && t < a + l);
+        if !frozen {
+            for m in sensors.mocap() {
+                let q = UnitQuaternion::from_matrix(&m.pose.rotation);
+                send(
+                    &mocap_pub,
+                    MocapPose {
+                        timestamp_ns: base + (m.pose.time * 1e9).round() as u64,
+                        seq,
+                        body: m.drone as u32,
+                        reserved: 0,
+                        position_m: m.pose.position.into(),
+                        orientation_xyzw: [q.i, q.j, q.k, q.w],
+                    },
+                )?;
+            }
+        }
+        // The daemon's answer to this sample (and, in lock-step, its status).
+        let start = Instant::now();
+        let mut got = vec![false; n];
+        let mut cmd_seq = 0;
+        loop {
+            while let Some(c) = recv(&cmd_sub) {
+                let i = c.drone as usize;
+                if i < n {
+                    commands[i] = c.rotor_rad_s;
+                    if c.sample_seq == seq {
+                        got[i] = true;
+                        cmd_seq = c.seq;
+                    }
+                }
+            }
+            while let Some(s) = recv(&status_sub) {
+                status = s;
+            }
+            let answered = got.iter().all(|&g| g) && (!o.lockstep || status.seq >= cmd_seq);
+            if answered {
+                if o.timing {
+                    let now = monotonic_ns();
+                    rep.latency_ns.push(now - sent);
+                    rep.arrival_ns.push(now);
+                    rep.arrival_mode.push(status.mode);
+                }
+                break;
+            }
+            if start.elapsed() > wait {
+                rep.timeouts += 1;
+                break;
+            }
+            if o.lockstep {
+                std::thread::yield_now();
+            } else {
+                std::hint::spin_loop();
+            }
+        }
+        let mode = Mode::from_u32(status.mode).unwrap_or_default();
+        if mode != last_mode {
+            rep.modes.push(mode.name().into());
+            last_mode = mode;
+        }
+        rep.last_failsafe = status.failsafe;
+        let on_ground = matches!(mode, Mode::Disarmed | Mode::Armed);
+        if on_ground && pin.is_none() {
+            pin = Some(plant.state().q.clone());
+        }
+        if !on_ground {
+            if !o.hold_plant {
+                pin = None;
+            }
+            flown = true;
+        }
+        if mode == Mode::Tracking {
+            let q = &plant.state().q;
+            if kinematics::forward_kinematics(&model, &mut data, q).is_ok() {
+                for i in 0..2.min(n) {
+                    let d = &model.drones[i];
+                    let p = kinematics::body_point(&data, d.joint_body, &d.joint_point);
+                    for (c, v) in [(2 * i, p[1]), (2 * i + 1, p[2])] {
+                        let e = (v - status.reference_q_x_m[c]).abs();
+                        rep.mean[c] += e;
+                        if e > rep.max[c] || e.is_nan() {
+                            rep.max[c] = e;
+                        }
+                    }
+                }
+                rep.tracking_ticks += 1;
+            }
+        }
+        actuators.apply(&mut plant, t, &commands);
+        plant.step(dt);
+        if let Some(p) = &pin {
+            plant.set_state(p, &zq, &st0.eta, &ze)?;
+        }
+        rep.ticks = k + 1;
+        if k % 1000 == 999 {
+            let s = plant.state();
+            if !(s.q.iter().chain(&s.qd).all(|v| v.is_finite())) {
+                rep.healthy = false;
+                break;
+            }
+        }
+        if o.exit_on_landed && flown && mode == Mode::Disarmed {
+            break;
+        }
+    }
+    let c = rep.tracking_ticks.max(1) as f64;
+    for v in &mut rep.mean {
+        *v /= c;
+    }
+    rep.simulated = rep.ticks as f64 * dt;
+    rep.wall = wall0.elapsed().as_secs_f64();
+    Ok(rep)
+}
