@@ -480,3 +480,99 @@ fn estimation_step_cost() {
         robot_step * 1e6
     );
 }
+
+/// The experiment pipeline on a robot at rest at a known configuration: exact poses of
+/// both rotor frames (from forward kinematics) and the IMU readings at rest give back
+/// `q` and `q̇ = 0`; health goes stale when motion capture stops and recovers when it
+/// resumes; a diverged filter is flagged; the tick does not allocate.
+#[test]
+fn experiment_pipeline_rests_goes_stale_and_recovers() {
+    use fpr_core::estimation::{ExperimentEstimator, HealthLimits};
+    let m = robot("two_drones_prototype");
+    let mut d = data(&m);
+    let mut rng = Rng(5);
+    let (mut q, _) = random_state(&m, &mut rng, 1.0);
+    q[6] = 0.3 + q[6].abs();
+    forward_kinematics(&m, &mut d, &q).unwrap();
+    let frames: Vec<_> = (0..2).map(|i| rotor_frame(&m, &d, i).unwrap()).collect();
+    let mut est = ExperimentEstimator::new(&m, AssemblyMode::Positive, EkfParams::default(), -1.0).unwrap();
+    assert!(
+        est.set_limits(HealthLimits {
+            mocap_timeout: 0.0,
+            ..HealthLimits::default()
+        })
+        .is_err()
+    );
+    let imu: Vec<ImuSample> = frames
+        .iter()
+        .map(|(r, _)| ImuSample {
+            gyro: Vector3::zeros(),
+            accel: r.transpose() * Vector3::new(0.0, 0.0, fpr_core::STANDARD_GRAVITY),
+        })
+        .collect();
+    let dt = 1e-3;
+    let mut t = -1.0;
+    let tick = |est: &mut ExperimentEstimator, t: &mut f64, mocap: bool| {
+        for i in 0..2 {
+            est.predict(i, &imu[i], dt);
+        }
+        *t += dt;
+        let k = (*t * 1e3).round() as i64;
+        if mocap && k % 4 == 0 {
+            for (i, (r, o)) in frames.iter().enumerate() {
+                est.correct(
+                    i,
+                    &PoseMeasurement {
+                        time: *t,
+                        position: *o,
+                        rotation: *r,
+                    },
+                );
+            }
+        }
+        est.update(&m).is_ok()
+    };
+    for _ in 0..1000 {
+        tick(&mut est, &mut t, true);
+    }
+    let h = *est.health();
+    assert!(h.ok() && h.initialized, "{h:?}");
+    for k in 0..m.nq() {
+        assert!(
+            (est.q()[k] - q[k]).sin().abs() < 1e-6,
+            "q[{k}] {} vs {}",
+            est.q()[k],
+            q[k]
+        );
+        assert!(est.qd()[k].abs() < 1e-3, "q̇[{k}] = {}", est.qd()[k]);
+    }
+    assert!(h.mocap_age.iter().all(|a| *a < 0.0045), "{:?}", h.mocap_age);
+    // Motion capture stops: stale after the 0.1 s timeout, not before.
+    let n = allocations(|| {
+        for _ in 0..90 {
+            tick(&mut est, &mut t, false);
+        }
+    });
+    assert_eq!(n, 0, "the pipeline allocated {n} times");
+    assert!(!est.health().stale, "{:?}", est.health());
+    for _ in 0..20 {
+        tick(&mut est, &mut t, false);
+    }
+    assert!(est.health().stale && !est.health().ok());
+    // Without corrections the position covariance grows: diverged after long enough.
+    let mut steps = 0;
+    while !est.health().diverged && steps < 20000 {
+        tick(&mut est, &mut t, false);
+        steps += 1;
+    }
+    assert!(est.health().diverged, "{:?}", est.health());
+    assert!(est.health().position_std[0] > 0.05);
+    // Motion capture back: fresh and converged again.
+    for _ in 0..2000 {
+        tick(&mut est, &mut t, true);
+    }
+    assert!(est.health().ok(), "{:?}", est.health());
+    for k in 0..m.nq() {
+        assert!((est.q()[k] - q[k]).sin().abs() < 1e-4, "after recovery q[{k}]");
+    }
+}

@@ -9,7 +9,9 @@
 //!   `/reference` (setpoint), `/measurement` (what the controller saw), `/truth` (the
 //!   plant's state), `/error` (true tracking errors, T4.6 names), `/status`
 //!   (controller signals: thrusts, α̂, handover, flags…), `/rotors` (commanded and
-//!   applied rotor speeds, thrust scales).
+//!   applied rotor speeds, thrust scales); with experiment sensing also `/estimator`
+//!   ([`ESTIMATOR_TOPIC`]: each drone's EKF state, biases, position σ, motion-capture
+//!   age and NIS, the refusal counters and the health flag).
 //!
 //! JSON numbers are written as `<integer>e-9` (absolute resolution 1e-9 in SI units).
 //! Logging only reads the simulation: results are bitwise identical with and without it.
@@ -24,6 +26,8 @@ use std::io::{Seek, Write};
 
 /// Topics of the JSON channels.
 pub const JSON_TOPICS: [&str; 6] = ["/reference", "/measurement", "/truth", "/error", "/status", "/rotors"];
+/// Topic of the estimator channel (experiment sensing only).
+pub const ESTIMATOR_TOPIC: &str = "/estimator";
 
 struct JsonChannel {
     id: u16,
@@ -142,6 +146,25 @@ fn rotor_names(sim: &Simulation) -> Vec<String> {
     v
 }
 
+fn estimator_names(sim: &Simulation) -> Vec<String> {
+    let mut v = Vec::new();
+    for d in &sim.model.drones {
+        let n = &d.name;
+        for f in [
+            "x", "y", "z", "vx", "vy", "vz", "psi", "theta", "phi", "bg_x", "bg_y", "bg_z", "ba_x", "ba_y", "ba_z",
+        ] {
+            v.push(format!("{n}_{f}"));
+        }
+        for f in ["position_std", "mocap_age", "nis", "rejected_outliers"] {
+            v.push(format!("{n}_{f}"));
+        }
+    }
+    for f in ["refused_poses", "geometry_failures", "rates_singular", "healthy"] {
+        v.push(f.into());
+    }
+    v
+}
+
 fn b(x: bool) -> f64 {
     if x { 1.0 } else { 0.0 }
 }
@@ -169,6 +192,16 @@ impl<W: Write + Seek> Logger<W> {
         for (topic, names) in JSON_TOPICS.iter().zip(groups) {
             let s = writer.add_schema(&topic[1..], "jsonschema", schema_for(&names).as_bytes())?;
             let id = writer.add_channel(s, topic, "json", &meta)?;
+            json.push(JsonChannel {
+                id,
+                keys: names.iter().map(|n| format!("\"{n}\":")).collect(),
+                seq: 0,
+            });
+        }
+        if sim.sensor.experiment.is_some() {
+            let names = estimator_names(sim);
+            let s = writer.add_schema(&ESTIMATOR_TOPIC[1..], "jsonschema", schema_for(&names).as_bytes())?;
+            let id = writer.add_channel(s, ESTIMATOR_TOPIC, "json", &meta)?;
             json.push(JsonChannel {
                 id,
                 keys: names.iter().map(|n| format!("\"{n}\":")).collect(),
@@ -342,6 +375,34 @@ impl<W: Write + Seek> Logger<W> {
             self.values.push(sim.actuators.thrust_scale[i]);
         }
         self.write_json(5, t)?;
+        // /estimator
+        if let Some(p) = &sim.sensor.experiment {
+            self.values.clear();
+            let est = &p.estimator;
+            let h = est.health();
+            for i in 0..2 {
+                let e = est.ekf(i);
+                let a = e.angles_zyx();
+                self.values.extend(e.position().iter());
+                self.values.extend(e.velocity().iter());
+                self.values.extend(a.iter());
+                self.values.extend(e.gyro_bias().iter());
+                self.values.extend(e.accel_bias().iter());
+                self.values.extend([
+                    h.position_std[i],
+                    h.mocap_age[i],
+                    e.status().last_nis,
+                    e.status().rejected_outliers as f64,
+                ]);
+            }
+            self.values.extend([
+                p.refused_poses as f64,
+                p.geometry_failures as f64,
+                b(h.rates_singular),
+                b(h.ok()),
+            ]);
+            self.write_json(6, t)?;
+        }
         Ok(())
     }
 

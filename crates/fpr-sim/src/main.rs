@@ -160,6 +160,13 @@ fn fly(a: Args) -> Result<(), String> {
         sim.scenario.metrics_from
     );
     print!("{}", sim.metrics.table());
+    if let (Some(em), Some(p)) = (&sim.estimation_metrics, &sim.sensor.experiment) {
+        println!(
+            "estimation errors q̂ − q (IMU + motion capture + EKF; {} poses refused, {} geometry failures):",
+            p.refused_poses, p.geometry_failures
+        );
+        print!("{}", em.table());
+    }
     if let Some(p) = out {
         println!("log: {p} ({} messages)", flight.messages);
     }

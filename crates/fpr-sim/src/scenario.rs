@@ -10,8 +10,13 @@
 //! seed = 1                                     # noise seed
 //! metrics_from = 0.0                           # start of the error statistics, s
 //! [sensing]
-//! mode = "thesis"                              # "perfect" | "thesis"
-//! noise = 0.01                                 # ± uniform, every coordinate
+//! mode = "thesis"                              # "perfect" | "thesis" | "experiment"
+//! noise = 0.01                                 # thesis: ± uniform, every coordinate
+//! # experiment (two-drone robots; IMU + motion capture + EKF, defaults shown):
+//! # mocap_rate = 250.0  mocap_latency = 0.008  mocap_position_noise = 1e-3 (m)
+//! # mocap_attitude_noise = 5e-3 (rad)  mocap_dropout = 0.0  gyro_noise = 3e-3 (rad/s/√Hz)
+//! # accel_noise = 3e-2 (m/s²/√Hz)  gyro_bias = 0.02 (rad/s)  accel_bias = 0.2 (m/s²)
+//! # preroll = 2.0 (s on the ground before take-off, filters running)
 //! [initial]
 //! assembly = "low"                             # two-drone robots: "low" (q2 > 0) | "high"
 //! q_offset = { q1 = 0.1 }                      # added to the start configuration
@@ -32,7 +37,7 @@
 //! so bare `fpr fly` works from any directory.
 
 use crate::actuator::ActuatorOptions;
-use crate::sensing::Sensing;
+use crate::sensing::{ExperimentSensing, Sensing};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::fmt;
@@ -193,6 +198,16 @@ fn one() -> u64 {
 struct SensingFile {
     mode: Option<String>,
     noise: Option<f64>,
+    mocap_rate: Option<f64>,
+    mocap_latency: Option<f64>,
+    mocap_position_noise: Option<f64>,
+    mocap_attitude_noise: Option<f64>,
+    mocap_dropout: Option<f64>,
+    gyro_noise: Option<f64>,
+    accel_noise: Option<f64>,
+    gyro_bias: Option<f64>,
+    accel_bias: Option<f64>,
+    preroll: Option<f64>,
 }
 
 #[derive(Debug, Deserialize, Default)]
@@ -399,14 +414,72 @@ impl Scenario {
             }
         }
         positive("metrics_from", f.metrics_from)?;
-        let sensing = match f.sensing.mode.as_deref() {
-            None | Some("thesis") => Sensing::Thesis {
-                noise: positive("sensing.noise", f.sensing.noise.unwrap_or(0.01))?,
-            },
-            Some("perfect") => Sensing::Perfect,
+        let sf = &f.sensing;
+        let experiment_only = [
+            ("mocap_rate", sf.mocap_rate),
+            ("mocap_latency", sf.mocap_latency),
+            ("mocap_position_noise", sf.mocap_position_noise),
+            ("mocap_attitude_noise", sf.mocap_attitude_noise),
+            ("mocap_dropout", sf.mocap_dropout),
+            ("gyro_noise", sf.gyro_noise),
+            ("accel_noise", sf.accel_noise),
+            ("gyro_bias", sf.gyro_bias),
+            ("accel_bias", sf.accel_bias),
+            ("preroll", sf.preroll),
+        ];
+        let sensing = match sf.mode.as_deref() {
+            None | Some("thesis") | Some("perfect") => {
+                if let Some((k, _)) = experiment_only.iter().find(|(_, v)| v.is_some()) {
+                    return Err(err(format!(
+                        "field `sensing.{k}` applies to mode = \"experiment\" only (mode is \"{}\")",
+                        sf.mode.as_deref().unwrap_or("thesis")
+                    )));
+                }
+                if sf.mode.as_deref() == Some("perfect") {
+                    Sensing::Perfect
+                } else {
+                    Sensing::Thesis {
+                        noise: positive("sensing.noise", sf.noise.unwrap_or(0.01))?,
+                    }
+                }
+            }
+            Some("experiment") => {
+                if let Some(v) = sf.noise {
+                    return Err(err(format!(
+                        "field `sensing.noise` = {v} applies to mode = \"thesis\" only (experiment mode: mocap_*/gyro_*/accel_* fields)"
+                    )));
+                }
+                let mut x = ExperimentSensing::default();
+                let get = |k: &str, v: Option<f64>, d: f64| -> Result<f64, ScenarioError> {
+                    positive(&format!("sensing.{k}"), v.unwrap_or(d))
+                };
+                let rate = get("mocap_rate", sf.mocap_rate, 1.0 / x.mocap.period)?;
+                if !(rate > 0.0) {
+                    return Err(err(format!(
+                        "field `sensing.mocap_rate` = {rate}: expected a positive rate, Hz"
+                    )));
+                }
+                x.mocap.period = 1.0 / rate;
+                x.mocap.latency = get("mocap_latency", sf.mocap_latency, x.mocap.latency)?;
+                x.mocap.position_noise = get("mocap_position_noise", sf.mocap_position_noise, x.mocap.position_noise)?;
+                x.mocap.attitude_noise = get("mocap_attitude_noise", sf.mocap_attitude_noise, x.mocap.attitude_noise)?;
+                x.mocap.dropout = get("mocap_dropout", sf.mocap_dropout, x.mocap.dropout)?;
+                if x.mocap.dropout >= 1.0 {
+                    return Err(err(format!(
+                        "field `sensing.mocap_dropout` = {}: expected a probability in [0, 1)",
+                        x.mocap.dropout
+                    )));
+                }
+                x.imu.gyro_noise = get("gyro_noise", sf.gyro_noise, x.imu.gyro_noise)?;
+                x.imu.accel_noise = get("accel_noise", sf.accel_noise, x.imu.accel_noise)?;
+                x.imu.gyro_bias_std = get("gyro_bias", sf.gyro_bias, x.imu.gyro_bias_std)?;
+                x.imu.accel_bias_std = get("accel_bias", sf.accel_bias, x.imu.accel_bias_std)?;
+                x.preroll = get("preroll", sf.preroll, x.preroll)?;
+                Sensing::Experiment(x)
+            }
             Some(m) => {
                 return Err(err(format!(
-                    "field `sensing.mode` = \"{m}\": expected \"perfect\" or \"thesis\" (experiment-mode EKF sensing is not available yet)"
+                    "field `sensing.mode` = \"{m}\": expected \"perfect\", \"thesis\" or \"experiment\""
                 )));
             }
         };

@@ -1,19 +1,31 @@
 //! What the controller sees of the plant.
 //!
-//! [`Sensing`] is chosen per scenario; every mode turns the plant's true state into a
+//! [`Sensing`] is chosen per scenario; every mode turns the plant into a
 //! [`Measurement`] in fpr-core's coordinates (the controllers' input) once per tick:
 //!
 //! * [`Sensing::Perfect`] — the true state;
 //! * [`Sensing::Thesis`] — the thesis's simulation mode (§3.1.3): the full state measured
 //!   at 1 kHz with independent uniform noise `±noise` on every coordinate (m, rad, m/s,
-//!   rad/s; thesis `1e-2`).
+//!   rad/s; thesis `1e-2`);
+//! * [`Sensing::Experiment`] — the experiment's set-up (§4.1.2, annex B.2), two-drone
+//!   robots only: per drone an IMU at 1 kHz and motion capture at 250 Hz with noise,
+//!   latency and biases ([`Sensors`]), fused by one EKF per drone, then `q`, `q̇` from the
+//!   two drone estimates through the geometric model
+//!   ([`fpr_core::estimation::ExperimentEstimator`], the pipeline the daemon runs).
 //!
-//! The experiment mode (motion capture at 250 Hz + IMUs fused by the EKF of annex B.2,
-//! `fpr_core::estimation`) plugs in as another variant producing the same
-//! [`Measurement`].
-
-use crate::PlantState;
+//! # Experiment mode: the ground phase
+//! The real drones rest on the floor with motion capture and IMUs running before
+//! take-off, so the filters have converged (biases included) when the flight starts.
+//! [`Sensor::experiment`] reproduces that: the sensors read the plant, held at its
+//! initial state, for [`ExperimentSensing::preroll`] seconds before `t = 0`, and the
+//! filters run on those readings (the plant is not stepped). The filters know the
+//! sensors' noise figures (datasheet values), not their biases.
 use crate::rng::Rng;
+use crate::sensors::{ImuParams, MocapParams, SensorError, SensorParams, Sensors};
+use crate::{Plant, PlantState};
+use fpr_core::Model;
+use fpr_core::estimation::{EkfParams, ExperimentEstimator};
+use fpr_core::two_drone::AssemblyMode;
 
 /// Sensing mode of a scenario.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -25,7 +37,68 @@ pub enum Sensing {
         /// Half-width of the uniform noise (thesis: 1e-2).
         noise: f64,
     },
+    /// IMUs and motion capture fused by the EKFs (two-drone robots).
+    Experiment(ExperimentSensing),
 }
+
+/// Figures of the experiment mode.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ExperimentSensing {
+    /// IMU figures (every drone).
+    pub imu: ImuParams,
+    /// Motion-capture figures.
+    pub mocap: MocapParams,
+    /// Duration of the ground phase before `t = 0` (see the module documentation), s.
+    pub preroll: f64,
+}
+
+impl Default for ExperimentSensing {
+    /// [`ImuParams::default`], [`MocapParams::default`] (250 Hz, 8 ms, 1 mm, 5 mrad), 2 s
+    /// on the ground.
+    fn default() -> Self {
+        Self {
+            imu: ImuParams::default(),
+            mocap: MocapParams::default(),
+            preroll: 2.0,
+        }
+    }
+}
+
+/// The experiment pipeline of one [`Sensor`]: sensor models and estimator.
+#[derive(Debug, Clone)]
+pub struct ExperimentPipeline {
+    /// IMU and motion-capture models.
+    pub sensors: Sensors,
+    /// Two EKFs and the joint-coordinate estimator.
+    pub estimator: ExperimentEstimator,
+    /// Motion-capture poses refused by the filters (gate, too old, non-finite).
+    pub refused_poses: u64,
+    /// Ticks at which `q` could not be computed (the last estimate was kept).
+    pub geometry_failures: u64,
+}
+
+/// Why the experiment sensing could not be built.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ExperimentSetupError {
+    /// Sensor figures refused.
+    Sensors(SensorError),
+    /// Estimator refused (not a two-drone robot, bad filter parameters).
+    Estimator(fpr_core::estimation::ExperimentEstimatorError),
+    /// The ground phase must last a non-negative, finite time.
+    BadPreroll(f64),
+}
+
+impl std::fmt::Display for ExperimentSetupError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Sensors(e) => write!(f, "experiment sensing: {e}"),
+            Self::Estimator(e) => write!(f, "experiment sensing: {e}"),
+            Self::BadPreroll(v) => write!(f, "experiment sensing: preroll = {v}: expected a non-negative time, s"),
+        }
+    }
+}
+
+impl std::error::Error for ExperimentSetupError {}
 
 /// The controller's view of the state.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -49,6 +122,8 @@ pub struct Sensor {
     rng: Rng,
     /// The last measurement.
     pub measurement: Measurement,
+    /// Experiment mode: sensors and estimator.
+    pub experiment: Option<Box<ExperimentPipeline>>,
 }
 
 impl Sensor {
@@ -58,7 +133,85 @@ impl Sensor {
             mode,
             rng: Rng::new(seed),
             measurement: Measurement::default(),
+            experiment: None,
         }
+    }
+
+    /// An experiment-mode sensor for the two-drone `model` in assembly `mode`, whose
+    /// `plant` is at its initial state (time 0): builds the sensors (seeded by `seed`)
+    /// and the filters, then runs the ground phase (module documentation).
+    pub fn experiment(
+        figures: ExperimentSensing,
+        seed: u64,
+        model: &Model,
+        mode: AssemblyMode,
+        plant: &Plant,
+        dt: f64,
+    ) -> Result<Self, ExperimentSetupError> {
+        if !(figures.preroll.is_finite() && figures.preroll >= 0.0) {
+            return Err(ExperimentSetupError::BadPreroll(figures.preroll));
+        }
+        let ekf = EkfParams {
+            gravity: model.gravity,
+            gyro_noise: figures.imu.gyro_noise,
+            accel_noise: figures.imu.accel_noise,
+            gyro_bias_walk: figures.imu.gyro_bias_walk,
+            accel_bias_walk: figures.imu.accel_bias_walk,
+            mocap_position_noise: figures.mocap.position_noise,
+            mocap_attitude_noise: figures.mocap.attitude_noise,
+            ..EkfParams::default()
+        };
+        let steps = (figures.preroll / dt).round() as i64;
+        let t0 = -(steps as f64) * dt;
+        let params = SensorParams {
+            imu: figures.imu,
+            mocap: figures.mocap,
+            seed,
+        };
+        let sensors = Sensors::new(model.n_drones(), params, t0).map_err(ExperimentSetupError::Sensors)?;
+        let estimator = ExperimentEstimator::new(model, mode, ekf, t0).map_err(ExperimentSetupError::Estimator)?;
+        let mut p = ExperimentPipeline {
+            sensors,
+            estimator,
+            refused_poses: 0,
+            geometry_failures: 0,
+        };
+        p.sensors.sample_at(plant, 0.0, t0);
+        p.fuse(model, 0.0);
+        for k in 1..=steps {
+            p.sensors.sample_at(plant, dt, t0 + k as f64 * dt);
+            p.fuse(model, dt);
+        }
+        // Count the flight's refusals only (the first pose arrives after the latency).
+        p.refused_poses = 0;
+        p.geometry_failures = 0;
+        let mut s = Self::new(Sensing::Experiment(figures), seed);
+        s.experiment = Some(Box::new(p));
+        Ok(s)
+    }
+
+    /// Experiment mode: reads the sensors after a plant step of `dt` and runs the
+    /// filters (call once per [`Plant::step`]). Other modes: nothing.
+    pub fn after_step(&mut self, plant: &Plant, model: &Model, dt: f64) {
+        if let Some(p) = &mut self.experiment {
+            p.sensors.sample(plant, dt);
+            p.fuse(model, dt);
+        }
+    }
+
+    /// The controller's view of the plant now: [`Sensor::measure`] of the plant state, or
+    /// in experiment mode the estimator's `q`, `q̇` (no `η`: two-drone robots).
+    pub fn measure_plant(&mut self, plant: &Plant) -> &Measurement {
+        let Some(p) = &self.experiment else {
+            return self.measure(plant.state());
+        };
+        let m = &mut self.measurement;
+        m.time = plant.time();
+        copy(&mut m.q, p.estimator.q());
+        copy(&mut m.qd, p.estimator.qd());
+        m.eta.clear();
+        m.eta_dot.clear();
+        &self.measurement
     }
 
     /// The mode.
@@ -90,4 +243,24 @@ impl Sensor {
 fn copy(dst: &mut Vec<f64>, src: &[f64]) {
     dst.clear();
     dst.extend_from_slice(src);
+}
+
+impl ExperimentPipeline {
+    /// Predicts with the last IMU samples (if `dt > 0`), corrects with the delivered
+    /// poses, updates `q`, `q̇`.
+    fn fuse(&mut self, model: &Model, dt: f64) {
+        if dt > 0.0 {
+            for (i, imu) in self.sensors.imu().iter().enumerate() {
+                self.estimator.predict(i, imu, dt);
+            }
+        }
+        for r in self.sensors.mocap() {
+            if !self.estimator.correct(r.drone, &r.pose) {
+                self.refused_poses += 1;
+            }
+        }
+        if self.estimator.update(model).is_err() {
+            self.geometry_failures += 1;
+        }
+    }
 }

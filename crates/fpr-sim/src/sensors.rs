@@ -309,8 +309,15 @@ impl Sensors {
     /// updates the IMU samples ([`Sensors::imu`]) and the motion-capture readings
     /// delivered at this time ([`Sensors::mocap`]).
     pub fn sample(&mut self, plant: &Plant, dt: f64) {
+        self.sample_at(plant, dt, plant.time());
+    }
+
+    /// [`Sensors::sample`] with the clock given: reads the plant's current state as the
+    /// state at time `t` (s), `dt` after the previous reading. With a plant that is not
+    /// stepped this measures a robot at rest (the ground phase before a flight, during
+    /// which the filters converge).
+    pub fn sample_at(&mut self, plant: &Plant, dt: f64, t: f64) {
         let g = plant.model().gravity;
-        let t = plant.time();
         let ip = self.params.imu;
         let sq = dt.sqrt();
         for i in 0..self.truth.len() {

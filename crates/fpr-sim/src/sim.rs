@@ -8,7 +8,7 @@
 
 use crate::actuator::Actuators;
 use crate::scenario::{Assembly, Scenario};
-use crate::sensing::Sensor;
+use crate::sensing::{Sensing, Sensor};
 use crate::{Plant, trim};
 use fpr_core::control::cascade::{self, CascadeEstimate, CascadeParams, CascadeSetpoint, CascadeState};
 use fpr_core::control::trajectory::Trajectory;
@@ -152,6 +152,12 @@ pub struct Simulation {
     pub errors: Vec<f64>,
     /// Error statistics from `scenario.metrics_from`.
     pub metrics: Metrics,
+    /// Experiment sensing: statistics of the estimation error `q̂ − q`, `q̂̇ − q̇` (names
+    /// `q…` then `d_q…`) against the plant's truth, after each step from
+    /// `scenario.metrics_from`.
+    pub estimation_metrics: Option<Metrics>,
+    /// Estimation errors of the last step (experiment sensing; see `estimation_metrics`).
+    pub estimation_errors: Vec<f64>,
     data: Data,
     traj_buf: Vec<[f64; 6]>,
     /// Trajectory coordinate → position in the controller's reference vector.
@@ -319,6 +325,31 @@ impl Simulation {
         }
         let n_err = names.len();
         let n = model.n_drones();
+        let estimation_metrics = matches!(scenario.sensing, Sensing::Experiment(_)).then(|| {
+            let mut en: Vec<String> = model.coordinates.clone();
+            let mut eu: Vec<&'static str> = model
+                .coordinates
+                .iter()
+                .map(|c| {
+                    if ["x", "y", "z"].contains(&c.as_str()) {
+                        "m"
+                    } else {
+                        "rad"
+                    }
+                })
+                .collect();
+            for k in 0..nq {
+                en.push(format!("d_{}", model.coordinates[k]));
+                eu.push(if eu[k] == "m" { "m/s" } else { "rad/s" });
+            }
+            Metrics::new(en, eu)
+        });
+        if matches!(scenario.sensing, Sensing::Experiment(_)) && spherical {
+            return Err(SetupError(format!(
+                "{}: field `sensing.mode` = \"experiment\": robot {} is not a two-drone robot (the experiment's estimator reconstructs q from two drones, §4.1.2)",
+                scenario.name, model.name
+            )));
+        }
         let mut sim = Self {
             sensor: Sensor::new(scenario.sensing, scenario.seed),
             actuators: Actuators::new(&plant, scenario.actuators.clone(), dt, duration, &vec![[0.0; 4]; n]),
@@ -338,6 +369,8 @@ impl Simulation {
             commands: vec![[0.0; 4]; n],
             errors: vec![0.0; n_err],
             metrics: Metrics::new(names, units),
+            estimation_errors: vec![0.0; 2 * nq],
+            estimation_metrics,
             data: Data::new(&model),
             model,
             traj_buf,
@@ -348,17 +381,28 @@ impl Simulation {
         sim.control(0.0);
         let first = sim.commands.clone();
         sim.actuators = Actuators::new(&sim.plant, sim.scenario.actuators.clone(), dt, duration, &first);
-        sim.controller_reset();
+        sim.controller_reset()?;
         let _ = &mut data;
         Ok(sim)
     }
 
-    fn controller_reset(&mut self) {
+    fn controller_reset(&mut self) -> Result<(), SetupError> {
         match &mut self.controller {
             Controller::Cascade(_, s) => s.reset(),
             Controller::TwoDrone(_, s) => s.reset(),
         }
-        self.sensor = Sensor::new(self.scenario.sensing, self.scenario.seed);
+        self.sensor = match self.scenario.sensing {
+            Sensing::Experiment(f) => {
+                let mode = match self.scenario.assembly {
+                    Assembly::Low => AssemblyMode::Positive,
+                    Assembly::High => AssemblyMode::Negative,
+                };
+                Sensor::experiment(f, self.scenario.seed, &self.model, mode, &self.plant, self.dt)
+                    .map_err(|x| SetupError(format!("{}: {x}", self.scenario.name)))?
+            }
+            m => Sensor::new(m, self.scenario.seed),
+        };
+        Ok(())
     }
 
     /// Number of ticks of the flight.
@@ -383,7 +427,7 @@ impl Simulation {
             self.reference.qd[k] = self.traj_buf[i][1];
             self.reference.qdd[k] = self.traj_buf[i][2];
         }
-        let m = self.sensor.measure(self.plant.state());
+        let m = self.sensor.measure_plant(&self.plant);
         let dt = self.dt;
         match &mut self.controller {
             Controller::Cascade(p, s) => {
@@ -477,7 +521,23 @@ impl Simulation {
             self.metrics.add(&self.errors);
         }
         self.plant.step(self.dt);
+        self.sensor.after_step(&self.plant, &self.model, self.dt);
         self.tick += 1;
+        let now = self.time();
+        if let (Some(p), Some(em)) = (&self.sensor.experiment, &mut self.estimation_metrics)
+            && now >= self.scenario.metrics_from - 1e-12
+        {
+            let st = self.plant.state();
+            for (k, e) in self.estimation_errors.iter_mut().enumerate() {
+                *e = if k < st.q.len() {
+                    let d = p.estimator.q()[k] - st.q[k];
+                    if em.units[k] == "rad" { wrap(d) } else { d }
+                } else {
+                    p.estimator.qd()[k - st.q.len()] - st.qd[k - st.q.len()]
+                };
+            }
+            em.add(&self.estimation_errors);
+        }
     }
 
     /// Whether the state is still finite and the robot within 100 m of the origin.

@@ -52,6 +52,30 @@ fn bad_files_give_clear_errors() {
     std::fs::write(d.join("s3.toml"), "name = \"s\"\nrobot = \"three_drones.toml\"\ntrajectory = \"three_drones_17s.toml\"\n[sensing]\nmode = \"sonar\"\n").unwrap();
     let (ok, _, err) = fpr(&["fly", "--scenario", "s3.toml"], &d);
     assert!(!ok && err.contains("sensing.mode") && err.contains("sonar"), "{err}");
+    // Experiment sensing: two-drone robots only; its fields only in its mode.
+    let three = "name = \"s\"\nrobot = \"three_drones.toml\"\ntrajectory = \"three_drones_17s.toml\"\n";
+    std::fs::write(d.join("s5.toml"), format!("{three}[sensing]\nmode = \"experiment\"\n")).unwrap();
+    let (ok, _, err) = fpr(&["fly", "--scenario", "s5.toml"], &d);
+    assert!(
+        !ok && err.contains("sensing.mode") && err.contains("two-drone"),
+        "{err}"
+    );
+    std::fs::write(d.join("s6.toml"), format!("{three}[sensing]\nmocap_rate = 100.0\n")).unwrap();
+    let (ok, _, err) = fpr(&["fly", "--scenario", "s6.toml"], &d);
+    assert!(
+        !ok && err.contains("s6.toml") && err.contains("sensing.mocap_rate"),
+        "{err}"
+    );
+    std::fs::write(
+        d.join("s7.toml"),
+        format!("{three}[sensing]\nmode = \"experiment\"\nmocap_dropout = 1.5\n"),
+    )
+    .unwrap();
+    let (ok, _, err) = fpr(&["fly", "--scenario", "s7.toml"], &d);
+    assert!(
+        !ok && err.contains("sensing.mocap_dropout") && err.contains("1.5"),
+        "{err}"
+    );
     std::fs::write(
         d.join("s4.toml"),
         "name = \"s\"\nrobot = \"mine.toml\"\ntrajectory = \"three_drones_17s.toml\"\n",
@@ -94,7 +118,7 @@ fn fly_prints_the_table_and_writes_the_log_from_any_directory() {
     // A robot name picks its default scenario.
     let (ok, out, err) = fpr(&["fly", "two_drones_prototype", "--duration", "0.3", "--no-log"], &d);
     assert!(
-        ok && out.contains("experiment_54s_low") && out.contains("x_G"),
+        ok && out.contains("experiment_54s_low") && out.contains("x_G") && out.contains("estimation errors"),
         "{out}{err}"
     );
     std::fs::remove_dir_all(&d).unwrap();

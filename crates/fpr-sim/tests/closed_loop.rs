@@ -8,6 +8,15 @@
 //!   16 cm; `ψ` and the drone angles mean < 0.012 rad (the experiment's upper φ mean).
 //!   These bounds hold with the thesis's sensing noise (±1 cm, ±0.01 rad) and the
 //!   experiment's actuator lag, which is why the thesis bounds are the right scale.
+//!   The experiment replicas fly on the experiment's sensing (IMU + motion capture +
+//!   EKF), the two-drone thesis scenario on the thesis's.
+//! * estimation (experiment sensing), `q̂ − q` against the plant's truth: the fused
+//!   estimate must beat a raw motion-capture sample — position coordinates mean below
+//!   0.8 mm (the mean |n| of the 1 mm-σ mocap noise, σ√(2/π)), angles mean below 4 mrad
+//!   (same for 5 mrad), maxima below 5 mm and 0.03 rad; rates mean below 0.05 m/s and
+//!   0.2 rad/s (differencing two 250 Hz poses would give σ ≈ √2·1 mm/4 ms = 0.35 m/s);
+//!   fewer than 0.5 % of the poses refused (the 99.9 % χ² gate refuses 0.1 % of good
+//!   poses), no geometric failure.
 //! * three drones (§3.1.3, no experiment): after the 5 s stabilisation phase, platform
 //!   position mean < 1 cm and max < 5 cm, angles mean < 0.02 rad and max < 0.1 rad, on
 //!   the scale of the ±1e-2 measurement noise the controller sees; over the whole run
@@ -16,7 +25,7 @@
 //! Every scenario is flown whole (437 s of flight in all, about 10 s of test time on
 //! two cores: the dependencies are optimised in test builds).
 
-use fpr_sim::log::{JSON_TOPICS, Logger};
+use fpr_sim::log::{ESTIMATOR_TOPIC, JSON_TOPICS, Logger};
 use fpr_sim::scenario::{self, Scenario};
 use fpr_sim::sim::Simulation;
 use std::collections::BTreeMap;
@@ -53,6 +62,38 @@ fn check_two_drone(name: &str) -> Simulation {
     check(&sim, "x_G", 0.05, 0.16);
     for c in ["psi", "theta1", "phi1", "phi2", "theta2"] {
         check(&sim, c, 0.012, 0.1);
+    }
+    if let Some(em) = &sim.estimation_metrics {
+        let p = sim.sensor.experiment.as_ref().unwrap();
+        eprintln!("estimation errors:\n{}", em.table());
+        let mean = em.mean();
+        for (k, n) in em.names.iter().enumerate() {
+            let (mb, xb) = match em.units[k] {
+                "m" => (8e-4, 5e-3),
+                "rad" => (4e-3, 0.03),
+                "m/s" => (0.05, f64::INFINITY),
+                _ => (0.2, f64::INFINITY),
+            };
+            assert!(
+                mean[k] < mb && em.max[k] < xb,
+                "{}: estimate of {n}: mean {:.5} (bound {mb}), max {:.5} (bound {xb})",
+                sim.scenario.name,
+                mean[k],
+                em.max[k]
+            );
+        }
+        let poses = 2 * (sim.time() / 0.004) as u64;
+        assert!(
+            p.refused_poses * 200 < poses,
+            "{} of {poses} poses refused",
+            p.refused_poses
+        );
+        assert_eq!(p.geometry_failures, 0);
+    } else {
+        assert!(
+            !name.starts_with("experiment"),
+            "{name}: the replicas fly on experiment sensing"
+        );
     }
     sim
 }
@@ -190,10 +231,20 @@ fn logging_does_not_change_the_flight_and_every_channel_has_content() {
                 }
             }
         }
-        for t in std::iter::once("/tf").chain(JSON_TOPICS) {
-            assert_eq!(per.get(t).copied().unwrap_or(0), expected, "{name}: messages on {t}");
+        let experiment = logged.sensor.experiment.is_some();
+        assert_eq!(
+            topics.contains(&ESTIMATOR_TOPIC.to_owned()),
+            experiment,
+            "{name}: {topics:?}"
+        );
+        let all: Vec<&str> = std::iter::once("/tf")
+            .chain(JSON_TOPICS)
+            .chain(experiment.then_some(ESTIMATOR_TOPIC))
+            .collect();
+        for t in &all {
+            assert_eq!(per.get(*t).copied().unwrap_or(0), expected, "{name}: messages on {t}");
         }
-        assert_eq!(flight.messages as usize, expected * (1 + JSON_TOPICS.len()));
+        assert_eq!(flight.messages as usize, expected * all.len());
     }
 }
 

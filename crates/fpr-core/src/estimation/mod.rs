@@ -7,9 +7,13 @@
 //! milliseconds of latency). [`ekf::Ekf`] fuses both per drone (15 states: position,
 //! velocity, attitude, gyro and accelerometer biases); [`two_drone::TwoDroneEstimator`]
 //! turns the two drones' estimates into `q` and `q̇` of the Biglide-like robot through the
-//! closed-form geometric model ([`crate::two_drone::geometric_model`]).
+//! closed-form geometric model ([`crate::two_drone::geometric_model`]);
+//! [`experiment::ExperimentEstimator`] runs the whole pipeline (two filters, `q`, `q̇`,
+//! health for failsafes), as the simulator's experiment sensing and the daemon use it.
 
 pub mod ekf;
+pub mod experiment;
 pub mod two_drone;
 
 pub use ekf::{Ekf, EkfParams, EkfParamsError, EkfStatus, ImuSample, PoseMeasurement};
+pub use experiment::{EstimatorHealth, ExperimentEstimator, ExperimentEstimatorError, HealthLimits};
