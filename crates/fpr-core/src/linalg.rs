@@ -63,12 +63,54 @@ pub fn cholesky(a: &DMatrix<f64>, l: &mut DMatrix<f64>) -> Result<(), LinalgErro
     Ok(())
 }
 
-/// Solves `L Lᵀ x = b` in place on the contiguous slice `x` (column-oriented: every
-/// inner loop walks a column of the column-major factor).
+/// Largest order solved with reciprocals on the stack (larger factors divide).
+const RECIPROCALS: usize = 32;
+
+/// Solves `L Lᵀ X = B` in place on the contiguous column-major `x` (`n` rows, any
+/// number of columns). Column-oriented: every inner loop walks a column of the
+/// column-major factor, applied to every right-hand side before the next (one pass
+/// over `L` for all columns, independent chains for the pipeline). The diagonal's
+/// reciprocals are computed once: the divisions leave the dependency chains.
 #[inline]
-fn llt_solve_slice(l: &[f64], n: usize, x: &mut [f64]) {
-    let x = &mut x[..n];
-    // L y = b (forward, by columns).
+fn llt_solve_columns(l: &[f64], n: usize, x: &mut [f64]) {
+    if n == 0 {
+        return;
+    }
+    let cols = x.len() / n;
+    let x = &mut x[..cols * n];
+    if n > RECIPROCALS {
+        for c in x.chunks_exact_mut(n) {
+            llt_solve_divide(l, n, c);
+        }
+        return;
+    }
+    let mut inv = [0.0; RECIPROCALS];
+    for k in 0..n {
+        inv[k] = 1.0 / l[k * n + k];
+    }
+    // L Y = B (forward, by columns of L).
+    for k in 0..n {
+        let col = &l[k * n + k + 1..(k + 1) * n];
+        for c in x.chunks_exact_mut(n) {
+            let xk = c[k] * inv[k];
+            c[k] = xk;
+            for (xi, li) in c[k + 1..].iter_mut().zip(col) {
+                *xi -= li * xk;
+            }
+        }
+    }
+    // Lᵀ X = Y (backward, dot products with columns of L).
+    for i in (0..n).rev() {
+        let col = &l[i * n + i + 1..(i + 1) * n];
+        for c in x.chunks_exact_mut(n) {
+            let dot: f64 = col.iter().zip(&c[i + 1..]).map(|(a, b)| a * b).sum();
+            c[i] = (c[i] - dot) * inv[i];
+        }
+    }
+}
+
+/// [`llt_solve_columns`] for one column of a factor too large for the stack buffer.
+fn llt_solve_divide(l: &[f64], n: usize, x: &mut [f64]) {
     for k in 0..n {
         let col = &l[k * n..(k + 1) * n];
         let xk = x[k] / col[k];
@@ -77,7 +119,6 @@ fn llt_solve_slice(l: &[f64], n: usize, x: &mut [f64]) {
             *xi -= li * xk;
         }
     }
-    // Lᵀ x = y (backward, dot products with columns of L).
     for i in (0..n).rev() {
         let col = &l[i * n..(i + 1) * n];
         let dot: f64 = col[i + 1..].iter().zip(&x[i + 1..]).map(|(a, b)| a * b).sum();
@@ -88,16 +129,13 @@ fn llt_solve_slice(l: &[f64], n: usize, x: &mut [f64]) {
 /// Solves `L Lᵀ x = b` in place on `b` (a vector) with a factor from [`cholesky`].
 pub fn cholesky_solve_vec(l: &DMatrix<f64>, b: &mut DVector<f64>) {
     let n = l.nrows();
-    llt_solve_slice(l.as_slice(), n, b.as_mut_slice());
+    llt_solve_columns(l.as_slice(), n, &mut b.as_mut_slice()[..n]);
 }
 
 /// Solves `L Lᵀ X = B` in place on every column of `b`.
 pub fn cholesky_solve_mat(l: &DMatrix<f64>, b: &mut DMatrix<f64>) {
     let n = l.nrows();
-    let ls = l.as_slice();
-    for col in b.as_mut_slice().chunks_exact_mut(n) {
-        llt_solve_slice(ls, n, col);
-    }
+    llt_solve_columns(l.as_slice(), n, b.as_mut_slice());
 }
 
 /// One-sided Jacobi SVD (Hestenes) of the `m × n` matrix held in `u`, in place:
@@ -381,5 +419,32 @@ mod tests {
         let bad = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0]);
         let mut l2 = DMatrix::zeros(2, 2);
         assert_eq!(cholesky(&bad, &mut l2), Err(LinalgError::NotPositiveDefinite));
+    }
+
+    #[test]
+    fn multi_column_solves_match_the_residual_on_both_paths() {
+        // Orders below and above the stack buffer of reciprocals (32), several columns.
+        for n in [1usize, 5, 10, 32, 33, 40] {
+            let mut seed = 0x9e37_79b9_u64 + n as u64;
+            let mut r = || {
+                seed ^= seed << 13;
+                seed ^= seed >> 7;
+                seed ^= seed << 17;
+                (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+            };
+            let g = DMatrix::from_fn(n, n, |_, _| r());
+            let a = &g * g.transpose() + DMatrix::identity(n, n) * 0.5;
+            let mut l = DMatrix::zeros(n, n);
+            cholesky(&a, &mut l).unwrap();
+            let b = DMatrix::from_fn(n, 7, |_, _| r());
+            let mut x = b.clone();
+            cholesky_solve_mat(&l, &mut x);
+            assert!((&a * &x - &b).norm() < 1e-11 * b.norm(), "n = {n}");
+            for c in 0..7 {
+                let mut v = b.column(c).into_owned();
+                cholesky_solve_vec(&l, &mut v);
+                assert!((v - x.column(c)).norm() < 1e-12, "n = {n}, column {c}");
+            }
+        }
     }
 }
