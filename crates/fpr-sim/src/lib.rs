@@ -30,4 +30,4 @@ pub mod sensors;
 pub mod sim;
 pub mod trim;
 
-pub use plant::{Plant, PlantError, PlantOptions, PlantState};
+pub use plant::{Floor, Plant, PlantError, PlantOptions, PlantState};

@@ -25,7 +25,16 @@
 //!   free root's translation with the centre-of-mass velocity), other links use the
 //!   DHKK frame itself.
 //! * All multibody damping is zeroed (rapier's default puts 0.1 on every angular DoF),
-//!   sleeping is disabled, contacts between links are off (no colliders yet).
+//!   sleeping is disabled, contacts between links are off.
+//!
+//! # Floor
+//! With [`PlantOptions::floor`] the plant gets a horizontal floor (a static box whose top
+//! face is at [`Floor::height`]) and massless contact spheres on the robot: under each
+//! rotor of every drone, its landing gear (sphere of radius [`Floor::radius`] whose
+//! bottom is [`Floor::gear`] below the rotor plane along `−z_d`), and one at the origin
+//! of every built body's DHKK frame (the joints of the mechanism). Contacts are rapier's
+//! (Coulomb friction [`Floor::friction`], no restitution); the spheres do not touch each
+//! other (self-contacts off). Without a floor nothing collides.
 //!
 //! # Forces
 //! Per drone, [`Plant::set_rotor_speeds`] holds `ω_1..ω_4` (rad/s): rotor `j` at `D_j`
@@ -52,7 +61,7 @@ use rapier3d::dynamics::{
     CCDSolver, GenericJointBuilder, ImpulseJointSet, IntegrationParameters, IslandManager, JointAxesMask,
     MultibodyJointHandle, MultibodyJointSet, RigidBodyBuilder, RigidBodyHandle, RigidBodySet, SoftBodySet,
 };
-use rapier3d::geometry::{BroadPhaseBvh, ColliderSet, NarrowPhase};
+use rapier3d::geometry::{BroadPhaseBvh, ColliderBuilder, ColliderSet, NarrowPhase};
 use rapier3d::math::{Pose, Vector};
 use rapier3d::pipeline::PhysicsPipeline;
 use rapier3d::prelude::MassProperties;
@@ -66,6 +75,34 @@ pub struct PlantOptions {
     pub gravity: bool,
     /// Substeps per [`Plant::step`] (rapier's `num_solver_iterations`, default 1).
     pub substeps: usize,
+    /// A floor to take off from and land on (default none; module documentation).
+    pub floor: Option<Floor>,
+}
+
+/// The floor and the robot's contact spheres (see the module documentation).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Floor {
+    /// Height of the floor's surface in `F_o`, m.
+    pub height: f64,
+    /// Landing-gear length: from the rotor plane (rotor-frame origin level) down to the
+    /// bottom of the gear along `−z_d`, m.
+    pub gear: f64,
+    /// Radius of every contact sphere, m.
+    pub radius: f64,
+    /// Coulomb friction coefficient.
+    pub friction: f64,
+}
+
+impl Default for Floor {
+    /// Floor at `z = 0`, 5 cm gear, 1 cm spheres, friction 0.8.
+    fn default() -> Self {
+        Self {
+            height: 0.0,
+            gear: 0.05,
+            radius: 0.01,
+            friction: 0.8,
+        }
+    }
 }
 
 impl Default for PlantOptions {
@@ -73,6 +110,7 @@ impl Default for PlantOptions {
         Self {
             gravity: true,
             substeps: 1,
+            floor: None,
         }
     }
 }
@@ -189,6 +227,8 @@ pub struct Plant {
     mb_handle: MultibodyJointHandle,
     bodies: RigidBodySet,
     colliders: ColliderSet,
+    /// Centres of the floor-contact spheres: (link, point in the link's rapier frame).
+    contacts: Vec<(usize, Vector3<f64>)>,
     impulse_joints: ImpulseJointSet,
     multibody_joints: MultibodyJointSet,
     islands: IslandManager,
@@ -499,7 +539,7 @@ impl Plant {
 
         // Pass 3: rapier bodies and multibody joints (parents first).
         let mut bodies = RigidBodySet::new();
-        let colliders = ColliderSet::new();
+        let mut colliders = ColliderSet::new();
         let mut multibody_joints = MultibodyJointSet::new();
         let mut mb_handle = None;
         let mut dof = 0;
@@ -555,6 +595,45 @@ impl Plant {
         let Some(mb_handle) = mb_handle else {
             return unsupported("the robot has no joint".into());
         };
+        let mut contacts = Vec::new();
+        if let Some(f) = options.floor {
+            let ok = |v: f64| v.is_finite() && v >= 0.0;
+            if !(f.height.is_finite() && ok(f.gear) && f.radius > 0.0 && f.radius.is_finite() && ok(f.friction)) {
+                return unsupported(format!(
+                    "floor: height {}, gear {}, radius {}, friction {}: need a finite height, gear >= 0, radius > 0, friction >= 0",
+                    f.height, f.gear, f.radius, f.friction
+                ));
+            }
+            let sphere = |at: Vector3<f64>| {
+                ColliderBuilder::ball(f.radius)
+                    .translation(to_glam(&at))
+                    .density(0.0)
+                    .friction(f.friction)
+                    .restitution(0.0)
+                    .build()
+            };
+            for d in &drones {
+                let rf = &d.rotor_frame;
+                for p in &d.rotors.positions {
+                    let at = rf * nalgebra::Point3::from(p - Vector3::z() * (f.gear - f.radius));
+                    contacts.push((d.link, at.coords));
+                }
+            }
+            for (li, o) in body_map.iter().flatten() {
+                contacts.push((*li, o.translation.vector));
+            }
+            for (li, at) in &contacts {
+                colliders.insert_with_parent(sphere(*at), links[*li].handle, &mut bodies);
+            }
+            let half = 0.5;
+            colliders.insert(
+                ColliderBuilder::cuboid(1e3, 1e3, half)
+                    .translation(Vector::new(0.0, 0.0, f.height - half))
+                    .friction(f.friction)
+                    .restitution(0.0)
+                    .build(),
+            );
+        }
         if let Some((mb, _)) = multibody_joints.get_mut(mb_handle) {
             mb.damping_mut().fill(0.0);
             mb.set_self_contacts_enabled(false);
@@ -581,6 +660,7 @@ impl Plant {
             mb_handle,
             bodies,
             colliders,
+            contacts,
             impulse_joints: ImpulseJointSet::new(),
             multibody_joints,
             islands: IslandManager::new(),
@@ -772,6 +852,18 @@ impl Plant {
         // Read every step: the Newton solve of the root coordinates is seeded with the
         // previous reading (about 1 µs), which keeps angles continuous.
         self.read_state();
+    }
+
+    /// Height of the lowest contact sphere's bottom above the floor, m (negative:
+    /// penetration); `None` without a floor.
+    pub fn floor_clearance(&self) -> Option<f64> {
+        let f = self.options.floor?;
+        let low = self
+            .contacts
+            .iter()
+            .map(|(li, at)| (self.link_pose(*li) * nalgebra::Point3::from(*at)).z - f.radius)
+            .fold(f64::INFINITY, f64::min);
+        Some(low - f.height)
     }
 
     /// The state read from rapier after the last step (see [`PlantState`]).

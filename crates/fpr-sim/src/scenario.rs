@@ -28,6 +28,11 @@
 //! kt_drift = [-0.08, -0.04]                    # relative k_t change over the flight
 //! kt_scale = [1.0, 1.0]                        # true k_t over the model's at start
 //! drag = 1.0                                   # A (kg/s), or [A_x, A_y, A_z] in F_i
+//! [floor]                                      # optional: a floor with contact
+//! height = 0.0                                 # m (surface)
+//! gear = 0.45                                  # m, rotor plane to bottom of the gear
+//! radius = 0.01                                # m, contact spheres
+//! friction = 0.8
 //! [log]
 //! every = 10                                   # log every N ticks (1 kHz / N)
 //! ```
@@ -37,6 +42,7 @@
 //! so bare `fpr fly` works from any directory.
 
 use crate::actuator::ActuatorOptions;
+use crate::plant::Floor;
 use crate::sensing::{ExperimentSensing, Sensing};
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -187,6 +193,16 @@ struct File {
     actuators: ActuatorFile,
     #[serde(default)]
     log: LogFile,
+    floor: Option<FloorFile>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FloorFile {
+    height: Option<f64>,
+    gear: Option<f64>,
+    radius: Option<f64>,
+    friction: Option<f64>,
 }
 
 fn one() -> u64 {
@@ -300,6 +316,8 @@ pub struct Scenario {
     pub actuators: ActuatorOptions,
     /// Log every this many ticks.
     pub log_every: usize,
+    /// Floor with contact (`None`: the robot flies in empty space).
+    pub floor: Option<Floor>,
 }
 
 fn read_source(dir: &str, name: &str, base: Option<&Path>, owner: &str) -> Result<Source, ScenarioError> {
@@ -522,6 +540,30 @@ impl Scenario {
         for v in drag {
             positive("actuators.drag", v)?;
         }
+        let floor = match &f.floor {
+            None => None,
+            Some(fl) => {
+                let d = Floor::default();
+                let height = fl.height.unwrap_or(d.height);
+                if !height.is_finite() {
+                    return Err(err(format!(
+                        "field `floor.height` = {height}: expected a finite height, m"
+                    )));
+                }
+                let radius = fl.radius.unwrap_or(d.radius);
+                if !(radius.is_finite() && radius > 0.0) {
+                    return Err(err(format!(
+                        "field `floor.radius` = {radius}: expected a positive radius, m"
+                    )));
+                }
+                Some(Floor {
+                    height,
+                    gear: positive("floor.gear", fl.gear.unwrap_or(d.gear))?,
+                    radius,
+                    friction: positive("floor.friction", fl.friction.unwrap_or(d.friction))?,
+                })
+            }
+        };
         let log_every = f.log.every.unwrap_or(10);
         if log_every == 0 {
             return Err(err("field `log.every` = 0: expected at least 1".into()));
@@ -548,6 +590,7 @@ impl Scenario {
                 drag,
             },
             log_every,
+            floor,
         })
     }
 

@@ -293,7 +293,11 @@ impl Simulation {
         }
         let zq = vec![0.0; nq];
         let ze = vec![0.0; eta0.len()];
-        let plant = Plant::new(&model, &q0, &zq, &eta0, &ze).map_err(|x| e(&x))?;
+        let options = crate::PlantOptions {
+            floor: scenario.floor,
+            ..Default::default()
+        };
+        let plant = Plant::with_options(&model, &q0, &zq, &eta0, &ze, options).map_err(|x| e(&x))?;
         // Error names: reference coordinates, then x_G, ψ (two-drone), drone angles.
         let mut names = names;
         let mut units: Vec<&'static str> = names

@@ -55,7 +55,23 @@ fn check(sim: &Simulation, name: &str, mean_max: f64, max_max: f64) {
 }
 
 fn check_two_drone(name: &str) -> Simulation {
+    let start = Simulation::new(Scenario::load(name).unwrap()).unwrap();
     let sim = fly(name, 0.0);
+    if let Some(c0) = start.plant.floor_clearance() {
+        // Take-off from the floor and landing back on it: the first and last waypoints
+        // put the gear on the floor; the robot starts on it (±3 mm) and ends within the
+        // tracking error of it (−3 mm … +6 mm).
+        let c1 = sim.plant.floor_clearance().unwrap();
+        eprintln!(
+            "{name}: floor clearance at start {:.2} mm, at the end {:.2} mm",
+            c0 * 1e3,
+            c1 * 1e3
+        );
+        assert!(
+            c0.abs() < 3e-3 && c1 > -3e-3 && c1 < 6e-3,
+            "{name}: clearance {c0} at start, {c1} at the end"
+        );
+    }
     for c in ["y1", "z1", "y2", "z2"] {
         check(&sim, c, 0.017, 0.06);
     }
@@ -89,6 +105,10 @@ fn check_two_drone(name: &str) -> Simulation {
             p.refused_poses
         );
         assert_eq!(p.geometry_failures, 0);
+        assert!(
+            sim.scenario.floor.is_some(),
+            "{name}: the replicas take off from a floor"
+        );
     } else {
         assert!(
             !name.starts_with("experiment"),

@@ -170,6 +170,7 @@ fn free_flight_drifts(
     let opts = PlantOptions {
         gravity: false,
         substeps,
+        floor: None,
     };
     let mut p = Plant::with_options(m, q, qd, eta, etad, opts).unwrap();
     let ke0 = p.kinetic_energy();

@@ -1,0 +1,117 @@
+//! The floor (contact spheres on the landing gear and the joints, rapier contacts):
+//! a hovering robot that just touches it is not disturbed; with the rotors off it falls
+//! onto it and stays on it — never through it, never gaining energy (the energy is
+//! computed with fpr-core's mass matrix and centre of mass, independently of rapier);
+//! with more thrust than weight it takes off.
+
+mod common;
+use common::*;
+use fpr_core::Data;
+use fpr_core::dynamics::mass_matrix;
+use fpr_core::kinematics::update;
+use fpr_core::model::InertiaSet;
+use fpr_sim::plant::Floor;
+use fpr_sim::{Plant, PlantOptions, trim};
+use nalgebra::{DVector, Point3, Vector3};
+
+/// Lowest point of every contact sphere (bottom of the sphere), m.
+fn lowest(p: &Plant, f: &Floor) -> f64 {
+    let m = p.model();
+    let mut z = f64::INFINITY;
+    for i in 0..m.n_drones() {
+        let rf = p.rotor_frame(i);
+        for d in &m.drones[i].rotors.positions {
+            let c = rf * Point3::from(d - Vector3::z() * (f.gear - f.radius));
+            z = z.min(c.z - f.radius);
+        }
+    }
+    for k in 0..m.bodies.len() {
+        if let Some(b) = p.body_pose(k) {
+            z = z.min(b.translation.vector.z - f.radius);
+        }
+    }
+    z
+}
+
+/// Kinetic + potential energy from fpr-core (rigid drones only), J.
+fn energy(p: &Plant, data: &mut Data) -> f64 {
+    let m = p.model();
+    let s = p.state();
+    update(m, data, &s.q, &s.qd).unwrap();
+    mass_matrix(m, data, InertiaSet::Full);
+    let qd = DVector::from_column_slice(&s.qd);
+    let ke = 0.5 * qd.dot(&(&data.mass_matrix * &qd));
+    let (mass, g, _) = fpr_core::full_model::center_of_mass(m, data);
+    ke - mass * m.gravity.dot(&g)
+}
+
+#[test]
+fn robots_hover_above_land_on_and_take_off_from_the_floor() {
+    for name in ROBOTS {
+        let m = robot(name);
+        let h = trim::hover(&m, &reference_q(&m)).unwrap();
+        let (nq, ns) = (m.nq(), h.eta.len());
+        let free = Plant::new(&m, &h.q, &vec![0.0; nq], &h.eta, &vec![0.0; ns]).unwrap();
+        let mut f = Floor::default();
+        // The floor 1 mm below the lowest sphere of the hovering robot.
+        f.height = lowest(&free, &f) - 1e-3;
+        let opts = PlantOptions {
+            floor: Some(f),
+            ..PlantOptions::default()
+        };
+        let build = || Plant::with_options(&m, &h.q, &vec![0.0; nq], &h.eta, &vec![0.0; ns], opts).unwrap();
+        // (a) Hover just above the floor: undisturbed.
+        let mut p = build();
+        for (i, s) in h.speeds.iter().enumerate() {
+            p.set_rotor_speeds(i, *s);
+        }
+        for _ in 0..500 {
+            p.step(1e-3);
+        }
+        let dq = max_abs_diff(&p.state().q, &h.q);
+        assert!(dq < 1e-6, "{name}: hover above the floor drifted by {dq:.2e}");
+        // (b) Rotors off: falls onto the floor, stays on it, loses energy.
+        let mut p = build();
+        let mut data = Data::new(&m);
+        let rigid = m.n_spherical() == 0;
+        let e0 = if rigid { energy(&p, &mut data) } else { 0.0 };
+        let z0 = p.center_of_mass().z;
+        let mut deepest: f64 = 0.0;
+        for k in 0..2000 {
+            p.step(1e-3);
+            deepest = deepest.min(lowest(&p, &f) - f.height);
+            let c = p.floor_clearance().unwrap();
+            assert!((c - (lowest(&p, &f) - f.height)).abs() < 1e-12, "{name}: clearance {c}");
+            if rigid && k % 10 == 0 {
+                let e = energy(&p, &mut data);
+                assert!(
+                    e < e0 + 1e-3 * e0.abs().max(1.0),
+                    "{name}: energy {e} > {e0} at step {k}"
+                );
+            }
+            assert!(p.state().q.iter().all(|v| v.is_finite()), "{name}: non-finite state");
+        }
+        let drop = z0 - p.center_of_mass().z;
+        eprintln!(
+            "{name}: fell {drop:.3} m onto the floor, deepest penetration {:.1} mm",
+            -deepest * 1e3
+        );
+        assert!(deepest > -5e-3, "{name}: {:.1} mm through the floor", -deepest * 1e3);
+        assert!(drop > 0.0, "{name}: did not fall");
+        let vmax = p.state().qd.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        assert!(vmax < 0.5, "{name}: still moving fast on the floor ({vmax})");
+        // (c) From the floor with 5 % more speed than the trim (10 % more thrust): lifts off.
+        let mut p = build();
+        for (i, s) in h.speeds.iter().enumerate() {
+            p.set_rotor_speeds(i, s.map(|w| w * 1.05));
+        }
+        let c0 = p.center_of_mass().z;
+        for _ in 0..500 {
+            p.step(1e-3);
+        }
+        let rise = p.center_of_mass().z - c0;
+        // a = (1.05² − 1) g = 1.006 m/s² upwards with the attitude held: ½ a t² = 0.126 m.
+        assert!((rise - 0.126).abs() < 0.03, "{name}: rose {rise:.3} m in 0.5 s");
+        assert!(lowest(&p, &f) - f.height > 0.05, "{name}: did not leave the floor");
+    }
+}
