@@ -88,30 +88,8 @@ pub fn evaluate_with(
     data.m.copy_from(&data.mass_matrix);
     bias_forces(model, data, InertiaSet::Full, qd);
     data.c.copy_from(&data.tau);
+    fill_rotor_jacobians(model, data);
     let nq = model.nq();
-    for i in 0..model.n_drones() {
-        let Some((r, d)) = rotor_frame(model, data, i) else {
-            continue;
-        };
-        let Attachment::Rigid { body, .. } = model.drones[i].attachment else {
-            continue;
-        };
-        // World twist Jacobian at D, then rotate both halves into F_d.
-        let mut jw = core::mem::take(&mut data.joint_jacobians[i]);
-        point_jacobian(model, data, body, &d, &mut jw);
-        for c in 0..nq {
-            let lin = Vector3::new(jw[(0, c)], jw[(1, c)], jw[(2, c)]);
-            let ang = Vector3::new(jw[(3, c)], jw[(4, c)], jw[(5, c)]);
-            let (l, a) = (r.transpose() * lin, r.transpose() * ang);
-            for k in 0..3 {
-                data.j[(6 * i + k, c)] = l[k];
-                data.j[(6 * i + 3 + k, c)] = a[k];
-                data.j_v[(3 * i + k, c)] = l[k];
-                data.j_w[(3 * i + k, c)] = a[k];
-            }
-        }
-        data.joint_jacobians[i] = jw;
-    }
     cholesky(&data.m, &mut data.chol).map_err(FullModelError::Singular)?;
     // M⁻¹ Ψᵀ (n_a solves), then A_m = (M⁻¹Ψᵀ)ᵀ J_ωᵀ.
     data.minv_psit.tr_copy_from(&model.psi);
@@ -136,6 +114,48 @@ pub fn evaluate_with(
         cholesky_solve_vec(&data.chol, &mut data.minv_c);
     }
     Ok(())
+}
+
+/// Rotor-frame Jacobians only: `J`, `J_v`, `J_ω` at `(q, q̇)` (kinematics, no dynamics) —
+/// what an estimator needs to turn drone twists into `q̇` (E3.24–E3.25). Same
+/// requirements and errors as [`evaluate`]; `M`, `c` and the `M⁻¹` products are left
+/// as they were. No allocation.
+pub fn rotor_jacobians(model: &Model, data: &mut Data, q: &[f64], qd: &[f64]) -> Result<(), FullModelError> {
+    if model.n_spherical() > 0 {
+        return Err(FullModelError::SphericalDrone);
+    }
+    check_len("q", model.nq(), q.len())?;
+    update(model, data, q, qd)?;
+    fill_rotor_jacobians(model, data);
+    Ok(())
+}
+
+/// `J`, `J_v`, `J_ω` from the kinematics of the last [`update`].
+fn fill_rotor_jacobians(model: &Model, data: &mut Data) {
+    let nq = model.nq();
+    for i in 0..model.n_drones() {
+        let Some((r, d)) = rotor_frame(model, data, i) else {
+            continue;
+        };
+        let Attachment::Rigid { body, .. } = model.drones[i].attachment else {
+            continue;
+        };
+        // World twist Jacobian at D, then rotate both halves into F_d.
+        let mut jw = core::mem::take(&mut data.joint_jacobians[i]);
+        point_jacobian(model, data, body, &d, &mut jw);
+        for c in 0..nq {
+            let lin = Vector3::new(jw[(0, c)], jw[(1, c)], jw[(2, c)]);
+            let ang = Vector3::new(jw[(3, c)], jw[(4, c)], jw[(5, c)]);
+            let (l, a) = (r.transpose() * lin, r.transpose() * ang);
+            for k in 0..3 {
+                data.j[(6 * i + k, c)] = l[k];
+                data.j[(6 * i + 3 + k, c)] = a[k];
+                data.j_v[(3 * i + k, c)] = l[k];
+                data.j_w[(3 * i + k, c)] = a[k];
+            }
+        }
+        data.joint_jacobians[i] = jw;
+    }
 }
 
 /// Lever-arm force `p_i` of drone `i` (E3.34–E3.37) in the world frame, N:

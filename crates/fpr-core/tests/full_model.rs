@@ -165,3 +165,39 @@ fn attitude_inverse_model_e3_48_realises_the_requested_accelerations() {
         }
     }
 }
+
+/// The kinematics-only rotor Jacobians equal the full evaluation's, and their twists
+/// match finite differences of the rotor frames (the estimator's `q̇` relies on them).
+#[test]
+fn rotor_jacobians_alone_match_the_full_evaluation_and_finite_differences() {
+    for name in ["two_drones_sim", "two_drones_prototype", "two_drones_nopivot"] {
+        let m = robot(name);
+        let (mut a, mut b) = (data(&m), data(&m));
+        let mut rng = Rng(31);
+        for _ in 0..10 {
+            let (q, qd) = random_state(&m, &mut rng, 1.0);
+            full_model::evaluate(&m, &mut a, &q, &qd).unwrap();
+            full_model::rotor_jacobians(&m, &mut b, &q, &qd).unwrap();
+            assert_eq!(a.j, b.j, "{name}: J");
+            assert_eq!(a.j_v, b.j_v);
+            assert_eq!(a.j_w, b.j_w);
+            // Linear rows: d/dt of the rotor-frame origin, in F_d.
+            let h = 1e-6;
+            let qp: Vec<f64> = q.iter().zip(&qd).map(|(x, v)| x + h * v).collect();
+            let qm: Vec<f64> = q.iter().zip(&qd).map(|(x, v)| x - h * v).collect();
+            let mut c = data(&m);
+            for i in 0..2 {
+                fpr_core::kinematics::forward_kinematics(&m, &mut c, &qp).unwrap();
+                let (_, op) = rotor_frame(&m, &c, i).unwrap();
+                fpr_core::kinematics::forward_kinematics(&m, &mut c, &qm).unwrap();
+                let (_, om) = rotor_frame(&m, &c, i).unwrap();
+                let (r, _) = rotor_frame(&m, &b, i).unwrap();
+                let fd = r.transpose() * (op - om) / (2.0 * h);
+                for k in 0..3 {
+                    let jv: f64 = (0..m.nq()).map(|col| b.j[(6 * i + k, col)] * qd[col]).sum();
+                    assert!((jv - fd[k]).abs() < 1e-6, "{name}: drone {i} axis {k}: {jv} vs {fd}");
+                }
+            }
+        }
+    }
+}

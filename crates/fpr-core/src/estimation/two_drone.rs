@@ -10,7 +10,7 @@
 //! ZYX, `R = R_z(ψ)R_y(θ)R_x(φ)` (E3.16).
 
 use crate::data::Data;
-use crate::full_model::{FullModelError, evaluate_with};
+use crate::full_model::{FullModelError, rotor_jacobians};
 use crate::linalg::{cholesky, cholesky_solve_vec};
 use crate::model::Model;
 use crate::two_drone::{AssemblyMode, GeometryError, Layout, geometric_model};
@@ -151,7 +151,7 @@ impl TwoDroneEstimator {
         d2: &DroneEstimate,
     ) -> Result<(&[f64], &[f64]), TwoDroneEstimateError> {
         self.coordinates(d1, d2)?;
-        evaluate_with(model, &mut self.data, &self.q, &self.zeros, false).map_err(TwoDroneEstimateError::Model)?;
+        rotor_jacobians(model, &mut self.data, &self.q, &self.zeros).map_err(TwoDroneEstimateError::Model)?;
         for (i, d) in [d1, d2].iter().enumerate() {
             let v = d.rotation.transpose() * d.velocity;
             for k in 0..3 {
