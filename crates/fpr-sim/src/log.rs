@@ -180,28 +180,25 @@ impl<W: Write + Seek> Logger<W> {
         let sid = writer.add_schema(&schema.name, &schema.encoding, &schema.data)?;
         let mut meta = BTreeMap::new();
         let tf = writer.add_channel(sid, "/tf", "protobuf", &meta)?;
-        let groups = [
-            sim.reference.names.clone(),
-            state_names(sim),
-            state_names(sim),
-            sim.metrics.names.clone(),
-            status_names(sim),
-            rotor_names(sim),
-        ];
+        let mut groups: Vec<(&str, Vec<String>)> = JSON_TOPICS
+            .iter()
+            .copied()
+            .zip([
+                sim.reference.names.clone(),
+                state_names(sim),
+                state_names(sim),
+                sim.metrics.names.clone(),
+                status_names(sim),
+                rotor_names(sim),
+            ])
+            .collect();
+        if sim.sensor.experiment.is_some() {
+            groups.push((ESTIMATOR_TOPIC, estimator_names(sim)));
+        }
         let mut json = Vec::new();
-        for (topic, names) in JSON_TOPICS.iter().zip(groups) {
+        for (topic, names) in groups {
             let s = writer.add_schema(&topic[1..], "jsonschema", schema_for(&names).as_bytes())?;
             let id = writer.add_channel(s, topic, "json", &meta)?;
-            json.push(JsonChannel {
-                id,
-                keys: names.iter().map(|n| format!("\"{n}\":")).collect(),
-                seq: 0,
-            });
-        }
-        if sim.sensor.experiment.is_some() {
-            let names = estimator_names(sim);
-            let s = writer.add_schema(&ESTIMATOR_TOPIC[1..], "jsonschema", schema_for(&names).as_bytes())?;
-            let id = writer.add_channel(s, ESTIMATOR_TOPIC, "json", &meta)?;
             json.push(JsonChannel {
                 id,
                 keys: names.iter().map(|n| format!("\"{n}\":")).collect(),
