@@ -32,4 +32,4 @@ pub mod sim;
 pub mod sitl;
 pub mod trim;
 
-pub use plant::{Plant, PlantError, PlantOptions, PlantState};
+pub use plant::{Floor, Plant, PlantError, PlantOptions, PlantState};
