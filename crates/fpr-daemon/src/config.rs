@@ -32,7 +32,7 @@
 //! quaternion_tolerance = 0.05
 //! mocap_max_age = 0.1
 //! max_ahead = 0.02
-//! imu_max_jump = 0.5
+//! imu_max_jump = 0.05
 //!
 //! [log]
 //! queue = 8192            # records; a full queue drops (and counts) records

@@ -5,6 +5,8 @@
 //! the motor commands; a mode machine with failsafes decides what the controller
 //! tracks. No control law lives here: it only wires `fpr-core` to shared memory.
 //!
+//! * [`daemon`] — the process: the iceoryx2 loop around [`flight::Flight`];
+//! * [`flight`] — sensor samples in, one tick, motor commands out (no I/O);
 //! * [`messages`] — every message type (shared with drivers, simulator and Python);
 //! * [`services`] — service names and how every process opens them;
 //! * [`mode`] — the mode machine and failsafes (pure);
@@ -19,6 +21,8 @@ pub use fpr_core as core;
 
 pub mod clock;
 pub mod config;
+pub mod daemon;
+pub mod flight;
 pub mod log;
 pub mod messages;
 pub mod mode;

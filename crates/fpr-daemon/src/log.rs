@@ -5,7 +5,7 @@
 //! preallocated) with `try_send`: it never blocks on the disk and never allocates; when
 //! the queue is full the record is dropped and counted ([`Log::dropped`]). The writer
 //! thread encodes the records as JSON (one channel per topic, JSON schema), writes them
-//! unchunked-by-time: every [`crate::config::LogConfig::flush_period`] it closes the
+//! in LZ4-compressed chunks: every [`crate::config::LogConfig::flush_period`] it closes the
 //! current chunk and flushes the file, so after a crash or a kill everything up to the
 //! last flush stays readable (read it with `mcap::MessageStream` and the
 //! `IgnoreEndMagic` option; a cleanly closed log also has its summary).
@@ -286,7 +286,7 @@ fn open(path: &Path) -> Result<(McapWriter, Vec<u16>), LogError> {
     let name = path.display().to_string();
     let f = File::create(path).map_err(|e| LogError::Create(name.clone(), e))?;
     let mut w = mcap::WriteOptions::new()
-        .compression(None)
+        .compression(Some(mcap::Compression::Lz4))
         .profile("")
         .create(BufWriter::new(f))
         .map_err(|e| LogError::Mcap(name.clone(), e))?;

@@ -8,9 +8,15 @@
 //! than [`Limits::mocap_max_age`] or ahead of the newest IMU sample by more than
 //! [`Limits::max_ahead`] is stale; an IMU sample jumping more than
 //! [`Limits::imu_max_jump`] ahead of the last one is stale (a bogus future stamp must
-//! not lock out the genuine stream).
+//! not lock out the genuine stream) — unless [`JUMP_CONFIRMATIONS`] consecutive samples
+//! confirm the jump (each newer than the previous rejected one, within `imu_max_jump`
+//! of it, with no accepted sample in between): the stream really moved on (a driver
+//! paused), and the confirming sample is accepted.
 
 use crate::messages::{ImuSample, MAX_DRONES, MocapPose, reject};
+
+/// Consecutive samples that confirm an IMU time jump (see the module documentation).
+pub const JUMP_CONFIRMATIONS: u32 = 5;
 
 /// Plausibility limits (defaults: the prototype's sensors, §4.1.2).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -28,7 +34,7 @@ pub struct Limits {
     pub mocap_max_age: f64,
     /// How far a pose may be ahead of the newest IMU sample, s (default 0.02).
     pub max_ahead: f64,
-    /// Largest forward jump between two IMU samples of one drone, s (default 0.5).
+    /// Largest forward jump between two IMU samples of one drone, s (default 0.05).
     pub imu_max_jump: f64,
 }
 
@@ -41,7 +47,7 @@ impl Default for Limits {
             quaternion_tolerance: 0.05,
             mocap_max_age: 0.1,
             max_ahead: 0.02,
-            imu_max_jump: 0.5,
+            imu_max_jump: 0.05,
         }
     }
 }
@@ -68,6 +74,7 @@ pub struct Validator {
     limits: Limits,
     n: usize,
     last: [Option<u64>; MAX_DRONES],
+    jump: [Option<(u64, u32)>; MAX_DRONES],
     /// Counters.
     pub counters: Counters,
 }
@@ -83,6 +90,7 @@ impl Validator {
             limits,
             n: n_drones.min(MAX_DRONES),
             last: [None; MAX_DRONES],
+            jump: [None; MAX_DRONES],
             counters: Counters::default(),
         }
     }
@@ -90,6 +98,7 @@ impl Validator {
     /// Forgets the timestamps (a driver re-attached with a new clock); keeps the counters.
     pub fn reset(&mut self) {
         self.last = [None; MAX_DRONES];
+        self.jump = [None; MAX_DRONES];
     }
 
     /// Last accepted timestamp of drone `i`, ns.
@@ -127,8 +136,22 @@ impl Validator {
             self.counters.rejected[reject::OUT_OF_RANGE] += 1;
             return Err(reject::OUT_OF_RANGE);
         }
-        let r = self.check_imu(i, s);
-        self.count(r, i, s.timestamp_ns)
+        let mut r = self.check_imu(i, s);
+        let ts = s.timestamp_ns;
+        if r == Err(reject::STALE) {
+            let max = ns(self.limits.imu_max_jump);
+            self.jump[i] = match self.jump[i] {
+                Some((j, n)) if ts > j && ts - j <= max => Some((ts, n + 1)),
+                _ => Some((ts, 1)),
+            };
+            if self.jump[i].is_some_and(|(_, n)| n > JUMP_CONFIRMATIONS) {
+                r = Ok(());
+            }
+        }
+        if r.is_ok() {
+            self.jump[i] = None;
+        }
+        self.count(r, i, ts)
     }
 
     fn check_imu(&self, i: usize, s: &ImuSample) -> Result<(), usize> {
@@ -227,6 +250,24 @@ mod tests {
         assert_eq!(v.counters.accepted, 4);
         assert_eq!(v.counters.rejected, [1, 2, 1, 1, 1]);
         assert_eq!(v.counters.rejected_total(), 6);
+    }
+
+    #[test]
+    fn a_confirmed_jump_is_accepted() {
+        let mut v = Validator::new(Limits::default(), 1);
+        v.imu(&imu(0, 10)).unwrap();
+        // The driver paused 0.2 s: the first samples after are refused, then the
+        // stream is believed.
+        for t in 210..210 + JUMP_CONFIRMATIONS as u64 {
+            assert_eq!(v.imu(&imu(0, t)), Err(reject::STALE));
+        }
+        assert_eq!(v.imu(&imu(0, 215)), Ok(()));
+        assert_eq!(v.imu(&imu(0, 216)), Ok(()));
+        // Forged future samples interleaved with the genuine stream never open the gate.
+        for k in 0..20 {
+            assert_eq!(v.imu(&imu(0, 900 + k)), Err(reject::STALE));
+            assert_eq!(v.imu(&imu(0, 217 + k)), Ok(()));
+        }
     }
 
     #[test]

@@ -14,13 +14,14 @@
 //! * **real time**: ticks on `CLOCK_MONOTONIC` every millisecond, waits at most 0.8 ms
 //!   for the answer; sensor timestamps are `CLOCK_MONOTONIC`.
 //!
-//! Ground: there is no floor in the plant; while the daemon is disarmed or armed (on
-//! the ground), the driver holds the plant at its pose (the initial one, then the
-//! touch-down pose). Tracking errors (true joint points against the daemon's reference,
+//! Ground: scenarios with a `[floor]` (the experiment replicas) stand on it and land on
+//! it; without a floor the driver holds the plant at its pose while the daemon is
+//! disarmed or armed (the initial pose, then the touch-down pose). Tracking errors (true joint points against the daemon's reference,
 //! while it tracks) are reported in the format of thesis T4.6.
 
 use crate::actuator::Actuators;
 use crate::scenario::Scenario;
+use crate::sensing::Sensing;
 use crate::sensors::{SensorParams, Sensors};
 use crate::sim::Simulation;
 use fpr_core::{Data, kinematics};
@@ -183,14 +184,20 @@ pub fn run(o: &SitlOptions) -> Result<SitlReport, Box<dyn std::error::Error>> {
     let n = model.n_drones();
     let seed = sim.scenario.seed;
     let mut actuators = Actuators::new(&plant, sim.scenario.actuators.clone(), dt, duration, &vec![[0.0; 4]; n]);
-    let mut sensors = Sensors::new(
-        n,
-        SensorParams {
+    // The scenario's sensor figures in experiment mode, the defaults otherwise.
+    let params = match sim.scenario.sensing {
+        Sensing::Experiment(f) => SensorParams {
+            imu: f.imu,
+            mocap: f.mocap,
+            seed,
+        },
+        _ => SensorParams {
             seed,
             ..Default::default()
         },
-        0.0,
-    )?;
+    };
+    let mut sensors = Sensors::new(n, params, 0.0)?;
+    let has_floor = sim.scenario.floor.is_some();
     let ipc = services::config(o.root.as_deref())?;
     let node = services::node(&ipc, &format!("{DRIVER_NODE_PREFIX}-sitl"))?;
     let imu_pub = services::publisher::<ImuSample>(&node, services::IMU)?;
@@ -231,7 +238,8 @@ pub fn run(o: &SitlOptions) -> Result<SitlReport, Box<dyn std::error::Error>> {
     let st0 = plant.state().clone();
     let zq = vec![0.0; st0.qd.len()];
     let ze = vec![0.0; st0.eta_dot.len()];
-    let mut pin: Option<Vec<f64>> = Some(st0.q.clone());
+    // Without a floor, the plant is held while the daemon is on the ground.
+    let mut pin: Option<Vec<f64>> = (!has_floor || o.hold_plant).then(|| st0.q.clone());
     let mut commands = vec![[0.0; 4]; n];
     let mut data = Data::new(&model);
     let mut rep = SitlReport {
@@ -326,7 +334,7 @@ pub fn run(o: &SitlOptions) -> Result<SitlReport, Box<dyn std::error::Error>> {
         }
         rep.last_failsafe = status.failsafe;
         let on_ground = matches!(mode, Mode::Disarmed | Mode::Armed);
-        if on_ground && pin.is_none() {
+        if on_ground && pin.is_none() && !has_floor {
             pin = Some(plant.state().q.clone());
         }
         if !on_ground {

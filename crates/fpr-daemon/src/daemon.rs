@@ -1,0 +1,395 @@
+//! The daemon process: the iceoryx2 I/O loop around [`Flight`] (the `fpr-daemon`
+//! binary calls [`run`]).
+//!
+//! Each tick: sleep until shortly before the nominal instant ([`Schedule`]), poll the
+//! IMU service until every drone's sample is in (or the deadline passes), drain motion
+//! capture, requests and setpoints, [`Flight::tick`], publish the motor commands, then
+//! the status; hand every record to the log thread. A monitor thread lists the
+//! iceoryx2 nodes every 100 ms: a dead driver node is a lost driver (and its stale
+//! resources are removed). SIGINT/SIGTERM: the flight lands, disarms, the log is
+//! flushed and closed, exit status 0.
+
+use crate::clock::{monotonic_ns, sleep_until};
+use crate::config::DaemonConfig;
+use crate::flight::{Flight, N};
+use crate::log::{Estimate, Log, ModeChange, Record};
+use crate::messages::{MotorCommand, Request};
+use crate::mode::Mode;
+use crate::schedule::{Schedule, Trigger};
+use crate::services::{self, DaemonPorts, recv, send};
+use fpr_core::parse;
+use iceoryx2_bb_posix::signal::SignalHandler;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::Duration;
+
+/// Command-line options of the daemon.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Options {
+    /// Robot file.
+    pub robot: PathBuf,
+    /// Configuration file.
+    pub config: Option<PathBuf>,
+    /// Trajectory file (overrides `flight.trajectory`).
+    pub trajectory: Option<PathBuf>,
+    /// iceoryx2 root path.
+    pub root: Option<String>,
+    /// MCAP log file.
+    pub log: Option<PathBuf>,
+    /// Lock-step (overrides `loop.lockstep`; the driver timeout becomes at least 3 s of
+    /// wall clock — a dead driver is still detected within 0.1 s by its node).
+    pub lockstep: bool,
+    /// Arm and take off by itself (once) when the estimator is ready.
+    pub auto: bool,
+    /// Exit once disarmed after a flight.
+    pub exit_when_landed: bool,
+    /// Print nothing but errors.
+    pub quiet: bool,
+}
+
+/// Usage text.
+pub const USAGE: &str = "usage: fpr-daemon --robot ROBOT.toml [--config DAEMON.toml] [--trajectory T.toml] \
+[--root IOX2_ROOT] [--log out.mcap] [--lockstep] [--auto] [--exit-when-landed] [--quiet]";
+
+impl Options {
+    /// Parses the arguments (without the program name).
+    pub fn parse(args: &[String]) -> Result<Self, String> {
+        let mut o = Self::default();
+        let mut robot = None;
+        let mut it = args.iter();
+        while let Some(a) = it.next() {
+            let mut val = |name: &str| {
+                it.next()
+                    .cloned()
+                    .ok_or_else(|| format!("{name} needs a value\n{USAGE}"))
+            };
+            match a.as_str() {
+                "--robot" => robot = Some(PathBuf::from(val("--robot")?)),
+                "--config" => o.config = Some(PathBuf::from(val("--config")?)),
+                "--trajectory" => o.trajectory = Some(PathBuf::from(val("--trajectory")?)),
+                "--root" => o.root = Some(val("--root")?),
+                "--log" => o.log = Some(PathBuf::from(val("--log")?)),
+                "--lockstep" => o.lockstep = true,
+                "--auto" => o.auto = true,
+                "--exit-when-landed" => o.exit_when_landed = true,
+                "--quiet" => o.quiet = true,
+                "-h" | "--help" => return Err(USAGE.into()),
+                x => return Err(format!("unknown argument `{x}`\n{USAGE}")),
+            }
+        }
+        o.robot = robot.ok_or_else(|| format!("--robot is required\n{USAGE}"))?;
+        Ok(o)
+    }
+}
+
+/// What a run did.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RunSummary {
+    /// Ticks run.
+    pub ticks: u64,
+    /// Overruns.
+    pub overruns: u64,
+    /// Log records written and dropped.
+    pub log_written: u64,
+    /// Log records dropped.
+    pub log_dropped: u64,
+}
+
+/// Builds the flight core from the options.
+pub fn setup(o: &Options) -> Result<(Flight, DaemonConfig), Box<dyn std::error::Error>> {
+    let mut cfg = match &o.config {
+        Some(p) => DaemonConfig::load(p)?,
+        None => DaemonConfig::default(),
+    };
+    if o.lockstep {
+        cfg.schedule.lockstep = true;
+    }
+    if cfg.schedule.lockstep {
+        cfg.failsafe.driver_timeout = cfg.failsafe.driver_timeout.max(3.0);
+    }
+    if let Some(t) = &o.trajectory {
+        cfg.flight.trajectory = Some(t.clone());
+    }
+    let (model, file) = parse::load(&o.robot)?;
+    let name = o.robot.display().to_string();
+    let params = parse::two_drone_params(&file, &model, cfg.schedule.period, &name)?;
+    let trajectory = match &cfg.flight.trajectory {
+        Some(p) => {
+            let t = parse::load_trajectory(p)?;
+            let want = ["y1", "z1", "y2", "z2"];
+            if t.coordinates.iter().map(String::as_str).ne(want) {
+                return Err(format!(
+                    "{}: field `coordinates` = {:?}: the daemon needs q_x = {want:?}",
+                    p.display(),
+                    t.coordinates
+                )
+                .into());
+            }
+            Some(t.trajectory)
+        }
+        None => None,
+    };
+    Ok((Flight::new(model, params, trajectory, cfg.clone())?, cfg))
+}
+
+fn ns(s: f64) -> u64 {
+    (s * 1e9) as u64
+}
+
+/// Runs the daemon until SIGINT/SIGTERM (or, with `--auto`, the end of the flight).
+pub fn run(o: &Options) -> Result<RunSummary, Box<dyn std::error::Error>> {
+    let (mut flight, cfg) = setup(o)?;
+    // Install the SIGINT/SIGTERM handlers now (they only set a flag).
+    let _ = SignalHandler::termination_requested();
+    let ipc = services::config(o.root.as_deref())?;
+    let ports = DaemonPorts::open(&ipc)?;
+    let log = match &o.log {
+        Some(p) => Some(Log::start(p, cfg.log.queue, cfg.log.flush_period)?),
+        None => None,
+    };
+    // Dead-node monitor.
+    let stop = Arc::new(AtomicBool::new(false));
+    let dead = Arc::new(AtomicU64::new(0));
+    let monitor = {
+        let (stop, dead, ipc) = (stop.clone(), dead.clone(), ipc.clone());
+        std::thread::Builder::new().name("fpr-monitor".into()).spawn(move || {
+            while !stop.load(Ordering::Relaxed) {
+                let s = services::scan_drivers(&ipc);
+                if s.dead > 0 {
+                    dead.fetch_add(s.dead as u64, Ordering::Relaxed);
+                }
+                std::thread::sleep(Duration::from_millis(100));
+            }
+        })?
+    };
+    if !o.quiet {
+        eprintln!(
+            "fpr-daemon: robot {}, {} Hz, {}, iceoryx2 root {}",
+            flight.model().name,
+            (1.0 / cfg.schedule.period).round(),
+            if cfg.schedule.lockstep {
+                "lock-step"
+            } else {
+                "real time"
+            },
+            o.root.as_deref().unwrap_or("(default)")
+        );
+    }
+    let lockstep = cfg.schedule.lockstep;
+    let period = ns(cfg.schedule.period);
+    // Lock-step waits for the driver up to its timeout; once it is lost, ticks run on the
+    // deadlines of the real-time schedule.
+    let wait_driver = if lockstep {
+        ns(cfg.failsafe.driver_timeout)
+    } else {
+        ns(cfg.schedule.grace)
+    };
+    let mut sched = Schedule::new(period, wait_driver, ns(cfg.schedule.wake_margin), monotonic_ns());
+    let mut lost_sched = Schedule::new(
+        period,
+        ns(cfg.schedule.grace),
+        ns(cfg.schedule.wake_margin),
+        monotonic_ns(),
+    );
+    let mut driver_lost = false;
+    let driver_timeout = ns(cfg.failsafe.driver_timeout);
+    let mut last_imu_wall: Option<u64> = None;
+    let mut dead_seen = 0u64;
+    let mut lost_by_monitor = false;
+    let mut shutdown = false;
+    let mut loop_max = 0u64;
+    let mut auto_ready_since: Option<f64> = None;
+    let mut auto_flown = false;
+    let mut flown = false;
+    let lg = |t: u64, r: Record| {
+        if let Some(l) = &log {
+            l.log(t, r);
+        }
+    };
+    loop {
+        let paced = !lockstep || driver_lost;
+        let sch = if lockstep && driver_lost {
+            &mut lost_sched
+        } else {
+            &mut sched
+        };
+        if paced {
+            sleep_until(sch.wake_at());
+        }
+        let mut first = true;
+        let trigger = loop {
+            while let Some(s) = recv(&ports.imu) {
+                let ok = flight.on_imu(&s);
+                let t = monotonic_ns();
+                if ok {
+                    last_imu_wall = Some(t);
+                    lost_by_monitor = false;
+                }
+                lg(t, Record::Imu(s, ok));
+            }
+            if flight.imu_complete() {
+                break Trigger::Sensor { early: first };
+            }
+            // A driver node found dead ends the wait at once (lock-step waits long).
+            if monotonic_ns() >= sch.deadline() || dead.load(Ordering::Relaxed) != dead_seen {
+                break Trigger::Deadline;
+            }
+            first = false;
+            if !paced {
+                std::thread::yield_now();
+            } else {
+                std::hint::spin_loop();
+            }
+        };
+        let start = monotonic_ns();
+        while let Some(m) = recv(&ports.mocap) {
+            let ok = flight.on_mocap(&m);
+            lg(start, Record::Mocap(m, ok));
+        }
+        while let Some(r) = recv(&ports.request) {
+            let ok = flight.on_request(&r);
+            lg(start, Record::Request(r, ok));
+        }
+        while let Some(s) = recv(&ports.setpoint) {
+            let ok = flight.on_setpoint(&s);
+            lg(start, Record::Setpoint(s, ok));
+        }
+        if o.auto {
+            let now = flight.time();
+            match flight.mode() {
+                Mode::Disarmed if !auto_flown => {
+                    if flight.status.estimator & 0b111 == 0b111 {
+                        let since = *auto_ready_since.get_or_insert(now);
+                        if now - since >= 1.0 {
+                            flight.on_request(&crate::messages::ModeRequest {
+                                request: Request::Arm as u32,
+                                ..Default::default()
+                            });
+                        }
+                    } else {
+                        auto_ready_since = None;
+                    }
+                }
+                Mode::Armed if !auto_flown && now - auto_ready_since.unwrap_or(now) >= 1.5 => {
+                    auto_flown = true;
+                    flight.on_request(&crate::messages::ModeRequest {
+                        request: Request::TakeOff as u32,
+                        ..Default::default()
+                    });
+                }
+                _ => {}
+            }
+        }
+        if o.exit_when_landed && flight.mode() == Mode::Disarmed && flown {
+            shutdown = true;
+        }
+        let d = dead.load(Ordering::Relaxed);
+        if d != dead_seen {
+            dead_seen = d;
+            lost_by_monitor = true;
+        }
+        driver_lost = lost_by_monitor || last_imu_wall.is_some_and(|t| start.saturating_sub(t) > driver_timeout);
+        shutdown |= SignalHandler::termination_requested();
+        flight.tick(driver_lost, shutdown);
+        flown |= flight.mode().flying();
+        let (sample_seq, sample_ts) = flight.imu_latest().unwrap_or((0, 0));
+        let mode = flight.mode() as u32;
+        let tick = flight.status.seq;
+        for i in 0..N {
+            let c = MotorCommand {
+                timestamp_ns: monotonic_ns(),
+                seq: tick,
+                sample_seq,
+                sample_timestamp_ns: sample_ts,
+                drone: i as u32,
+                mode,
+                rotor_rad_s: flight.commands()[i],
+            };
+            let _ = send(&ports.command, c);
+            lg(c.timestamp_ns, Record::Command(c));
+        }
+        let end = monotonic_ns();
+        sch.complete(trigger, start, end);
+        let overruns = sched.overruns + lost_sched.overruns;
+        let dt_loop = end - start;
+        loop_max = loop_max.max(dt_loop);
+        {
+            let s = &mut flight.status;
+            s.timestamp_ns = end;
+            s.loop_last_ns = dt_loop;
+            s.loop_max_ns = loop_max;
+            s.overruns = overruns;
+            s.log_dropped = log.as_ref().map_or(0, |l| l.dropped());
+        }
+        let status = flight.status;
+        let _ = send(&ports.status, status);
+        for c in flight.changes().iter() {
+            lg(
+                end,
+                Record::Mode(ModeChange {
+                    time_s: flight.time(),
+                    from: c.from,
+                    to: c.to,
+                    failsafe: c.failsafe,
+                }),
+            );
+            if !o.quiet {
+                eprintln!(
+                    "fpr-daemon: t = {:.3} s: {} → {} (failsafe {:#x})",
+                    flight.time(),
+                    c.from,
+                    c.to,
+                    c.failsafe
+                );
+            }
+        }
+        flight.clear_changes();
+        if log.is_some() {
+            let (q, qd) = flight.q();
+            let mut e = Estimate {
+                time_s: flight.time(),
+                n: q.len(),
+                q_x: flight.q_x(),
+                reference_q_x: flight.reference().q,
+                ..Default::default()
+            };
+            e.q[..q.len()].copy_from_slice(q);
+            e.qd[..qd.len()].copy_from_slice(qd);
+            lg(end, Record::Estimate(e));
+            if tick.is_multiple_of(10) {
+                lg(end, Record::Status(status));
+            }
+        }
+        if flight.exit_requested() {
+            lg(end, Record::Status(status));
+            break;
+        }
+    }
+    stop.store(true, Ordering::Relaxed);
+    let _ = monitor.join();
+    let mut summary = RunSummary {
+        ticks: flight.status.seq,
+        overruns: sched.overruns + lost_sched.overruns,
+        ..Default::default()
+    };
+    if let Some(l) = log {
+        let s = l.finish()?;
+        summary.log_written = s.written;
+        summary.log_dropped = s.dropped;
+    }
+    if !o.quiet {
+        let st = &flight.status;
+        eprintln!(
+            "fpr-daemon: exit after {} ticks, {} overruns, loop max {:.1} µs, IMU rejected {:?}, mocap rejected {:?}, log {} written / {} dropped",
+            summary.ticks,
+            summary.overruns,
+            loop_max as f64 * 1e-3,
+            st.rejected_imu,
+            st.rejected_mocap,
+            summary.log_written,
+            summary.log_dropped
+        );
+    }
+    Ok(summary)
+}

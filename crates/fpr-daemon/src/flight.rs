@@ -1,0 +1,651 @@
+//! The flight core: sensor samples in, one tick, motor commands out — everything the
+//! daemon does between reading and writing shared memory, without I/O (so that it can
+//! be driven by the iceoryx2 loop of the `fpr-daemon` binary, or by tests directly).
+//!
+//! Per accepted IMU sample, the drone's EKF predicts over the time since its previous
+//! sample; per accepted motion-capture pose, it corrects (latency compensated by the
+//! filter's history). A [`Flight::tick`] then updates the robot coordinates `(q, q̇)`
+//! ([`ExperimentEstimator`]), runs the mode machine, builds the reference of the mode
+//! and runs the two-drone controller of `fpr-core` (no control law here), clamping
+//! every command to the rotor limits. Nothing allocates after [`Flight::new`].
+//!
+//! Time: the daemon time is `tick × period`; sensor time is the IMU clock
+//! (seconds since the first IMU sample after start or re-attachment), the estimator's
+//! clock.
+
+use crate::config::DaemonConfig;
+use crate::messages::{
+    self, DaemonStatus, ImuSample, MAX_DRONES, MocapPose, ModeRequest, Request, Setpoint, SetpointKind,
+};
+use crate::mode::{Mode, ModeMachine, ModeParams, Observations, Transition};
+use crate::reference::{Ramp, RefPoint};
+use crate::validate::Validator;
+use fpr_core::control::rotor_command::RotorCommand;
+use fpr_core::control::trajectory::Trajectory;
+use fpr_core::control::two_drone::{self, TwoDroneParams, TwoDroneSetpoint, TwoDroneState};
+use fpr_core::estimation::experiment::{ExperimentEstimator, HealthLimits};
+use fpr_core::estimation::{self as est, EkfParams};
+use fpr_core::two_drone::AssemblyMode;
+use fpr_core::{Data, Model, kinematics};
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use std::fmt;
+
+/// Number of drones of the two-drone robot.
+pub const N: usize = 2;
+
+/// Why the flight core could not be set up.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FlightError(pub String);
+
+impl fmt::Display for FlightError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for FlightError {}
+
+/// Mode changes of one tick (requests and automatic), at most a few.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Changes {
+    items: [Option<Transition>; 4],
+    n: usize,
+}
+
+impl Changes {
+    fn push(&mut self, t: Transition) {
+        if self.n < self.items.len() {
+            self.items[self.n] = Some(t);
+            self.n += 1;
+        }
+    }
+    /// The changes, in order.
+    pub fn iter(&self) -> impl Iterator<Item = Transition> + '_ {
+        self.items[..self.n].iter().flatten().copied()
+    }
+}
+
+/// The flight core (see the [module documentation](self)).
+pub struct Flight {
+    model: Model,
+    params: TwoDroneParams,
+    ctrl: TwoDroneState,
+    est: ExperimentEstimator,
+    machine: ModeMachine,
+    /// IMU validation and counters.
+    pub imu_check: Validator,
+    /// Motion-capture validation and counters.
+    pub mocap_check: Validator,
+    cfg: DaemonConfig,
+    trajectory: Option<Trajectory>,
+    traj_buf: [[f64; 6]; 4],
+    dt: f64,
+    tick: u64,
+    data: Data,
+    epoch_ns: Option<u64>,
+    imu_prev_ns: [Option<u64>; N],
+    imu_new: [bool; N],
+    imu_latest: Option<(u64, u64)>,
+    ramp: Option<Ramp>,
+    hold: RefPoint,
+    track_t0: f64,
+    stream: Option<(RefPoint, f64)>,
+    use_stream: bool,
+    stream_seq: Option<u64>,
+    ground_z: [f64; 2],
+    reference: RefPoint,
+    reference_time: f64,
+    q_x: [f64; 4],
+    q_ok: bool,
+    q: [f64; 12],
+    qd: [f64; 12],
+    commands: [[f64; 4]; N],
+    limits: [(f64, f64); N],
+    idle: [[f64; 4]; N],
+    driver_lost: bool,
+    obs: Observations,
+    changes: Changes,
+    /// The status of the last tick.
+    pub status: DaemonStatus,
+}
+
+impl fmt::Debug for Flight {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Flight")
+            .field("tick", &self.tick)
+            .field("mode", &self.machine.mode())
+            .finish_non_exhaustive()
+    }
+}
+
+fn quat_rotation(q: &[f64; 4]) -> nalgebra::Matrix3<f64> {
+    UnitQuaternion::from_quaternion(Quaternion::new(q[3], q[0], q[1], q[2]))
+        .to_rotation_matrix()
+        .into_inner()
+}
+
+impl Flight {
+    /// The flight core for the two-drone robot `model` with controller `params`,
+    /// optional `trajectory` (over `q_x`) and configuration `cfg`. Allocates everything.
+    pub fn new(
+        model: Model,
+        params: TwoDroneParams,
+        trajectory: Option<Trajectory>,
+        cfg: DaemonConfig,
+    ) -> Result<Self, FlightError> {
+        if model.n_drones() != N {
+            return Err(FlightError(format!(
+                "robot {}: {} drones, the daemon flies two-drone robots",
+                model.name,
+                model.n_drones()
+            )));
+        }
+        if model.nq() > 12 {
+            return Err(FlightError(format!("robot {}: n_q = {} > 12", model.name, model.nq())));
+        }
+        if let Some(t) = &trajectory
+            && t.dim() != 4
+        {
+            return Err(FlightError(format!(
+                "trajectory: {} coordinates, the daemon needs q_x = [y1 z1 y2 z2]",
+                t.dim()
+            )));
+        }
+        let mode = if cfg.flight.assembly == "high" {
+            AssemblyMode::Negative
+        } else {
+            AssemblyMode::Positive
+        };
+        // The EKF figures of the experiment set-up (EkfParams::default: §4.1.2's sensors).
+        let ekf = EkfParams {
+            gravity: model.gravity,
+            ..EkfParams::default()
+        };
+        let mut estimator =
+            ExperimentEstimator::new(&model, mode, ekf, 0.0).map_err(|e| FlightError(format!("estimator: {e}")))?;
+        estimator
+            .set_limits(HealthLimits {
+                mocap_timeout: cfg.failsafe.mocap_timeout,
+                ..HealthLimits::default()
+            })
+            .map_err(|e| FlightError(format!("estimator: {e}")))?;
+        let limits: [(f64, f64); N] = core::array::from_fn(|i| {
+            let r = &model.drones[i].rotors.params;
+            (r.speed_min, r.speed_max)
+        });
+        let idle = core::array::from_fn(|i| RotorCommand::idle(&model.drones[i].rotors).omega);
+        let l = cfg.limits.limits();
+        Ok(Self {
+            ctrl: TwoDroneState::new(&model),
+            data: Data::new(&model),
+            est: estimator,
+            machine: ModeMachine::new(ModeParams {
+                hold_time: cfg.failsafe.hold_time,
+            }),
+            imu_check: Validator::new(l, N),
+            mocap_check: Validator::new(l, N),
+            dt: cfg.schedule.period,
+            trajectory,
+            traj_buf: [[0.0; 6]; 4],
+            tick: 0,
+            epoch_ns: None,
+            imu_prev_ns: [None; N],
+            imu_new: [false; N],
+            imu_latest: None,
+            ramp: None,
+            hold: RefPoint::default(),
+            track_t0: 0.0,
+            stream: None,
+            use_stream: false,
+            stream_seq: None,
+            ground_z: [0.0; 2],
+            reference: RefPoint::default(),
+            reference_time: 0.0,
+            q_x: [f64::NAN; 4],
+            q_ok: false,
+            q: [0.0; 12],
+            qd: [0.0; 12],
+            commands: [[0.0; 4]; N],
+            limits,
+            idle,
+            driver_lost: false,
+            obs: Observations::default(),
+            changes: Changes::default(),
+            status: DaemonStatus::default(),
+            model,
+            params,
+            cfg,
+        })
+    }
+
+    /// The robot model.
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    /// Current mode.
+    pub fn mode(&self) -> Mode {
+        self.machine.mode()
+    }
+
+    /// Whether the daemon should exit (shutdown requested and disarmed).
+    pub fn exit_requested(&self) -> bool {
+        self.machine.exit_requested()
+    }
+
+    /// Daemon time, s.
+    pub fn time(&self) -> f64 {
+        self.tick as f64 * self.dt
+    }
+
+    /// Rotor commands of the last tick, rad/s.
+    pub fn commands(&self) -> &[[f64; 4]; N] {
+        &self.commands
+    }
+
+    /// `(seq, timestamp_ns)` of the newest accepted IMU sample.
+    pub fn imu_latest(&self) -> Option<(u64, u64)> {
+        self.imu_latest
+    }
+
+    /// The estimator.
+    pub fn estimator(&self) -> &ExperimentEstimator {
+        &self.est
+    }
+
+    /// Estimated `q`, `q̇` of the last tick (model order).
+    pub fn q(&self) -> (&[f64], &[f64]) {
+        let n = self.model.nq();
+        (&self.q[..n], &self.qd[..n])
+    }
+
+    /// Reference of the last tick.
+    pub fn reference(&self) -> &RefPoint {
+        &self.reference
+    }
+
+    /// Estimated `q_x` of the last tick (NaN before the estimator is ready).
+    pub fn q_x(&self) -> [f64; 4] {
+        self.q_x
+    }
+
+    /// Mode changes since the last [`Flight::clear_changes`] (requests and ticks).
+    pub fn changes(&self) -> &Changes {
+        &self.changes
+    }
+
+    /// Forgets the mode changes (once they are logged).
+    pub fn clear_changes(&mut self) {
+        self.changes = Changes::default();
+    }
+
+    /// Whether every drone has an IMU sample newer than the last tick.
+    pub fn imu_complete(&self) -> bool {
+        self.imu_new.iter().all(|&b| b)
+    }
+
+    /// Forgets the sensor clock (a driver came back, maybe with a new clock): timestamps,
+    /// estimator state. The next IMU sample starts the new clock.
+    pub fn reattach(&mut self) {
+        self.imu_check.reset();
+        self.mocap_check.reset();
+        self.epoch_ns = None;
+        self.imu_prev_ns = [None; N];
+        self.imu_new = [false; N];
+        self.imu_latest = None;
+        self.est.reset(0.0);
+        self.status.driver_reattached += 1;
+        self.driver_lost = false;
+    }
+
+    fn sensor_time(&self, ts: u64) -> f64 {
+        match self.epoch_ns {
+            Some(e) if ts >= e => (ts - e) as f64 * 1e-9,
+            Some(e) => -((e - ts) as f64 * 1e-9),
+            None => 0.0,
+        }
+    }
+
+    /// An IMU sample: validated, then the drone's filter predicts. Returns whether it was
+    /// accepted.
+    pub fn on_imu(&mut self, s: &ImuSample) -> bool {
+        if self.driver_lost {
+            self.reattach();
+        }
+        if self.imu_check.imu(s).is_err() {
+            return false;
+        }
+        let i = s.drone as usize;
+        let epoch = *self.epoch_ns.get_or_insert(s.timestamp_ns);
+        let prev = self.imu_prev_ns[i].unwrap_or(epoch);
+        self.imu_prev_ns[i] = Some(s.timestamp_ns);
+        if s.timestamp_ns > prev {
+            let dt = (s.timestamp_ns - prev) as f64 * 1e-9;
+            let sample = est::ImuSample {
+                gyro: Vector3::from(s.gyro_rad_s),
+                accel: Vector3::from(s.accel_m_s2),
+            };
+            self.est.predict(i, &sample, dt);
+        }
+        self.imu_new[i] = true;
+        if self.imu_latest.is_none_or(|(_, t)| s.timestamp_ns > t) {
+            self.imu_latest = Some((s.seq, s.timestamp_ns));
+        }
+        true
+    }
+
+    /// A motion-capture pose: validated (against the IMU clock), then the drone's filter
+    /// corrects at the pose's time. Returns whether it was accepted.
+    pub fn on_mocap(&mut self, m: &MocapPose) -> bool {
+        let Some((_, now)) = self.imu_latest else {
+            // No sensor clock yet: nothing to place the pose on.
+            self.mocap_check.counters.rejected[messages::reject::STALE] += 1;
+            return false;
+        };
+        if self.mocap_check.mocap(m, Some(now)).is_err() {
+            return false;
+        }
+        let pose = est::PoseMeasurement {
+            time: self.sensor_time(m.timestamp_ns),
+            position: Vector3::from(m.position_m),
+            rotation: quat_rotation(&m.orientation_xyzw),
+        };
+        if !self.est.correct(m.body as usize, &pose) {
+            self.status.estimator_rejections += 1;
+        }
+        true
+    }
+
+    /// A pilot's request (applied at once). Returns whether it was accepted.
+    pub fn on_request(&mut self, r: &ModeRequest) -> bool {
+        let Some(req) = Request::from_u32(r.request) else {
+            self.status.rejected_requests += 1;
+            return false;
+        };
+        let now = self.time();
+        match self.machine.request(req, now, &self.obs) {
+            Ok(Some(t)) => {
+                self.enter(t, now);
+                self.changes.push(t);
+                true
+            }
+            Ok(None) => true,
+            Err(_) => {
+                self.status.rejected_requests += 1;
+                false
+            }
+        }
+    }
+
+    /// A setpoint or trajectory selection. Returns whether it was accepted.
+    pub fn on_setpoint(&mut self, s: &Setpoint) -> bool {
+        let fresh = self.stream_seq.is_none_or(|q| s.seq > q);
+        let ok = match SetpointKind::from_u32(s.kind) {
+            _ if !fresh => false,
+            Some(SetpointKind::Stream) => {
+                let vals = s.q_x_m.iter().chain(&s.qd_x_m_s).chain(&s.qdd_x_m_s2);
+                if vals.clone().all(|v| v.is_finite())
+                    && s.q_x_m.iter().all(|v| v.abs() < self.cfg.failsafe.max_distance)
+                {
+                    self.stream = Some((
+                        RefPoint {
+                            q: s.q_x_m,
+                            qd: s.qd_x_m_s,
+                            qdd: s.qdd_x_m_s2,
+                        },
+                        self.time(),
+                    ));
+                    self.use_stream = true;
+                    true
+                } else {
+                    false
+                }
+            }
+            // Selecting the trajectory is allowed before tracking starts.
+            Some(SetpointKind::Trajectory)
+                if self.trajectory.is_some() && matches!(self.mode(), Mode::Disarmed | Mode::Armed | Mode::TakeOff) =>
+            {
+                self.use_stream = false;
+                self.stream = None;
+                true
+            }
+            Some(SetpointKind::Trajectory) => false,
+            None => false,
+        };
+        if ok {
+            self.stream_seq = Some(s.seq);
+        } else {
+            self.status.rejected_requests += 1;
+        }
+        ok
+    }
+
+    fn traj_point(&mut self, t: f64) -> Option<RefPoint> {
+        let tr = self.trajectory.as_ref()?;
+        tr.eval(t, &mut self.traj_buf);
+        let mut p = RefPoint::default();
+        for k in 0..4 {
+            p.q[k] = self.traj_buf[k][0];
+            p.qd[k] = self.traj_buf[k][1];
+            p.qdd[k] = self.traj_buf[k][2];
+        }
+        Some(p)
+    }
+
+    fn start_target(&mut self) -> [f64; 4] {
+        if self.use_stream
+            && let Some((p, _)) = self.stream
+        {
+            return p.q;
+        }
+        if let Some(p) = self.traj_point(0.0) {
+            return p.q;
+        }
+        let mut t = self.q_x;
+        t[1] += 0.5;
+        t[3] += 0.5;
+        t
+    }
+
+    /// Sets up the reference of a mode being entered at `now`.
+    fn enter(&mut self, t: Transition, now: f64) {
+        let f = &self.cfg.flight;
+        match t.to {
+            Mode::TakeOff => {
+                let from = self.q_x;
+                self.ground_z = [f.ground_z.unwrap_or(from[1]), f.ground_z.unwrap_or(from[3])];
+                let (speed, min) = (f.takeoff_speed, f.takeoff_min_time);
+                let to = self.start_target();
+                self.ramp = Some(Ramp::new(from, to, now, speed, min));
+                self.ctrl.reset();
+            }
+            Mode::Tracking => {
+                if t.from == Mode::TakeOff {
+                    self.track_t0 = now;
+                }
+            }
+            Mode::Hold => {
+                self.hold = RefPoint::still(self.reference.q);
+            }
+            Mode::Landing => {
+                let from = self.reference.q;
+                let to = [from[0], self.ground_z[0], from[2], self.ground_z[1]];
+                self.ramp = Some(Ramp::new(from, to, now, f.landing_speed, f.landing_min_time));
+            }
+            Mode::Disarmed | Mode::Armed => {
+                self.ramp = None;
+            }
+        }
+    }
+
+    fn joint_points(&mut self) -> Option<[f64; 4]> {
+        let n = self.model.nq();
+        kinematics::forward_kinematics(&self.model, &mut self.data, &self.q[..n]).ok()?;
+        let mut out = [0.0; 4];
+        for i in 0..N {
+            let d = &self.model.drones[i];
+            let o = kinematics::body_point(&self.data, d.joint_body, &d.joint_point);
+            out[2 * i] = o[1];
+            out[2 * i + 1] = o[2];
+        }
+        out.iter().all(|v| v.is_finite()).then_some(out)
+    }
+
+    /// One tick. `driver_lost`: the driver is gone (node dead or no IMU within the
+    /// timeout); `shutdown`: SIGINT/SIGTERM received. Commands in [`Flight::commands`],
+    /// status in [`Flight::status`], mode changes in [`Flight::changes`].
+    pub fn tick(&mut self, driver_lost: bool, shutdown: bool) {
+        self.tick += 1;
+        let now = self.time();
+        if driver_lost && !self.driver_lost {
+            // Samples from before the loss must not block the returning driver.
+            self.imu_check.reset();
+            self.mocap_check.reset();
+        }
+        self.driver_lost = driver_lost;
+        let had_imu = self.imu_complete();
+        self.imu_new = [false; N];
+        if !had_imu {
+            self.status.imu_missed_ticks += 1;
+        }
+        // Estimate.
+        let n = self.model.nq();
+        let initialized = (0..N).all(|i| self.est.ekf(i).status().initialized);
+        self.q_ok = false;
+        if initialized && let Ok((q, qd)) = self.est.update(&self.model) {
+            self.q[..n].copy_from_slice(q);
+            self.qd[..n].copy_from_slice(qd);
+            self.q_ok = true;
+        }
+        let h = *self.est.health();
+        let mut diverged = initialized && (h.diverged || h.geometry_failed || !self.q_ok);
+        if self.q_ok {
+            let far = (0..N).any(|i| {
+                let e = self.est.ekf(i);
+                e.position().norm() > self.cfg.failsafe.max_distance
+                    || e.velocity().norm() > self.cfg.failsafe.max_speed
+            });
+            diverged |= far || self.q[..n].iter().chain(&self.qd[..n]).any(|v| !v.is_finite());
+            match self.joint_points() {
+                Some(qx) => self.q_x = qx,
+                None => diverged = true,
+            }
+        }
+        let ramp_end = self.ramp.map(|r| r.end());
+        self.obs = Observations {
+            estimator_ready: initialized && self.q_ok && h.ok(),
+            estimator_diverged: diverged,
+            mocap_stale: !initialized || h.stale,
+            driver_lost,
+            shutdown,
+            setpoint_lost: self.use_stream
+                && self
+                    .stream
+                    .is_none_or(|(_, t)| now - t > self.cfg.failsafe.setpoint_timeout),
+            takeoff_done: self.mode() == Mode::TakeOff && ramp_end.is_some_and(|e| now >= e),
+            trajectory_done: self.mode() == Mode::Tracking
+                && !self.use_stream
+                && self
+                    .trajectory
+                    .as_ref()
+                    .is_some_and(|t| now - self.track_t0 >= t.span().1),
+            landing_done: self.mode() == Mode::Landing
+                && ramp_end.is_some_and(|e| now >= e + self.cfg.flight.touchdown_time),
+        };
+        if let Some(t) = self.machine.update(now, &self.obs) {
+            self.enter(t, now);
+            self.changes.push(t);
+        }
+        // Reference of the mode.
+        let mode = self.mode();
+        self.reference = match mode {
+            Mode::TakeOff | Mode::Landing => {
+                self.reference_time = now - self.machine.entered();
+                self.ramp.map(|r| r.eval(now)).unwrap_or(self.reference)
+            }
+            Mode::Tracking => {
+                if self.use_stream {
+                    self.reference_time = now - self.track_t0;
+                    self.stream.map(|(p, _)| p).unwrap_or(self.hold)
+                } else {
+                    let t = now - self.track_t0;
+                    self.reference_time = t;
+                    match self.traj_point(t) {
+                        Some(p) => p,
+                        None => RefPoint::still(self.ramp.map(|r| r.target()).unwrap_or(self.reference.q)),
+                    }
+                }
+            }
+            Mode::Hold => self.hold,
+            Mode::Disarmed | Mode::Armed => {
+                self.reference_time = 0.0;
+                RefPoint::still(self.q_x)
+            }
+        };
+        // Control.
+        let mut flags = 0u32;
+        match mode {
+            Mode::Disarmed => self.commands = [[0.0; 4]; N],
+            Mode::Armed => self.commands = self.idle,
+            _ => {
+                let sp = TwoDroneSetpoint {
+                    q: self.reference.q,
+                    qd: self.reference.qd,
+                    qdd: self.reference.qdd,
+                    ..Default::default()
+                };
+                let fl = two_drone::step(
+                    &self.params,
+                    &self.model,
+                    &mut self.ctrl,
+                    &sp,
+                    &self.q[..n],
+                    &self.qd[..n],
+                    self.dt,
+                );
+                for (bit, b) in [
+                    fl.invalid_input,
+                    fl.setpoint_clamped,
+                    fl.vertical_thrust_clamped,
+                    fl.rotor_saturated,
+                    fl.near_singular,
+                ]
+                .into_iter()
+                .enumerate()
+                {
+                    if b {
+                        flags |= 1 << bit;
+                    }
+                }
+                for i in 0..N {
+                    let (lo, hi) = self.limits[i];
+                    for j in 0..4 {
+                        let w = self.ctrl.status.rotors[i].omega[j];
+                        self.commands[i][j] = if w.is_finite() { w.clamp(lo, hi) } else { lo };
+                    }
+                }
+            }
+        }
+        // Status.
+        let s = &mut self.status;
+        s.seq = self.tick;
+        s.time_s = now;
+        s.mode = mode as u32;
+        s.failsafe = self.machine.failsafe();
+        s.estimator = u32::from(initialized)
+            | (u32::from(self.q_ok) << 1)
+            | (u32::from(!self.obs.mocap_stale) << 2)
+            | (u32::from(!driver_lost) << 3);
+        s.controller = flags;
+        s.reference_time_s = self.reference_time;
+        s.q_x_m = self.q_x;
+        s.reference_q_x_m = self.reference.q;
+        s.accepted_imu = self.imu_check.counters.accepted;
+        s.accepted_mocap = self.mocap_check.counters.accepted;
+        s.rejected_imu = self.imu_check.counters.rejected;
+        s.rejected_mocap = self.mocap_check.counters.rejected;
+    }
+}
+
+/// Sizes of the fixed arrays, for checks.
+pub const _ASSERT: () = assert!(N <= MAX_DRONES);

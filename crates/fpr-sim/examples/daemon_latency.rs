@@ -1,0 +1,120 @@
+//! Latency and jitter of `fpr-daemon` through shared memory, on this machine:
+//!
+//! ```sh
+//! cargo run --release -p fpr-sim --example daemon_latency [-- --ticks 10000]
+//! ```
+//!
+//! Spawns the daemon (real time, 1 kHz, `--auto`: it arms and takes off, so every tick
+//! runs the EKFs, the robot coordinates and the two-drone controller) and plays the
+//! driver in this process: the SITL plant, held at its initial pose, is sampled every
+//! millisecond on `CLOCK_MONOTONIC`; for each IMU sample set we measure the time from
+//! its publication to the arrival of both motor commands answering it (the daemon's
+//! sample-in → command-out latency, including both shared-memory hops), and the jitter
+//! of the 1 kHz command stream (`|interval − 1 ms|` between consecutive answered
+//! ticks). Statistics over the last `--ticks` flying ticks.
+
+use fpr_sim::sitl::{SitlOptions, run};
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn percentile(v: &mut [u64], p: f64) -> u64 {
+    v.sort_unstable();
+    let k = ((v.len() as f64 - 1.0) * p).round() as usize;
+    v[k.min(v.len() - 1)]
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().collect();
+    let ticks: usize = args
+        .iter()
+        .position(|a| a == "--ticks")
+        .and_then(|k| args.get(k + 1))
+        .map(|v| v.parse())
+        .transpose()?
+        .unwrap_or(10_000);
+    let ws = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let exe_dir = std::env::current_exe()?
+        .parent()
+        .unwrap()
+        .parent()
+        .unwrap()
+        .to_path_buf();
+    let release = exe_dir.ends_with("release");
+    let mut b = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
+    b.args(["build", "-q", "-j2", "-p", "fpr-daemon", "--bin", "fpr-daemon"])
+        .current_dir(&ws);
+    if release {
+        b.arg("--release");
+    }
+    if !b.status()?.success() {
+        return Err("cannot build fpr-daemon".into());
+    }
+    let root = format!("bench{}", std::process::id());
+    fpr_daemon::services::cleanup(&root);
+    let mut daemon = Command::new(exe_dir.join("fpr-daemon"))
+        .arg("--robot")
+        .arg(ws.join("robots/two_drones_prototype.toml"))
+        .arg("--trajectory")
+        .arg(ws.join("trajectories/experiment_54s.toml"))
+        .args(["--root", &root, "--auto", "--quiet"])
+        .stdout(Stdio::null())
+        .spawn()?;
+    let warmup = 5.0;
+    let t0 = Instant::now();
+    let rep = run(&SitlOptions {
+        scenario: "experiment_54s_low".into(),
+        root: Some(root.clone()),
+        duration: Some(warmup + ticks as f64 / 1000.0 + 1.0),
+        quiet: true,
+        timing: true,
+        hold_plant: true,
+        ..Default::default()
+    });
+    let _ = Command::new("kill").args(["-TERM", &daemon.id().to_string()]).status();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while daemon.try_wait()?.is_none() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let _ = daemon.kill();
+    let _ = daemon.wait();
+    fpr_daemon::services::cleanup(&root);
+    let rep = rep?;
+    // Flying ticks only (take-off = 2 and after), the last `ticks` of them.
+    let fly: Vec<usize> = (0..rep.latency_ns.len())
+        .filter(|&k| rep.arrival_mode[k] >= 2)
+        .collect();
+    let fly = &fly[fly.len().saturating_sub(ticks)..];
+    if fly.len() < 100 {
+        return Err(format!("only {} flying ticks answered ({} timeouts)", fly.len(), rep.timeouts).into());
+    }
+    let mut lat: Vec<u64> = fly.iter().map(|&k| rep.latency_ns[k]).collect();
+    let mut jit: Vec<u64> = fly
+        .windows(2)
+        .filter(|w| w[1] == w[0] + 1)
+        .map(|w| (rep.arrival_ns[w[1]] as i64 - rep.arrival_ns[w[0]] as i64 - 1_000_000).unsigned_abs())
+        .collect();
+    let us = |v: u64| v as f64 * 1e-3;
+    println!(
+        "fpr-daemon latency over {} flying ticks ({} s wall, {} ticks without an answer within 0.8 ms):",
+        lat.len(),
+        t0.elapsed().as_secs(),
+        rep.timeouts
+    );
+    let (l50, l99) = (percentile(&mut lat, 0.5), percentile(&mut lat, 0.99));
+    println!(
+        "  sample-in → command-out: p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs",
+        us(l50),
+        us(l99),
+        us(*lat.last().unwrap())
+    );
+    let (j50, j99) = (percentile(&mut jit, 0.5), percentile(&mut jit, 0.99));
+    println!(
+        "  1 kHz command jitter |Δt − 1 ms| over {} intervals: p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs",
+        jit.len(),
+        us(j50),
+        us(j99),
+        us(*jit.last().unwrap())
+    );
+    Ok(())
+}

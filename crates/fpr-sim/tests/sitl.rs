@@ -1,0 +1,578 @@
+//! Multi-process tests: `fpr-daemon` and the `fpr-sitl` driver as separate processes
+//! over iceoryx2 shared memory (lock-step, so that the results do not depend on the
+//! machine's load). Each test has its own iceoryx2 root, removed at the end, and is
+//! bounded in time (every wait has a deadline; processes are killed on drop). The tests
+//! run one at a time (a mutex) to keep the load of the 2-core CI machine bounded.
+
+use fpr_daemon::messages::{DaemonStatus, ImuSample, MocapPose, ModeRequest, Request, failsafe, reject};
+use fpr_daemon::mode::Mode;
+use fpr_daemon::services::{self, recv, send};
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+static SERIAL: Mutex<()> = Mutex::new(());
+
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// The `fpr-daemon` binary next to this test's binaries (built if missing).
+fn daemon_exe() -> PathBuf {
+    let sitl = PathBuf::from(env!("CARGO_BIN_EXE_fpr-sitl"));
+    let dir = sitl.parent().unwrap().to_path_buf();
+    let exe = dir.join("fpr-daemon");
+    // Always ask cargo: a no-op when up to date, a rebuild when the daemon changed.
+    let release = dir.ends_with("release");
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let mut c = Command::new(cargo);
+    c.args(["build", "-q", "-j2", "-p", "fpr-daemon", "--bin", "fpr-daemon"]);
+    // The test profile (optimised like the binaries under test), or release.
+    c.args(["--profile", if release { "release" } else { "test" }]);
+    let st = c.current_dir(workspace()).status().expect("cargo build fpr-daemon");
+    assert!(st.success(), "building fpr-daemon failed");
+    assert!(exe.exists(), "{} missing", exe.display());
+    exe
+}
+
+/// A child process killed (SIGKILL) when dropped.
+struct Proc(Option<Child>, &'static str);
+
+impl Proc {
+    fn pid(&self) -> u32 {
+        self.0.as_ref().unwrap().id()
+    }
+    fn signal(&self, sig: &str) {
+        let _ = Command::new("kill").args([sig, &self.pid().to_string()]).status();
+    }
+    /// Waits up to `limit` for the exit; returns (success, stdout).
+    fn wait(&mut self, limit: Duration) -> (bool, String) {
+        let mut c = self.0.take().unwrap();
+        let t = Instant::now();
+        loop {
+            if let Some(st) = c.try_wait().unwrap() {
+                let mut out = String::new();
+                if let Some(mut o) = c.stdout.take() {
+                    let _ = o.read_to_string(&mut out);
+                }
+                return (st.success(), out);
+            }
+            if t.elapsed() > limit {
+                let _ = c.kill();
+                let _ = c.wait();
+                panic!("{} did not exit within {limit:?}", self.1);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if let Some(c) = &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// A test's iceoryx2 root, removed at the end.
+struct Root(String);
+
+impl Root {
+    fn new(name: &str) -> Self {
+        let r = format!("t{}_{name}", std::process::id());
+        services::cleanup(&r);
+        Self(r)
+    }
+}
+
+impl Drop for Root {
+    fn drop(&mut self) {
+        services::cleanup(&self.0);
+    }
+}
+
+/// A short flight for the fault tests: hover at the experiment's start, climb 0.3 m,
+/// hold; 12 s.
+fn short_trajectory(dir: &Path) -> PathBuf {
+    let p = dir.join("short.toml");
+    std::fs::write(
+        &p,
+        r#"name = "short"
+description = "test: climb and hold"
+coordinates = ["y1", "z1", "y2", "z2"]
+continuity = 4
+[[waypoint]]
+t = 0
+q = [-0.45, 0.45, 0.45, 0.45]
+[[waypoint]]
+t = 4
+q = [-0.45, 0.75, 0.45, 0.75]
+[[waypoint]]
+t = 12
+q = [-0.45, 0.75, 0.45, 0.75]
+"#,
+    )
+    .unwrap();
+    p
+}
+
+fn tmpdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("fpr-sitl-test-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn spawn_daemon(root: &Root, trajectory: &Path, extra: &[&str]) -> Proc {
+    let mut c = Command::new(daemon_exe());
+    c.args(["--robot"])
+        .arg(workspace().join("robots/two_drones_prototype.toml"))
+        .arg("--trajectory")
+        .arg(trajectory)
+        .args(["--root", &root.0, "--lockstep", "--quiet"])
+        .args(extra)
+        .stdout(Stdio::null());
+    Proc(Some(c.spawn().expect("spawn fpr-daemon")), "fpr-daemon")
+}
+
+fn spawn_sitl(root: &Root, extra: &[&str]) -> Proc {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_fpr-sitl"));
+    c.args([
+        "--scenario",
+        "experiment_54s_low",
+        "--root",
+        &root.0,
+        "--lockstep",
+        "--quiet",
+    ])
+    .args(extra)
+    .stdout(Stdio::piped());
+    Proc(Some(c.spawn().expect("spawn fpr-sitl")), "fpr-sitl")
+}
+
+/// The test's own view of the services (a pilot, and an injector of bad samples).
+struct Pilot {
+    _node: services::IpcNode,
+    status: services::Sub<DaemonStatus>,
+    request: services::Pub<ModeRequest>,
+    imu: services::Pub<ImuSample>,
+    mocap: services::Pub<MocapPose>,
+    imu_in: services::Sub<ImuSample>,
+    last: DaemonStatus,
+    modes: Vec<(Mode, f64)>,
+}
+
+impl Pilot {
+    fn new(root: &Root) -> Self {
+        let cfg = services::config(Some(&root.0)).unwrap();
+        let node = services::node(&cfg, "fpr-test-pilot").unwrap();
+        Self {
+            status: services::subscriber(&node, services::STATUS).unwrap(),
+            request: services::publisher(&node, services::MODE_REQUEST).unwrap(),
+            imu: services::publisher(&node, services::IMU).unwrap(),
+            mocap: services::publisher(&node, services::MOCAP).unwrap(),
+            imu_in: services::subscriber(&node, services::IMU).unwrap(),
+            _node: node,
+            last: DaemonStatus::default(),
+            modes: Vec::new(),
+        }
+    }
+
+    fn poll(&mut self) {
+        while let Some(s) = recv(&self.status) {
+            let m = Mode::from_u32(s.mode).unwrap();
+            if self.modes.last().is_none_or(|l| l.0 != m) {
+                self.modes.push((m, s.time_s));
+            }
+            self.last = s;
+        }
+    }
+
+    /// Waits (up to `limit`) until `f(status)` holds.
+    fn until(&mut self, limit: Duration, what: &str, f: impl Fn(&DaemonStatus) -> bool) -> DaemonStatus {
+        let t = Instant::now();
+        loop {
+            self.poll();
+            if self.last.seq > 0 && f(&self.last) {
+                return self.last;
+            }
+            assert!(
+                t.elapsed() < limit,
+                "timeout waiting for {what}; last status {:?}, modes {:?}",
+                self.last,
+                self.modes
+            );
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+
+    fn request(&self, r: Request) {
+        send(
+            &self.request,
+            ModeRequest {
+                request: r as u32,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+    }
+
+    fn saw(&self, m: Mode) -> Option<f64> {
+        self.modes.iter().find(|x| x.0 == m).map(|x| x.1)
+    }
+}
+
+fn mode(s: &DaemonStatus) -> Mode {
+    Mode::from_u32(s.mode).unwrap()
+}
+
+/// The SITL report (last stdout line).
+fn report(out: &str) -> serde_json::Value {
+    serde_json::from_str(out.lines().last().expect("sitl report")).expect("sitl report is JSON")
+}
+
+fn array4(v: &serde_json::Value) -> [f64; 4] {
+    core::array::from_fn(|k| v[k].as_f64().unwrap_or(f64::NAN))
+}
+
+#[test]
+fn experiment_flies_through_sitl_like_the_in_process_simulation() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let root = Root::new("exp");
+    let traj = workspace().join("trajectories/experiment_54s.toml");
+    let t0 = Instant::now();
+    let mut daemon = spawn_daemon(&root, &traj, &["--auto", "--exit-when-landed"]);
+    let mut sitl = spawn_sitl(&root, &["--exit-on-landed", "--duration", "100"]);
+    let (ok, out) = sitl.wait(Duration::from_secs(600));
+    assert!(ok, "fpr-sitl failed: {out}");
+    let (dok, _) = daemon.wait(Duration::from_secs(30));
+    assert!(dok, "fpr-daemon exit status");
+    let r = report(&out);
+    eprintln!("SITL report: {r} (wall {:.1} s)", t0.elapsed().as_secs_f64());
+    let modes: Vec<&str> = r["modes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m.as_str().unwrap())
+        .collect();
+    assert_eq!(
+        modes,
+        ["disarmed", "armed", "takeoff", "tracking", "landing", "disarmed"]
+    );
+    assert_eq!(r["last_failsafe"], 0);
+    assert!(r["healthy"].as_bool().unwrap());
+    assert!(
+        r["tracking_ticks"].as_u64().unwrap() >= 75_000,
+        "the whole 76 s trajectory is tracked"
+    );
+    // The in-process simulation of the same scenario (lock-step, no IPC).
+    let mut sim =
+        fpr_sim::sim::Simulation::new(fpr_sim::scenario::Scenario::load("experiment_54s_low").unwrap()).unwrap();
+    while !sim.done() {
+        sim.step();
+    }
+    let sitl_mean = array4(&r["mean"]);
+    let sitl_max = array4(&r["max"]);
+    for (k, name) in ["y1", "z1", "y2", "z2"].iter().enumerate() {
+        let (mean, max) = sim.metrics.get(name).unwrap();
+        eprintln!(
+            "{name}: in-process mean {mean:.4} max {max:.4}; SITL mean {:.4} max {:.4}",
+            sitl_mean[k], sitl_max[k]
+        );
+        assert!(
+            sitl_mean[k] <= 2.0 * mean + 0.01,
+            "{name}: SITL mean error {} vs in-process {mean}",
+            sitl_mean[k]
+        );
+        assert!(
+            sitl_max[k] <= 2.0 * max + 0.02,
+            "{name}: SITL max error {} vs in-process {max}",
+            sitl_max[k]
+        );
+    }
+}
+
+#[test]
+fn killed_driver_engages_the_failsafe_and_a_restarted_driver_is_reattached() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let root = Root::new("kill");
+    let dir = tmpdir("kill");
+    let daemon = spawn_daemon(&root, &short_trajectory(&dir), &["--auto"]);
+    let mut daemon = daemon;
+    let mut pilot = Pilot::new(&root);
+    let sitl = spawn_sitl(&root, &[]);
+    pilot.until(Duration::from_secs(120), "tracking", |s| {
+        mode(s) == Mode::Tracking && s.time_s > 5.0
+    });
+    drop(sitl); // SIGKILL mid-flight
+    let killed = Instant::now();
+    let s = pilot.until(Duration::from_secs(10), "driver-lost failsafe", |s| {
+        s.failsafe & failsafe::DRIVER_LOST != 0
+    });
+    let detect = killed.elapsed();
+    assert!(matches!(mode(&s), Mode::Hold | Mode::Landing), "{s:?}");
+    assert_eq!(s.estimator & 0b1000, 0, "driver reported disconnected");
+    // Hold 1 s then land, then disarm: bounded.
+    pilot.until(Duration::from_secs(15), "disarmed after the failsafe", |s| {
+        mode(s) == Mode::Disarmed
+    });
+    let landed = killed.elapsed();
+    eprintln!("driver loss detected in {detect:?}, disarmed {landed:?} after the kill");
+    assert!(
+        detect < Duration::from_millis(1500),
+        "the dead node is detected before the 3 s lock-step timeout: {detect:?}"
+    );
+    assert!(
+        pilot.saw(Mode::Hold).is_some() && pilot.saw(Mode::Landing).is_some(),
+        "{:?}",
+        pilot.modes
+    );
+    // Restart the driver: the daemon re-attaches and can fly again.
+    let sitl = spawn_sitl(&root, &[]);
+    let s = pilot.until(Duration::from_secs(60), "re-attachment", |s| {
+        s.driver_reattached >= 1 && s.estimator & 0b1111 == 0b1111
+    });
+    assert_eq!(mode(&s), Mode::Disarmed);
+    pilot.request(Request::Arm);
+    pilot.until(Duration::from_secs(20), "armed", |s| mode(s) == Mode::Armed);
+    assert_eq!(pilot.last.failsafe, 0, "arming clears the latched failsafe");
+    pilot.request(Request::TakeOff);
+    pilot.until(Duration::from_secs(60), "tracking again", |s| mode(s) == Mode::Tracking);
+    daemon.signal("-TERM");
+    let (ok, _) = daemon.wait(Duration::from_secs(60));
+    assert!(ok, "clean exit after SIGTERM");
+    drop(sitl);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+fn freeze(length: f64) {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let root = Root::new(&format!("freeze{}", (length * 10.0) as u32));
+    let dir = tmpdir(&format!("freeze{length}"));
+    let mut daemon = spawn_daemon(&root, &short_trajectory(&dir), &["--auto", "--exit-when-landed"]);
+    let mut pilot = Pilot::new(&root);
+    let start = 7.0;
+    let mut sitl = spawn_sitl(
+        &root,
+        &[
+            "--freeze-mocap",
+            &format!("{start}:{length}"),
+            "--exit-on-landed",
+            "--duration",
+            "40",
+        ],
+    );
+    pilot.until(Duration::from_secs(120), "hold", |s| mode(s) == Mode::Hold);
+    let s = pilot.until(Duration::from_secs(120), "disarmed", |s| mode(s) == Mode::Disarmed);
+    let (ok, out) = sitl.wait(Duration::from_secs(60));
+    assert!(ok);
+    let (dok, _) = daemon.wait(Duration::from_secs(30));
+    assert!(dok);
+    let r = report(&out);
+    eprintln!("freeze {length} s: modes {:?}, report {r}", pilot.modes);
+    assert_ne!(s.failsafe & failsafe::MOCAP_STALE, 0, "{s:?}");
+    let hold = pilot.saw(Mode::Hold).unwrap();
+    let land = pilot.saw(Mode::Landing).unwrap();
+    // Daemon time runs a few ticks ahead of simulated time (ticks before the driver).
+    assert!(
+        hold > start + 0.15 && hold < start + 0.2 + 0.1,
+        "hold at {hold} s for a freeze from {start} s (timeout 0.2 s)"
+    );
+    assert!(
+        (land - hold - 1.0).abs() < 0.01,
+        "landing {land} s, 1 s after the hold {hold} s"
+    );
+    let modes: Vec<&str> = r["modes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m.as_str().unwrap())
+        .collect();
+    assert_eq!(
+        modes,
+        [
+            "disarmed", "armed", "takeoff", "tracking", "hold", "landing", "disarmed"
+        ]
+    );
+    assert!(r["healthy"].as_bool().unwrap());
+    // Landed close to the take-off height, not fallen.
+    assert!(
+        s.q_x_m[1] < 0.6 && s.q_x_m[1] > 0.3,
+        "touch-down estimate {:?}",
+        s.q_x_m
+    );
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn mocap_frozen_half_a_second_holds_then_lands() {
+    freeze(0.5);
+}
+
+#[test]
+fn mocap_frozen_three_seconds_holds_then_lands() {
+    freeze(3.0);
+}
+
+#[test]
+fn bad_samples_are_rejected_counted_and_the_flight_goes_on() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let root = Root::new("bad");
+    let dir = tmpdir("bad");
+    let mut daemon = spawn_daemon(&root, &short_trajectory(&dir), &["--auto", "--exit-when-landed"]);
+    let mut pilot = Pilot::new(&root);
+    let mut sitl = spawn_sitl(&root, &["--exit-on-landed", "--duration", "40"]);
+    pilot.until(Duration::from_secs(120), "tracking", |s| {
+        mode(s) == Mode::Tracking && s.time_s > 6.0
+    });
+    let before = pilot.last;
+    assert!(
+        before
+            .rejected_imu
+            .iter()
+            .chain(&before.rejected_mocap)
+            .all(|&n| n == 0)
+    );
+    // The newest genuine IMU sample, to forge the bad ones from.
+    let mut genuine = None;
+    let t = Instant::now();
+    while genuine.is_none() && t.elapsed() < Duration::from_secs(10) {
+        while let Some(s) = recv(&pilot.imu_in) {
+            genuine = Some(s);
+        }
+    }
+    let g = genuine.expect("IMU samples flow");
+    for k in 0..10u64 {
+        let mut s = g;
+        s.timestamp_ns += 1 + k;
+        s.gyro_rad_s[0] = f64::NAN;
+        send(&pilot.imu, s).unwrap();
+        let mut s = g;
+        s.timestamp_ns += 1 + k;
+        s.accel_m_s2[2] = 1e9;
+        send(&pilot.imu, s).unwrap();
+        let mut s = g;
+        s.drone = 7;
+        send(&pilot.imu, s).unwrap();
+        // A stamp 10 s in the future (must not lock the genuine stream out).
+        let mut s = g;
+        s.timestamp_ns += 10_000_000_000 + 1_000 * k;
+        send(&pilot.imu, s).unwrap();
+        // Motion capture 2 s old, 1 s in the future, and non-finite.
+        let p = MocapPose {
+            timestamp_ns: g.timestamp_ns - 2_000_000_000 + k,
+            body: 0,
+            position_m: [0.0, -0.45, 0.75],
+            orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
+            ..Default::default()
+        };
+        send(&pilot.mocap, p).unwrap();
+        let mut p1 = p;
+        p1.timestamp_ns = g.timestamp_ns + 1_000_000_000 + 1_000 * k;
+        send(&pilot.mocap, p1).unwrap();
+        let mut p2 = p;
+        p2.timestamp_ns = g.timestamp_ns;
+        p2.position_m[1] = f64::INFINITY;
+        send(&pilot.mocap, p2).unwrap();
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    // A flood of copies of a genuine sample: duplicates of the last accepted one, or
+    // older ones (out of order) once the driver has moved on.
+    for _ in 0..200 {
+        send(&pilot.imu, g).unwrap();
+    }
+    let d = |s: &DaemonStatus, k: usize| s.rejected_imu[k] - before.rejected_imu[k];
+    let s = pilot.until(Duration::from_secs(30), "rejections counted", |s| {
+        d(s, reject::DUPLICATE) + d(s, reject::OUT_OF_ORDER) >= 200 && d(s, reject::NON_FINITE) >= 10
+    });
+    let dm = |k: usize| s.rejected_mocap[k] - before.rejected_mocap[k];
+    eprintln!("rejected IMU {:?}, mocap {:?}", s.rejected_imu, s.rejected_mocap);
+    assert_eq!(d(&s, reject::NON_FINITE), 10);
+    assert_eq!(d(&s, reject::OUT_OF_RANGE), 20, "huge values and unknown drone");
+    assert_eq!(d(&s, reject::STALE), 10, "future stamps");
+    assert!(d(&s, reject::DUPLICATE) + d(&s, reject::OUT_OF_ORDER) >= 200);
+    assert_eq!(dm(reject::NON_FINITE), 10);
+    assert!(dm(reject::OUT_OF_ORDER) >= 10, "old poses");
+    assert_eq!(dm(reject::STALE), 10, "future poses");
+    assert_eq!(s.failsafe, 0, "the flight goes on");
+    assert_eq!(mode(&s), Mode::Tracking);
+    let (ok, out) = sitl.wait(Duration::from_secs(120));
+    assert!(ok);
+    assert!(daemon.wait(Duration::from_secs(30)).0);
+    let r = report(&out);
+    let modes: Vec<&str> = r["modes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m.as_str().unwrap())
+        .collect();
+    assert_eq!(
+        modes,
+        ["disarmed", "armed", "takeoff", "tracking", "landing", "disarmed"]
+    );
+    let max = array4(&r["max"]);
+    assert!(max.iter().all(|&e| e < 0.1), "tracking stayed good: {max:?}");
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn sigterm_mid_flight_lands_exits_cleanly_and_leaves_a_readable_log() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let root = Root::new("term");
+    let dir = tmpdir("term");
+    let log = dir.join("flight.mcap");
+    let mut daemon = spawn_daemon(
+        &root,
+        &short_trajectory(&dir),
+        &["--auto", "--log", log.to_str().unwrap()],
+    );
+    let mut pilot = Pilot::new(&root);
+    let mut sitl = spawn_sitl(&root, &["--exit-on-landed", "--duration", "40"]);
+    pilot.until(Duration::from_secs(120), "tracking", |s| {
+        mode(s) == Mode::Tracking && s.time_s > 6.0
+    });
+    daemon.signal("-TERM");
+    let (ok, _) = daemon.wait(Duration::from_secs(60));
+    assert!(ok, "exit status 0 after SIGTERM");
+    let (sok, out) = sitl.wait(Duration::from_secs(30));
+    assert!(sok);
+    let r = report(&out);
+    let modes: Vec<&str> = r["modes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m.as_str().unwrap())
+        .collect();
+    assert_eq!(
+        modes,
+        ["disarmed", "armed", "takeoff", "tracking", "landing", "disarmed"]
+    );
+    assert_ne!(r["last_failsafe"].as_u64().unwrap() as u32 & failsafe::SHUTDOWN, 0);
+    let bytes = std::fs::read(&log).unwrap();
+    assert!(
+        mcap::Summary::read(&bytes).unwrap().is_some(),
+        "closed cleanly: summary present"
+    );
+    let m = fpr_daemon::log::read(&bytes);
+    for t in ["/imu", "/mocap", "/command", "/estimate", "/status", "/mode"] {
+        assert!(m.get(t).is_some_and(|v| !v.is_empty()), "topic {t} logged");
+    }
+    let modes: Vec<&String> = m["/mode"].iter().map(|x| &x.1).collect();
+    assert!(
+        modes
+            .iter()
+            .any(|j| j.contains("\"to\":\"landing\"") && j.contains("\"failsafe\":8")),
+        "{modes:?}"
+    );
+    assert!(modes.last().unwrap().contains("\"to\":\"disarmed\""), "{modes:?}");
+    let cmds = m["/command"].len();
+    assert!(
+        cmds as f64 >= 2.0 * 0.9 * pilot.last.seq as f64,
+        "{cmds} commands for {} ticks",
+        pilot.last.seq
+    );
+    let _ = std::fs::remove_dir_all(dir);
+}
