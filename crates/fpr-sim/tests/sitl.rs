@@ -300,8 +300,12 @@ fn killed_driver_engages_the_failsafe_and_a_restarted_driver_is_reattached() {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let root = Root::new("kill");
     let dir = tmpdir("kill");
-    let daemon = spawn_daemon(&root, &short_trajectory(&dir), &["--auto"]);
-    let mut daemon = daemon;
+    let log = dir.join("killed.mcap");
+    let daemon = spawn_daemon(
+        &root,
+        &short_trajectory(&dir),
+        &["--auto", "--log", log.to_str().unwrap()],
+    );
     let mut pilot = Pilot::new(&root);
     let sitl = spawn_sitl(&root, &[]);
     pilot.until(Duration::from_secs(120), "tracking", |s| {
@@ -341,10 +345,28 @@ fn killed_driver_engages_the_failsafe_and_a_restarted_driver_is_reattached() {
     assert_eq!(pilot.last.failsafe, 0, "arming clears the latched failsafe");
     pilot.request(Request::TakeOff);
     pilot.until(Duration::from_secs(60), "tracking again", |s| mode(s) == Mode::Tracking);
-    daemon.signal("-TERM");
-    let (ok, _) = daemon.wait(Duration::from_secs(60));
-    assert!(ok, "clean exit after SIGTERM");
+    // Now kill the daemon itself: the log written so far stays readable.
+    std::thread::sleep(Duration::from_millis(500));
+    drop(daemon);
     drop(sitl);
+    let bytes = std::fs::read(&log).unwrap();
+    assert!(
+        mcap::Summary::read(&bytes).is_err() || mcap::Summary::read(&bytes).unwrap().is_none(),
+        "no summary: killed"
+    );
+    let m = fpr_daemon::log::read(&bytes);
+    let modes: Vec<&String> = m["/mode"].iter().map(|x| &x.1).collect();
+    eprintln!(
+        "log of the killed daemon: {} commands, modes {modes:?}",
+        m["/command"].len()
+    );
+    assert!(
+        modes.iter().any(|j| j.contains("\"failsafe\":4")),
+        "the driver-loss failsafe is in the log"
+    );
+    // Everything up to the last flush (0.2 s) before the kill: the second take-off.
+    assert!(modes.last().unwrap().contains("\"to\":\"tracking\""), "{modes:?}");
+    assert!(m["/command"].len() > 10_000);
     let _ = std::fs::remove_dir_all(dir);
 }
 
