@@ -208,7 +208,9 @@ pub fn run(o: &Options) -> Result<RunSummary, Box<dyn std::error::Error>> {
         }
     };
     loop {
-        let paced = !lockstep || driver_lost;
+        // Lock-step waits for the driver's samples; before the first and once it is lost,
+        // the loop runs on the real-time schedule.
+        let paced = !lockstep || driver_lost || last_imu_wall.is_none();
         let sch = if lockstep && driver_lost {
             &mut lost_sched
         } else {
@@ -236,7 +238,10 @@ pub fn run(o: &Options) -> Result<RunSummary, Box<dyn std::error::Error>> {
                 break Trigger::Deadline;
             }
             first = false;
-            if !paced {
+            if driver_lost || last_imu_wall.is_none() {
+                // No driver: no need to poll hard.
+                std::thread::sleep(Duration::from_micros(100));
+            } else if !paced {
                 std::thread::yield_now();
             } else {
                 std::hint::spin_loop();

@@ -627,9 +627,11 @@ impl Flight {
             }
         }
         // Status.
+        let sensor_now = self.imu_latest.map_or(0.0, |(_, t)| self.sensor_time(t));
         let s = &mut self.status;
         s.seq = self.tick;
         s.time_s = now;
+        s.sensor_time_s = sensor_now;
         s.mode = mode as u32;
         s.failsafe = self.machine.failsafe();
         s.estimator = u32::from(initialized)

@@ -186,8 +186,8 @@ pub fn to_json(r: &Record, s: &mut String) {
         Record::Status(m) => {
             let _ = write!(
                 s,
-                "\"timestamp_ns\":{},\"seq\":{},\"time_s\":{},\"mode\":{},\"failsafe\":{},\"estimator\":{},\"controller\":{},",
-                m.timestamp_ns, m.seq, m.time_s, m.mode, m.failsafe, m.estimator, m.controller
+                "\"timestamp_ns\":{},\"seq\":{},\"time_s\":{},\"sensor_time_s\":{},\"mode\":{},\"failsafe\":{},\"estimator\":{},\"controller\":{},",
+                m.timestamp_ns, m.seq, m.time_s, m.sensor_time_s, m.mode, m.failsafe, m.estimator, m.controller
             );
             s.push_str("\"reference_time_s\":");
             num(s, m.reference_time_s);

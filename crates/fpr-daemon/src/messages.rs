@@ -217,6 +217,9 @@ pub struct DaemonStatus {
     pub seq: u64,
     /// Daemon time, s: ticks × period since start.
     pub time_s: f64,
+    /// Sensor clock, s: newest accepted IMU timestamp since the first one after start or
+    /// re-attachment (the estimator's clock; the simulated time in lock-step SITL).
+    pub sensor_time_s: f64,
     /// [`crate::mode::Mode`] as `u32`.
     pub mode: u32,
     /// Latched failsafe reasons ([`failsafe`] bits; 0: none).

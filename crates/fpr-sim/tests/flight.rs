@@ -1,5 +1,36 @@
 //! The daemon's flight core ([`fpr_daemon::flight::Flight`]) in process against the
-//! plant (no shared memory): the setpoint-stream path and its loss failsafe.
+//! plant (no shared memory): the setpoint-stream path and its loss failsafe, and no
+//! heap allocation in any of its per-tick calls.
+#![allow(unsafe_code)]
+
+/// Counting global allocator (calls on the current thread).
+struct Counting;
+
+thread_local! {
+    static ALLOCS: std::cell::Cell<u64> = const { std::cell::Cell::new(0) };
+}
+
+// SAFETY: forwards to the system allocator; only counts calls on this thread.
+unsafe impl std::alloc::GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: std::alloc::Layout) -> *mut u8 {
+        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
+        unsafe { std::alloc::System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: std::alloc::Layout) {
+        unsafe { std::alloc::System.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: std::alloc::Layout, n: usize) -> *mut u8 {
+        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
+        unsafe { std::alloc::System.realloc(p, l, n) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocs() -> u64 {
+    ALLOCS.with(|c| c.get())
+}
 
 use fpr_daemon::config::DaemonConfig;
 use fpr_daemon::flight::Flight;
@@ -17,6 +48,8 @@ struct Rig {
     actuators: Actuators,
     sensors: Sensors,
     k: u64,
+    /// Heap allocations inside the flight core's calls.
+    flight_allocs: u64,
 }
 
 impl Rig {
@@ -42,6 +75,7 @@ impl Rig {
             actuators,
             sensors,
             k: 0,
+            flight_allocs: 0,
         }
     }
 
@@ -50,7 +84,10 @@ impl Rig {
         let dt = 0.001;
         self.sensors.sample(&self.plant, if self.k == 0 { 0.0 } else { dt });
         let ts = 1_000_000_000 + self.k * 1_000_000;
-        for (i, s) in self.sensors.imu().to_vec().iter().enumerate() {
+        let imu = self.sensors.imu().to_vec();
+        let mocap = self.sensors.mocap().to_vec();
+        let a0 = allocs();
+        for (i, s) in imu.iter().enumerate() {
             assert!(self.flight.on_imu(&ImuSample {
                 timestamp_ns: ts,
                 seq: self.k + 1,
@@ -60,7 +97,7 @@ impl Rig {
                 accel_m_s2: s.accel.into(),
             }));
         }
-        for m in self.sensors.mocap().to_vec() {
+        for m in mocap {
             let q = UnitQuaternion::from_matrix(&m.pose.rotation);
             assert!(self.flight.on_mocap(&MocapPose {
                 timestamp_ns: 1_000_000_000 + (m.pose.time * 1e9).round() as u64,
@@ -74,6 +111,7 @@ impl Rig {
         self.flight.tick(false, false);
         self.flight.clear_changes();
         let c = *self.flight.commands();
+        self.flight_allocs += allocs() - a0;
         self.actuators.apply(&mut self.plant, self.k as f64 * dt, &c);
         self.plant.step(dt);
         self.k += 1;
@@ -86,10 +124,13 @@ impl Rig {
     }
 
     fn request(&mut self, r: Request) -> bool {
-        self.flight.on_request(&ModeRequest {
+        let a0 = allocs();
+        let ok = self.flight.on_request(&ModeRequest {
             request: r as u32,
             ..Default::default()
-        })
+        });
+        self.flight_allocs += allocs() - a0;
+        ok
     }
 }
 
@@ -105,12 +146,15 @@ fn a_lost_setpoint_stream_holds_position_and_tracking_resumes_with_it() {
     let mut seq = 0;
     let mut stream = |rig: &mut Rig| {
         seq += 1;
-        rig.flight.on_setpoint(&Setpoint {
+        let a0 = allocs();
+        let ok = rig.flight.on_setpoint(&Setpoint {
             seq,
             kind: SetpointKind::Stream as u32,
             q_x_m: target,
             ..Default::default()
-        })
+        });
+        rig.flight_allocs += allocs() - a0;
+        ok
     };
     assert!(stream(&mut rig));
     assert!(rig.request(Request::TakeOff));
@@ -168,4 +212,6 @@ fn a_lost_setpoint_stream_holds_position_and_tracking_resumes_with_it() {
     // Every command stayed within the rotor limits (checked on the last flight tick by
     // construction; here: disarmed means stopped).
     assert_eq!(*rig.flight.commands(), [[0.0; 4]; 2]);
+    assert!(allocs() > 0, "the counting allocator is in use");
+    assert_eq!(rig.flight_allocs, 0, "the flight core allocated in a tick");
 }

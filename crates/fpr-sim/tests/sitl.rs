@@ -162,7 +162,8 @@ struct Pilot {
     mocap: services::Pub<MocapPose>,
     imu_in: services::Sub<ImuSample>,
     last: DaemonStatus,
-    modes: Vec<(Mode, f64)>,
+    /// Mode changes: (mode, daemon time, sensor time).
+    modes: Vec<(Mode, f64, f64)>,
 }
 
 impl Pilot {
@@ -185,7 +186,7 @@ impl Pilot {
         while let Some(s) = recv(&self.status) {
             let m = Mode::from_u32(s.mode).unwrap();
             if self.modes.last().is_none_or(|l| l.0 != m) {
-                self.modes.push((m, s.time_s));
+                self.modes.push((m, s.time_s, s.sensor_time_s));
             }
             self.last = s;
         }
@@ -220,8 +221,9 @@ impl Pilot {
         .unwrap();
     }
 
+    /// Sensor time (simulated time in lock-step) at which mode `m` was first seen.
     fn saw(&self, m: Mode) -> Option<f64> {
-        self.modes.iter().find(|x| x.0 == m).map(|x| x.1)
+        self.modes.iter().find(|x| x.0 == m).map(|x| x.2)
     }
 }
 
@@ -283,12 +285,12 @@ fn experiment_flies_through_sitl_like_the_in_process_simulation() {
             sitl_mean[k], sitl_max[k]
         );
         assert!(
-            sitl_mean[k] <= 2.0 * mean + 0.01,
+            sitl_mean[k] <= 1.3 * mean + 0.001,
             "{name}: SITL mean error {} vs in-process {mean}",
             sitl_mean[k]
         );
         assert!(
-            sitl_max[k] <= 2.0 * max + 0.02,
+            sitl_max[k] <= 1.5 * max + 0.005,
             "{name}: SITL max error {} vs in-process {max}",
             sitl_max[k]
         );
@@ -309,7 +311,7 @@ fn killed_driver_engages_the_failsafe_and_a_restarted_driver_is_reattached() {
     let mut pilot = Pilot::new(&root);
     let sitl = spawn_sitl(&root, &[]);
     pilot.until(Duration::from_secs(120), "tracking", |s| {
-        mode(s) == Mode::Tracking && s.time_s > 5.0
+        mode(s) == Mode::Tracking && s.sensor_time_s > 5.0
     });
     drop(sitl); // SIGKILL mid-flight
     let killed = Instant::now();
@@ -398,13 +400,14 @@ fn freeze(length: f64) {
     assert_ne!(s.failsafe & failsafe::MOCAP_STALE, 0, "{s:?}");
     let hold = pilot.saw(Mode::Hold).unwrap();
     let land = pilot.saw(Mode::Landing).unwrap();
-    // Daemon time runs a few ticks ahead of simulated time (ticks before the driver).
+    // Sensor time = simulated time: the hold starts 0.2 s (mocap timeout) after the last
+    // pose delivered before the freeze (8 ms latency, 4 ms period), the landing 1 s later.
     assert!(
-        hold > start + 0.15 && hold < start + 0.2 + 0.1,
+        hold > start + 0.2 - 0.012 - 0.002 && hold < start + 0.2 + 0.002,
         "hold at {hold} s for a freeze from {start} s (timeout 0.2 s)"
     );
     assert!(
-        (land - hold - 1.0).abs() < 0.01,
+        (land - hold - 1.0).abs() < 0.003,
         "landing {land} s, 1 s after the hold {hold} s"
     );
     let modes: Vec<&str> = r["modes"]
@@ -448,7 +451,7 @@ fn bad_samples_are_rejected_counted_and_the_flight_goes_on() {
     let mut pilot = Pilot::new(&root);
     let mut sitl = spawn_sitl(&root, &["--exit-on-landed", "--duration", "40"]);
     pilot.until(Duration::from_secs(120), "tracking", |s| {
-        mode(s) == Mode::Tracking && s.time_s > 6.0
+        mode(s) == Mode::Tracking && s.sensor_time_s > 6.0
     });
     let before = pilot.last;
     assert!(
@@ -554,7 +557,7 @@ fn sigterm_mid_flight_lands_exits_cleanly_and_leaves_a_readable_log() {
     let mut pilot = Pilot::new(&root);
     let mut sitl = spawn_sitl(&root, &["--exit-on-landed", "--duration", "40"]);
     pilot.until(Duration::from_secs(120), "tracking", |s| {
-        mode(s) == Mode::Tracking && s.time_s > 6.0
+        mode(s) == Mode::Tracking && s.sensor_time_s > 6.0
     });
     daemon.signal("-TERM");
     let (ok, _) = daemon.wait(Duration::from_secs(60));
