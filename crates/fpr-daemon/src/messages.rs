@@ -262,3 +262,41 @@ pub struct DaemonStatus {
     /// Motion-capture corrections rejected by the estimator's gate.
     pub estimator_rejections: u64,
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use core::mem::{offset_of, size_of};
+
+    #[test]
+    fn layouts_are_fixed_and_timestamp_first() {
+        // The wire layout other languages mirror (`#[repr(C)]`, no implicit padding).
+        assert_eq!(size_of::<MocapPose>(), 8 + 8 + 4 + 4 + 3 * 8 + 4 * 8);
+        assert_eq!(size_of::<ImuSample>(), 8 + 8 + 4 + 4 + 3 * 8 + 3 * 8);
+        assert_eq!(size_of::<MotorCommand>(), 4 * 8 + 4 + 4 + 4 * 8);
+        assert_eq!(size_of::<ModeRequest>(), 8 + 8 + 4 + 4);
+        assert_eq!(size_of::<Setpoint>(), 8 + 8 + 4 + 4 + 3 * 4 * 8);
+        assert_eq!(offset_of!(MocapPose, timestamp_ns), 0);
+        assert_eq!(offset_of!(ImuSample, timestamp_ns), 0);
+        assert_eq!(offset_of!(MotorCommand, timestamp_ns), 0);
+        assert_eq!(offset_of!(ModeRequest, timestamp_ns), 0);
+        assert_eq!(offset_of!(Setpoint, timestamp_ns), 0);
+        assert_eq!(offset_of!(DaemonStatus, timestamp_ns), 0);
+        assert_eq!(offset_of!(MocapPose, position_m), 24);
+        assert_eq!(offset_of!(ImuSample, gyro_rad_s), 24);
+        assert_eq!(offset_of!(MotorCommand, rotor_rad_s), 40);
+    }
+
+    #[test]
+    fn wire_enums_round_trip() {
+        for r in [Request::Arm, Request::Disarm, Request::TakeOff, Request::Land] {
+            assert_eq!(Request::from_u32(r as u32), Some(r));
+        }
+        assert_eq!(Request::from_u32(0), None);
+        assert_eq!(Request::from_u32(5), None);
+        for k in [SetpointKind::Trajectory, SetpointKind::Stream] {
+            assert_eq!(SetpointKind::from_u32(k as u32), Some(k));
+        }
+        assert_eq!(SetpointKind::from_u32(3), None);
+    }
+}

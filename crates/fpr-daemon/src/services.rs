@@ -238,3 +238,60 @@ pub fn scan_drivers(config: &Config) -> DriverScan {
     });
     s
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn samples_cross_shared_memory_and_drivers_are_seen() {
+        let root = format!("unit{}", std::process::id());
+        cleanup(&root);
+        {
+            let cfg = config(Some(&root)).unwrap();
+            let daemon = node(&cfg, DAEMON_NODE).unwrap();
+            let driver = node(&cfg, &format!("{DRIVER_NODE_PREFIX}-test")).unwrap();
+            let sub = subscriber::<ImuSample>(&daemon, IMU).unwrap();
+            let publ = publisher::<ImuSample>(&driver, IMU).unwrap();
+            for k in 1..=3u64 {
+                let s = ImuSample {
+                    timestamp_ns: k * 1_000_000,
+                    seq: k,
+                    gyro_rad_s: [0.1 * k as f64, 0.0, -1.0],
+                    ..Default::default()
+                };
+                send(&publ, s).unwrap();
+            }
+            for k in 1..=3u64 {
+                let s = recv(&sub).expect("sample");
+                assert_eq!((s.seq, s.timestamp_ns), (k, k * 1_000_000));
+                assert_eq!(s.gyro_rad_s, [0.1 * k as f64, 0.0, -1.0]);
+            }
+            assert!(recv(&sub).is_none());
+            assert_eq!(scan_drivers(&cfg), DriverScan { alive: 1, dead: 0 });
+            drop(publ);
+            drop(driver);
+            assert_eq!(
+                scan_drivers(&cfg),
+                DriverScan { alive: 0, dead: 0 },
+                "a clean exit is not a death"
+            );
+        }
+        assert!(std::path::Path::new(&format!("{ROOT_DIR}/{root}")).exists());
+        cleanup(&root);
+        assert!(!std::path::Path::new(&format!("{ROOT_DIR}/{root}")).exists());
+        let left = std::fs::read_dir("/dev/shm")
+            .unwrap()
+            .flatten()
+            .filter(|f| f.file_name().to_string_lossy().starts_with(&format!("{root}_")))
+            .count();
+        assert_eq!(left, 0);
+    }
+
+    #[test]
+    fn bad_roots_are_refused() {
+        assert!(config(Some("a/b")).is_err());
+        assert!(config(Some("")).is_err());
+        assert!(config(Some("ok_root-1")).is_ok());
+    }
+}
