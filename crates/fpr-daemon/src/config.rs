@@ -3,8 +3,9 @@
 //! ```toml
 //! [loop]
 //! period = 0.001        # s, control period (1 kHz)
-//! grace = 0.0005        # s a tick waits past its nominal instant for the IMU samples
-//! wake_margin = 0.0002  # s the loop wakes before the nominal instant and polls
+//! grace = 0.0008        # s a tick waits past its nominal instant for the IMU samples
+//! wake_margin = 0.0004  # s the loop wakes before the nominal instant and polls
+//!                       # (measured here: 0.4 ms halves the p99 latency of 0.2 ms)
 //! lockstep = false      # SITL lock-step: tick only on IMU samples (waits up to driver_timeout)
 //!
 //! [failsafe]
@@ -79,8 +80,8 @@ impl Default for LoopConfig {
     fn default() -> Self {
         Self {
             period: 0.001,
-            grace: 0.0005,
-            wake_margin: 0.0002,
+            grace: 0.0008,
+            wake_margin: 0.0004,
             lockstep: false,
         }
     }

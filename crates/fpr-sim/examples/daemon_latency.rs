@@ -12,6 +12,10 @@
 //! sample-in → command-out latency, including both shared-memory hops), and the jitter
 //! of the 1 kHz command stream (`|interval − 1 ms|` between consecutive answered
 //! ticks). Statistics over the last `--ticks` flying ticks.
+//!
+//! `--rt`: run both processes with `SCHED_FIFO` priority (through `chrt`, as a flight
+//! computer would; needs the permission), so that the measurement shows the loop rather
+//! than the scheduler's treatment of two busy processes on a loaded machine.
 
 use fpr_sim::sitl::{SitlOptions, run};
 use std::path::PathBuf;
@@ -33,6 +37,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .map(|v| v.parse())
         .transpose()?
         .unwrap_or(10_000);
+    let rt = args.iter().any(|a| a == "--rt");
+    let config: Option<String> = args
+        .iter()
+        .position(|a| a == "--config")
+        .and_then(|k| args.get(k + 1))
+        .cloned();
     let ws = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
     let exe_dir = std::env::current_exe()?
         .parent()
@@ -52,20 +62,36 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let root = format!("bench{}", std::process::id());
     fpr_daemon::services::cleanup(&root);
-    let mut daemon = Command::new(exe_dir.join("fpr-daemon"))
+    let mut cmd = if rt {
+        let mut c = Command::new("chrt");
+        c.args(["-f", "50"]).arg(exe_dir.join("fpr-daemon"));
+        c
+    } else {
+        Command::new(exe_dir.join("fpr-daemon"))
+    };
+    if rt {
+        let st = Command::new("chrt")
+            .args(["-f", "-p", "49", &std::process::id().to_string()])
+            .status()?;
+        if !st.success() {
+            return Err("chrt -f failed (no permission for SCHED_FIFO?)".into());
+        }
+    }
+    let mut daemon = cmd
         .arg("--robot")
         .arg(ws.join("robots/two_drones_prototype.toml"))
         .arg("--trajectory")
         .arg(ws.join("trajectories/experiment_54s.toml"))
         .args(["--root", &root, "--auto", "--quiet"])
+        .args(config.iter().flat_map(|c| ["--config", c.as_str()]))
         .stdout(Stdio::null())
         .spawn()?;
-    let warmup = 5.0;
+    let warmup = 10.0;
     let t0 = Instant::now();
     let rep = run(&SitlOptions {
         scenario: "experiment_54s_low".into(),
         root: Some(root.clone()),
-        duration: Some(warmup + ticks as f64 / 1000.0 + 1.0),
+        duration: Some(warmup + 1.5 * ticks as f64 / 1000.0),
         quiet: true,
         timing: true,
         hold_plant: true,
@@ -86,7 +112,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .collect();
     let fly = &fly[fly.len().saturating_sub(ticks)..];
     if fly.len() < 100 {
-        return Err(format!("only {} flying ticks answered ({} timeouts)", fly.len(), rep.timeouts).into());
+        return Err(format!(
+            "only {} flying ticks answered ({} timeouts, {} answered, modes {:?})",
+            fly.len(),
+            rep.timeouts,
+            rep.latency_ns.len(),
+            rep.modes
+        )
+        .into());
     }
     let mut lat: Vec<u64> = fly.iter().map(|&k| rep.latency_ns[k]).collect();
     let mut jit: Vec<u64> = fly
@@ -96,8 +129,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .collect();
     let us = |v: u64| v as f64 * 1e-3;
     println!(
-        "fpr-daemon latency over {} flying ticks ({} s wall, {} ticks without an answer within 0.8 ms):",
+        "fpr-daemon latency over {} flying ticks ({}; {} s wall, {} ticks without an answer within 0.8 ms):",
         lat.len(),
+        if rt { "SCHED_FIFO" } else { "normal priority" },
         t0.elapsed().as_secs(),
         rep.timeouts
     );
@@ -107,6 +141,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         us(l50),
         us(l99),
         us(*lat.last().unwrap())
+    );
+    let mut comp: Vec<u64> = fly.iter().map(|&k| rep.loop_ns[k]).collect();
+    let (c50, c99) = (percentile(&mut comp, 0.5), percentile(&mut comp, 0.99));
+    println!(
+        "  daemon tick compute (sample set in → commands sent): p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs",
+        us(c50),
+        us(c99),
+        us(*comp.last().unwrap())
     );
     let (j50, j99) = (percentile(&mut jit, 0.5), percentile(&mut jit, 0.99));
     println!(

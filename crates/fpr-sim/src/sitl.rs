@@ -60,7 +60,7 @@ pub struct SitlOptions {
 
 /// Usage text.
 pub const USAGE: &str = "usage: fpr-sitl [--scenario S] [--root IOX2_ROOT] [--lockstep] [--duration T] \
-[--freeze-mocap START:LENGTH] [--seed N] [--exit-on-landed] [--quiet]";
+[--freeze-mocap START:LENGTH] [--seed N] [--exit-on-landed] [--hold-plant] [--quiet]";
 
 impl SitlOptions {
     /// Parses the arguments (without the program name).
@@ -94,6 +94,7 @@ impl SitlOptions {
                     o.seed = Some(v.parse().map_err(|_| format!("--seed: `{v}` is not an integer"))?);
                 }
                 "--exit-on-landed" => o.exit_on_landed = true,
+                "--hold-plant" => o.hold_plant = true,
                 "--quiet" => o.quiet = true,
                 "-h" | "--help" => return Err(USAGE.into()),
                 x => return Err(format!("unknown argument `{x}`\n{USAGE}")),
@@ -133,6 +134,9 @@ pub struct SitlReport {
     pub arrival_ns: Vec<u64>,
     /// With [`SitlOptions::timing`]: the daemon's mode at each answered tick.
     pub arrival_mode: Vec<u32>,
+    /// With [`SitlOptions::timing`]: the daemon's compute time of its latest reported
+    /// tick (status `loop_last_ns`, one tick behind in real time), ns.
+    pub loop_ns: Vec<u64>,
 }
 
 impl SitlReport {
@@ -255,7 +259,8 @@ pub fn run(o: &SitlOptions) -> Result<SitlReport, Box<dyn std::error::Error>> {
         if !o.lockstep {
             sleep_until(base + k * period_ns);
         }
-        sensors.sample(&plant, if k == 0 { 0.0 } else { dt });
+        // The driver's clock (pinning the plant restarts the plant's own clock).
+        sensors.sample_at(&plant, if k == 0 { 0.0 } else { dt }, t);
         let seq = k + 1;
         let ts = base + (t * 1e9).round() as u64;
         let sent = monotonic_ns();
@@ -314,6 +319,7 @@ pub fn run(o: &SitlOptions) -> Result<SitlReport, Box<dyn std::error::Error>> {
                     rep.latency_ns.push(now - sent);
                     rep.arrival_ns.push(now);
                     rep.arrival_mode.push(status.mode);
+                    rep.loop_ns.push(status.loop_last_ns);
                 }
                 break;
             }
