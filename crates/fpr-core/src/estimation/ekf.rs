@@ -288,6 +288,61 @@ fn log(q: &UnitQuaternion<f64>) -> Vector3<f64> {
     q.scaled_axis()
 }
 
+/// A 3 × 3 block of the transition matrix (most of `Φ` is zero or identity).
+#[derive(Debug, Clone, Copy)]
+enum Block {
+    Zero,
+    Identity,
+    Full(Matrix3<f64>),
+}
+
+/// `Φ P Φᵀ` for a block-sparse `Φ` (5 × 5 blocks of 3) and a symmetric `P`, block by
+/// block: about 4× fewer operations than the dense 15 × 15 products. Only the upper
+/// block triangle is computed (diagonal blocks symmetrised): the result is exactly
+/// symmetric.
+fn congruence(phi: &[[Block; 5]; 5], p: &Covariance) -> Covariance {
+    // A = Φ P (15 × 15, by block rows).
+    let mut a = Covariance::zeros();
+    for r in 0..5 {
+        for (k, b) in phi[r].iter().enumerate() {
+            match b {
+                Block::Zero => {}
+                Block::Identity => {
+                    let mut dst = a.fixed_view_mut::<3, 15>(3 * r, 0);
+                    dst += p.fixed_view::<3, 15>(3 * k, 0);
+                }
+                Block::Full(m) => {
+                    let mut dst = a.fixed_view_mut::<3, 15>(3 * r, 0);
+                    dst.gemm(1.0, m, &p.fixed_view::<3, 15>(3 * k, 0), 1.0);
+                }
+            }
+        }
+    }
+    // B = A Φᵀ: B_rc = Σ_k A_rk Φ_ckᵀ, for c ≥ r, mirrored.
+    let mut out = Covariance::zeros();
+    for r in 0..5 {
+        for c in r..5 {
+            let mut acc = Matrix3::<f64>::zeros();
+            for (k, b) in phi[c].iter().enumerate() {
+                let ark = a.fixed_view::<3, 3>(3 * r, 3 * k);
+                match b {
+                    Block::Zero => {}
+                    Block::Identity => acc += ark,
+                    Block::Full(m) => acc += ark * m.transpose(),
+                }
+            }
+            if c == r {
+                acc = (acc + acc.transpose()) * 0.5;
+            }
+            out.fixed_view_mut::<3, 3>(3 * r, 3 * c).copy_from(&acc);
+            if c != r {
+                out.fixed_view_mut::<3, 3>(3 * c, 3 * r).copy_from(&acc.transpose());
+            }
+        }
+    }
+    out
+}
+
 impl Ekf {
     /// A filter with validated parameters, not yet initialised. Allocates the history.
     pub fn new(params: EkfParams) -> Result<Self, EkfParamsError> {
@@ -466,24 +521,26 @@ impl Ekf {
         x.q.renormalize_fast();
         // Φ = I + F dt (exact attitude block), blocks of 3: 0 ξ, 1 v, 2 ϑ, 3 b_ω, 4 b_a.
         let rf = r0 * skew(&f);
-        let mut phi = Covariance::identity();
         let i3 = Matrix3::<f64>::identity();
-        phi.fixed_view_mut::<3, 3>(0, 3).copy_from(&(i3 * dt));
-        phi.fixed_view_mut::<3, 3>(0, 6).copy_from(&(rf * (-0.5 * dt * dt)));
-        phi.fixed_view_mut::<3, 3>(0, 12).copy_from(&(r0 * (-0.5 * dt * dt)));
-        phi.fixed_view_mut::<3, 3>(3, 6).copy_from(&(rf * (-dt)));
-        phi.fixed_view_mut::<3, 3>(3, 12).copy_from(&(r0 * (-dt)));
-        phi.fixed_view_mut::<3, 3>(6, 6)
-            .copy_from(&dq.inverse().to_rotation_matrix().into_inner());
-        phi.fixed_view_mut::<3, 3>(6, 9).copy_from(&(i3 * (-dt)));
-        let mut np = phi * *p * phi.transpose();
+        let mut phi = [[Block::Zero; 5]; 5];
+        for (b, row) in phi.iter_mut().enumerate() {
+            row[b] = Block::Identity;
+        }
+        phi[0][1] = Block::Full(i3 * dt);
+        phi[0][2] = Block::Full(rf * (-0.5 * dt * dt));
+        phi[0][4] = Block::Full(r0 * (-0.5 * dt * dt));
+        phi[1][2] = Block::Full(rf * (-dt));
+        phi[1][4] = Block::Full(r0 * (-dt));
+        phi[2][2] = Block::Full(dq.inverse().to_rotation_matrix().into_inner());
+        phi[2][3] = Block::Full(i3 * (-dt));
+        let mut np = congruence(&phi, p);
         for (b, s) in self.q_std.iter().enumerate() {
             let var = s * s * dt;
             for k in 0..3 {
                 np[(3 * (b + 1) + k, 3 * (b + 1) + k)] += var;
             }
         }
-        *p = (np + np.transpose()) * 0.5;
+        *p = np;
     }
 
     /// Prediction over `dt` seconds (the IMU period, 1e-3 at 1 kHz) with one sample.
@@ -630,21 +687,32 @@ impl Ekf {
         // K = P Hᵀ S⁻¹  (Kᵀ = S⁻¹ H P).
         let k: SMatrix<f64, 15, 6> = chol.solve(&pht.transpose()).transpose();
         let dx = k * r6;
-        // Joseph form: (I − KH) P (I − KH)ᵀ + K R Kᵀ.
-        let mut ikh = Covariance::identity();
+        // Joseph form (I − KH) P (I − KH)ᵀ + K R Kᵀ, with H selecting `sel`:
+        // A = P − K (H P), then A − (A Hᵀ) Kᵀ (no dense 15 × 15 product).
+        let mut hp = SMatrix::<f64, 6, 15>::zeros();
+        for (r, &row) in sel.iter().enumerate() {
+            for c in 0..15 {
+                hp[(r, c)] = p[(row, c)];
+            }
+        }
+        let mut a = *p;
+        a.gemm(-1.0, &k, &hp, 1.0);
+        let mut aht = SMatrix::<f64, 15, 6>::zeros();
         for (c, &col) in sel.iter().enumerate() {
             for r in 0..15 {
-                ikh[(r, col)] -= k[(r, c)];
+                aht[(r, c)] = a[(r, col)];
             }
         }
         let mut krk = SMatrix::<f64, 15, 6>::zeros();
         for c in 0..6 {
             let v = if c < 3 { sp } else { sa };
             for r in 0..15 {
-                krk[(r, c)] = k[(r, c)] * v;
+                krk[(r, c)] = k[(r, c)] * v - aht[(r, c)];
             }
         }
-        let mut np = ikh * *p * ikh.transpose() + krk * k.transpose();
+        // np = A − A Hᵀ Kᵀ + K R Kᵀ = A + (K R − A Hᵀ) Kᵀ.
+        let mut np = a;
+        np.gemm(1.0, &krk, &k.transpose(), 1.0);
         // Inject.
         let dth = Vector3::new(dx[6], dx[7], dx[8]);
         for i in 0..3 {
@@ -656,10 +724,12 @@ impl Ekf {
         x.q *= exp(&dth);
         x.q.renormalize_fast();
         // Reset Jacobian on the attitude block: G = I − [δϑ/2]×.
-        let mut g = Covariance::identity();
-        g.fixed_view_mut::<3, 3>(6, 6)
-            .copy_from(&(Matrix3::identity() - skew(&(dth * 0.5))));
-        np = g * np * g.transpose();
+        // G P Gᵀ with G the identity but for its attitude block: rows, then columns 6..9.
+        let g = Matrix3::identity() - skew(&(dth * 0.5));
+        let rows = g * np.fixed_view::<3, 15>(6, 0);
+        np.fixed_view_mut::<3, 15>(6, 0).copy_from(&rows);
+        let cols = np.fixed_view::<15, 3>(0, 6) * g.transpose();
+        np.fixed_view_mut::<15, 3>(0, 6).copy_from(&cols);
         *p = (np + np.transpose()) * 0.5;
         true
     }
@@ -671,4 +741,46 @@ fn quat_of(r: &Matrix3<f64>) -> UnitQuaternion<f64> {
     // Normalise (the matrix may be slightly off orthonormal).
     let inner: Quaternion<f64> = q.into_inner();
     UnitQuaternion::new_normalize(inner)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The block-sparse congruence equals the dense `Φ P Φᵀ` (Φ and P from a pseudo-random
+    /// generator, every block kind present).
+    #[test]
+    fn block_congruence_matches_the_dense_product() {
+        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
+        let mut r = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let g = Covariance::from_fn(|_, _| r());
+        let p = g * g.transpose();
+        let mut phi = [[Block::Zero; 5]; 5];
+        let mut dense = Covariance::zeros();
+        for i in 0..5 {
+            for j in 0..5 {
+                let kind = (i * 7 + j * 3) % 3;
+                phi[i][j] = match kind {
+                    0 if i != j => Block::Zero,
+                    1 | 0 => Block::Identity,
+                    _ => Block::Full(Matrix3::from_fn(|_, _| r())),
+                };
+                let m = match phi[i][j] {
+                    Block::Zero => Matrix3::zeros(),
+                    Block::Identity => Matrix3::identity(),
+                    Block::Full(m) => m,
+                };
+                dense.fixed_view_mut::<3, 3>(3 * i, 3 * j).copy_from(&m);
+            }
+        }
+        let want = dense * p * dense.transpose();
+        let got = congruence(&phi, &p);
+        assert!((got - want).norm() < 1e-12 * want.norm(), "{}", (got - want).norm());
+        assert_eq!(got, got.transpose());
+    }
 }
