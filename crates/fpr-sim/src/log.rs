@@ -5,6 +5,9 @@
 //!   pose of every built body of the robot (`world` → body name), each drone's rotor
 //!   frame (`<drone>_rotors`) and the reference frame `reference` (platform or
 //!   joint ①), for the 3D panel;
+//! * `/scene` — `foxglove.SceneUpdate`: the robot drawn in `world` for the 3D panel —
+//!   the mechanism as segments between the origins of successive built bodies, each
+//!   drone's arms and rotors, the reference point(s) (green) and the floor;
 //! * JSON channels (JSON schema) for the Plot panel, one named number per field:
 //!   `/reference` (setpoint), `/measurement` (what the controller saw), `/truth` (the
 //!   plant's state), `/error` (true tracking errors, T4.6 names), `/status`
@@ -18,7 +21,10 @@
 
 use crate::sim::{Controller, Simulation};
 use foxglove::Encode;
-use foxglove::messages::{FrameTransform, FrameTransforms, Quaternion, Timestamp, Vector3};
+use foxglove::messages::{
+    Color, CubePrimitive, FrameTransform, FrameTransforms, LinePrimitive, Point3, Pose, Quaternion, SceneEntity,
+    SceneUpdate, SpherePrimitive, Timestamp, Vector3,
+};
 use mcap::records::MessageHeader;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -26,6 +32,8 @@ use std::io::{Seek, Write};
 
 /// Topics of the JSON channels.
 pub const JSON_TOPICS: [&str; 6] = ["/reference", "/measurement", "/truth", "/error", "/status", "/rotors"];
+/// Topic of the 3D scene (`foxglove.SceneUpdate`).
+pub const SCENE_TOPIC: &str = "/scene";
 /// Topic of the estimator channel (experiment sensing only).
 pub const ESTIMATOR_TOPIC: &str = "/estimator";
 
@@ -59,6 +67,10 @@ pub struct Logger<W: Write + Seek> {
     writer: mcap::Writer<W>,
     tf: u16,
     tf_seq: u32,
+    scene: u16,
+    scene_seq: u32,
+    /// Mechanism segments to draw: (body, nearest built ancestor).
+    segments: Vec<(usize, usize)>,
     json: Vec<JsonChannel>,
     buf: Vec<u8>,
     text: String,
@@ -180,6 +192,9 @@ impl<W: Write + Seek> Logger<W> {
         let sid = writer.add_schema(&schema.name, &schema.encoding, &schema.data)?;
         let mut meta = BTreeMap::new();
         let tf = writer.add_channel(sid, "/tf", "protobuf", &meta)?;
+        let scene_schema = SceneUpdate::get_schema().ok_or(mcap::McapError::UnexpectedEof)?;
+        let scid = writer.add_schema(&scene_schema.name, &scene_schema.encoding, &scene_schema.data)?;
+        let scene = writer.add_channel(scid, SCENE_TOPIC, "protobuf", &meta)?;
         let mut groups: Vec<(&str, Vec<String>)> = JSON_TOPICS
             .iter()
             .copied()
@@ -216,10 +231,28 @@ impl<W: Write + Seek> Logger<W> {
             .filter(|&k| sim.plant.body_pose(k).is_some())
             .map(|k| (k, sim.model.bodies[k].name.clone()))
             .collect();
+        let built = |k: usize| sim.plant.body_pose(k).is_some();
+        let mut segments = Vec::new();
+        for k in 0..sim.model.bodies.len() {
+            if !built(k) {
+                continue;
+            }
+            let mut a = sim.model.bodies[k].parent;
+            while let Some(j) = a {
+                if built(j) {
+                    segments.push((k, j));
+                    break;
+                }
+                a = sim.model.bodies[j].parent;
+            }
+        }
         Ok(Self {
             writer,
             tf,
             tf_seq: 0,
+            scene,
+            scene_seq: 0,
+            segments,
             json,
             buf: Vec::with_capacity(4096),
             text: String::with_capacity(4096),
@@ -296,6 +329,16 @@ impl<W: Write + Seek> Logger<W> {
         msg.encode(&mut self.buf).map_err(|_| mcap::McapError::UnexpectedEof)?;
         let h = Self::header(self.tf, self.tf_seq, t);
         self.tf_seq += 1;
+        self.writer.write_to_known_channel(&h, &self.buf)?;
+        self.messages += 1;
+        // /scene
+        let scene = self.scene(sim, stamp);
+        self.buf.clear();
+        scene
+            .encode(&mut self.buf)
+            .map_err(|_| mcap::McapError::UnexpectedEof)?;
+        let h = Self::header(self.scene, self.scene_seq, t);
+        self.scene_seq += 1;
         self.writer.write_to_known_channel(&h, &self.buf)?;
         self.messages += 1;
 
@@ -401,6 +444,138 @@ impl<W: Write + Seek> Logger<W> {
             self.write_json(6, t)?;
         }
         Ok(())
+    }
+
+    /// The robot as one scene entity in `world` (replaced at every update).
+    fn scene(&self, sim: &Simulation, stamp: Timestamp) -> SceneUpdate {
+        let pt = |v: &nalgebra::Vector3<f64>| Point3 {
+            x: v[0],
+            y: v[1],
+            z: v[2],
+        };
+        let color = |r: f64, g: f64, b: f64| Some(Color { r, g, b, a: 1.0 });
+        let pose = |v: &nalgebra::Vector3<f64>| {
+            Some(Pose {
+                position: Some(Vector3 {
+                    x: v[0],
+                    y: v[1],
+                    z: v[2],
+                }),
+                orientation: Some(Quaternion {
+                    x: 0.0,
+                    y: 0.0,
+                    z: 0.0,
+                    w: 1.0,
+                }),
+            })
+        };
+        let origin = |k: usize| sim.plant.body_pose(k).map(|p| p.translation.vector);
+        let mut mechanism = Vec::with_capacity(2 * self.segments.len());
+        for &(k, j) in &self.segments {
+            if let (Some(a), Some(b)) = (origin(k), origin(j)) {
+                mechanism.push(pt(&a));
+                mechanism.push(pt(&b));
+            }
+        }
+        let mut lines = vec![LinePrimitive {
+            r#type: foxglove::messages::line_primitive::Type::LineList as i32,
+            pose: pose(&nalgebra::Vector3::zeros()),
+            thickness: 0.015,
+            scale_invariant: false,
+            points: mechanism,
+            color: color(0.6, 0.6, 0.6),
+            colors: vec![],
+            indices: vec![],
+        }];
+        let palette = [(0.9, 0.2, 0.2), (0.2, 0.4, 0.9), (0.9, 0.6, 0.1), (0.6, 0.2, 0.8)];
+        let mut spheres = Vec::new();
+        for (i, d) in sim.model.drones.iter().enumerate() {
+            let (r, g, b) = palette[i % palette.len()];
+            let f = sim.plant.rotor_frame(i);
+            let c = f.translation.vector;
+            let mut arms = Vec::with_capacity(8);
+            for p in &d.rotors.positions {
+                let w = (f * nalgebra::Point3::from(*p)).coords;
+                arms.push(pt(&c));
+                arms.push(pt(&w));
+                let size = 0.4 * p.norm();
+                spheres.push(SpherePrimitive {
+                    pose: pose(&w),
+                    size: Some(Vector3 {
+                        x: size,
+                        y: size,
+                        z: 0.2 * size,
+                    }),
+                    color: color(r, g, b),
+                });
+            }
+            lines.push(LinePrimitive {
+                r#type: foxglove::messages::line_primitive::Type::LineList as i32,
+                pose: pose(&nalgebra::Vector3::zeros()),
+                thickness: 0.01,
+                scale_invariant: false,
+                points: arms,
+                color: color(r, g, b),
+                colors: vec![],
+                indices: vec![],
+            });
+        }
+        // Reference: platform position (cascade) or the two joints (y, z) in the plane x = 0.
+        let rq = &sim.reference.q;
+        let refs: Vec<nalgebra::Vector3<f64>> = match &sim.controller {
+            Controller::Cascade(..) => vec![nalgebra::Vector3::new(rq[0], rq[1], rq[2])],
+            Controller::TwoDrone(..) => vec![
+                nalgebra::Vector3::new(0.0, rq[0], rq[1]),
+                nalgebra::Vector3::new(0.0, rq[2], rq[3]),
+            ],
+        };
+        for v in &refs {
+            spheres.push(SpherePrimitive {
+                pose: pose(v),
+                size: Some(Vector3 {
+                    x: 0.04,
+                    y: 0.04,
+                    z: 0.04,
+                }),
+                color: color(0.1, 0.8, 0.2),
+            });
+        }
+        let cubes = match sim.scenario.floor {
+            Some(fl) => vec![CubePrimitive {
+                pose: pose(&nalgebra::Vector3::new(0.0, 0.0, fl.height - 0.005)),
+                size: Some(Vector3 {
+                    x: 4.0,
+                    y: 4.0,
+                    z: 0.01,
+                }),
+                color: Some(Color {
+                    r: 0.5,
+                    g: 0.5,
+                    b: 0.45,
+                    a: 0.6,
+                }),
+            }],
+            None => vec![],
+        };
+        SceneUpdate {
+            deletions: vec![],
+            entities: vec![SceneEntity {
+                timestamp: Some(stamp),
+                frame_id: "world".into(),
+                id: "robot".into(),
+                lifetime: None,
+                frame_locked: false,
+                metadata: vec![],
+                arrows: vec![],
+                cubes,
+                spheres,
+                cylinders: vec![],
+                lines,
+                triangles: vec![],
+                texts: vec![],
+                models: vec![],
+            }],
+        }
     }
 
     /// Finishes the file (summary, indexes) and returns the writer's sink.

@@ -25,7 +25,7 @@
 //! Every scenario is flown whole (437 s of flight in all, about 10 s of test time on
 //! two cores: the dependencies are optimised in test builds).
 
-use fpr_sim::log::{ESTIMATOR_TOPIC, JSON_TOPICS, Logger};
+use fpr_sim::log::{ESTIMATOR_TOPIC, JSON_TOPICS, Logger, SCENE_TOPIC};
 use fpr_sim::scenario::{self, Scenario};
 use fpr_sim::sim::Simulation;
 use std::collections::BTreeMap;
@@ -235,6 +235,34 @@ fn logging_does_not_change_the_flight_and_every_channel_has_content() {
                     let n = r.x * r.x + r.y * r.y + r.z * r.z + r.w * r.w;
                     assert!((n - 1.0).abs() < 1e-9);
                 }
+            } else if topic == SCENE_TOPIC {
+                assert_eq!(m.channel.schema.as_ref().unwrap().name, "foxglove.SceneUpdate");
+                let sc = <foxglove::messages::SceneUpdate as foxglove::Decode>::decode(&m.data[..]).unwrap();
+                assert_eq!(sc.entities.len(), 1);
+                let e = &sc.entities[0];
+                assert_eq!(e.frame_id, "world");
+                // The mechanism, then one line list of arms per drone: every arm as long as
+                // the model's rotor position (rigid frame), every point finite.
+                let nd = logged.model.n_drones();
+                assert_eq!(e.lines.len(), 1 + nd);
+                assert!(!e.lines[0].points.is_empty() && e.lines[0].points.len() % 2 == 0);
+                for (i, l) in e.lines[1..].iter().enumerate() {
+                    assert_eq!(l.points.len(), 8);
+                    for (j, pair) in l.points.chunks(2).enumerate() {
+                        let d = ((pair[0].x - pair[1].x).powi(2)
+                            + (pair[0].y - pair[1].y).powi(2)
+                            + (pair[0].z - pair[1].z).powi(2))
+                        .sqrt();
+                        let want = logged.model.drones[i].rotors.positions[j].norm();
+                        assert!((d - want).abs() < 1e-9, "{topic}: drone {i} arm {j}: {d} vs {want}");
+                    }
+                }
+                for l in &e.lines {
+                    assert!(l.points.iter().all(|p| [p.x, p.y, p.z].iter().all(|v| v.is_finite())));
+                }
+                let refs = if logged.model.n_spherical() > 0 { 1 } else { 2 };
+                assert_eq!(e.spheres.len(), 4 * nd + refs);
+                assert_eq!(e.cubes.len(), usize::from(logged.scenario.floor.is_some()));
             } else {
                 assert_eq!(m.channel.message_encoding, "json");
                 let schema = m.channel.schema.as_ref().unwrap();
@@ -257,7 +285,8 @@ fn logging_does_not_change_the_flight_and_every_channel_has_content() {
             experiment,
             "{name}: {topics:?}"
         );
-        let all: Vec<&str> = std::iter::once("/tf")
+        let all: Vec<&str> = ["/tf", SCENE_TOPIC]
+            .into_iter()
             .chain(JSON_TOPICS)
             .chain(experiment.then_some(ESTIMATOR_TOPIC))
             .collect();
@@ -279,7 +308,7 @@ fn logger_writes_to_a_file_too() {
     l.record(&sim).unwrap();
     l.finish().unwrap();
     let bytes = std::fs::read(&path).unwrap();
-    assert_eq!(mcap::MessageStream::new(&bytes).unwrap().count(), 7);
+    assert_eq!(mcap::MessageStream::new(&bytes).unwrap().count(), 8);
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
