@@ -20,13 +20,15 @@ cargo test --workspace --exclude fpr-py
 
 step "Python package fpr (venv target/pyenv, pip install ./crates/fpr-py, pytest)"
 # The venv is kept between runs: the second run only rebuilds what changed (~5 s).
-# Needs PyPI once (maturin, numpy, pytest); --no-build-isolation builds with the venv's
-# maturin instead of fetching it again for every build.
+# Needs PyPI once (maturin, numpy, pytest, matplotlib for the plotting tests);
+# --no-build-isolation builds with the venv's maturin instead of fetching it again for
+# every build. A clean release build of the extension (fpr-core + fpr-sim + rapier3d)
+# takes ~5-7 min on 2 cores; later runs rebuild only what changed.
 PYENV="$PWD/target/pyenv"
 if [ ! -x "$PYENV/bin/python" ]; then
     python3 -m venv "$PYENV"
 fi
-"$PYENV/bin/python" -m pip install -q --disable-pip-version-check "maturin>=1.9,<2" numpy pytest
+"$PYENV/bin/python" -m pip install -q --disable-pip-version-check "maturin>=1.9,<2" numpy pytest matplotlib
 # The maturin build backend runs the `maturin` executable from PATH.
 PATH="$PYENV/bin:$PATH" "$PYENV/bin/python" -m pip install -q --disable-pip-version-check \
     --no-build-isolation ./crates/fpr-py

@@ -91,6 +91,15 @@ impl Buf {
         self.data.extend_from_slice(xs);
     }
 
+    /// Keeps the first `n` samples (the leading axis becomes `n`).
+    pub(crate) fn truncate_samples(&mut self, n: usize) {
+        if !self.shape.is_empty() {
+            let item: usize = self.shape[1..].iter().product();
+            self.shape[0] = n;
+            self.data.truncate(n * item);
+        }
+    }
+
     /// Appends `n` NaNs (a value that is not defined for this sample).
     pub(crate) fn nan(&mut self, n: usize) {
         self.data.extend(std::iter::repeat_n(f64::NAN, n));

@@ -5,7 +5,10 @@
 //! ├── LoadError                      robot file unreadable / invalid: .file .field .value
 //! ├── DimensionError(…, ValueError)  an array has the wrong shape: .argument .expected .got
 //! ├── ModelError                     the operation is not defined for this robot or configuration
-//! └── GeometryError(…, ValueError)   no assembly reaches the given drone poses: .distance
+//! ├── GeometryError(…, ValueError)   no assembly reaches the given drone poses: .distance
+//! ├── ParameterError(…, ValueError)  a controller gain / option / input is invalid: .field .value
+//! ├── ScenarioError                  a scenario cannot be loaded or set up: .file
+//! └── LogError                       an MCAP log cannot be read or written: .file
 //! ```
 //!
 //! The classes are made at module initialisation with `type(name, bases, dict)` so that
@@ -25,6 +28,9 @@ pub(crate) struct Exceptions {
     pub(crate) dimension: Py<PyType>,
     pub(crate) model: Py<PyType>,
     pub(crate) geometry: Py<PyType>,
+    pub(crate) parameter: Py<PyType>,
+    pub(crate) scenario: Py<PyType>,
+    pub(crate) log: Py<PyType>,
 }
 
 static EXCEPTIONS: PyOnceLock<Exceptions> = PyOnceLock::new();
@@ -76,12 +82,39 @@ fn build(py: Python<'_>) -> PyResult<Exceptions> {
         "The two-drone geometric model has no solution for the given drone poses.\n\n\
          Attribute: ``distance`` (float or None: the joint distance in the robot plane, m).",
     )?;
+    let parameter = make_type(
+        py,
+        "ParameterError",
+        &[base.clone(), py.get_type::<PyValueError>()],
+        "A controller parameter (from the robot file's ``[controller]`` table or a keyword\n\
+         override), a simulation option or a controller input is invalid.\n\n\
+         Attributes: ``field`` (str: e.g. ``controller.outer.kp``), ``value`` (str or None:\n\
+         the offending value as written).",
+    )?;
+    let scenario = make_type(
+        py,
+        "ScenarioError",
+        std::slice::from_ref(&base),
+        "A scenario could not be found, parsed or set up (robot, trajectory, start).\n\n\
+         Attribute: ``file`` (str or None: the scenario, robot or trajectory file).",
+    )?;
+    let log = make_type(
+        py,
+        "LogError",
+        std::slice::from_ref(&base),
+        "An MCAP log could not be written or read (I/O error, not an MCAP file, corrupt\n\
+         record, undecodable message).\n\n\
+         Attribute: ``file`` (str).",
+    )?;
     Ok(Exceptions {
         fpr,
         load,
         dimension,
         model,
         geometry,
+        parameter,
+        scenario,
+        log,
     })
 }
 
@@ -99,6 +132,9 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("DimensionError", e.dimension.clone_ref(py))?;
     m.add("ModelError", e.model.clone_ref(py))?;
     m.add("GeometryError", e.geometry.clone_ref(py))?;
+    m.add("ParameterError", e.parameter.clone_ref(py))?;
+    m.add("ScenarioError", e.scenario.clone_ref(py))?;
+    m.add("LogError", e.log.clone_ref(py))?;
     Ok(())
 }
 
@@ -129,6 +165,16 @@ pub(crate) enum Error {
     Geometry { message: String, distance: Option<f64> },
     /// A plain `ValueError` (bad option string, out-of-range index).
     Value(String),
+    /// An invalid controller parameter, option or input (`field`, `value` as written).
+    Parameter {
+        message: String,
+        field: String,
+        value: Option<String>,
+    },
+    /// A scenario could not be loaded or set up.
+    Scenario { message: String, file: Option<String> },
+    /// An MCAP log could not be read or written.
+    Log { message: String, file: String },
 }
 
 pub(crate) type Result<T, E = Error> = std::result::Result<T, E>;
@@ -194,6 +240,9 @@ impl Error {
             Self::Load(e) => e.to_string(),
             Self::Model(m) | Self::Value(m) => m.clone(),
             Self::Geometry { message, .. } => message.clone(),
+            Self::Parameter { message, .. } | Self::Scenario { message, .. } | Self::Log { message, .. } => {
+                message.clone()
+            }
         }
     }
 
@@ -241,6 +290,23 @@ impl Error {
                 err
             }
             Self::Value(_) => PyValueError::new_err(msg),
+            Self::Parameter { field, value, .. } => {
+                let err = PyErr::from_type(exc.parameter.bind(py).clone(), msg);
+                let v = err.value(py);
+                v.setattr("field", field)?;
+                v.setattr("value", value)?;
+                err
+            }
+            Self::Scenario { file, .. } => {
+                let err = PyErr::from_type(exc.scenario.bind(py).clone(), msg);
+                err.value(py).setattr("file", file)?;
+                err
+            }
+            Self::Log { file, .. } => {
+                let err = PyErr::from_type(exc.log.bind(py).clone(), msg);
+                err.value(py).setattr("file", file)?;
+                err
+            }
         };
         Ok(err)
     }
@@ -252,6 +318,31 @@ impl From<Error> for PyErr {
             e.to_pyerr(py)
                 .unwrap_or_else(|inner| PyRuntimeError::new_err(format!("{}: {inner}", e.message())))
         })
+    }
+}
+
+impl Error {
+    /// An invalid parameter `field` (= `value`): `message` says why.
+    pub(crate) fn parameter(field: impl Into<String>, value: Option<String>, why: &str) -> Self {
+        let field = field.into();
+        let message = match &value {
+            Some(v) => format!("`{field}` = {v}: {why}"),
+            None => format!("`{field}`: {why}"),
+        };
+        Self::Parameter { message, field, value }
+    }
+
+    /// A controller-table error of the core loader (`controller.…` field) as a
+    /// [`Error::Parameter`]; any other load error stays a load error.
+    pub(crate) fn from_controller(e: CoreLoadError) -> Self {
+        match &e.kind {
+            LoadErrorKind::Field { field, value, .. } => Self::Parameter {
+                message: e.to_string(),
+                field: field.clone(),
+                value: Some(value.clone()),
+            },
+            _ => Self::Load(e),
+        }
     }
 }
 

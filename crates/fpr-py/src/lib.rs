@@ -6,17 +6,27 @@
 //! * [`convert`] — array-like arguments in, numpy `float64` arrays out (C order);
 //! * [`eval`] — evaluation loops in plain Rust (run with the GIL released for batches);
 //! * [`results`] — frozen result classes (`Kinematics`, `Dynamics`, `FullModel`, …);
-//! * [`robot`] — `fpr.Robot` and `fpr.Drone`.
+//! * [`robot`] — `fpr.Robot` and `fpr.Drone`;
+//! * [`params`] — keyword overrides of a robot file's `[controller]` table;
+//! * [`record`] — named signals recorded per sample (controller status, runs);
+//! * [`controller`] — `fpr.Controller` (chapter-2 cascade, two-drone controller);
+//! * [`sim`] — `fpr.simulate` and `fpr.Run` (fpr-sim's closed loop, GIL released);
+//! * [`mcap_read`] — `fpr.read_mcap` and `fpr.McapLog`.
 //!
 //! Every fallible path returns a Python exception; nothing here panics on user input.
 
 use pyo3::prelude::*;
 
+pub mod controller;
 pub mod convert;
 pub mod errors;
 pub mod eval;
+pub mod mcap_read;
+pub mod params;
+pub mod record;
 pub mod results;
 pub mod robot;
+pub mod sim;
 
 /// The `fpr._fpr` extension module.
 #[pymodule]
@@ -30,5 +40,10 @@ fn _fpr(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<results::FullModel>()?;
     m.add_class::<results::Singularity>()?;
     m.add_class::<results::GeometricSolution>()?;
+    m.add_class::<controller::Controller>()?;
+    m.add_class::<sim::Run>()?;
+    m.add_class::<mcap_read::McapLog>()?;
+    m.add_function(wrap_pyfunction!(sim::simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(mcap_read::read_mcap, m)?)?;
     Ok(())
 }

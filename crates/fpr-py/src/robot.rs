@@ -31,12 +31,12 @@ const TWO_DRONE_COORDINATES: [&str; 10] = ["y", "x", "z", "psi", "theta", "phi",
 /// release the GIL while they compute.
 #[pyclass(frozen, module = "fpr._fpr")]
 pub struct Robot {
-    model: Arc<Model>,
+    pub(crate) model: Arc<Model>,
     /// Workspace reused by single calls (a fresh one is made if it is busy).
     workspace: Mutex<Data>,
     /// The file's text and name (for pickling).
-    text: String,
-    file: String,
+    pub(crate) text: String,
+    pub(crate) file: String,
     path: Option<PathBuf>,
     layout: Option<Layout>,
 }
@@ -479,6 +479,92 @@ impl Robot {
             Ok(rec)
         })?;
         rec.into_py(py)
+    }
+
+    /// Attitude inverse dynamics of the spherical drones (E2.18–E2.22): body-frame
+    /// moments ``m = M_a η̈ + c_a`` (N·m, ``(3 n_s,)``) for Bryant angles ``eta``, rates
+    /// ``eta_dot`` and accelerations ``eta_ddot`` (``(3 n_s,)`` each, ``[φ, θ, ψ]`` per
+    /// drone). Batched: ``(N, 3 n_s)`` arguments give ``(N, 3 n_s)``.
+    fn attitude_moments(
+        &self,
+        py: Python<'_>,
+        eta: ArrayArg<'_>,
+        eta_dot: ArrayArg<'_>,
+        eta_ddot: ArrayArg<'_>,
+    ) -> PyResult<Py<PyAny>> {
+        let ns3 = 3 * self.model.n_spherical();
+        let single = eta.ndim() == 1;
+        let (n, e, ed, edd) = if single {
+            (
+                1,
+                vector(&eta, "eta", ns3)?,
+                vector(&eta_dot, "eta_dot", ns3)?,
+                vector(&eta_ddot, "eta_ddot", ns3)?,
+            )
+        } else {
+            let (n, e) = batch(&eta, "eta", ns3, None)?;
+            (
+                n,
+                e,
+                batch(&eta_dot, "eta_dot", ns3, Some(n))?.1,
+                batch(&eta_ddot, "eta_ddot", ns3, Some(n))?.1,
+            )
+        };
+        let mut out = Buf::new((!single).then_some(n), &[ns3]);
+        self.with_data(|m, d| -> Result<()> {
+            for r in 0..n {
+                let s = r * ns3..(r + 1) * ns3;
+                fpr_core::attitude::attitude_dynamics(m, d, &e[s.clone()], &ed[s.clone()])?;
+                for i in 0..ns3 {
+                    let mut acc = d.c_a[i];
+                    for j in 0..ns3 {
+                        acc += d.m_a[(i, j)] * edd[s.start + j];
+                    }
+                    out.push(acc);
+                }
+            }
+            Ok(())
+        })?;
+        out.into_py(py)
+    }
+
+    /// Joint rates from the drones' measured twists (E3.24–E3.25): ``q̇ = J⁺ t`` with
+    /// ``J`` the rotor-frame Jacobian of the full model at ``q`` (``(n_q,)``) and
+    /// ``twists`` ``(6n,)`` = ``[v(D_i); ω_i]`` of each rotor frame, expressed in it
+    /// (m/s, rad/s). Returns ``(n_q,)``. Batched: ``q`` ``(N, n_q)``, ``twists``
+    /// ``(N, 6n)`` give ``(N, n_q)`` (GIL released).
+    ///
+    /// Raises :class:`fpr.ModelError` for robots with spherical drones or at a
+    /// singularity (``JᵀJ`` not positive definite: ``q_2 = kπ``, ``θ = ±π/2``).
+    fn joint_rates(&self, py: Python<'_>, q: ArrayArg<'_>, twists: ArrayArg<'_>) -> PyResult<Py<PyAny>> {
+        let (nq, n6) = (self.model.nq(), 6 * self.model.n_drones());
+        FullModelRecord::new(&self.model, None)?;
+        let single = q.ndim() == 1;
+        let (n, qv, tv) = if single {
+            (1, vector(&q, "q", nq)?, vector(&twists, "twists", n6)?)
+        } else {
+            let (n, qv) = batch(&q, "q", nq, None)?;
+            (n, qv, batch(&twists, "twists", n6, Some(n))?.1)
+        };
+        let model = Arc::clone(&self.model);
+        let out = py.detach(move || -> Result<Buf> {
+            let mut out = Buf::new((!single).then_some(n), &[nq]);
+            let mut data = Data::new(&model);
+            let zeros = vec![0.0; nq];
+            rows(n, |r| {
+                fpr_core::full_model::evaluate(&model, &mut data, &qv[r * nq..][..nq], &zeros)?;
+                let x = fpr_core::two_drone::joint_rates(&model, &data, &tv[r * n6..][..n6]).ok_or_else(|| {
+                    Error::Model(
+                        "joint rates: JᵀJ is not positive definite (singular configuration: q2 = kπ or θ = ±π/2)"
+                            .to_owned(),
+                    )
+                })?;
+                out.extend(x.as_slice());
+                Ok(())
+            })?;
+            Ok(out)
+        })?;
+        out.into_py(py)
     }
 
     /// Squared rotor speeds ``Ω = Q_r⁻¹ [f_z; m]`` (E1.5), rad²/s², of ``drone`` (index or

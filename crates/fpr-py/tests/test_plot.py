@@ -27,3 +27,60 @@ def test_draw(three, two):
     assert len(ax.lines) > 0
     with pytest.raises(ValueError):
         draw(three, np.zeros(3))
+
+
+@pytest.fixture(scope="module")
+def runs():
+    pytest.importorskip("matplotlib")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import fpr
+
+    return fpr.simulate("three_drones", duration=0.5, every=5), fpr.simulate("two_drones_sim", duration=0.5, every=5)
+
+
+def test_plot_errors(runs):
+    run, _ = runs
+    fig = run.plot("errors")
+    ax_m, ax_rad = fig.axes
+    assert [ln.get_label() for ln in ax_m.lines] == ["x", "y", "z"]
+    assert [ln.get_label() for ln in ax_rad.lines] == run.error_names[3:]
+    for ln in ax_m.lines:
+        k = run.error_names.index(ln.get_label())
+        np.testing.assert_array_equal(ln.get_xdata(), run.t)
+        np.testing.assert_array_equal(ln.get_ydata(), run.errors[:, k])
+    assert ax_m.get_ylabel() == "error (m)" and "three_drones_thesis" in fig._suptitle.get_text()
+
+
+def test_plot_trajectory(runs):
+    for run in runs:
+        fig = run.plot("trajectory")
+        assert len(fig.axes) == len(run.reference_names)
+        for k, ax in enumerate(fig.axes):
+            ref, flown = ax.lines
+            np.testing.assert_array_equal(ref.get_ydata(), run.reference[:, k])
+            name = run.reference_names[k]
+            if name in run.coordinates:
+                np.testing.assert_array_equal(flown.get_ydata(), run.q[:, run.coordinates.index(name)])
+            else:
+                np.testing.assert_allclose(flown.get_ydata(), run.reference[:, k] + run.errors[:, k])
+
+
+def test_plot_rotors_attitude_thrust(runs):
+    run, run2 = runs
+    fig = run.plot("rotors")
+    assert len(fig.axes) == 3
+    np.testing.assert_array_equal(fig.axes[1].lines[0].get_ydata(), run.rotor_speeds[:, 1, 0])
+    np.testing.assert_array_equal(fig.axes[1].lines[1].get_ydata(), run.commands[:, 1, 0])
+    fig = run.plot("attitude")
+    np.testing.assert_array_equal(fig.axes[2].lines[2].get_ydata(), run.eta[:, 7])
+    np.testing.assert_array_equal(fig.axes[2].lines[3].get_ydata(), run.status["qa_desired"][:, 7])
+    fig = run2.plot("attitude")
+    assert [ax.get_ylabel() for ax in fig.axes] == [f"{n} (rad)" for n in run2.error_names[6:]]
+    fig = run2.plot("thrust")
+    np.testing.assert_array_equal(fig.axes[1].lines[1].get_ydata(), run2.status["alpha_hat"][:, 1])
+    import fpr
+
+    with pytest.raises(fpr.ParameterError, match="unknown plot kind"):
+        run.plot("spaghetti")

@@ -4,6 +4,8 @@ import ast
 import inspect
 from pathlib import Path
 
+import pytest
+
 import fpr
 import fpr._fpr as ext
 
@@ -30,11 +32,28 @@ def test_stub_is_shipped():
     assert Path(fpr.__file__).with_name("py.typed").is_file()
 
 
+def stub_functions():
+    tree = ast.parse(STUB.read_text())
+    return {node.name: node for node in tree.body if isinstance(node, ast.FunctionDef)}
+
+
 def test_module_names_match():
     classes = stub_classes()
     runtime = {n for n, v in vars(ext).items() if inspect.isclass(v)}
     assert set(classes) == runtime
-    assert sorted(fpr.__all__) == sorted([*classes, "__version__"])
+    functions = {n for n, v in vars(ext).items() if inspect.isbuiltin(v) or inspect.isfunction(v)}
+    assert set(stub_functions()) == functions == {"simulate", "read_mcap"}
+    assert sorted(fpr.__all__) == sorted([*classes, *functions, "__version__"])
+
+
+def test_function_signatures_match():
+    for name, node in stub_functions().items():
+        sig = inspect.signature(getattr(ext, name))
+        args = node.args
+        stub = [a.arg for a in args.posonlyargs + args.args] + [a.arg for a in args.kwonlyargs]
+        assert list(sig.parameters) == stub, name
+        kwonly = [p for p, v in sig.parameters.items() if v.kind is inspect.Parameter.KEYWORD_ONLY]
+        assert kwonly == [a.arg for a in args.kwonlyargs], name
 
 
 def test_members_exist():
@@ -52,7 +71,8 @@ def test_result_fields_match_stub():
         assert list(cls.fields) == classes[cls.__name__][0]
 
 
-def test_runtime_properties_are_in_stub():
-    attrs, methods = stub_classes()["Robot"]
-    public = {n for n in dir(fpr.Robot) if not n.startswith("_")}
+@pytest.mark.parametrize("name", ["Robot", "Controller", "Run", "McapLog"])
+def test_runtime_properties_are_in_stub(name):
+    attrs, methods = stub_classes()[name]
+    public = {n for n in dir(getattr(fpr, name)) if not n.startswith("_")}
     assert public <= set(attrs) | set(methods)

@@ -15,11 +15,18 @@ Conventions: SI units, radians, world frame ``z`` up, gravity ``[0, 0, -g]``; ar
 are C-ordered, matrices indexed ``[row, column]``; batched methods (``*_batch``) add a
 leading axis of length ``N`` to every input and output.
 
+Controllers, simulation, logs: :class:`Controller` (the thesis's cascade and
+two-drone controllers, gains from the robot file), :func:`simulate` (a closed-loop
+flight of the simulator, returning a :class:`Run` of numpy arrays with its T4.6
+error table and plots), :func:`read_mcap` (an MCAP log back as numpy arrays).
+
 Errors: every exception raised by fpr derives from :class:`FprError`
-(:class:`LoadError`, :class:`DimensionError`, :class:`ModelError`, :class:`GeometryError`).
+(:class:`LoadError`, :class:`DimensionError`, :class:`ModelError`, :class:`GeometryError`,
+:class:`ParameterError`, :class:`ScenarioError`, :class:`LogError`).
 """
 
 from ._fpr import (
+    Controller,
     DimensionError,
     Drone,
     Dynamics,
@@ -29,13 +36,21 @@ from ._fpr import (
     GeometryError,
     Kinematics,
     LoadError,
+    LogError,
+    McapLog,
     ModelError,
+    ParameterError,
     Robot,
+    Run,
+    ScenarioError,
     Singularity,
     __version__,
+    read_mcap,
+    simulate,
 )
 
 __all__ = [
+    "Controller",
     "DimensionError",
     "Drone",
     "Dynamics",
@@ -45,8 +60,15 @@ __all__ = [
     "GeometryError",
     "Kinematics",
     "LoadError",
+    "LogError",
+    "McapLog",
     "ModelError",
+    "ParameterError",
     "Robot",
+    "Run",
+    "ScenarioError",
     "Singularity",
     "__version__",
+    "read_mcap",
+    "simulate",
 ]

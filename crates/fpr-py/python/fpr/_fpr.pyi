@@ -8,6 +8,7 @@ Batched methods return the same classes with a leading axis ``N`` on every field
 """
 
 import os
+from collections.abc import Mapping
 from typing import Any, Literal, final
 
 import numpy as np
@@ -16,6 +17,7 @@ import numpy.typing as npt
 __version__: str
 
 __all__ = [
+    "Controller",
     "DimensionError",
     "Drone",
     "Dynamics",
@@ -25,10 +27,17 @@ __all__ = [
     "GeometryError",
     "Kinematics",
     "LoadError",
+    "LogError",
+    "McapLog",
     "ModelError",
+    "ParameterError",
     "Robot",
+    "Run",
+    "ScenarioError",
     "Singularity",
     "__version__",
+    "read_mcap",
+    "simulate",
 ]
 
 _ArrayLike = npt.ArrayLike
@@ -59,6 +68,23 @@ class GeometryError(FprError, ValueError):
     """No assembly of the two-drone robot reaches the given drone poses."""
 
     distance: float | None
+
+class ParameterError(FprError, ValueError):
+    """A controller parameter (file or keyword override), simulation option or controller input is invalid."""
+
+    field: str
+    """E.g. ``controller.outer.kp``, ``estimate.q``, ``duration``."""
+    value: str | None
+
+class ScenarioError(FprError):
+    """A scenario could not be found, parsed or set up."""
+
+    file: str | None
+
+class LogError(FprError):
+    """An MCAP log could not be written or read."""
+
+    file: str
 
 class _Result:
     fields: tuple[str, ...]
@@ -292,5 +318,152 @@ class Robot:
         mode: Literal["positive", "negative"] = "positive",
     ) -> GeometricSolution:
         """Two-drone geometric model from rotor frames ``(2, 3, 3)`` and origins ``(2, 3)``."""
+    def attitude_moments(self, eta: _ArrayLike, eta_dot: _ArrayLike, eta_ddot: _ArrayLike) -> _FloatArray:
+        """``m = M_a η̈ + c_a`` (E2.22), body frames, N·m: ``(3 n_s,)`` each → ``(3 n_s,)``; ``(N, 3 n_s)`` → ``(N, 3 n_s)``."""
+    def joint_rates(self, q: _ArrayLike, twists: _ArrayLike) -> _FloatArray:
+        """``q̇ = J⁺ t`` (E3.24-E3.25) from rotor-frame twists ``(6n,)`` at ``q`` ``(n_q,)`` → ``(n_q,)``; batched ``(N, …)``."""
     def __reduce__(self) -> tuple[Any, tuple[str, str]]: ...
+
+_Status = dict[str, Any]
+"""Controller signals of one tick (arrays; floats and bools for scalars).
+
+Cascade (``n`` drones, ``n_p`` passive coordinates): ``e_p``, ``ed_p``, ``sigma_p``,
+``nu_p``, ``nu`` ``(n_p,)``; ``nu_j`` ``(3n,)`` (world forces at the ``O_i``, N);
+``thrust_desired``, ``thrust`` ``(n,)`` N; ``qa_desired_raw``, ``qa_desired``,
+``qa_desired_rate``, ``qa_desired_accel``, ``e_a``, ``sigma_a``, ``moment`` ``(3n,)``;
+``alpha_hat`` ``(n,)``; flags ``model_singular``. Two-drone: ``q_x``, ``e_x``, ``ed_x``,
+``sigma_x``, ``nu_x``, ``nu``, ``nu_j`` ``(4,)``; ``f_x``, ``x_g`` ``(2,)``; ``handover``,
+``e_psi``, ``nu_psi`` float; ``thrust_desired``, ``thrust``, ``alpha_hat`` ``(2,)``;
+angle rows ``qa_desired*``, ``e_a``, ``sigma_a`` ``(n_angles,)``; ``moment`` ``(2, 3)``.
+Both: ``omega`` ``(n, 4)`` rad/s, ``rotor_thrust`` ``(n,)``, ``rotor_moment`` ``(n, 3)``,
+``thrust_clamped`` ``(n,)`` bool, ``tilt_scale``, ``yaw_scale`` ``(n,)``,
+``pinv_via_svd``, ``pinv_sigma_min``, ``pinv_sigma_max``, ``pinv_damped``, and the flags
+``invalid_input``, ``setpoint_clamped``, ``vertical_thrust_clamped``,
+``rotor_saturated``, ``near_singular``."""
+
+@final
+class Controller:
+    """The thesis's controller for a robot (chapter-2 cascade or two-drone controller).
+
+    ``Controller(robot, dt=0.001, **overrides)``: gains from the robot file's
+    ``[controller]`` table, keyword overrides in the same schema (dicts merge, ``None``
+    removes). Raises :class:`ParameterError` naming the field and value.
+    """
+
+    def __init__(self, robot: Robot, dt: float = 0.001, **overrides: Any) -> None: ...
+    @property
+    def robot(self) -> Robot: ...
+    @property
+    def kind(self) -> Literal["cascade", "two_drone"]: ...
+    @property
+    def law(self) -> Literal["pid", "adaptive"]: ...
+    @property
+    def dt(self) -> float:
+        """Tick the filters are discretised for, s."""
+    @property
+    def n_drones(self) -> int: ...
+    @property
+    def table(self) -> dict[str, Any]:
+        """The effective ``[controller]`` table (file + overrides)."""
+    @property
+    def params(self) -> dict[str, Any]:
+        """The validated parameters in use (gains as arrays)."""
+    def step(
+        self, estimate: Mapping[str, _ArrayLike], setpoint: Mapping[str, _ArrayLike], dt: float | None = None
+    ) -> tuple[_FloatArray, _Status]:
+        """One tick → rotor speeds ``(n, 4)`` rad/s and the status dict."""
+    def step_batch(
+        self, estimates: Mapping[str, _ArrayLike], setpoints: Mapping[str, _ArrayLike], dt: float | None = None
+    ) -> tuple[_FloatArray, _Status]:
+        """``N`` consecutive ticks (leading axis ``N`` on every input and output); releases the GIL."""
+    def reset(self) -> None:
+        """Clears integrators, filters and estimates."""
+
+@final
+class Run:
+    """A simulated flight: arrays with a leading axis of ``N`` samples (one every ``every`` ticks)."""
+
+    scenario: str
+    robot: str
+    controller: Literal["cascade", "two_drone"]
+    seed: int
+    dt: float
+    every: int
+    duration: float
+    metrics_from: float
+    healthy: bool
+    wall_time: float
+    log_path: os.PathLike[str] | None
+    log_messages: int
+    coordinates: list[str]
+    reference_names: list[str]
+    error_names: list[str]
+    error_units: list[str]
+    t: _FloatArray
+    """``(N,)``, s."""
+    q: _FloatArray
+    """True ``q``, ``(N, n_q)``."""
+    qd: _FloatArray
+    eta: _FloatArray
+    """True Bryant angles of the spherical drones, ``(N, 3 n_s)``."""
+    eta_dot: _FloatArray
+    q_measured: _FloatArray
+    qd_measured: _FloatArray
+    eta_measured: _FloatArray
+    eta_dot_measured: _FloatArray
+    reference: _FloatArray
+    """``(N, n_r)`` (``q_p^d`` or ``q_x^d``)."""
+    reference_rate: _FloatArray
+    reference_accel: _FloatArray
+    errors: _FloatArray
+    """True tracking errors, ``(N, n_e)`` (columns :attr:`error_names`)."""
+    commands: _FloatArray
+    """Commanded rotor speeds, ``(N, n, 4)``, rad/s."""
+    rotor_speeds: _FloatArray
+    """Applied rotor speeds, ``(N, n, 4)``, rad/s."""
+    thrust_scale: _FloatArray
+    """``(N, n)``."""
+    status: _Status
+    """Controller signals with a leading axis ``N``."""
+    metrics_sum: list[float]
+    metrics_max: list[float]
+    metrics_count: int
+    def summary(self) -> dict[str, dict[str, Any]]:
+        """T4.6 table: ``{name: {"unit", "mean", "max"}}`` of ``|e|`` from ``metrics_from``."""
+    def summary_table(self) -> str:
+        """The T4.6 table as text."""
+    def plot(self, kind: Literal["errors", "trajectory", "rotors", "attitude", "thrust"] = "errors", **kwargs: Any) -> Any:
+        """A matplotlib ``Figure`` (see :func:`fpr.plot.plot_run`)."""
+
+@final
+class McapLog:
+    """An MCAP log read back: ``log[topic]`` → dict of numpy arrays (``"t"``: log time, s)."""
+
+    path: os.PathLike[str]
+    topics: list[str]
+    encodings: dict[str, str]
+    schemas: dict[str, str]
+    metadata: dict[str, dict[str, str]]
+    channels: dict[str, dict[str, Any]]
+    def keys(self) -> list[str]: ...
+    def __getitem__(self, topic: str) -> dict[str, Any]: ...
+    def __contains__(self, topic: str) -> bool: ...
+    def __len__(self) -> int: ...
+
+def simulate(
+    robot: Robot | str | os.PathLike[str] | None = None,
+    scenario: str | os.PathLike[str] | None = None,
+    *,
+    seed: int | None = None,
+    duration: float | None = None,
+    metrics_from: float | None = None,
+    every: int = 1,
+    out: str | os.PathLike[str] | None = None,
+    log_every: int | None = None,
+    controller: dict[str, Any] | None = None,
+) -> Run:
+    """A closed-loop flight of the simulator (GIL released); see :class:`Run`."""
+
+def read_mcap(path: str | os.PathLike[str]) -> McapLog:
+    """An MCAP log back as numpy arrays (raises :class:`LogError`)."""
 

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from ._fpr import Robot
+from ._fpr import ParameterError, Robot
 
 
 def _bryant(eta: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
@@ -71,3 +71,109 @@ def draw(
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
     return ax
+
+
+_KINDS = ("errors", "trajectory", "rotors", "attitude", "thrust")
+
+
+def plot_run(run: Any, kind: str = "errors", *, figsize: tuple[float, float] | None = None) -> Any:
+    """Figures of a simulated flight (:class:`fpr.Run`), in the style of the thesis.
+
+    ``kind``:
+
+    * ``"errors"`` — true tracking errors against time (Fig. 3.7-3.8, 4.16): one axes
+      for the coordinates in metres, one for those in radians, one line per coordinate
+      (label = the coordinate name of ``run.error_names``);
+    * ``"trajectory"`` — each reference coordinate (dashed) and the flown one (solid)
+      against time (Fig. 3.9): one axes per coordinate of ``run.reference_names``;
+    * ``"rotors"`` — applied rotor speeds (solid) and commands (dotted), one axes per drone;
+    * ``"attitude"`` — desired (dashed) and true (solid) drone angles (Fig. 3.10), one
+      axes per drone (cascade) or per angle row (two-drone robots);
+    * ``"thrust"`` — thrust of each drone after saturation and the estimates α̂.
+
+    Returns the ``matplotlib.figure.Figure`` (no ``pyplot`` window is needed: works on
+    the Agg backend). Time in s, lengths in m, angles in rad, speeds in rad/s.
+    """
+    import matplotlib.pyplot as plt
+
+    t = run.t
+    if kind == "errors":
+        units = list(run.error_units)
+        groups = [u for u in ("m", "rad") if u in units]
+        fig, axes = plt.subplots(len(groups), 1, sharex=True, figsize=figsize, squeeze=False)
+        for ax, unit in zip(axes[:, 0], groups):
+            for k, (name, u) in enumerate(zip(run.error_names, units)):
+                if u == unit:
+                    ax.plot(t, run.errors[:, k], label=name, lw=1.0)
+            ax.set_ylabel(f"error ({unit})")
+            ax.legend(loc="upper right", fontsize="x-small", ncol=3)
+            ax.grid(True, alpha=0.3)
+        title = "tracking errors"
+    elif kind == "trajectory":
+        names = list(run.reference_names)
+        fig, axes = plt.subplots(len(names), 1, sharex=True, figsize=figsize, squeeze=False)
+        for k, (ax, name) in enumerate(zip(axes[:, 0], names)):
+            if name in run.coordinates:
+                flown = run.q[:, run.coordinates.index(name)]
+            else:  # q_x of a two-drone robot: reference + true error
+                flown = run.reference[:, k] + run.errors[:, run.error_names.index(name)]
+            ax.plot(t, run.reference[:, k], "--", color="0.4", lw=1.0, label=f"{name} reference")
+            ax.plot(t, flown, color="tab:blue", lw=1.2, label=name)
+            ax.set_ylabel(name)
+            ax.grid(True, alpha=0.3)
+        axes[0, 0].legend(loc="upper right", fontsize="x-small")
+        title = "trajectory"
+    elif kind == "rotors":
+        n = run.rotor_speeds.shape[1]
+        fig, axes = plt.subplots(n, 1, sharex=True, figsize=figsize, squeeze=False)
+        for i, ax in enumerate(axes[:, 0]):
+            for j in range(4):
+                (line,) = ax.plot(t, run.rotor_speeds[:, i, j], lw=1.0, label=f"rotor {j + 1}")
+                ax.plot(t, run.commands[:, i, j], ":", color=line.get_color(), lw=0.8)
+            ax.set_ylabel(f"drone {i + 1} ω (rad/s)")
+            ax.grid(True, alpha=0.3)
+        axes[0, 0].legend(loc="upper right", fontsize="x-small", ncol=4)
+        title = "rotor speeds"
+    elif kind == "attitude":
+        desired = run.status["qa_desired"]
+        if run.controller == "cascade":
+            n = desired.shape[1] // 3
+            fig, axes = plt.subplots(n, 1, sharex=True, figsize=figsize, squeeze=False)
+            for i, ax in enumerate(axes[:, 0]):
+                for a, name in enumerate(("φ", "θ", "ψ")):
+                    k = 3 * i + a
+                    (line,) = ax.plot(t, run.eta[:, k], lw=1.0, label=f"{name}{i + 1}")
+                    ax.plot(t, desired[:, k], "--", color=line.get_color(), lw=0.8)
+                ax.set_ylabel(f"drone {i + 1} (rad)")
+                ax.legend(loc="upper right", fontsize="x-small", ncol=3)
+                ax.grid(True, alpha=0.3)
+        else:
+            rows = [n for n in run.error_names[6:]]
+            fig, axes = plt.subplots(len(rows), 1, sharex=True, figsize=figsize, squeeze=False)
+            for k, (ax, name) in enumerate(zip(axes[:, 0], rows)):
+                true = desired[:, k] + run.errors[:, 6 + k]
+                ax.plot(t, true, lw=1.0, label=name)
+                ax.plot(t, desired[:, k], "--", color="0.4", lw=0.8, label=f"{name} desired")
+                ax.set_ylabel(f"{name} (rad)")
+                ax.grid(True, alpha=0.3)
+            axes[0, 0].legend(loc="upper right", fontsize="x-small")
+        title = "drone attitudes"
+    elif kind == "thrust":
+        fig, axes = plt.subplots(2, 1, sharex=True, figsize=figsize, squeeze=False)
+        thrust, alpha = run.status["thrust"], run.status["alpha_hat"]
+        for i in range(thrust.shape[1]):
+            axes[0, 0].plot(t, thrust[:, i], lw=1.0, label=f"drone {i + 1}")
+            axes[1, 0].plot(t, alpha[:, i], lw=1.0, label=f"α̂{i + 1}")
+        axes[0, 0].set_ylabel("thrust (N)")
+        axes[1, 0].set_ylabel("α̂")
+        for ax in axes[:, 0]:
+            ax.legend(loc="upper right", fontsize="x-small")
+            ax.grid(True, alpha=0.3)
+        title = "thrusts"
+    else:
+        err = ParameterError(f"`kind` = {kind!r}: unknown plot kind (kinds: {', '.join(_KINDS)})")
+        err.field, err.value = "kind", repr(kind)
+        raise err
+    axes[-1, 0].set_xlabel("t (s)")
+    fig.suptitle(f"{run.scenario}: {title}")
+    return fig
