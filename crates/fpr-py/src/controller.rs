@@ -205,6 +205,113 @@ impl Law {
     }
 }
 
+/// The status of one tick, kept as the Rust struct; converted to numpy on first access.
+#[derive(Debug, Clone)]
+enum StatusData {
+    Cascade(Box<CascadeStatus>),
+    TwoDrone(Box<TwoDroneStatus>, usize),
+}
+
+impl StatusData {
+    fn of(law: &Law) -> Self {
+        match law {
+            Law::Cascade(_, s) => Self::Cascade(Box::new(s.status.clone())),
+            Law::TwoDrone(_, s, na) => Self::TwoDrone(Box::new(s.status.clone()), *na),
+        }
+    }
+}
+
+/// Signals of one controller tick (:meth:`Controller.step`), a read-only mapping:
+/// ``status["nu_j"]`` or ``status.nu_j`` (numpy arrays; floats and bools for scalars),
+/// ``status.keys()``, ``status.as_dict()``. The arrays are made on first access.
+///
+/// Cascade (``n`` drones, ``n_p`` passive coordinates): ``e_p``, ``ed_p``, ``sigma_p``,
+/// ``nu_p``, ``nu`` ``(n_p,)``; ``nu_j`` ``(3n,)`` (world forces at the ``O_i``, N);
+/// ``thrust_desired``, ``thrust`` ``(n,)`` (N); ``qa_desired_raw``, ``qa_desired``,
+/// ``qa_desired_rate``, ``qa_desired_accel``, ``e_a``, ``sigma_a``, ``moment``
+/// ``(3n,)``; ``alpha_hat`` ``(n,)``; flag ``model_singular``. Two-drone: ``q_x``,
+/// ``e_x``, ``ed_x``, ``sigma_x``, ``nu_x``, ``nu``, ``nu_j`` ``(4,)``; ``f_x``, ``x_g``
+/// ``(2,)``; ``handover``, ``e_psi``, ``nu_psi``; ``thrust_desired``, ``thrust``,
+/// ``alpha_hat`` ``(2,)``; ``qa_desired*``, ``e_a``, ``sigma_a`` ``(n_angles,)``;
+/// ``moment`` ``(2, 3)``. Both: ``omega`` ``(n, 4)`` rad/s, ``rotor_thrust`` ``(n,)``,
+/// ``rotor_moment`` ``(n, 3)``, ``thrust_clamped`` ``(n,)``, ``tilt_scale``,
+/// ``yaw_scale`` ``(n,)``, ``pinv_via_svd``, ``pinv_sigma_min``, ``pinv_sigma_max``,
+/// ``pinv_damped``, flags ``invalid_input``, ``setpoint_clamped``,
+/// ``vertical_thrust_clamped``, ``rotor_saturated``, ``near_singular``.
+#[pyclass(frozen, module = "fpr._fpr")]
+pub struct Status {
+    data: StatusData,
+    dict: pyo3::sync::PyOnceLock<Py<PyDict>>,
+}
+
+impl Status {
+    fn dict<'py>(&self, py: Python<'py>) -> PyResult<&Bound<'py, PyDict>> {
+        let d = self.dict.get_or_try_init(py, || {
+            let mut rec = Record::new(None);
+            match &self.data {
+                StatusData::Cascade(st) => record_cascade(&mut rec, st),
+                StatusData::TwoDrone(st, na) => record_two_drone(&mut rec, st, *na),
+            }
+            rec.into_dict(py)
+        })?;
+        Ok(d.bind(py))
+    }
+
+    fn lookup<'py>(&self, py: Python<'py>, key: &str) -> PyResult<Option<Bound<'py, PyAny>>> {
+        self.dict(py)?.get_item(key)
+    }
+}
+
+#[pymethods]
+impl Status {
+    fn __getitem__<'py>(&self, py: Python<'py>, key: &str) -> PyResult<Bound<'py, PyAny>> {
+        self.lookup(py, key)?.ok_or_else(|| {
+            let keys: Vec<String> = self
+                .dict(py)
+                .map(|d| d.keys().iter().map(|k| k.to_string()).collect())
+                .unwrap_or_default();
+            pyo3::exceptions::PyKeyError::new_err(format!("no status signal {key:?} (signals: {})", keys.join(", ")))
+        })
+    }
+
+    fn __getattr__<'py>(&self, py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyAny>> {
+        self.lookup(py, name)?
+            .ok_or_else(|| pyo3::exceptions::PyAttributeError::new_err(format!("no status signal {name:?}")))
+    }
+
+    fn __contains__(&self, py: Python<'_>, key: &str) -> PyResult<bool> {
+        Ok(self.lookup(py, key)?.is_some())
+    }
+
+    fn __len__(&self, py: Python<'_>) -> PyResult<usize> {
+        Ok(self.dict(py)?.len())
+    }
+
+    fn __iter__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        self.dict(py)?.keys().into_any().try_iter().map(|i| i.into_any())
+    }
+
+    /// Names of the signals.
+    fn keys<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyList>> {
+        Ok(self.dict(py)?.keys())
+    }
+
+    /// ``(name, value)`` pairs.
+    fn items<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyList>> {
+        Ok(self.dict(py)?.items())
+    }
+
+    /// The signals as a new ``dict``.
+    fn as_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        self.dict(py)?.copy()
+    }
+
+    fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
+        let keys: Vec<String> = self.dict(py)?.keys().iter().map(|k| k.to_string()).collect();
+        Ok(format!("Status({})", keys.join(", ")))
+    }
+}
+
 /// Shape of one input entry: a vector of a given length or a scalar.
 #[derive(Clone, Copy)]
 enum Shape {
@@ -603,8 +710,8 @@ impl Controller {
     }
 
     /// One control tick: ``(omega, status)`` with ``omega`` the rotor speeds, rad/s,
-    /// ``(n, 4)`` (within the rotor limits), and ``status`` a dict of the controller's
-    /// signals (numpy arrays, floats and bools; see the stubs for the keys and shapes).
+    /// ``(n, 4)`` (within the rotor limits), and ``status`` the controller's signals
+    /// (a :class:`Status` mapping of numpy arrays, floats and bools).
     /// ``dt`` (s) defaults to the controller's.
     #[pyo3(signature = (estimate, setpoint, dt = None))]
     fn step(
@@ -613,15 +720,17 @@ impl Controller {
         estimate: &Bound<'_, PyAny>,
         setpoint: &Bound<'_, PyAny>,
         dt: Option<f64>,
-    ) -> PyResult<(Py<PyAny>, Py<PyDict>)> {
+    ) -> PyResult<(Py<PyAny>, Status)> {
         let dt = self.tick_dt(dt)?;
         let inp = read_inputs(&self.model, &self.law, estimate, setpoint, false)?;
         tick(&self.model, &mut self.law, &inp, 0, dt);
         let mut omega = Buf::new(None, &[self.model.n_drones(), 4]);
         self.law.omega(&mut omega);
-        let mut rec = Record::new(None);
-        self.law.record(&mut rec);
-        Ok((omega.into_py(py)?, rec.into_dict(py)?))
+        let status = Status {
+            data: StatusData::of(&self.law),
+            dict: pyo3::sync::PyOnceLock::new(),
+        };
+        Ok((omega.into_py(py)?, status))
     }
 
     /// ``N`` consecutive ticks in one call (e.g. replaying a log), the GIL released:

@@ -41,6 +41,7 @@ fn _fpr(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<results::Singularity>()?;
     m.add_class::<results::GeometricSolution>()?;
     m.add_class::<controller::Controller>()?;
+    m.add_class::<controller::Status>()?;
     m.add_class::<sim::Run>()?;
     m.add_class::<mcap_read::McapLog>()?;
     m.add_function(wrap_pyfunction!(sim::simulate, m)?)?;

@@ -263,3 +263,25 @@ def test_replays_simulator(robot_name):
     omega, st = c.step_batch(est, sp)
     np.testing.assert_array_equal(omega, run.commands)
     np.testing.assert_array_equal(st["thrust"], run.status["thrust"])
+
+
+def test_status_mapping(three):
+    c = fpr.Controller(three)
+    est, sp = cascade_inputs(three, Q_HOVER, np.zeros(9), np.zeros(9))
+    omega, st = c.step(est, sp)
+    assert isinstance(st, fpr.Status)
+    d = st.as_dict()
+    assert list(st) == list(d) == st.keys() and len(st) == len(d) > 30
+    assert "nu_j" in st and "nothing" not in st
+    np.testing.assert_array_equal(st.nu_j, st["nu_j"])
+    np.testing.assert_array_equal(st["omega"], omega)
+    assert dict(st.items()).keys() == d.keys()
+    with pytest.raises(KeyError, match="nu_j"):
+        st["nothing"]
+    with pytest.raises(AttributeError):
+        st.nothing
+    # The status is a snapshot of its tick, not a view of the controller.
+    _, st2 = c.step(dict(est, q=Q3), sp)
+    assert not np.array_equal(st2["nu_j"], d["nu_j"])
+    np.testing.assert_array_equal(st["nu_j"], d["nu_j"])
+    assert "Status(e_p, " in repr(st)

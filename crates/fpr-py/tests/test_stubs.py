@@ -62,6 +62,8 @@ def test_members_exist():
         for m in [*attrs, *methods]:
             if issubclass(cls, BaseException):
                 continue  # attributes are set on instances when raised
+            if m == "__getattr__":
+                continue  # a type slot (tp_getattro) in pyo3, not a class attribute
             assert hasattr(cls, m), f"{name}.{m} is in the stub but not at runtime"
 
 

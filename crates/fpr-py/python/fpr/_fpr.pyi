@@ -8,7 +8,7 @@ Batched methods return the same classes with a leading axis ``N`` on every field
 """
 
 import os
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from typing import Any, Literal, final
 
 import numpy as np
@@ -35,6 +35,7 @@ __all__ = [
     "Run",
     "ScenarioError",
     "Singularity",
+    "Status",
     "__version__",
     "read_mcap",
     "simulate",
@@ -342,6 +343,19 @@ Both: ``omega`` ``(n, 4)`` rad/s, ``rotor_thrust`` ``(n,)``, ``rotor_moment`` ``
 ``rotor_saturated``, ``near_singular``."""
 
 @final
+class Status:
+    """Signals of one controller tick: a read-only mapping (``status["nu_j"]``, ``status.nu_j``); keys as in :data:`_Status`."""
+
+    def __getitem__(self, key: str) -> Any: ...
+    def __getattr__(self, name: str) -> Any: ...
+    def __contains__(self, key: str) -> bool: ...
+    def __len__(self) -> int: ...
+    def __iter__(self) -> Iterator[str]: ...
+    def keys(self) -> list[str]: ...
+    def items(self) -> list[tuple[str, Any]]: ...
+    def as_dict(self) -> dict[str, Any]: ...
+
+@final
 class Controller:
     """The thesis's controller for a robot (chapter-2 cascade or two-drone controller).
 
@@ -370,8 +384,8 @@ class Controller:
         """The validated parameters in use (gains as arrays)."""
     def step(
         self, estimate: Mapping[str, _ArrayLike], setpoint: Mapping[str, _ArrayLike], dt: float | None = None
-    ) -> tuple[_FloatArray, _Status]:
-        """One tick → rotor speeds ``(n, 4)`` rad/s and the status dict."""
+    ) -> tuple[_FloatArray, Status]:
+        """One tick → rotor speeds ``(n, 4)`` rad/s and the tick's :class:`Status`."""
     def step_batch(
         self, estimates: Mapping[str, _ArrayLike], setpoints: Mapping[str, _ArrayLike], dt: float | None = None
     ) -> tuple[_FloatArray, _Status]:
