@@ -696,7 +696,8 @@ pub fn cascade_params(file: &RobotFile, model: &Model, dt: f64, file_name: &str)
 /// Two-drone controller parameters from the file's `[controller]` table (thesis
 /// defaults for absent keys). Keys: `lateral = { kp_x, kd_x, kp_psi, kd_psi,
 /// handover_close, handover_far }`, `outer_adaptive = { lambda_p, … }` or `outer_pid
-/// = { kp, kd, ki }`, `inner = { lambda, lambda_i, ks, epsilon }` (rows θ1, φ1, φ2, θ2),
+/// = { kp, kd, ki }`, `inner = { lambda, lambda_i, ks, epsilon }` (rows θ1, φ1, φ2, θ2;
+/// θ, φ1, φ2 without the pivot),
 /// `filter_theta`, `filter_phi = { order, cutoff_hz }`, `min_vertical_thrust`,
 /// `workspace = { q_min, q_max }` (on `q_x`).
 pub fn two_drone_params(
@@ -745,7 +746,8 @@ pub fn two_drone_params(
             p.outer = OuterLaw::Pid(pid_from(&o, 4)?);
         }
         if let Some(i) = c.table("inner")? {
-            p.inner = inner_from(&i, 4)?;
+            // One gain per controlled angle row: 4 with the pivot (θ1 φ1 φ2 θ2), 3 without (θ φ1 φ2).
+            p.inner = inner_from(&i, p.inner.len())?;
         }
         if let Some(f) = c.table("filter_theta")? {
             p.filter_theta = filter_from(&f, dt)?;

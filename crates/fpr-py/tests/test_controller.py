@@ -285,3 +285,18 @@ def test_status_mapping(three):
     assert not np.array_equal(st2["nu_j"], d["nu_j"])
     np.testing.assert_array_equal(st["nu_j"], d["nu_j"])
     assert "Status(e_p, " in repr(st)
+
+
+def test_two_drone_without_pivot():
+    """robots/two_drones_nopivot.toml: 3 angle rows (θ, φ1, φ2) and ψ by drag moments."""
+    robot = fpr.Robot.load(__import__("conftest").robot_path("two_drones_nopivot"))
+    c = fpr.Controller(robot)
+    assert c.kind == "two_drone"
+    np.testing.assert_array_equal(c.params["inner"]["ks"], np.full(3, 20.0))
+    q = [0.0, 0.01, 1.2, 0.02, -0.03, 0.4, 1.2, -0.3, 0.2]  # sequences are accepted too
+    omega, st = c.step({"q": q, "qd": [0.0] * 9}, {"q": [0.0, 1.2, 0.8, 1.2]})
+    assert omega.shape == (2, 4) and st["qa_desired"].shape == (3,) and st["handover"] == 0.0
+    with pytest.raises(fpr.ParameterError, match="3 entries"):
+        fpr.Controller(robot, inner={"ks": [1.0, 2.0, 3.0, 4.0]})
+    run = fpr.simulate(robot, "experiment_54s_low", duration=1.0)
+    assert run.healthy and run.error_names[6:] == ["theta", "phi1", "phi2"]

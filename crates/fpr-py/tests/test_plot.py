@@ -84,3 +84,9 @@ def test_plot_rotors_attitude_thrust(runs):
 
     with pytest.raises(fpr.ParameterError, match="unknown plot kind"):
         run.plot("spaghetti")
+
+
+def test_plot_without_matplotlib(runs, monkeypatch):
+    monkeypatch.setitem(sys.modules, "matplotlib.pyplot", None)
+    with pytest.raises(ImportError, match=r"fpr\[plot\]"):
+        runs[0].plot("errors")

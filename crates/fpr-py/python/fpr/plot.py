@@ -94,7 +94,10 @@ def plot_run(run: Any, kind: str = "errors", *, figsize: tuple[float, float] | N
     Returns the ``matplotlib.figure.Figure`` (no ``pyplot`` window is needed: works on
     the Agg backend). Time in s, lengths in m, angles in rad, speeds in rad/s.
     """
-    import matplotlib.pyplot as plt
+    try:
+        import matplotlib.pyplot as plt
+    except ImportError as e:
+        raise ImportError('run.plot() needs matplotlib: pip install "fpr[plot]" (or matplotlib)') from e
 
     t = run.t
     if kind == "errors":
