@@ -3,6 +3,11 @@ median of many repeats), with the inputs of the Rust criterion benchmarks
 (`cargo bench -p fpr-core --bench model` / `--bench control`) for the overhead ratio.
 
 Usage: python crates/fpr-py/bench/bench.py [--repeat 200] [--number 2000]
+
+Measured on the 2-core development machine while other builds ran (load 3-6), medians:
+Robot.dynamics 4.5-7.1 us (Rust decoupled_model 1.6-1.9 us); Controller.step 7.0-10.1 us
+(Rust cascade_tick_pid 3.8-5.3 us, 2.7 us on a quiet machine); Controller.step_batch
+2.9-5.1 us per tick (the tick itself: the Python overhead is amortised away).
 """
 
 import argparse

@@ -148,8 +148,9 @@ def test_releases_gil():
     wall = time.perf_counter() - start
     th.join()
     assert out["run"].healthy
-    # The main thread kept running during the flight: about one tick per ms of it.
-    assert wall > 0.05 and ticks > 0.3 * wall / 0.0011, (ticks, wall)
+    # The main thread kept running during the flight (about one loop per ms; with the
+    # GIL held it could not run at all until the flight returned).
+    assert wall > 0.05 and ticks > 10, (ticks, wall)
 
 
 @pytest.mark.parametrize(
@@ -186,3 +187,16 @@ def test_bad_scenario_file(tmp_path, two):
     # A two-drone robot cannot fly the three-drone trajectory: refused at set-up.
     with pytest.raises(fpr.ScenarioError, match="coordinate"):
         fpr.simulate(two, "three_drones_thesis", duration=0.1)
+
+
+def test_ctrl_c_interrupts_the_flight():
+    """The GIL is released but signals are still checked (every simulated second)."""
+    import _thread
+
+    timer = threading.Timer(0.05, _thread.interrupt_main)
+    start = time.perf_counter()
+    timer.start()
+    with pytest.raises(KeyboardInterrupt):
+        fpr.simulate("three_drones", duration=60.0)
+    timer.join()
+    assert time.perf_counter() - start < 2.0
