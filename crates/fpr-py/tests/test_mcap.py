@@ -20,13 +20,16 @@ def logged(tmp_path_factory):
 
 def test_channels(logged):
     run, log = logged
-    assert log.topics == ["/tf", "/reference", "/measurement", "/truth", "/error", "/status", "/rotors"]
+    assert log.topics == ["/tf", "/scene", "/reference", "/measurement", "/truth", "/error", "/status", "/rotors"]
+    # The 3D scene (foxglove.SceneUpdate) keeps its raw protobuf bytes, one per record.
+    assert log.encodings["/scene"] == "protobuf" and log.schemas["/scene"] == "foxglove.SceneUpdate"
+    assert len(log["/scene"]["data"]) == 100 and all(len(b) > 100 for b in log["/scene"]["data"])
     assert log.encodings["/tf"] == "protobuf" and log.schemas["/tf"] == "foxglove.FrameTransforms"
     assert log.encodings["/error"] == "json"
     assert log.metadata["fpr"] == {"scenario": "three_drones_thesis", "robot": "three_drones", "seed": "1"}
-    assert "/error" in log and len(log) == 7 and list(log.keys()) == log.topics
+    assert "/error" in log and len(log) == 8 and list(log.keys()) == log.topics
     n = 100  # every 10 ticks of 1 s
-    assert run.log_messages == 7 * n and run.log_path is not None
+    assert run.log_messages == 8 * n and run.log_path is not None
     for topic in log.topics:
         np.testing.assert_allclose(log[topic]["t"], (np.arange(n) + 1) * 0.01, atol=1e-12)
     with pytest.raises(KeyError, match="/nothing"):
