@@ -206,7 +206,7 @@ impl ExperimentEstimator {
             h.stale |= !(h.mocap_age[i] <= self.limits.mocap_timeout);
             let p = e.covariance();
             let var = p[(0, 0)].max(p[(1, 1)]).max(p[(2, 2)]);
-            h.position_std[i] = var.sqrt();
+            h.position_std[i] = crate::fmath::sqrt(var);
             let finite = e.position().iter().chain(e.velocity().iter()).all(|v| v.is_finite());
             h.diverged |= !finite || !(h.position_std[i] <= self.limits.max_position_std);
         }
