@@ -29,6 +29,7 @@ pub mod scenario;
 pub mod sensing;
 pub mod sensors;
 pub mod sim;
+#[cfg(feature = "sitl")]
 pub mod sitl;
 pub mod trim;
 
