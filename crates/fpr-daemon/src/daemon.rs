@@ -199,6 +199,8 @@ pub fn run(o: &Options) -> Result<RunSummary, Box<dyn std::error::Error>> {
     let mut lost_by_monitor = false;
     let mut shutdown = false;
     let mut loop_max = 0u64;
+    let mut prev_start: Option<u64> = None;
+    let mut jitter_max = 0u64;
     let mut auto_ready_since: Option<f64> = None;
     let mut auto_flown = false;
     let mut flown = false;
@@ -248,6 +250,11 @@ pub fn run(o: &Options) -> Result<RunSummary, Box<dyn std::error::Error>> {
             }
         };
         let start = monotonic_ns();
+        let jitter = prev_start.map_or(0, |p: u64| {
+            (start.saturating_sub(p) as i64 - period as i64).unsigned_abs()
+        });
+        prev_start = Some(start);
+        jitter_max = jitter_max.max(jitter);
         while let Some(m) = recv(&ports.mocap) {
             let ok = flight.on_mocap(&m);
             lg(start, Record::Mocap(m, ok));
@@ -324,6 +331,8 @@ pub fn run(o: &Options) -> Result<RunSummary, Box<dyn std::error::Error>> {
             s.timestamp_ns = end;
             s.loop_last_ns = dt_loop;
             s.loop_max_ns = loop_max;
+            s.jitter_last_ns = jitter;
+            s.jitter_max_ns = jitter_max;
             s.overruns = overruns;
             s.log_dropped = log.as_ref().map_or(0, |l| l.dropped());
         }

@@ -196,8 +196,15 @@ pub fn to_json(r: &Record, s: &mut String) {
             arr(s, "reference_q_x_m", &m.reference_q_x_m);
             let _ = write!(
                 s,
-                "\"loop_last_ns\":{},\"loop_max_ns\":{},\"overruns\":{},\"imu_missed_ticks\":{},\"accepted_imu\":{},\"accepted_mocap\":{},",
-                m.loop_last_ns, m.loop_max_ns, m.overruns, m.imu_missed_ticks, m.accepted_imu, m.accepted_mocap
+                "\"loop_last_ns\":{},\"loop_max_ns\":{},\"jitter_last_ns\":{},\"jitter_max_ns\":{},\"overruns\":{},\"imu_missed_ticks\":{},\"accepted_imu\":{},\"accepted_mocap\":{},",
+                m.loop_last_ns,
+                m.loop_max_ns,
+                m.jitter_last_ns,
+                m.jitter_max_ns,
+                m.overruns,
+                m.imu_missed_ticks,
+                m.accepted_imu,
+                m.accepted_mocap
             );
             uarr(s, "rejected_imu", &m.rejected_imu);
             uarr(s, "rejected_mocap", &m.rejected_mocap);

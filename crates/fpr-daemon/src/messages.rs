@@ -240,6 +240,11 @@ pub struct DaemonStatus {
     pub loop_last_ns: u64,
     /// Largest compute time so far, ns.
     pub loop_max_ns: u64,
+    /// Loop jitter of the last tick: `|start − previous start − period|`, ns (tick starts
+    /// follow the IMU samples, so this includes the driver's own jitter).
+    pub jitter_last_ns: u64,
+    /// Largest loop jitter so far, ns.
+    pub jitter_max_ns: u64,
     /// Ticks whose compute time exceeded the period (each counted once, never
     /// accumulated into later deadlines).
     pub overruns: u64,

@@ -150,6 +150,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         us(c99),
         us(*comp.last().unwrap())
     );
+    let mut lj: Vec<u64> = fly.iter().map(|&k| rep.jitter_ns[k]).collect();
+    let (lj50, lj99) = (percentile(&mut lj, 0.5), percentile(&mut lj, 0.99));
+    println!(
+        "  daemon loop jitter |tick start interval − 1 ms|: p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs",
+        us(lj50),
+        us(lj99),
+        us(*lj.last().unwrap())
+    );
     let (j50, j99) = (percentile(&mut jit, 0.5), percentile(&mut jit, 0.99));
     println!(
         "  1 kHz command jitter |Δt − 1 ms| over {} intervals: p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs",

@@ -137,6 +137,9 @@ pub struct SitlReport {
     /// With [`SitlOptions::timing`]: the daemon's compute time of its latest reported
     /// tick (status `loop_last_ns`, one tick behind in real time), ns.
     pub loop_ns: Vec<u64>,
+    /// With [`SitlOptions::timing`]: the daemon's loop jitter of its latest reported
+    /// tick (status `jitter_last_ns`), ns.
+    pub jitter_ns: Vec<u64>,
 }
 
 impl SitlReport {
@@ -320,6 +323,7 @@ pub fn run(o: &SitlOptions) -> Result<SitlReport, Box<dyn std::error::Error>> {
                     rep.arrival_ns.push(now);
                     rep.arrival_mode.push(status.mode);
                     rep.loop_ns.push(status.loop_last_ns);
+                    rep.jitter_ns.push(status.jitter_last_ns);
                 }
                 break;
             }
