@@ -23,7 +23,7 @@ use crate::validate::Validator;
 use fpr_core::control::rotor_command::RotorCommand;
 use fpr_core::control::trajectory::Trajectory;
 use fpr_core::control::two_drone::{self, TwoDroneParams, TwoDroneSetpoint, TwoDroneState};
-use fpr_core::estimation::experiment::{ExperimentEstimator, HealthLimits};
+use fpr_core::estimation::experiment::{ExperimentEstimator, ExperimentEstimatorError, HealthLimits};
 use fpr_core::estimation::{self as est, EkfParams};
 use fpr_core::two_drone::AssemblyMode;
 use fpr_core::{Data, Model, kinematics};
@@ -33,13 +33,29 @@ use std::fmt;
 /// Number of drones of the two-drone robot.
 pub const N: usize = 2;
 
-/// Why the flight core could not be set up.
+/// Why the flight core could not be set up ([`Flight::new`]).
 #[derive(Debug, Clone, PartialEq)]
-pub struct FlightError(pub String);
+pub enum FlightError {
+    /// The robot does not have two drones (its name, its number of drones).
+    DroneCount(String, usize),
+    /// The robot has more coordinates than the flight core holds (its name, `n_q`).
+    TooManyCoordinates(String, usize),
+    /// The trajectory is not over `q_x = [y1 z1 y2 z2]` (its number of coordinates).
+    TrajectoryDimension(usize),
+    /// The estimator refused the robot or its limits.
+    Estimator(ExperimentEstimatorError),
+}
 
 impl fmt::Display for FlightError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
+        match self {
+            Self::DroneCount(r, n) => write!(f, "robot {r}: {n} drones, the daemon flies two-drone robots"),
+            Self::TooManyCoordinates(r, n) => write!(f, "robot {r}: n_q = {n} > 12"),
+            Self::TrajectoryDimension(n) => {
+                write!(f, "trajectory: {n} coordinates, the daemon needs q_x = [y1 z1 y2 z2]")
+            }
+            Self::Estimator(e) => write!(f, "estimator: {e}"),
+        }
     }
 }
 
@@ -134,22 +150,15 @@ impl Flight {
         cfg: DaemonConfig,
     ) -> Result<Self, FlightError> {
         if model.n_drones() != N {
-            return Err(FlightError(format!(
-                "robot {}: {} drones, the daemon flies two-drone robots",
-                model.name,
-                model.n_drones()
-            )));
+            return Err(FlightError::DroneCount(model.name.clone(), model.n_drones()));
         }
         if model.nq() > 12 {
-            return Err(FlightError(format!("robot {}: n_q = {} > 12", model.name, model.nq())));
+            return Err(FlightError::TooManyCoordinates(model.name.clone(), model.nq()));
         }
         if let Some(t) = &trajectory
             && t.dim() != 4
         {
-            return Err(FlightError(format!(
-                "trajectory: {} coordinates, the daemon needs q_x = [y1 z1 y2 z2]",
-                t.dim()
-            )));
+            return Err(FlightError::TrajectoryDimension(t.dim()));
         }
         let mode = if cfg.flight.assembly == "high" {
             AssemblyMode::Negative
@@ -161,14 +170,13 @@ impl Flight {
             gravity: model.gravity,
             ..EkfParams::default()
         };
-        let mut estimator =
-            ExperimentEstimator::new(&model, mode, ekf, 0.0).map_err(|e| FlightError(format!("estimator: {e}")))?;
+        let mut estimator = ExperimentEstimator::new(&model, mode, ekf, 0.0).map_err(FlightError::Estimator)?;
         estimator
             .set_limits(HealthLimits {
                 mocap_timeout: cfg.failsafe.mocap_timeout,
                 ..HealthLimits::default()
             })
-            .map_err(|e| FlightError(format!("estimator: {e}")))?;
+            .map_err(FlightError::Estimator)?;
         let limits: [(f64, f64); N] = core::array::from_fn(|i| {
             let r = &model.drones[i].rotors.params;
             (r.speed_min, r.speed_max)

@@ -44,24 +44,50 @@ pub const STATUS: &str = "fpr/status";
 pub const DRIVER_NODE_PREFIX: &str = "fpr-driver";
 /// Node name of the daemon.
 pub const DAEMON_NODE: &str = "fpr-daemon";
-
 /// Samples a subscriber buffers (older ones are overwritten: safe overflow).
 pub const BUFFER: usize = 256;
 
-/// An iceoryx2 failure, with what was being done.
-#[derive(Debug, Clone, PartialEq)]
-pub struct IpcError(pub String);
+/// Why a shared-memory operation failed (one variant per operation; the strings are
+/// iceoryx2's own error, in debug form).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum IpcError {
+    /// A root that is not 1 to 64 ASCII letters, digits, `_` or `-` (the root given).
+    BadRoot(String),
+    /// iceoryx2 refused a name or a path (which one, its error).
+    Name(&'static str, String),
+    /// The node could not be created (iceoryx2's error).
+    Node(String),
+    /// A publish-subscribe service could not be opened or created (service, error).
+    Service(String, String),
+    /// A publisher could not be created (service, error).
+    Publisher(String, String),
+    /// A subscriber could not be created (service, error).
+    Subscriber(String, String),
+    /// A sample could not be loaned or sent (which step, error).
+    Send(&'static str, String),
+}
 
 impl fmt::Display for IpcError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "iceoryx2: {}", self.0)
+        match self {
+            Self::BadRoot(r) => write!(
+                f,
+                "iceoryx2: root `{r}`: must be 1 to 64 ASCII letters, digits, `_` or `-`"
+            ),
+            Self::Name(what, e) => write!(f, "iceoryx2: {what}: {e}"),
+            Self::Node(e) => write!(f, "iceoryx2: node: {e}"),
+            Self::Service(n, e) => write!(f, "iceoryx2: service {n}: {e}"),
+            Self::Publisher(n, e) => write!(f, "iceoryx2: publisher {n}: {e}"),
+            Self::Subscriber(n, e) => write!(f, "iceoryx2: subscriber {n}: {e}"),
+            Self::Send(what, e) => write!(f, "iceoryx2: {what}: {e}"),
+        }
     }
 }
 
 impl std::error::Error for IpcError {}
 
-fn e<E: fmt::Debug>(what: &str) -> impl FnOnce(E) -> IpcError + '_ {
-    move |x| IpcError(format!("{what}: {x:?}"))
+fn dbg<E: fmt::Debug>(x: E) -> String {
+    format!("{x:?}")
 }
 
 /// Directory under which every root lives.
@@ -75,13 +101,12 @@ pub fn config(root: Option<&str>) -> Result<Config, IpcError> {
     let mut c = Config::default();
     if let Some(r) = root {
         if r.is_empty() || r.len() > 64 || !r.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-') {
-            return Err(IpcError(format!(
-                "root `{r}`: must be 1 to 64 ASCII letters, digits, `_` or `-`"
-            )));
+            return Err(IpcError::BadRoot(r.to_owned()));
         }
-        let p = Path::new(format!("{ROOT_DIR}/{r}/").as_bytes()).map_err(e("root path"))?;
+        let p = Path::new(format!("{ROOT_DIR}/{r}/").as_bytes()).map_err(|x| IpcError::Name("root path", dbg(x)))?;
         c.global.set_root_path(&p);
-        c.global.prefix = FileName::new(format!("{r}_").as_bytes()).map_err(e("root prefix"))?;
+        c.global.prefix =
+            FileName::new(format!("{r}_").as_bytes()).map_err(|x| IpcError::Name("root prefix", dbg(x)))?;
     }
     Ok(c)
 }
@@ -102,14 +127,14 @@ pub fn cleanup(root: &str) {
 
 /// A node named `name` under `config`.
 pub fn node(config: &Config, name: &str) -> Result<Node<ipc::Service>, IpcError> {
-    let n: NodeName = name.try_into().map_err(e("node name"))?;
+    let n: NodeName = name.try_into().map_err(|x| IpcError::Name("node name", dbg(x)))?;
     NodeBuilder::new()
         .config(config)
         .name(&n)
         // The daemon handles SIGINT/SIGTERM itself (lands first).
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
-        .map_err(e("node"))
+        .map_err(|x| IpcError::Node(dbg(x)))
 }
 
 type Ps<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
@@ -119,7 +144,7 @@ pub fn service<T: fmt::Debug + ZeroCopySend + Copy + 'static>(
     node: &Node<ipc::Service>,
     name: &str,
 ) -> Result<Ps<T>, IpcError> {
-    let sn: ServiceName = name.try_into().map_err(e("service name"))?;
+    let sn: ServiceName = name.try_into().map_err(|x| IpcError::Name("service name", dbg(x)))?;
     node.service_builder(&sn)
         .publish_subscribe::<T>()
         .max_publishers(8)
@@ -129,7 +154,7 @@ pub fn service<T: fmt::Debug + ZeroCopySend + Copy + 'static>(
         .history_size(0)
         .enable_safe_overflow(true)
         .open_or_create()
-        .map_err(|x| IpcError(format!("service {name}: {x:?}")))
+        .map_err(|x| IpcError::Service(name.to_owned(), dbg(x)))
 }
 
 /// A publisher on service `name`.
@@ -141,7 +166,7 @@ pub fn publisher<T: fmt::Debug + ZeroCopySend + Copy + 'static>(
         .publisher_builder()
         .max_loaned_samples(4)
         .create()
-        .map_err(|x| IpcError(format!("publisher {name}: {x:?}")))
+        .map_err(|x| IpcError::Publisher(name.to_owned(), dbg(x)))
 }
 
 /// A subscriber on service `name`.
@@ -153,7 +178,7 @@ pub fn subscriber<T: fmt::Debug + ZeroCopySend + Copy + 'static>(
         .subscriber_builder()
         .buffer_size(BUFFER)
         .create()
-        .map_err(|x| IpcError(format!("subscriber {name}: {x:?}")))
+        .map_err(|x| IpcError::Subscriber(name.to_owned(), dbg(x)))
 }
 
 /// Publishes a copy of `v` (no heap allocation: the sample is loaned from shared memory).
@@ -161,8 +186,8 @@ pub fn send<T: fmt::Debug + ZeroCopySend + Copy + 'static>(
     p: &Publisher<ipc::Service, T, ()>,
     v: T,
 ) -> Result<(), IpcError> {
-    let s = p.loan_uninit().map_err(e("loan"))?;
-    s.write_payload(v).send().map_err(e("send"))?;
+    let s = p.loan_uninit().map_err(|x| IpcError::Send("loan", dbg(x)))?;
+    s.write_payload(v).send().map_err(|x| IpcError::Send("send", dbg(x)))?;
     Ok(())
 }
 
@@ -290,7 +315,7 @@ mod tests {
 
     #[test]
     fn bad_roots_are_refused() {
-        assert!(config(Some("a/b")).is_err());
+        assert_eq!(config(Some("a/b")).err(), Some(IpcError::BadRoot("a/b".into())));
         assert!(config(Some("")).is_err());
         assert!(config(Some("ok_root-1")).is_ok());
     }

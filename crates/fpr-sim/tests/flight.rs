@@ -215,3 +215,23 @@ fn a_lost_setpoint_stream_holds_position_and_tracking_resumes_with_it() {
     assert!(allocs() > 0, "the counting allocator is in use");
     assert_eq!(rig.flight_allocs, 0, "the flight core allocated in a tick");
 }
+
+/// The flight core refuses what it cannot fly, with the error naming why.
+#[test]
+fn the_flight_core_refuses_other_robots_and_trajectories() {
+    use fpr_daemon::flight::FlightError;
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../");
+    let (model, file) = fpr_core::parse::load(dir.join("robots/two_drones_prototype.toml")).unwrap();
+    let params = fpr_core::parse::two_drone_params(&file, &model, 0.001, "prototype").unwrap();
+    let (three, _) = fpr_core::parse::load(dir.join("robots/three_drones.toml")).unwrap();
+    let e = Flight::new(three, params.clone(), None, DaemonConfig::default())
+        .err()
+        .unwrap();
+    assert_eq!(e, FlightError::DroneCount("three_drones".into(), 3));
+    assert!(e.to_string().contains("3 drones"), "{e}");
+    let t = fpr_core::parse::load_trajectory(dir.join("trajectories/three_drones_17s.toml")).unwrap();
+    let e = Flight::new(model, params, Some(t.trajectory), DaemonConfig::default())
+        .err()
+        .unwrap();
+    assert!(matches!(e, FlightError::TrajectoryDimension(n) if n != 4), "{e:?}");
+}
