@@ -11,11 +11,20 @@ pub fn monotonic_ns() -> u64 {
     }
 }
 
-/// Sleeps until `deadline_ns` (`CLOCK_MONOTONIC`); returns at once if it passed.
+/// Sleeps until `deadline_ns` (`CLOCK_MONOTONIC`, absolute `clock_nanosleep`); returns at
+/// once if it passed. How late it wakes depends on the thread's timer slack (50 µs by
+/// default, 1 ns after [`crate::realtime::apply`]) and scheduler.
 pub fn sleep_until(deadline_ns: u64) {
-    let now = monotonic_ns();
-    if deadline_ns > now {
-        std::thread::sleep(std::time::Duration::from_nanos(deadline_ns - now));
+    crate::realtime::sleep_until_abs(deadline_ns);
+}
+
+/// Sleeps until `spin_ns` before `deadline_ns`, then busy-waits to it: wakes within
+/// about a microsecond of the instant (plus preemption), for the price of `spin_ns`
+/// of CPU.
+pub fn sleep_then_spin_until(deadline_ns: u64, spin_ns: u64) {
+    sleep_until(deadline_ns.saturating_sub(spin_ns));
+    while monotonic_ns() < deadline_ns {
+        std::hint::spin_loop();
     }
 }
 

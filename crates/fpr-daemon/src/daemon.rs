@@ -2,9 +2,16 @@
 //! binary calls [`run`]).
 //!
 //! Each tick: sleep until shortly before the nominal instant ([`Schedule`]), poll the
-//! IMU service until every drone's sample is in (or the deadline passes), drain motion
-//! capture, requests and setpoints, [`Flight::tick`], publish the motor commands, then
-//! the status; hand every record to the log thread. A monitor thread lists the
+//! IMU service until every drone's sample is in (or the deadline passes), then the
+//! *critical path*: [`Flight::tick`] on the fresh samples (the filters have predicted in
+//! [`Flight::on_imu`]) and the motor commands published — nothing else stands between
+//! a sample and its command. Then the deferred work, which acts on the next tick:
+//! motion capture (the delayed-measurement corrections of the EKFs, the most expensive
+//! part of the estimator; poses are 8 ms old on arrival, so one more millisecond changes
+//! nothing but the latency of every command), requests, setpoints, the status, and every
+//! record handed to the log thread. The control thread can run with `SCHED_FIFO`,
+//! pinned to a CPU and with locked memory ([`realtime`]; the log and monitor threads,
+//! spawned before, keep normal priority). A monitor thread lists the
 //! iceoryx2 nodes every 100 ms: a dead driver node is a lost driver (and its stale
 //! resources are removed). SIGINT/SIGTERM: the flight lands, disarms, the log is
 //! flushed and closed, exit status 0.
@@ -13,8 +20,10 @@ use crate::clock::{monotonic_ns, sleep_until};
 use crate::config::DaemonConfig;
 use crate::flight::{Flight, N};
 use crate::log::{Estimate, Log, ModeChange, Record};
+use crate::messages::ImuSample;
 use crate::messages::{MotorCommand, Request};
 use crate::mode::Mode;
+use crate::realtime::{self, RealtimeOptions};
 use crate::schedule::{Schedule, Trigger};
 use crate::services::{self, DaemonPorts, recv, send};
 use fpr_core::parse;
@@ -46,11 +55,14 @@ pub struct Options {
     pub exit_when_landed: bool,
     /// Print nothing but errors.
     pub quiet: bool,
+    /// Real-time settings of the control thread (`--fifo N`, `--cpu N`, `--lock-memory`).
+    pub realtime: RealtimeOptions,
 }
 
 /// Usage text.
 pub const USAGE: &str = "usage: fpr-daemon --robot ROBOT.toml [--config DAEMON.toml] [--trajectory T.toml] \
-[--root IOX2_ROOT] [--log out.mcap] [--lockstep] [--auto] [--exit-when-landed] [--quiet]";
+[--root IOX2_ROOT] [--log out.mcap] [--lockstep] [--auto] [--exit-when-landed] [--quiet] \
+[--fifo PRIORITY] [--cpu N] [--lock-memory]";
 
 impl Options {
     /// Parses the arguments (without the program name).
@@ -59,6 +71,11 @@ impl Options {
         let mut robot = None;
         let mut it = args.iter();
         while let Some(a) = it.next() {
+            if realtime::parse_arg(&mut o.realtime, a, &mut || it.next().cloned())
+                .map_err(|e| format!("{e}\n{USAGE}"))?
+            {
+                continue;
+            }
             let mut val = |name: &str| {
                 it.next()
                     .cloned()
@@ -204,6 +221,23 @@ pub fn run(o: &Options) -> Result<RunSummary, Box<dyn std::error::Error>> {
     let mut auto_ready_since: Option<f64> = None;
     let mut auto_flown = false;
     let mut flown = false;
+    // Only this thread becomes real time (the log and monitor threads exist already).
+    realtime::apply(&o.realtime)?;
+    if !o.quiet && o.realtime != RealtimeOptions::default() {
+        let (pol, prio) = realtime::current_policy();
+        eprintln!(
+            "fpr-daemon: control thread {} priority {prio}, CPUs {:?}, memory {}",
+            if pol == libc::SCHED_FIFO {
+                "SCHED_FIFO"
+            } else {
+                "normal"
+            },
+            realtime::current_cpus(),
+            if o.realtime.lock_memory { "locked" } else { "not locked" }
+        );
+    }
+    // Records of the critical path, logged after the commands are out.
+    let mut imu_rec = [(0u64, ImuSample::default(), false); 2 * N + 6];
     let lg = |t: u64, r: Record| {
         if let Some(l) = &log {
             l.log(t, r);
@@ -222,6 +256,7 @@ pub fn run(o: &Options) -> Result<RunSummary, Box<dyn std::error::Error>> {
             sleep_until(sch.wake_at());
         }
         let mut first = true;
+        let mut n_imu = 0;
         let trigger = loop {
             while let Some(s) = recv(&ports.imu) {
                 let ok = flight.on_imu(&s);
@@ -230,7 +265,12 @@ pub fn run(o: &Options) -> Result<RunSummary, Box<dyn std::error::Error>> {
                     last_imu_wall = Some(t);
                     lost_by_monitor = false;
                 }
-                lg(t, Record::Imu(s, ok));
+                if n_imu < imu_rec.len() {
+                    imu_rec[n_imu] = (t, s, ok);
+                    n_imu += 1;
+                } else {
+                    lg(t, Record::Imu(s, ok));
+                }
             }
             if flight.imu_complete() {
                 break Trigger::Sensor { early: first };
@@ -255,6 +295,40 @@ pub fn run(o: &Options) -> Result<RunSummary, Box<dyn std::error::Error>> {
         });
         prev_start = Some(start);
         jitter_max = jitter_max.max(jitter);
+        // Critical path: the tick on the fresh IMU samples, the commands out.
+        let d = dead.load(Ordering::Relaxed);
+        if d != dead_seen {
+            dead_seen = d;
+            lost_by_monitor = true;
+        }
+        driver_lost = lost_by_monitor || last_imu_wall.is_some_and(|t| start.saturating_sub(t) > driver_timeout);
+        shutdown |= SignalHandler::termination_requested();
+        flight.tick(driver_lost, shutdown);
+        let (sample_seq, sample_ts) = flight.imu_latest().unwrap_or((0, 0));
+        let mode = flight.mode() as u32;
+        let tick = flight.status.seq;
+        let mut sent = [MotorCommand::default(); N];
+        for (i, c) in sent.iter_mut().enumerate() {
+            *c = MotorCommand {
+                timestamp_ns: monotonic_ns(),
+                seq: tick,
+                sample_seq,
+                sample_timestamp_ns: sample_ts,
+                drone: i as u32,
+                mode,
+                rotor_rad_s: flight.commands()[i],
+            };
+            let _ = send(&ports.command, *c);
+        }
+        let commands_out = monotonic_ns();
+        // Deferred work: acts on the next tick.
+        flown |= flight.mode().flying();
+        for &(t, s, ok) in &imu_rec[..n_imu] {
+            lg(t, Record::Imu(s, ok));
+        }
+        for c in sent {
+            lg(c.timestamp_ns, Record::Command(c));
+        }
         while let Some(m) = recv(&ports.mocap) {
             let ok = flight.on_mocap(&m);
             lg(start, Record::Mocap(m, ok));
@@ -296,35 +370,10 @@ pub fn run(o: &Options) -> Result<RunSummary, Box<dyn std::error::Error>> {
         if o.exit_when_landed && flight.mode() == Mode::Disarmed && flown {
             shutdown = true;
         }
-        let d = dead.load(Ordering::Relaxed);
-        if d != dead_seen {
-            dead_seen = d;
-            lost_by_monitor = true;
-        }
-        driver_lost = lost_by_monitor || last_imu_wall.is_some_and(|t| start.saturating_sub(t) > driver_timeout);
-        shutdown |= SignalHandler::termination_requested();
-        flight.tick(driver_lost, shutdown);
-        flown |= flight.mode().flying();
-        let (sample_seq, sample_ts) = flight.imu_latest().unwrap_or((0, 0));
-        let mode = flight.mode() as u32;
-        let tick = flight.status.seq;
-        for i in 0..N {
-            let c = MotorCommand {
-                timestamp_ns: monotonic_ns(),
-                seq: tick,
-                sample_seq,
-                sample_timestamp_ns: sample_ts,
-                drone: i as u32,
-                mode,
-                rotor_rad_s: flight.commands()[i],
-            };
-            let _ = send(&ports.command, c);
-            lg(c.timestamp_ns, Record::Command(c));
-        }
         let end = monotonic_ns();
         sch.complete(trigger, start, end);
         let overruns = sched.overruns + lost_sched.overruns;
-        let dt_loop = end - start;
+        let dt_loop = commands_out - start;
         loop_max = loop_max.max(dt_loop);
         {
             let s = &mut flight.status;
@@ -406,4 +455,44 @@ pub fn run(o: &Options) -> Result<RunSummary, Box<dyn std::error::Error>> {
         );
     }
     Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn args(v: &[&str]) -> Vec<String> {
+        v.iter().map(|s| s.to_string()).collect()
+    }
+
+    #[test]
+    fn options_parse_with_realtime_settings() {
+        let o = Options::parse(&args(&[
+            "--robot",
+            "r.toml",
+            "--fifo",
+            "70",
+            "--cpu",
+            "1",
+            "--lock-memory",
+            "--auto",
+        ]))
+        .unwrap();
+        assert_eq!(o.robot, PathBuf::from("r.toml"));
+        assert!(o.auto);
+        assert_eq!(
+            o.realtime,
+            RealtimeOptions {
+                fifo_priority: Some(70),
+                cpu: Some(1),
+                lock_memory: true
+            }
+        );
+        let e = Options::parse(&args(&["--robot", "r.toml", "--fifo", "0"])).unwrap_err();
+        assert!(e.contains("--fifo: `0`"), "{e}");
+        let e = Options::parse(&args(&["--robot", "r.toml", "--cpu"])).unwrap_err();
+        assert!(e.contains("--cpu needs"), "{e}");
+        let e = Options::parse(&args(&["--fifo", "5"])).unwrap_err();
+        assert!(e.contains("--robot is required"), "{e}");
+    }
 }

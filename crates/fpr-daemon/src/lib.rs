@@ -15,7 +15,8 @@
 //! * [`reference`] — take-off, landing and hold references (pure);
 //! * [`config`] — the configuration file;
 //! * [`log`] — the MCAP log thread;
-//! * [`clock`] — `CLOCK_MONOTONIC`.
+//! * [`clock`] — `CLOCK_MONOTONIC`;
+//! * [`realtime`] — `SCHED_FIFO`, CPU affinity, locked memory, timer slack.
 
 pub use fpr_core as core;
 
@@ -26,6 +27,7 @@ pub mod flight;
 pub mod log;
 pub mod messages;
 pub mod mode;
+pub mod realtime;
 pub mod reference;
 pub mod schedule;
 pub mod services;

@@ -13,10 +13,14 @@
 //! of the 1 kHz command stream (`|interval − 1 ms|` between consecutive answered
 //! ticks). Statistics over the last `--ticks` flying ticks.
 //!
-//! `--rt`: run both processes with `SCHED_FIFO` priority (through `chrt`, as a flight
+//! `--rt`: run the daemon's control thread with `SCHED_FIFO` priority 50 on the last CPU
+//! and locked memory, and the driver with priority 49 on the first CPU (as a flight
 //! computer would; needs the permission), so that the measurement shows the loop rather
 //! than the scheduler's treatment of two busy processes on a loaded machine.
+//! `--dump FILE`: per-tick figures as CSV.
 
+use fpr_daemon::clock::monotonic_ns;
+use fpr_daemon::realtime::{self, RealtimeOptions};
 use fpr_sim::sitl::{SitlOptions, run};
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
@@ -26,6 +30,26 @@ fn percentile(v: &mut [u64], p: f64) -> u64 {
     v.sort_unstable();
     let k = ((v.len() as f64 - 1.0) * p).round() as usize;
     v[k.min(v.len() - 1)]
+}
+
+/// The machine's own wake-up latency (as `cyclictest` measures it): a thread with the
+/// same real-time settings sleeps to each millisecond of `CLOCK_MONOTONIC` for `n`
+/// periods and records how late it wakes, ns. No program on this machine can keep
+/// deadlines better than this.
+fn baseline(rt: RealtimeOptions, n: usize) -> Result<Vec<u64>, String> {
+    std::thread::spawn(move || {
+        realtime::apply(&rt).map_err(|e| e.to_string())?;
+        let mut late = Vec::with_capacity(n);
+        let mut t = monotonic_ns() + 1_000_000;
+        for _ in 0..n {
+            t += 1_000_000;
+            realtime::sleep_until_abs(t);
+            late.push(monotonic_ns().saturating_sub(t));
+        }
+        Ok(late)
+    })
+    .join()
+    .map_err(|_| "baseline thread panicked".to_string())?
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -62,19 +86,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let root = format!("bench{}", std::process::id());
     fpr_daemon::services::cleanup(&root);
-    let mut cmd = if rt {
-        let mut c = Command::new("chrt");
-        c.args(["-f", "50"]).arg(exe_dir.join("fpr-daemon"));
-        c
-    } else {
-        Command::new(exe_dir.join("fpr-daemon"))
+    let cpus = realtime::current_cpus();
+    let (first, last) = (cpus.first().copied(), cpus.last().copied());
+    let daemon_rt = RealtimeOptions {
+        fifo_priority: rt.then_some(50),
+        cpu: if rt { last } else { None },
+        lock_memory: rt,
     };
+    let driver_rt = RealtimeOptions {
+        fifo_priority: rt.then_some(49),
+        cpu: if rt && cpus.len() > 1 { first } else { None },
+        lock_memory: rt,
+    };
+    // The machine first: 3 s of wake-ups with the daemon's settings.
+    let mut base = baseline(daemon_rt, 3000)?;
+    let mut cmd = Command::new(exe_dir.join("fpr-daemon"));
     if rt {
-        let st = Command::new("chrt")
-            .args(["-f", "-p", "49", &std::process::id().to_string()])
-            .status()?;
-        if !st.success() {
-            return Err("chrt -f failed (no permission for SCHED_FIFO?)".into());
+        cmd.args(["--fifo", "50", "--lock-memory"]);
+        if let Some(c) = last {
+            cmd.args(["--cpu", &c.to_string()]);
         }
     }
     let mut daemon = cmd
@@ -95,6 +125,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         quiet: true,
         timing: true,
         hold_plant: true,
+        realtime: driver_rt,
         ..Default::default()
     });
     let _ = Command::new("kill").args(["-TERM", &daemon.id().to_string()]).status();
@@ -121,6 +152,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         )
         .into());
     }
+    if let Some(path) = args.iter().position(|a| a == "--dump").and_then(|k| args.get(k + 1)) {
+        let mut out = String::from("latency_ns,arrival_ns,loop_ns,jitter_ns\n");
+        for &k in fly {
+            out += &format!(
+                "{},{},{},{}\n",
+                rep.latency_ns[k], rep.arrival_ns[k], rep.loop_ns[k], rep.jitter_ns[k]
+            );
+        }
+        std::fs::write(path, out)?;
+    }
     let mut lat: Vec<u64> = fly.iter().map(|&k| rep.latency_ns[k]).collect();
     let mut jit: Vec<u64> = fly
         .windows(2)
@@ -129,11 +170,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .collect();
     let us = |v: u64| v as f64 * 1e-3;
     println!(
-        "fpr-daemon latency over {} flying ticks ({}; {} s wall, {} ticks without an answer within 0.8 ms):",
+        "fpr-daemon latency over {} flying ticks ({}; {} s wall, {} ticks without an answer within 0.8 ms, {} samples lost by a late driver):",
         lat.len(),
         if rt { "SCHED_FIFO" } else { "normal priority" },
         t0.elapsed().as_secs(),
-        rep.timeouts
+        rep.timeouts,
+        rep.late
+    );
+    println!("  daemon modes seen by the driver: {}", rep.modes.join(" → "));
+    let (b50, b99) = (percentile(&mut base, 0.5), percentile(&mut base, 0.99));
+    println!(
+        "  machine baseline (cyclictest-like: wake-up lateness of a 1 kHz sleep, same settings, 3000 periods before the flight): p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs, {} over 1 ms",
+        us(b50),
+        us(b99),
+        us(*base.last().unwrap()),
+        base.iter().filter(|&&v| v > 1_000_000).count()
     );
     let (l50, l99) = (percentile(&mut lat, 0.5), percentile(&mut lat, 0.99));
     println!(

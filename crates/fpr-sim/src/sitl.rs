@@ -11,8 +11,10 @@
 //! * **lock-step** (`--lockstep`): the driver waits for the answer (up to 2 s of wall
 //!   clock, then keeps the last command, counted as a timeout) — deterministic timing,
 //!   as fast as both processes go; sensor timestamps are the simulated time;
-//! * **real time**: ticks on `CLOCK_MONOTONIC` every millisecond, waits at most 0.8 ms
-//!   for the answer; sensor timestamps are `CLOCK_MONOTONIC`.
+//! * **real time**: ticks on `CLOCK_MONOTONIC` every millisecond (absolute sleep, then a
+//!   30 µs spin to the instant), waits at most 0.8 ms for the answer; sensor timestamps
+//!   are `CLOCK_MONOTONIC`. `--fifo N --cpu C` run the driver thread with `SCHED_FIFO`
+//!   on CPU `C` (as the daemon can: [`fpr_daemon::realtime`]).
 //!
 //! Ground: scenarios with a `[floor]` (the experiment replicas) stand on it and land on
 //! it; without a floor the driver holds the plant at its pose while the daemon is
@@ -25,9 +27,10 @@ use crate::sensing::Sensing;
 use crate::sensors::{SensorParams, Sensors};
 use crate::sim::Simulation;
 use fpr_core::{Data, kinematics};
-use fpr_daemon::clock::{monotonic_ns, sleep_until};
+use fpr_daemon::clock::{monotonic_ns, sleep_then_spin_until};
 use fpr_daemon::messages::{DaemonStatus, ImuSample, MocapPose, MotorCommand};
 use fpr_daemon::mode::Mode;
+use fpr_daemon::realtime::{self, RealtimeOptions};
 use fpr_daemon::services::{self, DRIVER_NODE_PREFIX, recv, send};
 use nalgebra::UnitQuaternion;
 use std::time::{Duration, Instant};
@@ -56,11 +59,14 @@ pub struct SitlOptions {
     /// Hold the plant at its initial pose even in flight (benchmarks of the daemon's
     /// loop: the controller runs, the robot stays put).
     pub hold_plant: bool,
+    /// Real-time settings of the driver thread (`--fifo N`, `--cpu N`, `--lock-memory`).
+    pub realtime: RealtimeOptions,
 }
 
 /// Usage text.
 pub const USAGE: &str = "usage: fpr-sitl [--scenario S] [--root IOX2_ROOT] [--lockstep] [--duration T] \
-[--freeze-mocap START:LENGTH] [--seed N] [--exit-on-landed] [--hold-plant] [--quiet]";
+[--freeze-mocap START:LENGTH] [--seed N] [--exit-on-landed] [--hold-plant] [--quiet] \
+[--fifo PRIORITY] [--cpu N] [--lock-memory]";
 
 impl SitlOptions {
     /// Parses the arguments (without the program name).
@@ -72,6 +78,11 @@ impl SitlOptions {
         let mut it = args.iter();
         let num = |v: &str, name: &str| v.parse::<f64>().map_err(|_| format!("{name}: `{v}` is not a number"));
         while let Some(a) = it.next() {
+            if realtime::parse_arg(&mut o.realtime, a, &mut || it.next().cloned())
+                .map_err(|e| format!("{e}\n{USAGE}"))?
+            {
+                continue;
+            }
             let mut val = |name: &str| {
                 it.next()
                     .cloned()
@@ -121,6 +132,11 @@ pub struct SitlReport {
     pub max: [f64; 4],
     /// Ticks whose command did not arrive in time.
     pub timeouts: u64,
+    /// Real time: ticks the driver itself reached more than one period late (stalled by
+    /// the machine); their samples are not published (lost, as a stalled hardware driver
+    /// loses them) and the plant steps on the last command, so that the driver never
+    /// publishes a burst of old samples to catch up.
+    pub late: u64,
     /// Highest daemon mode seen per tick, as names of the modes visited in order.
     pub modes: Vec<String>,
     /// Last daemon status received.
@@ -158,7 +174,7 @@ impl SitlReport {
                 .join(",")
         };
         format!(
-            "{{\"ticks\":{},\"simulated\":{:.3},\"wall\":{:.3},\"tracking_ticks\":{},\"mean\":[{}],\"max\":[{}],\"timeouts\":{},\"modes\":[{}],\"last_failsafe\":{},\"healthy\":{}}}",
+            "{{\"ticks\":{},\"simulated\":{:.3},\"wall\":{:.3},\"tracking_ticks\":{},\"mean\":[{}],\"max\":[{}],\"timeouts\":{},\"late\":{},\"modes\":[{}],\"last_failsafe\":{},\"healthy\":{}}}",
             self.ticks,
             self.simulated,
             self.wall,
@@ -166,6 +182,7 @@ impl SitlReport {
             f(&self.mean),
             f(&self.max),
             self.timeouts,
+            self.late,
             self.modes
                 .iter()
                 .map(|m| format!("\"{m}\""))
@@ -256,17 +273,32 @@ pub fn run(o: &SitlOptions) -> Result<SitlReport, Box<dyn std::error::Error>> {
     let mut flown = false;
     let mut last_mode = Mode::from_u32(status.mode).unwrap_or_default();
     rep.modes.push(last_mode.name().into());
+    realtime::apply(&o.realtime)?;
     let wall0 = Instant::now();
     for k in 0..ticks {
         let t = k as f64 * dt;
-        if !o.lockstep {
-            sleep_until(base + k * period_ns);
-        }
+        // A sensor samples on its clock's instant: sleep, then spin the last 30 µs. A
+        // slot already a period past is lost (no catch-up burst).
+        let late = !o.lockstep && {
+            let at = base + k * period_ns;
+            sleep_then_spin_until(at, 30_000);
+            monotonic_ns() > at + period_ns
+        };
         // The driver's clock (pinning the plant restarts the plant's own clock).
         sensors.sample_at(&plant, if k == 0 { 0.0 } else { dt }, t);
         let seq = k + 1;
         let ts = base + (t * 1e9).round() as u64;
         let sent = monotonic_ns();
+        if late {
+            rep.late += 1;
+            actuators.apply(&mut plant, t, &commands);
+            plant.step(dt);
+            if let Some(p) = &pin {
+                plant.set_state(p, &zq, &st0.eta, &ze)?;
+            }
+            rep.ticks = k + 1;
+            continue;
+        }
         for (i, s) in sensors.imu().iter().enumerate() {
             send(
                 &imu_pub,

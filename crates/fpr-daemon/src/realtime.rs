@@ -1,0 +1,305 @@
+//! Real-time set-up of a control thread on Linux: `SCHED_FIFO` priority, CPU
+//! affinity, locked memory and a 1 ns timer slack — what a flight computer does so that
+//! a 1 kHz loop keeps its deadlines while other programs load the machine.
+//!
+//! Every call applies to the *calling thread* (Linux scheduling attributes are per
+//! thread): threads spawned before keep normal priority (the daemon's log and monitor
+//! threads), threads spawned after inherit the settings.
+//!
+//! What each setting buys, measured on this 2-core machine (see the README's latency
+//! figures): the timer slack of a normal thread is 50 µs, i.e. every sleep may end up
+//! to 50 µs late; `SCHED_FIFO` makes the loop preempt every normal process at once
+//! instead of waiting for its time slice (milliseconds on a loaded machine); the
+//! affinity keeps the daemon and a driver that busy-polls off each other's core.
+
+#![allow(unsafe_code)]
+
+use std::fmt;
+
+/// What to apply ([`apply`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct RealtimeOptions {
+    /// `SCHED_FIFO` priority 1–99 (`None`: keep the normal scheduler).
+    pub fifo_priority: Option<u8>,
+    /// Run only on this CPU (`None`: any).
+    pub cpu: Option<usize>,
+    /// `mlockall(MCL_CURRENT | MCL_FUTURE)`: no page fault in the loop.
+    pub lock_memory: bool,
+}
+
+/// Why a real-time setting could not be applied.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum RealtimeError {
+    /// The priority is outside 1–99.
+    Priority {
+        /// The requested priority.
+        value: u8,
+    },
+    /// The CPU index is not below the number of CPUs of the affinity mask (1024).
+    Cpu {
+        /// The requested CPU.
+        value: usize,
+    },
+    /// A system call failed.
+    Os {
+        /// The call, e.g. `sched_setscheduler(SCHED_FIFO, 50)`.
+        call: String,
+        /// `errno`.
+        errno: i32,
+    },
+}
+
+impl fmt::Display for RealtimeError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Priority { value } => write!(f, "SCHED_FIFO priority {value}: expected 1 to 99"),
+            Self::Cpu { value } => write!(f, "cpu {value}: expected a CPU index below 1024"),
+            Self::Os { call, errno } => {
+                let hint = if *errno == libc::EPERM {
+                    " (permission denied: needs root or CAP_SYS_NICE / CAP_IPC_LOCK)"
+                } else {
+                    ""
+                };
+                write!(f, "{call} failed: {}{hint}", std::io::Error::from_raw_os_error(*errno))
+            }
+        }
+    }
+}
+
+impl std::error::Error for RealtimeError {}
+
+fn errno() -> i32 {
+    std::io::Error::last_os_error().raw_os_error().unwrap_or(0)
+}
+
+/// Sets the calling thread's timer slack to 1 ns (the default 50 µs lets every sleep end
+/// up to 50 µs late). Always applied by the daemon and the SITL driver.
+pub fn set_timer_slack_ns(ns: u64) -> Result<(), RealtimeError> {
+    // SAFETY: prctl(PR_SET_TIMERSLACK, value) reads only its integer arguments.
+    let r = unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, ns as libc::c_ulong, 0, 0, 0) };
+    if r != 0 {
+        return Err(RealtimeError::Os {
+            call: format!("prctl(PR_SET_TIMERSLACK, {ns})"),
+            errno: errno(),
+        });
+    }
+    Ok(())
+}
+
+/// The calling thread's scheduling policy and priority, e.g. `(libc::SCHED_FIFO, 50)`.
+pub fn current_policy() -> (i32, i32) {
+    let mut p = libc::sched_param { sched_priority: 0 };
+    // SAFETY: the pointer is to a live, writable sched_param; pid 0 = the calling thread.
+    let pol = unsafe { libc::sched_getscheduler(0) };
+    // SAFETY: as above.
+    let _ = unsafe { libc::sched_getparam(0, &mut p) };
+    (pol, p.sched_priority)
+}
+
+/// The CPUs the calling thread may run on.
+pub fn current_cpus() -> Vec<usize> {
+    // SAFETY: cpu_set_t is plain data (all-zero is the empty set); the pointer and size
+    // describe it exactly.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+            return Vec::new();
+        }
+        (0..libc::CPU_SETSIZE as usize)
+            .filter(|&c| libc::CPU_ISSET(c, &set))
+            .collect()
+    }
+}
+
+/// Applies the options to the calling thread (and to the threads it spawns later);
+/// always sets a 1 ns timer slack.
+pub fn apply(o: &RealtimeOptions) -> Result<(), RealtimeError> {
+    set_timer_slack_ns(1)?;
+    if let Some(cpu) = o.cpu {
+        if cpu >= libc::CPU_SETSIZE as usize {
+            return Err(RealtimeError::Cpu { value: cpu });
+        }
+        // SAFETY: as in `current_cpus`; `cpu` is below CPU_SETSIZE (checked).
+        let r = unsafe {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            libc::CPU_SET(cpu, &mut set);
+            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
+        };
+        if r != 0 {
+            return Err(RealtimeError::Os {
+                call: format!("sched_setaffinity(cpu {cpu})"),
+                errno: errno(),
+            });
+        }
+    }
+    if o.lock_memory {
+        // SAFETY: mlockall takes flags only.
+        let r = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
+        if r != 0 {
+            return Err(RealtimeError::Os {
+                call: "mlockall(MCL_CURRENT | MCL_FUTURE)".into(),
+                errno: errno(),
+            });
+        }
+    }
+    if let Some(prio) = o.fifo_priority {
+        if !(1..=99).contains(&prio) {
+            return Err(RealtimeError::Priority { value: prio });
+        }
+        let p = libc::sched_param {
+            sched_priority: i32::from(prio),
+        };
+        // SAFETY: the pointer is to a live sched_param; pid 0 = the calling thread.
+        let r = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &p) };
+        if r != 0 {
+            return Err(RealtimeError::Os {
+                call: format!("sched_setscheduler(SCHED_FIFO, {prio})"),
+                errno: errno(),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Parses the common command-line options `--fifo N`, `--cpu N`, `--lock-memory` of
+/// the daemon and the drivers: returns `true` if `arg` was one of them (its value taken
+/// from `next`).
+pub fn parse_arg(o: &mut RealtimeOptions, arg: &str, next: &mut dyn FnMut() -> Option<String>) -> Result<bool, String> {
+    match arg {
+        "--fifo" => {
+            let v = next().ok_or("--fifo needs a priority (1–99)")?;
+            o.fifo_priority = Some(
+                v.parse()
+                    .ok()
+                    .filter(|p| (1..=99).contains(p))
+                    .ok_or_else(|| format!("--fifo: `{v}` is not a priority from 1 to 99"))?,
+            );
+        }
+        "--cpu" => {
+            let v = next().ok_or("--cpu needs a CPU index")?;
+            o.cpu = Some(v.parse().map_err(|_| format!("--cpu: `{v}` is not a CPU index"))?);
+        }
+        "--lock-memory" => o.lock_memory = true,
+        _ => return Ok(false),
+    }
+    Ok(true)
+}
+
+/// Sleeps until `deadline_ns` of `CLOCK_MONOTONIC` (absolute: no drift from the time
+/// spent computing the duration); returns at once if it passed.
+pub fn sleep_until_abs(deadline_ns: u64) {
+    let ts = libc::timespec {
+        tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
+    };
+    loop {
+        // SAFETY: the timespec is live; the remaining-time pointer may be null with
+        // TIMER_ABSTIME.
+        let r = unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };
+        if r != libc::EINTR {
+            return;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::clock::monotonic_ns;
+
+    #[test]
+    fn timer_slack_and_absolute_sleep() {
+        // In a thread of its own: the settings are per thread.
+        std::thread::spawn(|| {
+            set_timer_slack_ns(1).unwrap();
+            // SAFETY: PR_GET_TIMERSLACK takes no pointer.
+            let slack = unsafe { libc::prctl(libc::PR_GET_TIMERSLACK, 0, 0, 0, 0) };
+            assert_eq!(slack, 1);
+            let t = monotonic_ns() + 3_000_000;
+            sleep_until_abs(t);
+            assert!(monotonic_ns() >= t);
+            // A passed deadline returns at once.
+            let a = monotonic_ns();
+            sleep_until_abs(a - 1_000_000);
+            assert!(monotonic_ns() - a < 1_000_000);
+        })
+        .join()
+        .unwrap();
+    }
+
+    #[test]
+    fn affinity_and_refusals() {
+        std::thread::spawn(|| {
+            let cpus = current_cpus();
+            assert!(!cpus.is_empty());
+            let c = *cpus.last().unwrap();
+            apply(&RealtimeOptions {
+                cpu: Some(c),
+                ..Default::default()
+            })
+            .unwrap();
+            assert_eq!(current_cpus(), vec![c]);
+            assert_eq!(
+                apply(&RealtimeOptions {
+                    fifo_priority: Some(0),
+                    ..Default::default()
+                }),
+                Err(RealtimeError::Priority { value: 0 })
+            );
+            assert_eq!(
+                apply(&RealtimeOptions {
+                    cpu: Some(5000),
+                    ..Default::default()
+                }),
+                Err(RealtimeError::Cpu { value: 5000 })
+            );
+            // A CPU the machine does not have: the kernel refuses (EINVAL), named.
+            let e = apply(&RealtimeOptions {
+                cpu: Some(1023),
+                ..Default::default()
+            })
+            .unwrap_err();
+            assert!(e.to_string().contains("sched_setaffinity(cpu 1023)"), "{e}");
+        })
+        .join()
+        .unwrap();
+    }
+
+    #[test]
+    fn fifo_when_permitted() {
+        std::thread::spawn(|| {
+            match apply(&RealtimeOptions {
+                fifo_priority: Some(10),
+                ..Default::default()
+            }) {
+                Ok(()) => assert_eq!(current_policy(), (libc::SCHED_FIFO, 10)),
+                Err(RealtimeError::Os { errno, .. }) => assert_eq!(errno, libc::EPERM),
+                Err(e) => panic!("{e}"),
+            }
+        })
+        .join()
+        .unwrap();
+    }
+
+    #[test]
+    fn parses_options() {
+        let mut o = RealtimeOptions::default();
+        let mut vals = vec!["3".to_string(), "80".to_string()].into_iter();
+        let mut next = || vals.next();
+        assert!(parse_arg(&mut o, "--cpu", &mut next).unwrap());
+        assert!(parse_arg(&mut o, "--fifo", &mut next).unwrap());
+        assert!(parse_arg(&mut o, "--lock-memory", &mut next).unwrap());
+        assert!(!parse_arg(&mut o, "--robot", &mut next).unwrap());
+        assert_eq!(
+            o,
+            RealtimeOptions {
+                fifo_priority: Some(80),
+                cpu: Some(3),
+                lock_memory: true
+            }
+        );
+        let mut bad = vec!["100".to_string()].into_iter();
+        let e = parse_arg(&mut o, "--fifo", &mut || bad.next()).unwrap_err();
+        assert!(e.contains("`100`"), "{e}");
+    }
+}
