@@ -1,8 +1,9 @@
 """fpr.read_mcap: a log written by the simulator, read back and checked against the run.
 
-The logger records after each logged tick k: log time (k+1) dt, the reference, errors,
-commands and controller status of tick k, and the plant state after the step (the
-run's sample k+1). JSON numbers are written with an absolute resolution of 1e-9.
+The logger records after each logged tick k: the reference, measurement, errors,
+commands and controller status of tick k at log time k dt, and the plant state after
+the step (the run's sample k+1: /tf, /scene, /truth) at (k+1) dt. JSON numbers are
+written with an absolute resolution of 1e-9.
 """
 
 import numpy as np
@@ -31,7 +32,9 @@ def test_channels(logged):
     n = 100  # every 10 ticks of 1 s
     assert run.log_messages == 8 * n and run.log_path is not None
     for topic in log.topics:
-        np.testing.assert_allclose(log[topic]["t"], (np.arange(n) + 1) * 0.01, atol=1e-12)
+        after_step = topic in ("/tf", "/scene", "/truth")
+        want = (np.arange(n) + 1) * 0.01 - (0.0 if after_step else 0.001)
+        np.testing.assert_allclose(log[topic]["t"], want, atol=1e-12, err_msg=topic)
     with pytest.raises(KeyError, match="/nothing"):
         log["/nothing"]
 

@@ -1,6 +1,10 @@
 //! MCAP logs of a flight, readable by Foxglove.
 //!
-//! Channels (log time = simulated time):
+//! Channels (log time = simulated time). A record is written after tick `k` (which runs
+//! at `t_k = k dt`): the channels of the tick — `/reference`, `/measurement`, `/error`,
+//! `/status`, `/rotors` — are stamped `t_k`; the plant and estimator after the step —
+//! `/tf`, `/scene`, `/truth`, `/estimator` — are stamped `t_k + dt`, the instant they
+//! describe. So `/error` at `τ` is `/truth` at `τ` minus `/reference` at `τ`.
 //! * `/tf` — `foxglove.FrameTransforms` (protobuf schema of the foxglove crate): the
 //!   pose of every built body of the robot (`world` → body name), each drone's rotor
 //!   frame (`<drone>_rotors`) and the reference frame `reference` (platform or
@@ -294,6 +298,8 @@ impl<W: Write + Seek> Logger<W> {
     /// Records the simulation's current tick (call after [`Simulation::step`]).
     pub fn record(&mut self, sim: &Simulation) -> Result<(), mcap::McapError> {
         let t = sim.time();
+        // The tick that just ran (see the module documentation).
+        let tk = (t - sim.dt).max(0.0);
         let ns = (t * 1e9).round() as u64;
         let stamp = Timestamp::new((ns / 1_000_000_000) as u32, (ns % 1_000_000_000) as u32);
         let tf = |parent: &str, child: String, p: &nalgebra::Isometry3<f64>| {
@@ -345,14 +351,14 @@ impl<W: Write + Seek> Logger<W> {
         // /reference
         self.values.clear();
         self.values.extend_from_slice(&sim.reference.q);
-        self.write_json(0, t)?;
+        self.write_json(0, tk)?;
         // /measurement
         let m = &sim.sensor.measurement;
         self.values.clear();
         for v in [&m.q, &m.qd, &m.eta, &m.eta_dot] {
             self.values.extend_from_slice(v);
         }
-        self.write_json(1, t)?;
+        self.write_json(1, tk)?;
         // /truth
         let s = sim.plant.state();
         self.values.clear();
@@ -363,7 +369,7 @@ impl<W: Write + Seek> Logger<W> {
         // /error
         self.values.clear();
         self.values.extend_from_slice(&sim.errors);
-        self.write_json(3, t)?;
+        self.write_json(3, tk)?;
         // /status
         self.values.clear();
         match &sim.controller {
@@ -406,7 +412,7 @@ impl<W: Write + Seek> Logger<W> {
                 ]);
             }
         }
-        self.write_json(4, t)?;
+        self.write_json(4, tk)?;
         // /rotors
         self.values.clear();
         for i in 0..sim.model.n_drones() {
@@ -414,7 +420,7 @@ impl<W: Write + Seek> Logger<W> {
             self.values.extend_from_slice(&sim.actuators.speeds[i]);
             self.values.push(sim.actuators.thrust_scale[i]);
         }
-        self.write_json(5, t)?;
+        self.write_json(5, tk)?;
         // /estimator
         if let Some(p) = &sim.sensor.experiment {
             self.values.clear();

@@ -322,3 +322,69 @@ fn every_shipped_scenario_loads_and_names_its_files() {
         Simulation::new(sc).unwrap();
     }
 }
+
+/// Log times: a channel's record describes the instant it is stamped with, so `/error`
+/// at `τ` equals `/truth` at `τ` minus `/reference` at `τ` (the logger writes after the
+/// step: the tick's channels are stamped at the tick, the plant's after the step).
+#[test]
+fn log_channels_are_stamped_with_the_instant_they_describe() {
+    let mut sc = Scenario::load("three_drones_thesis").unwrap();
+    sc.duration = Some(0.05);
+    sc.log_every = 1;
+    let mut sim = Simulation::new(sc).unwrap();
+    let mut buf = Cursor::new(Vec::new());
+    fpr_sim::run::fly(&mut sim, Some(&mut buf), false).unwrap();
+    let bytes = buf.into_inner();
+    let mut by: BTreeMap<(String, u64), serde_json::Value> = BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        if m.channel.message_encoding == "json" {
+            by.insert(
+                (m.channel.topic.clone(), m.log_time),
+                serde_json::from_slice(&m.data).unwrap(),
+            );
+        }
+    }
+    let passive: Vec<String> = sim
+        .model
+        .passive_coordinates
+        .iter()
+        .map(|&c| sim.model.coordinates[c].clone())
+        .collect();
+    let mut checked = 0;
+    for ((topic, t), err) in &by {
+        if topic != "/error" {
+            continue;
+        }
+        let (Some(truth), Some(reference)) = (by.get(&("/truth".into(), *t)), by.get(&("/reference".into(), *t)))
+        else {
+            continue;
+        };
+        // Field names: the metrics' (T4.6) and the reference's, in the order of the passive
+        // coordinates (the JSON objects are read back as sorted maps).
+        let e: Vec<f64> = sim
+            .metrics
+            .names
+            .iter()
+            .map(|n| err[n.as_str()].as_f64().unwrap())
+            .collect();
+        let r: Vec<f64> = sim
+            .reference
+            .names
+            .iter()
+            .map(|n| reference[n.as_str()].as_f64().unwrap())
+            .collect();
+        for (k, name) in passive.iter().enumerate() {
+            let q = truth[name.as_str()].as_f64().unwrap();
+            assert!(
+                (e[k] - (q - r[k])).abs() < 1e-8,
+                "t = {t} ns, {name}: error {} vs truth − reference {}",
+                e[k],
+                q - r[k]
+            );
+        }
+        checked += 1;
+    }
+    // Every tick but the first (no truth record at t = 0) and the last.
+    assert!(checked >= 48, "{checked} instants checked");
+}
