@@ -126,6 +126,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         timing: true,
         hold_plant: true,
         realtime: driver_rt,
+        spin_us: args
+            .iter()
+            .position(|a| a == "--spin-us")
+            .and_then(|k| args.get(k + 1))
+            .map(|v| v.parse())
+            .transpose()?,
         ..Default::default()
     });
     let _ = Command::new("kill").args(["-TERM", &daemon.id().to_string()]).status();

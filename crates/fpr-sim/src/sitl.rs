@@ -12,7 +12,7 @@
 //!   clock, then keeps the last command, counted as a timeout) — deterministic timing,
 //!   as fast as both processes go; sensor timestamps are the simulated time;
 //! * **real time**: ticks on `CLOCK_MONOTONIC` every millisecond (absolute sleep, then a
-//!   30 µs spin to the instant), waits at most 0.8 ms for the answer; sensor timestamps
+//!   100 µs spin to the instant, `--spin-us`), waits at most 0.8 ms for the answer; sensor timestamps
 //!   are `CLOCK_MONOTONIC`. `--fifo N --cpu C` run the driver thread with `SCHED_FIFO`
 //!   on CPU `C` (as the daemon can: [`fpr_daemon::realtime`]).
 //!
@@ -61,12 +61,16 @@ pub struct SitlOptions {
     pub hold_plant: bool,
     /// Real-time settings of the driver thread (`--fifo N`, `--cpu N`, `--lock-memory`).
     pub realtime: RealtimeOptions,
+    /// Real time: the driver sleeps to this long before each sampling instant and spins
+    /// the rest, µs (`None`: 100 µs — the wake-up lateness of a sleeping thread is
+    /// 50–75 µs at p50 on this kind of virtual machine, see the latency example).
+    pub spin_us: Option<u64>,
 }
 
 /// Usage text.
 pub const USAGE: &str = "usage: fpr-sitl [--scenario S] [--root IOX2_ROOT] [--lockstep] [--duration T] \
 [--freeze-mocap START:LENGTH] [--seed N] [--exit-on-landed] [--hold-plant] [--quiet] \
-[--fifo PRIORITY] [--cpu N] [--lock-memory]";
+[--fifo PRIORITY] [--cpu N] [--lock-memory] [--spin-us US]";
 
 impl SitlOptions {
     /// Parses the arguments (without the program name).
@@ -106,6 +110,10 @@ impl SitlOptions {
                 }
                 "--exit-on-landed" => o.exit_on_landed = true,
                 "--hold-plant" => o.hold_plant = true,
+                "--spin-us" => {
+                    let v = val("--spin-us")?;
+                    o.spin_us = Some(v.parse().map_err(|_| format!("--spin-us: `{v}` is not an integer"))?);
+                }
                 "--quiet" => o.quiet = true,
                 "-h" | "--help" => return Err(USAGE.into()),
                 x => return Err(format!("unknown argument `{x}`\n{USAGE}")),
@@ -274,14 +282,15 @@ pub fn run(o: &SitlOptions) -> Result<SitlReport, Box<dyn std::error::Error>> {
     let mut last_mode = Mode::from_u32(status.mode).unwrap_or_default();
     rep.modes.push(last_mode.name().into());
     realtime::apply(&o.realtime)?;
+    let spin = o.spin_us.unwrap_or(100).min(period_ns / 1000) * 1000;
     let wall0 = Instant::now();
     for k in 0..ticks {
         let t = k as f64 * dt;
-        // A sensor samples on its clock's instant: sleep, then spin the last 30 µs. A
+        // A sensor samples on its clock's instant: sleep, then spin the last `spin`. A
         // slot already a period past is lost (no catch-up burst).
         let late = !o.lockstep && {
             let at = base + k * period_ns;
-            sleep_then_spin_until(at, 30_000);
+            sleep_then_spin_until(at, spin);
             monotonic_ns() > at + period_ns
         };
         // The driver's clock (pinning the plant restarts the plant's own clock).
