@@ -8,87 +8,52 @@ use counting_alloc::count as allocs;
 
 use fpr_daemon::config::DaemonConfig;
 use fpr_daemon::flight::Flight;
-use fpr_daemon::messages::{ImuSample, MocapPose, ModeRequest, Request, Setpoint, SetpointKind, failsafe};
+use fpr_daemon::messages::{Request, Setpoint, SetpointKind, failsafe};
 use fpr_daemon::mode::Mode;
-use fpr_sim::actuator::Actuators;
-use fpr_sim::scenario::Scenario;
-use fpr_sim::sensors::{SensorParams, Sensors};
-use fpr_sim::sim::Simulation;
-use nalgebra::UnitQuaternion;
 
+#[path = "support/flight_rig.rs"]
+mod flight_rig;
+
+/// The rig, with the heap allocations counted inside the flight core's calls.
 struct Rig {
-    flight: Flight,
-    plant: fpr_sim::Plant,
-    actuators: Actuators,
-    sensors: Sensors,
-    k: u64,
-    /// Heap allocations inside the flight core's calls.
+    rig: flight_rig::Rig,
     flight_allocs: u64,
+}
+
+impl std::ops::Deref for Rig {
+    type Target = flight_rig::Rig;
+    fn deref(&self) -> &flight_rig::Rig {
+        &self.rig
+    }
+}
+
+impl std::ops::DerefMut for Rig {
+    fn deref_mut(&mut self) -> &mut flight_rig::Rig {
+        &mut self.rig
+    }
 }
 
 impl Rig {
     fn new() -> Self {
-        let sim = Simulation::new(Scenario::load("experiment_54s_low").unwrap()).unwrap();
-        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../robots/two_drones_prototype.toml");
-        let (model, file) = fpr_core::parse::load(&root).unwrap();
-        let params = fpr_core::parse::two_drone_params(&file, &model, 0.001, "prototype").unwrap();
-        let flight = Flight::new(model, params, None, DaemonConfig::default()).unwrap();
-        let actuators = Actuators::new(&sim.plant, sim.scenario.actuators.clone(), 0.001, 60.0, &[[0.0; 4]; 2]);
-        let sensors = Sensors::new(
-            2,
-            SensorParams {
-                seed: 3,
-                ..Default::default()
-            },
-            0.0,
-        )
-        .unwrap();
         Self {
-            flight,
-            plant: sim.plant,
-            actuators,
-            sensors,
-            k: 0,
+            rig: flight_rig::Rig::new(60.0),
             flight_allocs: 0,
         }
     }
 
     /// One tick of the SITL loop, in process.
     fn step(&mut self) {
-        let dt = 0.001;
-        self.sensors.sample(&self.plant, if self.k == 0 { 0.0 } else { dt });
-        let ts = 1_000_000_000 + self.k * 1_000_000;
-        let imu = self.sensors.imu().to_vec();
-        let mocap = self.sensors.mocap().to_vec();
+        let s = self.rig.sample();
         let a0 = allocs();
-        for (i, s) in imu.iter().enumerate() {
-            assert!(self.flight.on_imu(&ImuSample {
-                timestamp_ns: ts,
-                seq: self.k + 1,
-                drone: i as u32,
-                reserved: 0,
-                gyro_rad_s: s.gyro.into(),
-                accel_m_s2: s.accel.into(),
-            }));
+        for m in &s.imu {
+            assert!(self.rig.flight.on_imu(m));
         }
-        for m in mocap {
-            let q = UnitQuaternion::from_matrix(&m.pose.rotation);
-            assert!(self.flight.on_mocap(&MocapPose {
-                timestamp_ns: 1_000_000_000 + (m.pose.time * 1e9).round() as u64,
-                seq: self.k + 1,
-                body: m.drone as u32,
-                reserved: 0,
-                position_m: m.pose.position.into(),
-                orientation_xyzw: [q.i, q.j, q.k, q.w],
-            }));
+        for m in &s.mocap {
+            assert!(self.rig.flight.on_mocap(m));
         }
-        self.flight.tick(false, false);
-        self.flight.clear_changes();
-        let c = *self.flight.commands();
+        self.rig.flight.tick(false, false);
         self.flight_allocs += allocs() - a0;
-        self.actuators.apply(&mut self.plant, self.k as f64 * dt, &c);
-        self.plant.step(dt);
-        self.k += 1;
+        self.rig.advance();
     }
 
     fn run(&mut self, seconds: f64) {
@@ -99,10 +64,7 @@ impl Rig {
 
     fn request(&mut self, r: Request) -> bool {
         let a0 = allocs();
-        let ok = self.flight.on_request(&ModeRequest {
-            request: r as u32,
-            ..Default::default()
-        });
+        let ok = self.rig.request(r);
         self.flight_allocs += allocs() - a0;
         ok
     }
