@@ -8,7 +8,9 @@
 //! ├── GeometryError(…, ValueError)   no assembly reaches the given drone poses: .distance
 //! ├── ParameterError(…, ValueError)  a controller gain / option / input is invalid: .field .value
 //! ├── ScenarioError                  a scenario cannot be loaded or set up: .file
-//! └── LogError                       an MCAP log cannot be read or written: .file
+//! ├── LogError                       an MCAP log cannot be read or written: .file
+//! └── DaemonError                    shared memory with fpr-daemon failed (iceoryx2, closed client)
+//!     └── DaemonTimeout(…, TimeoutError)  no status / awaited state within the timeout: .status
 //! ```
 //!
 //! The classes are made at module initialisation with `type(name, bases, dict)` so that
@@ -16,7 +18,7 @@
 //! Errors raised while the GIL is released are kept as [`Error`] and converted afterwards.
 
 use fpr_core::parse::{LoadError as CoreLoadError, LoadErrorKind};
-use pyo3::exceptions::{PyException, PyRuntimeError, PyValueError};
+use pyo3::exceptions::{PyException, PyRuntimeError, PyTimeoutError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyDict, PyTuple, PyType};
@@ -31,6 +33,8 @@ pub(crate) struct Exceptions {
     pub(crate) parameter: Py<PyType>,
     pub(crate) scenario: Py<PyType>,
     pub(crate) log: Py<PyType>,
+    pub(crate) daemon: Py<PyType>,
+    pub(crate) timeout: Py<PyType>,
 }
 
 static EXCEPTIONS: PyOnceLock<Exceptions> = PyOnceLock::new();
@@ -106,8 +110,26 @@ fn build(py: Python<'_>) -> PyResult<Exceptions> {
          record, undecodable message).\n\n\
          Attribute: ``file`` (str).",
     )?;
+    let daemon = make_type(
+        py,
+        "DaemonError",
+        std::slice::from_ref(&base),
+        "Talking to fpr-daemon over iceoryx2 shared memory failed: a node, service or port\n\
+         could not be created (bad or foreign root, incompatible message version), a sample\n\
+         could not be sent, or the client is closed.",
+    )?;
+    let timeout = make_type(
+        py,
+        "DaemonTimeout",
+        &[daemon.bind(py).clone(), py.get_type::<PyTimeoutError>()],
+        "No daemon status, or not the awaited one, arrived within the timeout (is fpr-daemon\n\
+         running with the same root?).\n\n\
+         Attribute: ``status`` (the last DaemonStatus record received, or None).",
+    )?;
     Ok(Exceptions {
         fpr,
+        daemon,
+        timeout,
         load,
         dimension,
         model,
@@ -135,6 +157,8 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("ParameterError", e.parameter.clone_ref(py))?;
     m.add("ScenarioError", e.scenario.clone_ref(py))?;
     m.add("LogError", e.log.clone_ref(py))?;
+    m.add("DaemonError", e.daemon.clone_ref(py))?;
+    m.add("DaemonTimeout", e.timeout.clone_ref(py))?;
     Ok(())
 }
 
@@ -175,6 +199,8 @@ pub(crate) enum Error {
     Scenario { message: String, file: Option<String> },
     /// An MCAP log could not be read or written.
     Log { message: String, file: String },
+    /// A shared-memory operation with the daemon failed.
+    Daemon(String),
 }
 
 pub(crate) type Result<T, E = Error> = std::result::Result<T, E>;
@@ -238,7 +264,7 @@ impl Error {
                 format!("argument `{argument}` has shape {got}, the robot expects {exp}{context}")
             }
             Self::Load(e) => e.to_string(),
-            Self::Model(m) | Self::Value(m) => m.clone(),
+            Self::Model(m) | Self::Value(m) | Self::Daemon(m) => m.clone(),
             Self::Geometry { message, .. } => message.clone(),
             Self::Parameter { message, .. } | Self::Scenario { message, .. } | Self::Log { message, .. } => {
                 message.clone()
@@ -284,6 +310,7 @@ impl Error {
                 err
             }
             Self::Model(_) => PyErr::from_type(exc.model.bind(py).clone(), msg),
+            Self::Daemon(_) => PyErr::from_type(exc.daemon.bind(py).clone(), msg),
             Self::Geometry { distance, .. } => {
                 let err = PyErr::from_type(exc.geometry.bind(py).clone(), msg);
                 err.value(py).setattr("distance", *distance)?;

@@ -11,7 +11,10 @@
 //! * [`record`] — named signals recorded per sample (controller status, runs);
 //! * [`controller`] — `fpr.Controller` (chapter-2 cascade, two-drone controller);
 //! * [`sim`] — `fpr.simulate` and `fpr.Run` (fpr-sim's closed loop, GIL released);
-//! * [`mcap_read`] — `fpr.read_mcap` and `fpr.McapLog`.
+//! * [`mcap_read`] — `fpr.read_mcap` and `fpr.McapLog`;
+//! * [`messages`] — the shared-memory messages of `fpr_daemon::messages` seen from Rust
+//!   (layouts, wire values, byte codec) for `fpr.messages` to be checked against;
+//! * [`daemon`] — `fpr.daemon.Client`, a pilot of `fpr-daemon` over iceoryx2.
 //!
 //! Every fallible path returns a Python exception; nothing here panics on user input.
 
@@ -19,9 +22,11 @@ use pyo3::prelude::*;
 
 pub mod controller;
 pub mod convert;
+pub mod daemon;
 pub mod errors;
 pub mod eval;
 pub mod mcap_read;
+pub mod messages;
 pub mod params;
 pub mod record;
 pub mod results;
@@ -46,5 +51,11 @@ fn _fpr(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<mcap_read::McapLog>()?;
     m.add_function(wrap_pyfunction!(sim::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(mcap_read::read_mcap, m)?)?;
+    m.add_class::<daemon::DaemonClient>()?;
+    m.add_function(wrap_pyfunction!(daemon::cleanup, m)?)?;
+    m.add_function(wrap_pyfunction!(messages::message_layouts, m)?)?;
+    m.add_function(wrap_pyfunction!(messages::message_constants, m)?)?;
+    m.add_function(wrap_pyfunction!(messages::message_decode, m)?)?;
+    m.add_function(wrap_pyfunction!(messages::message_encode, m)?)?;
     Ok(())
 }

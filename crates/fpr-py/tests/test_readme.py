@@ -13,7 +13,8 @@ ROOT = Path(__file__).resolve().parents[3]
 
 
 def python_blocks(path):
-    return re.findall(r"```python\n(.*?)```", path.read_text(), re.S)
+    """The Python examples, but the daemon client's (test_daemon.py runs it against live processes)."""
+    return [b for b in re.findall(r"```python\n(.*?)```", path.read_text(), re.S) if "fpr.daemon" not in b]
 
 
 @pytest.mark.parametrize("readme", ["crates/fpr-py/README.md", "README.md"])

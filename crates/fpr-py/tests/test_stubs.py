@@ -42,8 +42,9 @@ def test_module_names_match():
     runtime = {n for n, v in vars(ext).items() if inspect.isclass(v)}
     assert set(classes) == runtime
     functions = {n for n, v in vars(ext).items() if inspect.isbuiltin(v) or inspect.isfunction(v)}
-    assert set(stub_functions()) == functions == {"simulate", "read_mcap"}
-    assert sorted(fpr.__all__) == sorted([*classes, *functions, "__version__"])
+    private = {"_cleanup", "_message_layouts", "_message_constants", "_message_decode", "_message_encode"}
+    assert set(stub_functions()) == functions == {"simulate", "read_mcap"} | private
+    assert sorted(fpr.__all__) == sorted([*classes, *(functions - private), "__version__"])
 
 
 def test_function_signatures_match():
@@ -73,7 +74,7 @@ def test_result_fields_match_stub():
         assert list(cls.fields) == classes[cls.__name__][0]
 
 
-@pytest.mark.parametrize("name", ["Robot", "Controller", "Status", "Run", "McapLog"])
+@pytest.mark.parametrize("name", ["Robot", "Controller", "Status", "Run", "McapLog", "DaemonClient"])
 def test_runtime_properties_are_in_stub(name):
     attrs, methods = stub_classes()[name]
     public = {n for n in dir(getattr(fpr, name)) if not n.startswith("_")}

@@ -20,13 +20,21 @@ two-drone controllers, gains from the robot file), :func:`simulate` (a closed-lo
 flight of the simulator, returning a :class:`Run` of numpy arrays with its T4.6
 error table and plots), :func:`read_mcap` (an MCAP log back as numpy arrays).
 
+Flying through shared memory: :mod:`fpr.messages` (numpy dtypes of every message of
+``fpr_daemon::messages``, the enums of modes, requests, failsafes) and :mod:`fpr.daemon`
+(:class:`fpr.daemon.Client`, a pilot of ``fpr-daemon`` over iceoryx2).
+
 Errors: every exception raised by fpr derives from :class:`FprError`
 (:class:`LoadError`, :class:`DimensionError`, :class:`ModelError`, :class:`GeometryError`,
-:class:`ParameterError`, :class:`ScenarioError`, :class:`LogError`).
+:class:`ParameterError`, :class:`ScenarioError`, :class:`LogError`, :class:`DaemonError`,
+:class:`DaemonTimeout`).
 """
 
 from ._fpr import (
     Controller,
+    DaemonClient,
+    DaemonError,
+    DaemonTimeout,
     DimensionError,
     Drone,
     Dynamics,
@@ -50,8 +58,13 @@ from ._fpr import (
     simulate,
 )
 
+from . import daemon, messages  # noqa: E402  (after the extension: they use it)
+
 __all__ = [
     "Controller",
+    "DaemonClient",
+    "DaemonError",
+    "DaemonTimeout",
     "DimensionError",
     "Drone",
     "Dynamics",

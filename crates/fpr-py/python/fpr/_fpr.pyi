@@ -8,7 +8,7 @@ Batched methods return the same classes with a leading axis ``N`` on every field
 """
 
 import os
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from typing import Any, Literal, final
 
 import numpy as np
@@ -18,6 +18,9 @@ __version__: str
 
 __all__ = [
     "Controller",
+    "DaemonClient",
+    "DaemonError",
+    "DaemonTimeout",
     "DimensionError",
     "Drone",
     "Dynamics",
@@ -86,6 +89,15 @@ class LogError(FprError):
     """An MCAP log could not be written or read."""
 
     file: str
+
+class DaemonError(FprError):
+    """Shared memory with fpr-daemon failed (iceoryx2 node/service/port, send), or the client is closed."""
+
+class DaemonTimeout(DaemonError, TimeoutError):
+    """No daemon status, or not the awaited one, within the timeout."""
+
+    status: np.void | None
+    """The last ``fpr.messages.DaemonStatus`` record received, or None."""
 
 class _Result:
     fields: tuple[str, ...]
@@ -481,3 +493,95 @@ def simulate(
 def read_mcap(path: str | os.PathLike[str]) -> McapLog:
     """An MCAP log back as numpy arrays (raises :class:`LogError`)."""
 
+
+_ModeLike = int | str
+_Services = Literal["fpr/motor_command", "fpr/imu", "fpr/mocap"]
+
+@final
+class DaemonClient:
+    """A pilot of fpr-daemon over iceoryx2 shared memory (``fpr.daemon.Client``).
+
+    Records are ``numpy.void`` of the dtypes of :mod:`fpr.messages`. Units and frames are
+    the message fields': m, m/s, m/s², rad/s, ns, s; ``q_x = [y_1 z_1 y_2 z_2]`` of the joint
+    points in the plane ``x = 0`` of the world frame (``z`` up). Not thread-safe.
+    """
+
+    def __init__(self, root: str | None = None, *, name: str | None = None, subscribe: list[str] = ...) -> None:
+        """Opens a client on iceoryx2 root ``root`` (the daemon's ``--root``; None: iceoryx2's
+        default). ``name``: node name (default ``fpr-client-py-<pid>-<n>``; must not start with
+        ``fpr-driver``). ``subscribe``: services to subscribe to at once."""
+    @property
+    def root(self) -> str | None: ...
+    @property
+    def name(self) -> str:
+        """The iceoryx2 node name."""
+    @property
+    def closed(self) -> bool: ...
+    @property
+    def received(self) -> int:
+        """Statuses received so far."""
+    @property
+    def last_status(self) -> np.void | None:
+        """The last status received (no shared-memory read)."""
+    @property
+    def modes_seen(self) -> list[tuple[int, float, float]]:
+        """Mode changes seen: ``(mode, time_s, sensor_time_s)`` (s), the first status included."""
+    def subscribe(self, *services: _Services) -> None:
+        """Buffers the samples of these services from now on (newest 256 each) for :meth:`receive_all`."""
+    def receive_all(self, service: _Services) -> npt.NDArray[np.void]:
+        """Every pending sample of a subscribed service, oldest first, ``(N,)`` structured array."""
+    def status(self, timeout: float | None = 1.0) -> np.void:
+        """The newest status since the last read, waiting up to ``timeout`` s for one (GIL released,
+        Ctrl-C honoured); raises :class:`DaemonTimeout`."""
+    def wait_for(
+        self,
+        mode: _ModeLike | Iterable[_ModeLike] | None = None,
+        timeout: float | None = 30.0,
+        *,
+        estimator: int = 0,
+        failsafe: int = 0,
+    ) -> np.void:
+        """The first status received with a mode in ``mode`` (None: any) and every bit of
+        ``estimator`` / ``failsafe`` set, within ``timeout`` s (None: no limit); raises
+        :class:`DaemonTimeout`."""
+    def request(self, request: int) -> int:
+        """Sends a mode request (``fpr.messages.Request``); returns its sequence number."""
+    def arm(self) -> int:
+        """Disarmed → armed (refused unless the estimator is ready)."""
+    def disarm(self) -> int:
+        """Armed → disarmed (refused in flight)."""
+    def take_off(self) -> int:
+        """Armed → take-off → tracking."""
+    def land(self) -> int:
+        """Any flight mode → landing → disarmed."""
+    def send_setpoint(
+        self, q_x_m: _ArrayLike, qd_x_m_s: _ArrayLike | None = None, qdd_x_m_s2: _ArrayLike | None = None
+    ) -> int:
+        """Streams one setpoint: ``q_x`` (m), its rate (m/s) and acceleration (m/s²), 4 finite
+        values each (zeros when omitted); keep sending (``setpoint_timeout``, 0.2 s of daemon
+        time by default, then the daemon holds). Returns the sequence number."""
+    def select_trajectory(self) -> int:
+        """Selects the daemon's configured trajectory (before tracking starts)."""
+    def publish(self, message: Literal["ModeRequest", "Setpoint"], data: np.void | bytes) -> None:
+        """Publishes a raw ``ModeRequest`` / ``Setpoint`` as is (no validation, no stamping)."""
+    def close(self) -> None:
+        """Closes the ports and the node (idempotent)."""
+    def __enter__(self) -> DaemonClient: ...
+    def __exit__(self, *args: object) -> bool: ...
+
+def _cleanup(root: str) -> None:
+    """Removes every iceoryx2 file of root ``root`` (see :func:`fpr.daemon.cleanup`)."""
+
+def _message_layouts() -> dict[str, dict[str, Any]]:
+    """Every message's ``type_name``, ``size``, ``align`` and ``fields`` (name, offset, size,
+    typestr, shape) as Rust sees them."""
+
+def _message_constants() -> dict[str, Any]:
+    """The Rust wire values of ``Mode``, ``Request``, ``SetpointKind``, failsafe bits, reject
+    indices, service names and client constants."""
+
+def _message_decode(message: str, data: bytes) -> dict[str, Any]:
+    """Rust's reading of the wire bytes of ``message`` (through the Rust struct)."""
+
+def _message_encode(message: str, fields: dict[str, Any]) -> bytes:
+    """The wire bytes Rust writes for these fields of ``message`` (missing ones 0)."""
