@@ -18,12 +18,16 @@ cargo clippy --workspace --all-targets -- -D warnings
 step "tests (Rust workspace)"
 cargo test --workspace --exclude fpr-py
 
+step "fpr-daemon and fpr-sitl binaries (spawned by the Python end-to-end test)"
+# The test profile (optimised, in target/debug), as `cargo test` above builds them.
+cargo build --profile test -p fpr-daemon -p fpr-sim --bins
+
 step "Python package fpr (venv target/pyenv, pip install ./crates/fpr-py, pytest)"
 # The venv is kept between runs: the second run only rebuilds what changed (~5 s).
 # Needs PyPI once (maturin, numpy, pytest, matplotlib for the plotting tests);
 # --no-build-isolation builds with the venv's maturin instead of fetching it again for
-# every build. A clean release build of the extension (fpr-core + fpr-sim + rapier3d)
-# takes ~5-7 min on 2 cores; later runs rebuild only what changed.
+# every build. A clean release build of the extension (fpr-core + fpr-sim + rapier3d +
+# iceoryx2 through fpr-daemon) takes ~5-7 min on 2 cores; later runs rebuild only what changed.
 PYENV="$PWD/target/pyenv"
 if [ ! -x "$PYENV/bin/python" ]; then
     python3 -m venv "$PYENV"

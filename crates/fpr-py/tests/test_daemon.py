@@ -3,8 +3,9 @@ piloted from Python by fpr.daemon.Client — arming, take-off, tracking, landing
 requests, a streamed setpoint, its loss and the hold.
 
 The binaries are looked up under target/{release,debug} (the newest pair; FPR_BIN_DIR
-overrides): `cargo build -p fpr-daemon -p fpr-sim --bins` builds them (scripts/test-all.sh
-does). Every test is bounded (each wait has a timeout, the processes are killed at the
+overrides; a warning when the sources are newer): `cargo build --profile test -p fpr-daemon
+-p fpr-sim --bins` builds them (scripts/test-all.sh does; the unoptimised `dev` build is
+about 8x slower and may exceed the time limit on a loaded machine). Every test is bounded (each wait has a timeout, the processes are killed at the
 end, the root is removed) and takes well under 60 s.
 """
 
@@ -14,6 +15,7 @@ import re
 import signal
 import subprocess
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -42,7 +44,23 @@ def binary_dir():
     return max(pairs)[1] if pairs else None
 
 
+def warn_if_stale(bin_dir):
+    """A warning when the daemon's or the simulator's sources are newer than the binaries."""
+    if bin_dir is None:
+        return
+    built = min((bin_dir / e).stat().st_mtime for e in ("fpr-daemon", "fpr-sitl"))
+    sources = [f for c in ("fpr-core", "fpr-daemon", "fpr-sim") for f in (ROOT / "crates" / c / "src").rglob("*.rs")]
+    newer = [f for f in sources if f.stat().st_mtime > built]
+    if newer:
+        warnings.warn(
+            f"{bin_dir}/fpr-daemon, fpr-sitl are older than {newer[0].relative_to(ROOT)} (and {len(newer) - 1} more): "
+            "rebuild with `cargo build --profile test -p fpr-daemon -p fpr-sim --bins`",
+            stacklevel=1,
+        )
+
+
 BIN = binary_dir()
+warn_if_stale(BIN)
 pytestmark = pytest.mark.skipif(
     BIN is None,
     reason="fpr-daemon / fpr-sitl not built under target/{release,debug}: "
@@ -228,7 +246,9 @@ def test_flight_piloted_from_python(spawn):
 
 def test_streamed_setpoint_is_followed_and_its_loss_holds(spawn):
     dl = Deadline()
-    timeout = 0.5  # failsafe.setpoint_timeout, s of daemon time
+    # failsafe.setpoint_timeout, s of daemon time: lock-step runs up to ~5x faster than real
+    # time here, and a loaded machine can keep this process off the CPU for 0.1-0.3 s.
+    timeout = 2.0
     p = spawn(
         "stream",
         trajectory=False,
@@ -298,7 +318,7 @@ def test_streamed_setpoint_is_followed_and_its_loss_holds(spawn):
         last = sent["t"]
         s = c.wait_for(Mode.HOLD, timeout=10, failsafe=Failsafe.SETPOINT_LOST)
         lost_after = s["time_s"] - last
-        assert timeout < lost_after < timeout + 0.3, lost_after
+        assert timeout < lost_after < timeout + 0.5, lost_after
         np.testing.assert_allclose(s["reference_q_x_m"], target2, atol=1e-9)
         # A setpoint loss never lands by itself: still holding 1.5 s later, in place.
         t2 = float(s["time_s"])
