@@ -389,3 +389,59 @@ def test_client_errors_without_a_daemon():
     finally:
         fpr.daemon.cleanup(root)
     assert not Path(fm.ROOT_DIR, root).exists()
+
+
+def test_waits_release_the_gil_and_honour_signals():
+    """A wait lets other Python threads run, and a signal handler's exception (Ctrl-C:
+    KeyboardInterrupt) ends it at once."""
+    import threading
+
+    root = f"py{os.getpid()}_signals"
+    fpr.daemon.cleanup(root)
+
+    class Interrupted(Exception):
+        pass
+
+    def handler(signum, frame):
+        raise Interrupted
+
+    try:
+        with fpr.daemon.Client(root=root) as c:
+            count = [0]
+            stop = threading.Event()
+
+            def spin():
+                while not stop.is_set():
+                    count[0] += 1
+
+            t = threading.Thread(target=spin)
+            t.start()
+            try:
+                # The spinner's pace while this thread sleeps (time.sleep releases the GIL) ...
+                c0 = count[0]
+                time.sleep(0.3)
+                free = count[0] - c0
+                # ... and during a wait: about the same when the wait releases the GIL; held,
+                # the spinner would run only at the edges (a switch interval, 5 ms).
+                c0 = count[0]
+                with pytest.raises(fpr.DaemonTimeout):
+                    c.status(timeout=0.3)
+                during = count[0] - c0
+            finally:
+                stop.set()
+                t.join()
+            print("spinner during the wait vs free:", during, free)
+            assert during > 0.25 * free, (during, free)
+            old = signal.signal(signal.SIGINT, handler)
+            try:
+                timer = threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGINT))
+                timer.start()
+                t0 = time.monotonic()
+                with pytest.raises(Interrupted):
+                    c.wait_for(Mode.TRACKING, timeout=None)
+                assert time.monotonic() - t0 < 5.0
+                timer.join()
+            finally:
+                signal.signal(signal.SIGINT, old)
+    finally:
+        fpr.daemon.cleanup(root)

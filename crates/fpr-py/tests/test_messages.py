@@ -202,3 +202,13 @@ def test_record_builder_and_errors():
     with pytest.raises(fpr.ParameterError) as e:
         ext._message_decode("Bogus", b"")
     assert e.value.field == "message"
+
+
+def test_public_names_exist():
+    for n in fm.__all__:
+        assert hasattr(fm, n), n
+    for n in fpr.daemon.__all__:
+        assert hasattr(fpr.daemon, n), n
+    assert fpr.daemon.Client is fpr.DaemonClient
+    assert issubclass(fpr.DaemonTimeout, fpr.DaemonError) and issubclass(fpr.DaemonError, fpr.FprError)
+    assert issubclass(fpr.DaemonTimeout, TimeoutError)

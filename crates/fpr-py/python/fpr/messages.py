@@ -33,11 +33,11 @@ import numpy as np
 
 __all__ = [
     "BUFFER",
+    "ControllerFlags",
     "DAEMON_NODE",
     "DRIVER_NODE_PREFIX",
     "DTYPES",
     "DaemonStatus",
-    "ControllerFlags",
     "Estimator",
     "Failsafe",
     "ImuSample",
