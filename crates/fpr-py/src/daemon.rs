@@ -194,7 +194,8 @@ fn modes_of(obj: &Bound<'_, PyAny>) -> Result<Vec<Mode>, Error> {
 fn timeout_of(t: Option<f64>, field: &str) -> Result<Option<Duration>, Error> {
     match t {
         None => Ok(None),
-        Some(x) if x.is_finite() && x >= 0.0 => Ok(Some(Duration::from_secs_f64(x))),
+        // Beyond what a Duration holds: no limit.
+        Some(x) if x.is_finite() && x >= 0.0 => Ok(Duration::try_from_secs_f64(x).ok()),
         Some(x) => Err(Error::parameter(
             field,
             Some(x.to_string()),
@@ -274,7 +275,7 @@ impl DaemonClient {
         pred: &dyn Fn(&DaemonStatus) -> bool,
         what: &str,
     ) -> PyResult<DaemonStatus> {
-        let deadline = timeout.map(|t| Instant::now() + t);
+        let deadline = timeout.and_then(|t| Instant::now().checked_add(t));
         loop {
             if let Some(s) = self.take(newest, pred)? {
                 return Ok(s);

@@ -434,13 +434,15 @@ def test_waits_release_the_gil_and_honour_signals():
             assert during > 0.25 * free, (during, free)
             old = signal.signal(signal.SIGINT, handler)
             try:
-                timer = threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGINT))
-                timer.start()
-                t0 = time.monotonic()
-                with pytest.raises(Interrupted):
-                    c.wait_for(Mode.TRACKING, timeout=None)
-                assert time.monotonic() - t0 < 5.0
-                timer.join()
+                # No limit, or one beyond what a Duration holds: only the signal ends the wait.
+                for timeout in (None, 1e300):
+                    timer = threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGINT))
+                    timer.start()
+                    t0 = time.monotonic()
+                    with pytest.raises(Interrupted):
+                        c.wait_for(Mode.TRACKING, timeout=timeout)
+                    assert time.monotonic() - t0 < 5.0
+                    timer.join()
             finally:
                 signal.signal(signal.SIGINT, old)
     finally:
