@@ -27,13 +27,18 @@
 //! # trajectory = "../trajectories/experiment_54s.toml"  # relative to this file
 //!
 //! [limits]                 # sample plausibility (crate::validate::Limits)
-//! gyro_max = 35.0
-//! accel_max = 160.0
-//! position_max = 50.0
+//! gyro_max = 35.0          # rad/s per axis
+//! accel_max = 160.0        # m/s² per axis
+//! position_max = 50.0      # m from the origin
 //! quaternion_tolerance = 0.05
-//! mocap_max_age = 0.1
-//! max_ahead = 0.02
-//! imu_max_jump = 0.05
+//! mocap_max_age = 0.1      # s a pose may be older than the newest IMU sample
+//! max_ahead = 0.02         # s a pose may be ahead of the newest IMU sample
+//! imu_max_jump = 0.05      # s an IMU sample may jump ahead of the drone's last one
+//!                          # (more: stale, unless 5 consecutive samples confirm it)
+//! imu_max_ahead = 0.0005   # s an IMU sample may be stamped ahead of the daemon's
+//!                          # CLOCK_MONOTONIC at reception (real time only: lock-step
+//!                          # SITL stamps with simulated time); more: stale, so that a
+//!                          # forged future stamp cannot lock out the genuine stream
 //!
 //! [log]
 //! queue = 8192            # records; a full queue drops (and counts) records
@@ -45,22 +50,142 @@ use serde::Deserialize;
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-/// Why a configuration was refused (names the file, the field and the value).
-#[derive(Debug, Clone, PartialEq)]
-pub struct ConfigError {
-    /// File (or `<defaults>`).
-    pub file: String,
-    /// What is wrong.
-    pub message: String,
+/// Why a configuration was refused ([`DaemonConfig::load`], [`DaemonConfig::parse`],
+/// [`DaemonConfig::validate`]). Every variant names the file; [`fmt::Display`] also
+/// names the field and the value.
+#[derive(Debug)]
+pub enum ConfigError {
+    /// The file could not be read.
+    Read {
+        /// File, as given.
+        file: String,
+        /// The operating system's error.
+        source: std::io::Error,
+    },
+    /// Not TOML, an unknown field, or a value of the wrong type (toml's diagnosis).
+    Parse {
+        /// File (or the name given to [`DaemonConfig::parse`]).
+        file: String,
+        /// Dotted path of the table or field toml was reading (`failsafe`,
+        /// `loop.period`), if any.
+        field: Option<String>,
+        /// The text toml points at, as written (the unknown key, the mistyped value, the
+        /// offending token), if any.
+        value: Option<String>,
+        /// 1-based line and column of that text, if known.
+        position: Option<(usize, usize)>,
+        /// toml's message (one line).
+        message: String,
+    },
+    /// A value of the right type out of its range, or inconsistent with another one.
+    Value {
+        /// File (or `<defaults>`).
+        file: String,
+        /// Dotted path of the field, e.g. `loop.period`.
+        field: String,
+        /// The value as written in the file (the effective value if the file does not
+        /// set it, e.g. a default in conflict with a written field).
+        value: String,
+        /// What the field must be, e.g. `positive and finite`.
+        expected: String,
+    },
+}
+
+impl ConfigError {
+    /// The file the error is about.
+    pub fn file(&self) -> &str {
+        match self {
+            Self::Read { file, .. } | Self::Parse { file, .. } | Self::Value { file, .. } => file,
+        }
+    }
+
+    fn from_toml(file: &str, text: &str, e: &toml::de::Error) -> Self {
+        // toml's key path is only printed without the input attached.
+        let mut bare = e.clone();
+        bare.set_input(None);
+        let field = bare.to_string().lines().find_map(|l| {
+            l.strip_prefix("in `")
+                .and_then(|l| l.strip_suffix('`'))
+                .map(String::from)
+        });
+        let span = e.span().filter(|s| s.start <= s.end && s.end <= text.len());
+        let value = span
+            .clone()
+            .and_then(|s| text.get(s))
+            .map(|v| v.trim().to_string())
+            .filter(|v| !v.is_empty());
+        let position = span.and_then(|s| {
+            let before = text.get(..s.start)?;
+            let line = before.matches('\n').count() + 1;
+            let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+            Some((line, column))
+        });
+        Self::Parse {
+            file: file.into(),
+            field,
+            value,
+            position,
+            message: e.message().trim_end().replace('\n', " "),
+        }
+    }
 }
 
 impl fmt::Display for ConfigError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}: {}", self.file, self.message)
+        match self {
+            Self::Read { file, source } => write!(f, "{file}: cannot read: {source}"),
+            Self::Parse {
+                file,
+                field,
+                value,
+                position,
+                message,
+            } => {
+                write!(f, "{file}")?;
+                if let Some((l, c)) = position {
+                    write!(f, ":{l}:{c}")?;
+                }
+                write!(f, ":")?;
+                if let Some(k) = field {
+                    write!(f, " in `{k}`")?;
+                }
+                if let Some(v) = value {
+                    write!(f, " at `{v}`")?;
+                }
+                write!(f, ": {message}")
+            }
+            Self::Value {
+                file,
+                field,
+                value,
+                expected,
+            } => write!(f, "{file}: field `{field}` = {value}: must be {expected}"),
+        }
     }
 }
 
-impl std::error::Error for ConfigError {}
+impl std::error::Error for ConfigError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::Read { source, .. } => Some(source),
+            _ => None,
+        }
+    }
+}
+
+/// The text of the value at dotted `path` in `table` (parsed from `text`), as written
+/// (`None` if the file does not set it).
+fn written(text: &str, table: &toml::de::DeTable<'_>, path: &str) -> Option<String> {
+    let (head, rest) = match path.split_once('.') {
+        Some((h, r)) => (h, Some(r)),
+        None => (path, None),
+    };
+    let (_, v) = table.iter().find(|(k, _)| k.get_ref().as_ref() == head)?;
+    match rest {
+        Some(r) => written(text, v.get_ref().as_table()?, r),
+        None => text.get(v.span()).map(|t| t.trim().to_string()),
+    }
+}
 
 /// `[loop]`.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
@@ -173,6 +298,8 @@ pub struct LimitsConfig {
     pub max_ahead: f64,
     /// See [`Limits::imu_max_jump`].
     pub imu_max_jump: f64,
+    /// See [`Limits::imu_max_ahead`].
+    pub imu_max_ahead: f64,
 }
 
 impl Default for LimitsConfig {
@@ -186,6 +313,7 @@ impl Default for LimitsConfig {
             mocap_max_age: l.mocap_max_age,
             max_ahead: l.max_ahead,
             imu_max_jump: l.imu_max_jump,
+            imu_max_ahead: l.imu_max_ahead,
         }
     }
 }
@@ -201,6 +329,7 @@ impl LimitsConfig {
             mocap_max_age: self.mocap_max_age,
             max_ahead: self.max_ahead,
             imu_max_jump: self.imu_max_jump,
+            imu_max_ahead: self.imu_max_ahead,
         }
     }
 }
@@ -243,36 +372,56 @@ pub struct DaemonConfig {
 
 impl DaemonConfig {
     /// Parses `text` (named `file` in errors); a relative `flight.trajectory` is resolved
-    /// against `base`.
+    /// against `base`. Values out of range are reported as written in `text`.
     pub fn parse(text: &str, file: &str, base: Option<&Path>) -> Result<Self, ConfigError> {
-        let mut c: Self = toml::from_str(text).map_err(|e| ConfigError {
-            file: file.into(),
-            message: e.to_string().trim_end().replace('\n', " "),
-        })?;
+        let mut c: Self = toml::from_str(text).map_err(|e| ConfigError::from_toml(file, text, &e))?;
         if let (Some(t), Some(b)) = (&c.flight.trajectory, base)
             && t.is_relative()
         {
             c.flight.trajectory = Some(b.join(t));
         }
-        c.validate(file)?;
+        c.validate(file).map_err(|e| match e {
+            ConfigError::Value {
+                file,
+                field,
+                value,
+                expected,
+            } => {
+                // `text` parsed above, so it parses again.
+                let value = toml::de::DeTable::parse(text)
+                    .ok()
+                    .and_then(|t| written(text, t.get_ref(), &field))
+                    .unwrap_or(value);
+                ConfigError::Value {
+                    file,
+                    field,
+                    value,
+                    expected,
+                }
+            }
+            e => e,
+        })?;
         Ok(c)
     }
 
     /// Reads and parses a file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let name = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
             file: name.clone(),
-            message: e.to_string(),
+            source,
         })?;
         Self::parse(&text, &name, path.parent())
     }
 
-    /// Checks every value (positive, finite, consistent).
+    /// Checks every value (positive, finite, consistent); the first bad one is a
+    /// [`ConfigError::Value`] (its value formatted from `self`).
     pub fn validate(&self, file: &str) -> Result<(), ConfigError> {
-        let bad = |field: &str, v: f64, why: &str| ConfigError {
+        let bad = |field: &str, value: String, expected: String| ConfigError::Value {
             file: file.into(),
-            message: format!("field `{field}` = {v}: {why}"),
+            field: field.into(),
+            value,
+            expected,
         };
         let s = &self.schedule;
         let f = &self.failsafe;
@@ -297,7 +446,7 @@ impl DaemonConfig {
             ("log.flush_period", self.log.flush_period),
         ] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(bad(name, v, "must be positive and finite"));
+                return Err(bad(name, format!("{v:?}"), "positive and finite".into()));
             }
         }
         for (name, v) in [
@@ -307,33 +456,36 @@ impl DaemonConfig {
             ("flight.takeoff_min_time", fl.takeoff_min_time),
             ("flight.landing_min_time", fl.landing_min_time),
             ("flight.touchdown_time", fl.touchdown_time),
+            ("limits.imu_max_ahead", l.imu_max_ahead),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(bad(name, v, "must be non-negative and finite"));
+                return Err(bad(name, format!("{v:?}"), "non-negative and finite".into()));
             }
         }
         if s.period > 0.1 {
-            return Err(bad("loop.period", s.period, "longer than 0.1 s"));
+            return Err(bad("loop.period", format!("{:?}", s.period), "at most 0.1 s".into()));
         }
         if s.wake_margin > s.period {
-            return Err(bad("loop.wake_margin", s.wake_margin, "longer than loop.period"));
+            return Err(bad(
+                "loop.wake_margin",
+                format!("{:?}", s.wake_margin),
+                format!("at most loop.period ({:?} s)", s.period),
+            ));
         }
         if let Some(z) = fl.ground_z
             && !z.is_finite()
         {
-            return Err(bad("flight.ground_z", z, "must be finite"));
+            return Err(bad("flight.ground_z", format!("{z:?}"), "finite".into()));
         }
         if !["low", "high"].contains(&fl.assembly.as_str()) {
-            return Err(ConfigError {
-                file: file.into(),
-                message: format!(
-                    "field `flight.assembly` = {:?}: must be \"low\" or \"high\"",
-                    fl.assembly
-                ),
-            });
+            return Err(bad(
+                "flight.assembly",
+                format!("{:?}", fl.assembly),
+                "\"low\" or \"high\"".into(),
+            ));
         }
         if self.log.queue == 0 {
-            return Err(bad("log.queue", 0.0, "must be at least 1"));
+            return Err(bad("log.queue", "0".into(), "at least 1".into()));
         }
         Ok(())
     }
@@ -352,6 +504,24 @@ mod tests {
     }
 
     #[test]
+    fn the_documented_example_is_the_defaults() {
+        // The TOML block of the module documentation, read from the source: an
+        // independent statement of the defaults.
+        let src = include_str!("config.rs");
+        let block: String = src
+            .lines()
+            .skip_while(|l| *l != "//! ```toml")
+            .skip(1)
+            .take_while(|l| *l != "//! ```")
+            .map(|l| format!("{}\n", l.strip_prefix("//!").unwrap_or(l).trim_start()))
+            .collect();
+        assert!(block.contains("imu_max_ahead = 0.0005"), "{block}");
+        let c = DaemonConfig::parse(&block, "doc", None).unwrap();
+        assert_eq!(c, DaemonConfig::default());
+        assert_eq!(c.limits.limits(), Limits::default());
+    }
+
+    #[test]
     fn fields_are_read_and_paths_resolved() {
         let c = DaemonConfig::parse(
             "[loop]\nlockstep = true\n[failsafe]\nmocap_timeout = 0.3\n[flight]\ntrajectory = \"t.toml\"\nassembly = \"high\"\n",
@@ -365,22 +535,154 @@ mod tests {
         assert_eq!(c.flight.assembly, "high");
     }
 
+    /// `e`'s message names `parts` (file, field, value…).
+    fn names(e: &ConfigError, parts: &[&str]) {
+        let m = e.to_string();
+        for p in parts {
+            assert!(m.contains(p), "`{p}` missing from: {m}");
+        }
+    }
+
     #[test]
-    fn bad_values_name_file_field_and_value() {
-        let e = DaemonConfig::parse("[failsafe]\nhold_time = -1.0\n", "c.toml", None).unwrap_err();
-        assert_eq!(e.file, "c.toml");
-        assert!(
-            e.message.contains("failsafe.hold_time") && e.message.contains("-1"),
-            "{e}"
-        );
-        let e = DaemonConfig::parse("[flight]\nassembly = \"middle\"\n", "c.toml", None).unwrap_err();
-        assert!(
-            e.message.contains("flight.assembly") && e.message.contains("middle"),
-            "{e}"
-        );
+    fn unreadable_file_is_a_read_error() {
+        let p = std::env::temp_dir().join(format!("fpr-config-test-missing-{}/missing.toml", std::process::id()));
+        let e = DaemonConfig::load(&p).unwrap_err();
+        let file = p.display().to_string();
+        match &e {
+            ConfigError::Read { file: f, source } => {
+                assert_eq!(f, &file);
+                assert_eq!(source.kind(), std::io::ErrorKind::NotFound);
+            }
+            other => panic!("not a read error: {other:?}"),
+        }
+        assert_eq!(e.file(), file);
+        assert!(std::error::Error::source(&e).is_some());
+        names(&e, &[&file, "cannot read"]);
+    }
+
+    #[test]
+    fn unknown_field_is_a_parse_error_naming_table_key_and_line() {
         let e = DaemonConfig::parse("[failsafe]\nmocap_timeuot = 1.0\n", "c.toml", None).unwrap_err();
-        assert!(e.message.contains("mocap_timeuot"), "{e}");
-        let e = DaemonConfig::parse("[loop]\nperiod = 0.001\nwake_margin = 0.01\n", "c.toml", None).unwrap_err();
-        assert!(e.message.contains("loop.wake_margin"), "{e}");
+        match &e {
+            ConfigError::Parse {
+                file,
+                field,
+                value,
+                position,
+                message,
+            } => {
+                assert_eq!(file, "c.toml");
+                assert_eq!(field.as_deref(), Some("failsafe"));
+                assert_eq!(value.as_deref(), Some("mocap_timeuot"));
+                assert_eq!(*position, Some((2, 1)));
+                assert!(message.contains("unknown field"), "{message}");
+            }
+            other => panic!("not a parse error: {other:?}"),
+        }
+        names(&e, &["c.toml:2:1", "`failsafe`", "`mocap_timeuot`", "unknown field"]);
+    }
+
+    #[test]
+    fn wrong_type_is_a_parse_error_naming_field_and_value() {
+        let e = DaemonConfig::parse("[loop]\nperiod = \"fast\"\n", "c.toml", None).unwrap_err();
+        match &e {
+            ConfigError::Parse {
+                file,
+                field,
+                value,
+                position,
+                ..
+            } => {
+                assert_eq!(file, "c.toml");
+                assert_eq!(field.as_deref(), Some("loop.period"));
+                assert_eq!(value.as_deref(), Some("\"fast\""));
+                assert_eq!(*position, Some((2, 10)));
+            }
+            other => panic!("not a parse error: {other:?}"),
+        }
+        names(&e, &["c.toml", "loop.period", "\"fast\""]);
+    }
+
+    #[test]
+    fn syntax_error_is_a_parse_error_with_its_position() {
+        let e = DaemonConfig::parse("[loop]\nperiod = = 0.001\n", "c.toml", None).unwrap_err();
+        match &e {
+            ConfigError::Parse { file, position, .. } => {
+                assert_eq!(file, "c.toml");
+                assert_eq!(position.map(|p| p.0), Some(2), "{e}");
+            }
+            other => panic!("not a parse error: {other:?}"),
+        }
+        names(&e, &["c.toml:2:"]);
+    }
+
+    /// The [`ConfigError::Value`] of `text`: (field, value, expected).
+    fn value_error(text: &str) -> (ConfigError, String, String, String) {
+        let e = DaemonConfig::parse(text, "c.toml", None).unwrap_err();
+        match &e {
+            ConfigError::Value {
+                file,
+                field,
+                value,
+                expected,
+            } => {
+                assert_eq!(file, "c.toml");
+                let t = (field.clone(), value.clone(), expected.clone());
+                (e, t.0, t.1, t.2)
+            }
+            other => panic!("not a value error: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn out_of_range_values_are_value_errors_naming_file_field_and_value_as_written() {
+        // Written as `-1e0`: the message quotes the file, not a reformatted number.
+        let (e, field, value, expected) = value_error("[failsafe]\nhold_time = -1e0\n");
+        assert_eq!((field.as_str(), value.as_str()), ("failsafe.hold_time", "-1e0"));
+        assert_eq!(expected, "non-negative and finite");
+        names(&e, &["c.toml", "failsafe.hold_time", "-1e0"]);
+        let (e, field, value, _) = value_error("[limits]\nimu_max_jump = nan\n");
+        assert_eq!((field.as_str(), value.as_str()), ("limits.imu_max_jump", "nan"));
+        names(&e, &["c.toml", "limits.imu_max_jump", "nan"]);
+        let (e, field, value, _) = value_error("[flight]\nassembly = \"middle\"\n");
+        assert_eq!((field.as_str(), value.as_str()), ("flight.assembly", "\"middle\""));
+        names(&e, &["c.toml", "flight.assembly", "middle", "\"low\" or \"high\""]);
+        let (e, field, value, _) = value_error("[log]\nqueue = 0\n");
+        assert_eq!((field.as_str(), value.as_str()), ("log.queue", "0"));
+        names(&e, &["c.toml", "log.queue", "= 0"]);
+        let (_, field, value, _) = value_error("[loop]\nperiod = 0.5\n");
+        assert_eq!((field.as_str(), value.as_str()), ("loop.period", "0.5"));
+        // Inconsistent with a default: the written value, and the default it conflicts with.
+        let (e, field, value, expected) = value_error("[loop]\nwake_margin = 0.01\n");
+        assert_eq!((field.as_str(), value.as_str()), ("loop.wake_margin", "0.01"));
+        assert!(
+            expected.contains("loop.period") && expected.contains("0.001"),
+            "{expected}"
+        );
+        names(&e, &["c.toml", "loop.wake_margin", "0.01", "loop.period"]);
+    }
+
+    #[test]
+    fn validate_reports_the_effective_value() {
+        let mut c = DaemonConfig::default();
+        c.failsafe.max_speed = -3.5;
+        let e = c.validate("<defaults>").unwrap_err();
+        assert!(
+            matches!(&e, ConfigError::Value { field, value, .. } if field == "failsafe.max_speed" && value == "-3.5"),
+            "{e:?}"
+        );
+        names(&e, &["<defaults>", "failsafe.max_speed", "-3.5"]);
+    }
+
+    #[test]
+    fn a_file_on_disk_names_its_path() {
+        let dir = std::env::temp_dir().join(format!("fpr-config-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("daemon.toml");
+        std::fs::write(&p, "[failsafe]\nmocap_timeout = 0.0\n").unwrap();
+        let e = DaemonConfig::load(&p).unwrap_err();
+        let _ = std::fs::remove_dir_all(&dir);
+        assert!(matches!(e, ConfigError::Value { .. }), "{e:?}");
+        names(&e, &[&p.display().to_string(), "failsafe.mocap_timeout", "0.0"]);
     }
 }

@@ -224,7 +224,7 @@ pub fn run(o: &Options) -> Result<RunSummary, Box<dyn std::error::Error>> {
         let mut first = true;
         let trigger = loop {
             while let Some(s) = recv(&ports.imu) {
-                let ok = flight.on_imu(&s);
+                let ok = flight.on_imu_at(&s, (!lockstep).then(monotonic_ns));
                 let t = monotonic_ns();
                 if ok {
                     last_imu_wall = Some(t);

@@ -19,7 +19,7 @@ use crate::messages::{
 };
 use crate::mode::{Mode, ModeMachine, ModeParams, Observations, Transition};
 use crate::reference::{Ramp, RefPoint};
-use crate::validate::Validator;
+use crate::validate::{Accepted, Validator};
 use fpr_core::control::rotor_command::RotorCommand;
 use fpr_core::control::trajectory::Trajectory;
 use fpr_core::control::two_drone::{self, TwoDroneParams, TwoDroneSetpoint, TwoDroneState};
@@ -314,15 +314,22 @@ impl Flight {
         }
     }
 
-    /// An IMU sample: validated, then the drone's filter predicts. Returns whether it was
-    /// accepted.
+    /// An IMU sample stamped with a clock other than the daemon's (lock-step, simulated
+    /// time): [`Flight::on_imu_at`] without the daemon clock.
     pub fn on_imu(&mut self, s: &ImuSample) -> bool {
+        self.on_imu_at(s, None)
+    }
+
+    /// An IMU sample: validated, then the drone's filter predicts. Returns whether it was
+    /// accepted. `now_ns`: the daemon's `CLOCK_MONOTONIC` at reception, ns, in real time
+    /// (the driver stamps with that clock); `None` in lock-step ([`Validator::imu`]).
+    pub fn on_imu_at(&mut self, s: &ImuSample, now_ns: Option<u64>) -> bool {
         if self.driver_lost {
             self.reattach();
         }
-        if self.imu_check.imu(s).is_err() {
+        let Ok(accepted) = self.imu_check.imu(s, now_ns) else {
             return false;
-        }
+        };
         let i = s.drone as usize;
         let epoch = *self.epoch_ns.get_or_insert(s.timestamp_ns);
         let prev = self.imu_prev_ns[i].unwrap_or(epoch);
@@ -336,7 +343,7 @@ impl Flight {
             self.est.predict(i, &sample, dt);
         }
         self.imu_new[i] = true;
-        if self.imu_latest.is_none_or(|(_, t)| s.timestamp_ns > t) {
+        if accepted == Accepted::Resync || self.imu_latest.is_none_or(|(_, t)| s.timestamp_ns > t) {
             self.imu_latest = Some((s.seq, s.timestamp_ns));
         }
         true
