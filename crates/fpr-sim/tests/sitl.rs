@@ -1,6 +1,6 @@
 //! Multi-process tests: `fpr-daemon` and the `fpr-sitl` driver as separate processes
 //! over iceoryx2 shared memory (lock-step, so that the results do not depend on the
-//! machine's load). Each test has its own iceoryx2 root, removed at the end, and is
+//! machine's load; one real-time flight, with bounds wide enough for a loaded machine). Each test has its own iceoryx2 root, removed at the end, and is
 //! bounded in time (every wait has a deadline; processes are killed on drop). The tests
 //! run one at a time (a mutex) to keep the load of the 2-core CI machine bounded.
 
@@ -127,29 +127,34 @@ fn tmpdir(name: &str) -> PathBuf {
 }
 
 fn spawn_daemon(root: &Root, trajectory: &Path, extra: &[&str]) -> Proc {
+    spawn_daemon_clocked(root, trajectory, true, extra)
+}
+
+/// The daemon, lock-step or real time.
+fn spawn_daemon_clocked(root: &Root, trajectory: &Path, lockstep: bool, extra: &[&str]) -> Proc {
     let mut c = Command::new(daemon_exe());
     c.args(["--robot"])
         .arg(workspace().join("robots/two_drones_prototype.toml"))
         .arg("--trajectory")
         .arg(trajectory)
-        .args(["--root", &root.0, "--lockstep", "--quiet"])
+        .args(["--root", &root.0, "--quiet"])
+        .args(lockstep.then_some("--lockstep"))
         .args(extra)
         .stdout(Stdio::null());
     Proc(Some(c.spawn().expect("spawn fpr-daemon")), "fpr-daemon")
 }
 
 fn spawn_sitl(root: &Root, extra: &[&str]) -> Proc {
+    spawn_sitl_clocked(root, true, extra)
+}
+
+/// The driver, lock-step or real time.
+fn spawn_sitl_clocked(root: &Root, lockstep: bool, extra: &[&str]) -> Proc {
     let mut c = Command::new(env!("CARGO_BIN_EXE_fpr-sitl"));
-    c.args([
-        "--scenario",
-        "experiment_54s_low",
-        "--root",
-        &root.0,
-        "--lockstep",
-        "--quiet",
-    ])
-    .args(extra)
-    .stdout(Stdio::piped());
+    c.args(["--scenario", "experiment_54s_low", "--root", &root.0, "--quiet"])
+        .args(lockstep.then_some("--lockstep"))
+        .args(extra)
+        .stdout(Stdio::piped());
     Proc(Some(c.spawn().expect("spawn fpr-sitl")), "fpr-sitl")
 }
 
@@ -600,4 +605,126 @@ fn sigterm_mid_flight_lands_exits_cleanly_and_leaves_a_readable_log() {
         pilot.last.seq
     );
     let _ = std::fs::remove_dir_all(dir);
+}
+
+/// Seconds of tracking before SIGTERM in the real-time flight: the experiment's climb
+/// from 0.45 m to 1.3 m (0–10 s) and 1 s of its stabilisation at 1.3 m.
+const SHORT_TRACKING: f64 = 11.0;
+
+/// The experiment scenario flown for [`SHORT_TRACKING`] s, then SIGTERM: take-off,
+/// tracking, landing, exit. Returns the driver's report, the daemon's last status, the
+/// wall-clock time.
+fn short_experiment_flight(lockstep: bool) -> (serde_json::Value, DaemonStatus, f64) {
+    let name = if lockstep { "short_ls" } else { "short_rt" };
+    let root = Root::new(name);
+    let dir = tmpdir(name);
+    // The driver-loss timeout of the flight computer (50 ms without IMU) is shorter than
+    // the stalls of a shared, loaded 2-core test machine (measured: the daemon's loop
+    // descheduled up to 185 ms, and the driver likewise): 0.5 s here. (Lock-step already
+    // waits 3 s.) The failsafe itself is tested in lock-step above.
+    let config = dir.join("daemon.toml");
+    std::fs::write(&config, "[failsafe]\ndriver_timeout = 0.5\n").unwrap();
+    let traj = workspace().join("trajectories/experiment_54s.toml");
+    let t0 = Instant::now();
+    let mut daemon = spawn_daemon_clocked(
+        &root,
+        &traj,
+        lockstep,
+        &["--auto", "--config", config.to_str().unwrap()],
+    );
+    let mut pilot = Pilot::new(&root);
+    // --duration bounds the driver (in real time, simulated time = wall clock).
+    let mut sitl = spawn_sitl_clocked(&root, lockstep, &["--exit-on-landed", "--duration", "45"]);
+    let s = pilot.until(Duration::from_secs(40), "tracking", |s| {
+        mode(s) == Mode::Tracking && s.reference_time_s > SHORT_TRACKING
+    });
+    // Flying at the trajectory's 1.3 m, not on the 0.45 m stands.
+    assert!(
+        s.q_x_m[1] > 1.1 && s.q_x_m[3] > 1.1,
+        "estimated joint points {:?}, reference {:?}",
+        s.q_x_m,
+        s.reference_q_x_m
+    );
+    daemon.signal("-TERM");
+    let (ok, _) = daemon.wait(Duration::from_secs(30));
+    assert!(ok, "daemon exit status 0 after SIGTERM");
+    let (sok, out) = sitl.wait(Duration::from_secs(30));
+    assert!(sok, "fpr-sitl failed: {out}");
+    pilot.poll();
+    let r = report(&out);
+    let wall = t0.elapsed().as_secs_f64();
+    eprintln!(
+        "{} SITL report: {r} (wall {wall:.1} s); modes {:?}",
+        if lockstep { "lock-step" } else { "real-time" },
+        pilot.modes
+    );
+    let _ = std::fs::remove_dir_all(dir);
+    (r, pilot.last, wall)
+}
+
+/// Lock-step reference of [`real_time_flight_takes_off_tracks_and_lands_on_sigterm`]'s
+/// bounds (deterministic): `cargo test --test sitl -- --ignored --nocapture`.
+#[test]
+#[ignore = "calibration of the real-time bounds"]
+fn lockstep_short_experiment_flight() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    short_experiment_flight(true);
+}
+
+#[test]
+fn real_time_flight_takes_off_tracks_and_lands_on_sigterm() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    // Daemon and driver both on CLOCK_MONOTONIC (no --lockstep): 1 kHz in real time.
+    let (r, last, _) = short_experiment_flight(false);
+    let modes: Vec<&str> = r["modes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m.as_str().unwrap())
+        .collect();
+    assert_eq!(
+        modes,
+        ["disarmed", "armed", "takeoff", "tracking", "landing", "disarmed"],
+        "no failsafe (hold) on the way"
+    );
+    assert_eq!(
+        r["last_failsafe"].as_u64().unwrap() as u32,
+        failsafe::SHUTDOWN,
+        "the only failsafe is the requested shutdown"
+    );
+    assert!(r["healthy"].as_bool().unwrap());
+    // The driver counts the ticks whose commands did not arrive within 0.8 ms (it then
+    // keeps the previous command). Measured here, 2 cores shared with other builds (load
+    // 4-5): 30-33 % of the ticks, release and test profile alike (both processes poll;
+    // the outliers are scheduling, see the README's latency table). The bound, 60 %,
+    // tolerates that load with a margin and still fails if the daemon stops answering
+    // in time altogether; the flight itself is judged by the tracking errors below.
+    let ticks = r["ticks"].as_u64().unwrap();
+    let timeouts = r["timeouts"].as_u64().unwrap();
+    assert!(
+        (timeouts as f64) < 0.6 * ticks as f64,
+        "{timeouts} timeouts in {ticks} ticks"
+    );
+    let tracking = r["tracking_ticks"].as_u64().unwrap();
+    assert!(
+        tracking as f64 >= 0.9 * SHORT_TRACKING * 1000.0,
+        "{tracking} ticks of tracking"
+    );
+    // Genuine real-time samples are stamped before they are received: none is refused
+    // (the daemon-clock rule of fpr_daemon::validate does not bite the genuine stream).
+    assert_eq!(last.rejected_imu, [0; reject::COUNT], "{last:?}");
+    assert!(last.accepted_imu > 2 * ticks * 9 / 10, "{last:?}");
+    // Tracking errors (true joint points against the reference, while tracking). The
+    // lock-step flight of the same protocol (`lockstep_short_experiment_flight`,
+    // deterministic) measures mean [3.6 6.8 3.1 6.6] mm and max [10.7 20.1 9.1 19.9] mm
+    // for [y1 z1 y2 z2] (z: the 0.85 m climb); real-time runs here, with 30 % of late
+    // commands: mean 3.5-4.9 / 7.9-8.6 mm, max 10-15 / 21-23 mm. Bounds: mean 25 mm and
+    // max 80 mm, about 4× the lock-step figures — loose for a loaded machine, yet a
+    // flight that lags its reference or oscillates fails them.
+    let mean = array4(&r["mean"]);
+    let max = array4(&r["max"]);
+    for (k, name) in ["y1", "z1", "y2", "z2"].iter().enumerate() {
+        assert!(mean[k] < 0.025, "{name}: mean error {} m", mean[k]);
+        assert!(max[k] < 0.08, "{name}: max error {} m", max[k]);
+    }
 }
