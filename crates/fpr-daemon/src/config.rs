@@ -5,7 +5,10 @@
 //! period = 0.001        # s, control period (1 kHz)
 //! grace = 0.0008        # s a tick waits past its nominal instant for the IMU samples
 //! wake_margin = 0.0004  # s the loop wakes before the nominal instant and polls
-//!                       # (measured here: 0.4 ms halves the p99 latency of 0.2 ms)
+//!                       # (measured here: 0.4 ms halves the p99 latency of 0.2 ms;
+//!                       # up to 0.00095 busy-polls almost the whole period: the lowest
+//!                       # latency, for a dedicated CPU; with --fifo keep it ≤ 0.0009,
+//!                       # inside the kernel's 95 % real-time budget)
 //! lockstep = false      # SITL lock-step: tick only on IMU samples (waits up to driver_timeout)
 //!
 //! [failsafe]

@@ -8,10 +8,13 @@
 //! # Clocks
 //! Sensor timestamps (`timestamp_ns` of [`MocapPose`] and [`ImuSample`]) are in the
 //! *sensor clock* of the driver: `CLOCK_MONOTONIC` of this machine for hardware and
-//! real-time SITL, the simulated time for lock-step SITL. The daemon only compares
-//! sensor timestamps with each other (ordering, staleness of motion capture against
-//! the IMU clock), never with its own clock. Other messages are stamped with the
-//! sender's `CLOCK_MONOTONIC` ([`crate::clock::monotonic_ns`]) and are informative.
+//! real-time SITL, the simulated time for lock-step SITL. The daemon compares sensor
+//! timestamps with each other (ordering, staleness of motion capture against the IMU
+//! clock) and, in real time only (not lock-step), an IMU stamp with its own clock: a
+//! sample stamped more than `limits.imu_max_ahead` ahead of the daemon's
+//! `CLOCK_MONOTONIC` at reception is refused as stale ([`crate::validate`]). Other
+//! messages are stamped with the sender's `CLOCK_MONOTONIC`
+//! ([`crate::clock::monotonic_ns`]) and are informative.
 //!
 //! # Frames
 //! `F_o`: world frame, `z` up (gravity `[0, 0, −g]`). `F_d`: rotor frame of a drone

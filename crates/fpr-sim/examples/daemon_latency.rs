@@ -52,6 +52,45 @@ fn baseline(rt: RealtimeOptions, n: usize) -> Result<Vec<u64>, String> {
     .map_err(|_| "baseline thread panicked".to_string())?
 }
 
+/// The machine's own stalls (as `hwlatdetect` measures them): a thread with the same
+/// settings busy-reads `CLOCK_MONOTONIC` for `seconds` (never sleeping, in 0.9 ms bursts
+/// so that a `SCHED_FIFO` thread stays within the kernel's real-time budget) and
+/// records every gap between two readings above 20 µs: time the CPU was taken away
+/// (interrupts, the hypervisor). Returns (gaps > 20 µs, > 200 µs, > 1 ms, total gap
+/// time, longest), ns.
+fn stalls(rt: RealtimeOptions, seconds: f64) -> Result<[u64; 5], String> {
+    std::thread::spawn(move || {
+        realtime::apply(&rt).map_err(|e| e.to_string())?;
+        let mut out = [0u64; 5];
+        let end = monotonic_ns() + (seconds * 1e9) as u64;
+        let mut burst = monotonic_ns();
+        let mut prev = burst;
+        loop {
+            let t = monotonic_ns();
+            if t > end {
+                break;
+            }
+            let g = t - prev;
+            prev = t;
+            if g > 20_000 {
+                out[0] += 1;
+                out[1] += u64::from(g > 200_000);
+                out[2] += u64::from(g > 1_000_000);
+                out[3] += g;
+                out[4] = out[4].max(g);
+            }
+            if t - burst > 900_000 {
+                realtime::sleep_until_abs(t + 100_000);
+                burst = monotonic_ns();
+                prev = burst;
+            }
+        }
+        Ok(out)
+    })
+    .join()
+    .map_err(|_| "stall probe panicked".to_string())?
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let ticks: usize = args
@@ -100,6 +139,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     // The machine first: 3 s of wake-ups with the daemon's settings.
     let mut base = baseline(daemon_rt, 3000)?;
+    let gaps = stalls(daemon_rt, 3.0)?;
     let mut cmd = Command::new(exe_dir.join("fpr-daemon"));
     if rt {
         cmd.args(["--fifo", "50", "--lock-memory"]);
@@ -176,7 +216,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .collect();
     let us = |v: u64| v as f64 * 1e-3;
     println!(
-        "fpr-daemon latency over {} flying ticks ({}; {} s wall, {} ticks without an answer within 0.8 ms, {} samples lost by a late driver):",
+        "fpr-daemon latency over {} flying ticks ({}; {} s wall, {} ticks without an answer within 0.8 ms, {} samples the stalled driver published late):",
         lat.len(),
         if rt { "SCHED_FIFO" } else { "normal priority" },
         t0.elapsed().as_secs(),
@@ -191,6 +231,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         us(b99),
         us(*base.last().unwrap()),
         base.iter().filter(|&&v| v > 1_000_000).count()
+    );
+    println!(
+        "  machine stalls (hwlatdetect-like: a busy thread, same settings, 3 s): {} gaps > 20 µs, {} > 200 µs, {} > 1 ms, {:.1} % of the time lost, longest {:.1} ms",
+        gaps[0],
+        gaps[1],
+        gaps[2],
+        gaps[3] as f64 / (3e9 * 0.9) * 100.0,
+        gaps[4] as f64 * 1e-6
     );
     let (l50, l99) = (percentile(&mut lat, 0.5), percentile(&mut lat, 0.99));
     println!(

@@ -141,10 +141,12 @@ pub struct SitlReport {
     /// Ticks whose command did not arrive in time.
     pub timeouts: u64,
     /// Real time: ticks the driver itself reached more than one period late (stalled by
-    /// the machine); their samples are not published (lost, as a stalled hardware driver
-    /// loses them) and the plant steps on the last command, so that the driver never
-    /// publishes a burst of old samples to catch up.
+    /// the machine). Their samples are published at once with their true stamps (as a
+    /// driver reads the sensors' FIFOs after a stall) without waiting for the daemon's
+    /// answer, the plant stepping on the last command, until the driver has caught up.
     pub late: u64,
+    /// Longest run of consecutive late ticks, s (the driver's longest stall).
+    pub late_max: f64,
     /// Highest daemon mode seen per tick, as names of the modes visited in order.
     pub modes: Vec<String>,
     /// Last daemon status received.
@@ -182,7 +184,7 @@ impl SitlReport {
                 .join(",")
         };
         format!(
-            "{{\"ticks\":{},\"simulated\":{:.3},\"wall\":{:.3},\"tracking_ticks\":{},\"mean\":[{}],\"max\":[{}],\"timeouts\":{},\"late\":{},\"modes\":[{}],\"last_failsafe\":{},\"healthy\":{}}}",
+            "{{\"ticks\":{},\"simulated\":{:.3},\"wall\":{:.3},\"tracking_ticks\":{},\"mean\":[{}],\"max\":[{}],\"timeouts\":{},\"late\":{},\"late_max\":{:.3},\"modes\":[{}],\"last_failsafe\":{},\"healthy\":{}}}",
             self.ticks,
             self.simulated,
             self.wall,
@@ -191,6 +193,7 @@ impl SitlReport {
             f(&self.max),
             self.timeouts,
             self.late,
+            self.late_max,
             self.modes
                 .iter()
                 .map(|m| format!("\"{m}\""))
@@ -283,11 +286,12 @@ pub fn run(o: &SitlOptions) -> Result<SitlReport, Box<dyn std::error::Error>> {
     rep.modes.push(last_mode.name().into());
     realtime::apply(&o.realtime)?;
     let spin = o.spin_us.unwrap_or(100).min(period_ns / 1000) * 1000;
+    let mut late_run = 0u64;
     let wall0 = Instant::now();
     for k in 0..ticks {
         let t = k as f64 * dt;
         // A sensor samples on its clock's instant: sleep, then spin the last `spin`. A
-        // slot already a period past is lost (no catch-up burst).
+        // slot reached a period late (the driver was stalled) is late: see below.
         let late = !o.lockstep && {
             let at = base + k * period_ns;
             sleep_then_spin_until(at, spin);
@@ -298,16 +302,9 @@ pub fn run(o: &SitlOptions) -> Result<SitlReport, Box<dyn std::error::Error>> {
         let seq = k + 1;
         let ts = base + (t * 1e9).round() as u64;
         let sent = monotonic_ns();
-        if late {
-            rep.late += 1;
-            actuators.apply(&mut plant, t, &commands);
-            plant.step(dt);
-            if let Some(p) = &pin {
-                plant.set_state(p, &zq, &st0.eta, &ze)?;
-            }
-            rep.ticks = k + 1;
-            continue;
-        }
+        late_run = if late { late_run + 1 } else { 0 };
+        rep.late_max = rep.late_max.max(late_run as f64 * dt);
+        rep.late += u64::from(late);
         for (i, s) in sensors.imu().iter().enumerate() {
             send(
                 &imu_pub,
@@ -339,6 +336,9 @@ pub fn run(o: &SitlOptions) -> Result<SitlReport, Box<dyn std::error::Error>> {
             }
         }
         // The daemon's answer to this sample (and, in lock-step, its status).
+        // A late slot only takes what has arrived, without waiting (its samples go out at
+        // once, as a driver reads a sensor FIFO after a stall): the answers follow when
+        // the driver has caught up.
         let start = Instant::now();
         let mut got = vec![false; n];
         let mut cmd_seq = 0;
@@ -366,6 +366,9 @@ pub fn run(o: &SitlOptions) -> Result<SitlReport, Box<dyn std::error::Error>> {
                     rep.loop_ns.push(status.loop_last_ns);
                     rep.jitter_ns.push(status.jitter_last_ns);
                 }
+                break;
+            }
+            if late {
                 break;
             }
             if start.elapsed() > wait {
