@@ -38,7 +38,7 @@
 //! max_ahead = 0.02         # s a pose may be ahead of the newest IMU sample
 //! imu_max_jump = 0.05      # s an IMU sample may jump ahead of the drone's last one
 //!                          # (more: stale, unless 5 consecutive samples confirm it)
-//! imu_max_ahead = 0.0005   # s an IMU sample may be stamped ahead of the daemon's
+//! imu_max_ahead = 0.0005   # s an IMU sample or a pose may be stamped ahead of the daemon's
 //!                          # CLOCK_MONOTONIC at reception (real time only: lock-step
 //!                          # SITL stamps with simulated time); more: stale, so that a
 //!                          # forged future stamp cannot lock out the genuine stream

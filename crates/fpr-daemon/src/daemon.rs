@@ -330,7 +330,7 @@ pub fn run(o: &Options) -> Result<RunSummary, Box<dyn std::error::Error>> {
             lg(c.timestamp_ns, Record::Command(c));
         }
         while let Some(m) = recv(&ports.mocap) {
-            let ok = flight.on_mocap(&m);
+            let ok = flight.on_mocap_at(&m, (!lockstep).then(monotonic_ns));
             lg(start, Record::Mocap(m, ok));
         }
         while let Some(r) = recv(&ports.request) {

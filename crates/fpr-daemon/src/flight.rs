@@ -349,15 +349,22 @@ impl Flight {
         true
     }
 
-    /// A motion-capture pose: validated (against the IMU clock), then the drone's filter
-    /// corrects at the pose's time. Returns whether it was accepted.
+    /// A motion-capture pose stamped with a clock other than the daemon's (lock-step):
+    /// [`Flight::on_mocap_at`] without the daemon clock.
     pub fn on_mocap(&mut self, m: &MocapPose) -> bool {
+        self.on_mocap_at(m, None)
+    }
+
+    /// A motion-capture pose: validated (against the IMU clock and, in real time, the
+    /// daemon's `CLOCK_MONOTONIC` at reception `now_ns`), then the drone's filter
+    /// corrects at the pose's time. Returns whether it was accepted.
+    pub fn on_mocap_at(&mut self, m: &MocapPose, now_ns: Option<u64>) -> bool {
         let Some((_, now)) = self.imu_latest else {
             // No sensor clock yet: nothing to place the pose on.
             self.mocap_check.counters.rejected[messages::reject::STALE] += 1;
             return false;
         };
-        if self.mocap_check.mocap(m, Some(now)).is_err() {
+        if self.mocap_check.mocap(m, Some(now), now_ns).is_err() {
             return false;
         }
         let pose = est::PoseMeasurement {

@@ -21,8 +21,9 @@
 //!    [`Limits::imu_max_ahead`] (default 0.5 ms, half a 1 kHz period) ahead of it is
 //!    stale, and never becomes the last sample. A forged stamp that passes is at most
 //!    `imu_max_ahead` in the future: it hides at most the next genuine sample (one
-//!    tick). Lock-step SITL stamps with the simulated time, unrelated to the daemon's
-//!    clock: there `now_ns` is `None` and this rule is off.
+//!    tick). The same holds for motion capture ([`Validator::mocap`]: a pose is the
+//!    instant it was true, in the past). Lock-step SITL stamps with the simulated time,
+//!    unrelated to the daemon's clock: there `now_ns` is `None` and this rule is off.
 //! 2. **Jump.** A sample more than [`Limits::imu_max_jump`] ahead of the last accepted
 //!    one is stale — unless [`JUMP_CONFIRMATIONS`] consecutive samples confirm the jump
 //!    (each newer than the previous rejected one, within `imu_max_jump` of it, with no
@@ -78,9 +79,9 @@ pub struct Limits {
     pub max_ahead: f64,
     /// Largest forward jump between two IMU samples of one drone, s (default 0.05).
     pub imu_max_jump: f64,
-    /// Real time only: how far an IMU sample may be stamped ahead of the daemon's
-    /// `CLOCK_MONOTONIC` at its reception, s (default 0.0005; see the module
-    /// documentation, rule 1).
+    /// Real time only: how far an IMU sample (or a motion-capture pose) may be stamped
+    /// ahead of the daemon's `CLOCK_MONOTONIC` at its reception, s (default 0.0005; see
+    /// the module documentation, rule 1).
     pub imu_max_ahead: f64,
 }
 
@@ -249,17 +250,23 @@ impl Validator {
 
     /// Checks a motion-capture pose against the newest accepted IMU timestamp
     /// `imu_now_ns` (`None`: no IMU yet, the freshness check is skipped).
-    pub fn mocap(&mut self, s: &MocapPose, imu_now_ns: Option<u64>) -> Result<(), usize> {
+    ///
+    /// `now_ns`: the daemon's `CLOCK_MONOTONIC` at reception in real time (`None` in
+    /// lock-step): a pose stamped more than [`Limits::imu_max_ahead`] ahead of it is
+    /// stale and never becomes the body's last pose (rule 1 of the module documentation:
+    /// a pose is the instant it was true, always in the past for genuine motion capture,
+    /// so a forged future pose cannot hide the genuine ones behind it).
+    pub fn mocap(&mut self, s: &MocapPose, imu_now_ns: Option<u64>, now_ns: Option<u64>) -> Result<(), usize> {
         let i = s.body as usize;
         if i >= self.n {
             self.counters.rejected[reject::OUT_OF_RANGE] += 1;
             return Err(reject::OUT_OF_RANGE);
         }
-        let r = self.check_mocap(i, s, imu_now_ns);
+        let r = self.check_mocap(i, s, imu_now_ns, now_ns);
         self.count(r, i, s.timestamp_ns)
     }
 
-    fn check_mocap(&self, i: usize, s: &MocapPose, imu_now_ns: Option<u64>) -> Result<(), usize> {
+    fn check_mocap(&self, i: usize, s: &MocapPose, imu_now_ns: Option<u64>, now_ns: Option<u64>) -> Result<(), usize> {
         let l = &self.limits;
         if !s.position_m.iter().chain(&s.orientation_xyzw).all(|v| v.is_finite()) {
             return Err(reject::NON_FINITE);
@@ -269,6 +276,9 @@ impl Validator {
             || (norm - 1.0).abs() > l.quaternion_tolerance
         {
             return Err(reject::OUT_OF_RANGE);
+        }
+        if now_ns.is_some_and(|now| s.timestamp_ns > now.saturating_add(ns(l.imu_max_ahead))) {
+            return Err(reject::STALE);
         }
         self.order(i, s.timestamp_ns)?;
         if let Some(now) = imu_now_ns {
@@ -365,21 +375,21 @@ mod tests {
     fn mocap_freshness_against_the_imu_clock() {
         let mut v = Validator::new(Limits::default(), 2);
         let now = Some(1_000 * 1_000_000);
-        assert_eq!(v.mocap(&pose(0, 992), now), Ok(()));
-        assert_eq!(v.mocap(&pose(1, 850), now), Err(reject::STALE), "150 ms old");
-        assert_eq!(v.mocap(&pose(1, 1_030), now), Err(reject::STALE), "30 ms ahead");
-        assert_eq!(v.mocap(&pose(1, 1_010), now), Ok(()));
+        assert_eq!(v.mocap(&pose(0, 992), now, None), Ok(()));
+        assert_eq!(v.mocap(&pose(1, 850), now, None), Err(reject::STALE), "150 ms old");
+        assert_eq!(v.mocap(&pose(1, 1_030), now, None), Err(reject::STALE), "30 ms ahead");
+        assert_eq!(v.mocap(&pose(1, 1_010), now, None), Ok(()));
         let mut p = pose(0, 996);
         p.orientation_xyzw = [0.0, 0.0, 0.0, 2.0];
-        assert_eq!(v.mocap(&p, now), Err(reject::OUT_OF_RANGE));
+        assert_eq!(v.mocap(&p, now, None), Err(reject::OUT_OF_RANGE));
         let mut p = pose(0, 996);
         p.position_m[0] = f64::INFINITY;
-        assert_eq!(v.mocap(&p, now), Err(reject::NON_FINITE));
+        assert_eq!(v.mocap(&p, now, None), Err(reject::NON_FINITE));
         let mut p = pose(0, 996);
         p.position_m[0] = 1e4;
-        assert_eq!(v.mocap(&p, now), Err(reject::OUT_OF_RANGE));
-        assert_eq!(v.mocap(&pose(0, 992), now), Err(reject::DUPLICATE));
-        assert_eq!(v.mocap(&pose(0, 990), now), Err(reject::OUT_OF_ORDER));
+        assert_eq!(v.mocap(&p, now, None), Err(reject::OUT_OF_RANGE));
+        assert_eq!(v.mocap(&pose(0, 992), now, None), Err(reject::DUPLICATE));
+        assert_eq!(v.mocap(&pose(0, 990), now, None), Err(reject::OUT_OF_ORDER));
         assert_eq!(v.counters.accepted, 2);
         assert_eq!(v.counters.rejected_total(), 7);
     }
@@ -401,6 +411,41 @@ mod tests {
     }
 
     /// A forged sample stamped `ahead_ns` after `t_ns`, with a plausible sequence number.
+    /// Motion capture at 250 Hz, 8 ms latency, received by the daemon (real time) with
+    /// forged poses stamped 1–19 ms in the future interleaved: every genuine pose is
+    /// accepted, every forged one refused as stale. Without the daemon clock (what the
+    /// IMU-clock check alone allows: up to `max_ahead`, 20 ms) a forged pose hides the
+    /// genuine ones behind it.
+    #[test]
+    fn forged_future_poses_do_not_hide_genuine_motion_capture() {
+        let run = |with_clock: bool| {
+            let mut v = Validator::new(Limits::default(), 1);
+            let (mut genuine_ok, mut forged_ok) = (0, 0);
+            for k in 1..=100u64 {
+                let recv = 1_000_000_000 + k * 4_000_000; // daemon clock at reception
+                let imu_now = recv; // the newest IMU sample, same clock
+                let now = with_clock.then_some(recv);
+                let mut p = pose(0, 0);
+                p.timestamp_ns = recv - 8_000_000;
+                genuine_ok += usize::from(v.mocap(&p, Some(imu_now), now).is_ok());
+                let mut f = pose(0, 0);
+                f.timestamp_ns = recv + (1 + k % 19) * 1_000_000;
+                let r = v.mocap(&f, Some(imu_now), now);
+                forged_ok += usize::from(r.is_ok());
+                if with_clock {
+                    assert_eq!(r, Err(reject::STALE), "forged pose {k}");
+                }
+            }
+            (genuine_ok, forged_ok, v.counters.rejected[reject::STALE])
+        };
+        assert_eq!(run(true), (100, 0, 100));
+        let (genuine, forged, _) = run(false);
+        assert!(
+            forged > 0 && genuine < 100,
+            "IMU clock alone: {genuine} genuine, {forged} forged accepted"
+        );
+    }
+
     fn forged(t_ns: u64, ahead_ns: u64, seq: u64) -> ImuSample {
         ImuSample {
             timestamp_ns: t_ns + ahead_ns,
