@@ -241,6 +241,16 @@ fn report(out: &str) -> serde_json::Value {
     serde_json::from_str(out.lines().last().expect("sitl report")).expect("sitl report is JSON")
 }
 
+/// The daemon modes the driver saw, in order.
+fn modes(r: &serde_json::Value) -> Vec<&str> {
+    r["modes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m.as_str().unwrap())
+        .collect()
+}
+
 fn array4(v: &serde_json::Value) -> [f64; 4] {
     core::array::from_fn(|k| v[k].as_f64().unwrap_or(f64::NAN))
 }
@@ -259,12 +269,7 @@ fn experiment_flies_through_sitl_like_the_in_process_simulation() {
     assert!(dok, "fpr-daemon exit status");
     let r = report(&out);
     eprintln!("SITL report: {r} (wall {:.1} s)", t0.elapsed().as_secs_f64());
-    let modes: Vec<&str> = r["modes"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|m| m.as_str().unwrap())
-        .collect();
+    let modes = modes(&r);
     assert_eq!(
         modes,
         ["disarmed", "armed", "takeoff", "tracking", "landing", "disarmed"]
@@ -415,12 +420,7 @@ fn freeze(length: f64) {
         (land - hold - 1.0).abs() < 0.003,
         "landing {land} s, 1 s after the hold {hold} s"
     );
-    let modes: Vec<&str> = r["modes"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|m| m.as_str().unwrap())
-        .collect();
+    let modes = modes(&r);
     assert_eq!(
         modes,
         [
@@ -533,12 +533,7 @@ fn bad_samples_are_rejected_counted_and_the_flight_goes_on() {
     assert!(ok);
     assert!(daemon.wait(Duration::from_secs(30)).0);
     let r = report(&out);
-    let modes: Vec<&str> = r["modes"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|m| m.as_str().unwrap())
-        .collect();
+    let modes = modes(&r);
     assert_eq!(
         modes,
         ["disarmed", "armed", "takeoff", "tracking", "landing", "disarmed"]
@@ -570,12 +565,7 @@ fn sigterm_mid_flight_lands_exits_cleanly_and_leaves_a_readable_log() {
     let (sok, out) = sitl.wait(Duration::from_secs(30));
     assert!(sok);
     let r = report(&out);
-    let modes: Vec<&str> = r["modes"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|m| m.as_str().unwrap())
-        .collect();
+    let modes = modes(&r);
     assert_eq!(
         modes,
         ["disarmed", "armed", "takeoff", "tracking", "landing", "disarmed"]
@@ -681,12 +671,7 @@ fn real_time_flight_takes_off_tracks_and_lands_on_sigterm() {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     // Daemon and driver both on CLOCK_MONOTONIC (no --lockstep): 1 kHz in real time.
     let (r, last, _) = short_experiment_flight(false);
-    let modes: Vec<&str> = r["modes"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|m| m.as_str().unwrap())
-        .collect();
+    let modes = modes(&r);
     assert!(r["healthy"].as_bool().unwrap());
     // A stall of the daemon longer than the IMU subscriber buffer (256 samples, 128 ms of
     // two drones) loses samples and leaves the plant on its last command: the flight
