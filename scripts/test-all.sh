@@ -22,20 +22,38 @@ step "fpr-daemon and fpr-sitl binaries (spawned by the Python end-to-end test)"
 # The test profile (optimised, in target/debug), as `cargo test` above builds them.
 cargo build --profile test -p fpr-daemon -p fpr-sim --bins
 
-step "Python package fpr (venv target/pyenv, pip install ./crates/fpr-py, pytest)"
-# The venv is kept between runs: the second run only rebuilds what changed (~5 s).
-# Needs PyPI once (maturin, numpy, pytest, matplotlib for the plotting tests);
-# --no-build-isolation builds with the venv's maturin instead of fetching it again for
-# every build. A clean release build of the extension (fpr-core + fpr-sim + rapier3d +
-# iceoryx2 through fpr-daemon) takes ~5-7 min on 2 cores; later runs rebuild only what changed.
+step "README main job, exactly as written (short --duration), and \`fpr\` installed by cargo install"
+# scripts/readme-commands.sh runs the README's main-job commands from the checkout root
+# with `--duration 1 --quiet` appended, fails if one fails or writes no log, then
+# installs `fpr` with the README's `cargo install` line (into target/install) and flies
+# it from a directory outside the checkout.
+scripts/readme-commands.sh
+
+step "Python package fpr: wheel (maturin build --release, abi3), fresh venv, python -m fpr fly, pytest"
+# The test venv (target/pyenv) is kept between runs; the wheel build only rebuilds what
+# changed. Needs PyPI once (maturin, numpy, pytest, matplotlib for the plotting tests).
+# A clean release build of the extension (fpr-core + fpr-sim + rapier3d + iceoryx2
+# through fpr-daemon) takes ~5-7 min on 2 cores.
 PYENV="$PWD/target/pyenv"
 if [ ! -x "$PYENV/bin/python" ]; then
     python3 -m venv "$PYENV"
 fi
 "$PYENV/bin/python" -m pip install -q --disable-pip-version-check "maturin>=1.9,<2" numpy pytest matplotlib
-# The maturin build backend runs the `maturin` executable from PATH.
-PATH="$PYENV/bin:$PATH" "$PYENV/bin/python" -m pip install -q --disable-pip-version-check \
-    --no-build-isolation ./crates/fpr-py
+rm -rf target/wheels
+(cd crates/fpr-py && "$PYENV/bin/maturin" build --release --out ../../target/wheels)
+WHEEL=$(ls target/wheels/fpr-*.whl)
+echo "wheel: $WHEEL"
+# A fresh venv with nothing but the wheel (and numpy, its one dependency, from PyPI):
+# what a user gets from `pip install fpr-*.whl`.
+FRESH="$PWD/target/wheel-venv"
+rm -rf "$FRESH"
+python3 -m venv "$FRESH"
+"$FRESH/bin/python" -m pip install -q --disable-pip-version-check "$WHEEL"
+SCRATCH=$(mktemp -d)
+(cd "$SCRATCH" && "$FRESH/bin/python" -m fpr fly --duration 1 --quiet --out fresh.mcap)
+test -s "$SCRATCH/fresh.mcap" || { echo "python -m fpr fly wrote no log"; exit 1; }
+rm -rf "$SCRATCH"
+"$PYENV/bin/python" -m pip install -q --disable-pip-version-check --force-reinstall --no-deps "$WHEEL"
 "$PYENV/bin/python" -m pytest -q crates/fpr-py/tests
 
 step "no_std cross build of fpr-core (thumbv7em-none-eabihf)"

@@ -33,70 +33,56 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
 
-/// Command-line options of the daemon.
-#[derive(Debug, Clone, Default, PartialEq)]
+/// Command-line options of the daemon (`fpr-daemon --help`).
+#[derive(Debug, Clone, Default, PartialEq, clap::Parser)]
+#[command(
+    name = "fpr-daemon",
+    version,
+    about = "The 1 kHz flight process of a two-drone flying parallel robot over iceoryx2 shared memory"
+)]
 pub struct Options {
-    /// Robot file.
+    /// Robot file (two-drone robot with its [controller] table).
+    #[arg(long, value_name = "ROBOT.toml")]
     pub robot: PathBuf,
-    /// Configuration file.
+    /// Configuration file (failsafes, limits, loop). [default: the built-in defaults of
+    /// crates/fpr-daemon/src/config.rs]
+    #[arg(long, value_name = "DAEMON.toml")]
     pub config: Option<PathBuf>,
-    /// Trajectory file (overrides `flight.trajectory`).
+    /// Trajectory file (overrides `flight.trajectory`). [default: the configuration's]
+    #[arg(long, value_name = "T.toml")]
     pub trajectory: Option<PathBuf>,
-    /// iceoryx2 root path.
+    /// iceoryx2 root: a name (files under /tmp/iceoryx2/fpr/<root>/, shared memory
+    /// /dev/shm/<root>_*). [default: iceoryx2's default root]
+    #[arg(long, value_name = "NAME")]
     pub root: Option<String>,
-    /// MCAP log file.
+    /// MCAP log file. [default: no log]
+    #[arg(long, value_name = "out.mcap")]
     pub log: Option<PathBuf>,
     /// Lock-step (overrides `loop.lockstep`; the driver timeout becomes at least 3 s of
     /// wall clock — a dead driver is still detected within 0.1 s by its node).
+    #[arg(long)]
     pub lockstep: bool,
     /// Arm and take off by itself (once) when the estimator is ready.
+    #[arg(long)]
     pub auto: bool,
     /// Exit once disarmed after a flight.
+    #[arg(long)]
     pub exit_when_landed: bool,
     /// Print nothing but errors.
+    #[arg(short, long)]
     pub quiet: bool,
     /// Real-time settings of the control thread (`--fifo N`, `--cpu N`, `--lock-memory`).
+    #[command(flatten)]
     pub realtime: RealtimeOptions,
 }
 
-/// Usage text.
-pub const USAGE: &str = "usage: fpr-daemon --robot ROBOT.toml [--config DAEMON.toml] [--trajectory T.toml] \
-[--root IOX2_ROOT] [--log out.mcap] [--lockstep] [--auto] [--exit-when-landed] [--quiet] \
-[--fifo PRIORITY] [--cpu N] [--lock-memory]";
-
 impl Options {
-    /// Parses the arguments (without the program name).
+    /// Parses the arguments (without the program name); the error is clap's message
+    /// (`--help` and `--version` come back as errors too: `fpr-daemon` itself uses
+    /// [`clap::Parser::parse`]).
     pub fn parse(args: &[String]) -> Result<Self, String> {
-        let mut o = Self::default();
-        let mut robot = None;
-        let mut it = args.iter();
-        while let Some(a) = it.next() {
-            if realtime::parse_arg(&mut o.realtime, a, &mut || it.next().cloned())
-                .map_err(|e| format!("{e}\n{USAGE}"))?
-            {
-                continue;
-            }
-            let mut val = |name: &str| {
-                it.next()
-                    .cloned()
-                    .ok_or_else(|| format!("{name} needs a value\n{USAGE}"))
-            };
-            match a.as_str() {
-                "--robot" => robot = Some(PathBuf::from(val("--robot")?)),
-                "--config" => o.config = Some(PathBuf::from(val("--config")?)),
-                "--trajectory" => o.trajectory = Some(PathBuf::from(val("--trajectory")?)),
-                "--root" => o.root = Some(val("--root")?),
-                "--log" => o.log = Some(PathBuf::from(val("--log")?)),
-                "--lockstep" => o.lockstep = true,
-                "--auto" => o.auto = true,
-                "--exit-when-landed" => o.exit_when_landed = true,
-                "--quiet" => o.quiet = true,
-                "-h" | "--help" => return Err(USAGE.into()),
-                x => return Err(format!("unknown argument `{x}`\n{USAGE}")),
-            }
-        }
-        o.robot = robot.ok_or_else(|| format!("--robot is required\n{USAGE}"))?;
-        Ok(o)
+        <Self as clap::Parser>::try_parse_from(std::iter::once("fpr-daemon").chain(args.iter().map(String::as_str)))
+            .map_err(|e| e.to_string())
     }
 }
 
@@ -489,10 +475,13 @@ mod tests {
             }
         );
         let e = Options::parse(&args(&["--robot", "r.toml", "--fifo", "0"])).unwrap_err();
-        assert!(e.contains("--fifo: `0`"), "{e}");
+        assert!(e.contains("'0'") && e.contains("--fifo"), "{e}");
         let e = Options::parse(&args(&["--robot", "r.toml", "--cpu"])).unwrap_err();
-        assert!(e.contains("--cpu needs"), "{e}");
+        assert!(e.contains("--cpu") && e.contains("value is required"), "{e}");
         let e = Options::parse(&args(&["--fifo", "5"])).unwrap_err();
-        assert!(e.contains("--robot is required"), "{e}");
+        assert!(e.contains("--robot") && e.contains("required"), "{e}");
+        let e = Options::parse(&args(&["--robot", "r.toml", "--turbo"])).unwrap_err();
+        assert!(e.contains("--turbo"), "{e}");
+        <Options as clap::CommandFactory>::command().debug_assert();
     }
 }

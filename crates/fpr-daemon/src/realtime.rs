@@ -16,14 +16,20 @@
 
 use std::fmt;
 
-/// What to apply ([`apply`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+/// What to apply ([`apply`]); also the command-line options `--fifo N`, `--cpu N`,
+/// `--lock-memory` shared by the daemon and the drivers (`#[command(flatten)]`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::Args)]
 pub struct RealtimeOptions {
-    /// `SCHED_FIFO` priority 1–99 (`None`: keep the normal scheduler).
+    /// Run the control thread with SCHED_FIFO at this priority, 1–99 (needs root or
+    /// CAP_SYS_NICE). [default: the normal scheduler]
+    #[arg(long = "fifo", value_name = "PRIORITY", value_parser = clap::value_parser!(u8).range(1..=99))]
     pub fifo_priority: Option<u8>,
-    /// Run only on this CPU (`None`: any).
+    /// Pin the control thread to this CPU. [default: any CPU]
+    #[arg(long, value_name = "N")]
     pub cpu: Option<usize>,
-    /// `mlockall(MCL_CURRENT | MCL_FUTURE)`: no page fault in the loop.
+    /// mlockall(MCL_CURRENT | MCL_FUTURE): no page fault in the loop (needs root or
+    /// CAP_IPC_LOCK).
+    #[arg(long)]
     pub lock_memory: bool,
 }
 
@@ -161,30 +167,6 @@ pub fn apply(o: &RealtimeOptions) -> Result<(), RealtimeError> {
     Ok(())
 }
 
-/// Parses the common command-line options `--fifo N`, `--cpu N`, `--lock-memory` of
-/// the daemon and the drivers: returns `true` if `arg` was one of them (its value taken
-/// from `next`).
-pub fn parse_arg(o: &mut RealtimeOptions, arg: &str, next: &mut dyn FnMut() -> Option<String>) -> Result<bool, String> {
-    match arg {
-        "--fifo" => {
-            let v = next().ok_or("--fifo needs a priority (1–99)")?;
-            o.fifo_priority = Some(
-                v.parse()
-                    .ok()
-                    .filter(|p| (1..=99).contains(p))
-                    .ok_or_else(|| format!("--fifo: `{v}` is not a priority from 1 to 99"))?,
-            );
-        }
-        "--cpu" => {
-            let v = next().ok_or("--cpu needs a CPU index")?;
-            o.cpu = Some(v.parse().map_err(|_| format!("--cpu: `{v}` is not a CPU index"))?);
-        }
-        "--lock-memory" => o.lock_memory = true,
-        _ => return Ok(false),
-    }
-    Ok(true)
-}
-
 /// Sleeps until `deadline_ns` of `CLOCK_MONOTONIC` (absolute: no drift from the time
 /// spent computing the duration); returns at once if it passed.
 pub fn sleep_until_abs(deadline_ns: u64) {
@@ -283,13 +265,15 @@ mod tests {
 
     #[test]
     fn parses_options() {
-        let mut o = RealtimeOptions::default();
-        let mut vals = vec!["3".to_string(), "80".to_string()].into_iter();
-        let mut next = || vals.next();
-        assert!(parse_arg(&mut o, "--cpu", &mut next).unwrap());
-        assert!(parse_arg(&mut o, "--fifo", &mut next).unwrap());
-        assert!(parse_arg(&mut o, "--lock-memory", &mut next).unwrap());
-        assert!(!parse_arg(&mut o, "--robot", &mut next).unwrap());
+        #[derive(clap::Parser)]
+        struct Cli {
+            #[command(flatten)]
+            rt: RealtimeOptions,
+        }
+        use clap::Parser;
+        let o = Cli::try_parse_from(["x", "--cpu", "3", "--fifo", "80", "--lock-memory"])
+            .unwrap()
+            .rt;
         assert_eq!(
             o,
             RealtimeOptions {
@@ -298,8 +282,10 @@ mod tests {
                 lock_memory: true
             }
         );
-        let mut bad = vec!["100".to_string()].into_iter();
-        let e = parse_arg(&mut o, "--fifo", &mut || bad.next()).unwrap_err();
-        assert!(e.contains("`100`"), "{e}");
+        assert_eq!(Cli::try_parse_from(["x"]).unwrap().rt, RealtimeOptions::default());
+        for bad in ["0", "100", "high"] {
+            let e = Cli::try_parse_from(["x", "--fifo", bad]).err().unwrap().to_string();
+            assert!(e.contains("--fifo") && e.contains(bad), "{e}");
+        }
     }
 }

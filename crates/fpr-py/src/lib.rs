@@ -11,6 +11,7 @@
 //! * [`record`] — named signals recorded per sample (controller status, runs);
 //! * [`controller`] — `fpr.Controller` (chapter-2 cascade, two-drone controller);
 //! * [`sim`] — `fpr.simulate` and `fpr.Run` (fpr-sim's closed loop, GIL released);
+//! * [`cli`] — `python -m fpr`: the `fpr` command line of fpr-sim, the same code;
 //! * [`mcap_read`] — `fpr.read_mcap` and `fpr.McapLog`;
 //! * [`messages`] — the shared-memory messages of `fpr_daemon::messages` seen from Rust
 //!   (layouts, wire values, byte codec) for `fpr.messages` to be checked against;
@@ -20,6 +21,7 @@
 
 use pyo3::prelude::*;
 
+pub mod cli;
 pub mod controller;
 pub mod convert;
 pub mod daemon;
@@ -50,6 +52,7 @@ fn _fpr(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<sim::Run>()?;
     m.add_class::<mcap_read::McapLog>()?;
     m.add_function(wrap_pyfunction!(sim::simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(cli::cli, m)?)?;
     m.add_function(wrap_pyfunction!(mcap_read::read_mcap, m)?)?;
     m.add_class::<daemon::DaemonClient>()?;
     m.add_function(wrap_pyfunction!(daemon::cleanup, m)?)?;

@@ -20,6 +20,7 @@
 pub use fpr_core as core;
 
 pub mod actuator;
+pub mod cli;
 mod convert;
 pub mod log;
 pub mod plant;

@@ -3,7 +3,8 @@
 
 use crate::log::Logger;
 use crate::sim::Simulation;
-use std::io::{IsTerminal, Seek, Write};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::io::{Seek, Write};
 use std::time::Instant;
 
 /// Outcome of a flight.
@@ -27,7 +28,7 @@ impl Flight {
 }
 
 /// Runs `sim` to the end of its scenario. `log`: an MCAP sink (`None`: no log).
-/// `progress`: show progress on stderr for flights longer than 5 s.
+/// `progress`: a progress bar on stderr (when it is a terminal) for flights longer than 5 s.
 pub fn fly<W: Write + Seek>(
     sim: &mut Simulation,
     log: Option<W>,
@@ -40,9 +41,18 @@ pub fn fly<W: Write + Seek>(
     };
     let every = sim.scenario.log_every as u64;
     let total = sim.ticks();
-    let show = progress && sim.duration > 5.0;
-    let tty = std::io::stderr().is_terminal();
-    let mut last_pct = u64::MAX;
+    // indicatif draws on stderr when it is a terminal and stays silent otherwise.
+    let bar = if progress && sim.duration > 5.0 {
+        let b = ProgressBar::new(total);
+        b.set_style(
+            ProgressStyle::with_template("[{bar:25}] {percent:>3}%  t = {msg}, eta {eta}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("#>."),
+        );
+        b
+    } else {
+        ProgressBar::hidden()
+    };
     let mut healthy = true;
     while !sim.done() {
         sim.step();
@@ -56,31 +66,16 @@ pub fn fly<W: Write + Seek>(
                 healthy = false;
                 break;
             }
-            if show {
-                let pct = sim.tick * 100 / total.max(1);
-                let step = if tty { 1 } else { 10 };
-                if pct / step != last_pct / step || last_pct == u64::MAX {
-                    last_pct = pct;
-                    let bar = "#".repeat((pct / 4) as usize) + &".".repeat(25 - (pct / 4) as usize);
-                    let el = start.elapsed().as_secs_f64();
-                    let msg = format!(
-                        "[{bar}] {pct:3}%  t = {:6.1} / {:.1} s  ({:.0}x real time)",
-                        sim.time(),
-                        sim.duration,
-                        sim.time() / el.max(1e-9)
-                    );
-                    if tty {
-                        eprint!("\r{msg}");
-                    } else {
-                        eprintln!("{msg}");
-                    }
-                }
-            }
+            bar.set_position(sim.tick);
+            bar.set_message(format!(
+                "{:6.1} / {:.1} s ({:.0}x real time)",
+                sim.time(),
+                sim.duration,
+                sim.time() / start.elapsed().as_secs_f64().max(1e-9)
+            ));
         }
     }
-    if show && tty {
-        eprintln!();
-    }
+    bar.finish_and_clear();
     let messages = logger.as_ref().map_or(0, |l| l.messages);
     if let Some(l) = logger {
         l.finish()?;

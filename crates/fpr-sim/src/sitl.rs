@@ -35,91 +35,90 @@ use fpr_daemon::services::{self, DRIVER_NODE_PREFIX, recv, send};
 use nalgebra::UnitQuaternion;
 use std::time::{Duration, Instant};
 
-/// Options of a SITL run.
-#[derive(Debug, Clone, Default, PartialEq)]
+/// Options of a SITL run (`fpr-sitl --help`).
+#[derive(Debug, Clone, PartialEq, clap::Parser)]
+#[command(
+    name = "fpr-sitl",
+    version,
+    about = "The simulator as the hardware of fpr-daemon: IMU at 1 kHz and motion capture at 250 Hz \
+             from the rapier plant, motor commands through the actuator models, over iceoryx2"
+)]
 pub struct SitlOptions {
-    /// Scenario file or shipped scenario name.
+    /// Scenario file or shipped scenario name (`fpr scenarios`).
+    #[arg(long, value_name = "S", default_value = "experiment_54s_low")]
     pub scenario: String,
-    /// iceoryx2 root path.
+    /// iceoryx2 root: the daemon's --root. [default: iceoryx2's default root]
+    #[arg(long, value_name = "NAME")]
     pub root: Option<String>,
-    /// Lock-step mode.
+    /// Lock-step mode (the daemon must run with --lockstep too).
+    #[arg(long)]
     pub lockstep: bool,
-    /// Simulated duration, s (default: the scenario's + 20 s for take-off and landing).
+    /// Simulated duration, s. [default: the scenario's + 20 s for take-off and landing]
+    #[arg(long, value_name = "T")]
     pub duration: Option<f64>,
-    /// Motion capture withheld over `[start, start + length)` (s, simulated time).
+    /// Withhold motion capture over [START, START + LENGTH), s of simulated time (to try
+    /// the stale-motion-capture failsafe). [default: never]
+    #[arg(long, value_name = "START:LENGTH", value_parser = parse_window)]
     pub freeze_mocap: Option<(f64, f64)>,
-    /// Noise seed (default: the scenario's).
+    /// Noise seed. [default: the scenario's]
+    #[arg(long, value_name = "N")]
     pub seed: Option<u64>,
     /// Exit once the daemon disarms after a flight.
+    #[arg(long)]
     pub exit_on_landed: bool,
     /// Print nothing but errors and the report.
+    #[arg(short, long)]
     pub quiet: bool,
-    /// Record the timing of every answered tick ([`SitlReport::latency_ns`]).
+    /// Record the timing of every answered tick ([`SitlReport::latency_ns`]; for the
+    /// latency example, not a command-line option).
+    #[arg(skip)]
     pub timing: bool,
     /// Hold the plant at its initial pose even in flight (benchmarks of the daemon's
     /// loop: the controller runs, the robot stays put).
+    #[arg(long)]
     pub hold_plant: bool,
     /// Real-time settings of the driver thread (`--fifo N`, `--cpu N`, `--lock-memory`).
+    #[command(flatten)]
     pub realtime: RealtimeOptions,
-    /// Real time: the driver sleeps to this long before each sampling instant and spins
-    /// the rest, µs (`None`: 100 µs — the wake-up lateness of a sleeping thread is
-    /// 50–75 µs at p50 on this kind of virtual machine, see the latency example).
+    /// Real time: sleep to this long before each sampling instant and spin the rest, µs.
+    /// [default: 100 — the wake-up lateness of a sleeping thread is 50–75 µs at p50 on
+    /// this kind of virtual machine, see the latency example]
+    #[arg(long, value_name = "US")]
     pub spin_us: Option<u64>,
 }
 
-/// Usage text.
-pub const USAGE: &str = "usage: fpr-sitl [--scenario S] [--root IOX2_ROOT] [--lockstep] [--duration T] \
-[--freeze-mocap START:LENGTH] [--seed N] [--exit-on-landed] [--hold-plant] [--quiet] \
-[--fifo PRIORITY] [--cpu N] [--lock-memory] [--spin-us US]";
+impl Default for SitlOptions {
+    fn default() -> Self {
+        Self {
+            scenario: "experiment_54s_low".into(),
+            root: None,
+            lockstep: false,
+            duration: None,
+            freeze_mocap: None,
+            seed: None,
+            exit_on_landed: false,
+            quiet: false,
+            timing: false,
+            hold_plant: false,
+            realtime: RealtimeOptions::default(),
+            spin_us: None,
+        }
+    }
+}
+
+/// `START:LENGTH` in seconds.
+fn parse_window(v: &str) -> Result<(f64, f64), String> {
+    let (a, b) = v.split_once(':').ok_or_else(|| format!("`{v}` is not START:LENGTH"))?;
+    let num = |x: &str| x.trim().parse::<f64>().map_err(|_| format!("`{x}` is not a number"));
+    Ok((num(a)?, num(b)?))
+}
 
 impl SitlOptions {
-    /// Parses the arguments (without the program name).
+    /// Parses the arguments (without the program name); the error is clap's message
+    /// (`fpr-sitl` itself uses [`clap::Parser::parse`], which also handles `--help`).
     pub fn parse(args: &[String]) -> Result<Self, String> {
-        let mut o = Self {
-            scenario: "experiment_54s_low".into(),
-            ..Default::default()
-        };
-        let mut it = args.iter();
-        let num = |v: &str, name: &str| v.parse::<f64>().map_err(|_| format!("{name}: `{v}` is not a number"));
-        while let Some(a) = it.next() {
-            if realtime::parse_arg(&mut o.realtime, a, &mut || it.next().cloned())
-                .map_err(|e| format!("{e}\n{USAGE}"))?
-            {
-                continue;
-            }
-            let mut val = |name: &str| {
-                it.next()
-                    .cloned()
-                    .ok_or_else(|| format!("{name} needs a value\n{USAGE}"))
-            };
-            match a.as_str() {
-                "--scenario" => o.scenario = val("--scenario")?,
-                "--root" => o.root = Some(val("--root")?),
-                "--lockstep" => o.lockstep = true,
-                "--duration" => o.duration = Some(num(&val("--duration")?, "--duration")?),
-                "--freeze-mocap" => {
-                    let v = val("--freeze-mocap")?;
-                    let (a, b) = v
-                        .split_once(':')
-                        .ok_or_else(|| format!("--freeze-mocap: `{v}` is not START:LENGTH"))?;
-                    o.freeze_mocap = Some((num(a, "--freeze-mocap")?, num(b, "--freeze-mocap")?));
-                }
-                "--seed" => {
-                    let v = val("--seed")?;
-                    o.seed = Some(v.parse().map_err(|_| format!("--seed: `{v}` is not an integer"))?);
-                }
-                "--exit-on-landed" => o.exit_on_landed = true,
-                "--hold-plant" => o.hold_plant = true,
-                "--spin-us" => {
-                    let v = val("--spin-us")?;
-                    o.spin_us = Some(v.parse().map_err(|_| format!("--spin-us: `{v}` is not an integer"))?);
-                }
-                "--quiet" => o.quiet = true,
-                "-h" | "--help" => return Err(USAGE.into()),
-                x => return Err(format!("unknown argument `{x}`\n{USAGE}")),
-            }
-        }
-        Ok(o)
+        <Self as clap::Parser>::try_parse_from(std::iter::once("fpr-sitl").chain(args.iter().map(String::as_str)))
+            .map_err(|e| e.to_string())
     }
 }
 
@@ -438,4 +437,49 @@ pub fn run(o: &SitlOptions) -> Result<SitlReport, Box<dyn std::error::Error>> {
     rep.simulated = rep.ticks as f64 * dt;
     rep.wall = wall0.elapsed().as_secs_f64();
     Ok(rep)
+}
+
+#[cfg(test)]
+mod option_tests {
+    use super::*;
+
+    fn args(v: &[&str]) -> Vec<String> {
+        v.iter().map(|s| s.to_string()).collect()
+    }
+
+    #[test]
+    fn options_parse_with_their_defaults() {
+        <SitlOptions as clap::CommandFactory>::command().debug_assert();
+        assert_eq!(SitlOptions::parse(&[]).unwrap(), SitlOptions::default());
+        let o = SitlOptions::parse(&args(&[
+            "--scenario",
+            "experiment_26s_high",
+            "--root",
+            "demo",
+            "--lockstep",
+            "--freeze-mocap",
+            "7:0.5",
+            "--seed",
+            "9",
+            "--fifo",
+            "49",
+            "--cpu",
+            "0",
+            "--spin-us",
+            "50",
+        ]))
+        .unwrap();
+        assert_eq!(o.scenario, "experiment_26s_high");
+        assert_eq!(o.root.as_deref(), Some("demo"));
+        assert!(o.lockstep && !o.exit_on_landed && !o.timing);
+        assert_eq!(
+            (o.freeze_mocap, o.seed, o.spin_us),
+            (Some((7.0, 0.5)), Some(9), Some(50))
+        );
+        assert_eq!((o.realtime.fifo_priority, o.realtime.cpu), (Some(49), Some(0)));
+        let e = SitlOptions::parse(&args(&["--freeze-mocap", "7"])).unwrap_err();
+        assert!(e.contains("START:LENGTH"), "{e}");
+        let e = SitlOptions::parse(&args(&["--timing"])).unwrap_err();
+        assert!(e.contains("--timing"), "{e}");
+    }
 }

@@ -100,7 +100,78 @@ fn bad_files_give_clear_errors() {
     let (ok, _, err) = fpr(&["fly", "--duration", "-1"], &d);
     assert!(!ok && err.contains("--duration"), "{err}");
     let (ok, _, err) = fpr(&["jump"], &d);
-    assert!(!ok && err.contains("unknown command"), "{err}");
+    assert!(!ok && err.contains("unrecognized subcommand 'jump'"), "{err}");
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+/// What a newcomer types first: the help lists every option with its default, an unknown
+/// option or scenario lists the valid ones, and `fpr scenarios` / `fpr robots` list what
+/// is embedded.
+#[test]
+fn help_lists_options_with_defaults_and_errors_list_the_valid_choices() {
+    let d = tmp("help");
+    let (ok, out, _) = fpr(&["--help"], &d);
+    assert!(ok, "{out}");
+    for c in ["fly", "scenarios", "robots"] {
+        assert!(out.contains(c), "`{c}` missing from fpr --help:\n{out}");
+    }
+    let (ok, out, _) = fpr(&["fly", "--help"], &d);
+    assert!(ok, "{out}");
+    for (opt, default) in [
+        ("--scenario", "three_drones_thesis"),
+        ("--out", "<scenario name>.mcap"),
+        ("--no-log", ""),
+        ("--duration", "the scenario's"),
+        ("--seed", "the scenario's"),
+        ("--metrics-from", "the scenario's"),
+        ("--quiet", ""),
+    ] {
+        let line = out
+            .lines()
+            .find(|l| l.trim_start().starts_with(opt) || l.contains(&format!(", {opt}")));
+        assert!(
+            line.is_some_and(|l| l.contains(default)),
+            "{opt} (default {default}) in:\n{out}"
+        );
+    }
+    // Unknown option: clap's error, then fly's options.
+    let (ok, _, err) = fpr(&["fly", "--sed", "3"], &d);
+    assert!(
+        !ok && err.contains("--sed") && err.contains("--seed") && err.contains("--metrics-from"),
+        "{err}"
+    );
+    // Unknown scenario: the shipped ones are listed.
+    let (ok, _, err) = fpr(&["fly", "--scenario", "four_drones"], &d);
+    assert!(
+        !ok && err.contains("four_drones")
+            && err.contains("three_drones_thesis")
+            && err.contains("experiment_26s_high"),
+        "{err}"
+    );
+    let (ok, _, err) = fpr(&["fly", "octocopter"], &d);
+    assert!(
+        !ok && err.contains("octocopter") && err.contains("two_drones_prototype.toml"),
+        "{err}"
+    );
+    // What is embedded, listed from a directory that has none of the repository's files.
+    let (ok, out, err) = fpr(&["scenarios"], &d);
+    assert!(ok, "{err}");
+    for s in fpr_sim::scenario::shipped_scenarios() {
+        assert!(out.lines().any(|l| l.starts_with(s)), "{s} missing:\n{out}");
+    }
+    assert!(
+        out.contains("experiment (IMU + mocap + EKF)") && out.contains("thesis ±0.01"),
+        "{out}"
+    );
+    let (ok, out, err) = fpr(&["robots"], &d);
+    assert!(ok, "{err}");
+    assert!(
+        out.lines()
+            .any(|l| l.starts_with("three_drones") && l.contains("three_drones_thesis") && l.contains("§3.1")),
+        "{out}"
+    );
+    let (ok, out, _) = fpr(&["--version"], &d);
+    assert!(ok && out.contains(env!("CARGO_PKG_VERSION")), "{out}");
     std::fs::remove_dir_all(&d).unwrap();
 }
 

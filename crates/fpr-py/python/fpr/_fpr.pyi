@@ -476,6 +476,11 @@ class McapLog:
     def __contains__(self, topic: str) -> bool: ...
     def __len__(self) -> int: ...
 
+def cli(argv: list[str]) -> int:
+    """Runs the ``fpr`` command line (``python -m fpr``); ``argv[0]`` names the program.
+    Returns the exit code (0 success, 1 failure, 2 bad usage)."""
+    ...
+
 def simulate(
     robot: Robot | str | os.PathLike[str] | None = None,
     scenario: str | os.PathLike[str] | None = None,

@@ -5,14 +5,8 @@
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let o = match fpr_sim::sitl::SitlOptions::parse(&args) {
-        Ok(o) => o,
-        Err(e) => {
-            eprintln!("{e}");
-            return ExitCode::from(2);
-        }
-    };
+    // clap prints the error (or the help) and exits 2 on bad usage (0 for --help).
+    let o = <fpr_sim::sitl::SitlOptions as clap::Parser>::parse();
     match fpr_sim::sitl::run(&o) {
         Ok(r) => {
             if !o.quiet {

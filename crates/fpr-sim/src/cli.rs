@@ -1,0 +1,361 @@
+//! The `fpr` command line: `fpr fly`, `fpr scenarios`, `fpr robots`.
+//!
+//! One implementation for the `fpr` binary and for `python -m fpr` (the Python package
+//! calls [`run`] with its own arguments), so both accept exactly the same options.
+//! Parsing is clap's (derive); every option's default is in its help text
+//! (`fpr fly --help`). An unknown option or command prints clap's error followed by the
+//! help of the command, so the valid ones are listed.
+
+use crate::scenario::{self, Scenario};
+use crate::sim::Simulation;
+use clap::error::ErrorKind;
+use clap::{Args, CommandFactory, Parser, Subcommand};
+
+/// `fpr` — simulate flying parallel robots (D. Six, ECN 2018).
+#[derive(Debug, Parser)]
+#[command(
+    name = "fpr",
+    version,
+    about = "Flying parallel robots: closed-loop flights of the thesis robots, with MCAP logs",
+    after_help = "Run `fpr fly --help` for the flight options, `fpr scenarios` and `fpr robots` for what is embedded.",
+    args_override_self = true
+)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands of `fpr`.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Fly a closed-loop simulation (1 kHz), print the tracking errors (thesis T4.6
+    /// format) and write an MCAP log for Foxglove.
+    Fly(FlyArgs),
+    /// List the scenarios embedded in the binary (usable by name from any directory).
+    Scenarios,
+    /// List the robot files embedded in the binary (usable by name from any directory).
+    Robots,
+}
+
+/// Options of `fpr fly`.
+#[derive(Debug, Clone, PartialEq, Args)]
+pub struct FlyArgs {
+    /// Robot file, or the name of an embedded robot (`fpr robots`). Without --scenario,
+    /// flies that robot's default scenario. [default: the scenario's robot]
+    #[arg(value_name = "ROBOT")]
+    pub robot: Option<String>,
+    /// Scenario file, or the name of a shipped scenario (`fpr scenarios`).
+    /// [default: three_drones_thesis, or ROBOT's default scenario]
+    #[arg(short, long, value_name = "S")]
+    pub scenario: Option<String>,
+    /// MCAP log file. [default: <scenario name>.mcap in the current directory]
+    #[arg(short, long, value_name = "FILE.mcap")]
+    pub out: Option<String>,
+    /// Do not write a log.
+    #[arg(long, conflicts_with = "out")]
+    pub no_log: bool,
+    /// Flight duration, s. [default: the scenario's]
+    #[arg(short, long, value_name = "T", allow_negative_numbers = true, value_parser = positive_seconds)]
+    pub duration: Option<f64>,
+    /// Noise seed (non-negative integer). [default: the scenario's]
+    #[arg(long, value_name = "N")]
+    pub seed: Option<u64>,
+    /// Start of the error statistics, s. [default: the scenario's]
+    #[arg(long, value_name = "T", allow_negative_numbers = true, value_parser = time_from_zero)]
+    pub metrics_from: Option<f64>,
+    /// No progress bar.
+    #[arg(short, long)]
+    pub quiet: bool,
+}
+
+fn positive_seconds(v: &str) -> Result<f64, String> {
+    let d: f64 = v.parse().map_err(|_| format!("`{v}` is not a number"))?;
+    if d.is_finite() && d > 0.0 {
+        Ok(d)
+    } else {
+        Err(format!("`{v}`: expected a positive number of seconds"))
+    }
+}
+
+fn time_from_zero(v: &str) -> Result<f64, String> {
+    let d: f64 = v.parse().map_err(|_| format!("`{v}` is not a number"))?;
+    if d.is_finite() && d >= 0.0 {
+        Ok(d)
+    } else {
+        Err(format!("`{v}`: expected a time >= 0 s"))
+    }
+}
+
+/// Runs the command line `args` (the program name first, as in `std::env::args()`: it
+/// names the program in the usage lines). Prints to stdout/stderr; returns the process's
+/// exit code: 0 success, 1 failure (bad file, diverged flight), 2 bad usage.
+pub fn run<I, T>(args: I) -> u8
+where
+    I: IntoIterator<Item = T>,
+    T: Into<std::ffi::OsString> + Clone,
+{
+    let args: Vec<std::ffi::OsString> = args.into_iter().map(Into::into).collect();
+    let cli = match Cli::try_parse_from(&args) {
+        Ok(c) => c,
+        Err(e) => return usage_error(e, &args),
+    };
+    let res = match cli.command {
+        Command::Fly(a) => fly(a),
+        Command::Scenarios => {
+            print!("{}", scenarios_table());
+            Ok(())
+        }
+        Command::Robots => {
+            print!("{}", robots_table());
+            Ok(())
+        }
+    };
+    match res {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("fpr: {e}");
+            1
+        }
+    }
+}
+
+/// clap's message, then — when an option or command is unknown — the help of the
+/// command that was meant, so the valid ones are listed.
+fn usage_error(e: clap::Error, args: &[std::ffi::OsString]) -> u8 {
+    let listing = matches!(
+        e.kind(),
+        ErrorKind::UnknownArgument | ErrorKind::InvalidSubcommand | ErrorKind::MissingSubcommand
+    );
+    let code = e.exit_code();
+    let _ = e.print();
+    if listing {
+        let mut cmd = Cli::command();
+        if let Some(bin) = args.first().and_then(|a| std::path::Path::new(a).file_name()) {
+            cmd = cmd.bin_name(bin.to_string_lossy().into_owned());
+        }
+        cmd.build(); // subcommands get their full names (`fpr fly`)
+        let sub = args
+            .get(1)
+            .and_then(|s| s.to_str())
+            .and_then(|s| cmd.find_subcommand(s).map(|c| c.get_name().to_owned()));
+        let help = match sub {
+            Some(name) => cmd
+                .find_subcommand_mut(&name)
+                .map(|c| c.render_help())
+                .unwrap_or_default(),
+            None => cmd.render_help(),
+        };
+        eprintln!("\n{help}");
+    }
+    u8::try_from(code).unwrap_or(2)
+}
+
+/// The shipped scenarios, one line each: name, robot, trajectory, duration, sensing.
+pub fn scenarios_table() -> String {
+    let mut s = format!(
+        "{:<22} {:<22} {:<22} {:>8}  {}\n",
+        "scenario", "robot", "trajectory", "duration", "sensing"
+    );
+    for name in scenario::shipped_scenarios() {
+        match Scenario::load(name) {
+            Ok(sc) => {
+                let file = |n: &str| n.rsplit('/').next().unwrap_or(n).trim_end_matches(".toml").to_owned();
+                let sensing = match &sc.sensing {
+                    crate::sensing::Sensing::Perfect => "perfect".to_owned(),
+                    crate::sensing::Sensing::Thesis { noise } => format!("thesis ±{noise}"),
+                    crate::sensing::Sensing::Experiment(_) => "experiment (IMU + mocap + EKF)".to_owned(),
+                };
+                let duration = sc.duration.map_or("traj.".to_owned(), |d| format!("{d:.1} s"));
+                s += &format!(
+                    "{:<22} {:<22} {:<22} {:>8}  {}\n",
+                    sc.name,
+                    file(&sc.robot.name),
+                    file(&sc.trajectory.name),
+                    duration,
+                    sensing
+                );
+            }
+            Err(e) => s += &format!("{name:<22} (cannot be loaded: {e})\n"),
+        }
+    }
+    s
+}
+
+/// The embedded robots, one line each: name, drones, coordinates, description.
+pub fn robots_table() -> String {
+    let mut s = format!(
+        "{:<22} {:>6} {:>4}  {:<20}  {}\n",
+        "robot", "drones", "n_q", "default scenario", "description"
+    );
+    for (dir, file, text) in scenario::EMBEDDED {
+        if *dir != "robots" {
+            continue;
+        }
+        let name = file.trim_end_matches(".toml");
+        match crate::core::parse::load_str(text, file) {
+            Ok((m, _)) => {
+                // The file's free-text `description` (validated by the loader, not kept in the model).
+                let description = text
+                    .parse::<toml::Table>()
+                    .ok()
+                    .and_then(|t| t.get("description").and_then(|d| d.as_str()).map(str::to_owned))
+                    .unwrap_or_default();
+                s += &format!(
+                    "{:<22} {:>6} {:>4}  {:<20}  {}\n",
+                    name,
+                    m.drones.len(),
+                    m.coordinates.len(),
+                    Scenario::default_for_robot(&m.name).unwrap_or("-"),
+                    description
+                );
+            }
+            Err(e) => s += &format!("{name:<22} (cannot be loaded: {e})\n"),
+        }
+    }
+    s
+}
+
+/// `fpr fly`: one flight of a scenario, tables on stdout, log to `--out`.
+pub fn fly(a: FlyArgs) -> Result<(), String> {
+    let robot = a
+        .robot
+        .as_deref()
+        .map(scenario::robot_source)
+        .transpose()
+        .map_err(|e| e.to_string())?;
+    let scenario_name = match (&a.scenario, &robot) {
+        (Some(s), _) => s.clone(),
+        (None, Some(r)) => {
+            let (m, _) = crate::core::parse::load_str(&r.text, &r.name).map_err(|e| e.to_string())?;
+            Scenario::default_for_robot(&m.name)
+                .ok_or(format!(
+                    "{}: no shipped scenario for robot `{}`: give one with --scenario",
+                    r.name, m.name
+                ))?
+                .to_owned()
+        }
+        (None, None) => "three_drones_thesis".to_owned(),
+    };
+    let mut sc = Scenario::load(&scenario_name).map_err(|e| e.to_string())?;
+    if let Some(r) = robot {
+        sc.robot = r;
+    }
+    if a.duration.is_some() {
+        sc.duration = a.duration;
+    }
+    if let Some(s) = a.seed {
+        sc.seed = s;
+    }
+    if let Some(t) = a.metrics_from {
+        sc.metrics_from = t;
+    }
+    let mut sim = Simulation::new(sc).map_err(|e| e.to_string())?;
+    let out = if a.no_log {
+        None
+    } else {
+        Some(a.out.unwrap_or_else(|| format!("{}.mcap", sim.scenario.name)))
+    };
+    eprintln!(
+        "fpr fly: scenario {} — robot {} ({}), trajectory {}, {:.1} s, seed {}",
+        sim.scenario.name,
+        sim.model.name,
+        sim.scenario.robot.name,
+        sim.scenario.trajectory.name,
+        sim.duration,
+        sim.scenario.seed
+    );
+    let flight = match &out {
+        Some(path) => {
+            let f = std::fs::File::create(path).map_err(|e| format!("{path}: cannot create: {e}"))?;
+            crate::run::fly(&mut sim, Some(std::io::BufWriter::new(f)), !a.quiet)
+        }
+        None => crate::run::fly::<std::io::Cursor<Vec<u8>>>(&mut sim, None, !a.quiet),
+    }
+    .map_err(|e| format!("flight failed: {e}"))?;
+    println!(
+        "scenario {} ({}), {:.1} s simulated in {:.2} s ({:.0}x real time)",
+        sim.scenario.name,
+        sim.model.name,
+        flight.simulated,
+        flight.wall,
+        flight.real_time_factor()
+    );
+    println!(
+        "tracking errors from t = {:.1} s (mean and max |error|, thesis T4.6 format):",
+        sim.scenario.metrics_from
+    );
+    print!("{}", sim.metrics.table());
+    if let (Some(em), Some(p)) = (&sim.estimation_metrics, &sim.sensor.experiment) {
+        println!(
+            "estimation errors q̂ − q (IMU + motion capture + EKF; {} poses refused, {} geometry failures):",
+            p.refused_poses, p.geometry_failures
+        );
+        print!("{}", em.table());
+    }
+    if let Some(p) = out {
+        println!("log: {p} ({} messages)", flight.messages);
+    }
+    if !flight.healthy {
+        return Err(format!("the robot diverged at t = {:.2} s", sim.time()));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_command_line_is_consistent() {
+        Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn fly_options_parse_and_the_last_one_wins() {
+        let c = Cli::try_parse_from([
+            "fpr",
+            "fly",
+            "two_drones_sim",
+            "-d",
+            "2",
+            "--seed",
+            "4",
+            "--duration",
+            "3",
+        ])
+        .unwrap();
+        let Command::Fly(a) = c.command else { panic!("not fly") };
+        assert_eq!(a.robot.as_deref(), Some("two_drones_sim"));
+        assert_eq!((a.duration, a.seed), (Some(3.0), Some(4)));
+        for bad in [
+            ["fpr", "fly", "--duration", "-1"],
+            ["fpr", "fly", "--duration", "inf"],
+            ["fpr", "fly", "--metrics-from", "-2"],
+        ] {
+            let e = Cli::try_parse_from(bad).unwrap_err();
+            assert_eq!(e.kind(), ErrorKind::ValueValidation, "{bad:?}: {e}");
+        }
+        let e = Cli::try_parse_from(["fpr", "fly", "--no-log", "--out", "x.mcap"]).unwrap_err();
+        assert_eq!(e.kind(), ErrorKind::ArgumentConflict);
+    }
+
+    #[test]
+    fn the_tables_list_every_embedded_file() {
+        let s = scenarios_table();
+        for n in scenario::shipped_scenarios() {
+            assert!(s.lines().any(|l| l.starts_with(n)), "{n} missing:\n{s}");
+        }
+        assert!(!s.contains("cannot be loaded"), "{s}");
+        let r = robots_table();
+        for n in [
+            "three_drones",
+            "two_drones_sim",
+            "two_drones_prototype",
+            "two_drones_nopivot",
+        ] {
+            assert!(r.lines().any(|l| l.starts_with(n)), "{n} missing:\n{r}");
+        }
+        assert!(!r.contains("cannot be loaded"), "{r}");
+    }
+}
