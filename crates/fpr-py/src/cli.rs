@@ -8,6 +8,7 @@ use pyo3::prelude::*;
 /// process's stdout and stderr (file descriptors 1 and 2, not `sys.stdout`). The GIL is
 /// released during the flight.
 #[pyfunction]
+#[pyo3(name = "_cli")]
 pub fn cli(py: Python<'_>, argv: Vec<String>) -> i32 {
     i32::from(py.detach(move || fpr_sim::cli::run(argv)))
 }

@@ -17,7 +17,7 @@ def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else list(argv)
     sys.stdout.flush()
     sys.stderr.flush()
-    return _fpr.cli(["python -m fpr", *args])
+    return _fpr._cli(["python -m fpr", *args])
 
 
 if __name__ == "__main__":
