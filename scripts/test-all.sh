@@ -5,6 +5,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 step() { printf '\n==> %s\n' "$*"; }
+SKIPPED=""
 
 step "toolchain components"
 rustup component add rustfmt clippy >/dev/null 2>&1 || echo "warning: could not add rustfmt/clippy with rustup (assuming present)"
@@ -54,16 +55,24 @@ SCRATCH=$(mktemp -d)
 test -s "$SCRATCH/fresh.mcap" || { echo "python -m fpr fly wrote no log"; exit 1; }
 rm -rf "$SCRATCH"
 "$PYENV/bin/python" -m pip install -q --disable-pip-version-check --force-reinstall --no-deps "$WHEEL"
-"$PYENV/bin/python" -m pytest -q crates/fpr-py/tests
+# -rs: every skipped test is listed in the summary with its reason.
+"$PYENV/bin/python" -m pytest -q -rs crates/fpr-py/tests
 
 step "no_std cross build of fpr-core (thumbv7em-none-eabihf)"
 if rustup target add thumbv7em-none-eabihf >/dev/null 2>&1 || rustup target list --installed | grep -q thumbv7em-none-eabihf; then
     cargo build -p fpr-core --no-default-features --target thumbv7em-none-eabihf
 else
     echo "!!!!!!!! WARNING: could not install the thumbv7em-none-eabihf target: the no_std build was NOT checked !!!!!!!!"
+    # CI can install it: there, a skipped check is a failure.
+    [ "${CI:-}" != "true" ] || { echo "CI=true: the no_std build must run"; exit 1; }
+    SKIPPED="$SKIPPED no_std-build"
 fi
 
 step "benchmarks compile"
 cargo bench --workspace --exclude fpr-py --no-run
 
-printf '\nall checks passed\n'
+if [ -n "$SKIPPED" ]; then
+    printf '\nchecks passed, but SKIPPED:%s\n' "$SKIPPED"
+else
+    printf '\nall checks passed\n'
+fi

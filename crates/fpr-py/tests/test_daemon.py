@@ -61,6 +61,9 @@ def warn_if_stale(bin_dir):
 
 BIN = binary_dir()
 warn_if_stale(BIN)
+if BIN is None and os.environ.get("CI") == "true":
+    # CI builds the binaries (scripts/test-all.sh): a skip there would hide a broken build.
+    raise RuntimeError("CI=true: fpr-daemon / fpr-sitl not found under target/{release,debug}")
 pytestmark = pytest.mark.skipif(
     BIN is None,
     reason="fpr-daemon / fpr-sitl not built under target/{release,debug}: "
