@@ -79,6 +79,7 @@ pub mod estimation;
 mod expr;
 pub mod fmath;
 pub mod full_model;
+pub mod identification;
 pub mod kinematics;
 pub mod linalg;
 pub mod model;
