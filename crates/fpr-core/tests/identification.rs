@@ -347,7 +347,7 @@ fn base_parameters_reproduce_the_dynamics_for_every_robot_file() {
         assert!(worst < 1e-10, "{name}: {worst:e}");
         for i in 0..base.n_base() {
             let names: Vec<String> = reg.parameters.iter().map(|p| p.name.clone()).collect();
-            println!("  {name} base {i}: {}", base.expression(i, &names));
+            println!("  {name} base {i}: {}", base.expression(i, &names).unwrap());
         }
     }
 }

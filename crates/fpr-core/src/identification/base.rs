@@ -325,9 +325,11 @@ impl BaseParameters {
     }
 
     /// Base parameter `i` written as a linear combination of standard parameters,
-    /// e.g. `B2.XX - 1*B2.YY`, with `names` the names of the columns.
-    pub fn expression(&self, i: usize, names: &[String]) -> String {
-        let mut s = names.get(self.independent[i]).cloned().unwrap_or_default();
+    /// e.g. `B2.XX - 1.000000*B2.YY`, with `names` the names of the columns (`?` for a
+    /// missing name). `None` if `i ≥ n_b`.
+    pub fn expression(&self, i: usize, names: &[String]) -> Option<String> {
+        let lead = *self.independent.get(i)?;
+        let mut s = names.get(lead).cloned().unwrap_or_else(|| String::from("?"));
         for (d, &c) in self.dependent.iter().enumerate() {
             let b = self.beta[(i, d)];
             if b != 0.0 {
@@ -339,7 +341,7 @@ impl BaseParameters {
                 ));
             }
         }
-        s
+        Some(s)
     }
 
     /// Counts `(standard, base, grouped, unidentifiable)`: `grouped` is the number of

@@ -58,6 +58,12 @@ pub enum EstimationError {
     },
     /// No unknown (zero columns).
     NoUnknown,
+    /// Column `col` of `a` is zero: that parameter has no effect on these data (not
+    /// excited); remove it (see [`essential_parameters`]).
+    ZeroColumn {
+        /// Column.
+        col: usize,
+    },
     /// The regressor is rank-deficient: the (reduced) normal matrix is singular, e.g.
     /// an unexcited parameter (remove it, or see [`essential_parameters`]).
     RankDeficient,
@@ -91,6 +97,7 @@ impl core::fmt::Display for EstimationError {
             Self::NonFinite { row, col: Some(c) } => write!(f, "regressor entry ({row}, {c}) is not finite"),
             Self::NonFinite { row, col: None } => write!(f, "known side entry {row} is not finite"),
             Self::NoUnknown => f.write_str("no unknown parameter"),
+            Self::ZeroColumn { col } => write!(f, "column {col} is zero: its parameter is not excited by the data"),
             Self::RankDeficient => f.write_str("the regressor is rank-deficient (an unexcited or dependent parameter)"),
             Self::Unexplained => f.write_str("the known column is not explained by the unknowns (TLS at infinity)"),
             Self::BlockTooSmall { block, rows } => write!(f, "row block {block} has only {rows} rows"),
@@ -121,6 +128,15 @@ pub struct Estimate {
 }
 
 fn check_system(a: &DMatrix<f64>, b: &DVector<f64>) -> Result<(), EstimationError> {
+    check_values(a, b)?;
+    let n = a.ncols();
+    if let Some(col) = (0..n).find(|&c| a.column(c).iter().all(|v| *v == 0.0)) {
+        return Err(EstimationError::ZeroColumn { col });
+    }
+    Ok(())
+}
+
+fn check_values(a: &DMatrix<f64>, b: &DVector<f64>) -> Result<(), EstimationError> {
     let (r, n) = a.shape();
     if b.len() != r {
         return Err(EstimationError::Dimension { rows: r, got: b.len() });
@@ -291,8 +307,15 @@ pub struct WeightedEstimate {
 
 /// Weighted TLS (§4.2.4, E4.24): the rows with label `blocks[row] = i` (e.g. the six
 /// directions F_x … m_z of a drone) form `W_{t,i} = [A_i  −b_i]`; each is weighted by
-/// `1/σ̂_{W_i}`, `σ̂_{W_i} = s_min(W_{t,i}) / √(r_i − n_t)` (the thesis writes `r/6` for
+/// `1/σ̂_{W_i}`, `σ̂_{W_i} = s_min(W_{t,i}) / √(r_i − n_{t,i})` (the thesis writes `r/6` for
 /// `r_i`, six equal blocks), then [`tls`] runs on the weighted system. Allocates.
+///
+/// Departure from E4.24 as printed: `s_min` is the smallest *structurally non-zero*
+/// singular value of the block (those below `1e-10 s_max` are dropped) and `n_{t,i}` the
+/// block's rank, over the columns not identically zero on its rows. Taken literally,
+/// E4.24 gives `s_min = 0` for every block of a drone — its force rows do not involve
+/// the six inertias nor `k_d`, its moment rows not the mass, and its roll row sees `YY`,
+/// `ZZ` only as `ZZ − YY` — hence an infinite weight.
 pub fn wtls(a: &DMatrix<f64>, b: &DVector<f64>, blocks: &[usize]) -> Result<WeightedEstimate, EstimationError> {
     check_system(a, b)?;
     let (r, n) = a.shape();
@@ -311,25 +334,42 @@ pub fn wtls(a: &DMatrix<f64>, b: &DVector<f64>, blocks: &[usize]) -> Result<Weig
             *sig = f64::NAN;
             continue;
         }
-        if rows.len() <= nt {
+        // The block's own columns: those not identically zero on its rows (e.g. the
+        // force rows of a drone do not involve the inertias nor k_d).
+        let col_norm = |c: usize| -> f64 {
+            rows.iter()
+                .map(|&i| if c < n { a[(i, c)] * a[(i, c)] } else { b[i] * b[i] })
+                .sum::<f64>()
+        };
+        let norms: Vec<f64> = (0..nt).map(col_norm).collect();
+        let nmax = norms.iter().cloned().fold(0.0, f64::max);
+        let cols: Vec<usize> = (0..nt).filter(|&c| norms[c] > 1e-28 * nmax && norms[c] > 0.0).collect();
+        let nti = cols.len();
+        if nti == 0 {
+            return Err(EstimationError::ExactBlock { block: blk });
+        }
+        if rows.len() <= nti {
             return Err(EstimationError::BlockTooSmall {
                 block: blk,
                 rows: rows.len(),
             });
         }
-        let mut wi = DMatrix::zeros(rows.len(), nt);
+        let mut wi = DMatrix::zeros(rows.len(), nti);
         for (k, &i) in rows.iter().enumerate() {
-            for c in 0..n {
-                wi[(k, c)] = a[(i, c)];
+            for (j, &c) in cols.iter().enumerate() {
+                wi[(k, j)] = if c < n { a[(i, c)] } else { -b[i] };
             }
-            wi[(k, n)] = -b[i];
         }
         let (s, _) = svd_right(wi)?;
-        let smin = s[nt - 1];
-        if !(smin > 0.0) {
+        // Structural rank of the block: singular values that are exactly zero up to
+        // rounding come from combinations of columns that cancel on these rows for any
+        // data (e.g. `YY` and `ZZ` enter a drone's roll row only as `ZZ − YY`).
+        let rank = s.iter().filter(|v| **v > 1e-10 * s[0]).count();
+        if rank == 0 {
             return Err(EstimationError::ExactBlock { block: blk });
         }
-        *sig = smin / sqrt((rows.len() - nt) as f64);
+        let smin = s[rank - 1];
+        *sig = smin / sqrt((rows.len() - rank) as f64);
     }
     let mut aw = a.clone();
     let mut bw = b.clone();
@@ -372,7 +412,7 @@ pub fn essential_parameters(
     if !(r_sigma.is_finite() && r_sigma > 1.0) {
         return Err(EstimationError::Ratio(r_sigma));
     }
-    check_system(a, b)?;
+    check_values(a, b)?;
     let (r, n) = a.shape();
     let max_norm = (0..n).fold(0.0f64, |m, c| m.max(a.column(c).norm()));
     let mut kept: Vec<usize> = Vec::new();

@@ -1,0 +1,328 @@
+//! Tests of the §4.2 estimators (TLS, OLS, WTLS, essential parameters) and of the
+//! parallel decimation against closed forms, Monte Carlo runs and synthetic flights.
+
+use fpr_core::control::butterworth::Butterworth;
+use fpr_core::identification::decimation::{DecimationError, decimate};
+use fpr_core::identification::drone::{DroneSample, drone_system};
+use fpr_core::identification::estimation::{EstimationError, Method, essential_parameters, ols, tls, wtls};
+use fpr_core::identification::rng::SplitMix64;
+use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+
+fn gaussian_matrix(rng: &mut SplitMix64, r: usize, c: usize, s: f64) -> DMatrix<f64> {
+    DMatrix::from_fn(r, c, |_, _| s * rng.normal())
+}
+
+#[test]
+fn tls_of_one_parameter_is_the_closed_form() {
+    // min Σ (b − x a)² / (1 + x²): x = (S_bb − S_aa + √((S_bb − S_aa)² + 4 S_ab²)) / (2 S_ab).
+    let mut rng = SplitMix64::new(5);
+    let r = 300;
+    let a0: Vec<f64> = (0..r).map(|_| rng.normal()).collect();
+    let a = DMatrix::from_fn(r, 1, |i, _| a0[i] + 0.1 * rng.normal());
+    let b = DVector::from_fn(r, |i, _| 2.0 * a0[i] + 0.1 * rng.normal());
+    let (saa, sbb, sab) = (a.column(0).norm_squared(), b.norm_squared(), a.column(0).dot(&b));
+    let x = (sbb - saa + ((sbb - saa).powi(2) + 4.0 * sab * sab).sqrt()) / (2.0 * sab);
+    let est = tls(&a, &b).unwrap();
+    println!("TLS 1 parameter: {} vs closed form {x}", est.x[0]);
+    assert!((est.x[0] - x).abs() < 1e-12 * x.abs());
+    // Exact data: recovered to rounding, zero σ.
+    let b0 = DVector::from_fn(r, |i, _| 2.0 * a0[i]);
+    let a0m = DMatrix::from_column_slice(r, 1, &a0);
+    let est = tls(&a0m, &b0).unwrap();
+    assert!((est.x[0] - 2.0).abs() < 1e-12 && est.sigma[0] < 1e-10);
+}
+
+/// Empirical standard deviation of each component over `xs`.
+fn empirical(xs: &[DVector<f64>]) -> (DVector<f64>, DVector<f64>) {
+    let n = xs.len() as f64;
+    let mean = xs.iter().fold(DVector::zeros(xs[0].len()), |m, x| m + x) / n;
+    let var = xs
+        .iter()
+        .fold(DVector::zeros(xs[0].len()), |v, x| v + (x - &mean).map(|e| e * e))
+        / (n - 1.0);
+    (mean, var.map(f64::sqrt))
+}
+
+#[test]
+fn tls_and_ols_standard_deviations_are_honest_by_monte_carlo() {
+    let (r, n, sigma, trials) = (400, 3, 0.05, 400);
+    let mut rng = SplitMix64::new(17);
+    let a0 = gaussian_matrix(&mut rng, r, n, 1.0);
+    let x_true = DVector::from_row_slice(&[1.5, -0.7, 0.3]);
+    let b0 = &a0 * &x_true;
+    let (mut t_x, mut t_s, mut o_x, mut o_s) = (vec![], vec![], vec![], vec![]);
+    for _ in 0..trials {
+        // TLS: i.i.d. errors on every entry of [A b] (the model of E4.19).
+        let a = &a0 + gaussian_matrix(&mut rng, r, n, sigma);
+        let b = &b0 + gaussian_matrix(&mut rng, r, 1, sigma).column(0);
+        let e = tls(&a, &b).unwrap();
+        t_x.push(e.x);
+        t_s.push(e.sigma);
+        // OLS: errors on b only.
+        let e = ols(&a0, &b).unwrap();
+        o_x.push(e.x);
+        o_s.push(e.sigma);
+    }
+    for (name, xs, ss) in [("TLS", &t_x, &t_s), ("OLS", &o_x, &o_s)] {
+        let (mean, emp) = empirical(xs);
+        let reported = ss.iter().fold(DVector::zeros(n), |m, s| m + s) / trials as f64;
+        for j in 0..n {
+            let ratio = reported[j] / emp[j];
+            println!(
+                "{name} x{j}: truth {:.4}, mean {:.5}, empirical σ {:.3e}, reported σ {:.3e} (ratio {ratio:.3})",
+                x_true[j], mean[j], emp[j], reported[j]
+            );
+            assert!((0.8..1.2).contains(&ratio), "{name} x{j}: ratio {ratio}");
+            assert!((mean[j] - x_true[j]).abs() < 4.0 * emp[j] / (trials as f64).sqrt() + 0.1 * emp[j]);
+        }
+    }
+}
+
+#[test]
+fn essential_parameters_drop_the_unexcited_columns() {
+    let (r, sigma) = (600, 0.02);
+    let mut rng = SplitMix64::new(23);
+    let mut a0 = gaussian_matrix(&mut rng, r, 5, 1.0);
+    a0.column_mut(3).scale_mut(1e-3); // barely excited
+    a0.column_mut(4).fill(0.0); // not excited at all
+    let x_true = DVector::from_row_slice(&[1.0, -2.0, 0.5, 0.8, 0.4]);
+    let b = &a0 * &x_true + gaussian_matrix(&mut rng, r, 1, sigma).column(0);
+    let mut a = &a0 + gaussian_matrix(&mut rng, r, 5, sigma);
+    a.column_mut(4).fill(0.0);
+    // Plain TLS refuses the zero column.
+    assert_eq!(tls(&a, &b).unwrap_err(), EstimationError::ZeroColumn { col: 4 });
+    for method in [Method::Tls, Method::Ols] {
+        let e = essential_parameters(&a, &b, 20.0, method).unwrap();
+        println!(
+            "{method:?}: kept {:?}, removed {:?}, %σ {:.3}",
+            e.kept, e.removed, e.estimate.sigma_pct
+        );
+        assert_eq!(e.kept, vec![0, 1, 2]);
+        assert_eq!(e.removed[0], (4, f64::INFINITY));
+        assert_eq!(e.removed[1].0, 3);
+        for (i, &c) in e.kept.iter().enumerate() {
+            assert!((e.estimate.x[i] - x_true[c]).abs() < 4.0 * e.estimate.sigma[i] + 1e-3);
+        }
+    }
+    assert_eq!(
+        essential_parameters(&a, &b, 1.0, Method::Tls).unwrap_err(),
+        EstimationError::Ratio(1.0)
+    );
+}
+
+#[test]
+fn wtls_estimates_each_block_noise_and_beats_tls() {
+    let (ri, n, trials) = (300, 3, 100);
+    let sig = [0.01, 0.3];
+    let mut rng = SplitMix64::new(31);
+    let a0 = gaussian_matrix(&mut rng, 2 * ri, n, 1.0);
+    let x_true = DVector::from_row_slice(&[0.9, -1.1, 0.4]);
+    let b0 = &a0 * &x_true;
+    let blocks: Vec<usize> = (0..2 * ri).map(|i| i / ri).collect();
+    let (mut mse_w, mut mse_t) = (0.0, 0.0);
+    let mut block_sigma = [0.0; 2];
+    for _ in 0..trials {
+        let mut a = a0.clone();
+        let mut b = b0.clone();
+        for i in 0..2 * ri {
+            let s = sig[blocks[i]];
+            for c in 0..n {
+                a[(i, c)] += s * rng.normal();
+            }
+            b[i] += s * rng.normal();
+        }
+        let w = wtls(&a, &b, &blocks).unwrap();
+        block_sigma[0] += w.block_sigma[0] / trials as f64;
+        block_sigma[1] += w.block_sigma[1] / trials as f64;
+        mse_w += (&w.estimate.x - &x_true).norm_squared();
+        mse_t += (tls(&a, &b).unwrap().x - &x_true).norm_squared();
+    }
+    println!("WTLS block σ {block_sigma:?} (truth {sig:?}); MSE WTLS {mse_w:.3e} vs TLS {mse_t:.3e}");
+    for k in 0..2 {
+        assert!((block_sigma[k] / sig[k] - 1.0).abs() < 0.2);
+    }
+    assert!(mse_w < 0.5 * mse_t);
+    assert_eq!(
+        wtls(&a0, &b0, &blocks[1..]).unwrap_err(),
+        EstimationError::Dimension { rows: 600, got: 599 }
+    );
+}
+
+#[test]
+fn estimators_refuse_bad_input() {
+    let mut a = DMatrix::from_element(10, 2, 1.0);
+    let b = DVector::from_element(10, 1.0);
+    assert_eq!(
+        tls(&a, &DVector::zeros(9)).unwrap_err(),
+        EstimationError::Dimension { rows: 10, got: 9 }
+    );
+    a[(4, 1)] = f64::NAN;
+    assert_eq!(
+        tls(&a, &b).unwrap_err(),
+        EstimationError::NonFinite { row: 4, col: Some(1) }
+    );
+    let small = DMatrix::from_element(3, 2, 1.0);
+    assert!(matches!(
+        tls(&small, &DVector::zeros(3)),
+        Err(EstimationError::TooFewRows { .. })
+    ));
+    let blocks = [0, 0, 0, 1, 1, 1, 1, 1, 1, 1];
+    let mut rng = SplitMix64::new(2);
+    let a = gaussian_matrix(&mut rng, 10, 2, 1.0);
+    assert_eq!(
+        wtls(&a, &b, &blocks).unwrap_err(),
+        EstimationError::BlockTooSmall { block: 0, rows: 3 }
+    );
+}
+
+/// A synthetic flight of one quadrotor, by the Newton–Euler equations at the centre of
+/// mass (independent of the regressor): random rotor speeds around hover and random
+/// angular velocities; the specific force at `O_d` and `ω̇` follow.
+fn synthetic_drone(
+    rng: &mut SplitMix64,
+    rotors: &fpr_core::model::Rotors,
+    m: f64,
+    c: &Vector3<f64>,
+    ig: &Matrix3<f64>,
+    n: usize,
+) -> Vec<DroneSample> {
+    let (kt, kd) = (rotors.params.k_t, rotors.params.k_d);
+    let hover = m * 9.81 / (4.0 * kt);
+    (0..n)
+        .map(|_| {
+            let omega_sq = [0; 4].map(|_: i32| hover * (1.0 + 0.3 * rng.symmetric(1.0)));
+            let w = rng.vector3(2.0);
+            let mut f = Vector3::zeros();
+            let mut mo = Vector3::zeros();
+            for j in 0..4 {
+                let fj = Vector3::new(0.0, 0.0, kt * omega_sq[j]);
+                f += fj;
+                mo += rotors.positions[j].cross(&fj)
+                    - Vector3::new(0.0, 0.0, kd * rotors.params.spin[j] as f64 * omega_sq[j]);
+            }
+            // At G: m (a_G − g) = f, I_G ω̇ + ω × I_G ω = n_G = n_O − OG × f.
+            let a_g = f / m;
+            let dw = ig.try_inverse().unwrap() * (mo - c.cross(&f) - w.cross(&(ig * w)));
+            let a_o = a_g - dw.cross(c) - w.cross(&w.cross(c));
+            DroneSample {
+                specific_force: a_o,
+                omega: w,
+                omega_dot: dw,
+                omega_sq,
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn drone_tls_recovers_synthetic_parameters() {
+    let model = fpr_core::parse::load(format!(
+        "{}/../../robots/two_drones_prototype.toml",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap()
+    .0;
+    let rotors = &model.drones[0].rotors;
+    let m = 1.6758; // drone 1's reference mass (§4.2.5)
+    let c = Vector3::new(0.006, 0.013, -0.09);
+    let ig = Matrix3::new(0.020, 1e-4, -2e-4, 1e-4, 0.018, 3e-4, -2e-4, 3e-4, 0.030);
+    let io = ig + (Matrix3::identity() * c.norm_squared() - c * c.transpose()) * m;
+    let truth = [
+        rotors.params.k_t,
+        rotors.params.k_d,
+        m * c[0],
+        m * c[1],
+        m * c[2],
+        io[(0, 0)],
+        io[(1, 1)],
+        io[(2, 2)],
+        io[(0, 1)],
+        io[(0, 2)],
+        io[(1, 2)],
+    ];
+    let mut rng = SplitMix64::new(8);
+    let mut samples = synthetic_drone(&mut rng, rotors, m, &c, &ig, 3000);
+    // Measurement noise on the motion (accelerometer 0.05 m/s², gyro 0.01 rad/s,
+    // angular acceleration 0.2 rad/s²).
+    for s in &mut samples {
+        s.specific_force += Vector3::new(rng.normal(), rng.normal(), rng.normal()) * 0.05;
+        s.omega += Vector3::new(rng.normal(), rng.normal(), rng.normal()) * 0.01;
+        s.omega_dot += Vector3::new(rng.normal(), rng.normal(), rng.normal()) * 0.2;
+    }
+    let sys = drone_system(rotors, m, &samples).unwrap();
+    let e = tls(&sys.a, &sys.b).unwrap();
+    let names = fpr_core::identification::drone::DRONE_PARAMETERS;
+    for j in 0..11 {
+        let dev = (e.x[j] - truth[j]) / e.sigma[j];
+        println!(
+            "{:>4}: truth {:+.4e}, TLS {:+.4e}, σ {:.2e} ({:.2} %), error {dev:+.2} σ",
+            names[j], truth[j], e.x[j], e.sigma[j], e.sigma_pct[j]
+        );
+        assert!(dev.abs() < 5.0, "{}: {dev} σ", names[j]);
+    }
+    assert!((e.x[0] / truth[0] - 1.0).abs() < 5e-3, "k_t within 0.5 %");
+    for j in 2..7 {
+        assert!((e.x[j] / truth[j] - 1.0).abs() < 0.05, "{} within 5 %", names[j]);
+    }
+    let w = wtls(&sys.a, &sys.b, &sys.blocks).unwrap();
+    println!("WTLS block σ {:?}", w.block_sigma);
+    assert!((w.estimate.x[0] / truth[0] - 1.0).abs() < 5e-3);
+}
+
+#[test]
+fn decimation_keeps_linear_relations_and_has_zero_phase() {
+    let dt = 1e-3;
+    let r = 5000;
+    let filter = Butterworth::new(4, 20.0, dt).unwrap();
+    let mut rng = SplitMix64::new(4);
+    let mut m = DMatrix::zeros(r, 4);
+    for c in 0..3 {
+        let (f1, f2, p) = (1.0 + 5.0 * rng.uniform(), 30.0 + 50.0 * rng.uniform(), rng.uniform());
+        for i in 0..r {
+            let t = i as f64 * dt;
+            m[(i, c)] = (std::f64::consts::TAU * f1 * t + p).sin()
+                + 0.3 * (std::f64::consts::TAU * f2 * t).sin()
+                + 0.05 * rng.normal();
+        }
+    }
+    let x = [0.7, -1.3, 2.1];
+    for i in 0..r {
+        m[(i, 3)] = x[0] * m[(i, 0)] + x[1] * m[(i, 1)] + x[2] * m[(i, 2)];
+    }
+    let d = decimate(&m, &filter, 10).unwrap();
+    assert_eq!(d.nrows(), 500);
+    let mut worst: f64 = 0.0;
+    for i in 0..d.nrows() {
+        let lhs = x[0] * d[(i, 0)] + x[1] * d[(i, 1)] + x[2] * d[(i, 2)];
+        worst = worst.max((lhs - d[(i, 3)]).abs());
+    }
+    assert!(worst < 1e-12, "{worst:e}");
+    // Zero phase: a 2 Hz sine passes unchanged (no lag), a 150 Hz one is removed.
+    let mut s = DMatrix::zeros(r, 2);
+    for i in 0..r {
+        let t = i as f64 * dt;
+        s[(i, 0)] = (std::f64::consts::TAU * 2.0 * t).sin();
+        s[(i, 1)] = (std::f64::consts::TAU * 150.0 * t).sin();
+    }
+    let d = decimate(&s, &filter, 1).unwrap();
+    let (mut e_low, mut e_high): (f64, f64) = (0.0, 0.0);
+    for i in 1000..4000 {
+        e_low = e_low.max((d[(i, 0)] - s[(i, 0)]).abs());
+        e_high = e_high.max(d[(i, 1)].abs());
+    }
+    println!("filtfilt: 2 Hz max deviation {e_low:.1e}, 150 Hz residual amplitude {e_high:.1e}");
+    assert!(e_low < 1e-3 && e_high < 1e-5);
+    assert_eq!(
+        decimate(&m, &filter, 50).unwrap_err(),
+        DecimationError::Aliasing {
+            cutoff_hz: 20.0,
+            nyquist_hz: 10.0
+        }
+    );
+    assert_eq!(decimate(&m, &filter, 0).unwrap_err(), DecimationError::Factor);
+    m[(7, 2)] = f64::NAN;
+    assert_eq!(
+        decimate(&m, &filter, 5).unwrap_err(),
+        DecimationError::NonFinite { row: 7, col: 2 }
+    );
+}
