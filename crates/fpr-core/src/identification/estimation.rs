@@ -42,6 +42,11 @@ pub enum EstimationError {
         /// Length of `b` (or of the labels).
         got: usize,
     },
+    /// A known column of [`split_known`] is out of range or listed twice.
+    KnownColumn {
+        /// Column.
+        col: usize,
+    },
     /// Not enough rows: the estimators need `rows > columns + 1` (TLS) / `> columns` (LS).
     TooFewRows {
         /// Rows.
@@ -93,6 +98,7 @@ impl core::fmt::Display for EstimationError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             Self::Dimension { rows, got } => write!(f, "the regressor has {rows} rows but {got} were given"),
+            Self::KnownColumn { col } => write!(f, "known column {col} is out of range or listed twice"),
             Self::TooFewRows { rows, unknowns } => write!(f, "{rows} rows are too few for {unknowns} unknowns"),
             Self::NonFinite { row, col: Some(c) } => write!(f, "regressor entry ({row}, {c}) is not finite"),
             Self::NonFinite { row, col: None } => write!(f, "known side entry {row} is not finite"),
@@ -457,3 +463,40 @@ pub fn essential_parameters(
 
 /// Default `r_σ` of [`essential_parameters`] (the thesis advises 10–30).
 pub const DEFAULT_R_SIGMA: f64 = 20.0;
+
+/// The result of [`split_known`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct KnownSplit {
+    /// Columns of the unknowns, `r × (n − n_known)`.
+    pub a: DMatrix<f64>,
+    /// Known side `b = −Σ value·M[:, column]`, `r`.
+    pub b: DVector<f64>,
+    /// Original column of each column of `a`.
+    pub unknown: Vec<usize>,
+}
+
+/// Turns a homogeneous system `M θ ≈ 0` into `A x ≈ b` by fixing the known parameters
+/// (the scale of §4.2.3: a measured mass): `known` lists `(column, value)`; then
+/// `A` = the other columns (in order, listed in `unknown`), `b = −Σ value·M[:, column]`.
+/// This is E4.10–E4.12 for any set of known parameters. Allocates.
+pub fn split_known(m: &DMatrix<f64>, known: &[(usize, f64)]) -> Result<KnownSplit, EstimationError> {
+    let (r, n) = m.shape();
+    for (i, &(c, v)) in known.iter().enumerate() {
+        if c >= n || known[..i].iter().any(|(o, _)| *o == c) {
+            return Err(EstimationError::KnownColumn { col: c });
+        }
+        if !v.is_finite() {
+            return Err(EstimationError::NonFinite { row: c, col: None });
+        }
+    }
+    let unknown: Vec<usize> = (0..n).filter(|c| !known.iter().any(|(k, _)| k == c)).collect();
+    let mut a = DMatrix::zeros(r, unknown.len());
+    for (i, &c) in unknown.iter().enumerate() {
+        a.set_column(i, &m.column(c));
+    }
+    let mut b = DVector::zeros(r);
+    for &(c, v) in known {
+        b.axpy(-v, &m.column(c), 1.0);
+    }
+    Ok(KnownSplit { a, b, unknown })
+}

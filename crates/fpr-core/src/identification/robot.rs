@@ -491,3 +491,48 @@ impl RobotRegressor {
         Ok(out)
     }
 }
+
+/// One sample of a robot's motion and rotor speeds for [`RobotRegressor::stack_observations`].
+#[derive(Debug, Clone, Copy)]
+pub struct RobotSample<'a> {
+    /// `x = [q; η]`, length `n_x` (m, rad).
+    pub x: &'a [f64],
+    /// `ẋ`, length `n_x`.
+    pub xd: &'a [f64],
+    /// `ẍ`, length `n_x`.
+    pub xdd: &'a [f64],
+    /// Squared rotor speeds, 4 per drone (rad²/s²).
+    pub omega_sq: &'a [f64],
+}
+
+impl RobotRegressor {
+    /// Stacks the homogeneous identification model `[W  −W_k] [χ; k] = 0` over `samples`:
+    /// the result has `n_χ + 2n` columns (the parameters, then [`Self::input_names`]) and
+    /// `N·n_x` rows grouped by row of the model (rows `iN .. (i+1)N` are row `i` — the
+    /// generalized force of coordinate `i` — of every sample, as E4.11 groups the
+    /// directions); the block label of a row is its model row. Allocates. Split the known
+    /// columns off with [`super::estimation::split_known`].
+    pub fn stack_observations(
+        &mut self,
+        model: &Model,
+        samples: &[RobotSample<'_>],
+    ) -> Result<(DMatrix<f64>, Vec<usize>), RegressorError> {
+        let n = samples.len();
+        let (np, nk, nx) = (self.n_parameters(), 2 * self.n_drones, self.nx);
+        let mut out = DMatrix::zeros(n * nx, np + nk);
+        for (s, smp) in samples.iter().enumerate() {
+            self.evaluate(model, smp.x, smp.xd, smp.xdd, Some(smp.omega_sq))?;
+            for i in 0..nx {
+                let row = i * n + s;
+                for c in 0..np {
+                    out[(row, c)] = self.w[(i, c)];
+                }
+                for c in 0..nk {
+                    out[(row, np + c)] = -self.w_k[(i, c)];
+                }
+            }
+        }
+        let blocks = (0..n * nx).map(|r| r / n.max(1)).collect();
+        Ok((out, blocks))
+    }
+}
