@@ -185,13 +185,14 @@ fn synthetic_drone(
     c: &Vector3<f64>,
     ig: &Matrix3<f64>,
     n: usize,
+    omega_scale: f64,
 ) -> Vec<DroneSample> {
     let (kt, kd) = (rotors.params.k_t, rotors.params.k_d);
     let hover = m * 9.81 / (4.0 * kt);
     (0..n)
         .map(|_| {
             let omega_sq = [0; 4].map(|_: i32| hover * (1.0 + 0.3 * rng.symmetric(1.0)));
-            let w = rng.vector3(2.0);
+            let w = rng.vector3(omega_scale);
             let mut f = Vector3::zeros();
             let mut mo = Vector3::zeros();
             for j in 0..4 {
@@ -241,7 +242,7 @@ fn drone_tls_recovers_synthetic_parameters() {
         io[(1, 2)],
     ];
     let mut rng = SplitMix64::new(8);
-    let mut samples = synthetic_drone(&mut rng, rotors, m, &c, &ig, 3000);
+    let mut samples = synthetic_drone(&mut rng, rotors, m, &c, &ig, 3000, 2.0);
     // Measurement noise on the motion (accelerometer 0.05 m/s², gyro 0.01 rad/s,
     // angular acceleration 0.2 rad/s²).
     for s in &mut samples {
@@ -325,4 +326,47 @@ fn decimation_keeps_linear_relations_and_has_zero_phase() {
         decimate(&m, &filter, 5).unwrap_err(),
         DecimationError::NonFinite { row: 7, col: 2 }
     );
+}
+
+/// E4.25: a symmetric drone (`MX = MY = 0`, `XX = YY`, no products) flown near hover
+/// (small angular velocities): `ZZ` and `k_d` enter only through `ZZ ω̇_z = k_d Σ ∓ω_i²`,
+/// so the known mass does not fix them; the essential-parameter iteration must drop
+/// them first.
+#[test]
+fn e4_25_zz_and_kd_are_not_identifiable_near_hover() {
+    let model = fpr_core::parse::load(format!(
+        "{}/../../robots/two_drones_prototype.toml",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap()
+    .0;
+    let rotors = &model.drones[0].rotors;
+    let m = 1.6758;
+    let c = Vector3::new(0.0, 0.0, -0.09);
+    let ig = Matrix3::from_diagonal(&Vector3::new(0.02, 0.02, 0.03));
+    let mut rng = SplitMix64::new(12);
+    // Near hover: angular velocities of a few degrees per second.
+    let mut samples = synthetic_drone(&mut rng, rotors, m, &c, &ig, 3000, 0.05);
+    for s in &mut samples {
+        s.specific_force += Vector3::new(rng.normal(), rng.normal(), rng.normal()) * 0.05;
+        s.omega_dot += Vector3::new(rng.normal(), rng.normal(), rng.normal()) * 0.2;
+    }
+    let sys = drone_system(rotors, m, &samples).unwrap();
+    let e = essential_parameters(&sys.a, &sys.b, 20.0, Method::Tls).unwrap();
+    let names = fpr_core::identification::drone::DRONE_PARAMETERS;
+    let kept: Vec<&str> = e.kept.iter().map(|&c| names[c]).collect();
+    let removed: Vec<(&str, f64)> = e.removed.iter().map(|&(c, p)| (names[c], p)).collect();
+    println!("near hover: essential {kept:?}; removed (with %σ) {removed:?}");
+    // The first two removed are ZZ and k_d, with huge relative deviations (E4.25).
+    let first: Vec<&str> = removed[..2].iter().map(|r| r.0).collect();
+    assert!(first.contains(&"ZZ") && first.contains(&"k_d"), "{first:?}");
+    assert!(removed[..2].iter().all(|r| r.1 > 1e3));
+    assert!(kept.contains(&"k_t") && kept.contains(&"MZ"));
+    // XX and YY are well determined (%σ < 2 %) wherever the ratio criterion stops:
+    // the criterion compares them with k_t's tiny %σ and may drop them (r_σ = 20).
+    for p in ["XX", "YY"] {
+        if let Some(r) = removed.iter().find(|r| r.0 == p) {
+            assert!(r.1 < 2.0, "{p}: {}", r.1);
+        }
+    }
 }

@@ -113,9 +113,12 @@ pub struct BaseParameters {
     pub max_rejected_residual: f64,
 }
 
-/// Rank-revealing QR of the stacked regressor `w` (`rows × n`); see the module
-/// documentation. `order`: priority of the columns for [`Pivoting::Ordered`] (`None`:
-/// `0..n`). Allocates (an analysis done once per robot, not per sample).
+/// Rank-revealing QR of the stacked regressor `w` (`rows × n`, e.g. from
+/// [`super::robot::RobotRegressor::stack_random`]); see the module documentation.
+/// [`Pivoting::Ordered`] takes the columns' own order as the priority (reorder the
+/// columns of `w` to change it). `tolerance`: relative residual below which a column is
+/// dependent (`1e-8` is a safe choice with random states). Allocates (an analysis done
+/// once per robot, not per sample).
 pub fn base_parameters(
     w: &DMatrix<f64>,
     pivoting: Pivoting,
