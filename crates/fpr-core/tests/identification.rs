@@ -400,6 +400,9 @@ fn hand_derived_khalil_groupings_on_the_prototype() {
         assert!(wk < 1e-13 && bk < 1e-10, "kernel {i}");
     }
     // A perturbation that is not a grouping (B2.XX alone) changes the dynamics.
+    let report = base.report(&names);
+    assert!(report.contains("B2.YY: identifiable only in B1.XX"), "{report}");
+    assert!(report.contains("40 standard parameters, 33 base parameters"));
     let e = v(&[("B2.XX", 1.0)]);
     assert!((&stacked * &e).norm() / stacked.norm() > 1e-3);
     // The ordered pivoting eliminates YY, MZ and M of B2 (Khalil's choice), with the
@@ -623,6 +626,43 @@ fn whole_robot_identification_recovers_the_base_parameters_of_the_prototype() {
         let u = unknown[i];
         if j % 2 == 0 {
             assert!((e.x[i] / truth[u] - 1.0).abs() < 0.01, "{}", reg.input_names[j]);
+        }
+    }
+}
+
+#[test]
+fn pseudo_inertia_detects_the_triangle_inequality_violation_of_t4_5() {
+    use fpr_core::identification::rigid_body::{consistency_margin, pseudo_inertia};
+    // A physical body: J is positive definite and Σ = ∫ r rᵀ dm (checked on point masses).
+    let mut rng = SplitMix64::new(9);
+    let pts: Vec<(f64, Vector3<f64>)> = (0..6).map(|_| (0.1 + rng.uniform(), rng.vector3(0.4))).collect();
+    let mut b = fpr_core::spatial::BodyInertia::ZERO;
+    let mut second = Matrix3::zeros();
+    for (m, p) in &pts {
+        b = b.add(&fpr_core::spatial::BodyInertia::point_mass(*m, p));
+        second += p * p.transpose() * *m;
+    }
+    let p = standard_parameters(&b);
+    let j = pseudo_inertia(&p);
+    assert!((j.fixed_view::<3, 3>(0, 0) - second).norm() < 1e-12);
+    assert!(consistency_margin(&p) > 0.0);
+    // The thesis's drone 1 (T4.5, as kept in the prototype file's comment): principal
+    // moments at G [2.4e-3, 1.36e-2, 1.65e-2] kg·m² violate I1 + I2 ≥ I3: J has the
+    // eigenvalue (I1 + I2 − I3)/2 < 0 (at G, no first moment).
+    let bad = fpr_core::spatial::BodyInertia::from_khalil(1.68, [0.0; 3], [2.4e-3, 1.36e-2, 1.65e-2, 0.0, 0.0, 0.0]);
+    let margin = consistency_margin(&standard_parameters(&bad));
+    assert!((margin - (2.4e-3 + 1.36e-2 - 1.65e-2) / 2.0).abs() < 1e-15, "{margin}");
+    // The robot files' bodies are all consistent.
+    for name in ROBOTS {
+        let model = load(name);
+        for body in &model.bodies {
+            if body.inertia.mass > 0.0 {
+                assert!(
+                    consistency_margin(&standard_parameters(&body.inertia)) > 0.0,
+                    "{name}.{}",
+                    body.name
+                );
+            }
         }
     }
 }

@@ -361,4 +361,34 @@ impl BaseParameters {
             .count();
         (self.n_standard, self.n_base(), grouped, un)
     }
+
+    /// A plain-text report: one line per standard parameter (`names`, indexed like the
+    /// columns) saying whether it is identifiable alone, only in groups (listing the
+    /// groups as linear combinations) or not at all, then the counts.
+    pub fn report(&self, names: &[String]) -> String {
+        let name = |c: usize| names.get(c).map_or("?", |x| x.as_str());
+        let mut out = String::new();
+        for (c, id) in self.classify().iter().enumerate() {
+            let line = match id {
+                Identifiability::Alone { .. } => format!("{}: identifiable alone\n", name(c)),
+                Identifiability::Unidentifiable => format!("{}: not identifiable (no effect)\n", name(c)),
+                Identifiability::Grouped { groups } => {
+                    let mut l = format!("{}: identifiable only in", name(c));
+                    for (k, (i, _)) in groups.iter().enumerate() {
+                        let sep = if k == 0 { " " } else { "; " };
+                        l.push_str(sep);
+                        l.push_str(&self.expression(*i, names).unwrap_or_default());
+                    }
+                    l.push('\n');
+                    l
+                }
+            };
+            out.push_str(&line);
+        }
+        let (ns, nb, ng, nu) = self.counts();
+        out.push_str(&format!(
+            "{ns} standard parameters, {nb} base parameters, {ng} identifiable only in groups, {nu} not identifiable\n"
+        ));
+        out
+    }
 }

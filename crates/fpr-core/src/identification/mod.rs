@@ -14,9 +14,34 @@
 //! * [`decimation`]: zero-phase low-pass filtering and decimation of every column;
 //! * [`rng`]: a seeded generator (no `std` randomness).
 //!
-//! Typical use (the data pipeline builds `A`, `b` from logs; here from the regressors):
-//! for a drone, [`drone::drone_system`] → [`decimation::decimate`] the columns →
-//! [`estimation::essential_parameters`] or [`estimation::wtls`] with the direction blocks.
+//! Typical use (the data pipeline builds the samples from logs):
+//! * one drone: [`drone::sample_from_mocap`] (or IMU samples) → [`drone::drone_system`]
+//!   (`A = [−D_k D]`, `b = −m_d d_m`, E4.10) → [`decimation::decimate`] every column →
+//!   [`estimation::essential_parameters`], [`estimation::tls`] or [`estimation::wtls`]
+//!   with the direction blocks;
+//! * whole robot: [`robot::RobotRegressor::stack_random`] → [`base::base_parameters`]
+//!   (report: [`base::BaseParameters::report`]); per log,
+//!   [`robot::RobotRegressor::stack_observations`] (`[W  −W_k]`), keep the base columns,
+//!   fix the known scale with [`estimation::split_known`] (e.g. the total mass, the base
+//!   parameter led by the first massive body's `M`), then the estimators.
+//!
+//! Physical consistency: [`rigid_body::pseudo_inertia`] / [`rigid_body::consistency_margin`]
+//! (the LMI `J ⪰ 0` of Wensing–Kim–Slotine 2017). The constrained (SDP) estimator is not
+//! written yet.
+//!
+//! ## Misprints and departures found in §4.2 (each checked by a test)
+//! * E4.3: `ms × ᵈξ_d` is `ms × ᵈξ̈` (the acceleration of `O_d`).
+//! * E4.9, `D_k`: the roll and pitch rows need the lever arm `d/2` (E1.3), not `d`.
+//! * E4.9, `D`: printed as a garbled 12 × 6 array; re-derived as 6 × 9 ([`drone`]).
+//! * §4.2.1 cites `T_d` of E2.19 (Bryant x-y-z angles) for `R = R_z(ψ)R_y(θ)R_x(φ)`:
+//!   [`drone::zyx_body_rates`] gives the `T`, `Ṫ` of that convention.
+//! * E4.24 as printed gives `s_min = 0` (infinite weight) for every direction block of a
+//!   drone (structurally zero or cancelling columns): [`estimation::wtls`] takes the
+//!   smallest structurally non-zero singular value and the block's rank.
+//! * §4.2.4 removes "the parameter with the largest standard deviation": we remove the
+//!   largest *relative* one (E4.23), consistent with the stopping criterion.
+//! * The thesis's §4.2.4 says `j = 1, …, 11`: with `n_t = 12` (11 unknowns + the
+//!   mass column) — consistent with E4.14, where `n_t` counts the known column too.
 
 pub mod base;
 pub mod decimation;

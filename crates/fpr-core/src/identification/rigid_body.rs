@@ -86,3 +86,29 @@ pub fn standard_parameters(b: &crate::spatial::BodyInertia) -> [f64; N_STANDARD]
         b.mass,
     ]
 }
+
+/// Pseudo-inertia matrix of a body (Wensing, Kim & Slotine 2017), from its standard
+/// parameters `[XX, XY, XZ, YY, YZ, ZZ, MX, MY, MZ, M]` about the frame origin:
+/// `J = [[Σ, h], [hᵀ, m]]` with `Σ = ½ tr(I_O) 1 − I_O` (the second moments `∫ r rᵀ dm`),
+/// `h = ms`. A parameter set is physically consistent (a non-negative mass density can
+/// realise it) iff `J ⪰ 0`; this implies `m ≥ 0`, `I_G ⪰ 0` and the triangle inequalities
+/// of the principal moments. The LMI of the physically consistent estimator (issue 12 §2).
+pub fn pseudo_inertia(p: &[f64; N_STANDARD]) -> nalgebra::Matrix4<f64> {
+    let [xx, xy, xz, yy, yz, zz, mx, my, mz, m] = *p;
+    let io = Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz);
+    let sigma = Matrix3::identity() * (0.5 * io.trace()) - io;
+    let mut j = nalgebra::Matrix4::zeros();
+    j.fixed_view_mut::<3, 3>(0, 0).copy_from(&sigma);
+    let h = Vector3::new(mx, my, mz);
+    j.fixed_view_mut::<3, 1>(0, 3).copy_from(&h);
+    j.fixed_view_mut::<1, 3>(3, 0).copy_from(&h.transpose());
+    j[(3, 3)] = m;
+    j
+}
+
+/// Smallest eigenvalue of [`pseudo_inertia`]: `≥ 0` iff the parameters are physically
+/// consistent (kg·m² for bodies of size ~1 m; compare with a tolerance scaled to the body).
+pub fn consistency_margin(p: &[f64; N_STANDARD]) -> f64 {
+    let e = pseudo_inertia(p).symmetric_eigen().eigenvalues;
+    e.iter().cloned().fold(f64::INFINITY, f64::min)
+}
