@@ -4,7 +4,9 @@
 use fpr_core::control::butterworth::Butterworth;
 use fpr_core::identification::decimation::{DecimationError, decimate};
 use fpr_core::identification::drone::{DroneSample, drone_system};
-use fpr_core::identification::estimation::{EstimationError, Method, essential_parameters, ols, tls, wtls};
+use fpr_core::identification::estimation::{
+    EstimationError, Method, block_residuals, essential_parameters, ols, tls, wtls,
+};
 use fpr_core::identification::rng::SplitMix64;
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
@@ -267,6 +269,28 @@ fn drone_tls_recovers_synthetic_parameters() {
     }
     let w = wtls(&sys.a, &sys.b, &sys.blocks).unwrap();
     println!("WTLS block σ {:?}", w.block_sigma);
+    // Residual table (T4.1 layout): the residual of each direction is the injected noise
+    // seen through the model, e.g. F_z: m·0.05 m/s² plus the first-moment terms.
+    let res = block_residuals(&sys.a, &sys.b, &e.x, &sys.blocks, &[0, 1]).unwrap();
+    for (d, r) in fpr_core::identification::drone::DIRECTIONS.iter().zip(&res) {
+        println!(
+            "  {d}: residual {:.3}, effort {:.3}, relative {:.2} %",
+            r.rms, r.effort_rms, r.relative_pct
+        );
+    }
+    // Independent: the F_z row residual recomputed from the samples.
+    let fz: f64 = samples
+        .iter()
+        .map(|s| {
+            let thrust = e.x[0] * s.omega_sq.iter().sum::<f64>();
+            let (ms, w, dw) = (Vector3::new(e.x[2], e.x[3], e.x[4]), s.omega, s.omega_dot);
+            let f = s.specific_force * m + dw.cross(&ms) + w.cross(&w.cross(&ms));
+            (f[2] - thrust).powi(2)
+        })
+        .sum::<f64>();
+    let fz = (fz / samples.len() as f64).sqrt();
+    assert!((res[2].rms - fz).abs() < 1e-9 * fz, "{} vs {fz}", res[2].rms);
+    assert!(res[0].relative_pct.is_infinite() && res[2].relative_pct < 2.0);
     assert!((w.estimate.x[0] / truth[0] - 1.0).abs() < 5e-3);
 }
 

@@ -500,3 +500,72 @@ pub fn split_known(m: &DMatrix<f64>, known: &[(usize, f64)]) -> Result<KnownSpli
     }
     Ok(KnownSplit { a, b, unknown })
 }
+
+/// Residual statistics of one block of rows (a direction), as in T4.1–T4.4.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BlockResidual {
+    /// Rows in the block.
+    pub rows: usize,
+    /// RMS of the residual `A x − b` over the block (unit of the rows: N, N·m).
+    pub rms: f64,
+    /// RMS of the effort (the known-input side, see [`block_residuals`]) over the block.
+    pub effort_rms: f64,
+    /// `100 · rms / effort_rms` (the "erreur résiduelle relative" of T4.1; infinite when
+    /// the effort is zero, e.g. the lateral forces of a drone, which T4.1 leaves blank).
+    pub relative_pct: f64,
+}
+
+/// Residuals of `A x − b` per block of rows (`blocks[row]`), with the effort of each row
+/// `−Σ_{c ∈ effort_columns} A[row, c] x_c` — for a drone system ([`super::drone::drone_system`],
+/// `A = [−D_k D]`) `effort_columns = [0, 1]` gives the rotor wrench `D_k k`. Evaluated on
+/// the identification data this gives T4.1–T4.3's residual rows; on another flight, the
+/// cross-validation of T4.4. Allocates.
+pub fn block_residuals(
+    a: &DMatrix<f64>,
+    b: &DVector<f64>,
+    x: &DVector<f64>,
+    blocks: &[usize],
+    effort_columns: &[usize],
+) -> Result<Vec<BlockResidual>, EstimationError> {
+    check_values(a, b)?;
+    let (r, n) = a.shape();
+    if x.len() != n {
+        return Err(EstimationError::Dimension { rows: n, got: x.len() });
+    }
+    if blocks.len() != r {
+        return Err(EstimationError::Dimension {
+            rows: r,
+            got: blocks.len(),
+        });
+    }
+    if let Some(&c) = effort_columns.iter().find(|&&c| c >= n) {
+        return Err(EstimationError::KnownColumn { col: c });
+    }
+    let nblocks = blocks.iter().max().map_or(0, |m| m + 1);
+    let mut acc = vec![(0usize, 0.0f64, 0.0f64); nblocks];
+    let res = a * x - b;
+    for i in 0..r {
+        let e: f64 = -effort_columns.iter().map(|&c| a[(i, c)] * x[c]).sum::<f64>();
+        let s = &mut acc[blocks[i]];
+        s.0 += 1;
+        s.1 += res[i] * res[i];
+        s.2 += e * e;
+    }
+    Ok(acc
+        .iter()
+        .map(|&(rows, r2, e2)| {
+            let k = rows.max(1) as f64;
+            let (rms, effort_rms) = (sqrt(r2 / k), sqrt(e2 / k));
+            BlockResidual {
+                rows,
+                rms,
+                effort_rms,
+                relative_pct: if effort_rms > 0.0 {
+                    100.0 * rms / effort_rms
+                } else {
+                    f64::INFINITY
+                },
+            }
+        })
+        .collect())
+}
