@@ -394,3 +394,62 @@ fn e4_25_zz_and_kd_are_not_identifiable_near_hover() {
         }
     }
 }
+
+/// A flat drone (`I₃ = I₁ + I₂` at G, on the boundary of the LMI, as a real quadrotor nearly is — the case where T4.5 went
+/// wrong) and short noisy logs: the plain estimate is often non-physical; the
+/// consistent one never is, and fits the data almost as well.
+#[test]
+fn consistent_estimate_is_physical_and_fits_as_well() {
+    use fpr_core::identification::consistent::{ConsistentSettings, consistent_ls};
+    use fpr_core::identification::drone::drone_body_map;
+    use fpr_core::identification::rigid_body::consistency_margin;
+    let model = fpr_core::parse::load(format!(
+        "{}/../../robots/two_drones_prototype.toml",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap()
+    .0;
+    let rotors = &model.drones[0].rotors;
+    let m = 1.6758;
+    let c = Vector3::new(0.006, 0.013, -0.09);
+    let ig = Matrix3::from_diagonal(&Vector3::new(0.020, 0.018, 0.038)); // planar: I₃ = I₁ + I₂
+    let map = drone_body_map(m);
+    let (mut nonphysical, mut worst_ratio, mut max_iter) = (0, 0.0f64, 0);
+    for seed in 0..100 {
+        let mut rng = SplitMix64::new(1000 + seed);
+        let mut samples = synthetic_drone(&mut rng, rotors, m, &c, &ig, 40, 2.0);
+        for s in &mut samples {
+            s.specific_force += Vector3::new(rng.normal(), rng.normal(), rng.normal()) * 0.5;
+        }
+        let sys = drone_system(rotors, m, &samples).unwrap();
+        let plain = ols(&sys.a, &sys.b).unwrap();
+        let margin = consistency_margin(&map.parameters(&plain.x));
+        let cons = consistent_ls(
+            &sys.a,
+            &sys.b,
+            std::slice::from_ref(&map),
+            &ConsistentSettings::default(),
+        )
+        .unwrap();
+        // The LMI holds (to the solver tolerance, 1e-9 relative) on every seed.
+        let size = fpr_core::identification::rigid_body::pseudo_inertia(&map.parameters(&cons.x))
+            .abs()
+            .max();
+        assert!(cons.margins[0] > -1e-8 * size, "seed {seed}: {}", cons.margins[0]);
+        max_iter = max_iter.max(cons.iterations);
+        // Never a better fit than the unconstrained optimum, and close to it.
+        assert!(cons.residual_norm >= plain.residual_norm * (1.0 - 1e-9));
+        if margin < 0.0 {
+            nonphysical += 1;
+            worst_ratio = worst_ratio.max(cons.residual_norm / plain.residual_norm);
+        } else {
+            // Physical already: the constraint is inactive, same answer.
+            assert!((cons.residual_norm / plain.residual_norm - 1.0).abs() < 1e-6);
+        }
+    }
+    println!(
+        "consistent LS: {nonphysical}/100 plain (OLS) estimates non-physical; residual ratio at worst {worst_ratio:.5}; ADMM iterations at most {max_iter}"
+    );
+    assert!(nonphysical > 0, "the test needs non-physical plain estimates");
+    assert!(worst_ratio < 1.1);
+}

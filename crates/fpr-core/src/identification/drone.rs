@@ -241,3 +241,27 @@ pub fn sample_from_mocap(
         omega_sq,
     }
 }
+
+/// The map from the unknowns of [`drone_system`] ([`DRONE_PARAMETERS`]) to the drone's
+/// standard parameters, with its measured `mass`, for
+/// [`super::consistent::consistent_ls`].
+pub fn drone_body_map(mass: f64) -> super::consistent::BodyMap {
+    // Khalil order [XX XY XZ YY YZ ZZ MX MY MZ M] ← unknowns [k_t k_d MX MY MZ XX YY ZZ XY XZ YZ].
+    let mut fixed = [0.0; 10];
+    fixed[9] = mass;
+    super::consistent::BodyMap {
+        columns: [
+            Some(5),
+            Some(8),
+            Some(9),
+            Some(6),
+            Some(10),
+            Some(7),
+            Some(2),
+            Some(3),
+            Some(4),
+            None,
+        ],
+        fixed,
+    }
+}

@@ -11,6 +11,8 @@
 //!   which parameters are identifiable alone, in groups, or not at all;
 //! * [`estimation`]: TLS (E4.14–E4.18), its standard deviations (E4.19–E4.23), ordinary
 //!   LS, weighted TLS (E4.24) and essential parameters;
+//! * [`consistent`]: least squares under the physical-consistency LMI of every body
+//!   (ADMM; the clarabel SDP of the issue is still to come);
 //! * [`decimation`]: zero-phase low-pass filtering and decimation of every column;
 //! * [`rng`]: a seeded generator (no `std` randomness).
 //!
@@ -26,8 +28,9 @@
 //!   parameter led by the first massive body's `M`), then the estimators.
 //!
 //! Physical consistency: [`rigid_body::pseudo_inertia`] / [`rigid_body::consistency_margin`]
-//! (the LMI `J ⪰ 0` of Wensing–Kim–Slotine 2017). The constrained (SDP) estimator is not
-//! written yet.
+//! (the LMI `J ⪰ 0` of Wensing–Kim–Slotine 2017) and [`consistent::consistent_ls`]
+//! (the least-squares residual under that LMI; [`drone::drone_body_map`] maps a drone
+//! system's unknowns to its body).
 //!
 //! ## Misprints and departures found in §4.2 (each checked by a test)
 //! * E4.3: `ms × ᵈξ_d` is `ms × ᵈξ̈` (the acceleration of `O_d`).
@@ -44,6 +47,7 @@
 //!   mass column) — consistent with E4.14, where `n_t` counts the known column too.
 
 pub mod base;
+pub mod consistent;
 pub mod decimation;
 pub mod drone;
 pub mod estimation;
