@@ -52,7 +52,10 @@ use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 /// [`STANDARD_PARAMETERS`].
 pub const SPHERICAL_DRONE_COLUMNS: [usize; 7] = [0, 1, 2, 3, 4, 5, 9];
 
-/// Which tree bodies get parameter columns.
+/// Which tree bodies get parameter columns. Leaving the massless bodies out states that
+/// they are known to be massless; it changes the groupings (e.g. with the virtual
+/// chain massless, the first massive body is a free-floating base whose ten parameters
+/// are all identifiable, up to what its siblings on the same axis share).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum BodySelection {
     /// Bodies with a positive mass in the robot file (massless bodies — the virtual
@@ -146,6 +149,7 @@ fn check(argument: &'static str, expected: usize, v: &[f64]) -> Result<(), Regre
 /// with [`RobotRegressor::new`], then [`RobotRegressor::evaluate`] (no allocation).
 #[derive(Debug, Clone)]
 pub struct RobotRegressor {
+    model_name: String,
     nq: usize,
     nb: usize,
     n_drones: usize,
@@ -213,6 +217,7 @@ impl RobotRegressor {
         let nx = row;
         let np = parameters.len();
         Self {
+            model_name: model.name.clone(),
             nq,
             nb,
             n_drones: model.n_drones(),
@@ -270,8 +275,10 @@ impl RobotRegressor {
     }
 
     /// Evaluates `W(x, ẋ, ẍ)` into [`Self::w`] and, given the squared rotor speeds
-    /// (`omega_sq`, 4 per drone, rad²/s², thesis numbering), `W_k` into [`Self::w_k`].
-    /// `x`, `xd`, `xdd`: length `n_x` (rad, m and their rates). No allocation.
+    /// (`omega_sq`, 4 per drone, rad²/s², thesis numbering), `W_k` into [`Self::w_k`]
+    /// (left as it was when `omega_sq` is `None`). `x`, `xd`, `xdd`: length `n_x` (rad, m
+    /// and their rates). No allocation. The model must be the one the workspace was
+    /// built for (same name and sizes, else [`RegressorError::ModelMismatch`]).
     pub fn evaluate(
         &mut self,
         model: &Model,
@@ -280,7 +287,11 @@ impl RobotRegressor {
         xdd: &[f64],
         omega_sq: Option<&[f64]>,
     ) -> Result<(), RegressorError> {
-        if model.nq() != self.nq || model.bodies.len() != self.nb || model.n_drones() != self.n_drones {
+        if model.name != self.model_name
+            || model.nq() != self.nq
+            || model.bodies.len() != self.nb
+            || model.n_drones() != self.n_drones
+        {
             return Err(RegressorError::ModelMismatch);
         }
         check("x", self.nx, x)?;
