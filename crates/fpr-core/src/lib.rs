@@ -16,7 +16,8 @@
 //!   allocate: [`kinematics`], [`dynamics`], [`decoupled`], [`attitude`],
 //!   [`full_model`].
 //!
-//! Plus [`allocation`] (rotor wrench maps), [`two_drone`] (closed-form
+//! Plus [`allocation`] (rotor wrench maps), [`geometry`] (what to draw of a robot) and
+//! [`urdf`] (export as a URDF file for ROS tools, Pinocchio, Foxglove), [`two_drone`] (closed-form
 //! geometric model of the Biglide-like robot), [`singularity`], and [`control`]: the
 //! thesis's controllers (chapter-2 cascade with PID or adaptive outer loop, the
 //! two-drone controller with or without the extra pivot), Butterworth filters with
@@ -79,6 +80,7 @@ pub mod estimation;
 mod expr;
 pub mod fmath;
 pub mod full_model;
+pub mod geometry;
 pub mod kinematics;
 pub mod linalg;
 pub mod model;
@@ -88,6 +90,7 @@ pub mod rotation;
 pub mod singularity;
 pub mod spatial;
 pub mod two_drone;
+pub mod urdf;
 
 pub use data::Data;
 pub use error::{DimensionError, ModelError};
