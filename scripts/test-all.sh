@@ -32,7 +32,7 @@ PYENV="$PWD/target/pyenv"
 if [ ! -x "$PYENV/bin/python" ]; then
     python3 -m venv "$PYENV"
 fi
-"$PYENV/bin/python" -m pip install -q --disable-pip-version-check "maturin>=1.9,<2" numpy pytest matplotlib
+"$PYENV/bin/python" -m pip install -q --disable-pip-version-check "maturin>=1.9,<2" numpy pytest matplotlib pin
 # The maturin build backend runs the `maturin` executable from PATH.
 PATH="$PYENV/bin:$PATH" "$PYENV/bin/python" -m pip install -q --disable-pip-version-check \
     --no-build-isolation ./crates/fpr-py

@@ -71,8 +71,9 @@ pub struct Segment {
     pub frame: GeometryFrame,
     /// What it draws.
     pub kind: SegmentKind,
-    /// The drone it belongs to (its bodies, arms and rotors), `None` for the passive
-    /// architecture.
+    /// The drone it is drawn with: segments fixed in the bodies of a rigid drone's chain
+    /// or in a rotor frame; `None` for segments fixed in passive bodies (a spherical
+    /// drone's leg included).
     pub drone: Option<usize>,
     /// First end point, m, in [`Segment::frame`].
     pub from: Vector3<f64>,
@@ -179,7 +180,7 @@ pub fn robot_geometry(model: &Model) -> Geometry {
                         &mut g,
                         GeometryFrame::Body(d.joint_body),
                         SegmentKind::DroneArm,
-                        Some(i),
+                        owner[d.joint_body],
                         Vector3::zeros(),
                         d.joint_point,
                     );

@@ -57,8 +57,8 @@
 //!
 //! ## Inertia checks
 //! Every exported inertia must be physical: positive mass, `I_G` symmetric positive
-//! definite and its principal moments satisfying the triangle inequality (URDF
-//! consumers such as Gazebo, Drake or MuJoCo refuse or mis-simulate others). The
+//! definite and its principal moments satisfying the triangle inequality (no rigid
+//! body has others; URDF consumers may refuse them — MuJoCo's compiler does). The
 //! identified drone inertias of the thesis (T3.5, T4.5) violate the triangle
 //! inequality (their yaw moment); the robot files replace that moment (documented in
 //! their headers) and [`crate::Model::from_description`] refuses such data, so a
@@ -170,17 +170,24 @@ struct Num(f64);
 
 impl fmt::Display for Num {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        // `{:?}` is exact and switches to exponent form for very small or large values.
-        write!(f, "{:?}", self.0)
+        // `{:?}` is exact and switches to exponent form for very small or large values;
+        // `-0.0` is written `0.0`.
+        let x = if self.0 == 0.0 { 0.0 } else { self.0 };
+        write!(f, "{x:?}")
     }
 }
 
 /// URDF `rpy` of a rotation: `[roll, pitch, yaw]` with `R = R_z(yaw) R_y(pitch) R_x(roll)`,
 /// `pitch ∈ [−π/2, π/2]`. Accurate to rounding everywhere, gimbal lock included: the yaw
-/// is taken first, then pitch and roll from `R_z(yaw)ᵀ R = R_y(pitch) R_x(roll)`, whose
+/// is taken first (0 at gimbal lock), then pitch and roll from `R_z(yaw)ᵀ R = R_y(pitch) R_x(roll)`, whose
 /// entries used here do not vanish with `cos(pitch)`.
 pub(crate) fn rpy(r: &Matrix3<f64>) -> [f64; 3] {
-    let yaw = atan2(r[(1, 0)], r[(0, 0)]);
+    // At gimbal lock (pitch = ±π/2) any yaw works: take 0 rather than the angle of rounding noise.
+    let yaw = if r[(1, 0)].abs() + r[(0, 0)].abs() < 1e-15 {
+        0.0
+    } else {
+        atan2(r[(1, 0)], r[(0, 0)])
+    };
     let (sy, cy) = sin_cos(yaw);
     // M = R_z(yaw)ᵀ R = [[cp, sp sr, sp cr], [0, cr, −sr], [−sp, cp sr, cp cr]].
     let m00 = cy * r[(0, 0)] + sy * r[(1, 0)];

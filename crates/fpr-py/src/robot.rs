@@ -466,6 +466,31 @@ impl Robot {
         rec.into_py(py)
     }
 
+    /// The robot as a URDF document (``str``) for ROS tools, Pinocchio and Foxglove; if
+    /// ``path`` is given, also writes it there (UTF-8).
+    ///
+    /// Link frames are the bodies' DHKK frames, with inertials at the centres of mass;
+    /// movable joints are named after :attr:`coordinates` (the free root's virtual chain
+    /// as named prismatic/revolute joints, so the URDF's ``q``, ``v`` are fpr's ``q``,
+    /// ``q̇``); a spherical drone is three revolute joints ``<drone>_sph_x``, ``_sph_y``,
+    /// ``_sph_z`` (angles relative to its leg, equal to the absolute Bryant angles
+    /// ``eta`` at ``q = 0``); each drone has fixed frames ``<drone>_rotors`` (``F_d``) and
+    /// ``<drone>_rotor1`` … ``<drone>_rotor4``. URDF has no gravity: use :attr:`gravity`.
+    /// Conventions in full: the Rust docs of ``fpr_core::urdf``.
+    ///
+    /// Raises :class:`fpr.ModelError` if the model cannot be exported (a name clash with
+    /// a generated name, non-physical data) and :class:`OSError` if ``path`` cannot be
+    /// written.
+    #[pyo3(signature = (path = None))]
+    fn to_urdf(&self, path: Option<PathBuf>) -> PyResult<String> {
+        let xml = fpr_core::urdf::to_urdf(&self.model).map_err(|e| PyErr::from(Error::Model(e.to_string())))?;
+        if let Some(p) = path {
+            std::fs::write(&p, &xml)
+                .map_err(|e| pyo3::exceptions::PyOSError::new_err(format!("{}: {e}", p.display())))?;
+        }
+        Ok(xml)
+    }
+
     /// Batched :meth:`singularity`: ``q`` of shape ``(N, n_q)``. Releases the GIL.
     fn singularity_batch(&self, py: Python<'_>, q: ArrayArg<'_>) -> PyResult<Singularity> {
         let nq = self.model.nq();

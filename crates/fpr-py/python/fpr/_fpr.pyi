@@ -318,6 +318,8 @@ class Robot:
         """Batched :meth:`full_model`; releases the GIL."""
     def singularity(self, q: _ArrayLike) -> Singularity:
         """``det D`` (three-legged platform) and singular values of ``J_p`` at ``q``."""
+    def to_urdf(self, path: str | os.PathLike[str] | None = None) -> str:
+        """The robot as a URDF document; also written to ``path`` if given (raises :class:`ModelError`, :class:`OSError`)."""
     def singularity_batch(self, q: _ArrayLike) -> Singularity:
         """Batched :meth:`singularity`; releases the GIL."""
     def omega_squared(self, drone: _DroneRef, thrust: _ArrayLike, moments: _ArrayLike) -> _FloatArray:
