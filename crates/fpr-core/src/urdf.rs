@@ -66,6 +66,18 @@
 //! data is refused with an [`UrdfError::InvalidModel`] naming the body and the moments
 //! — never exported silently, never "fixed".
 //!
+//! ## Example
+//!
+//! ```
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! let (model, _file) = fpr_core::parse::load("../../robots/two_drones_sim.toml")?;
+//! let xml = fpr_core::urdf::to_urdf(&model)?; // then write it to a .urdf file
+//! assert!(xml.contains(r#"<joint name="phi1" type="revolute">"#)); // drone 1's joint (1)
+//! assert!(xml.contains(r#"<link name="D1_rotors"/>"#) || xml.contains(r#"<link name="D1_rotors">"#));
+//! # Ok(())
+//! # }
+//! ```
+//!
 //! Frames: URDF origins are `xyz` (m) and `rpy` (rad, `R = R_z(yaw) R_y(pitch)
 //! R_x(roll)`) of the child frame in the parent link frame. Numbers are written with
 //! the shortest decimal form that reads back to the same `f64`.
