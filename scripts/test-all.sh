@@ -30,6 +30,19 @@ step "README main job, exactly as written (short --duration), and \`fpr\` instal
 # it from a directory outside the checkout.
 scripts/readme-commands.sh
 
+step "system packages: check_urdf (ROS urdfdom) for the URDF export test"
+if ! command -v check_urdf >/dev/null 2>&1 && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq liburdfdom-tools) >/dev/null 2>&1 ||
+        echo "warning: apt-get could not install liburdfdom-tools"
+fi
+if command -v check_urdf >/dev/null 2>&1; then
+    echo "check_urdf: $(command -v check_urdf)"
+else
+    echo "!!!!!!!! WARNING: no check_urdf (Debian liburdfdom-tools): its URDF check will be skipped !!!!!!!!"
+    [ "${CI:-}" != "true" ] || { echo "CI=true: check_urdf must be installed"; exit 1; }
+    SKIPPED="$SKIPPED check_urdf"
+fi
+
 step "Python package fpr: wheel (maturin build --release, abi3), fresh venv, python -m fpr fly, pytest"
 # The test venv (target/pyenv) is kept between runs; the wheel build only rebuilds what
 # changed. Needs PyPI once (maturin, numpy, pytest, matplotlib for the plotting tests).
@@ -39,7 +52,7 @@ PYENV="$PWD/target/pyenv"
 if [ ! -x "$PYENV/bin/python" ]; then
     python3 -m venv "$PYENV"
 fi
-"$PYENV/bin/python" -m pip install -q --disable-pip-version-check "maturin>=1.9,<2" numpy pytest matplotlib
+"$PYENV/bin/python" -m pip install -q --disable-pip-version-check "maturin>=1.9,<2" numpy pytest matplotlib pin
 rm -rf target/wheels
 (cd crates/fpr-py && "$PYENV/bin/maturin" build --release --out ../../target/wheels)
 WHEEL=$(ls target/wheels/fpr-*.whl)
