@@ -48,10 +48,12 @@ for c in "${block[@]}"; do
         ;;
     "fpr "*)
         out=$(sed -nE 's/.*(--out|-o) +([^ ]+).*/\2/p' <<<"$c")
-        echo "+ (cd $scratch) $c --duration 1 --quiet"
+        extra=""
+        case "$c" in "fpr fly "*) extra="--duration 1 --quiet" ;; esac
+        echo "+ (cd $scratch) $c $extra"
         # shellcheck disable=SC2086
-        (cd "$scratch" && PATH="$root/target/install/bin:$PATH" $c --duration 1 --quiet | tail -n 2)
-        [ -z "$out" ] || [ -s "$scratch/$out" ] || { echo "readme-commands: \`$c\` wrote no log"; exit 1; }
+        (cd "$scratch" && PATH="$root/target/install/bin:$PATH" $c $extra | tail -n 2)
+        [ -z "$out" ] || [ -s "$scratch/$out" ] || { echo "readme-commands: \`$c\` wrote nothing ($out)"; exit 1; }
         ;;
     *) echo "readme-commands: unexpected line in the install block: $c"; exit 1 ;;
     esac

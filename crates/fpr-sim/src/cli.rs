@@ -36,6 +36,26 @@ pub enum Command {
     Scenarios,
     /// List the robot files embedded in the binary (usable by name from any directory).
     Robots,
+    /// Write a robot file in another format.
+    #[command(subcommand)]
+    Export(Export),
+}
+
+/// The formats of `fpr export`.
+#[derive(Debug, Clone, PartialEq, Subcommand)]
+pub enum Export {
+    /// URDF for ROS tools, Pinocchio and Foxglove: DHKK links with inertials at the
+    /// centre of mass, joints named after the robot's coordinates (the free root as six
+    /// named prismatic/revolute joints), spherical drones as three revolute joints, rotor
+    /// frames, simple visuals (see fpr_core::urdf).
+    Urdf {
+        /// Robot file, or the name of an embedded robot (`fpr robots`).
+        #[arg(value_name = "ROBOT")]
+        robot: String,
+        /// Output file. [default: standard output]
+        #[arg(short, long, value_name = "FILE.urdf")]
+        out: Option<std::path::PathBuf>,
+    },
 }
 
 /// Options of `fpr fly`.
@@ -110,6 +130,7 @@ where
             print!("{}", robots_table());
             Ok(())
         }
+        Command::Export(Export::Urdf { robot, out }) => export_urdf(&robot, out.as_deref()),
     };
     match res {
         Ok(()) => 0,
@@ -214,6 +235,37 @@ pub fn robots_table() -> String {
         }
     }
     s
+}
+
+/// `fpr export urdf ROBOT [--out FILE]`: the URDF on stdout or in `out`, a note on stderr.
+pub fn export_urdf(robot: &str, out: Option<&std::path::Path>) -> Result<(), String> {
+    let src = scenario::robot_source(robot).map_err(|e| e.to_string())?;
+    let (model, _) = crate::core::parse::load_str(&src.text, &src.name).map_err(|e| e.to_string())?;
+    let xml = crate::core::urdf::to_urdf(&model).map_err(|e| format!("{}: {e}", src.name))?;
+    let spherical = model
+        .drones
+        .iter()
+        .filter(|d| matches!(d.attachment, crate::core::model::Attachment::Spherical { .. }))
+        .count();
+    let note = format!(
+        "robot {}, {} movable joints ({} named after the coordinates + 3 per spherical drone); \
+         URDF has no gravity: use [0, 0, {}] m/s²",
+        model.name,
+        model.coordinates.len() + 3 * spherical,
+        model.coordinates.len(),
+        model.gravity[2]
+    );
+    match out {
+        Some(p) => {
+            std::fs::write(p, &xml).map_err(|e| format!("{}: cannot write: {e}", p.display()))?;
+            eprintln!("wrote {}: {note}", p.display());
+        }
+        None => {
+            print!("{xml}");
+            eprintln!("fpr export urdf: {note}");
+        }
+    }
+    Ok(())
 }
 
 /// `fpr fly`: one flight of a scenario, tables on stdout, log to `--out`.

@@ -194,3 +194,44 @@ fn fly_prints_the_table_and_writes_the_log_from_any_directory() {
     );
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+/// `fpr export urdf`: a file or stdout, well-formed, one link per body, joint and rotor
+/// frame, the robot's coordinates as joint names; a bad robot name lists the embedded ones.
+#[test]
+fn export_urdf_writes_a_loadable_file() {
+    let d = tmp("urdf");
+    let (ok, _, err) = fpr(&["export", "urdf", "three_drones", "--out", "three.urdf"], &d);
+    assert!(ok && err.contains("wrote three.urdf") && err.contains("-9.81"), "{err}");
+    let text = std::fs::read_to_string(d.join("three.urdf")).unwrap();
+    let doc = roxmltree::Document::parse(&text).unwrap();
+    let robot = doc.root_element();
+    assert_eq!(
+        (robot.tag_name().name(), robot.attribute("name")),
+        ("robot", Some("three_drones"))
+    );
+    let joints: Vec<&str> = robot
+        .children()
+        .filter(|n| n.has_tag_name("joint") && n.attribute("type") != Some("fixed"))
+        .filter_map(|n| n.attribute("name"))
+        .collect();
+    // 9 coordinates (x y z φ θ ψ q1 q2 q3) + 3 revolute joints per spherical drone.
+    assert_eq!(joints.len(), 9 + 3 * 3, "{joints:?}");
+    for q in ["x", "y", "z", "phi", "theta", "psi", "q1", "q2", "q3"] {
+        assert!(joints.contains(&q), "joint {q} missing: {joints:?}");
+    }
+    // Standard output carries the same document; the note goes to stderr.
+    let (ok, out, err) = fpr(&["export", "urdf", "three_drones"], &d);
+    assert!(ok && out == text && err.contains("movable joints"), "{err}");
+    // A file path works as well as a name.
+    let robots = concat!(env!("CARGO_MANIFEST_DIR"), "/../../robots/two_drones_prototype.toml");
+    let (ok, out, err) = fpr(&["export", "urdf", robots], &d);
+    assert!(ok && out.contains("<robot name=\"two_drones_prototype\""), "{err}");
+    let (ok, _, err) = fpr(&["export", "urdf", "hexacopter"], &d);
+    assert!(
+        !ok && err.contains("hexacopter") && err.contains("three_drones.toml"),
+        "{err}"
+    );
+    let (ok, _, err) = fpr(&["export", "sdf", "three_drones"], &d);
+    assert!(!ok && err.contains("sdf") && err.contains("urdf"), "{err}");
+    std::fs::remove_dir_all(&d).unwrap();
+}
