@@ -530,12 +530,15 @@ fn parse_drone(i: usize, dt: &Table) -> Result<DroneDescription, FieldErr> {
 // ---------------------------------------------------------------------------
 // Controller parameters from the `[controller]` table.
 
+use crate::control::Controller;
 use crate::control::adaptive::AdaptiveParams;
 use crate::control::butterworth::Butterworth;
+use crate::control::cascade::Cascade;
 use crate::control::cascade::{CascadeParams, OuterLaw};
 use crate::control::pid::PidParams;
 use crate::control::sliding_mode::SlidingModeParams;
-use crate::control::two_drone::{LateralParams, TwoDroneParams};
+use crate::control::two_drone::{LateralParams, TwoDrone, TwoDroneParams};
+use std::boxed::Box;
 
 /// A number or an array of `n` numbers (a scalar is repeated).
 fn per_coordinate(t: &Tab<'_>, key: &str, n: usize, default: Option<f64>) -> Result<Vec<f64>, FieldErr> {
@@ -650,6 +653,7 @@ pub fn cascade_params(file: &RobotFile, model: &Model, dt: f64, file_name: &str)
     let c = Tab::new(&file.controller, "controller");
     let res: Result<(), FieldErr> = (|| {
         c.keys(&[
+            "kind",
             "outer",
             "law",
             "adaptive",
@@ -715,6 +719,7 @@ pub fn two_drone_params(
     let c = Tab::new(&file.controller, "controller");
     let res: Result<(), FieldErr> = (|| {
         c.keys(&[
+            "kind",
             "lateral",
             "outer_adaptive",
             "outer_pid",
@@ -769,6 +774,90 @@ pub fn two_drone_params(
     p.validate(model)
         .map_err(|e| name(controller_err(("controller".into(), "…".into(), e.to_string()))))?;
     Ok(p)
+}
+
+/// Builds a law from a robot file's `[controller]` table for a model at tick `dt`, s;
+/// the last argument names the file in errors.
+pub type LawBuilder = fn(&RobotFile, &Model, f64, &str) -> Result<Box<dyn Controller>, LoadError>;
+
+/// A control law a robot file can select with `[controller] kind = "name"`.
+#[derive(Debug, Clone, Copy)]
+pub struct Law {
+    /// The value of `kind` (also [`Controller::name`]).
+    pub name: &'static str,
+    /// Builds the law from the file's `[controller]` table for `model` at tick `dt`
+    /// (s); the last argument names the file in errors.
+    pub build: LawBuilder,
+}
+
+fn build_cascade(file: &RobotFile, model: &Model, dt: f64, name: &str) -> Result<Box<dyn Controller>, LoadError> {
+    let p = cascade_params(file, model, dt, name)?;
+    Cascade::new(p, model)
+        .map(|c| Box::new(c) as Box<dyn Controller>)
+        .map_err(|e| model_refused(name, e.to_string()))
+}
+
+fn build_two_drone(file: &RobotFile, model: &Model, dt: f64, name: &str) -> Result<Box<dyn Controller>, LoadError> {
+    let p = two_drone_params(file, model, dt, name)?;
+    TwoDrone::new(p, model)
+        .map(|c| Box::new(c) as Box<dyn Controller>)
+        .map_err(|e| model_refused(name, e.to_string()))
+}
+
+fn model_refused(file: &str, message: String) -> LoadError {
+    let mut e = controller_err(("controller".into(), "…".into(), message));
+    e.file = file.to_owned();
+    e
+}
+
+/// Every control law, by name: a new law is one line here (and its file in
+/// [`crate::control`]).
+pub const LAWS: &[Law] = &[
+    Law {
+        name: "cascade",
+        build: build_cascade,
+    },
+    Law {
+        name: "two_drone",
+        build: build_two_drone,
+    },
+];
+
+/// The law that flies `model`: the one named by the file's `[controller] kind`, or
+/// else the one the robot's structure calls for — the chapter-2 cascade when every
+/// drone is attached by a spherical joint and the forces are 3-D
+/// ([`crate::control::cascade::supports`]), the two-drone controller otherwise.
+/// `file_name` names the file in errors (an unknown `kind` lists the laws).
+pub fn controller_law(file: &RobotFile, model: &Model, file_name: &str) -> Result<&'static Law, LoadError> {
+    let c = Tab::new(&file.controller, "controller");
+    let kind = c.opt_string("kind").map_err(|e| {
+        let mut e = controller_err(e);
+        e.file = file_name.to_owned();
+        e
+    })?;
+    let name = match kind.as_deref() {
+        Some(k) => k,
+        None if crate::control::cascade::supports(model) && model.n_spherical() == model.n_drones() => "cascade",
+        None => "two_drone",
+    };
+    LAWS.iter().find(|l| l.name == name).ok_or_else(|| {
+        let names: Vec<String> = LAWS.iter().map(|l| format!("\"{}\"", l.name)).collect();
+        let mut e = controller_err((
+            "controller.kind".into(),
+            format!("\"{name}\""),
+            format!("expected one of {}", names.join(", ")),
+        ));
+        e.file = file_name.to_owned();
+        e
+    })
+}
+
+/// The controller of the robot file (the one factory of the simulator, the daemon and
+/// the Python package): the law of [`controller_law`] with its parameters from the
+/// `[controller]` table (thesis defaults for absent keys), for a tick `dt`, s.
+/// `file_name` names the file in errors.
+pub fn controller(file: &RobotFile, model: &Model, dt: f64, file_name: &str) -> Result<Box<dyn Controller>, LoadError> {
+    (controller_law(file, model, file_name)?.build)(file, model, dt, file_name)
 }
 
 // ---------------------------------------------------------------------------

@@ -16,6 +16,11 @@ use crate::model::{Attachment, Model};
 use crate::rotation::{zyx, zyx_angles};
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
+/// Names of the two-drone robot's reference coordinates `q_x = [y_1, z_1, y_2, z_2]`:
+/// the joint points `O_1`, `O_3` in the robot plane (E3.58), m — the coordinates of
+/// its trajectory files, of the two-drone controller and of the daemon's messages.
+pub const Q_X: [&str; 4] = ["y1", "z1", "y2", "z2"];
+
 /// Arm lengths of the robot, m.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Geometry {

@@ -130,11 +130,11 @@ pub fn setup(o: &Options) -> Result<(Flight, DaemonConfig), Box<dyn std::error::
     }
     let (model, file) = parse::load(&o.robot)?;
     let name = o.robot.display().to_string();
-    let params = parse::two_drone_params(&file, &model, cfg.schedule.period, &name)?;
+    let controller = parse::controller(&file, &model, cfg.schedule.period, &name)?;
     let trajectory = match &cfg.flight.trajectory {
         Some(p) => {
             let t = parse::load_trajectory(p)?;
-            let want = ["y1", "z1", "y2", "z2"];
+            let want = fpr_core::two_drone::Q_X;
             if t.coordinates.iter().map(String::as_str).ne(want) {
                 return Err(format!(
                     "{}: field `coordinates` = {:?}: the daemon needs q_x = {want:?}",
@@ -147,7 +147,10 @@ pub fn setup(o: &Options) -> Result<(Flight, DaemonConfig), Box<dyn std::error::
         }
         None => None,
     };
-    Ok((Flight::new(model, params, trajectory, cfg.clone())?, cfg))
+    Ok((
+        Flight::with_controller(model, controller, trajectory, cfg.clone())?,
+        cfg,
+    ))
 }
 
 fn ns(s: f64) -> u64 {

@@ -22,7 +22,8 @@ use crate::reference::{Ramp, RefPoint};
 use crate::validate::{Accepted, Validator};
 use fpr_core::control::rotor_command::RotorCommand;
 use fpr_core::control::trajectory::Trajectory;
-use fpr_core::control::two_drone::{self, TwoDroneParams, TwoDroneSetpoint, TwoDroneState};
+use fpr_core::control::two_drone::{TwoDrone, TwoDroneParams, TwoDroneParamsError};
+use fpr_core::control::{Controller, Estimate, Reference, ReferenceSpace};
 use fpr_core::estimation::experiment::{ExperimentEstimator, ExperimentEstimatorError, HealthLimits};
 use fpr_core::estimation::{self as est, EkfParams};
 use fpr_core::two_drone::AssemblyMode;
@@ -44,6 +45,10 @@ pub enum FlightError {
     TrajectoryDimension(usize),
     /// The estimator refused the robot or its limits.
     Estimator(ExperimentEstimatorError),
+    /// The two-drone controller's parameters do not fit the robot.
+    Controller(TwoDroneParamsError),
+    /// The controller does not track `q_x = [y1 z1 y2 z2]` (its name).
+    ReferenceSpace(&'static str),
 }
 
 impl fmt::Display for FlightError {
@@ -55,6 +60,11 @@ impl fmt::Display for FlightError {
                 write!(f, "trajectory: {n} coordinates, the daemon needs q_x = [y1 z1 y2 z2]")
             }
             Self::Estimator(e) => write!(f, "estimator: {e}"),
+            Self::Controller(e) => write!(f, "controller: {e}"),
+            Self::ReferenceSpace(name) => write!(
+                f,
+                "controller `{name}` does not track q_x = [y1 z1 y2 z2], the daemon's reference"
+            ),
         }
     }
 }
@@ -84,8 +94,7 @@ impl Changes {
 /// The flight core (see the [module documentation](self)).
 pub struct Flight {
     model: Model,
-    params: TwoDroneParams,
-    ctrl: TwoDroneState,
+    ctrl: Box<dyn Controller>,
     est: ExperimentEstimator,
     machine: ModeMachine,
     /// IMU validation and counters.
@@ -140,26 +149,50 @@ fn quat_rotation(q: &[f64; 4]) -> nalgebra::Matrix3<f64> {
         .into_inner()
 }
 
+/// What the flight core needs of the robot and the trajectory.
+fn check(model: &Model, trajectory: Option<&Trajectory>) -> Result<(), FlightError> {
+    if model.n_drones() != N {
+        return Err(FlightError::DroneCount(model.name.clone(), model.n_drones()));
+    }
+    if model.nq() > 12 {
+        return Err(FlightError::TooManyCoordinates(model.name.clone(), model.nq()));
+    }
+    if let Some(t) = trajectory
+        && t.dim() != 4
+    {
+        return Err(FlightError::TrajectoryDimension(t.dim()));
+    }
+    Ok(())
+}
+
 impl Flight {
-    /// The flight core for the two-drone robot `model` with controller `params`,
-    /// optional `trajectory` (over `q_x`) and configuration `cfg`. Allocates everything.
+    /// The flight core for the two-drone robot `model` with the two-drone controller of
+    /// `params`, optional `trajectory` (over `q_x`) and configuration `cfg`. Allocates
+    /// everything.
     pub fn new(
         model: Model,
         params: TwoDroneParams,
         trajectory: Option<Trajectory>,
         cfg: DaemonConfig,
     ) -> Result<Self, FlightError> {
-        if model.n_drones() != N {
-            return Err(FlightError::DroneCount(model.name.clone(), model.n_drones()));
+        check(&model, trajectory.as_ref())?;
+        let ctrl = TwoDrone::new(params, &model).map_err(FlightError::Controller)?;
+        Self::with_controller(model, Box::new(ctrl), trajectory, cfg)
+    }
+
+    /// Like [`Flight::new`] with any controller tracking `q_x`
+    /// ([`ReferenceSpace::TwoDroneJoints`]), e.g. the robot file's from
+    /// `fpr_core::parse::controller`.
+    pub fn with_controller(
+        model: Model,
+        ctrl: Box<dyn Controller>,
+        trajectory: Option<Trajectory>,
+        cfg: DaemonConfig,
+    ) -> Result<Self, FlightError> {
+        if ctrl.reference_space() != ReferenceSpace::TwoDroneJoints {
+            return Err(FlightError::ReferenceSpace(ctrl.name()));
         }
-        if model.nq() > 12 {
-            return Err(FlightError::TooManyCoordinates(model.name.clone(), model.nq()));
-        }
-        if let Some(t) = &trajectory
-            && t.dim() != 4
-        {
-            return Err(FlightError::TrajectoryDimension(t.dim()));
-        }
+        check(&model, trajectory.as_ref())?;
         let mode = if cfg.flight.assembly == "high" {
             AssemblyMode::Negative
         } else {
@@ -184,7 +217,7 @@ impl Flight {
         let idle = core::array::from_fn(|i| RotorCommand::idle(&model.drones[i].rotors).omega);
         let l = cfg.limits.limits();
         Ok(Self {
-            ctrl: TwoDroneState::new(&model),
+            ctrl,
             data: Data::new(&model),
             est: estimator,
             machine: ModeMachine::new(ModeParams {
@@ -221,7 +254,6 @@ impl Flight {
             changes: Changes::default(),
             status: DaemonStatus::default(),
             model,
-            params,
             cfg,
         })
     }
@@ -610,21 +642,14 @@ impl Flight {
             Mode::Disarmed => self.commands = [[0.0; 4]; N],
             Mode::Armed => self.commands = self.idle,
             _ => {
-                let sp = TwoDroneSetpoint {
-                    q: self.reference.q,
-                    qd: self.reference.qd,
-                    qdd: self.reference.qdd,
-                    ..Default::default()
+                let reference = Reference::new(&self.reference.q, &self.reference.qd, &self.reference.qdd);
+                let estimate = Estimate {
+                    q: &self.q[..n],
+                    qd: &self.qd[..n],
+                    eta: &[],
+                    eta_dot: &[],
                 };
-                let fl = two_drone::step(
-                    &self.params,
-                    &self.model,
-                    &mut self.ctrl,
-                    &sp,
-                    &self.q[..n],
-                    &self.qd[..n],
-                    self.dt,
-                );
+                let fl = self.ctrl.step(&self.model, &reference, &estimate, self.dt);
                 for (bit, b) in [
                     fl.invalid_input,
                     fl.setpoint_clamped,
@@ -642,7 +667,7 @@ impl Flight {
                 for i in 0..N {
                     let (lo, hi) = self.limits[i];
                     for j in 0..4 {
-                        let w = self.ctrl.status.rotors[i].omega[j];
+                        let w = self.ctrl.rotors().get(i).map_or(f64::NAN, |r| r.omega[j]);
                         self.commands[i][j] = if w.is_finite() { w.clamp(lo, hi) } else { lo };
                     }
                 }

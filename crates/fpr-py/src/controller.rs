@@ -9,37 +9,21 @@ use crate::robot::Robot;
 use fpr_core::Model;
 use fpr_core::control::adaptive::AdaptiveParams;
 use fpr_core::control::butterworth::Butterworth;
-use fpr_core::control::cascade::{
-    self, CascadeEstimate, CascadeParams, CascadeSetpoint, CascadeState, CascadeStatus, OuterLaw,
-};
+use fpr_core::control::cascade::{Cascade, CascadeStatus, OuterLaw};
 use fpr_core::control::pid::PidParams;
 use fpr_core::control::rotor_command::RotorCommand;
 use fpr_core::control::sliding_mode::SlidingModeParams;
-use fpr_core::control::two_drone::{self, TwoDroneParams, TwoDroneSetpoint, TwoDroneState, TwoDroneStatus};
+use fpr_core::control::two_drone::{TwoDrone, TwoDroneStatus};
+use fpr_core::control::{Controller as CoreController, Estimate, Reference, ReferenceSpace, Signal};
 use fpr_core::linalg::PinvReport;
 use fpr_core::parse;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyMapping};
 use std::sync::Arc;
 
-/// The controller flying a robot (parameters + state).
-#[derive(Debug, Clone)]
-pub(crate) enum Law {
-    /// Chapter-2 cascade.
-    Cascade(Box<CascadeParams>, Box<CascadeState>),
-    /// Two-drone controller; the number of controlled angle rows.
-    TwoDrone(Box<TwoDroneParams>, Box<TwoDroneState>, usize),
-}
-
-/// Number of angle rows (other than ψ) the two-drone controller tracks.
-pub(crate) fn two_drone_angles(model: &Model) -> usize {
-    model.attitude_names.iter().filter(|a| a.as_str() != "psi").count()
-}
-
-/// Whether the chapter-2 cascade flies `model` (else the two-drone controller).
-pub(crate) fn is_cascade(model: &Model) -> bool {
-    cascade::supports(model) && model.n_spherical() == model.n_drones()
-}
+/// The controller flying a robot (parameters + state): any law of
+/// `fpr_core::control`, built by `fpr_core::parse::controller`.
+pub(crate) type Law = Box<dyn CoreController>;
 
 /// Parameters for `model` from the file's `[controller]` table merged with overrides.
 pub(crate) fn build_law(model: &Model, file_text: &str, file: &str, table: &toml::Table, dt: f64) -> Result<Law> {
@@ -52,24 +36,7 @@ pub(crate) fn build_law(model: &Model, file_text: &str, file: &str, table: &toml
     }
     let mut rf = parse::parse_str(file_text, file)?;
     rf.controller = table.clone();
-    if is_cascade(model) {
-        let p = parse::cascade_params(&rf, model, dt, file).map_err(Error::from_controller)?;
-        Ok(Law::Cascade(Box::new(p), Box::new(CascadeState::new(model))))
-    } else {
-        if let Err(e) = TwoDroneParams::thesis(model, dt) {
-            return Err(Error::Model(format!(
-                "robot `{}` has no controller: the chapter-2 cascade needs spherical drones with 3-D forces, \
-                 and the two-drone controller refuses it ({e})",
-                model.name
-            )));
-        }
-        let p = parse::two_drone_params(&rf, model, dt, file).map_err(Error::from_controller)?;
-        Ok(Law::TwoDrone(
-            Box::new(p),
-            Box::new(TwoDroneState::new(model)),
-            two_drone_angles(model),
-        ))
-    }
+    parse::controller(&rf, model, dt, file).map_err(Error::from_controller)
 }
 
 fn rotors(rec: &mut Record, cmds: &[RotorCommand]) {
@@ -179,44 +146,58 @@ pub(crate) fn record_two_drone(rec: &mut Record, st: &TwoDroneStatus, na: usize)
     rec.flag("near_singular", f.near_singular);
 }
 
-impl Law {
-    /// Appends the last tick's status.
-    pub(crate) fn record(&self, rec: &mut Record) {
-        rec.begin();
-        match self {
-            Law::Cascade(_, s) => record_cascade(rec, &s.status),
-            Law::TwoDrone(_, s, na) => record_two_drone(rec, &s.status, *na),
-        }
-    }
+/// Appends the status of a law other than the thesis's two (its log signals, rotor
+/// commands and flags).
+fn record_signals(rec: &mut Record, law: &dyn CoreController) {
+    law.signals(&mut |sig| match sig {
+        Signal::Scalar(name, v) => rec.scalar(name, v),
+        Signal::Vector(name, v) => rec.put(name.trim_end_matches('_'), &[v.len()], v),
+    });
+    rotors(rec, law.rotors());
+    let f = law.flags();
+    rec.flag("invalid_input", f.invalid_input);
+    rec.flag("setpoint_clamped", f.setpoint_clamped);
+    rec.flag("vertical_thrust_clamped", f.vertical_thrust_clamped);
+    rec.flag("rotor_saturated", f.rotor_saturated);
+    rec.flag("near_singular", f.near_singular);
+    rec.flag("model_singular", f.model_singular);
+}
 
-    /// Rotor speeds of the last tick, `[ω_1..ω_4]` per drone.
-    pub(crate) fn omega(&self, out: &mut Buf) {
-        match self {
-            Law::Cascade(_, s) => s.status.rotors.iter().for_each(|r| out.extend(&r.omega)),
-            Law::TwoDrone(_, s, _) => s.status.rotors.iter().for_each(|r| out.extend(&r.omega)),
-        }
+/// Appends the last tick's status of `law` (one sample).
+pub(crate) fn record_status(rec: &mut Record, law: &dyn CoreController) {
+    let any = law.as_any();
+    if let Some(c) = any.downcast_ref::<Cascade>() {
+        record_cascade(rec, &c.state.status);
+    } else if let Some(c) = any.downcast_ref::<TwoDrone>() {
+        record_two_drone(rec, &c.state.status, c.angles());
+    } else {
+        record_signals(rec, law);
     }
+}
 
-    fn reset(&mut self) {
-        match self {
-            Law::Cascade(_, s) => s.reset(),
-            Law::TwoDrone(_, s, _) => s.reset(),
-        }
-    }
+/// Rotor speeds of the last tick, `[ω_1..ω_4]` per drone.
+fn omega(law: &dyn CoreController, out: &mut Buf) {
+    law.rotors().iter().for_each(|r| out.extend(&r.omega));
 }
 
 /// The status of one tick, kept as the Rust struct; converted to numpy on first access.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 enum StatusData {
     Cascade(Box<CascadeStatus>),
     TwoDrone(Box<TwoDroneStatus>, usize),
+    /// Another law: a copy of it, its signals recorded on first access.
+    Other(Law),
 }
 
 impl StatusData {
-    fn of(law: &Law) -> Self {
-        match law {
-            Law::Cascade(_, s) => Self::Cascade(Box::new(s.status.clone())),
-            Law::TwoDrone(_, s, na) => Self::TwoDrone(Box::new(s.status.clone()), *na),
+    fn of(law: &dyn CoreController) -> Self {
+        let any = law.as_any();
+        if let Some(c) = any.downcast_ref::<Cascade>() {
+            Self::Cascade(Box::new(c.state.status.clone()))
+        } else if let Some(c) = any.downcast_ref::<TwoDrone>() {
+            Self::TwoDrone(Box::new(c.state.status.clone()), c.angles())
+        } else {
+            Self::Other(law.boxed_clone())
         }
     }
 }
@@ -251,6 +232,7 @@ impl Status {
             match &self.data {
                 StatusData::Cascade(st) => record_cascade(&mut rec, st),
                 StatusData::TwoDrone(st, na) => record_two_drone(&mut rec, st, *na),
+                StatusData::Other(law) => record_signals(&mut rec, &**law),
             }
             rec.into_dict(py)
         })?;
@@ -450,14 +432,14 @@ fn read_inputs(
     setpoint: &Bound<'_, PyAny>,
     batch: bool,
 ) -> Result<Inputs> {
-    let (rows, est, sp) = match law {
-        Law::Cascade(..) => {
+    let (rows, est, sp) = match law.reference_space() {
+        ReferenceSpace::Passive => {
             let (es, ss) = cascade_spec(model);
             let (r, est) = read_mapping(estimate, "estimate", &es, batch, None)?;
             let (r, sp) = read_mapping(setpoint, "setpoint", &ss, batch, r)?;
             (r, est, sp)
         }
-        Law::TwoDrone(..) => {
+        ReferenceSpace::TwoDroneJoints => {
             let (es, ss) = two_drone_spec(model);
             let (r, est) = read_mapping(estimate, "estimate", &es, batch, None)?;
             let (r, sp) = read_mapping(setpoint, "setpoint", &ss, batch, r)?;
@@ -476,51 +458,48 @@ fn row(v: &[f64], rows: usize, r: usize) -> &[f64] {
     &v[r * n..(r + 1) * n]
 }
 
-fn arr4(v: &[f64]) -> [f64; 4] {
-    [v[0], v[1], v[2], v[3]]
-}
-
 /// Runs tick `r` of `inp`.
 fn tick(model: &Model, law: &mut Law, inp: &Inputs, r: usize, dt: f64) {
     let n = inp.rows;
     let est = |k: usize| row(&inp.est[k], n, r);
     let sp = |k: usize| row(&inp.sp[k], n, r);
-    match law {
-        Law::Cascade(p, s) => {
-            cascade::step(
-                p,
-                model,
-                s,
-                &CascadeSetpoint {
-                    q: sp(0),
-                    qd: sp(1),
-                    qdd: sp(2),
-                    psi: sp(3),
-                    psi_d: sp(4),
-                    psi_dd: sp(5),
-                },
-                &CascadeEstimate {
-                    q: est(0),
-                    qd: est(1),
-                    eta: est(2),
-                    eta_dot: est(3),
-                },
-                dt,
-            );
-        }
-        Law::TwoDrone(p, s, _) => {
-            let setpoint = TwoDroneSetpoint {
-                q: arr4(sp(0)),
-                qd: arr4(sp(1)),
-                qdd: arr4(sp(2)),
+    let (reference, estimate) = match law.reference_space() {
+        ReferenceSpace::Passive => (
+            Reference {
+                q: sp(0),
+                qd: sp(1),
+                qdd: sp(2),
+                psi: sp(3),
+                psi_d: sp(4),
+                psi_dd: sp(5),
+                x_g: 0.0,
+            },
+            Estimate {
+                q: est(0),
+                qd: est(1),
+                eta: est(2),
+                eta_dot: est(3),
+            },
+        ),
+        ReferenceSpace::TwoDroneJoints => (
+            Reference {
+                q: sp(0),
+                qd: sp(1),
+                qdd: sp(2),
                 x_g: sp(3)[0],
-                psi: sp(4)[0],
-                psi_d: sp(5)[0],
-                psi_dd: sp(6)[0],
-            };
-            two_drone::step(p, model, s, &setpoint, est(0), est(1), dt);
-        }
-    }
+                psi: sp(4),
+                psi_d: sp(5),
+                psi_dd: sp(6),
+            },
+            Estimate {
+                q: est(0),
+                qd: est(1),
+                eta: &[],
+                eta_dot: &[],
+            },
+        ),
+    };
+    law.step(model, &reference, &estimate, dt);
 }
 
 fn pid_dict<'py>(py: Python<'py>, g: &PidParams) -> PyResult<Bound<'py, PyDict>> {
@@ -630,18 +609,20 @@ impl Controller {
     /// ``"cascade"`` (chapter 2, spherical drones) or ``"two_drone"`` (§3.2.5–§3.2.6).
     #[getter]
     fn kind(&self) -> &'static str {
-        match self.law {
-            Law::Cascade(..) => "cascade",
-            Law::TwoDrone(..) => "two_drone",
-        }
+        self.law.name()
     }
 
-    /// Outer-loop law: ``"pid"`` (computed torque, E2.36) or ``"adaptive"`` (E2.54, E2.65).
+    /// Outer-loop law: ``"pid"`` (computed torque, E2.36) or ``"adaptive"`` (E2.54, E2.65);
+    /// the controller's kind for a law without that choice.
     #[getter]
     fn law(&self) -> &'static str {
-        let outer = match &self.law {
-            Law::Cascade(p, _) => &p.outer,
-            Law::TwoDrone(p, _, _) => &p.outer,
+        let any = self.law.as_any();
+        let outer = if let Some(c) = any.downcast_ref::<Cascade>() {
+            &c.params.outer
+        } else if let Some(c) = any.downcast_ref::<TwoDrone>() {
+            &c.params.outer
+        } else {
+            return self.law.name();
         };
         match outer {
             OuterLaw::Pid(_) => "pid",
@@ -674,8 +655,10 @@ impl Controller {
     #[getter]
     fn params(&self, py: Python<'_>) -> PyResult<Py<PyDict>> {
         let d = PyDict::new(py);
-        match &self.law {
-            Law::Cascade(p, _) => {
+        let any = self.law.as_any();
+        if let Some(c) = any.downcast_ref::<Cascade>() {
+            let p = &c.params;
+            {
                 outer_into(py, &d, &p.outer)?;
                 d.set_item("inner", inner_dict(py, &p.inner)?)?;
                 d.set_item("filter", filter_dict(py, &p.filter)?)?;
@@ -683,7 +666,9 @@ impl Controller {
                 d.set_item("q_min", crate::convert::slice_to_py(py, &p.q_min)?)?;
                 d.set_item("q_max", crate::convert::slice_to_py(py, &p.q_max)?)?;
             }
-            Law::TwoDrone(p, _, _) => {
+        } else if let Some(c) = any.downcast_ref::<TwoDrone>() {
+            let p = &c.params;
+            {
                 outer_into(py, &d, &p.outer)?;
                 d.set_item("inner", inner_dict(py, &p.inner)?)?;
                 d.set_item("filter_theta", filter_dict(py, &p.filter_theta)?)?;
@@ -724,10 +709,11 @@ impl Controller {
         let dt = self.tick_dt(dt)?;
         let inp = read_inputs(&self.model, &self.law, estimate, setpoint, false)?;
         tick(&self.model, &mut self.law, &inp, 0, dt);
-        let mut omega = Buf::new(None, &[self.model.n_drones(), 4]);
-        self.law.omega(&mut omega);
+        let mut omega_buf = Buf::new(None, &[self.model.n_drones(), 4]);
+        omega(&*self.law, &mut omega_buf);
+        let omega = omega_buf;
         let status = Status {
-            data: StatusData::of(&self.law),
+            data: StatusData::of(&*self.law),
             dict: pyo3::sync::PyOnceLock::new(),
         };
         Ok((omega.into_py(py)?, status))
@@ -755,8 +741,9 @@ impl Controller {
             let mut rec = Record::new(Some(n));
             for r in 0..n {
                 tick(&model, &mut law, &inp, r, dt);
-                law.omega(&mut omega);
-                law.record(&mut rec);
+                self::omega(&*law, &mut omega);
+                rec.begin();
+                record_status(&mut rec, &*law);
             }
             (law, omega, rec)
         });

@@ -2,7 +2,7 @@
 //! plant, sensing, actuators, the thesis controller at 1 kHz) with the GIL released,
 //! recorded as numpy arrays.
 
-use crate::controller::{Law, build_law, record_cascade, record_two_drone, two_drone_angles};
+use crate::controller::{Law, build_law, record_status};
 use crate::convert::Buf;
 use crate::errors::{Error, Result};
 use crate::params;
@@ -10,7 +10,7 @@ use crate::record::Record;
 use crate::robot::Robot;
 use fpr_sim::log::Logger;
 use fpr_sim::scenario::{self, Scenario, Source};
-use fpr_sim::sim::{Controller as SimController, Simulation};
+use fpr_sim::sim::Simulation;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString};
 use std::path::PathBuf;
@@ -114,7 +114,6 @@ fn fly(sim: &mut Simulation, opt: &Options) -> Result<Recording> {
         }
         None => None,
     };
-    let na = two_drone_angles(&sim.model);
     let mut recorded = 0usize;
     while !sim.done() {
         let k = sim.tick as usize;
@@ -145,10 +144,7 @@ fn fly(sim: &mut Simulation, opt: &Options) -> Result<Recording> {
             }
             r.thrust_scale.extend(&sim.actuators.thrust_scale);
             r.status.begin();
-            match &sim.controller {
-                SimController::Cascade(_, c) => record_cascade(&mut r.status, &c.status),
-                SimController::TwoDrone(_, c) => record_two_drone(&mut r.status, &c.status, na),
-            }
+            record_status(&mut r.status, &*sim.controller);
         }
         if let (Some(l), Some((path, every))) = (logger.as_mut(), &opt.log)
             && (sim.tick.is_multiple_of(*every as u64) || sim.done())
@@ -448,10 +444,7 @@ impl Run {
         Ok(Self {
             scenario: sim.scenario.name.clone(),
             robot: sim.model.name.clone(),
-            controller: match sim.controller {
-                SimController::Cascade(..) => "cascade",
-                SimController::TwoDrone(..) => "two_drone",
-            },
+            controller: sim.controller.name(),
             seed: sim.scenario.seed,
             dt: sim.dt,
             every,

@@ -23,12 +23,13 @@
 //! JSON numbers are written as `<integer>e-9` (absolute resolution 1e-9 in SI units).
 //! Logging only reads the simulation: results are bitwise identical with and without it.
 
-use crate::sim::{Controller, Simulation};
+use crate::sim::Simulation;
 use foxglove::Encode;
 use foxglove::messages::{
     Color, CubePrimitive, FrameTransform, FrameTransforms, LinePrimitive, Point3, Pose, Quaternion, SceneEntity,
     SceneUpdate, SpherePrimitive, Timestamp, Vector3,
 };
+use fpr_core::control::{ReferenceSpace, Signal};
 use mcap::records::MessageHeader;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -97,35 +98,16 @@ fn schema_for(names: &[String]) -> String {
 }
 
 fn status_names(sim: &Simulation) -> Vec<String> {
-    let n = sim.model.n_drones();
     let mut v = Vec::new();
     let per = |v: &mut Vec<String>, base: &str, k: usize| {
         for i in 0..k {
             v.push(format!("{base}{}", i + 1));
         }
     };
-    match &sim.controller {
-        Controller::Cascade(..) => {
-            per(&mut v, "thrust_desired_", n);
-            per(&mut v, "thrust_", n);
-            per(&mut v, "alpha_hat_", n);
-            per(&mut v, "qa_desired_", 3 * n);
-            per(&mut v, "sigma_a_", 3 * n);
-            per(&mut v, "moment_", 3 * n);
-        }
-        Controller::TwoDrone(..) => {
-            per(&mut v, "thrust_desired_", 2);
-            per(&mut v, "thrust_", 2);
-            per(&mut v, "alpha_hat_", 2);
-            per(&mut v, "f_x_", 2);
-            v.push("handover".into());
-            v.push("x_G".into());
-            v.push("e_psi".into());
-            per(&mut v, "qa_desired_", 4);
-            per(&mut v, "sigma_a_", 4);
-            per(&mut v, "sigma_x_", 4);
-        }
-    }
+    sim.controller.signals(&mut |sig| match sig {
+        Signal::Scalar(name, _) => v.push(name.into()),
+        Signal::Vector(base, x) => per(&mut v, base, x.len()),
+    });
     for f in ["flag_saturated", "flag_near_singular", "flag_clamped", "flag_invalid"] {
         v.push(f.into());
     }
@@ -372,46 +354,18 @@ impl<W: Write + Seek> Logger<W> {
         self.write_json(3, tk)?;
         // /status
         self.values.clear();
-        match &sim.controller {
-            Controller::Cascade(_, c) => {
-                let st = &c.status;
-                for v in [
-                    &st.thrust_desired,
-                    &st.thrust,
-                    &st.alpha_hat,
-                    &st.qa_desired,
-                    &st.sigma_a,
-                    &st.moment,
-                ] {
-                    self.values.extend_from_slice(v);
-                }
-                let f = st.flags;
-                self.values.extend([
-                    b(f.rotor_saturated),
-                    b(f.near_singular),
-                    b(f.setpoint_clamped || f.vertical_thrust_clamped),
-                    b(f.invalid_input),
-                ]);
-            }
-            Controller::TwoDrone(_, c) => {
-                let st = &c.status;
-                self.values.extend_from_slice(&st.thrust_desired);
-                self.values.extend_from_slice(&st.thrust);
-                self.values.extend_from_slice(&st.alpha_hat);
-                self.values.extend_from_slice(&st.f_x);
-                self.values.extend([st.handover, st.x_g[0], st.e_psi]);
-                self.values.extend_from_slice(&st.qa_desired);
-                self.values.extend_from_slice(&st.sigma_a);
-                self.values.extend_from_slice(&st.sigma_x);
-                let f = st.flags;
-                self.values.extend([
-                    b(f.rotor_saturated),
-                    b(f.near_singular),
-                    b(f.setpoint_clamped || f.vertical_thrust_clamped),
-                    b(f.invalid_input),
-                ]);
-            }
-        }
+        let values = &mut self.values;
+        sim.controller.signals(&mut |sig| match sig {
+            Signal::Scalar(_, x) => values.push(x),
+            Signal::Vector(_, x) => values.extend_from_slice(x),
+        });
+        let f = sim.controller.flags();
+        self.values.extend([
+            b(f.rotor_saturated),
+            b(f.near_singular),
+            b(f.setpoint_clamped || f.vertical_thrust_clamped),
+            b(f.invalid_input),
+        ]);
         self.write_json(4, tk)?;
         // /rotors
         self.values.clear();
@@ -528,9 +482,9 @@ impl<W: Write + Seek> Logger<W> {
         }
         // Reference: platform position (cascade) or the two joints (y, z) in the plane x = 0.
         let rq = &sim.reference.q;
-        let refs: Vec<nalgebra::Vector3<f64>> = match &sim.controller {
-            Controller::Cascade(..) => vec![nalgebra::Vector3::new(rq[0], rq[1], rq[2])],
-            Controller::TwoDrone(..) => vec![
+        let refs: Vec<nalgebra::Vector3<f64>> = match sim.controller.reference_space() {
+            ReferenceSpace::Passive => vec![nalgebra::Vector3::new(rq[0], rq[1], rq[2])],
+            ReferenceSpace::TwoDroneJoints => vec![
                 nalgebra::Vector3::new(0.0, rq[0], rq[1]),
                 nalgebra::Vector3::new(0.0, rq[2], rq[3]),
             ],

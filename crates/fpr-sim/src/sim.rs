@@ -10,11 +10,10 @@ use crate::actuator::Actuators;
 use crate::scenario::{Assembly, Scenario};
 use crate::sensing::{Sensing, Sensor};
 use crate::{Plant, trim};
-use fpr_core::control::cascade::{self, CascadeEstimate, CascadeParams, CascadeSetpoint, CascadeState};
 use fpr_core::control::trajectory::Trajectory;
-use fpr_core::control::two_drone::{self, TwoDroneParams, TwoDroneSetpoint, TwoDroneState};
+use fpr_core::control::{Estimate, ReferenceSpace};
 use fpr_core::parse::{self, TrajectoryFile};
-use fpr_core::two_drone::{AssemblyMode, DronePoses, Geometry, geometric_model};
+use fpr_core::two_drone::{AssemblyMode, DronePoses, Geometry, Q_X, geometric_model};
 use fpr_core::{Data, Model, kinematics};
 use nalgebra::{Matrix3, Vector3};
 use std::f64::consts::PI;
@@ -32,14 +31,9 @@ impl fmt::Display for SetupError {
 
 impl std::error::Error for SetupError {}
 
-/// The controller flying the robot.
-#[derive(Debug, Clone)]
-pub enum Controller {
-    /// Chapter-2 cascade (spherical drones, e.g. `three_drones`).
-    Cascade(Box<CascadeParams>, Box<CascadeState>),
-    /// Two-drone controller (§3.2.5–§3.2.6).
-    TwoDrone(Box<TwoDroneParams>, Box<TwoDroneState>),
-}
+/// The controller flying the robot: any law of `fpr_core::control` behind the common
+/// interface, built by [`fpr_core::parse::controller`] from the robot file.
+pub use fpr_core::control::Controller;
 
 /// Mean and max absolute error per coordinate (T4.6).
 #[derive(Debug, Clone, PartialEq)]
@@ -122,6 +116,13 @@ pub struct Reference {
     pub qdd: Vec<f64>,
 }
 
+impl Reference {
+    /// The reference as the controller reads it (headings and `x_G^d` zero).
+    pub fn view(&self) -> fpr_core::control::Reference<'_> {
+        fpr_core::control::Reference::new(&self.q, &self.qd, &self.qdd)
+    }
+}
+
 /// A closed-loop simulation of one scenario.
 pub struct Simulation {
     /// The scenario.
@@ -131,7 +132,7 @@ pub struct Simulation {
     /// The plant.
     pub plant: Plant,
     /// The controller.
-    pub controller: Controller,
+    pub controller: Box<dyn Controller>,
     /// The sensor.
     pub sensor: Sensor,
     /// The actuators.
@@ -191,13 +192,14 @@ impl Simulation {
         let nq = model.nq();
         let mut traj_buf = vec![[0.0; 6]; traj.coordinates.len()];
         traj.trajectory.eval(0.0, &mut traj_buf);
-        let spherical = cascade::supports(&model) && model.n_spherical() == model.n_drones();
+        let controller = parse::controller(&file, &model, dt, &scenario.robot.name).map_err(|x| e(&x))?;
         let mut q0 = vec![0.0; nq];
         let mut eta0 = vec![0.0; 3 * model.n_spherical()];
         let mut traj_map = Vec::new();
-        let controller;
         let names: Vec<String>;
         let psi_index;
+        // Initial state and error names follow the coordinates the law tracks.
+        let spherical = controller.reference_space() == ReferenceSpace::Passive;
         if spherical {
             // Reference q_p (+ ψ_i = 0): map trajectory coordinates to q_p by name.
             let pnames: Vec<&str> = model
@@ -228,13 +230,11 @@ impl Simulation {
             for (i, &k) in traj_map.iter().enumerate() {
                 q0[model.passive_coordinates[k]] = traj_buf[i][0];
             }
-            let p = parse::cascade_params(&file, &model, dt, &scenario.robot.name).map_err(|x| e(&x))?;
-            controller = Controller::Cascade(Box::new(p), Box::new(CascadeState::new(&model)));
             names = pnames.iter().map(|s| s.to_string()).collect();
             psi_index = 0;
         } else {
             // Two-drone robot: reference q_x = [y1 z1 y2 z2] (+ x_G = 0, ψ = 0).
-            let want = ["y1", "z1", "y2", "z2"];
+            let want = Q_X;
             if traj.coordinates.iter().map(String::as_str).ne(want) {
                 return Err(SetupError(format!(
                     "{}: coordinates = {:?}: a two-drone robot needs q_x = {want:?}",
@@ -258,8 +258,6 @@ impl Simulation {
             let sol = geometric_model(&g, &poses, mode)
                 .map_err(|x| SetupError(format!("{}: first point: {x}", scenario.trajectory.name)))?;
             q0[..9].copy_from_slice(&sol.q);
-            let p = parse::two_drone_params(&file, &model, dt, &scenario.robot.name).map_err(|x| e(&x))?;
-            controller = Controller::TwoDrone(Box::new(p), Box::new(TwoDroneState::new(&model)));
             names = want.iter().map(|s| s.to_string()).collect();
             psi_index = model
                 .coordinate_index("psi")
@@ -391,10 +389,7 @@ impl Simulation {
     }
 
     fn controller_reset(&mut self) -> Result<(), SetupError> {
-        match &mut self.controller {
-            Controller::Cascade(_, s) => s.reset(),
-            Controller::TwoDrone(_, s) => s.reset(),
-        }
+        self.controller.reset();
         self.sensor = match self.scenario.sensing {
             Sensing::Experiment(f) => {
                 let mode = match self.scenario.assembly {
@@ -432,48 +427,16 @@ impl Simulation {
             self.reference.qdd[k] = self.traj_buf[i][2];
         }
         let m = self.sensor.measure_plant(&self.plant);
-        let dt = self.dt;
-        match &mut self.controller {
-            Controller::Cascade(p, s) => {
-                let z = [0.0; 16];
-                let n = self.model.n_drones();
-                cascade::step(
-                    p,
-                    &self.model,
-                    s,
-                    &CascadeSetpoint {
-                        q: &self.reference.q,
-                        qd: &self.reference.qd,
-                        qdd: &self.reference.qdd,
-                        psi: &z[..n],
-                        psi_d: &z[..n],
-                        psi_dd: &z[..n],
-                    },
-                    &CascadeEstimate {
-                        q: &m.q,
-                        qd: &m.qd,
-                        eta: &m.eta,
-                        eta_dot: &m.eta_dot,
-                    },
-                    dt,
-                );
-                for (c, w) in self.commands.iter_mut().zip(s.rotor_speeds()) {
-                    *c = w;
-                }
-            }
-            Controller::TwoDrone(p, s) => {
-                let r = &self.reference;
-                let sp = TwoDroneSetpoint {
-                    q: [r.q[0], r.q[1], r.q[2], r.q[3]],
-                    qd: [r.qd[0], r.qd[1], r.qd[2], r.qd[3]],
-                    qdd: [r.qdd[0], r.qdd[1], r.qdd[2], r.qdd[3]],
-                    ..Default::default()
-                };
-                two_drone::step(p, &self.model, s, &sp, &m.q, &m.qd, dt);
-                for i in 0..2 {
-                    self.commands[i] = s.status.rotors[i].omega;
-                }
-            }
+        let estimate = Estimate {
+            q: &m.q,
+            qd: &m.qd,
+            eta: &m.eta,
+            eta_dot: &m.eta_dot,
+        };
+        self.controller
+            .step(&self.model, &self.reference.view(), &estimate, self.dt);
+        for (c, r) in self.commands.iter_mut().zip(self.controller.rotors()) {
+            *c = r.omega;
         }
     }
 
@@ -481,18 +444,19 @@ impl Simulation {
     fn compute_errors(&mut self) {
         let st = self.plant.state();
         let e = &mut self.errors;
-        match &self.controller {
-            Controller::Cascade(_, s) => {
+        let qa_desired = self.controller.attitude_setpoint();
+        match self.controller.reference_space() {
+            ReferenceSpace::Passive => {
                 let np = self.model.np();
                 for (k, &c) in self.model.passive_coordinates.iter().enumerate() {
                     e[k] = st.q[c] - self.reference.q[k];
                 }
                 for j in 0..st.eta.len() {
-                    let d = st.eta[j] - s.status.qa_desired[j];
+                    let d = st.eta[j] - qa_desired[j];
                     e[np + j] = if j % 3 == 2 { wrap(d) } else { d };
                 }
             }
-            Controller::TwoDrone(_, s) => {
+            ReferenceSpace::TwoDroneJoints => {
                 let _ = kinematics::forward_kinematics(&self.model, &mut self.data, &st.q);
                 for i in 0..2 {
                     let d = &self.model.drones[i];
@@ -508,7 +472,7 @@ impl Simulation {
                         continue;
                     }
                     let v: f64 = (0..self.model.nq()).map(|c| self.model.psi[(row, c)] * st.q[c]).sum();
-                    e[6 + k] = wrap(v - s.status.qa_desired[k]);
+                    e[6 + k] = wrap(v - qa_desired[k]);
                     k += 1;
                 }
             }

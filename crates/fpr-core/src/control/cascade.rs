@@ -21,11 +21,13 @@ use super::pid::{self, PidParams, PidState};
 use super::rotor_command::{RotorCommand, rotor_speeds};
 use super::sliding_mode::{self, SlidingModeParams, SlidingModeState};
 use super::thrust_direction::thrust_direction;
+use super::{Controller, Estimate, Flags, Reference, ReferenceSpace, Signal};
 use crate::data::Data;
 use crate::decoupled;
 use crate::fmath::wrap_angle;
 use crate::linalg::{PinvReport, PseudoInverse, cholesky, cholesky_solve_vec};
 use crate::model::{Attachment, Model};
+use alloc::boxed::Box;
 use alloc::vec;
 use alloc::vec::Vec;
 use nalgebra::{DMatrix, DVector, Vector3};
@@ -166,22 +168,8 @@ pub struct CascadeEstimate<'a> {
     pub eta_dot: &'a [f64],
 }
 
-/// Flags raised during the last tick.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct CascadeFlags {
-    /// An input was non-finite, had the wrong length, or `dt ≤ 0`: the last valid command was held.
-    pub invalid_input: bool,
-    /// The setpoint was outside the workspace and was clamped.
-    pub setpoint_clamped: bool,
-    /// A desired vertical force was below the minimum and was raised.
-    pub vertical_thrust_clamped: bool,
-    /// A rotor limit was active on some drone.
-    pub rotor_saturated: bool,
-    /// `J_p` was ill-conditioned: the SVD path of the pseudo-inverse was used.
-    pub near_singular: bool,
-    /// `M_t` could not be factorised (adaptation skipped this tick).
-    pub model_singular: bool,
-}
+/// Flags raised during the last tick (the flags every law shares).
+pub type CascadeFlags = super::Flags;
 
 /// Internal signals of the last tick, for logging and plotting.
 #[derive(Debug, Clone, PartialEq)]
@@ -307,6 +295,11 @@ impl CascadeState {
     pub fn rotor_speeds(&self) -> impl Iterator<Item = [f64; 4]> + '_ {
         self.status.rotors.iter().map(|r| r.omega)
     }
+}
+
+/// `v`, or `zeros` when `v` is empty.
+fn or_zeros<'a>(v: &'a [f64], zeros: &'a [f64]) -> &'a [f64] {
+    if v.is_empty() { zeros } else { v }
 }
 
 fn finite(x: &[f64]) -> bool {
@@ -489,6 +482,98 @@ pub fn step(
     }
     st.flags = flags;
     flags
+}
+
+/// The chapter-2 cascade behind the common [`Controller`] interface: its parameters
+/// and state, the reference on `q_p` ([`ReferenceSpace::Passive`]) with one heading
+/// `ψ_i^d` per drone (empty = 0).
+#[derive(Debug, Clone)]
+pub struct Cascade {
+    /// Gains and limits.
+    pub params: CascadeParams,
+    /// Integrators, filters, estimates and the status of the last tick.
+    pub state: CascadeState,
+    /// `n` zeros: the headings of a reference that gives none.
+    zeros: Vec<f64>,
+}
+
+impl Cascade {
+    /// The law for `model` with `params` (checked against the model).
+    pub fn new(params: CascadeParams, model: &Model) -> Result<Self, CascadeParamsError> {
+        params.validate(model)?;
+        Ok(Self {
+            params,
+            state: CascadeState::new(model),
+            zeros: vec![0.0; model.n_drones()],
+        })
+    }
+}
+
+impl Controller for Cascade {
+    fn name(&self) -> &'static str {
+        "cascade"
+    }
+
+    fn reference_space(&self) -> ReferenceSpace {
+        ReferenceSpace::Passive
+    }
+
+    fn reset(&mut self) {
+        self.state.reset();
+    }
+
+    fn step(&mut self, model: &Model, r: &Reference<'_>, e: &Estimate<'_>, dt: f64) -> Flags {
+        let z = &self.zeros[..];
+        let sp = CascadeSetpoint {
+            q: r.q,
+            qd: r.qd,
+            qdd: r.qdd,
+            psi: or_zeros(r.psi, z),
+            psi_d: or_zeros(r.psi_d, z),
+            psi_dd: or_zeros(r.psi_dd, z),
+        };
+        let est = CascadeEstimate {
+            q: e.q,
+            qd: e.qd,
+            eta: e.eta,
+            eta_dot: e.eta_dot,
+        };
+        step(&self.params, model, &mut self.state, &sp, &est, dt)
+    }
+
+    fn rotors(&self) -> &[RotorCommand] {
+        &self.state.status.rotors
+    }
+
+    fn attitude_setpoint(&self) -> &[f64] {
+        &self.state.status.qa_desired
+    }
+
+    fn flags(&self) -> Flags {
+        self.state.status.flags
+    }
+
+    fn signals(&self, visit: &mut dyn FnMut(Signal<'_>)) {
+        let st = &self.state.status;
+        for (name, v) in [
+            ("thrust_desired_", &st.thrust_desired),
+            ("thrust_", &st.thrust),
+            ("alpha_hat_", &st.alpha_hat),
+            ("qa_desired_", &st.qa_desired),
+            ("sigma_a_", &st.sigma_a),
+            ("moment_", &st.moment),
+        ] {
+            visit(Signal::Vector(name, v));
+        }
+    }
+
+    fn as_any(&self) -> &dyn core::any::Any {
+        self
+    }
+
+    fn boxed_clone(&self) -> Box<dyn Controller> {
+        Box::new(self.clone())
+    }
 }
 
 /// Whether the chapter-2 cascade applies to `model` (spherical drones, 3-D forces).

@@ -36,11 +36,13 @@ use super::pid::{self, PidState};
 use super::rotor_command::{RotorCommand, rotor_speeds};
 use super::sliding_mode::{self, SlidingModeParams, SlidingModeState};
 use super::thrust_direction::planar_thrust_direction;
+use super::{Controller, Estimate, Flags, Reference, ReferenceSpace, Signal};
 use crate::data::Data;
 use crate::fmath::{abs, asin, wrap_angle};
 use crate::linalg::{PinvReport, PseudoInverse, cholesky, cholesky_solve_vec};
 use crate::model::Model;
 use crate::{decoupled, full_model, kinematics};
+use alloc::boxed::Box;
 use nalgebra::{DMatrix, DVector, Vector3};
 
 /// Why two-drone controller parameters were refused.
@@ -287,20 +289,9 @@ pub struct TwoDroneSetpoint {
     pub psi_dd: f64,
 }
 
-/// Flags raised during the last tick.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct TwoDroneFlags {
-    /// Invalid input (non-finite, wrong length, `dt ≤ 0`, model not evaluable): command held.
-    pub invalid_input: bool,
-    /// Setpoint clamped to the workspace.
-    pub setpoint_clamped: bool,
-    /// A desired vertical force was raised to the minimum.
-    pub vertical_thrust_clamped: bool,
-    /// A rotor limit was active.
-    pub rotor_saturated: bool,
-    /// `J_p` ill-conditioned (arms nearly aligned, `q_2 ≈ kπ`).
-    pub near_singular: bool,
-}
+/// Flags raised during the last tick (the flags every law shares; the two-drone
+/// controller never raises `model_singular`).
+pub type TwoDroneFlags = super::Flags;
 
 /// Internal signals of the last tick.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -439,6 +430,133 @@ impl TwoDroneState {
             f.reset();
         }
         self.started = false;
+    }
+}
+
+/// The two-drone controller behind the common [`Controller`] interface: its
+/// parameters and state, the reference on `q_x`
+/// ([`ReferenceSpace::TwoDroneJoints`]) with the robot heading `ψ^d` (length 1 or
+/// empty = 0) and `x_G^d`. The estimate's `eta`, `eta_dot` are not read (the drone
+/// attitudes are coordinates of `q`).
+#[derive(Debug, Clone)]
+pub struct TwoDrone {
+    /// Gains and limits.
+    pub params: TwoDroneParams,
+    /// Integrators, filters, estimates and the status of the last tick.
+    pub state: TwoDroneState,
+    /// Number of controlled angle rows (the model's attitude rows other than `ψ`).
+    angles: usize,
+}
+
+impl TwoDrone {
+    /// The law for `model` with `params` (checked against the model).
+    pub fn new(params: TwoDroneParams, model: &Model) -> Result<Self, TwoDroneParamsError> {
+        params.validate(model)?;
+        Ok(Self {
+            params,
+            state: TwoDroneState::new(model),
+            angles: model
+                .attitude_names
+                .iter()
+                .filter(|a| a.as_str() != "psi")
+                .count()
+                .min(4),
+        })
+    }
+
+    /// Number of controlled angle rows (entries of [`Controller::attitude_setpoint`]).
+    pub fn angles(&self) -> usize {
+        self.angles
+    }
+}
+
+/// `v` as `[f64; 4]`, if it has 4 entries.
+fn four(v: &[f64]) -> Option<[f64; 4]> {
+    v.try_into().ok()
+}
+
+/// The scalar of a heading entry: empty = 0, one entry, else `None`.
+fn scalar(v: &[f64]) -> Option<f64> {
+    match v {
+        [] => Some(0.0),
+        [x] => Some(*x),
+        _ => None,
+    }
+}
+
+impl Controller for TwoDrone {
+    fn name(&self) -> &'static str {
+        "two_drone"
+    }
+
+    fn reference_space(&self) -> ReferenceSpace {
+        ReferenceSpace::TwoDroneJoints
+    }
+
+    fn reset(&mut self) {
+        self.state.reset();
+    }
+
+    fn step(&mut self, model: &Model, r: &Reference<'_>, e: &Estimate<'_>, dt: f64) -> Flags {
+        let (Some(q), Some(qd), Some(qdd), Some(psi), Some(psi_d), Some(psi_dd)) = (
+            four(r.q),
+            four(r.qd),
+            four(r.qdd),
+            scalar(r.psi),
+            scalar(r.psi_d),
+            scalar(r.psi_dd),
+        ) else {
+            let flags = Flags {
+                invalid_input: true,
+                ..Flags::default()
+            };
+            self.state.status.flags = flags;
+            return flags;
+        };
+        let sp = TwoDroneSetpoint {
+            q,
+            qd,
+            qdd,
+            x_g: r.x_g,
+            psi,
+            psi_d,
+            psi_dd,
+        };
+        step(&self.params, model, &mut self.state, &sp, e.q, e.qd, dt)
+    }
+
+    fn rotors(&self) -> &[RotorCommand] {
+        &self.state.status.rotors
+    }
+
+    fn attitude_setpoint(&self) -> &[f64] {
+        &self.state.status.qa_desired[..self.angles]
+    }
+
+    fn flags(&self) -> Flags {
+        self.state.status.flags
+    }
+
+    fn signals(&self, visit: &mut dyn FnMut(Signal<'_>)) {
+        let st = &self.state.status;
+        visit(Signal::Vector("thrust_desired_", &st.thrust_desired));
+        visit(Signal::Vector("thrust_", &st.thrust));
+        visit(Signal::Vector("alpha_hat_", &st.alpha_hat));
+        visit(Signal::Vector("f_x_", &st.f_x));
+        visit(Signal::Scalar("handover", st.handover));
+        visit(Signal::Scalar("x_G", st.x_g[0]));
+        visit(Signal::Scalar("e_psi", st.e_psi));
+        visit(Signal::Vector("qa_desired_", &st.qa_desired));
+        visit(Signal::Vector("sigma_a_", &st.sigma_a));
+        visit(Signal::Vector("sigma_x_", &st.sigma_x));
+    }
+
+    fn as_any(&self) -> &dyn core::any::Any {
+        self
+    }
+
+    fn boxed_clone(&self) -> Box<dyn Controller> {
+        Box::new(self.clone())
     }
 }
 
