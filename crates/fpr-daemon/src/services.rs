@@ -14,10 +14,13 @@
 //! [`DRIVER_NODE_PREFIX`] so that the daemon can tell when one dies.
 
 use crate::messages::{DaemonStatus, ImuSample, MocapPose, ModeRequest, MotorCommand, Setpoint};
+use iceoryx2::node::NodeCreationFailure;
 use iceoryx2::node::NodeView;
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
+use iceoryx2::port::subscriber::{Subscriber, SubscriberCreateError};
+use iceoryx2::port::{LoanError, SendError};
 use iceoryx2::prelude::*;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
 use std::fmt;
 
 /// A node of this stack.
@@ -47,24 +50,41 @@ pub const DAEMON_NODE: &str = "fpr-daemon";
 /// Samples a subscriber buffers (older ones are overwritten: safe overflow).
 pub const BUFFER: usize = 256;
 
-/// Why a shared-memory operation failed (one variant per operation; the strings are
-/// iceoryx2's own error, in debug form).
+/// Why a shared-memory operation failed (one variant per operation, with iceoryx2's own
+/// error where it has a type).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum IpcError {
     /// A root that is not 1 to 64 ASCII letters, digits, `_` or `-` (the root given).
     BadRoot(String),
-    /// iceoryx2 refused a name or a path (which one, its error).
+    /// iceoryx2 refused a name or a path (which one, its error in debug form).
     Name(&'static str, String),
-    /// The node could not be created (iceoryx2's error).
-    Node(String),
-    /// A publish-subscribe service could not be opened or created (service, error).
-    Service(String, String),
-    /// A publisher could not be created (service, error).
-    Publisher(String, String),
-    /// A subscriber could not be created (service, error).
-    Subscriber(String, String),
-    /// A sample could not be loaned or sent (which step, error).
-    Send(&'static str, String),
+    /// The node could not be created.
+    Node(NodeCreationFailure),
+    /// A publish-subscribe service could not be opened or created.
+    Service {
+        /// The service name.
+        service: String,
+        /// iceoryx2's error.
+        error: PublishSubscribeOpenOrCreateError,
+    },
+    /// A publisher could not be created.
+    Publisher {
+        /// The service name.
+        service: String,
+        /// iceoryx2's error.
+        error: PublisherCreateError,
+    },
+    /// A subscriber could not be created.
+    Subscriber {
+        /// The service name.
+        service: String,
+        /// iceoryx2's error.
+        error: SubscriberCreateError,
+    },
+    /// A sample could not be loaned.
+    Loan(LoanError),
+    /// A sample could not be sent.
+    Send(SendError),
 }
 
 impl fmt::Display for IpcError {
@@ -75,12 +95,31 @@ impl fmt::Display for IpcError {
                 "iceoryx2: root `{r}`: must be 1 to 64 ASCII letters, digits, `_` or `-`"
             ),
             Self::Name(what, e) => write!(f, "iceoryx2: {what}: {e}"),
-            Self::Node(e) => write!(f, "iceoryx2: node: {e}"),
-            Self::Service(n, e) => write!(f, "iceoryx2: service {n}: {e}"),
-            Self::Publisher(n, e) => write!(f, "iceoryx2: publisher {n}: {e}"),
-            Self::Subscriber(n, e) => write!(f, "iceoryx2: subscriber {n}: {e}"),
-            Self::Send(what, e) => write!(f, "iceoryx2: {what}: {e}"),
+            Self::Node(e) => write!(f, "iceoryx2: node: {e:?}"),
+            Self::Service { service, error } => write!(f, "iceoryx2: service {service}: {error:?}"),
+            Self::Publisher { service, error } => write!(f, "iceoryx2: publisher {service}: {error:?}"),
+            Self::Subscriber { service, error } => write!(f, "iceoryx2: subscriber {service}: {error:?}"),
+            Self::Loan(e) => write!(f, "iceoryx2: loan: {e:?}"),
+            Self::Send(e) => write!(f, "iceoryx2: send: {e:?}"),
         }
+    }
+}
+
+impl From<NodeCreationFailure> for IpcError {
+    fn from(e: NodeCreationFailure) -> Self {
+        Self::Node(e)
+    }
+}
+
+impl From<LoanError> for IpcError {
+    fn from(e: LoanError) -> Self {
+        Self::Loan(e)
+    }
+}
+
+impl From<SendError> for IpcError {
+    fn from(e: SendError) -> Self {
+        Self::Send(e)
     }
 }
 
@@ -134,7 +173,7 @@ pub fn node(config: &Config, name: &str) -> Result<Node<ipc::Service>, IpcError>
         // The daemon handles SIGINT/SIGTERM itself (lands first).
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
-        .map_err(|x| IpcError::Node(dbg(x)))
+        .map_err(IpcError::Node)
 }
 
 type Ps<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
@@ -154,7 +193,10 @@ pub fn service<T: fmt::Debug + ZeroCopySend + Copy + 'static>(
         .history_size(0)
         .enable_safe_overflow(true)
         .open_or_create()
-        .map_err(|x| IpcError::Service(name.to_owned(), dbg(x)))
+        .map_err(|error| IpcError::Service {
+            service: name.to_owned(),
+            error,
+        })
 }
 
 /// A publisher on service `name`.
@@ -166,7 +208,10 @@ pub fn publisher<T: fmt::Debug + ZeroCopySend + Copy + 'static>(
         .publisher_builder()
         .max_loaned_samples(4)
         .create()
-        .map_err(|x| IpcError::Publisher(name.to_owned(), dbg(x)))
+        .map_err(|error| IpcError::Publisher {
+            service: name.to_owned(),
+            error,
+        })
 }
 
 /// A subscriber on service `name`.
@@ -178,7 +223,10 @@ pub fn subscriber<T: fmt::Debug + ZeroCopySend + Copy + 'static>(
         .subscriber_builder()
         .buffer_size(BUFFER)
         .create()
-        .map_err(|x| IpcError::Subscriber(name.to_owned(), dbg(x)))
+        .map_err(|error| IpcError::Subscriber {
+            service: name.to_owned(),
+            error,
+        })
 }
 
 /// Publishes a copy of `v` (no heap allocation: the sample is loaned from shared memory).
@@ -186,8 +234,8 @@ pub fn send<T: fmt::Debug + ZeroCopySend + Copy + 'static>(
     p: &Publisher<ipc::Service, T, ()>,
     v: T,
 ) -> Result<(), IpcError> {
-    let s = p.loan_uninit().map_err(|x| IpcError::Send("loan", dbg(x)))?;
-    s.write_payload(v).send().map_err(|x| IpcError::Send("send", dbg(x)))?;
+    let s = p.loan_uninit()?;
+    s.write_payload(v).send()?;
     Ok(())
 }
 

@@ -292,7 +292,7 @@ pub(crate) fn simulate(
     let (sim, rec) = py.detach(move || -> Result<(Simulation, Recording)> {
         let mut sim = Simulation::new(sc).map_err(|e| Error::Scenario {
             message: e.to_string(),
-            file: None,
+            file: e.file().map(str::to_owned),
         })?;
         let rec = fly(&mut sim, &opt)?;
         Ok((sim, rec))

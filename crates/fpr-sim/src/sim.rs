@@ -7,29 +7,191 @@
 //! plant to `t + dt`. Everything is deterministic for a scenario's seed.
 
 use crate::actuator::Actuators;
+use crate::plant::PlantError;
 use crate::scenario::{Assembly, Scenario};
-use crate::sensing::{Sensing, Sensor};
+use crate::sensing::{ExperimentSetupError, Sensing, Sensor};
+use crate::trim::TrimError;
 use crate::{Plant, trim};
 use fpr_core::control::trajectory::Trajectory;
 use fpr_core::control::{Estimate, ReferenceSpace};
-use fpr_core::parse::{self, TrajectoryFile};
-use fpr_core::two_drone::{AssemblyMode, DronePoses, Geometry, Q_X, geometric_model};
+use fpr_core::parse::{self, LoadError, TrajectoryFile};
+use fpr_core::two_drone::{AssemblyMode, DronePoses, Geometry, GeometryError, Q_X, geometric_model};
 use fpr_core::{Data, Model, kinematics};
 use nalgebra::{Matrix3, Vector3};
 use std::f64::consts::PI;
 use std::fmt;
 
-/// Why a simulation could not be set up.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SetupError(pub String);
+/// Why [`Simulation::new`] refused a scenario (one variant per cause, each naming the
+/// file, field and value where there is one).
+#[derive(Debug)]
+pub enum SetupError {
+    /// The robot file (its `[controller]` table included) or the trajectory file: file,
+    /// field, value.
+    Load(LoadError),
+    /// A trajectory coordinate the controller does not track.
+    Coordinate {
+        /// The trajectory file.
+        file: String,
+        /// The coordinate it names.
+        coordinate: String,
+        /// The robot.
+        robot: String,
+        /// The coordinates the controller tracks, in order.
+        expected: Vec<String>,
+    },
+    /// The trajectory gives only some of the controller's coordinates.
+    MissingCoordinates {
+        /// The trajectory file.
+        file: String,
+        /// How many it gives.
+        given: usize,
+        /// The coordinates the controller tracks, in order.
+        expected: Vec<String>,
+    },
+    /// A two-drone robot's trajectory is not over `q_x` ([`Q_X`]).
+    TwoDroneCoordinates {
+        /// The trajectory file.
+        file: String,
+        /// Its coordinates.
+        coordinates: Vec<String>,
+    },
+    /// The robot is not a two-drone robot (no joints `q2`, `q3`, or no coordinate `psi`).
+    NotTwoDrone {
+        /// The robot.
+        robot: String,
+    },
+    /// The first point of the trajectory has no assembly (geometric model).
+    FirstPoint {
+        /// The trajectory file.
+        file: String,
+        /// Why.
+        error: GeometryError,
+    },
+    /// `initial.q_offset` names a coordinate the robot does not have.
+    Offset {
+        /// The scenario.
+        scenario: String,
+        /// The coordinate named.
+        coordinate: String,
+        /// The offset given, m or rad.
+        value: f64,
+        /// The robot.
+        robot: String,
+    },
+    /// Experiment sensing needs a two-drone robot (the estimator reconstructs `q` from
+    /// two drones, §4.1.2).
+    SensingNeedsTwoDrones {
+        /// The scenario.
+        scenario: String,
+        /// The robot.
+        robot: String,
+    },
+    /// No hover trim for the start.
+    Trim(TrimError),
+    /// The plant refused the robot or the initial state.
+    Plant(PlantError),
+    /// The experiment sensing could not be built.
+    Sensing {
+        /// The scenario.
+        scenario: String,
+        /// Why.
+        error: ExperimentSetupError,
+    },
+}
 
 impl fmt::Display for SetupError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
+        match self {
+            Self::Load(e) => e.fmt(f),
+            Self::Coordinate {
+                file,
+                coordinate,
+                robot,
+                expected,
+            } => write!(
+                f,
+                "{file}: coordinate `{coordinate}` is not a passive coordinate of robot {robot} ({})",
+                expected.join(", ")
+            ),
+            Self::MissingCoordinates { file, given, expected } => write!(
+                f,
+                "{file}: the trajectory gives {given} of the {} coordinates q_p = [{}]",
+                expected.len(),
+                expected.join(", ")
+            ),
+            Self::TwoDroneCoordinates { file, coordinates } => write!(
+                f,
+                "{file}: coordinates = {coordinates:?}: a two-drone robot needs q_x = {Q_X:?}"
+            ),
+            Self::NotTwoDrone { robot } => write!(f, "robot {robot}: not a two-drone robot"),
+            Self::FirstPoint { file, error } => write!(f, "{file}: first point: {error}"),
+            Self::Offset {
+                scenario,
+                coordinate,
+                value,
+                robot,
+            } => write!(
+                f,
+                "{scenario}: field `initial.q_offset.{coordinate}` = {value}: robot {robot} has no coordinate `{coordinate}`"
+            ),
+            Self::SensingNeedsTwoDrones { scenario, robot } => write!(
+                f,
+                "{scenario}: field `sensing.mode` = \"experiment\": robot {robot} is not a two-drone robot (the experiment's estimator reconstructs q from two drones, §4.1.2)"
+            ),
+            Self::Trim(e) => e.fmt(f),
+            Self::Plant(e) => e.fmt(f),
+            Self::Sensing { scenario, error } => write!(f, "{scenario}: {error}"),
+        }
     }
 }
 
-impl std::error::Error for SetupError {}
+impl std::error::Error for SetupError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::Load(e) => Some(e),
+            Self::Trim(e) => Some(e),
+            Self::Plant(e) => Some(e),
+            Self::Sensing { error, .. } => Some(error),
+            Self::FirstPoint { error, .. } => Some(error),
+            _ => None,
+        }
+    }
+}
+
+impl SetupError {
+    /// The file the error is about, when it is about one (robot, trajectory or scenario).
+    pub fn file(&self) -> Option<&str> {
+        match self {
+            Self::Load(e) => Some(&e.file),
+            Self::Coordinate { file, .. }
+            | Self::MissingCoordinates { file, .. }
+            | Self::TwoDroneCoordinates { file, .. }
+            | Self::FirstPoint { file, .. } => Some(file),
+            Self::Offset { scenario, .. }
+            | Self::SensingNeedsTwoDrones { scenario, .. }
+            | Self::Sensing { scenario, .. } => Some(scenario),
+            Self::NotTwoDrone { .. } | Self::Trim(_) | Self::Plant(_) => None,
+        }
+    }
+}
+
+impl From<LoadError> for SetupError {
+    fn from(e: LoadError) -> Self {
+        Self::Load(e)
+    }
+}
+
+impl From<TrimError> for SetupError {
+    fn from(e: TrimError) -> Self {
+        Self::Trim(e)
+    }
+}
+
+impl From<PlantError> for SetupError {
+    fn from(e: PlantError) -> Self {
+        Self::Plant(e)
+    }
+}
 
 /// The controller flying the robot: any law of `fpr_core::control` behind the common
 /// interface, built by [`fpr_core::parse::controller`] from the robot file.
@@ -182,17 +344,15 @@ fn wrap(a: f64) -> f64 {
 impl Simulation {
     /// Sets up the simulation of `scenario` (robot, trajectory, initial state, controller).
     pub fn new(scenario: Scenario) -> Result<Self, SetupError> {
-        let e = |x: &dyn fmt::Display| SetupError(x.to_string());
-        let (model, file) = parse::load_str(&scenario.robot.text, &scenario.robot.name).map_err(|x| e(&x))?;
-        let traj: TrajectoryFile =
-            parse::parse_trajectory(&scenario.trajectory.text, &scenario.trajectory.name).map_err(|x| e(&x))?;
+        let (model, file) = parse::load_str(&scenario.robot.text, &scenario.robot.name)?;
+        let traj: TrajectoryFile = parse::parse_trajectory(&scenario.trajectory.text, &scenario.trajectory.name)?;
         let dt = scenario.dt;
         let duration = scenario.duration.unwrap_or(traj.trajectory.span().1);
         let mut data = Data::new(&model);
         let nq = model.nq();
         let mut traj_buf = vec![[0.0; 6]; traj.coordinates.len()];
         traj.trajectory.eval(0.0, &mut traj_buf);
-        let controller = parse::controller(&file, &model, dt, &scenario.robot.name).map_err(|x| e(&x))?;
+        let controller = parse::controller(&file, &model, dt, &scenario.robot.name)?;
         let mut q0 = vec![0.0; nq];
         let mut eta0 = vec![0.0; 3 * model.n_spherical()];
         let mut traj_map = Vec::new();
@@ -208,24 +368,23 @@ impl Simulation {
                 .map(|&c| model.coordinates[c].as_str())
                 .collect();
             for c in &traj.coordinates {
-                let k = pnames.iter().position(|p| p == c).ok_or_else(|| {
-                    SetupError(format!(
-                        "{}: coordinate `{c}` is not a passive coordinate of robot {} ({})",
-                        scenario.trajectory.name,
-                        model.name,
-                        pnames.join(", ")
-                    ))
-                })?;
+                let k = pnames
+                    .iter()
+                    .position(|p| p == c)
+                    .ok_or_else(|| SetupError::Coordinate {
+                        file: scenario.trajectory.name.clone(),
+                        coordinate: c.clone(),
+                        robot: model.name.clone(),
+                        expected: pnames.iter().map(|s| s.to_string()).collect(),
+                    })?;
                 traj_map.push(k);
             }
             if traj_map.len() != pnames.len() {
-                return Err(SetupError(format!(
-                    "{}: the trajectory gives {} of the {} coordinates q_p = [{}]",
-                    scenario.trajectory.name,
-                    traj_map.len(),
-                    pnames.len(),
-                    pnames.join(", ")
-                )));
+                return Err(SetupError::MissingCoordinates {
+                    file: scenario.trajectory.name.clone(),
+                    given: traj_map.len(),
+                    expected: pnames.iter().map(|s| s.to_string()).collect(),
+                });
             }
             for (i, &k) in traj_map.iter().enumerate() {
                 q0[model.passive_coordinates[k]] = traj_buf[i][0];
@@ -236,14 +395,15 @@ impl Simulation {
             // Two-drone robot: reference q_x = [y1 z1 y2 z2] (+ x_G = 0, ψ = 0).
             let want = Q_X;
             if traj.coordinates.iter().map(String::as_str).ne(want) {
-                return Err(SetupError(format!(
-                    "{}: coordinates = {:?}: a two-drone robot needs q_x = {want:?}",
-                    scenario.trajectory.name, traj.coordinates
-                )));
+                return Err(SetupError::TwoDroneCoordinates {
+                    file: scenario.trajectory.name.clone(),
+                    coordinates: traj.coordinates.clone(),
+                });
             }
             traj_map = vec![0, 1, 2, 3];
-            let g = Geometry::from_model(&model)
-                .ok_or_else(|| SetupError(format!("robot {}: not a two-drone robot", model.name)))?;
+            let g = Geometry::from_model(&model).ok_or_else(|| SetupError::NotTwoDrone {
+                robot: model.name.clone(),
+            })?;
             // Drones level (F_1 turned by φ_1 = π, F_2 level), joints at the first point.
             let poses = DronePoses {
                 r1: Vector3::new(0.0, traj_buf[0][0], traj_buf[1][0]),
@@ -255,20 +415,22 @@ impl Simulation {
                 Assembly::Low => AssemblyMode::Positive,
                 Assembly::High => AssemblyMode::Negative,
             };
-            let sol = geometric_model(&g, &poses, mode)
-                .map_err(|x| SetupError(format!("{}: first point: {x}", scenario.trajectory.name)))?;
+            let sol = geometric_model(&g, &poses, mode).map_err(|error| SetupError::FirstPoint {
+                file: scenario.trajectory.name.clone(),
+                error,
+            })?;
             q0[..9].copy_from_slice(&sol.q);
             names = want.iter().map(|s| s.to_string()).collect();
-            psi_index = model
-                .coordinate_index("psi")
-                .ok_or_else(|| SetupError("no coordinate psi".into()))?;
+            psi_index = model.coordinate_index("psi").ok_or_else(|| SetupError::NotTwoDrone {
+                robot: model.name.clone(),
+            })?;
         }
         for (c, v) in &scenario.q_offset {
-            let k = model.coordinate_index(c).ok_or_else(|| {
-                SetupError(format!(
-                    "{}: field `initial.q_offset.{c}` = {v}: robot {} has no coordinate `{c}`",
-                    scenario.name, model.name
-                ))
+            let k = model.coordinate_index(c).ok_or_else(|| SetupError::Offset {
+                scenario: scenario.name.clone(),
+                coordinate: c.clone(),
+                value: *v,
+                robot: model.name.clone(),
             })?;
             q0[k] += v;
         }
@@ -280,7 +442,7 @@ impl Simulation {
                     q_ref[k] -= v;
                 }
             }
-            let h = trim::hover(&model, &q_ref).map_err(|x| e(&x))?;
+            let h = trim::hover(&model, &q_ref)?;
             for (k, v) in h.eta.iter().enumerate() {
                 eta0[k] = v + if k % 3 == 2 {
                     scenario.drone_yaw
@@ -295,7 +457,7 @@ impl Simulation {
             floor: scenario.floor,
             ..Default::default()
         };
-        let plant = Plant::with_options(&model, &q0, &zq, &eta0, &ze, options).map_err(|x| e(&x))?;
+        let plant = Plant::with_options(&model, &q0, &zq, &eta0, &ze, options)?;
         // Error names: reference coordinates, then x_G, ψ (two-drone), drone angles.
         let mut names = names;
         let mut units: Vec<&'static str> = names
@@ -347,10 +509,10 @@ impl Simulation {
             Metrics::new(en, eu)
         });
         if matches!(scenario.sensing, Sensing::Experiment(_)) && spherical {
-            return Err(SetupError(format!(
-                "{}: field `sensing.mode` = \"experiment\": robot {} is not a two-drone robot (the experiment's estimator reconstructs q from two drones, §4.1.2)",
-                scenario.name, model.name
-            )));
+            return Err(SetupError::SensingNeedsTwoDrones {
+                scenario: scenario.name.clone(),
+                robot: model.name.clone(),
+            });
         }
         let mut sim = Self {
             sensor: Sensor::new(scenario.sensing, scenario.seed),
@@ -396,8 +558,12 @@ impl Simulation {
                     Assembly::Low => AssemblyMode::Positive,
                     Assembly::High => AssemblyMode::Negative,
                 };
-                Sensor::experiment(f, self.scenario.seed, &self.model, mode, &self.plant, self.dt)
-                    .map_err(|x| SetupError(format!("{}: {x}", self.scenario.name)))?
+                Sensor::experiment(f, self.scenario.seed, &self.model, mode, &self.plant, self.dt).map_err(|error| {
+                    SetupError::Sensing {
+                        scenario: self.scenario.name.clone(),
+                        error,
+                    }
+                })?
             }
             m => Sensor::new(m, self.scenario.seed),
         };
