@@ -7,39 +7,195 @@
 //! plant to `t + dt`. Everything is deterministic for a scenario's seed.
 
 use crate::actuator::Actuators;
+use crate::plant::PlantError;
 use crate::scenario::{Assembly, Scenario};
-use crate::sensing::{Sensing, Sensor};
+use crate::sensing::{ExperimentSetupError, Sensing, Sensor};
+use crate::trim::TrimError;
 use crate::{Plant, trim};
-use fpr_core::control::cascade::{self, CascadeEstimate, CascadeParams, CascadeSetpoint, CascadeState};
 use fpr_core::control::trajectory::Trajectory;
-use fpr_core::control::two_drone::{self, TwoDroneParams, TwoDroneSetpoint, TwoDroneState};
-use fpr_core::parse::{self, TrajectoryFile};
-use fpr_core::two_drone::{AssemblyMode, DronePoses, Geometry, geometric_model};
+use fpr_core::control::{Estimate, ReferenceSpace};
+use fpr_core::parse::{self, LoadError, TrajectoryFile};
+use fpr_core::two_drone::{AssemblyMode, DronePoses, Geometry, GeometryError, Q_X, geometric_model};
 use fpr_core::{Data, Model, kinematics};
 use nalgebra::{Matrix3, Vector3};
 use std::f64::consts::PI;
 use std::fmt;
 
-/// Why a simulation could not be set up.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SetupError(pub String);
+/// Why [`Simulation::new`] refused a scenario (one variant per cause, each naming the
+/// file, field and value where there is one).
+#[derive(Debug)]
+pub enum SetupError {
+    /// The robot file (its `[controller]` table included) or the trajectory file: file,
+    /// field, value.
+    Load(LoadError),
+    /// A trajectory coordinate the controller does not track.
+    Coordinate {
+        /// The trajectory file.
+        file: String,
+        /// The coordinate it names.
+        coordinate: String,
+        /// The robot.
+        robot: String,
+        /// The coordinates the controller tracks, in order.
+        expected: Vec<String>,
+    },
+    /// The trajectory gives only some of the controller's coordinates.
+    MissingCoordinates {
+        /// The trajectory file.
+        file: String,
+        /// How many it gives.
+        given: usize,
+        /// The coordinates the controller tracks, in order.
+        expected: Vec<String>,
+    },
+    /// A two-drone robot's trajectory is not over `q_x` ([`Q_X`]).
+    TwoDroneCoordinates {
+        /// The trajectory file.
+        file: String,
+        /// Its coordinates.
+        coordinates: Vec<String>,
+    },
+    /// The robot is not a two-drone robot (no joints `q2`, `q3`, or no coordinate `psi`).
+    NotTwoDrone {
+        /// The robot.
+        robot: String,
+    },
+    /// The first point of the trajectory has no assembly (geometric model).
+    FirstPoint {
+        /// The trajectory file.
+        file: String,
+        /// Why.
+        error: GeometryError,
+    },
+    /// `initial.q_offset` names a coordinate the robot does not have.
+    Offset {
+        /// The scenario.
+        scenario: String,
+        /// The coordinate named.
+        coordinate: String,
+        /// The offset given, m or rad.
+        value: f64,
+        /// The robot.
+        robot: String,
+    },
+    /// Experiment sensing needs a two-drone robot (the estimator reconstructs `q` from
+    /// two drones, §4.1.2).
+    SensingNeedsTwoDrones {
+        /// The scenario.
+        scenario: String,
+        /// The robot.
+        robot: String,
+    },
+    /// No hover trim for the start.
+    Trim(TrimError),
+    /// The plant refused the robot or the initial state.
+    Plant(PlantError),
+    /// The experiment sensing could not be built.
+    Sensing {
+        /// The scenario.
+        scenario: String,
+        /// Why.
+        error: ExperimentSetupError,
+    },
+}
 
 impl fmt::Display for SetupError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
+        match self {
+            Self::Load(e) => e.fmt(f),
+            Self::Coordinate {
+                file,
+                coordinate,
+                robot,
+                expected,
+            } => write!(
+                f,
+                "{file}: coordinate `{coordinate}` is not a passive coordinate of robot {robot} ({})",
+                expected.join(", ")
+            ),
+            Self::MissingCoordinates { file, given, expected } => write!(
+                f,
+                "{file}: the trajectory gives {given} of the {} coordinates q_p = [{}]",
+                expected.len(),
+                expected.join(", ")
+            ),
+            Self::TwoDroneCoordinates { file, coordinates } => write!(
+                f,
+                "{file}: coordinates = {coordinates:?}: a two-drone robot needs q_x = {Q_X:?}"
+            ),
+            Self::NotTwoDrone { robot } => write!(f, "robot {robot}: not a two-drone robot"),
+            Self::FirstPoint { file, error } => write!(f, "{file}: first point: {error}"),
+            Self::Offset {
+                scenario,
+                coordinate,
+                value,
+                robot,
+            } => write!(
+                f,
+                "{scenario}: field `initial.q_offset.{coordinate}` = {value}: robot {robot} has no coordinate `{coordinate}`"
+            ),
+            Self::SensingNeedsTwoDrones { scenario, robot } => write!(
+                f,
+                "{scenario}: field `sensing.mode` = \"experiment\": robot {robot} is not a two-drone robot (the experiment's estimator reconstructs q from two drones, §4.1.2)"
+            ),
+            Self::Trim(e) => e.fmt(f),
+            Self::Plant(e) => e.fmt(f),
+            Self::Sensing { scenario, error } => write!(f, "{scenario}: {error}"),
+        }
     }
 }
 
-impl std::error::Error for SetupError {}
-
-/// The controller flying the robot.
-#[derive(Debug, Clone)]
-pub enum Controller {
-    /// Chapter-2 cascade (spherical drones, e.g. `three_drones`).
-    Cascade(Box<CascadeParams>, Box<CascadeState>),
-    /// Two-drone controller (§3.2.5–§3.2.6).
-    TwoDrone(Box<TwoDroneParams>, Box<TwoDroneState>),
+impl std::error::Error for SetupError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::Load(e) => Some(e),
+            Self::Trim(e) => Some(e),
+            Self::Plant(e) => Some(e),
+            Self::Sensing { error, .. } => Some(error),
+            Self::FirstPoint { error, .. } => Some(error),
+            _ => None,
+        }
+    }
 }
+
+impl SetupError {
+    /// The file the error is about, when it is about one (robot, trajectory or scenario).
+    pub fn file(&self) -> Option<&str> {
+        match self {
+            Self::Load(e) => Some(&e.file),
+            Self::Coordinate { file, .. }
+            | Self::MissingCoordinates { file, .. }
+            | Self::TwoDroneCoordinates { file, .. }
+            | Self::FirstPoint { file, .. } => Some(file),
+            Self::Offset { scenario, .. }
+            | Self::SensingNeedsTwoDrones { scenario, .. }
+            | Self::Sensing { scenario, .. } => Some(scenario),
+            Self::NotTwoDrone { .. } | Self::Trim(_) | Self::Plant(_) => None,
+        }
+    }
+}
+
+impl From<LoadError> for SetupError {
+    fn from(e: LoadError) -> Self {
+        Self::Load(e)
+    }
+}
+
+impl From<TrimError> for SetupError {
+    fn from(e: TrimError) -> Self {
+        Self::Trim(e)
+    }
+}
+
+impl From<PlantError> for SetupError {
+    fn from(e: PlantError) -> Self {
+        Self::Plant(e)
+    }
+}
+
+/// The controller flying the robot: any law of `fpr_core::control` behind the common
+/// interface, built by [`fpr_core::parse::controller`] from the robot file.
+pub use fpr_core::control::Controller;
 
 /// Mean and max absolute error per coordinate (T4.6).
 #[derive(Debug, Clone, PartialEq)]
@@ -122,6 +278,13 @@ pub struct Reference {
     pub qdd: Vec<f64>,
 }
 
+impl Reference {
+    /// The reference as the controller reads it (headings and `x_G^d` zero).
+    pub fn view(&self) -> fpr_core::control::Reference<'_> {
+        fpr_core::control::Reference::new(&self.q, &self.qd, &self.qdd)
+    }
+}
+
 /// A closed-loop simulation of one scenario.
 pub struct Simulation {
     /// The scenario.
@@ -131,7 +294,7 @@ pub struct Simulation {
     /// The plant.
     pub plant: Plant,
     /// The controller.
-    pub controller: Controller,
+    pub controller: Box<dyn Controller>,
     /// The sensor.
     pub sensor: Sensor,
     /// The actuators.
@@ -181,23 +344,22 @@ fn wrap(a: f64) -> f64 {
 impl Simulation {
     /// Sets up the simulation of `scenario` (robot, trajectory, initial state, controller).
     pub fn new(scenario: Scenario) -> Result<Self, SetupError> {
-        let e = |x: &dyn fmt::Display| SetupError(x.to_string());
-        let (model, file) = parse::load_str(&scenario.robot.text, &scenario.robot.name).map_err(|x| e(&x))?;
-        let traj: TrajectoryFile =
-            parse::parse_trajectory(&scenario.trajectory.text, &scenario.trajectory.name).map_err(|x| e(&x))?;
+        let (model, file) = parse::load_str(&scenario.robot.text, &scenario.robot.name)?;
+        let traj: TrajectoryFile = parse::parse_trajectory(&scenario.trajectory.text, &scenario.trajectory.name)?;
         let dt = scenario.dt;
         let duration = scenario.duration.unwrap_or(traj.trajectory.span().1);
         let mut data = Data::new(&model);
         let nq = model.nq();
         let mut traj_buf = vec![[0.0; 6]; traj.coordinates.len()];
         traj.trajectory.eval(0.0, &mut traj_buf);
-        let spherical = cascade::supports(&model) && model.n_spherical() == model.n_drones();
+        let controller = parse::controller(&file, &model, dt, &scenario.robot.name)?;
         let mut q0 = vec![0.0; nq];
         let mut eta0 = vec![0.0; 3 * model.n_spherical()];
         let mut traj_map = Vec::new();
-        let controller;
         let names: Vec<String>;
         let psi_index;
+        // Initial state and error names follow the coordinates the law tracks.
+        let spherical = controller.reference_space() == ReferenceSpace::Passive;
         if spherical {
             // Reference q_p (+ ψ_i = 0): map trajectory coordinates to q_p by name.
             let pnames: Vec<&str> = model
@@ -206,44 +368,42 @@ impl Simulation {
                 .map(|&c| model.coordinates[c].as_str())
                 .collect();
             for c in &traj.coordinates {
-                let k = pnames.iter().position(|p| p == c).ok_or_else(|| {
-                    SetupError(format!(
-                        "{}: coordinate `{c}` is not a passive coordinate of robot {} ({})",
-                        scenario.trajectory.name,
-                        model.name,
-                        pnames.join(", ")
-                    ))
-                })?;
+                let k = pnames
+                    .iter()
+                    .position(|p| p == c)
+                    .ok_or_else(|| SetupError::Coordinate {
+                        file: scenario.trajectory.name.clone(),
+                        coordinate: c.clone(),
+                        robot: model.name.clone(),
+                        expected: pnames.iter().map(|s| s.to_string()).collect(),
+                    })?;
                 traj_map.push(k);
             }
             if traj_map.len() != pnames.len() {
-                return Err(SetupError(format!(
-                    "{}: the trajectory gives {} of the {} coordinates q_p = [{}]",
-                    scenario.trajectory.name,
-                    traj_map.len(),
-                    pnames.len(),
-                    pnames.join(", ")
-                )));
+                return Err(SetupError::MissingCoordinates {
+                    file: scenario.trajectory.name.clone(),
+                    given: traj_map.len(),
+                    expected: pnames.iter().map(|s| s.to_string()).collect(),
+                });
             }
             for (i, &k) in traj_map.iter().enumerate() {
                 q0[model.passive_coordinates[k]] = traj_buf[i][0];
             }
-            let p = parse::cascade_params(&file, &model, dt, &scenario.robot.name).map_err(|x| e(&x))?;
-            controller = Controller::Cascade(Box::new(p), Box::new(CascadeState::new(&model)));
             names = pnames.iter().map(|s| s.to_string()).collect();
             psi_index = 0;
         } else {
             // Two-drone robot: reference q_x = [y1 z1 y2 z2] (+ x_G = 0, ψ = 0).
-            let want = ["y1", "z1", "y2", "z2"];
+            let want = Q_X;
             if traj.coordinates.iter().map(String::as_str).ne(want) {
-                return Err(SetupError(format!(
-                    "{}: coordinates = {:?}: a two-drone robot needs q_x = {want:?}",
-                    scenario.trajectory.name, traj.coordinates
-                )));
+                return Err(SetupError::TwoDroneCoordinates {
+                    file: scenario.trajectory.name.clone(),
+                    coordinates: traj.coordinates.clone(),
+                });
             }
             traj_map = vec![0, 1, 2, 3];
-            let g = Geometry::from_model(&model)
-                .ok_or_else(|| SetupError(format!("robot {}: not a two-drone robot", model.name)))?;
+            let g = Geometry::from_model(&model).ok_or_else(|| SetupError::NotTwoDrone {
+                robot: model.name.clone(),
+            })?;
             // Drones level (F_1 turned by φ_1 = π, F_2 level), joints at the first point.
             let poses = DronePoses {
                 r1: Vector3::new(0.0, traj_buf[0][0], traj_buf[1][0]),
@@ -255,22 +415,22 @@ impl Simulation {
                 Assembly::Low => AssemblyMode::Positive,
                 Assembly::High => AssemblyMode::Negative,
             };
-            let sol = geometric_model(&g, &poses, mode)
-                .map_err(|x| SetupError(format!("{}: first point: {x}", scenario.trajectory.name)))?;
+            let sol = geometric_model(&g, &poses, mode).map_err(|error| SetupError::FirstPoint {
+                file: scenario.trajectory.name.clone(),
+                error,
+            })?;
             q0[..9].copy_from_slice(&sol.q);
-            let p = parse::two_drone_params(&file, &model, dt, &scenario.robot.name).map_err(|x| e(&x))?;
-            controller = Controller::TwoDrone(Box::new(p), Box::new(TwoDroneState::new(&model)));
             names = want.iter().map(|s| s.to_string()).collect();
-            psi_index = model
-                .coordinate_index("psi")
-                .ok_or_else(|| SetupError("no coordinate psi".into()))?;
+            psi_index = model.coordinate_index("psi").ok_or_else(|| SetupError::NotTwoDrone {
+                robot: model.name.clone(),
+            })?;
         }
         for (c, v) in &scenario.q_offset {
-            let k = model.coordinate_index(c).ok_or_else(|| {
-                SetupError(format!(
-                    "{}: field `initial.q_offset.{c}` = {v}: robot {} has no coordinate `{c}`",
-                    scenario.name, model.name
-                ))
+            let k = model.coordinate_index(c).ok_or_else(|| SetupError::Offset {
+                scenario: scenario.name.clone(),
+                coordinate: c.clone(),
+                value: *v,
+                robot: model.name.clone(),
             })?;
             q0[k] += v;
         }
@@ -282,7 +442,7 @@ impl Simulation {
                     q_ref[k] -= v;
                 }
             }
-            let h = trim::hover(&model, &q_ref).map_err(|x| e(&x))?;
+            let h = trim::hover(&model, &q_ref)?;
             for (k, v) in h.eta.iter().enumerate() {
                 eta0[k] = v + if k % 3 == 2 {
                     scenario.drone_yaw
@@ -297,7 +457,7 @@ impl Simulation {
             floor: scenario.floor,
             ..Default::default()
         };
-        let plant = Plant::with_options(&model, &q0, &zq, &eta0, &ze, options).map_err(|x| e(&x))?;
+        let plant = Plant::with_options(&model, &q0, &zq, &eta0, &ze, options)?;
         // Error names: reference coordinates, then x_G, ψ (two-drone), drone angles.
         let mut names = names;
         let mut units: Vec<&'static str> = names
@@ -349,10 +509,10 @@ impl Simulation {
             Metrics::new(en, eu)
         });
         if matches!(scenario.sensing, Sensing::Experiment(_)) && spherical {
-            return Err(SetupError(format!(
-                "{}: field `sensing.mode` = \"experiment\": robot {} is not a two-drone robot (the experiment's estimator reconstructs q from two drones, §4.1.2)",
-                scenario.name, model.name
-            )));
+            return Err(SetupError::SensingNeedsTwoDrones {
+                scenario: scenario.name.clone(),
+                robot: model.name.clone(),
+            });
         }
         let mut sim = Self {
             sensor: Sensor::new(scenario.sensing, scenario.seed),
@@ -391,18 +551,19 @@ impl Simulation {
     }
 
     fn controller_reset(&mut self) -> Result<(), SetupError> {
-        match &mut self.controller {
-            Controller::Cascade(_, s) => s.reset(),
-            Controller::TwoDrone(_, s) => s.reset(),
-        }
+        self.controller.reset();
         self.sensor = match self.scenario.sensing {
             Sensing::Experiment(f) => {
                 let mode = match self.scenario.assembly {
                     Assembly::Low => AssemblyMode::Positive,
                     Assembly::High => AssemblyMode::Negative,
                 };
-                Sensor::experiment(f, self.scenario.seed, &self.model, mode, &self.plant, self.dt)
-                    .map_err(|x| SetupError(format!("{}: {x}", self.scenario.name)))?
+                Sensor::experiment(f, self.scenario.seed, &self.model, mode, &self.plant, self.dt).map_err(|error| {
+                    SetupError::Sensing {
+                        scenario: self.scenario.name.clone(),
+                        error,
+                    }
+                })?
             }
             m => Sensor::new(m, self.scenario.seed),
         };
@@ -432,48 +593,16 @@ impl Simulation {
             self.reference.qdd[k] = self.traj_buf[i][2];
         }
         let m = self.sensor.measure_plant(&self.plant);
-        let dt = self.dt;
-        match &mut self.controller {
-            Controller::Cascade(p, s) => {
-                let z = [0.0; 16];
-                let n = self.model.n_drones();
-                cascade::step(
-                    p,
-                    &self.model,
-                    s,
-                    &CascadeSetpoint {
-                        q: &self.reference.q,
-                        qd: &self.reference.qd,
-                        qdd: &self.reference.qdd,
-                        psi: &z[..n],
-                        psi_d: &z[..n],
-                        psi_dd: &z[..n],
-                    },
-                    &CascadeEstimate {
-                        q: &m.q,
-                        qd: &m.qd,
-                        eta: &m.eta,
-                        eta_dot: &m.eta_dot,
-                    },
-                    dt,
-                );
-                for (c, w) in self.commands.iter_mut().zip(s.rotor_speeds()) {
-                    *c = w;
-                }
-            }
-            Controller::TwoDrone(p, s) => {
-                let r = &self.reference;
-                let sp = TwoDroneSetpoint {
-                    q: [r.q[0], r.q[1], r.q[2], r.q[3]],
-                    qd: [r.qd[0], r.qd[1], r.qd[2], r.qd[3]],
-                    qdd: [r.qdd[0], r.qdd[1], r.qdd[2], r.qdd[3]],
-                    ..Default::default()
-                };
-                two_drone::step(p, &self.model, s, &sp, &m.q, &m.qd, dt);
-                for i in 0..2 {
-                    self.commands[i] = s.status.rotors[i].omega;
-                }
-            }
+        let estimate = Estimate {
+            q: &m.q,
+            qd: &m.qd,
+            eta: &m.eta,
+            eta_dot: &m.eta_dot,
+        };
+        self.controller
+            .step(&self.model, &self.reference.view(), &estimate, self.dt);
+        for (c, r) in self.commands.iter_mut().zip(self.controller.rotors()) {
+            *c = r.omega;
         }
     }
 
@@ -481,18 +610,19 @@ impl Simulation {
     fn compute_errors(&mut self) {
         let st = self.plant.state();
         let e = &mut self.errors;
-        match &self.controller {
-            Controller::Cascade(_, s) => {
+        let qa_desired = self.controller.attitude_setpoint();
+        match self.controller.reference_space() {
+            ReferenceSpace::Passive => {
                 let np = self.model.np();
                 for (k, &c) in self.model.passive_coordinates.iter().enumerate() {
                     e[k] = st.q[c] - self.reference.q[k];
                 }
                 for j in 0..st.eta.len() {
-                    let d = st.eta[j] - s.status.qa_desired[j];
+                    let d = st.eta[j] - qa_desired[j];
                     e[np + j] = if j % 3 == 2 { wrap(d) } else { d };
                 }
             }
-            Controller::TwoDrone(_, s) => {
+            ReferenceSpace::TwoDroneJoints => {
                 let _ = kinematics::forward_kinematics(&self.model, &mut self.data, &st.q);
                 for i in 0..2 {
                     let d = &self.model.drones[i];
@@ -508,7 +638,7 @@ impl Simulation {
                         continue;
                     }
                     let v: f64 = (0..self.model.nq()).map(|c| self.model.psi[(row, c)] * st.q[c]).sum();
-                    e[6 + k] = wrap(v - s.status.qa_desired[k]);
+                    e[6 + k] = wrap(v - qa_desired[k]);
                     k += 1;
                 }
             }
