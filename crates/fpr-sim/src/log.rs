@@ -10,8 +10,10 @@
 //!   frame (`<drone>_rotors`) and the reference frame `reference` (platform or
 //!   joint ①), for the 3D panel;
 //! * `/scene` — `foxglove.SceneUpdate`: the robot drawn in `world` for the 3D panel —
-//!   the mechanism as segments between the origins of successive built bodies, each
-//!   drone's arms and rotors, the reference point(s) (green) and the floor;
+//!   the segments of [`fpr_core::geometry::robot_geometry`] (the ones the URDF export
+//!   draws): every body from its joint to its children's joints and to every drone
+//!   attachment point (spherical joint, a rigid drone's centre of mass and rotor frame),
+//!   each drone's rotor arms and rotors, the reference point(s) (green) and the floor;
 //! * JSON channels (JSON schema) for the Plot panel, one named number per field:
 //!   `/reference` (setpoint), `/measurement` (what the controller saw), `/truth` (the
 //!   plant's state), `/error` (true tracking errors, T4.6 names), `/status`
@@ -74,8 +76,8 @@ pub struct Logger<W: Write + Seek> {
     tf_seq: u32,
     scene: u16,
     scene_seq: u32,
-    /// Mechanism segments to draw: (body, nearest built ancestor).
-    segments: Vec<(usize, usize)>,
+    /// What the scene draws, in body and rotor frames (one source with the URDF export).
+    geometry: fpr_core::geometry::Geometry,
     json: Vec<JsonChannel>,
     buf: Vec<u8>,
     text: String,
@@ -217,28 +219,14 @@ impl<W: Write + Seek> Logger<W> {
             .filter(|&k| sim.plant.body_pose(k).is_some())
             .map(|k| (k, sim.model.bodies[k].name.clone()))
             .collect();
-        let built = |k: usize| sim.plant.body_pose(k).is_some();
-        let mut segments = Vec::new();
-        for k in 0..sim.model.bodies.len() {
-            if !built(k) {
-                continue;
-            }
-            let mut a = sim.model.bodies[k].parent;
-            while let Some(j) = a {
-                if built(j) {
-                    segments.push((k, j));
-                    break;
-                }
-                a = sim.model.bodies[j].parent;
-            }
-        }
+        let geometry = fpr_core::geometry::robot_geometry(&sim.model);
         Ok(Self {
             writer,
             tf,
             tf_seq: 0,
             scene,
             scene_seq: 0,
-            segments,
+            geometry,
             json,
             buf: Vec::with_capacity(4096),
             text: String::with_capacity(4096),
@@ -429,12 +417,25 @@ impl<W: Write + Seek> Logger<W> {
                 }),
             })
         };
-        let origin = |k: usize| sim.plant.body_pose(k).map(|p| p.translation.vector);
-        let mut mechanism = Vec::with_capacity(2 * self.segments.len());
-        for &(k, j) in &self.segments {
-            if let (Some(a), Some(b)) = (origin(k), origin(j)) {
-                mechanism.push(pt(&a));
-                mechanism.push(pt(&b));
+        use fpr_core::geometry::{GeometryFrame, SegmentKind};
+        // World pose of the frame a primitive is fixed in (`None`: a body of the virtual
+        // chain, which the plant does not build and which has no drawn segment).
+        let frame_pose = |f: GeometryFrame| match f {
+            GeometryFrame::Body(k) => sim.plant.body_pose(k),
+            GeometryFrame::Rotors(i) => Some(sim.plant.rotor_frame(i)),
+        };
+        let world =
+            |pose: &nalgebra::Isometry3<f64>, v: &nalgebra::Vector3<f64>| (pose * nalgebra::Point3::from(*v)).coords;
+        let mut mechanism = Vec::with_capacity(2 * self.geometry.segments.len());
+        for sg in self
+            .geometry
+            .segments
+            .iter()
+            .filter(|s| s.kind != SegmentKind::RotorArm)
+        {
+            if let Some(pose) = frame_pose(sg.frame) {
+                mechanism.push(pt(&world(&pose, &sg.from)));
+                mechanism.push(pt(&world(&pose, &sg.to)));
             }
         }
         let mut lines = vec![LinePrimitive {
@@ -452,12 +453,15 @@ impl<W: Write + Seek> Logger<W> {
         for (i, d) in sim.model.drones.iter().enumerate() {
             let (r, g, b) = palette[i % palette.len()];
             let f = sim.plant.rotor_frame(i);
-            let c = f.translation.vector;
             let mut arms = Vec::with_capacity(8);
+            for sg in self.geometry.segments.iter() {
+                if sg.kind == SegmentKind::RotorArm && sg.frame == GeometryFrame::Rotors(i) {
+                    arms.push(pt(&world(&f, &sg.from)));
+                    arms.push(pt(&world(&f, &sg.to)));
+                }
+            }
             for p in &d.rotors.positions {
-                let w = (f * nalgebra::Point3::from(*p)).coords;
-                arms.push(pt(&c));
-                arms.push(pt(&w));
+                let w = world(&f, p);
                 let size = 0.4 * p.norm();
                 spheres.push(SpherePrimitive {
                     pose: pose(&w),
