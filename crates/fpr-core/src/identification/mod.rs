@@ -14,7 +14,15 @@
 //! * [`consistent`]: least squares under the physical-consistency LMI of every body
 //!   (ADMM; the clarabel SDP of the issue is still to come);
 //! * [`decimation`]: zero-phase low-pass filtering and decimation of every column;
-//! * [`rng`]: a seeded generator (no `std` randomness).
+//! * [`rng`]: a seeded generator (no `std` randomness);
+//! * [`ahrs`]: the attitude filter of annex B.1 (Mahony's complementary filter with gyro
+//!   bias estimation, gyro + accelerometer, optional magnetometer);
+//! * [`flight_data`]: the two data sources of §4.2.2 turned into identification samples —
+//!   motion capture (zero-phase Butterworth + central differences, twice) and IMU
+//!   (specific force, bias-corrected gyro from the AHRS, filtered derivative of `ω`),
+//!   for one drone ([`drone::DroneSample`]) or the whole robot (`x, ẋ, ẍ`), with the
+//!   same filter on the rotor inputs, and the block-wise parallel decimation of a
+//!   stacked system ([`flight_data::decimate_system`]).
 //!
 //! Typical use (the data pipeline builds the samples from logs):
 //! * one drone: [`drone::sample_from_mocap`] (or IMU samples) → [`drone::drone_system`]
@@ -46,11 +54,13 @@
 //! * The thesis's §4.2.4 says `j = 1, …, 11`: with `n_t = 12` (11 unknowns + the
 //!   mass column) — consistent with E4.14, where `n_t` counts the known column too.
 
+pub mod ahrs;
 pub mod base;
 pub mod consistent;
 pub mod decimation;
 pub mod drone;
 pub mod estimation;
+pub mod flight_data;
 pub mod rigid_body;
 pub mod rng;
 pub mod robot;
