@@ -789,3 +789,75 @@ fn block_decimation_does_not_mix_directions() {
     bad.blocks[3] = 1;
     assert_eq!(decimate_system(&bad, &filt, 10).unwrap_err(), FlightDataError::Blocks);
 }
+
+#[test]
+fn windowed_tls_follows_a_linear_kt_drift() {
+    use fpr_core::identification::estimation::Method;
+    use fpr_core::identification::windowed::{WindowError, windowed};
+    let rotors = prototype_rotors();
+    let (m, kd) = (1.6758, rotors.params.k_d);
+    let k0 = rotors.params.k_t;
+    let c = Vector3::new(0.004, -0.006, -0.05);
+    let ig = Matrix3::new(0.030, 2e-4, -3e-4, 2e-4, 0.028, 1e-4, -3e-4, 1e-4, 0.050);
+    let kt = |t: f64| k0 * (1.0 - 0.08 * t / 600.0); // −8 % over a 10 min flight (ours)
+    let mut rng = SplitMix64::new(4);
+    let dt = 0.01;
+    let n = 60_000;
+    let times: Vec<f64> = (0..n).map(|i| i as f64 * dt).collect();
+    let hover = m * G / (4.0 * k0);
+    // Independent samples by Newton–Euler at G (as the estimator tests), with the
+    // drifting k_t, plus measurement noise.
+    let samples: Vec<_> = times
+        .iter()
+        .map(|&t| {
+            let omega_sq = [0; 4].map(|_: i32| hover * (1.0 + 0.3 * rng.symmetric(1.0)));
+            let w = rng.vector3(2.0);
+            let mut f = Vector3::zeros();
+            let mut mo = Vector3::zeros();
+            for j in 0..4 {
+                let fj = Vector3::new(0.0, 0.0, kt(t) * omega_sq[j]);
+                f += fj;
+                mo += rotors.positions[j].cross(&fj)
+                    - Vector3::new(0.0, 0.0, kd * rotors.params.spin[j] as f64 * omega_sq[j]);
+            }
+            let dw = ig.try_inverse().unwrap() * (mo - c.cross(&f) - w.cross(&(ig * w)));
+            let a_o = f / m - dw.cross(&c) - w.cross(&w.cross(&c));
+            fpr_core::identification::drone::DroneSample {
+                specific_force: a_o + noise3(&mut rng, 0.05),
+                omega: w + noise3(&mut rng, 0.01),
+                omega_dot: dw + noise3(&mut rng, 0.2),
+                omega_sq,
+            }
+        })
+        .collect();
+    let est = windowed(&rotors, m, &times, &samples, 30.0, 30.0, None, Method::Tls).unwrap();
+    assert_eq!(est.len(), 20);
+    let mut worst = 0.0f64;
+    for w in &est {
+        let rel = w.estimate.x[0] / kt(w.t_mid) - 1.0;
+        worst = worst.max(rel.abs());
+    }
+    let drop = est[0].estimate.x[0] / est[est.len() - 1].estimate.x[0] - 1.0;
+    println!(
+        "windowed k_t: worst relative error {:.3} % over {} windows; first/last − 1 = {:.2} % (truth {:.2} %)",
+        100.0 * worst,
+        est.len(),
+        100.0 * drop,
+        100.0 * (kt(15.0) / kt(585.0) - 1.0)
+    );
+    assert!(worst < 0.01);
+    // One window over the whole log cannot follow the drift: its error at the ends is ~4 %.
+    let one = windowed(&rotors, m, &times, &samples, 599.0, 600.0, None, Method::Tls).unwrap();
+    assert!((one[0].estimate.x[0] / kt(15.0) - 1.0).abs() > 0.03);
+    assert_eq!(
+        windowed(&rotors, m, &times, &samples, 0.0, 30.0, None, Method::Tls).unwrap_err(),
+        WindowError::Params {
+            field: "window",
+            value: 0.0
+        }
+    );
+    assert_eq!(
+        windowed(&rotors, m, &times[..10], &samples[..10], 30.0, 30.0, None, Method::Tls).unwrap_err(),
+        WindowError::TooShort
+    );
+}

@@ -22,7 +22,8 @@
 //!   (specific force, bias-corrected gyro from the AHRS, filtered derivative of `ω`),
 //!   for one drone ([`drone::DroneSample`]) or the whole robot (`x, ẋ, ẍ`), with the
 //!   same filter on the rotor inputs, and the block-wise parallel decimation of a
-//!   stacked system ([`flight_data::decimate_system`]).
+//!   stacked system ([`flight_data::decimate_system`]);
+//! * [`windowed`]: one drone identified on sliding windows (the battery's `k_t` drift).
 //!
 //! Typical use (the data pipeline builds the samples from logs):
 //! * one drone: [`drone::sample_from_mocap`] (or IMU samples) → [`drone::drone_system`]
@@ -64,3 +65,4 @@ pub mod flight_data;
 pub mod rigid_body;
 pub mod rng;
 pub mod robot;
+pub mod windowed;
