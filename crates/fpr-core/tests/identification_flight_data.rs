@@ -208,6 +208,12 @@ fn ahrs_update_does_not_allocate_and_refuses_bad_params() {
         }
     });
     assert_eq!(n, 0);
+    // Cost per update (printed, not asserted).
+    let t0 = std::time::Instant::now();
+    for _ in 0..100_000 {
+        std::hint::black_box(f.update(std::hint::black_box(&g), &a, Some(&m), 1e-3));
+    }
+    println!("AHRS update: {:.0} ns", t0.elapsed().as_nanos() as f64 / 1e5);
     // NaN gyro: step skipped, state unchanged.
     let before = f;
     assert!(
@@ -549,7 +555,16 @@ fn synthetic_flight_identified_from_mocap_and_imu() {
     );
     // The bias as measured at rest before take-off: the mean of 2 s of gyro readings.
     let rest: Vector3<f64> = (0..2000).map(|_| bias + noise3(&mut rng, 0.005)).sum::<Vector3<f64>>() / 2000.0;
+    let t0 = std::time::Instant::now();
     let imu_out = drone_from_imu(&imu, &fl.rotor, &ahrs, Some(rest), &DerivativeParams::imu()).unwrap();
+    let t_imu = t0.elapsed();
+    let t0 = std::time::Instant::now();
+    let _ = drone_from_mocap(&poses, &rot_m, &DerivativeParams::mocap()).unwrap();
+    println!(
+        "pipeline cost (printed, not asserted): IMU route 60 s at 1 kHz {:.1} ms, mocap route 60 s at 250 Hz {:.1} ms",
+        t_imu.as_secs_f64() * 1e3,
+        t0.elapsed().as_secs_f64() * 1e3
+    );
     for (name, out, cutoff, factor) in [
         ("mocap", &mocap, 4.0, 10),
         ("imu", &imu_out, 4.0, 40),

@@ -26,12 +26,15 @@
 //! * [`windowed`]: one drone identified on sliding windows (the battery's `k_t` drift).
 //!
 //! Typical use (the data pipeline builds the samples from logs):
-//! * one drone: [`drone::sample_from_mocap`] (or IMU samples) → [`drone::drone_system`]
-//!   (`A = [−D_k D]`, `b = −m_d d_m`, E4.10) → [`decimation::decimate`] every column →
+//! * one drone: [`flight_data::drone_from_mocap`] or [`flight_data::drone_from_imu`]
+//!   (time-stamped rows → [`drone::DroneSample`]s) → [`drone::drone_system`]
+//!   (`A = [−D_k D]`, `b = −m_d d_m`, E4.10) → [`flight_data::decimate_system`] (every
+//!   column, block by block) →
 //!   [`estimation::essential_parameters`], [`estimation::tls`] or [`estimation::wtls`]
 //!   with the direction blocks;
 //! * whole robot: [`robot::RobotRegressor::stack_random`] → [`base::base_parameters`]
-//!   (report: [`base::BaseParameters::report`]); per log,
+//!   (report: [`base::BaseParameters::report`]); per log, [`flight_data::robot_from_mocap`]
+//!   (`x` rows → `x, ẋ, ẍ`, filtered `Ω`) →
 //!   [`robot::RobotRegressor::stack_observations`] (`[W  −W_k]`), keep the base columns,
 //!   fix the known scale with [`estimation::split_known`] (e.g. the total mass, the base
 //!   parameter led by the first massive body's `M`), then the estimators.
@@ -52,6 +55,10 @@
 //!   smallest structurally non-zero singular value and the block's rank.
 //! * §4.2.4 removes "the parameter with the largest standard deviation": we remove the
 //!   largest *relative* one (E4.23), consistent with the stopping criterion.
+//! * §4.2.1 says the IMU measures `ᵈξ̈ + R_d⁻¹ ᵒg`; with `ᵒg = [0 0 −g]` the specific
+//!   force is `ᵈξ̈ − R_d⁻¹ ᵒg` (as §4.2.2 and E2.6 of annex B.2 write it). §4.2.2 item 1
+//!   calls the angular acceleration `ᵒω̂`, obtained from `ᵒω`: it is `ᵈω̇` from `ᵈω`
+//!   (body frame, E4.2–E4.3). Annex B.1's misprints: see [`ahrs`].
 //! * The thesis's §4.2.4 says `j = 1, …, 11`: with `n_t = 12` (11 unknowns + the
 //!   mass column) — consistent with E4.14, where `n_t` counts the known column too.
 
