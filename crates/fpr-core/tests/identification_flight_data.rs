@@ -565,10 +565,14 @@ fn synthetic_flight_identified_from_mocap_and_imu() {
         t_imu.as_secs_f64() * 1e3,
         t0.elapsed().as_secs_f64() * 1e3
     );
+    // Decimation: 4 Hz zero-phase low-pass, decimated to 10 Hz (Nyquist 5 Hz, just above
+    // the cut-off) so the kept rows are nearly uncorrelated — TLS's σ (E4.19–E4.22)
+    // assumes independent rows; at 25 Hz (rows correlated over ~3 samples) the IMU
+    // route's deviations reached 7 σ on some seeds.
     for (name, out, cutoff, factor) in [
-        ("mocap", &mocap, 4.0, 10),
-        ("imu", &imu_out, 4.0, 40),
-        ("imu+ahrs bias", &imu_ahrs, 4.0, 40),
+        ("mocap", &mocap, 4.0, 25),
+        ("imu", &imu_out, 4.0, 100),
+        ("imu+ahrs bias", &imu_ahrs, 4.0, 100),
     ] {
         let sys = drone_system(&rotors, m, &out.samples).unwrap();
         let filt = Butterworth::new(4, cutoff, out.dt).unwrap();

@@ -763,7 +763,11 @@ pub fn robot_from_mocap(
 /// contiguous blocks (block `i` = rows `iN .. (i+1)N`, one time series per block, as
 /// [`super::drone::drone_system`] and the robot stacking build them): every column of
 /// `[A b]` is filtered by `filter` (zero phase) and decimated by `factor` within each
-/// block. `filter` must be designed for the samples' `dt`. Allocates.
+/// block. `filter` must be designed for the samples' `dt`. Choose `factor` so that the
+/// decimated Nyquist frequency `1/(2·factor·dt)` is just above the filter's cut-off: the
+/// kept rows are then nearly uncorrelated, as the standard deviations of TLS (E4.19–E4.22)
+/// assume (measured: with rows 2.5× more frequent, the IMU route's errors reached 7 σ on
+/// some seeds; at 4 Hz → 10 Hz, within 1.7 σ on 8 of 9 seeds, 4.6 σ on one). Allocates.
 pub fn decimate_system(
     sys: &LinearSystem,
     filter: &Butterworth,
