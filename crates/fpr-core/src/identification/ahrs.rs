@@ -46,11 +46,18 @@
 //!   `R_z R_y R_x`; irrelevant here (no angle integration).
 //!
 //! # Parameters ([`AhrsParams::default`]; the thesis gives none — the vendor's are unknown)
-//! Ours: `k_P = 1 rad/s`, `k_I = 0.1 rad/s²` (Mahony 2008's simulations use `k_P = 1`,
-//! `k_I = 0.3`; ours gives damping `k_P/(2√k_I) ≈ 1.6`, no overshoot, bias time constant
-//! ≈ `k_P/k_I = 10 s`), `k_a = 1`, `k_b = 1` (relative weights, gravity and field), an
-//! accelerometer gate: no accelerometer correction when `|‖a_m‖ − g| > 0.2 g` (ours:
-//! then the reading is far from gravity, the approximation of B.1 is worst).
+//! Ours: `k_P = 1 rad/s`, `k_I = 0.1 rad/s²` (damping `k_P/(2√k_I) ≈ 1.6`, no
+//! overshoot; the slow pole `≈ k_I/k_P` gives the bias a time constant of ≈ 10 s),
+//! `k_a = 1`, `k_b = 1` (relative weights, gravity and field), an accelerometer gate: no
+//! accelerometer correction when `|‖a_m‖ − g| > 0.2 g` (ours: the reading is then far
+//! from gravity, B.1's approximation at its worst; the gate does not see horizontal
+//! accelerations, which change `‖a_m‖` only at second order).
+//!
+//! Accuracy (what the tests check): in the linearised loop the tilt error is the
+//! accelerometer's direction error `ε` (the angle between the specific force and the
+//! true vertical, `≈ ‖a_h‖/g`) through `k_P s / (s² + k_P s + k_I)`, plus the gyro noise
+//! through `s / (s² + k_P s + k_I)`; hence `|δ| ≤ ‖h‖₁ max ε + noise`, `‖h‖₁ ≈ 1.67` for
+//! the defaults (1 with `k_I = 0`).
 //!
 //! No allocation, no panic in [`Ahrs::update`].
 
