@@ -11,7 +11,7 @@ use fpr_core::identification::drone::{DRONE_PARAMETERS, drone_system};
 use fpr_core::identification::estimation::{tls, wtls};
 use fpr_core::identification::flight_data::{
     DerivativeParams, FlightDataError, ImuReading, MocapPose, decimate_system, derivatives_twice, drone_from_imu,
-    drone_from_mocap, robot_from_mocap,
+    drone_from_mocap, imu_to_origin, robot_from_mocap,
 };
 use fpr_core::identification::rng::SplitMix64;
 use fpr_core::rotation::{zyx, zyx_angles};
@@ -879,4 +879,33 @@ fn windowed_tls_follows_a_linear_kt_drift() {
         windowed(&rotors, m, &times[..10], &samples[..10], 30.0, 30.0, None, Method::Tls).unwrap_err(),
         WindowError::TooShort
     );
+}
+
+#[test]
+fn imu_lever_arm_moves_the_specific_force_to_the_origin() {
+    // The accelerometer at r from O_d: its specific force from the second derivative of
+    // its own position (finite differences of the analytic trajectory), independent of
+    // the rigid-body formula; moved back to O_d it must equal O_d's.
+    let traj = Traj { pos_amp: 0.5 };
+    let r = Vector3::new(0.03, -0.02, 0.05);
+    let p_imu = |t: f64| traj.pos(t) + traj.rot(t) * r;
+    let mut worst: f64 = 0.0;
+    for k in 0..200 {
+        let t = 0.37 * k as f64;
+        let h = 1e-3;
+        let acc = (p_imu(t + h) - p_imu(t) * 2.0 + p_imu(t - h)) / (h * h);
+        let mut s = [fpr_core::identification::drone::DroneSample {
+            specific_force: traj.rot(t).transpose() * (acc - gvec()),
+            omega: traj.omega(t),
+            omega_dot: traj.omega_dot(t),
+            omega_sq: [0.0; 4],
+        }];
+        let before = (s[0].specific_force - traj.specific_force(t)).norm();
+        imu_to_origin(&mut s, &r);
+        let after = (s[0].specific_force - traj.specific_force(t)).norm();
+        assert!(k == 0 || before > 10.0 * after.max(1e-6) || before < 1e-3);
+        worst = worst.max(after);
+    }
+    println!("IMU lever arm: worst residual {worst:.2e} m/s²");
+    assert!(worst < 1e-4);
 }

@@ -27,7 +27,8 @@
 //! accelerometer reads directly; we use it as read rather than splitting it into an
 //! acceleration and the AHRS's gravity projection (that would add the AHRS's error). The
 //! AHRS contributes the bias correction of `ω` and the attitude (returned, e.g. for the
-//! cross-checks of T4.4 and for logs without motion capture).
+//! cross-checks of T4.4 and for logs without motion capture). An accelerometer away
+//! from `O_d` is moved to it by [`imu_to_origin`].
 //!
 //! # Inputs (rotor speeds)
 //! The squared rotor speeds `Ω = ω_j²` pass through the same filter as the outputs they
@@ -664,6 +665,18 @@ pub fn drone_from_imu(
         angles: angles[first..first + count].to_vec(),
         gyro_bias: bias,
     })
+}
+
+/// Moves the specific force of IMU samples from the accelerometer's point to `O_d`:
+/// `f_O = f_I − ω̇ × r − ω × (ω × r)`, with `r` the position of the accelerometer
+/// relative to `O_d` in `F_d` (m) — rigid body, `ω`, `ω̇` are the same at every point.
+/// §4.2.5 attributes the gap between the MOCAP and IMU results (T4.1 vs T4.2) to the
+/// different origins of the two frames; with this the IMU samples refer to `O_d`, the
+/// origin of the motion-capture frame. No allocation.
+pub fn imu_to_origin(samples: &mut [DroneSample], r: &Vector3<f64>) {
+    for s in samples {
+        s.specific_force -= s.omega_dot.cross(r) + s.omega.cross(&s.omega.cross(r));
+    }
 }
 
 /// Motion-capture route for the whole robot: `times` (N, uniform), `x` row-major
