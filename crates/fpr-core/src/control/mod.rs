@@ -24,6 +24,8 @@ use core::any::Any;
 pub mod adaptive;
 pub mod butterworth;
 pub mod cascade;
+pub mod crossing;
+pub mod crossing_trajectory;
 pub mod pid;
 pub mod rotor_command;
 pub mod sliding_mode;

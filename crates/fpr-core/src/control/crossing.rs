@@ -1,0 +1,752 @@
+//! Flying through a singularity of `J_p` (thesis chapter 5, §5.1–§5.2; annexes C, D):
+//! the mathematical core of the crossing controller, for any robot file.
+//!
+//! ## Why a criterion (E5.1–E5.5, re-derived)
+//! The passive architecture obeys `M_t q̈_p + c_t = J_pᵀ f_J` (E5.1, `f_J = R_r f_z`,
+//! `J_p` of size `n_f × n_p`, `n_f = n·(force axes) ≥ n_p`). If `J_p` loses rank there
+//! is `q̇_{p,s} ≠ 0` with `J_p q̇_{p,s} = 0` (the drones' points `O_i` stay still while
+//! the mechanism moves). Then `q̇_{p,s}ᵀ J_pᵀ f = (J_p q̇_{p,s})ᵀ f = 0` for *every* force
+//! `f` (E5.4): the drones cannot produce any generalized force along `q̇_{p,s}`, so E5.1
+//! has a solution only if `q̇_{p,s}ᵀ (M_t q̈_p + c_t) = 0` (E5.5). It is also sufficient:
+//! `Im(J_pᵀ) = ker(J_p)^⊥`. [`CrossingWorkspace::criterion`] evaluates E5.5 with the
+//! unit kernel vector of the SVD (mixed units: N for lengths, N·m for angles of `q_p`).
+//!
+//! ## Projection of the tracking law (§5.2.1, E5.9–E5.13)
+//! With the SVD `J_p = U S Vᵀ` (thin: `U` `n_f × n_p`, `S`, `V` `n_p × n_p`),
+//! E5.8 `J_pᵀ ν_J = ν` becomes `S Uᵀ ν_J = Vᵀ ν` (E5.10). The blended solution is
+//! `ν_J = U (Sᵀ)⁺ Q Vᵀ ν = Σ_j u_j (Q_j / s_j) (v_jᵀ ν)` ([`CrossingWorkspace::project`]).
+//! **Misprint:** E5.13 prints `U Sᵀ Q Vᵀ ν`; `Sᵀ` (`n_p × n_f`) does not even fit
+//! between `U` (`n_f × n_f`) and `Q` (`n_p × n_p`) unless `n_f = n_p`, and without the
+//! inverse it is not a solution of E5.8: it must be `(Sᵀ)⁺` (`1/s_j` on the diagonal),
+//! with `Q_j/s_j := 0` when `Q_j = 0`. `Q_j = Q_s(σ_s(s_j/s_1))`: far from the singularity
+//! `Q = I` and `ν_J = (J_pᵀ)⁺ ν` exactly; at it the kernel direction is dropped and
+//! `J_pᵀ ν_J` is the orthogonal projection of `ν` onto `Im(J_pᵀ)`. The thesis blends
+//! only the last singular value (rank loss 1, its footnote 2); we give every singular
+//! value its own factor (ours), which is the same whenever a single one is small and
+//! keeps `ν_J` bounded by `‖ν‖/(ε s_1)` for any rank loss.
+//! `σ_s` (E5.11) uses the conditioning `κ = s_1/s_n` of `J_p` — the text says the ratio
+//! of *eigenvalues*, annex C (eq. 39) says singular values, which is what is meant.
+//! `κ` depends on the units of `q_p` (m and rad mixed): the thresholds are per robot.
+//!
+//! ## Drone Cartesian coordinates (§5.2.2, E5.14–E5.20; annex D)
+//! When `n_f = n_p` the controller may work on `q_x` (the points `O_i`), `q̇_x = J_p q̇_p`
+//! (E5.14), `q̈_x = J_p q̈_p + J̇_p q̇_p` (E5.15). Regular solution (E5.19):
+//! `q̈_p = J_p⁻¹(q̈_x − J̇_p q̇_p)`. In singularity E5.15 leaves `q̈_p` free along the kernel;
+//! the free dynamics E5.5 complete it: `J_e q̈_p = A_e q̈_x + b_e` with
+//! `J_e = [J_p; q̇_{p,s}ᵀ M_t]`, `b_e = [−J̇_p q̇_p; −q̇_{p,s}ᵀ c_t]` (E5.17), and
+//! `q̈_p = J_e⁺(A_e q̈_x + b_e)` (E5.18). Annex D: `q̇_{p,s}ᵀ M_t q̇_{p,s} > 0`, so the kernel
+//! is not in the criterion's hyperplane and `J_e` has full column rank — the solution
+//! is unique. We compute `J_e⁺ b` from the normal equations `(J_pᵀJ_p + w wᵀ) q̈ = J_pᵀ r +
+//! w β` (`w = M_t q̇_{p,s}`, `β = −q̇_{p,s}ᵀ c_t`) by Cholesky: `J_e` is well conditioned
+//! exactly where `J_p` is not (annex D), and the `n_p × n_p` factorisation is cheap.
+//! Blend (E5.20): `q̈_p = Q·(E5.19) + (1 − Q)·(E5.18)`. **Misprint:** E5.20's left-hand
+//! side is printed `q̈_x`; it is `q̈_p`. (Also E5.16: `I_n`, `β` are of size `n_p`; annex D
+//! cites the criterion as "E1.22" and its hyperplane as "E4.1": both are E5.5.)
+//!
+//! Velocity (end of §5.2.2): `q̇_p = J_p⁻¹ q̇_x` is impossible in singularity; the thesis
+//! takes the desired trajectory's velocity there. Ours, more precisely: only the kernel
+//! component comes from the desired `q̇_p^d`, the rest from the measurement,
+//! `q̇_p = Σ_{j<n} v_j (u_jᵀq̇_x)/s_j + v_n [Q (u_nᵀq̇_x)/s_n + (1 − Q) v_nᵀ q̇_p^d]`
+//! ([`CrossingWorkspace::joint_velocity`]); far from the singularity it is `J_p⁻¹ q̇_x`.
+//!
+//! ## Implementation
+//! No allocation per call: [`CrossingWorkspace`] is sized once for a model, sizes are
+//! checked on every call, errors are [`CrossingError`]. The SVD is a one-sided Jacobi
+//! (Hestenes) SVD written here, working on the workspace's matrices, because nalgebra's
+//! SVD of a `DMatrix` allocates (measured: `tests/crossing.rs`,
+//! `nalgebra_dynamic_svd_allocates`) and its fixed-size SVD needs the sizes at compile
+//! time, which a robot file does not give. Ours is warm-started from the previous
+//! tick's `V` (re-orthonormalised by Gram–Schmidt): `J_p` changes little in 1 ms, so
+//! one or two sweeps suffice. `U` is kept unnormalised (`J_p V = U S`), so no formula
+//! divides by a vanishing `s_n` and the zero-singular-value column needs no special case.
+
+use crate::data::Data;
+use crate::decoupled;
+use crate::fmath::{abs, sqrt};
+use crate::kinematics;
+use crate::linalg::{cholesky, cholesky_solve_vec};
+use crate::model::Model;
+use nalgebra::{DMatrix, DVector};
+
+/// `Q_s(r) = 35r⁴ − 84r⁵ + 70r⁶ − 20r⁷` (E5.12), `r` clamped to `[0, 1]`: 0 at 0, 1 at 1,
+/// first three derivatives zero at both ends (the degree-7 smooth step).
+pub fn smoothstep(r: f64) -> f64 {
+    let r = r.clamp(0.0, 1.0);
+    let r4 = r * r * r * r;
+    r4 * (35.0 + r * (-84.0 + r * (70.0 - 20.0 * r)))
+}
+
+/// The transition of E5.11–E5.12 for one threshold pair: `σ_s` on the inverse
+/// conditioning `r = 1/κ = s_min/s_max ∈ [0, 1]`, composed with [`smoothstep`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Blend {
+    /// `ε` of E5.11 (dimensionless, on `1/κ`): below it `σ_s = 0` (singular law only).
+    pub epsilon: f64,
+    /// `n_s` of E5.11 (> 1): above `n_s ε` `σ_s = 1` (regular law only).
+    pub n_s: f64,
+}
+
+impl Blend {
+    /// `ε = 0.01`, `n_s = 3`: the values of the thesis's illustration (Fig. 5.5). The
+    /// thesis does not print those of its two-drone simulation ("établies en simulation");
+    /// for `two_drones_sim` at `φ = π/2` (`1/κ ≈ 0.12 |q_2|`) they put the singular law on
+    /// `|q_2| < 0.082 rad`, the blend on `0.082–0.245 rad` and the regular law beyond
+    /// (T5.1's crossing spans `|q_2| ≤ 0.3`; `tests/crossing.rs` checks these figures).
+    /// Annex C's five-bar used `ε = 0.1`, `n_s = 2`.
+    pub const THESIS_FIG_5_5: Self = Self {
+        epsilon: 0.01,
+        n_s: 3.0,
+    };
+
+    /// `σ_s` (E5.11) of the inverse conditioning `inv_kappa = 1/κ(J_p)`:
+    /// 1 above `n_s ε`, 0 below `ε`, `(1 − κε)/((n_s − 1)κε) = (inv_kappa/ε − 1)/(n_s − 1)`
+    /// in between (linear in `1/κ`, continuous at both ends).
+    pub fn sigma(&self, inv_kappa: f64) -> f64 {
+        if !(inv_kappa >= self.epsilon) {
+            return 0.0; // NaN too: the safe side is the singular law
+        }
+        if inv_kappa > self.n_s * self.epsilon {
+            return 1.0;
+        }
+        ((inv_kappa / self.epsilon - 1.0) / (self.n_s - 1.0)).clamp(0.0, 1.0)
+    }
+
+    /// `Q_s ∘ σ_s` (E5.12 after E5.11): 1 far from the singularity, 0 near it, C³.
+    pub fn factor(&self, inv_kappa: f64) -> f64 {
+        smoothstep(self.sigma(inv_kappa))
+    }
+
+    fn validate(&self) -> Result<(), CrossingError> {
+        if !(self.epsilon > 0.0 && self.epsilon < 1.0) {
+            return Err(CrossingError::Params("epsilon must be in (0, 1)"));
+        }
+        if !(self.n_s > 1.0 && self.n_s * self.epsilon <= 1.0) {
+            return Err(CrossingError::Params("n_s must be > 1 with n_s·epsilon <= 1"));
+        }
+        Ok(())
+    }
+}
+
+/// Thresholds of the crossing controller.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CrossingParams {
+    /// Blend of the force projection (E5.13). Annex C calls its threshold `ε_s`.
+    pub projection: Blend,
+    /// Blend of the second-order kinematics and of the velocity (E5.20). Annex C: `ε`.
+    pub kinematics: Blend,
+    /// Jacobi SVD: sweeps allowed per call (ours: 30; a warm start needs 1–3).
+    pub max_sweeps: usize,
+}
+
+impl Default for CrossingParams {
+    /// Both blends at [`Blend::THESIS_FIG_5_5`] (chapter 5 uses one `σ_s` for both).
+    fn default() -> Self {
+        Self {
+            projection: Blend::THESIS_FIG_5_5,
+            kinematics: Blend::THESIS_FIG_5_5,
+            max_sweeps: 30,
+        }
+    }
+}
+
+impl CrossingParams {
+    /// Checks the thresholds.
+    pub fn validate(&self) -> Result<(), CrossingError> {
+        self.projection.validate()?;
+        self.kinematics.validate()?;
+        if self.max_sweeps == 0 {
+            return Err(CrossingError::Params("max_sweeps must be positive"));
+        }
+        Ok(())
+    }
+}
+
+/// Why a crossing computation was refused.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum CrossingError {
+    /// A vector or matrix has the wrong size: `(name, expected, got)`.
+    Dimension(&'static str, usize, usize),
+    /// `J_p` has fewer rows than columns (§5.1.1 assumes `3n ≥ n_p`): `(rows, cols)`.
+    NotTall(usize, usize),
+    /// The drone-coordinate law (§5.2.2) needs a square `J_p` (`n_p = 3n`): `(rows, cols)`.
+    NotSquare(usize, usize),
+    /// An input is NaN or infinite (its name).
+    NonFinite(&'static str),
+    /// `J_p` is zero (no singular value to compare with).
+    ZeroJacobian,
+    /// The Jacobi SVD did not converge in `max_sweeps`.
+    NoConvergence,
+    /// `J_e` is rank deficient (annex D's hypothesis, `M_t` positive definite, fails).
+    ExtendedSingular,
+    /// [`CrossingWorkspace::analyse`] was not called on this configuration.
+    NotAnalysed,
+    /// A parameter is invalid.
+    Params(&'static str),
+}
+
+impl core::fmt::Display for CrossingError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Dimension(n, e, g) => write!(f, "`{n}` has {g} entries, expected {e}"),
+            Self::NotTall(r, c) => write!(f, "J_p is {r}×{c}: the crossing law needs rows >= columns"),
+            Self::NotSquare(r, c) => write!(f, "J_p is {r}×{c}: drone coordinates need a square J_p"),
+            Self::NonFinite(n) => write!(f, "`{n}` is not finite"),
+            Self::ZeroJacobian => f.write_str("J_p is zero"),
+            Self::NoConvergence => f.write_str("the Jacobi SVD of J_p did not converge"),
+            Self::ExtendedSingular => f.write_str("the extended Jacobian J_e (E5.17) is rank deficient"),
+            Self::NotAnalysed => f.write_str("analyse() was not called on this configuration"),
+            Self::Params(w) => f.write_str(w),
+        }
+    }
+}
+
+impl core::error::Error for CrossingError {}
+
+/// Singular-value analysis of the last [`CrossingWorkspace::analyse`] call.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Analysis {
+    /// Largest singular value `s_1` of `J_p` (units of `J_p`: 1, or m/rad for angle columns).
+    pub s_max: f64,
+    /// Smallest singular value `s_n`.
+    pub s_min: f64,
+    /// `1/κ(J_p) = s_n/s_1 ∈ [0, 1]`.
+    pub inv_kappa: f64,
+    /// `σ_s` of the kinematics blend (E5.11).
+    pub sigma_kinematics: f64,
+    /// `Q_s ∘ σ_s` of the kinematics blend (weight of the regular law in E5.20).
+    pub blend_kinematics: f64,
+    /// `Q_s ∘ σ_s` of the projection for the smallest singular value (last entry of `Q`, E5.13).
+    pub blend_projection: f64,
+    /// Jacobi sweeps used.
+    pub sweeps: usize,
+}
+
+/// Preallocated workspace of the crossing computations for one model (`J_p` of
+/// size `n_f × n_p`). Results of the last calls are readable in the public fields.
+#[derive(Debug, Clone)]
+pub struct CrossingWorkspace {
+    rows: usize,
+    cols: usize,
+    /// `J_p V = U S` (columns: `s_j u_j`), `n_f × n_p`.
+    us: DMatrix<f64>,
+    /// Right singular vectors `V` (columns, `s_j` descending), `n_p × n_p`.
+    v: DMatrix<f64>,
+    /// Singular values `s_j`, descending, `n_p`.
+    s: DVector<f64>,
+    /// Projection factors `Q_j = Q_s(σ_s(s_j/s_1))`, `n_p`.
+    q_proj: DVector<f64>,
+    warm: bool,
+    analysed: bool,
+    normal: DMatrix<f64>,
+    chol: DMatrix<f64>,
+    tmp_p: DVector<f64>,
+    tmp_p2: DVector<f64>,
+    tmp_f: DVector<f64>,
+    qd_full: alloc::vec::Vec<f64>,
+    /// Unit kernel direction `q̇_{p,s}` (last right singular vector), sign fixed so that
+    /// its largest-magnitude entry is positive, `n_p` (mixed units of `q_p`).
+    pub kernel: DVector<f64>,
+    /// Results of the last [`CrossingWorkspace::analyse`].
+    pub analysis: Analysis,
+    /// `q̇_p` of the last [`drone_coordinate_step`] (m/s, rad/s), `n_p`.
+    pub qp_dot: DVector<f64>,
+    /// `q̈_p` of the last [`drone_coordinate_step`] (E5.20), `n_p`.
+    pub qp_ddot: DVector<f64>,
+    /// `ν = M_t q̈_p + c_t` of the last [`drone_coordinate_step`] (N, N·m), `n_p`.
+    pub nu: DVector<f64>,
+    /// `ν_J` of the last [`drone_coordinate_step`] (E5.13; world forces at `O_i`, N), `n_f`.
+    pub nu_j: DVector<f64>,
+}
+
+impl CrossingWorkspace {
+    /// Workspace for `model`'s `J_p` (`n_force_rows × n_p`). Refuses a wide `J_p`.
+    pub fn new(model: &Model) -> Result<Self, CrossingError> {
+        let (m, n) = (model.n_force_rows(), model.np());
+        if m < n || n == 0 {
+            return Err(CrossingError::NotTall(m, n));
+        }
+        Ok(Self {
+            rows: m,
+            cols: n,
+            us: DMatrix::zeros(m, n),
+            v: DMatrix::identity(n, n),
+            s: DVector::zeros(n),
+            q_proj: DVector::zeros(n),
+            warm: false,
+            analysed: false,
+            normal: DMatrix::zeros(n, n),
+            chol: DMatrix::zeros(n, n),
+            tmp_p: DVector::zeros(n),
+            tmp_p2: DVector::zeros(n),
+            tmp_f: DVector::zeros(m),
+            qd_full: alloc::vec![0.0; model.nq()],
+            kernel: DVector::zeros(n),
+            analysis: Analysis::default(),
+            qp_dot: DVector::zeros(n),
+            qp_ddot: DVector::zeros(n),
+            nu: DVector::zeros(n),
+            nu_j: DVector::zeros(m),
+        })
+    }
+
+    /// Forgets the warm start (next SVD starts from `V = I`) and the analysis.
+    pub fn reset(&mut self) {
+        self.warm = false;
+        self.analysed = false;
+        self.v.fill_with_identity();
+    }
+
+    /// Singular values of `J_p` from the last analysis, descending.
+    pub fn singular_values(&self) -> &DVector<f64> {
+        &self.s
+    }
+
+    /// Right singular vectors `V` (columns) from the last analysis.
+    pub fn right_singular_vectors(&self) -> &DMatrix<f64> {
+        &self.v
+    }
+
+    fn check_jp(&self, data: &Data) -> Result<(), CrossingError> {
+        if data.j_p.shape() != (self.rows, self.cols) {
+            return Err(CrossingError::Dimension("J_p", self.rows * self.cols, data.j_p.len()));
+        }
+        if data.m_t.shape() != (self.cols, self.cols) || data.c_t.len() != self.cols {
+            return Err(CrossingError::Dimension("M_t", self.cols * self.cols, data.m_t.len()));
+        }
+        Ok(())
+    }
+
+    /// SVD of `data.j_p` (from the last decoupled evaluation), conditioning, blend
+    /// factors and kernel direction. Must precede the other calls for each configuration.
+    pub fn analyse(&mut self, params: &CrossingParams, data: &Data) -> Result<Analysis, CrossingError> {
+        self.analysed = false;
+        self.check_jp(data)?;
+        if data.j_p.iter().any(|x| !x.is_finite()) {
+            return Err(CrossingError::NonFinite("J_p"));
+        }
+        if !self.warm || !orthonormalise(&mut self.v) {
+            self.v.fill_with_identity();
+        }
+        let sweeps = match jacobi_svd(&data.j_p, &mut self.us, &mut self.s, &mut self.v, params.max_sweeps) {
+            Some(k) => k,
+            None => {
+                self.warm = false;
+                return Err(CrossingError::NoConvergence);
+            }
+        };
+        self.warm = true;
+        let n = self.cols;
+        let (s_max, s_min) = (self.s[0], self.s[n - 1]);
+        if !(s_max > 0.0) {
+            self.warm = false;
+            return Err(CrossingError::ZeroJacobian);
+        }
+        for j in 0..n {
+            self.q_proj[j] = params.projection.factor(self.s[j] / s_max);
+        }
+        // Kernel direction, sign fixed by the largest-magnitude entry.
+        let mut best = 0;
+        for i in 0..n {
+            self.kernel[i] = self.v[(i, n - 1)];
+            if abs(self.kernel[i]) > abs(self.kernel[best]) {
+                best = i;
+            }
+        }
+        if self.kernel[best] < 0.0 {
+            self.kernel.neg_mut();
+        }
+        let inv_kappa = s_min / s_max;
+        self.analysis = Analysis {
+            s_max,
+            s_min,
+            inv_kappa,
+            sigma_kinematics: params.kinematics.sigma(inv_kappa),
+            blend_kinematics: params.kinematics.factor(inv_kappa),
+            blend_projection: self.q_proj[n - 1],
+            sweeps,
+        };
+        self.analysed = true;
+        Ok(self.analysis)
+    }
+
+    fn ready(&self) -> Result<(), CrossingError> {
+        if self.analysed {
+            Ok(())
+        } else {
+            Err(CrossingError::NotAnalysed)
+        }
+    }
+
+    /// The crossing criterion E5.5, `q̇_{p,s}ᵀ (M_t q̈_p + c_t)`, with the unit kernel
+    /// vector [`CrossingWorkspace::kernel`] and `M_t`, `c_t` of `data` (evaluated at the
+    /// configuration analysed and the velocity of interest). `qdd`: `q̈_p`, length `n_p`.
+    /// Units: generalized force (N for length coordinates, N·m for angles) along the kernel.
+    pub fn criterion(&self, data: &Data, qdd: &[f64]) -> Result<f64, CrossingError> {
+        self.ready()?;
+        self.check_jp(data)?;
+        check("qdd", self.cols, qdd)?;
+        let mut acc = 0.0;
+        for i in 0..self.cols {
+            let mut f = data.c_t[i];
+            for j in 0..self.cols {
+                f += data.m_t[(i, j)] * qdd[j];
+            }
+            acc += self.kernel[i] * f;
+        }
+        Ok(acc)
+    }
+
+    /// E5.13 (corrected, see the module header): `ν_J = Σ_j u_j (Q_j/s_j)(v_jᵀ ν)` into
+    /// `nu_j` (length `n_f`, world forces at the `O_i`, N) from `nu` (length `n_p`).
+    pub fn project(&self, nu: &[f64], nu_j: &mut [f64]) -> Result<(), CrossingError> {
+        self.ready()?;
+        check("nu", self.cols, nu)?;
+        if nu_j.len() != self.rows {
+            return Err(CrossingError::Dimension("nu_j", self.rows, nu_j.len()));
+        }
+        nu_j.fill(0.0);
+        for j in 0..self.cols {
+            let (qj, sj) = (self.q_proj[j], self.s[j]);
+            if qj == 0.0 || sj == 0.0 {
+                continue;
+            }
+            let mut vt = 0.0;
+            for i in 0..self.cols {
+                vt += self.v[(i, j)] * nu[i];
+            }
+            // u_j / s_j = (s_j u_j) / s_j².
+            let c = qj * vt / (sj * sj);
+            for r in 0..self.rows {
+                nu_j[r] += self.us[(r, j)] * c;
+            }
+        }
+        Ok(())
+    }
+
+    /// Joint velocity near the singularity (end of §5.2.2, ours in detail, see the
+    /// header): from the measured `q̇_x` (length `n_f`, m/s) and the desired `q̇_p^d`
+    /// (length `n_p`) into `out` (length `n_p`). Far from it, `J_p⁺ q̇_x`.
+    pub fn joint_velocity(&self, qx_dot: &[f64], qp_dot_desired: &[f64], out: &mut [f64]) -> Result<(), CrossingError> {
+        self.ready()?;
+        check("qx_dot", self.rows, qx_dot)?;
+        check("qp_dot_desired", self.cols, qp_dot_desired)?;
+        if out.len() != self.cols {
+            return Err(CrossingError::Dimension("qp_dot", self.cols, out.len()));
+        }
+        let n = self.cols;
+        let b = self.analysis.blend_kinematics;
+        out.fill(0.0);
+        for j in 0..n {
+            let sj = self.s[j];
+            let mut coef = 0.0;
+            let w = if j + 1 == n { b } else { 1.0 };
+            if w > 0.0 && sj > 0.0 {
+                let mut ut = 0.0;
+                for r in 0..self.rows {
+                    ut += self.us[(r, j)] * qx_dot[r];
+                }
+                coef = w * ut / (sj * sj);
+            }
+            if j + 1 == n && b < 1.0 {
+                let mut vd = 0.0;
+                for i in 0..n {
+                    vd += self.v[(i, j)] * qp_dot_desired[i];
+                }
+                coef += (1.0 - b) * vd;
+            }
+            for i in 0..n {
+                out[i] += self.v[(i, j)] * coef;
+            }
+        }
+        Ok(())
+    }
+
+    /// Second-order kinematics through the singularity (E5.20 with `q̈_p` on the left):
+    /// `q̈_p = Q·J_p⁻¹(q̈_x − J̇_p q̇_p) + (1 − Q)·J_e⁺(A_e q̈_x + b_e)` into `out` (length
+    /// `n_p`) from `qx_ddot` (length `n_f`, m/s²). `J̇_p q̇_p`, `M_t`, `c_t` come from `data`
+    /// (the force-axis rows of `joint_jdot_qdot`: evaluate the model at the velocity
+    /// chosen by [`CrossingWorkspace::joint_velocity`]). Needs a square `J_p`.
+    pub fn joint_acceleration(
+        &mut self,
+        model: &Model,
+        data: &Data,
+        qx_ddot: &[f64],
+        out: &mut [f64],
+    ) -> Result<(), CrossingError> {
+        self.ready()?;
+        self.check_jp(data)?;
+        let (m, n) = (self.rows, self.cols);
+        if m != n {
+            return Err(CrossingError::NotSquare(m, n));
+        }
+        check("qx_ddot", m, qx_ddot)?;
+        if out.len() != n {
+            return Err(CrossingError::Dimension("qp_ddot", n, out.len()));
+        }
+        // r = q̈_x − J̇_p q̇_p (force-axis rows of each O_i's J̇ q̇).
+        let na = model.force_axes.len();
+        if na * data.joint_jdot_qdot.len() != m || model.n_force_rows() != m {
+            return Err(CrossingError::Dimension(
+                "joint_jdot_qdot",
+                m,
+                na * data.joint_jdot_qdot.len(),
+            ));
+        }
+        for (k, r) in self.tmp_f.iter_mut().enumerate() {
+            let (i, a) = (k / na, k % na);
+            *r = qx_ddot[k] - data.joint_jdot_qdot[i][model.force_axes[a]];
+        }
+        let b = self.analysis.blend_kinematics;
+        out.fill(0.0);
+        if b > 0.0 {
+            // Regular: J_p⁻¹ r = Σ v_j (s_j u_jᵀ r)/s_j².
+            for j in 0..n {
+                let sj = self.s[j];
+                if sj == 0.0 {
+                    continue;
+                }
+                let mut ut = 0.0;
+                for r in 0..m {
+                    ut += self.us[(r, j)] * self.tmp_f[r];
+                }
+                let c = b * ut / (sj * sj);
+                for i in 0..n {
+                    out[i] += self.v[(i, j)] * c;
+                }
+            }
+        }
+        if b < 1.0 {
+            // Singular: (J_pᵀJ_p + w wᵀ) q̈ = J_pᵀ r + w β, w = M_t q̇_s, β = −q̇_sᵀ c_t.
+            self.tmp_p.gemv(1.0, &data.m_t, &self.kernel, 0.0);
+            let beta = -self.kernel.dot(&data.c_t);
+            for i in 0..n {
+                for j in 0..n {
+                    let mut acc = self.tmp_p[i] * self.tmp_p[j];
+                    for r in 0..m {
+                        acc += data.j_p[(r, i)] * data.j_p[(r, j)];
+                    }
+                    self.normal[(i, j)] = acc;
+                }
+            }
+            if cholesky(&self.normal, &mut self.chol).is_err() {
+                return Err(CrossingError::ExtendedSingular);
+            }
+            self.tmp_p2.gemv_tr(1.0, &data.j_p, &self.tmp_f, 0.0);
+            self.tmp_p2.axpy(beta, &self.tmp_p, 1.0);
+            cholesky_solve_vec(&self.chol, &mut self.tmp_p2);
+            for i in 0..n {
+                out[i] += (1.0 - b) * self.tmp_p2[i];
+            }
+        }
+        Ok(())
+    }
+}
+
+fn check(name: &'static str, n: usize, x: &[f64]) -> Result<(), CrossingError> {
+    if x.len() != n {
+        return Err(CrossingError::Dimension(name, n, x.len()));
+    }
+    if x.iter().any(|v| !v.is_finite()) {
+        return Err(CrossingError::NonFinite(name));
+    }
+    Ok(())
+}
+
+/// Modified Gram–Schmidt on the columns of `v` in place; `false` if a column collapses.
+fn orthonormalise(v: &mut DMatrix<f64>) -> bool {
+    let n = v.ncols();
+    for j in 0..n {
+        for k in 0..j {
+            let mut d = 0.0;
+            for i in 0..v.nrows() {
+                d += v[(i, k)] * v[(i, j)];
+            }
+            for i in 0..v.nrows() {
+                let x = v[(i, k)];
+                v[(i, j)] -= d * x;
+            }
+        }
+        let mut nrm = 0.0;
+        for i in 0..v.nrows() {
+            nrm += v[(i, j)] * v[(i, j)];
+        }
+        let nrm = sqrt(nrm);
+        if !(nrm > 0.5) {
+            return false; // far from orthonormal: restart cold
+        }
+        for i in 0..v.nrows() {
+            v[(i, j)] /= nrm;
+        }
+    }
+    true
+}
+
+/// One-sided Jacobi SVD of `a` (`m × n`, `m ≥ n`) starting from the orthogonal `v`:
+/// on return `us = a v` has orthogonal columns `s_j u_j`, `s` holds their norms
+/// (descending, columns of `us` and `v` sorted alike). Returns the sweeps used, or
+/// `None` without convergence. No allocation.
+fn jacobi_svd(
+    a: &DMatrix<f64>,
+    us: &mut DMatrix<f64>,
+    s: &mut DVector<f64>,
+    v: &mut DMatrix<f64>,
+    max_sweeps: usize,
+) -> Option<usize> {
+    let (m, n) = a.shape();
+    // us = a v by loops: nalgebra's dynamic gemm packs through matrixmultiply, which
+    // allocates for 9×9 operands (seen with the counting allocator).
+    for j in 0..n {
+        for i in 0..m {
+            let mut acc = 0.0;
+            for k in 0..n {
+                acc += a[(i, k)] * v[(k, j)];
+            }
+            us[(i, j)] = acc;
+        }
+    }
+    let mut sweeps = 0;
+    let mut converged = false;
+    while sweeps < max_sweeps {
+        sweeps += 1;
+        let mut rotated = false;
+        for p in 0..n {
+            for q in (p + 1)..n {
+                let (mut alpha, mut beta, mut gamma) = (0.0, 0.0, 0.0);
+                for i in 0..m {
+                    let (x, y) = (us[(i, p)], us[(i, q)]);
+                    alpha += x * x;
+                    beta += y * y;
+                    gamma += x * y;
+                }
+                if gamma == 0.0 || abs(gamma) <= 1e-15 * sqrt(alpha * beta) {
+                    continue;
+                }
+                rotated = true;
+                let zeta = (beta - alpha) / (2.0 * gamma);
+                let t = if zeta == 0.0 {
+                    1.0
+                } else {
+                    zeta.signum() / (abs(zeta) + sqrt(1.0 + zeta * zeta))
+                };
+                let c = 1.0 / sqrt(1.0 + t * t);
+                let sn = c * t;
+                for i in 0..m {
+                    let (x, y) = (us[(i, p)], us[(i, q)]);
+                    us[(i, p)] = c * x - sn * y;
+                    us[(i, q)] = sn * x + c * y;
+                }
+                for i in 0..n {
+                    let (x, y) = (v[(i, p)], v[(i, q)]);
+                    v[(i, p)] = c * x - sn * y;
+                    v[(i, q)] = sn * x + c * y;
+                }
+            }
+        }
+        if !rotated {
+            converged = true;
+            break;
+        }
+    }
+    if !converged {
+        return None;
+    }
+    for j in 0..n {
+        let mut nrm = 0.0;
+        for i in 0..m {
+            nrm += us[(i, j)] * us[(i, j)];
+        }
+        s[j] = sqrt(nrm);
+    }
+    for j in 0..n {
+        let mut best = j;
+        for k in (j + 1)..n {
+            if s[k] > s[best] {
+                best = k;
+            }
+        }
+        if best != j {
+            s.swap_rows(j, best);
+            us.swap_columns(j, best);
+            v.swap_columns(j, best);
+        }
+    }
+    Some(sweeps)
+}
+
+/// Inputs of one [`drone_coordinate_step`].
+#[derive(Debug, Clone, Copy)]
+pub struct DroneCoordinateInput<'a> {
+    /// Configuration `q` (length `n_q`).
+    pub q: &'a [f64],
+    /// Velocities of the coordinates outside `q_p` (length `n_q`; the `q_p` entries are
+    /// ignored and replaced by the blended `q̇_p`).
+    pub qd: &'a [f64],
+    /// Bryant angles of the spherical drones (length `3 n_spherical`), rad.
+    pub eta: &'a [f64],
+    /// Their rates, rad/s.
+    pub eta_dot: &'a [f64],
+    /// Measured drone-point velocities `q̇_x` (length `n_f`), m/s, world frame.
+    pub qx_dot: &'a [f64],
+    /// Desired `q̇_p^d` (length `n_p`).
+    pub qp_dot_desired: &'a [f64],
+    /// Demanded drone-point accelerations `ν_x` (length `n_f`), m/s² (e.g. E3.59's PID).
+    pub nu_x: &'a [f64],
+}
+
+/// One evaluation of the crossing outer loop in drone coordinates (Fig. 5.6): model at
+/// `q` → SVD of `J_p` → blended `q̇_p` → model at `(q, q̇_p)` → `q̈_p` (E5.20 with
+/// `q̈_x = ν_x`) → `ν = M_t q̈_p + c_t` → `ν_J` (E5.13). Results in `ws.qp_dot`, `ws.qp_ddot`,
+/// `ws.nu`, `ws.nu_j`, `ws.analysis`; returns E5.5's value for the demanded `q̈_p`
+/// (`q̇_{p,s}ᵀ ν`, the part of `ν` the projection removes at the singularity).
+/// No allocation, no panic.
+pub fn drone_coordinate_step(
+    model: &Model,
+    data: &mut Data,
+    ws: &mut CrossingWorkspace,
+    params: &CrossingParams,
+    input: &DroneCoordinateInput<'_>,
+) -> Result<f64, CrossingError> {
+    let (nq, np, nf) = (model.nq(), model.np(), model.n_force_rows());
+    if (ws.rows, ws.cols) != (nf, np) || ws.qd_full.len() != nq {
+        return Err(CrossingError::Dimension("workspace", nf * np, ws.rows * ws.cols));
+    }
+    if nf != np {
+        return Err(CrossingError::NotSquare(nf, np));
+    }
+    check("q", nq, input.q)?;
+    check("qd", nq, input.qd)?;
+    check("qx_dot", nf, input.qx_dot)?;
+    check("qp_dot_desired", np, input.qp_dot_desired)?;
+    check("nu_x", nf, input.nu_x)?;
+    kinematics::forward_kinematics(model, data, input.q)
+        .map_err(|_| CrossingError::Dimension("q", nq, input.q.len()))?;
+    kinematics::joint_jacobians(model, data);
+    decoupled::passive_jacobian(model, data);
+    ws.analyse(params, data)?;
+    let mut qp_dot = core::mem::take(&mut ws.qp_dot);
+    let r = ws.joint_velocity(input.qx_dot, input.qp_dot_desired, qp_dot.as_mut_slice());
+    ws.qp_dot = qp_dot;
+    r?;
+    ws.qd_full.copy_from_slice(input.qd);
+    for (k, &c) in model.passive_coordinates.iter().enumerate() {
+        ws.qd_full[c] = ws.qp_dot[k];
+    }
+    let qd_full = core::mem::take(&mut ws.qd_full);
+    let r = decoupled::evaluate(model, data, input.q, &qd_full, input.eta, input.eta_dot);
+    ws.qd_full = qd_full;
+    r.map_err(|_| CrossingError::Dimension("eta", 3 * model.n_spherical(), input.eta.len()))?;
+    let mut qdd = core::mem::take(&mut ws.qp_ddot);
+    let r = ws.joint_acceleration(model, data, input.nu_x, qdd.as_mut_slice());
+    ws.qp_ddot = qdd;
+    r?;
+    ws.nu.gemv(1.0, &data.m_t, &ws.qp_ddot, 0.0);
+    ws.nu += &data.c_t;
+    let criterion = ws.kernel.dot(&ws.nu);
+    let nu = core::mem::take(&mut ws.nu);
+    let mut nu_j = core::mem::take(&mut ws.nu_j);
+    let r = ws.project(nu.as_slice(), nu_j.as_mut_slice());
+    ws.nu = nu;
+    ws.nu_j = nu_j;
+    r?;
+    Ok(criterion)
+}

@@ -1,0 +1,863 @@
+//! The singularity-crossing core (thesis chapter 5): criterion E5.5, projection E5.13,
+//! second-order kinematics E5.20, crossing trajectories (§5.3.1). Every check is against
+//! an independent reference: closed forms, nalgebra's SVD, finite differences of the
+//! forward kinematics, the explicit sums of E2.15–E2.17.
+
+mod common;
+use common::{Rng, allocations, data, robot};
+use fpr_core::control::crossing::{
+    Blend, CrossingParams, CrossingWorkspace, DroneCoordinateInput, drone_coordinate_step, smoothstep,
+};
+use fpr_core::control::crossing_trajectory::{
+    CrossingSpec, CrossingTolerance, CrossingTrajectoryError, check_crossing, crossing_waypoints, rest_waypoint,
+    solve_crossing_acceleration, to_toml,
+};
+use fpr_core::control::trajectory::{Trajectory, Waypoint};
+use fpr_core::kinematics::forward_kinematics;
+use fpr_core::singularity::platform_det_d;
+use fpr_core::{Data, Model, decoupled, kinematics};
+use nalgebra::{DMatrix, DVector};
+use std::f64::consts::FRAC_PI_2;
+
+// two_drones_sim: q = [y x z ψ θ φ q2 q3 φ1 q4], q_p = [y z φ q2].
+
+fn two_q(y: f64, z: f64, phi: f64, q2: f64) -> [f64; 10] {
+    [y, 0.0, z, 0.0, 0.0, phi, q2, 0.0, 0.0, 0.0]
+}
+
+/// Full `q̇` of the two-drone robot from `q̇_p`.
+fn two_qd(qp: &[f64; 4]) -> [f64; 10] {
+    [qp[0], 0.0, qp[1], 0.0, 0.0, qp[2], qp[3], 0.0, 0.0, 0.0]
+}
+
+fn eval(m: &Model, d: &mut Data, q: &[f64], qd: &[f64]) {
+    let eta = vec![0.0; 3 * m.n_spherical()];
+    decoupled::evaluate(m, d, q, qd, &eta, &eta).unwrap();
+}
+
+/// Joint points `O_i` stacked on the force axes, by forward kinematics only.
+fn drone_points(m: &Model, d: &mut Data, q: &[f64]) -> Vec<f64> {
+    forward_kinematics(m, d, q).unwrap();
+    let mut out = Vec::new();
+    for dr in &m.drones {
+        let p = kinematics::body_point(d, dr.joint_body, &dr.joint_point);
+        for &a in &m.force_axes {
+            out.push(p[a]);
+        }
+    }
+    out
+}
+
+/// `q` with the passive coordinates moved by `dv` (length `n_p`).
+fn moved(m: &Model, q: &[f64], dv: &[f64], h: f64) -> Vec<f64> {
+    let mut q = q.to_vec();
+    for (k, &c) in m.passive_coordinates.iter().enumerate() {
+        q[c] += h * dv[k];
+    }
+    q
+}
+
+/// Null vector of `a` (`n × n`) by nalgebra's SVD (independent of ours), unit.
+fn nalgebra_null(a: &DMatrix<f64>) -> (DVector<f64>, f64, f64) {
+    let svd = a.clone().svd(true, true);
+    let mut idx: Vec<usize> = (0..svd.singular_values.len()).collect();
+    idx.sort_by(|&i, &j| svd.singular_values[i].total_cmp(&svd.singular_values[j]));
+    let vt = svd.v_t.unwrap();
+    let v = vt.row(idx[0]).transpose().into_owned();
+    (v, svd.singular_values[idx[0]], svd.singular_values[idx[1]])
+}
+
+fn aligned(a: &DVector<f64>, b: &DVector<f64>) -> f64 {
+    let c = a.dot(b) / (a.norm() * b.norm());
+    1.0 - c.abs()
+}
+
+/// A singular configuration of three_drones (det D = 0) by bisection on q3, legs q1 = q2 = a.
+fn three_singular(m: &Model, d: &mut Data, a: f64, mut lo: f64, mut hi: f64) -> [f64; 9] {
+    let det_at = |d: &mut Data, q3: f64| {
+        let q = [0.0, 0.0, 1.0, 0.0, 0.0, 0.0, a, a, q3];
+        forward_kinematics(m, d, &q).unwrap();
+        platform_det_d(m, d).unwrap()
+    };
+    let mut f_lo = det_at(d, lo);
+    assert!(f_lo * det_at(d, hi) < 0.0, "no sign change of det D in [{lo}, {hi}]");
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        let f = det_at(d, mid);
+        if f * f_lo > 0.0 {
+            lo = mid;
+            f_lo = f;
+        } else {
+            hi = mid;
+        }
+    }
+    [0.0, 0.0, 1.0, 0.0, 0.0, 0.0, a, a, 0.5 * (lo + hi)]
+}
+
+#[test]
+fn criterion_at_the_two_drone_singularity_matches_the_closed_form_kernel() {
+    let m = robot("two_drones_sim");
+    let mut d = data(&m);
+    let mut ws = CrossingWorkspace::new(&m).unwrap();
+    let p = CrossingParams::default();
+    let (l1, l2) = (0.856, 0.856);
+    let mut rng = Rng(5);
+    for case in 0..6 {
+        let phi = if case == 0 {
+            FRAC_PI_2
+        } else {
+            0.3 + 2.5 * (0.5 + 0.5 * rng.next())
+        };
+        let q = two_q(0.3 * rng.next(), 1.5 + 0.3 * rng.next(), phi, 0.0);
+        // T5.1's crossing state at case 0, random ones after.
+        let qdp = if case == 0 {
+            [0.0, 0.0, 0.0, 0.26]
+        } else {
+            [0.2 * rng.next(), 0.2 * rng.next(), 0.3 * rng.next(), 0.3 * rng.next()]
+        };
+        let qdd = if case == 0 {
+            [0.0, 0.0, -0.016, -0.028]
+        } else {
+            [rng.next(), rng.next(), rng.next(), rng.next()]
+        };
+        eval(&m, &mut d, &q, &two_qd(&qdp));
+        let a = ws.analyse(&p, &d).unwrap();
+        assert!(
+            a.inv_kappa < 1e-14 && a.blend_kinematics == 0.0 && a.blend_projection == 0.0,
+            "{a:?}"
+        );
+        // Closed form (§5.1.2): q̇_s = [0 0 −1/(ℓ1+ℓ2) 1/ℓ2].
+        let closed = DVector::from_vec(vec![0.0, 0.0, -1.0 / (l1 + l2), 1.0 / l2]);
+        assert!((&d.j_p * &closed).norm() < 1e-14, "J_p q̇_s = {}", &d.j_p * &closed);
+        assert!(
+            aligned(&ws.kernel, &closed) < 1e-14,
+            "kernel {} vs {}",
+            ws.kernel,
+            closed
+        );
+        // Drone points do not move along it (finite differences of the forward kinematics).
+        let h = 1e-5;
+        let up = drone_points(&m, &mut d, &moved(&m, &q, closed.as_slice(), h));
+        let dn = drone_points(&m, &mut d, &moved(&m, &q, closed.as_slice(), -h));
+        let fd: f64 = up
+            .iter()
+            .zip(&dn)
+            .map(|(a, b)| ((a - b) / (2.0 * h)).abs())
+            .fold(0.0, f64::max);
+        assert!(fd < 1e-9, "O_i move along the kernel: {fd}");
+        // Criterion against the explicit sums of E2.15–E2.17 along the closed-form kernel.
+        eval(&m, &mut d, &q, &two_qd(&qdp));
+        let c = ws.criterion(&d, &qdd).unwrap();
+        decoupled::passive_dynamics(&m, &mut d, &two_qd(&qdp));
+        let (mt, ct) = decoupled::explicit_lumping(&m, &d);
+        let unit = closed.normalize() * ws.kernel.dot(&closed).signum();
+        let reference = unit.dot(&(&mt * DVector::from_row_slice(&qdd) + &ct));
+        assert!(
+            (c - reference).abs() < 1e-10 * (1.0 + reference.abs()),
+            "criterion {c} vs explicit {reference}"
+        );
+        if case == 0 {
+            eprintln!(
+                "two_drones_sim, T5.1 crossing state (φ = π/2, q̇_2 = 0.26, q̈ = [0 0 −0.016 −0.028]): E5.5 = {c:.6e}"
+            );
+        }
+    }
+}
+
+#[test]
+fn criterion_at_a_three_drone_singularity_det_d_zero() {
+    let m = robot("three_drones");
+    let mut d = data(&m);
+    let mut ws = CrossingWorkspace::new(&m).unwrap();
+    let p = CrossingParams::default();
+    let mut rng = Rng(9);
+    for (a, lo, hi) in [(0.6, -1.0, -0.75), (0.5, -1.0, -0.6)] {
+        let q = three_singular(&m, &mut d, a, lo, hi);
+        let qd: Vec<f64> = rng.vec(9, 0.3);
+        let qdd: Vec<f64> = rng.vec(9, 1.0);
+        eval(&m, &mut d, &q, &qd);
+        let det = platform_det_d(&m, &d).unwrap();
+        let an = ws.analyse(&p, &d).unwrap();
+        let (null, smin, s2) = nalgebra_null(&d.j_p);
+        eprintln!(
+            "three_drones singular at q = {:?}: det D = {det:.2e}, ours 1/κ = {:.2e}, nalgebra s_min = {smin:.2e}, s_(n-1) = {s2:.3}",
+            &q[6..],
+            an.inv_kappa
+        );
+        assert!(det.abs() < 1e-12 && an.inv_kappa < 1e-10, "{det} {an:?}");
+        assert!(s2 > 1e-2, "rank loss larger than one: s_(n-1) = {s2}");
+        assert!((&d.j_p * &ws.kernel).norm() < 1e-10);
+        assert!(aligned(&ws.kernel, &null) < 1e-10, "{} vs {}", ws.kernel, null);
+        let h = 1e-5;
+        let up = drone_points(&m, &mut d, &moved(&m, &q, ws.kernel.as_slice(), h));
+        let dn = drone_points(&m, &mut d, &moved(&m, &q, ws.kernel.as_slice(), -h));
+        let fd: f64 = up
+            .iter()
+            .zip(&dn)
+            .map(|(a, b)| ((a - b) / (2.0 * h)).abs())
+            .fold(0.0, f64::max);
+        assert!(fd < 1e-8, "O_i move along the kernel: {fd}");
+        eval(&m, &mut d, &q, &qd);
+        let c = ws.criterion(&d, &qdd).unwrap();
+        decoupled::passive_dynamics(&m, &mut d, &qd);
+        let (mt, ct) = decoupled::explicit_lumping(&m, &d);
+        let unit = &null * ws.kernel.dot(&null).signum();
+        let reference = unit.dot(&(&mt * DVector::from_row_slice(&qdd) + &ct));
+        assert!(
+            (c - reference).abs() < 1e-8 * (1.0 + reference.abs()),
+            "{c} vs {reference}"
+        );
+    }
+}
+
+#[test]
+fn smoothstep_and_blend() {
+    assert_eq!(smoothstep(0.0), 0.0);
+    assert_eq!(smoothstep(1.0), 1.0);
+    assert_eq!(smoothstep(-0.5), 0.0);
+    assert_eq!(smoothstep(1.5), 1.0);
+    assert!((smoothstep(0.5) - 0.5).abs() < 1e-15);
+    // Derivatives 1–3 vanish at both ends: one-sided differences shrink like h (the 4th
+    // derivative, 840 at 0 and −840 at 1, bounds them), the 4th does not.
+    for h in [1e-3, 5e-4] {
+        for (x0, dir) in [(0.0, 1.0), (1.0, -1.0)] {
+            let f = |k: f64| smoothstep(x0 + dir * k * h);
+            let d1 = (f(1.0) - f(0.0)) / h;
+            let d2 = (f(2.0) - 2.0 * f(1.0) + f(0.0)) / (h * h);
+            let d3 = (f(3.0) - 3.0 * f(2.0) + 3.0 * f(1.0) - f(0.0)) / (h * h * h);
+            let d4 = (f(4.0) - 4.0 * f(3.0) + 6.0 * f(2.0) - 4.0 * f(1.0) + f(0.0)) / (h * h * h * h);
+            assert!(
+                d1.abs() < 840.0 * h * h * h && d2.abs() < 840.0 * h * h && d3.abs() < 840.0 * 3.0 * h,
+                "{x0}: {d1} {d2} {d3}"
+            );
+            assert!((d4.abs() - 840.0).abs() < 30000.0 * h, "{x0}: d4 = {d4}");
+        }
+    }
+    // Monotone on [0, 1].
+    let mut prev = 0.0;
+    for k in 1..=1000 {
+        let v = smoothstep(k as f64 / 1000.0);
+        assert!(v >= prev);
+        prev = v;
+    }
+    // σ_s (E5.11): 0 below ε, 1 above n_s ε, linear between, continuous.
+    let b = Blend {
+        epsilon: 0.01,
+        n_s: 3.0,
+    };
+    assert_eq!(b.sigma(0.0099), 0.0);
+    assert_eq!(b.sigma(0.0301), 1.0);
+    assert!((b.sigma(0.02) - 0.5).abs() < 1e-12);
+    assert!(b.sigma(0.01).abs() < 1e-12 && (b.sigma(0.03) - 1.0).abs() < 1e-12);
+    assert_eq!(b.sigma(f64::NAN), 0.0);
+    assert!((b.factor(0.02) - 0.5).abs() < 1e-12);
+}
+
+#[test]
+fn projection_is_the_pseudo_inverse_far_and_a_projection_at_the_singularity() {
+    let p = CrossingParams::default();
+    let mut rng = Rng(21);
+    for name in ["two_drones_sim", "three_drones"] {
+        let m = robot(name);
+        let mut d = data(&m);
+        let mut ws = CrossingWorkspace::new(&m).unwrap();
+        let np = m.np();
+        let (q_far, q_sing): (Vec<f64>, Vec<f64>) = if name == "two_drones_sim" {
+            (two_q(0.1, 1.5, 1.2, -1.0).to_vec(), two_q(0.1, 1.5, 1.2, 0.0).to_vec())
+        } else {
+            let qs = three_singular(&m, &mut d, 0.6, -1.0, -0.75);
+            (vec![0.1, -0.1, 1.0, 0.05, -0.05, 0.2, -0.5, -0.6, -0.7], qs.to_vec())
+        };
+        let zero = vec![0.0; m.nq()];
+        // Far: ν_J = (J_pᵀ)⁺ ν.
+        eval(&m, &mut d, &q_far, &zero);
+        let a = ws.analyse(&p, &d).unwrap();
+        assert_eq!(a.blend_projection, 1.0, "{a:?}");
+        for _ in 0..5 {
+            let nu = rng.vec(np, 20.0);
+            let mut nu_j = vec![0.0; m.n_force_rows()];
+            ws.project(&nu, &mut nu_j).unwrap();
+            let reference = d.j_p.transpose().pseudo_inverse(1e-14).unwrap() * DVector::from_row_slice(&nu);
+            let err = (DVector::from_row_slice(&nu_j) - &reference).norm();
+            assert!(err < 1e-12 * reference.norm(), "{name}: {err} of {}", reference.norm());
+        }
+        // At the singularity: J_pᵀ ν_J = projection of ν onto Im(J_pᵀ) = ker(J_p)^⊥,
+        // ν_J has no component in ker(J_pᵀ) (no internal force), and it is bounded.
+        eval(&m, &mut d, &q_sing, &zero);
+        let a = ws.analyse(&p, &d).unwrap();
+        assert_eq!(a.blend_projection, 0.0);
+        let (null, _, s2) = nalgebra_null(&d.j_p);
+        let (left_null, _, _) = nalgebra_null(&d.j_p.transpose());
+        for _ in 0..5 {
+            let nu = DVector::from_vec(rng.vec(np, 20.0));
+            let mut nu_j = vec![0.0; m.n_force_rows()];
+            ws.project(nu.as_slice(), &mut nu_j).unwrap();
+            let nu_j = DVector::from_vec(nu_j);
+            assert!(nu_j.iter().all(|x| x.is_finite()));
+            let projected = &nu - &null * null.dot(&nu);
+            let back = d.j_p.transpose() * &nu_j;
+            assert!(
+                (&back - &projected).norm() < 1e-10 * nu.norm(),
+                "{name}: {back} vs {projected}"
+            );
+            assert!(
+                left_null.dot(&nu_j).abs() < 1e-10 * nu_j.norm(),
+                "{name}: internal force"
+            );
+            assert!(
+                nu_j.norm() <= nu.norm() / s2 * (1.0 + 1e-9),
+                "{name}: |ν_J| = {}",
+                nu_j.norm()
+            );
+        }
+    }
+}
+
+#[test]
+fn nalgebra_dynamic_svd_allocates() {
+    // Why crossing.rs carries its own Jacobi SVD (module header).
+    let a = DMatrix::from_fn(9, 9, |i, j| ((i * 9 + j) as f64).sin());
+    let n = allocations(|| {
+        std::hint::black_box(a.clone_owned().svd(true, true));
+    });
+    assert!(n > 1, "nalgebra's DMatrix SVD made {n} allocations");
+    eprintln!("nalgebra DMatrix 9×9 SVD: {n} allocations per call");
+}
+
+/// `q̈_x` by second differences of the forward kinematics along `q(t) = q + q̇t + q̈t²/2`.
+fn fd_qx_ddot(m: &Model, d: &mut Data, q: &[f64], qdp: &[f64], qddp: &[f64]) -> Vec<f64> {
+    let h = 1e-4;
+    let at = |d: &mut Data, t: f64| {
+        let mut qq = q.to_vec();
+        for (k, &c) in m.passive_coordinates.iter().enumerate() {
+            qq[c] += qdp[k] * t + 0.5 * qddp[k] * t * t;
+        }
+        drone_points(m, d, &qq)
+    };
+    let (a, b, c) = (at(d, h), at(d, 0.0), at(d, -h));
+    (0..a.len()).map(|i| (a[i] - 2.0 * b[i] + c[i]) / (h * h)).collect()
+}
+
+fn full_qd(m: &Model, qdp: &[f64]) -> Vec<f64> {
+    let mut qd = vec![0.0; m.nq()];
+    for (k, &c) in m.passive_coordinates.iter().enumerate() {
+        qd[c] = qdp[k];
+    }
+    qd
+}
+
+#[test]
+fn second_order_kinematics_regular_and_at_the_singularity() {
+    // Far: E5.19 inverts E5.15. At the singularity: E5.18 returns *the* acceleration
+    // (annex D: unique) when it satisfies E5.5, although E5.15 alone leaves it free.
+    let p = CrossingParams::default();
+    let mut rng = Rng(33);
+    for name in ["two_drones_sim", "three_drones"] {
+        let m = robot(name);
+        let mut d = data(&m);
+        let mut ws = CrossingWorkspace::new(&m).unwrap();
+        let np = m.np();
+        let (q_far, q_sing): (Vec<f64>, Vec<f64>) = if name == "two_drones_sim" {
+            (
+                two_q(0.1, 1.5, 1.2, -1.0).to_vec(),
+                two_q(0.1, 1.5, FRAC_PI_2, 0.0).to_vec(),
+            )
+        } else {
+            let qs = three_singular(&m, &mut d, 0.6, -1.0, -0.75);
+            (vec![0.1, -0.1, 1.0, 0.05, -0.05, 0.2, -0.5, -0.6, -0.7], qs.to_vec())
+        };
+        for (label, q) in [("far", &q_far), ("singular", &q_sing)] {
+            for _ in 0..4 {
+                let qdp = rng.vec(np, 0.3);
+                let mut qddp = rng.vec(np, 1.0);
+                eval(&m, &mut d, q, &full_qd(&m, &qdp));
+                let a = ws.analyse(&p, &d).unwrap();
+                if label == "singular" {
+                    assert_eq!(a.blend_kinematics, 0.0);
+                    // Make q̈ satisfy E5.5: remove k·q̇_s with k = E5.5 / (q̇_sᵀ M_t q̇_s).
+                    let c = ws.criterion(&d, &qddp).unwrap();
+                    let mv = &d.m_t * &ws.kernel;
+                    let k = c / ws.kernel.dot(&mv);
+                    for i in 0..np {
+                        qddp[i] -= k * ws.kernel[i];
+                    }
+                    assert!(ws.criterion(&d, &qddp).unwrap().abs() < 1e-12);
+                } else {
+                    assert_eq!(a.blend_kinematics, 1.0);
+                }
+                let qx_ddot = fd_qx_ddot(&m, &mut d, q, &qdp, &qddp);
+                eval(&m, &mut d, q, &full_qd(&m, &qdp));
+                ws.analyse(&p, &d).unwrap();
+                let mut out = vec![0.0; np];
+                ws.joint_acceleration(&m, &d, &qx_ddot, &mut out).unwrap();
+                let err = out.iter().zip(&qddp).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+                assert!(err < 2e-5, "{name} {label}: q̈_p {out:?} vs {qddp:?} ({err})");
+            }
+        }
+    }
+}
+
+#[test]
+fn velocity_takes_only_the_kernel_component_from_the_desired_trajectory() {
+    let m = robot("two_drones_sim");
+    let mut d = data(&m);
+    let mut ws = CrossingWorkspace::new(&m).unwrap();
+    let p = CrossingParams::default();
+    let mut rng = Rng(41);
+    for q2 in [0.0, 0.02, 0.05, 0.3] {
+        let q = two_q(0.0, 1.5, FRAC_PI_2, q2);
+        eval(&m, &mut d, &q, &[0.0; 10]);
+        let a = ws.analyse(&p, &d).unwrap();
+        let qd_des = DVector::from_vec(rng.vec(4, 0.3));
+        // Measured velocities consistent with the desired ones: q̇_p = q̇_p^d everywhere.
+        let qx_dot = &d.j_p * &qd_des;
+        let mut out = vec![0.0; 4];
+        ws.joint_velocity(qx_dot.as_slice(), qd_des.as_slice(), &mut out)
+            .unwrap();
+        let err = (DVector::from_vec(out.clone()) - &qd_des).norm();
+        assert!(err < 1e-10, "q2 = {q2} (blend {}): {err}", a.blend_kinematics);
+        // Inconsistent measurement: J_p q̇_p still reproduces the measured q̇_x's part in Im(J_p).
+        let noise = DVector::from_vec(rng.vec(4, 0.05));
+        let qx_noisy = &qx_dot + &noise;
+        ws.joint_velocity(qx_noisy.as_slice(), qd_des.as_slice(), &mut out)
+            .unwrap();
+        let out = DVector::from_vec(out);
+        assert!(out.iter().all(|x| x.is_finite()));
+        if q2 == 0.0 {
+            let (left_null, _, _) = nalgebra_null(&d.j_p.transpose());
+            let measured_part = &qx_noisy - &left_null * left_null.dot(&qx_noisy);
+            assert!((&d.j_p * &out - measured_part).norm() < 1e-10);
+            assert!((ws.kernel.dot(&out) - ws.kernel.dot(&qd_des)).abs() < 1e-12);
+        }
+        if a.blend_kinematics == 1.0 {
+            let reference = d.j_p.clone().lu().solve(&qx_noisy).unwrap();
+            assert!((out - reference).norm() < 1e-10);
+        }
+    }
+}
+
+/// `two_drones_sim` with other arm lengths and drone masses.
+fn random_two_drone(rng: &mut Rng) -> (Model, f64, f64) {
+    let path = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../robots/two_drones_sim.toml");
+    let text = std::fs::read_to_string(path).unwrap();
+    let l1 = 0.85 + 0.35 * rng.next();
+    let l2 = 0.85 + 0.35 * rng.next();
+    let text = text
+        .replacen("d = 0.856\nnote = \"arm B2", &format!("d = {l1}\nnote = \"arm B2"), 1)
+        .replacen("d = 0.856\npart = \"drone\"", &format!("d = {l2}\npart = \"drone\""), 1)
+        .replacen("mass = 1.71", &format!("mass = {}", 1.7 + 0.6 * rng.next()), 1)
+        .replacen("mass = 1.68", &format!("mass = {}", 1.7 + 0.6 * rng.next()), 1);
+    let (m, _) = fpr_core::parse::load_str(&text, "random two_drones").unwrap();
+    (m, l1, l2)
+}
+
+/// Runs [`drone_coordinate_step`] along `q2 ∈ [−0.1, 0.1]` in `steps` steps; returns the
+/// largest change of `(q̇_p, q̈_p, ν_J)` between consecutive steps (sup norm) and the
+/// largest `|ν_J|`.
+fn sweep(m: &Model, phi: f64, steps: usize) -> (f64, f64) {
+    let mut d = data(m);
+    let mut ws = CrossingWorkspace::new(m).unwrap();
+    let p = CrossingParams::default();
+    let (mut prev, mut max_jump, mut max_nu) = (None::<Vec<f64>>, 0.0f64, 0.0f64);
+    for k in 0..=steps {
+        let q2 = -0.1 + 0.2 * k as f64 / steps as f64;
+        let q = two_q(0.05, 1.5, phi, q2);
+        let input = DroneCoordinateInput {
+            q: &q,
+            qd: &[0.0; 10],
+            eta: &[],
+            eta_dot: &[],
+            qx_dot: &[0.05, -0.02, 0.1, 0.03],
+            qp_dot_desired: &[0.0, 0.0, -0.1, 0.26],
+            nu_x: &[0.2, 0.1, -0.3, 0.05],
+        };
+        drone_coordinate_step(m, &mut d, &mut ws, &p, &input).unwrap();
+        let v: Vec<f64> = ws
+            .qp_dot
+            .iter()
+            .chain(ws.qp_ddot.iter())
+            .chain(ws.nu_j.iter())
+            .copied()
+            .collect();
+        assert!(v.iter().all(|x| x.is_finite()), "non-finite at q2 = {q2}");
+        max_nu = max_nu.max(ws.nu_j.amax());
+        if let Some(pv) = &prev {
+            let j = v.iter().zip(pv).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            max_jump = max_jump.max(j);
+        }
+        prev = Some(v);
+    }
+    (max_jump, max_nu)
+}
+
+#[test]
+fn finite_and_continuous_through_the_singularity_on_random_robots() {
+    // Property over random two-drone robots (arm lengths, drone masses) and their
+    // singular configurations (q2 = 0, any φ): along q2 ∈ [−0.1, 0.1] the blended
+    // velocity, acceleration and forces are finite, and halving the step halves the
+    // largest change between steps (Lipschitz: no jump), with a bound ∝ the step.
+    let mut rng = Rng(77);
+    let mut worst = 0.0f64;
+    for _ in 0..6 {
+        let (m, l1, l2) = random_two_drone(&mut rng);
+        let phi = 0.4 + 2.3 * (0.5 + 0.5 * rng.next());
+        let (j1, nu1) = sweep(&m, phi, 2000);
+        let (j2, _) = sweep(&m, phi, 4000);
+        let h = 0.2 / 2000.0;
+        eprintln!(
+            "l1 = {l1:.3}, l2 = {l2:.3}, φ = {phi:.3}: max jump {j1:.3e} (step {h:.0e}), {j2:.3e} (step {:.0e}); max |ν_J| {nu1:.1} N",
+            h / 2.0
+        );
+        assert!(j2 / j1 < 0.6, "not Lipschitz: jumps {j1} → {j2} when the step halves");
+        assert!(j1 < 2e4 * h, "jump {j1} at step {h}");
+        worst = worst.max(j1 / h);
+    }
+    eprintln!("largest change per unit q2: {worst:.3e}");
+}
+
+#[test]
+fn crossing_evaluation_does_not_allocate() {
+    for name in ["two_drones_sim", "three_drones"] {
+        let m = robot(name);
+        let mut d = data(&m);
+        let mut ws = CrossingWorkspace::new(&m).unwrap();
+        let p = CrossingParams::default();
+        let (np, nq, nf) = (m.np(), m.nq(), m.n_force_rows());
+        let q: Vec<f64> = if name == "two_drones_sim" {
+            two_q(0.0, 1.5, FRAC_PI_2, 0.02).to_vec()
+        } else {
+            three_singular(&m, &mut d, 0.6, -1.0, -0.75).to_vec()
+        };
+        let qd = vec![0.01; nq];
+        let eta = vec![0.0; 3 * m.n_spherical()];
+        let (qx_dot, qp_d, nu_x) = (vec![0.02; nf], vec![0.03; np], vec![0.1; nf]);
+        let mut out_p = vec![0.0; np];
+        let mut out_f = vec![0.0; nf];
+        let n = allocations(|| {
+            for _ in 0..10 {
+                let input = DroneCoordinateInput {
+                    q: &q,
+                    qd: &qd,
+                    eta: &eta,
+                    eta_dot: &eta,
+                    qx_dot: &qx_dot,
+                    qp_dot_desired: &qp_d,
+                    nu_x: &nu_x,
+                };
+                std::hint::black_box(drone_coordinate_step(&m, &mut d, &mut ws, &p, &input).unwrap());
+                ws.analyse(&p, &d).unwrap();
+                std::hint::black_box(ws.criterion(&d, &qp_d).unwrap());
+                ws.project(&qp_d, &mut out_f).unwrap();
+                ws.joint_velocity(&qx_dot, &qp_d, &mut out_p).unwrap();
+                ws.joint_acceleration(&m, &d, &nu_x, &mut out_p).unwrap();
+            }
+        });
+        assert_eq!(n, 0, "{name}: {n} allocations");
+        // Wrong sizes are errors, not panics.
+        assert!(ws.project(&qp_d[1..], &mut out_f).is_err());
+        assert!(ws.joint_velocity(&qx_dot, &qp_d, &mut out_p[1..]).is_err());
+    }
+}
+
+// --- Crossing trajectories (§5.3.1) ------------------------------------------------
+
+const Z0: f64 = 1.5;
+
+/// The T5.1 crossing state, its acceleration moved (in φ, q2 only) to the nearest one satisfying E5.5.
+fn t51_crossing(m: &Model, d: &mut Data, ws: &mut CrossingWorkspace) -> ([f64; 4], [f64; 4], [f64; 4], f64) {
+    let qs = [0.0, Z0, FRAC_PI_2, 0.0];
+    let qds = [0.0, 0.0, 0.0, 0.26];
+    let mut qdds = [0.0, 0.0, -0.016, -0.028];
+    let raw = solve_crossing_acceleration(
+        m,
+        d,
+        ws,
+        &CrossingParams::default(),
+        &[0.0; 10],
+        &qs,
+        &qds,
+        &mut qdds,
+        &[2, 3],
+        &CrossingTolerance::default(),
+    )
+    .unwrap();
+    (qs, qds, qdds, raw)
+}
+
+/// The 44 s crossing of §5.3 regenerated (see the header it writes).
+fn thesis_44s(m: &Model) -> (Vec<Waypoint>, String) {
+    let mut d = data(m);
+    let mut ws = CrossingWorkspace::new(m).unwrap();
+    let (qs, qds, qdds, raw) = t51_crossing(m, &mut d, &mut ws);
+    let spec = CrossingSpec {
+        start: &[0.0, Z0, FRAC_PI_2, -0.3],
+        singular: &qs,
+        singular_velocity: &qds,
+        singular_acceleration: &qdds,
+        end: &[0.0, Z0, 1.54, 0.3],
+        t_start: 20.0,
+        to_singular: 2.0,
+        from_singular: 2.0,
+    };
+    let kin = {
+        let q = two_q(0.0, Z0, FRAC_PI_2, 0.0);
+        eval(m, &mut d, &q, &two_qd(&qds));
+        ws.analyse(&CrossingParams::default(), &d).unwrap();
+        ws.kernel.dot(&(&d.m_t * &ws.kernel))
+    };
+    let mis = raw / kin;
+    let (w, check) = crossing_waypoints(
+        m,
+        &mut d,
+        &mut ws,
+        &CrossingParams::default(),
+        &[0.0; 10],
+        &spec,
+        &CrossingTolerance::default(),
+    )
+    .unwrap();
+    let mut all = vec![rest_waypoint(0.0, &[0.0, Z0, 0.92, -1.8])];
+    all.extend(w);
+    all.push(rest_waypoint(44.0, &[0.0, Z0, -0.9, 1.8]));
+    let header = format!(
+        "Two-drone robot, thesis §5.3: 44 s flight through the singularity q2 = 0 (arms aligned,
+vertical), an in-flight change of assembly mode (high, q2 < 0 → low, q2 > 0).
+Coordinates q_p = [y z phi q2] of the planar passive chain (E3.29): joint (1) position
+(m), arm-1 angle and the joint-(2) angle (rad). Written by the generator
+fpr_core::control::crossing_trajectory (test `shipped_44s_trajectory_is_the_generator_output`
+in crates/fpr-core/tests/crossing.rs rewrites it with FPR_WRITE_TRAJECTORY=1).
+Segments: 20 s, 2 s, 2 s, 20 s, degree 9 (continuity 4): derivatives 3 and 4 zero at
+every waypoint; rest (all derivatives zero) at t = 0, 20, 24, 44.
+
+Where the numbers come from:
+* durations 20/2/2/20 s: from the ratios of T5.2's coefficients (a5..a9 of a rest-to-rest
+  degree-9 segment are 126, -420, 540, -315, 70 times delta/T^k) and the text (4 s crossing,
+  crossing at its middle, 44 s in total).
+* t = 0 (high mode) phi = 0.92, q2 = -1.8: T5.2's a0 of stage 1 (rounded there to 2 digits).
+* t = 44 (low mode) phi = -0.9, q2 = 1.8: T5.2's stage-4 a0 (1.54 printed as 1.5) plus the
+  rise delta = a5 T^5/126 (-2.44 and +1.35), i.e. the mirror image of the start.
+* t = 20, 22, 24: T5.1 (the optimiser's result): q2 = -0.3, 0, 0.3; q2' = 0.26 rad/s at the
+  crossing; phi = 1.57 at start and crossing read as pi/2 (arms vertical; the text's
+  \"phi = pi\" is a misprint), phi = 1.54 at the end of the crossing. T5.2 uses q2 = +-0.5 and
+  q2' = 0.43 instead (T5.1 scaled by 5/3); we follow T5.1, as the issue asks.
+* crossing acceleration: T5.1 gives q'' = [0 0 -0.016 -0.028]. With our model
+  (robots/two_drones_sim.toml) that violates E5.5 by {raw:.4e} N·m along the unit kernel
+  vector (the kernel motion moves only the light arms, q_s'M_t q_s = {kin:.4} kg·m^2, so
+  this is a mismatch of {mis:.4} rad/s^2 along the uncontrolled direction), and so does
+  T5.2's q2'' = 2 a2 = -0.046. Ours: the nearest acceleration (Euclidean, changing phi''
+  and q2'' only, joint (1) kept fixed as by the thesis's optimiser) that satisfies E5.5:
+  phi'' = {:.6}, q2'' = {:.6} rad/s^2. E5.5 then reads {:.3e} ({:.1e} of |M_t q'' + c_t|).
+* y = 0 (thesis, T5.2: joint (1) fixed) and z = {Z0} m (ours: the thesis's z = 0 is its
+  frame's origin; ours is the floor, and the low mode puts joint (2) 0.67 m below joint (1)).",
+        qdds[2], qdds[3], check.criterion, check.relative
+    );
+    (all, header)
+}
+
+fn thesis_44s_toml(m: &Model) -> String {
+    let (w, header) = thesis_44s(m);
+    to_toml(
+        "singularity_two_drones_44s",
+        "Two-drone robot, thesis §5.3: 44 s crossing of the singularity q2 = 0 (high to low assembly mode)",
+        &header,
+        &["y", "z", "phi", "q2"],
+        &w,
+        &[
+            "high mode at rest (T5.2 stage-1 start)",
+            "start of the crossing, at rest (T5.1)",
+            "the singularity: arms aligned and vertical, E5.5 holds (T5.1; q'' ours)",
+            "end of the crossing, at rest (T5.1)",
+            "low mode at rest (mirror of the start, T5.2 stage 4)",
+        ],
+        4,
+    )
+}
+
+#[test]
+fn generated_crossing_satisfies_e5_5_and_its_boundary_conditions() {
+    let m = robot("two_drones_sim");
+    let (w, _) = thesis_44s(&m);
+    let traj = Trajectory::new(&w, 4).unwrap();
+    assert_eq!(traj.span(), (0.0, 44.0));
+    let mut out = [[0.0; 6]; 4];
+    // E5.5 at the crossing, from the trajectory itself (not the spec), with the explicit
+    // sums of E2.15–E2.17 and the closed-form kernel [0 0 −1/(ℓ1+ℓ2) 1/ℓ2].
+    traj.eval(22.0, &mut out);
+    let (q, qd, qdd): (Vec<f64>, Vec<f64>, Vec<f64>) = (
+        out.iter().map(|b| b[0]).collect(),
+        out.iter().map(|b| b[1]).collect(),
+        out.iter().map(|b| b[2]).collect(),
+    );
+    let mut d = data(&m);
+    let qf = two_q(q[0], q[1], q[2], q[3]);
+    decoupled::evaluate(&m, &mut d, &qf, &two_qd(&[qd[0], qd[1], qd[2], qd[3]]), &[], &[]).unwrap();
+    decoupled::passive_dynamics(&m, &mut d, &two_qd(&[qd[0], qd[1], qd[2], qd[3]]));
+    let (mt, ct) = decoupled::explicit_lumping(&m, &d);
+    let kernel = DVector::from_vec(vec![0.0, 0.0, -1.0 / 1.712, 1.0 / 0.856]).normalize();
+    assert!((&d.j_p * &kernel).norm() < 1e-14);
+    let f = &mt * DVector::from_vec(qdd.clone()) + &ct;
+    let e55 = kernel.dot(&f);
+    eprintln!(
+        "crossing at t = 22 s: q = {q:?}, q̇ = {qd:?}, q̈ = {qdd:?}; E5.5 = {e55:.3e} (|M_t q̈ + c_t| = {:.3})",
+        f.norm()
+    );
+    assert!(e55.abs() < 1e-9 * f.norm(), "E5.5 = {e55}");
+    // Boundary conditions by finite differences of the positions (derivatives 1..4).
+    let pos = |t: f64, i: usize| {
+        let mut o = [[0.0; 6]; 4];
+        traj.eval(t, &mut o);
+        o[i][0]
+    };
+    let h = 2e-3;
+    let expect = |t: f64, i: usize| -> [f64; 5] {
+        if (t - 22.0).abs() < 1e-9 {
+            [q[i], qd[i], qdd[i], 0.0, 0.0]
+        } else {
+            [
+                w.iter().find(|x| (x.t - t).abs() < 1e-9).unwrap().values[i][0],
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+            ]
+        }
+    };
+    for t in [0.0, 20.0, 22.0, 24.0, 44.0] {
+        for i in 0..4 {
+            let f = |k: f64| pos(t + k * h, i);
+            let d1 = (f(1.0) - f(-1.0)) / (2.0 * h);
+            let d2 = (f(1.0) - 2.0 * f(0.0) + f(-1.0)) / (h * h);
+            let d3 = (f(2.0) - 2.0 * f(1.0) + 2.0 * f(-1.0) - f(-2.0)) / (2.0 * h * h * h);
+            let d4 = (f(2.0) - 4.0 * f(1.0) + 6.0 * f(0.0) - 4.0 * f(-1.0) + f(-2.0)) / (h * h * h * h);
+            let e = expect(t, i);
+            let got = [f(0.0), d1, d2, d3, d4];
+            let tol = [1e-12, 1e-5, 1e-4, 5e-2, 5e-1];
+            for k in 0..5 {
+                assert!(
+                    (got[k] - e[k]).abs() < tol[k],
+                    "t = {t}, coordinate {i}, derivative {k}: {} vs {}",
+                    got[k],
+                    e[k]
+                );
+            }
+        }
+    }
+    // The derivatives the file promises are those of the polynomials (no FD): exact.
+    traj.eval(22.0, &mut out);
+    assert!(out.iter().all(|b| b[3].abs() < 1e-9 && b[4].abs() < 1e-9));
+}
+
+#[test]
+fn a_crossing_that_violates_e5_5_is_refused_with_the_criterion_value() {
+    let m = robot("two_drones_sim");
+    let mut d = data(&m);
+    let mut ws = CrossingWorkspace::new(&m).unwrap();
+    let p = CrossingParams::default();
+    let tol = CrossingTolerance::default();
+    let qs = [0.0, Z0, FRAC_PI_2, 0.0];
+    let qds = [0.0, 0.0, 0.0, 0.26];
+    // Wrong: joint (2) accelerating along the uncontrolled direction.
+    let bad = [0.0, 0.0, -0.016, 0.05];
+    let spec = CrossingSpec {
+        start: &[0.0, Z0, FRAC_PI_2, -0.3],
+        singular: &qs,
+        singular_velocity: &qds,
+        singular_acceleration: &bad,
+        end: &[0.0, Z0, 1.54, 0.3],
+        t_start: 0.0,
+        to_singular: 2.0,
+        from_singular: 2.0,
+    };
+    let err = crossing_waypoints(&m, &mut d, &mut ws, &p, &[0.0; 10], &spec, &tol).unwrap_err();
+    // Independent value: explicit sums along the closed-form kernel.
+    let qf = two_q(0.0, Z0, FRAC_PI_2, 0.0);
+    decoupled::evaluate(&m, &mut d, &qf, &two_qd(&qds), &[], &[]).unwrap();
+    decoupled::passive_dynamics(&m, &mut d, &two_qd(&qds));
+    let (mt, ct) = decoupled::explicit_lumping(&m, &d);
+    let kernel = DVector::from_vec(vec![0.0, 0.0, -1.0 / 1.712, 1.0 / 0.856]).normalize();
+    let reference = kernel.dot(&(&mt * DVector::from_row_slice(&bad) + &ct));
+    match err {
+        CrossingTrajectoryError::Criterion { value, relative, .. } => {
+            assert!((value - reference).abs() < 1e-10, "{value} vs {reference}");
+            assert!(relative > CrossingTolerance::default().criterion_relative);
+            eprintln!("refused: {err}");
+            assert!(err.to_string().contains(&format!("{value:e}")));
+        }
+        other => panic!("expected a criterion error, got {other:?}"),
+    }
+    // T5.1's printed acceleration, as printed, is refused too (the value is in the header).
+    let t51 = [0.0, 0.0, -0.016, -0.028];
+    let e = check_crossing(&m, &mut d, &mut ws, &p, &[0.0; 10], &qs, &qds, &t51, &tol).unwrap_err();
+    eprintln!("T5.1 as printed: {e}");
+    assert!(matches!(e, CrossingTrajectoryError::Criterion { .. }));
+    // A configuration that is not singular is refused.
+    let e = check_crossing(
+        &m,
+        &mut d,
+        &mut ws,
+        &p,
+        &[0.0; 10],
+        &[0.0, Z0, FRAC_PI_2, 0.3],
+        &qds,
+        &t51,
+        &tol,
+    )
+    .unwrap_err();
+    assert!(matches!(e, CrossingTrajectoryError::NotSingular { .. }), "{e:?}");
+}
+
+#[test]
+fn shipped_44s_trajectory_is_the_generator_output() {
+    let m = robot("two_drones_sim");
+    let text = thesis_44s_toml(&m);
+    let path =
+        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../trajectories/singularity_two_drones_44s.toml");
+    if std::env::var_os("FPR_WRITE_TRAJECTORY").is_some() {
+        std::fs::write(&path, &text).unwrap();
+    }
+    let shipped = std::fs::read_to_string(&path).unwrap();
+    assert_eq!(
+        shipped, text,
+        "trajectories/singularity_two_drones_44s.toml differs from the generator's output"
+    );
+    // It parses and evaluates like the generator's trajectory.
+    let file = fpr_core::parse::parse_trajectory(&shipped, "singularity_two_drones_44s.toml").unwrap();
+    assert_eq!(file.coordinates, ["y", "z", "phi", "q2"]);
+    let (w, _) = thesis_44s(&m);
+    let traj = Trajectory::new(&w, 4).unwrap();
+    let (mut a, mut b) = ([[0.0; 6]; 4], [[0.0; 6]; 4]);
+    for k in 0..=440 {
+        let t = k as f64 * 0.1;
+        traj.eval(t, &mut a);
+        file.trajectory.eval(t, &mut b);
+        assert_eq!(a, b, "t = {t}");
+    }
+}
+
+#[test]
+fn default_thresholds_on_the_two_drone_robot() {
+    // Where Blend::THESIS_FIG_5_5 (ε = 0.01, n_s = 3) switches along the crossing path
+    // (φ = π/2): the values quoted in its documentation.
+    let m = robot("two_drones_sim");
+    let mut d = data(&m);
+    let mut ws = CrossingWorkspace::new(&m).unwrap();
+    let p = CrossingParams::default();
+    let mut inv_kappa = |q2: f64| {
+        eval(&m, &mut d, &two_q(0.0, Z0, FRAC_PI_2, q2), &[0.0; 10]);
+        ws.analyse(&p, &d).unwrap().inv_kappa
+    };
+    let mut solve = |target: f64| {
+        let (mut lo, mut hi) = (1e-6, 1.0);
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if inv_kappa(mid) < target { lo = mid } else { hi = mid }
+        }
+        0.5 * (lo + hi)
+    };
+    let (a, b) = (solve(0.01), solve(0.03));
+    eprintln!(
+        "two_drones_sim, φ = π/2: 1/κ = 0.01 at |q2| = {a:.4}, 0.03 at |q2| = {b:.4}; 1/κ(0.3) = {:.4}",
+        inv_kappa(0.3)
+    );
+    assert!((a - 0.082).abs() < 0.002 && (b - 0.245).abs() < 0.003, "{a} {b}");
+}
