@@ -646,11 +646,13 @@ Where the numbers come from:
   this is a mismatch of {mis:.4} rad/s^2 along the uncontrolled direction), and so does
   T5.2's q2'' = 2 a2 = -0.046. Ours: the nearest acceleration (Euclidean, changing phi''
   and q2'' only, joint (1) kept fixed as by the thesis's optimiser) that satisfies E5.5:
-  phi'' = {:.6}, q2'' = {:.6} rad/s^2. E5.5 then reads {:.3e} ({:.1e} of |M_t q'' + c_t|).
+  phi'' = {:.6}, q2'' = {:.6} rad/s^2 (written below in full precision); E5.5 then holds
+  to rounding (checked when the file is generated and by crates/fpr-core/tests/crossing.rs).
 * y = 0 (thesis, T5.2: joint (1) fixed) and z = {Z0} m (ours: the thesis's z = 0 is its
   frame's origin; ours is the floor, and the low mode puts joint (2) 0.67 m below joint (1)).",
-        qdds[2], qdds[3], check.criterion, check.relative
+        qdds[2], qdds[3]
     );
+    assert!(check.criterion.abs() < 1e-14, "E5.5 = {}", check.criterion);
     (all, header)
 }
 
@@ -816,8 +818,11 @@ fn shipped_44s_trajectory_is_the_generator_output() {
         std::fs::write(&path, &text).unwrap();
     }
     let shipped = std::fs::read_to_string(&path).unwrap();
+    // Same text up to the last bits of the generated accelerations (platform libm).
+    let strip = |t: &str| -> Vec<String> { t.lines().filter(|l| !l.starts_with("qdd")).map(String::from).collect() };
     assert_eq!(
-        shipped, text,
+        strip(&shipped),
+        strip(&text),
         "trajectories/singularity_two_drones_44s.toml differs from the generator's output"
     );
     // It parses and evaluates like the generator's trajectory.
@@ -830,7 +835,11 @@ fn shipped_44s_trajectory_is_the_generator_output() {
         let t = k as f64 * 0.1;
         traj.eval(t, &mut a);
         file.trajectory.eval(t, &mut b);
-        assert_eq!(a, b, "t = {t}");
+        for i in 0..4 {
+            for k in 0..6 {
+                assert!((a[i][k] - b[i][k]).abs() < 1e-12, "t = {t}: {a:?} vs {b:?}");
+            }
+        }
     }
 }
 
@@ -860,4 +869,56 @@ fn default_thresholds_on_the_two_drone_robot() {
         inv_kappa(0.3)
     );
     assert!((a - 0.082).abs() < 0.002 && (b - 0.245).abs() < 0.003, "{a} {b}");
+}
+
+#[test]
+fn warm_started_svd_converges_at_the_singularity_and_matches_nalgebra() {
+    let p = CrossingParams::default();
+    for name in ["two_drones_sim", "three_drones"] {
+        let m = robot(name);
+        let mut d = data(&m);
+        let mut ws = CrossingWorkspace::new(&m).unwrap();
+        let qs: Vec<f64> = if name == "two_drones_sim" {
+            two_q(0.0, Z0, FRAC_PI_2, 0.0).to_vec()
+        } else {
+            three_singular(&m, &mut d, 0.6, -1.0, -0.75).to_vec()
+        };
+        // Repeated ticks at the exact singularity (warm start from the previous V).
+        let zero = vec![0.0; m.nq()];
+        eval(&m, &mut d, &qs, &zero);
+        ws.analyse(&p, &d).unwrap(); // cold start
+        let mut max_sweeps = 0;
+        for _ in 0..200 {
+            let a = ws.analyse(&p, &d).unwrap();
+            max_sweeps = max_sweeps.max(a.sweeps);
+        }
+        assert!(max_sweeps <= 3, "{name}: {max_sweeps} sweeps when warm");
+        // A 1 kHz-like path through the singularity: every analysis equals nalgebra's SVD.
+        let idx = if name == "two_drones_sim" { 6 } else { 8 };
+        let (mut worst, mut sweeps) = (0.0f64, 0);
+        for k in -300..=300 {
+            let mut q = qs.clone();
+            q[idx] += k as f64 * 2.6e-4;
+            eval(&m, &mut d, &q, &zero);
+            let a = ws.analyse(&p, &d).unwrap();
+            sweeps = sweeps.max(a.sweeps);
+            let mut sv: Vec<f64> = d
+                .j_p
+                .clone()
+                .svd(false, false)
+                .singular_values
+                .iter()
+                .copied()
+                .collect();
+            sv.sort_by(|x, y| y.total_cmp(x));
+            for (j, s) in sv.iter().enumerate() {
+                worst = worst.max((s - ws.singular_values()[j]).abs() / sv[0]);
+            }
+            let v = ws.right_singular_vectors();
+            assert!((v.transpose() * v - DMatrix::identity(m.np(), m.np())).amax() < 1e-13);
+        }
+        eprintln!("{name}: warm-started SVD along the path: max |Δs|/s_1 = {worst:.1e}, ≤ {sweeps} sweeps per tick");
+        assert!(worst < 1e-13, "{name}: {worst}");
+        assert!(sweeps <= 4, "{name}: {sweeps}");
+    }
 }

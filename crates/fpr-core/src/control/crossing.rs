@@ -604,6 +604,15 @@ fn jacobi_svd(
             us[(i, j)] = acc;
         }
     }
+    // Pairs are rotated while their cosine exceeds 1e-13 (ours: tighter only stirs the
+    // rounding left by the re-orthonormalised warm start; singular values are affected
+    // at second order, ~1e-26 relative). Columns below `tiny` are numerically zero (an exact singularity): rotating them
+    // against others only stirs rounding noise and would never converge.
+    let mut frob2 = 0.0;
+    for x in us.iter() {
+        frob2 += x * x;
+    }
+    let tiny = 1e-30 * frob2;
     let mut sweeps = 0;
     let mut converged = false;
     while sweeps < max_sweeps {
@@ -618,7 +627,7 @@ fn jacobi_svd(
                     beta += y * y;
                     gamma += x * y;
                 }
-                if gamma == 0.0 || abs(gamma) <= 1e-15 * sqrt(alpha * beta) {
+                if gamma == 0.0 || abs(gamma) <= 1e-13 * sqrt(alpha * beta) || alpha.min(beta) <= tiny {
                     continue;
                 }
                 rotated = true;

@@ -1,0 +1,99 @@
+//! One evaluation of the singularity-crossing outer loop in drone coordinates
+//! (`fpr_core::control::crossing::drone_coordinate_step`: model at `q`, warm-started SVD
+//! of `J_p`, blended `q̇_p`, model at `(q, q̇_p)`, E5.20, `ν`, E5.13) for both robots, far
+//! from, in the blend zone of, and at a singularity of `J_p`. Target: ≤ 5 µs per tick.
+//!
+//! Run with `cargo bench -p fpr-core --bench crossing`.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use fpr_core::control::crossing::{CrossingParams, CrossingWorkspace, DroneCoordinateInput, drone_coordinate_step};
+use fpr_core::kinematics::forward_kinematics;
+use fpr_core::singularity::platform_det_d;
+use fpr_core::{Data, Model, parse};
+use std::hint::black_box;
+use std::path::PathBuf;
+use std::time::Duration;
+
+fn robot(name: &str) -> Model {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../robots")
+        .join(format!("{name}.toml"));
+    parse::load(&p).expect("robot file").0
+}
+
+/// q3 with det D = 0 for legs q1 = q2 = 0.6 (bisection, as in tests/crossing.rs).
+fn three_singular_q3(m: &Model, d: &mut Data) -> f64 {
+    let mut det_at = |q3: f64| {
+        forward_kinematics(m, d, &[0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.6, 0.6, q3]).unwrap();
+        platform_det_d(m, d).unwrap()
+    };
+    let (mut lo, mut hi) = (-1.0, -0.75);
+    let f_lo = det_at(lo);
+    for _ in 0..100 {
+        let mid = 0.5 * (lo + hi);
+        if det_at(mid) * f_lo > 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+fn bench_robot(c: &mut Criterion, m: &Model, configs: &[(&str, Vec<f64>)]) {
+    let (np, nq, nf) = (m.np(), m.nq(), m.n_force_rows());
+    let p = CrossingParams::default();
+    let eta = vec![0.0; 3 * m.n_spherical()];
+    let qd = vec![0.0; nq];
+    let qx_dot = vec![0.02; nf];
+    let qp_d = vec![0.03; np];
+    let nu_x = vec![0.1; nf];
+    for (label, q) in configs {
+        let mut d = Data::new(m);
+        let mut ws = CrossingWorkspace::new(m).unwrap();
+        let input = DroneCoordinateInput {
+            q,
+            qd: &qd,
+            eta: &eta,
+            eta_dot: &eta,
+            qx_dot: &qx_dot,
+            qp_dot_desired: &qp_d,
+            nu_x: &nu_x,
+        };
+        drone_coordinate_step(m, &mut d, &mut ws, &p, &input).unwrap();
+        let a = ws.analysis;
+        c.bench_function(
+            &format!(
+                "{}/crossing_step_{label} (1/κ = {:.1e}, blend {:.2})",
+                m.name, a.inv_kappa, a.blend_kinematics
+            ),
+            |b| b.iter(|| drone_coordinate_step(m, &mut d, &mut ws, &p, black_box(&input)).unwrap()),
+        );
+    }
+}
+
+fn benches(c: &mut Criterion) {
+    let two = robot("two_drones_sim");
+    let q2 = |q2: f64| vec![0.0, 0.0, 1.5, 0.0, 0.0, std::f64::consts::FRAC_PI_2, q2, 0.0, 0.0, 0.0];
+    bench_robot(
+        c,
+        &two,
+        &[("far", q2(-0.6)), ("blend", q2(0.15)), ("singular", q2(0.0))],
+    );
+    let three = robot("three_drones");
+    let mut d = Data::new(&three);
+    let s = three_singular_q3(&three, &mut d);
+    let q3 = |q3: f64| vec![0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.6, 0.6, q3];
+    bench_robot(
+        c,
+        &three,
+        &[("far", q3(-1.3)), ("near", q3(s + 0.05)), ("singular", q3(s))],
+    );
+}
+
+criterion_group! {
+    name = crossing;
+    config = Criterion::default().warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(2)).sample_size(30);
+    targets = benches
+}
+criterion_main!(crossing);
