@@ -62,6 +62,12 @@ fn bench_robot(c: &mut Criterion, m: &Model, configs: &[(&str, Vec<f64>)]) {
         };
         drone_coordinate_step(m, &mut d, &mut ws, &p, &input).unwrap();
         let a = ws.analysis;
+        if *label == "far" {
+            // Reference under the same machine load: the step evaluates the model twice.
+            c.bench_function(&format!("{}/decoupled_evaluate (reference)", m.name), |b| {
+                b.iter(|| fpr_core::decoupled::evaluate(m, &mut d, black_box(q), &qd, &eta, &eta).unwrap())
+            });
+        }
         c.bench_function(
             &format!(
                 "{}/crossing_step_{label} (1/κ = {:.1e}, blend {:.2})",

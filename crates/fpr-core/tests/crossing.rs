@@ -553,7 +553,27 @@ fn crossing_evaluation_does_not_allocate() {
             }
         });
         assert_eq!(n, 0, "{name}: {n} allocations");
-        // Wrong sizes are errors, not panics.
+        // Use before analysis, bad parameters, wrong sizes: errors, not panics.
+        let fresh = CrossingWorkspace::new(&m).unwrap();
+        assert_eq!(
+            fresh.criterion(&d, &qp_d),
+            Err(fpr_core::control::crossing::CrossingError::NotAnalysed)
+        );
+        let mut bad = CrossingParams::default();
+        bad.projection.n_s = 1.0;
+        assert!(bad.validate().is_err() && CrossingParams::default().validate().is_ok());
+        let mut nan_q = q.clone();
+        nan_q[0] = f64::NAN;
+        let input = DroneCoordinateInput {
+            q: &nan_q,
+            qd: &qd,
+            eta: &eta,
+            eta_dot: &eta,
+            qx_dot: &qx_dot,
+            qp_dot_desired: &qp_d,
+            nu_x: &nu_x,
+        };
+        assert!(drone_coordinate_step(&m, &mut d, &mut ws, &p, &input).is_err());
         assert!(ws.project(&qp_d[1..], &mut out_f).is_err());
         assert!(ws.joint_velocity(&qx_dot, &qp_d, &mut out_p[1..]).is_err());
     }

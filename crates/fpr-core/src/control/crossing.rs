@@ -56,7 +56,7 @@
 //! SVD of a `DMatrix` allocates (measured: `tests/crossing.rs`,
 //! `nalgebra_dynamic_svd_allocates`) and its fixed-size SVD needs the sizes at compile
 //! time, which a robot file does not give. Ours is warm-started from the previous
-//! tick's `V` (re-orthonormalised by Gram–Schmidt): `J_p` changes little in 1 ms, so
+//! tick's `V` (re-orthonormalised by Gram–Schmidt every 64 calls): `J_p` changes little in 1 ms, so
 //! one or two sweeps suffice. `U` is kept unnormalised (`J_p V = U S`), so no formula
 //! divides by a vanishing `s_n` and the zero-singular-value column needs no special case.
 
@@ -236,6 +236,8 @@ pub struct CrossingWorkspace {
     /// Projection factors `Q_j = Q_s(σ_s(s_j/s_1))`, `n_p`.
     q_proj: DVector<f64>,
     warm: bool,
+    /// Analyses since `V` was last re-orthonormalised.
+    since_orthonormal: u32,
     analysed: bool,
     normal: DMatrix<f64>,
     chol: DMatrix<f64>,
@@ -273,6 +275,7 @@ impl CrossingWorkspace {
             s: DVector::zeros(n),
             q_proj: DVector::zeros(n),
             warm: false,
+            since_orthonormal: 0,
             analysed: false,
             normal: DMatrix::zeros(n, n),
             chol: DMatrix::zeros(n, n),
@@ -324,9 +327,18 @@ impl CrossingWorkspace {
         if data.j_p.iter().any(|x| !x.is_finite()) {
             return Err(CrossingError::NonFinite("J_p"));
         }
-        if !self.warm || !orthonormalise(&mut self.v) {
+        // Rotations keep V orthogonal to rounding; the drift (a random walk of ~1e-16 per
+        // call) is removed every REORTHONORMALISE calls.
+        if !self.warm {
             self.v.fill_with_identity();
+            self.since_orthonormal = 0;
+        } else if self.since_orthonormal >= REORTHONORMALISE {
+            if !orthonormalise(&mut self.v) {
+                self.v.fill_with_identity();
+            }
+            self.since_orthonormal = 0;
         }
+        self.since_orthonormal += 1;
         let sweeps = match jacobi_svd(&data.j_p, &mut self.us, &mut self.s, &mut self.v, params.max_sweeps) {
             Some(k) => k,
             None => {
@@ -519,13 +531,14 @@ impl CrossingWorkspace {
             // Singular: (J_pᵀJ_p + w wᵀ) q̈ = J_pᵀ r + w β, w = M_t q̇_s, β = −q̇_sᵀ c_t.
             self.tmp_p.gemv(1.0, &data.m_t, &self.kernel, 0.0);
             let beta = -self.kernel.dot(&data.c_t);
-            for i in 0..n {
-                for j in 0..n {
+            for j in 0..n {
+                for i in j..n {
                     let mut acc = self.tmp_p[i] * self.tmp_p[j];
                     for r in 0..m {
                         acc += data.j_p[(r, i)] * data.j_p[(r, j)];
                     }
                     self.normal[(i, j)] = acc;
+                    self.normal[(j, i)] = acc;
                 }
             }
             if cholesky(&self.normal, &mut self.chol).is_err() {
@@ -551,6 +564,9 @@ fn check(name: &'static str, n: usize, x: &[f64]) -> Result<(), CrossingError> {
     }
     Ok(())
 }
+
+/// Warm-started analyses between two Gram–Schmidt passes on `V` (ours).
+const REORTHONORMALISE: u32 = 64;
 
 /// Modified Gram–Schmidt on the columns of `v` in place; `false` if a column collapses.
 fn orthonormalise(v: &mut DMatrix<f64>) -> bool {
