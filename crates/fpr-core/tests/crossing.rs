@@ -942,3 +942,98 @@ fn warm_started_svd_converges_at_the_singularity_and_matches_nalgebra() {
         assert!(sweeps <= 4, "{name}: {sweeps}");
     }
 }
+
+/// Feed-forward through the crossing with perfect tracking: the crossing law's `ν_J` and
+/// `q̈_p` against the regular inverse `J_p⁻ᵀ(M_t q̈_p + c_t)`, on a trajectory; returns
+/// `(max |ν_J| crossing law, max |ν_J| regular, max |q̈_p − q̈_p^d| where blend = 1 or at
+/// the crossing tick)`.
+fn feed_forward_through(m: &Model, traj: &Trajectory, t0: f64, t1: f64) -> (f64, f64, f64) {
+    let mut d = data(m);
+    let mut ws = CrossingWorkspace::new(m).unwrap();
+    let p = CrossingParams::default();
+    let mut o = [[0.0; 6]; 4];
+    let (mut max_cross, mut max_reg, mut max_acc_err) = (0.0f64, 0.0f64, 0.0f64);
+    let steps = ((t1 - t0) / 1e-3).round() as usize;
+    for k in 0..=steps {
+        let t = if steps == 0 { t0 } else { t0 + k as f64 * 1e-3 };
+        traj.eval(t, &mut o);
+        let q = two_q(o[0][0], o[1][0], o[2][0], o[3][0]);
+        let qdp = [o[0][1], o[1][1], o[2][1], o[3][1]];
+        let qddp = DVector::from_vec(vec![o[0][2], o[1][2], o[2][2], o[3][2]]);
+        eval(m, &mut d, &q, &two_qd(&qdp));
+        let qx_dot = &d.j_p * DVector::from_row_slice(&qdp);
+        let mut qx_ddot = &d.j_p * &qddp;
+        for i in 0..2 {
+            qx_ddot[2 * i] += d.joint_jdot_qdot[i][1];
+            qx_ddot[2 * i + 1] += d.joint_jdot_qdot[i][2];
+        }
+        let nu = &d.m_t * &qddp + &d.c_t;
+        // The regular law is undefined at the crossing tick itself; measure it elsewhere.
+        if (t - 22.0).abs() > 1e-9 {
+            let inv = d.j_p.transpose().try_inverse().unwrap();
+            max_reg = max_reg.max((inv * &nu).norm());
+        }
+        let input = DroneCoordinateInput {
+            q: &q,
+            qd: &[0.0; 10],
+            eta: &[],
+            eta_dot: &[],
+            qx_dot: qx_dot.as_slice(),
+            qp_dot_desired: &qdp,
+            nu_x: qx_ddot.as_slice(),
+        };
+        drone_coordinate_step(m, &mut d, &mut ws, &p, &input).unwrap();
+        max_cross = max_cross.max(ws.nu_j.norm());
+        if ws.analysis.blend_kinematics == 1.0 || (t - 22.0).abs() < 1e-9 {
+            max_acc_err = max_acc_err.max((&ws.qp_ddot - &qddp).amax());
+        }
+    }
+    (max_cross, max_reg, max_acc_err)
+}
+
+#[test]
+fn feed_forward_stays_bounded_through_the_crossing() {
+    let m = robot("two_drones_sim");
+    let (w, _) = thesis_44s(&m);
+    let good = Trajectory::new(&w, 4).unwrap();
+    // The same flight with T5.1's acceleration as printed (violates E5.5 by 1.4e-3 N·m).
+    let mut wb = w.clone();
+    wb[2].values[2][2] = -0.016;
+    wb[2].values[3][2] = -0.028;
+    let bad = Trajectory::new(&wb, 4).unwrap();
+    let (c_good, r_good, acc_err) = feed_forward_through(&m, &good, 20.0, 24.0);
+    let (c_bad, r_bad, _) = feed_forward_through(&m, &bad, 20.0, 24.0);
+    let (c_far, r_far, _) = feed_forward_through(&m, &good, 10.0, 12.0);
+    eprintln!(
+        "max |ν_J| over the 4 s crossing, N: E5.5-consistent trajectory: crossing law {c_good:.2}, regular inverse {r_good:.2}; \
+         T5.1 as printed: crossing law {c_bad:.2}, regular inverse {r_bad:.3e}; far (10–12 s): {c_far:.2} / {r_far:.2}; \
+         max |q̈_p − q̈_p^d| where exact: {acc_err:.1e}"
+    );
+    assert!(
+        (c_far - r_far).abs() < 1e-9 * r_far,
+        "far from the singularity both laws agree"
+    );
+    assert!(
+        acc_err < 1e-8,
+        "E5.19 away from / E5.18 at the singularity reproduce q̈_p^d: {acc_err}"
+    );
+    assert!(
+        c_good < 1.5 * c_far.max(r_good) && c_bad < 1.5 * c_far.max(r_good),
+        "crossing law bounded"
+    );
+    assert!(
+        r_bad > r_good,
+        "T5.1 as printed makes the regular inverse peak at the crossing"
+    );
+    // Closer to the crossing than a 1 ms tick: the regular inverse grows like 1/δ on the
+    // violating trajectory (and not on the consistent one); the crossing law does not.
+    for delta in [1e-4, 1e-5, 1e-6] {
+        let (cg, rg, _) = feed_forward_through(&m, &good, 22.0 + delta, 22.0 + delta);
+        let (cb, rb, _) = feed_forward_through(&m, &bad, 22.0 + delta, 22.0 + delta);
+        eprintln!(
+            "t = 22 s + {delta:.0e}: |ν_J| consistent {cg:.2} / {rg:.2}, T5.1 as printed {cb:.2} / {rb:.3e} (crossing law / regular)"
+        );
+        assert!(cg < 1.5 * c_far && cb < 1.5 * c_far && rg < 1.5 * c_far);
+        assert!(rb > 0.01 / delta, "regular inverse {rb} at δ = {delta}");
+    }
+}
