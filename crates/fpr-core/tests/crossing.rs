@@ -1037,3 +1037,60 @@ fn feed_forward_stays_bounded_through_the_crossing() {
         assert!(rb > 0.01 / delta, "regular inverse {rb} at δ = {delta}");
     }
 }
+
+#[test]
+fn generator_is_generic_three_drone_crossing() {
+    // The three-drone robot through det D = 0 (the thesis does not do it): legs q1 = q2 =
+    // 0.6, q3 crossing its singular value with the kernel velocity; every coordinate of
+    // q̈ free for E5.5.
+    let m = robot("three_drones");
+    let mut d = data(&m);
+    let mut ws = CrossingWorkspace::new(&m).unwrap();
+    let p = CrossingParams::default();
+    let tol = CrossingTolerance::default();
+    let qs = three_singular(&m, &mut d, 0.6, -1.0, -0.75);
+    let zero = [0.0; 9];
+    eval(&m, &mut d, &qs, &zero);
+    ws.analyse(&p, &d).unwrap();
+    let k: Vec<f64> = ws.kernel.iter().map(|x| 0.3 * x).collect();
+    let mut qdd = [0.1, -0.05, 0.2, 0.0, 0.05, 0.0, 0.1, -0.1, 0.3];
+    let all: Vec<usize> = (0..9).collect();
+    let raw = solve_crossing_acceleration(&m, &mut d, &mut ws, &p, &qs, &qs, &k, &mut qdd, &all, &tol).unwrap();
+    let start: Vec<f64> = (0..9).map(|i| qs[i] - 0.5 * k[i]).collect();
+    let end: Vec<f64> = (0..9).map(|i| qs[i] + 0.5 * k[i]).collect();
+    let spec = CrossingSpec {
+        start: &start,
+        singular: &qs,
+        singular_velocity: &k,
+        singular_acceleration: &qdd,
+        end: &end,
+        t_start: 0.0,
+        to_singular: 2.0,
+        from_singular: 2.0,
+    };
+    let (w, check) = crossing_waypoints(&m, &mut d, &mut ws, &p, &qs, &spec, &tol).unwrap();
+    let traj = Trajectory::new(&w, 4).unwrap();
+    let mut o = [[0.0; 6]; 9];
+    traj.eval(2.0, &mut o);
+    let q: Vec<f64> = o.iter().map(|b| b[0]).collect();
+    let qd: Vec<f64> = o.iter().map(|b| b[1]).collect();
+    let a: Vec<f64> = o.iter().map(|b| b[2]).collect();
+    eval(&m, &mut d, &q, &qd);
+    let (null, _, _) = nalgebra_null(&d.j_p);
+    decoupled::passive_dynamics(&m, &mut d, &qd);
+    let (mt, ct) = decoupled::explicit_lumping(&m, &d);
+    let f = &mt * DVector::from_vec(a) + &ct;
+    let e55 = null.dot(&f);
+    let det = |d: &mut Data, q: &[f64]| {
+        forward_kinematics(&m, d, q).unwrap();
+        platform_det_d(&m, d).unwrap()
+    };
+    let (d0, d1) = (det(&mut d, &start), det(&mut d, &end));
+    eprintln!(
+        "three_drones crossing: E5.5 before the correction {raw:.3e}, after {:.1e} (independent {e55:.1e} of |f| = {:.2}); det D {d0:.3e} → {d1:.3e}",
+        check.criterion,
+        f.norm()
+    );
+    assert!(e55.abs() < 1e-9 * f.norm());
+    assert!(d0 * d1 < 0.0, "det D does not change sign: {d0} → {d1}");
+}
