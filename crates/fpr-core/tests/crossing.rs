@@ -1094,3 +1094,53 @@ fn generator_is_generic_three_drone_crossing() {
     assert!(e55.abs() < 1e-9 * f.norm());
     assert!(d0 * d1 < 0.0, "det D does not change sign: {d0} → {d1}");
 }
+
+#[test]
+fn finite_and_continuous_through_three_drone_singularities() {
+    let m = robot("three_drones");
+    let p = CrossingParams::default();
+    let mut d0 = data(&m);
+    for (a, lo, hi) in [(0.6, -1.0, -0.75), (0.5, -1.0, -0.6)] {
+        let qs = three_singular(&m, &mut d0, a, lo, hi);
+        let run = |steps: usize| {
+            let mut d = data(&m);
+            let mut ws = CrossingWorkspace::new(&m).unwrap();
+            let (mut prev, mut jump, mut max_nu) = (None::<Vec<f64>>, 0.0f64, 0.0f64);
+            for k in 0..=steps {
+                let mut q = qs.to_vec();
+                q[8] += -0.05 + 0.1 * k as f64 / steps as f64;
+                let input = DroneCoordinateInput {
+                    q: &q,
+                    qd: &[0.0; 9],
+                    eta: &[0.0; 9],
+                    eta_dot: &[0.0; 9],
+                    qx_dot: &[0.05, -0.02, 0.1, 0.03, 0.0, -0.01, 0.02, 0.04, -0.03],
+                    qp_dot_desired: &[0.0, 0.0, 0.01, 0.0, 0.0, 0.0, 0.0, 0.0, 0.2],
+                    nu_x: &[0.2, 0.1, -0.3, 0.05, 0.0, 0.1, -0.1, 0.2, 0.0],
+                };
+                drone_coordinate_step(&m, &mut d, &mut ws, &p, &input).unwrap();
+                let v: Vec<f64> = ws
+                    .qp_dot
+                    .iter()
+                    .chain(ws.qp_ddot.iter())
+                    .chain(ws.nu_j.iter())
+                    .copied()
+                    .collect();
+                assert!(v.iter().all(|x| x.is_finite()));
+                max_nu = max_nu.max(ws.nu_j.amax());
+                if let Some(pv) = &prev {
+                    jump = jump.max(v.iter().zip(pv).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max));
+                }
+                prev = Some(v);
+            }
+            (jump, max_nu)
+        };
+        let (j1, nu) = run(2000);
+        let (j2, _) = run(4000);
+        eprintln!(
+            "three_drones q1 = q2 = {a}, q3 = {:.4} ± 0.05: max jump {j1:.3e} (step 5e-5), {j2:.3e} (step 2.5e-5); max |ν_J| {nu:.1} N",
+            qs[8]
+        );
+        assert!(j2 / j1 < 0.6, "not Lipschitz: {j1} → {j2}");
+    }
+}
