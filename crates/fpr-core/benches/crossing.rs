@@ -75,6 +75,10 @@ fn bench_robot(c: &mut Criterion, m: &Model, configs: &[(&str, Vec<f64>)]) {
             ),
             |b| b.iter(|| drone_coordinate_step(m, &mut d, &mut ws, &p, black_box(&input)).unwrap()),
         );
+        c.bench_function(
+            &format!("{}/analyse_{label} (warm Jacobi SVD of J_p, blends, kernel)", m.name),
+            |b| b.iter(|| ws.analyse(&p, black_box(&d)).unwrap()),
+        );
     }
 }
 

@@ -912,6 +912,8 @@ fn warm_started_svd_converges_at_the_singularity_and_matches_nalgebra() {
             let a = ws.analyse(&p, &d).unwrap();
             max_sweeps = max_sweeps.max(a.sweeps);
         }
+        let last = ws.analyse(&p, &d).unwrap().sweeps;
+        eprintln!("{name}: warm analyses at the singularity use ≤ {max_sweeps} sweeps (last {last})");
         assert!(max_sweeps <= 3, "{name}: {max_sweeps} sweeps when warm");
         // A 1 kHz-like path through the singularity: every analysis equals nalgebra's SVD.
         let idx = if name == "two_drones_sim" { 6 } else { 8 };

@@ -600,7 +600,8 @@ fn orthonormalise(v: &mut DMatrix<f64>) -> bool {
 /// One-sided Jacobi SVD of `a` (`m × n`, `m ≥ n`) starting from the orthogonal `v`:
 /// on return `us = a v` has orthogonal columns `s_j u_j`, `s` holds their norms
 /// (descending, columns of `us` and `v` sorted alike). Returns the sweeps used, or
-/// `None` without convergence. No allocation.
+/// `None` without convergence. No allocation; works on contiguous column slices
+/// (nalgebra matrices are column-major).
 fn jacobi_svd(
     a: &DMatrix<f64>,
     us: &mut DMatrix<f64>,
@@ -609,40 +610,44 @@ fn jacobi_svd(
     max_sweeps: usize,
 ) -> Option<usize> {
     let (m, n) = a.shape();
-    // us = a v by loops: nalgebra's dynamic gemm packs through matrixmultiply, which
+    // us = a v by columns: nalgebra's dynamic gemm packs through matrixmultiply, which
     // allocates for 9×9 operands (seen with the counting allocator).
-    for j in 0..n {
-        for i in 0..m {
-            let mut acc = 0.0;
+    {
+        let (av, vv, uv) = (a.as_slice(), v.as_slice(), us.as_mut_slice());
+        for j in 0..n {
+            let out = &mut uv[j * m..(j + 1) * m];
+            out.fill(0.0);
             for k in 0..n {
-                acc += a[(i, k)] * v[(k, j)];
+                let c = vv[j * n + k];
+                if c != 0.0 {
+                    for (o, x) in out.iter_mut().zip(&av[k * m..(k + 1) * m]) {
+                        *o += c * x;
+                    }
+                }
             }
-            us[(i, j)] = acc;
         }
     }
     // Pairs are rotated while their cosine exceeds 1e-13 (ours: tighter only stirs the
     // rounding left by the re-orthonormalised warm start; singular values are affected
-    // at second order, ~1e-26 relative). Columns below `tiny` are numerically zero (an exact singularity): rotating them
-    // against others only stirs rounding noise and would never converge.
-    let mut frob2 = 0.0;
-    for x in us.iter() {
-        frob2 += x * x;
-    }
+    // at second order, ~1e-26 relative). Columns below `tiny` are numerically zero (an
+    // exact singularity): rotating them only stirs rounding noise and never converges.
+    let frob2: f64 = us.as_slice().iter().map(|x| x * x).sum();
     let tiny = 1e-30 * frob2;
     let mut sweeps = 0;
     let mut converged = false;
     while sweeps < max_sweeps {
         sweeps += 1;
         let mut rotated = false;
-        for p in 0..n {
-            for q in (p + 1)..n {
-                let (mut alpha, mut beta, mut gamma) = (0.0, 0.0, 0.0);
-                for i in 0..m {
-                    let (x, y) = (us[(i, p)], us[(i, q)]);
-                    alpha += x * x;
-                    beta += y * y;
-                    gamma += x * y;
-                }
+        // Squared column norms, recomputed each sweep and updated exactly after each
+        // rotation (one dot product per pair instead of three).
+        for j in 0..n {
+            s[j] = us.as_slice()[j * m..(j + 1) * m].iter().map(|x| x * x).sum();
+        }
+        for q in 1..n {
+            for p in 0..q {
+                let (up, uq) = two_columns(us.as_mut_slice(), m, p, q);
+                let (alpha, beta) = (s[p], s[q]);
+                let gamma: f64 = up.iter().zip(uq.iter()).map(|(x, y)| x * y).sum();
                 if gamma == 0.0 || abs(gamma) <= 1e-13 * sqrt(alpha * beta) || alpha.min(beta) <= tiny {
                     continue;
                 }
@@ -655,16 +660,12 @@ fn jacobi_svd(
                 };
                 let c = 1.0 / sqrt(1.0 + t * t);
                 let sn = c * t;
-                for i in 0..m {
-                    let (x, y) = (us[(i, p)], us[(i, q)]);
-                    us[(i, p)] = c * x - sn * y;
-                    us[(i, q)] = sn * x + c * y;
-                }
-                for i in 0..n {
-                    let (x, y) = (v[(i, p)], v[(i, q)]);
-                    v[(i, p)] = c * x - sn * y;
-                    v[(i, q)] = sn * x + c * y;
-                }
+                // The rotation zeroes γ: ‖u_p‖² = α − tγ, ‖u_q‖² = β + tγ.
+                s[p] = (alpha - t * gamma).max(0.0);
+                s[q] = beta + t * gamma;
+                rotate(up, uq, c, sn);
+                let (vp, vq) = two_columns(v.as_mut_slice(), n, p, q);
+                rotate(vp, vq, c, sn);
             }
         }
         if !rotated {
@@ -676,11 +677,7 @@ fn jacobi_svd(
         return None;
     }
     for j in 0..n {
-        let mut nrm = 0.0;
-        for i in 0..m {
-            nrm += us[(i, j)] * us[(i, j)];
-        }
-        s[j] = sqrt(nrm);
+        s[j] = sqrt(us.column(j).iter().map(|x| x * x).sum());
     }
     for j in 0..n {
         let mut best = j;
@@ -696,6 +693,21 @@ fn jacobi_svd(
         }
     }
     Some(sweeps)
+}
+
+/// Columns `p < q` (length `m`) of a column-major slice, both mutable.
+fn two_columns(x: &mut [f64], m: usize, p: usize, q: usize) -> (&mut [f64], &mut [f64]) {
+    let (a, b) = x.split_at_mut(q * m);
+    (&mut a[p * m..(p + 1) * m], &mut b[..m])
+}
+
+/// `(x, y) ← (c x − s y, s x + c y)` elementwise.
+fn rotate(x: &mut [f64], y: &mut [f64], c: f64, s: f64) {
+    for (a, b) in x.iter_mut().zip(y.iter_mut()) {
+        let (u, w) = (*a, *b);
+        *a = c * u - s * w;
+        *b = s * u + c * w;
+    }
 }
 
 /// Inputs of one [`drone_coordinate_step`].
