@@ -1,15 +1,8 @@
 //! `CLOCK_MONOTONIC` in nanoseconds: the same clock in every process of this machine
 //! (what hardware drivers stamp their samples with).
 
-use iceoryx2_bb_posix::clock::{ClockType, Time};
-
-/// `CLOCK_MONOTONIC`, ns (0 if the clock cannot be read, which POSIX excludes).
-pub fn monotonic_ns() -> u64 {
-    match Time::now_with_clock(ClockType::Monotonic) {
-        Ok(t) => t.seconds() * 1_000_000_000 + u64::from(t.nanoseconds()),
-        Err(_) => 0,
-    }
-}
+/// `CLOCK_MONOTONIC`, ns (defined with the messages, in `fpr_msg`).
+pub use fpr_msg::clock::monotonic_ns;
 
 /// Sleeps until `deadline_ns` (`CLOCK_MONOTONIC`, absolute `clock_nanosleep`); returns at
 /// once if it passed. How late it wakes depends on the thread's timer slack (50 µs by

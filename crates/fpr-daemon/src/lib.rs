@@ -25,10 +25,12 @@ pub mod config;
 pub mod daemon;
 pub mod flight;
 pub mod log;
-pub mod messages;
+/// The messages (defined in `fpr_msg`, the message contract).
+pub use fpr_msg::messages;
 pub mod mode;
 pub mod realtime;
 pub mod reference;
 pub mod schedule;
-pub mod services;
+/// The services and their settings (defined in `fpr_msg`).
+pub use fpr_msg::services;
 pub mod validate;

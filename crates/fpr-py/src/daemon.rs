@@ -1,5 +1,5 @@
 //! `fpr.daemon.Client` (`fpr._fpr.DaemonClient`): a pilot of `fpr-daemon` over iceoryx2
-//! shared memory, through the services and settings of `fpr_daemon::services` (the same
+//! shared memory, through the services and settings of `fpr_msg::services` (the same
 //! code the daemon and the SITL driver open them with).
 //!
 //! It publishes mode requests and setpoints, follows the daemon's status and can
@@ -12,12 +12,12 @@
 
 use crate::errors::{Error, exceptions};
 use crate::messages::Message;
-use fpr_daemon::clock::monotonic_ns;
-use fpr_daemon::messages::{
+use fpr_msg::Mode;
+use fpr_msg::clock::monotonic_ns;
+use fpr_msg::messages::{
     DaemonStatus, ImuSample, MocapPose, ModeRequest, MotorCommand, Request, Setpoint, SetpointKind,
 };
-use fpr_daemon::mode::Mode;
-use fpr_daemon::services::{self, DRIVER_NODE_PREFIX, IpcError, IpcNode, Pub, Sub, recv, send};
+use fpr_msg::services::{self, DRIVER_NODE_PREFIX, IpcError, IpcNode, Pub, Sub, recv, send};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyList, PyTuple};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -32,7 +32,7 @@ fn ipc(e: IpcError) -> Error {
     Error::Daemon(e.to_string())
 }
 
-/// Validates `root` the way `fpr_daemon::services::config` does.
+/// Validates `root` the way `fpr_msg::services::config` does.
 fn check_root(root: &str) -> Result<(), Error> {
     services::config(Some(root)).map(|_| ()).map_err(|e| match e {
         IpcError::BadRoot(r) => Error::parameter(
@@ -46,7 +46,7 @@ fn check_root(root: &str) -> Result<(), Error> {
 }
 
 /// Removes every iceoryx2 file of root `root` (`/tmp/iceoryx2/fpr/<root>/` and the
-/// `/dev/shm/<root>_*` segments), as `fpr_daemon::services::cleanup`: for tests, or after
+/// `/dev/shm/<root>_*` segments), as `fpr_msg::services::cleanup`: for tests, or after
 /// a crash, when no process of that root is left (it pulls the shared memory from under
 /// the processes still running there). Raises `ParameterError` for a root that is not
 /// 1 to 64 ASCII letters, digits, `_` or `-`.

@@ -12,7 +12,7 @@
 //! * [`controller`] — `fpr.Controller` (chapter-2 cascade, two-drone controller);
 //! * [`sim`] — `fpr.simulate` and `fpr.Run` (fpr-sim's closed loop, GIL released);
 //! * [`mcap_read`] — `fpr.read_mcap` and `fpr.McapLog`;
-//! * [`messages`] — the shared-memory messages of `fpr_daemon::messages` seen from Rust
+//! * [`messages`] — the shared-memory messages of `fpr_msg::messages` (re-exported as `fpr_daemon::messages`) seen from Rust
 //!   (layouts, wire values, byte codec) for `fpr.messages` to be checked against;
 //! * [`daemon`] — `fpr.daemon.Client`, a pilot of `fpr-daemon` over iceoryx2.
 //!

@@ -1,4 +1,4 @@
-//! The shared-memory messages of `fpr_daemon::messages` as seen from Rust, for the
+//! The shared-memory messages of `fpr_msg::messages` as seen from Rust, for the
 //! Python side to check its own, hand-written numpy dtypes (`fpr/messages.py`) against:
 //! per type its size, alignment, iceoryx2 type name and every field's offset
 //! (`core::mem::offset_of!`), byte size, numpy scalar type and shape; the wire values of
@@ -10,11 +10,11 @@
 
 use crate::errors::{Error, Result};
 use core::mem::{align_of, offset_of, size_of, size_of_val};
-use fpr_daemon::messages::{
+use fpr_msg::Mode;
+use fpr_msg::messages::{
     self as m, DaemonStatus, ImuSample, MocapPose, ModeRequest, MotorCommand, Request, Setpoint, SetpointKind,
 };
-use fpr_daemon::mode::Mode;
-use fpr_daemon::services;
+use fpr_msg::services;
 use iceoryx2::prelude::ZeroCopySend;
 use iceoryx2::service::static_config::message_type_details::{TypeDetail, TypeVariant};
 use pyo3::prelude::*;
@@ -145,7 +145,7 @@ fn info<F: Field>(name: &'static str, offset: usize, v: &F) -> FieldInfo {
     }
 }
 
-/// A message of `fpr_daemon::messages` with its layout and codec.
+/// A message of `fpr_msg::messages` with its layout and codec.
 pub(crate) trait Message: Copy + Default + core::fmt::Debug + ZeroCopySend + 'static {
     /// Rust type name without the path (`MocapPose`).
     const NAME: &'static str;
@@ -301,7 +301,7 @@ message!(DaemonStatus {
     estimator_rejections
 });
 
-/// Every message type name (Rust), in the order of `fpr_daemon::messages`.
+/// Every message type name (Rust), in the order of `fpr_msg::messages`.
 pub(crate) const MESSAGES: [&str; 6] = [
     MocapPose::NAME,
     ImuSample::NAME,
@@ -330,7 +330,7 @@ fn layout<'py, T: Message>(py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
     Ok(d)
 }
 
-/// The layout of every message of `fpr_daemon::messages`, from Rust: `{name: {"type_name",
+/// The layout of every message of `fpr_msg::messages`, from Rust: `{name: {"type_name",
 /// "size", "align", "fields": [{"name", "offset", "size", "typestr", "shape"}, …]}}`.
 #[pyfunction]
 #[pyo3(name = "_message_layouts")]

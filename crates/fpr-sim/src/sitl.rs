@@ -27,11 +27,12 @@ use crate::sensing::Sensing;
 use crate::sensors::{SensorParams, Sensors};
 use crate::sim::Simulation;
 use fpr_core::{Data, kinematics};
-use fpr_daemon::clock::{monotonic_ns, sleep_then_spin_until};
-use fpr_daemon::messages::{DaemonStatus, ImuSample, MocapPose, MotorCommand};
-use fpr_daemon::mode::Mode;
+use fpr_daemon::clock::sleep_then_spin_until;
 use fpr_daemon::realtime::{self, RealtimeOptions};
-use fpr_daemon::services::{self, DRIVER_NODE_PREFIX, recv, send};
+use fpr_msg::Mode;
+use fpr_msg::clock::monotonic_ns;
+use fpr_msg::messages::{DaemonStatus, ImuSample, MocapPose, MotorCommand};
+use fpr_msg::services::{self, DRIVER_NODE_PREFIX, recv, send};
 use nalgebra::UnitQuaternion;
 use std::time::{Duration, Instant};
 

@@ -12,7 +12,7 @@
 //! timestamps with each other (ordering, staleness of motion capture against the IMU
 //! clock) and, in real time only (not lock-step), an IMU stamp with its own clock: a
 //! sample stamped more than `limits.imu_max_ahead` ahead of the daemon's
-//! `CLOCK_MONOTONIC` at reception is refused as stale ([`crate::validate`]). Other
+//! `CLOCK_MONOTONIC` at reception is refused as stale (`fpr_daemon::validate`). Other
 //! messages are stamped with the sender's `CLOCK_MONOTONIC`
 //! ([`crate::clock::monotonic_ns`]) and are informative.
 //!
@@ -84,7 +84,7 @@ pub struct MotorCommand {
     pub sample_timestamp_ns: u64,
     /// Drone index (0-based).
     pub drone: u32,
-    /// [`crate::mode::Mode`] of the daemon when the command was computed (as `u32`).
+    /// [`crate::Mode`] of the daemon when the command was computed (as `u32`).
     pub mode: u32,
     /// Commanded speed of each rotor, rad/s, ≥ 0, within the rotor limits of the robot
     /// file (0 when disarmed).
@@ -223,7 +223,7 @@ pub struct DaemonStatus {
     /// Sensor clock, s: newest accepted IMU timestamp since the first one after start or
     /// re-attachment (the estimator's clock; the simulated time in lock-step SITL).
     pub sensor_time_s: f64,
-    /// [`crate::mode::Mode`] as `u32`.
+    /// [`crate::Mode`] as `u32`.
     pub mode: u32,
     /// Latched failsafe reasons ([`failsafe`] bits; 0: none).
     pub failsafe: u32,
