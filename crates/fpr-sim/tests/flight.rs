@@ -2,9 +2,9 @@
 //! plant (no shared memory): the setpoint-stream path and its loss failsafe, and no
 //! heap allocation in any of its per-tick calls.
 
-#[path = "../../../tests/support/counting_alloc.rs"]
-mod counting_alloc;
-use counting_alloc::count as allocs;
+#[global_allocator]
+static GLOBAL: fpr_testkit::Counting = fpr_testkit::Counting;
+use fpr_testkit::count as allocs;
 
 use fpr_daemon::config::DaemonConfig;
 use fpr_daemon::flight::Flight;

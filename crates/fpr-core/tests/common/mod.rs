@@ -1,33 +1,18 @@
 //! Shared helpers of the fpr-core integration tests.
-#![allow(dead_code, unsafe_code)]
+#![allow(dead_code)]
 
 use fpr_core::{Data, Model};
-use std::path::PathBuf;
 
 /// Loads `robots/<name>.toml` of the repository.
 pub fn robot(name: &str) -> Model {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../robots")
-        .join(format!("{name}.toml"));
+    let p = fpr_testkit::repo_path(&format!("robots/{name}.toml"));
     match fpr_core::parse::load(&p) {
         Ok((m, _)) => m,
         Err(e) => panic!("{e}"),
     }
 }
 
-/// Deterministic pseudo-random numbers in [-1, 1) (xorshift), no dependency.
-pub struct Rng(pub u64);
-impl Rng {
-    pub fn next(&mut self) -> f64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 11) as f64 / (1u64 << 52) as f64 - 1.0
-    }
-    pub fn vec(&mut self, n: usize, scale: f64) -> Vec<f64> {
-        (0..n).map(|_| self.next() * scale).collect()
-    }
-}
+pub use fpr_testkit::Rng;
 
 /// A random configuration away from representation singularities:
 /// angles within ±`scale` rad, positions within ±1 m.
@@ -43,7 +28,7 @@ pub fn data(model: &Model) -> Data {
 
 /// Counting global allocator of every test binary (calls on the current thread), so
 /// tests can prove that a piece of code does not allocate.
-#[path = "../../../../tests/support/counting_alloc.rs"]
-mod counting_alloc;
+#[global_allocator]
+static GLOBAL: fpr_testkit::Counting = fpr_testkit::Counting;
 #[allow(unused_imports)]
-pub use counting_alloc::allocations;
+pub use fpr_testkit::allocations;

@@ -2,35 +2,20 @@
 #![allow(dead_code)]
 
 use fpr_core::Model;
-use std::path::PathBuf;
 
 /// The three robot files of the repository.
 pub const ROBOTS: [&str; 3] = ["three_drones", "two_drones_sim", "two_drones_prototype"];
 
 /// Loads `robots/<name>.toml` of the repository.
 pub fn robot(name: &str) -> Model {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../robots")
-        .join(format!("{name}.toml"));
+    let p = fpr_testkit::repo_path(&format!("robots/{name}.toml"));
     match fpr_core::parse::load(&p) {
         Ok((m, _)) => m,
         Err(e) => panic!("{e}"),
     }
 }
 
-/// Deterministic pseudo-random numbers in [-1, 1) (xorshift), no dependency.
-pub struct Rng(pub u64);
-impl Rng {
-    pub fn next(&mut self) -> f64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 11) as f64 / (1u64 << 52) as f64 - 1.0
-    }
-    pub fn vec(&mut self, n: usize, scale: f64) -> Vec<f64> {
-        (0..n).map(|_| self.next() * scale).collect()
-    }
-}
+pub use fpr_testkit::Rng;
 
 /// A random state away from representation singularities: positions within ±1 m,
 /// angles within ±`scale` rad, rates within ±`rate`; Bryant angles/rates of the
