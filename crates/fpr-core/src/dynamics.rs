@@ -1,6 +1,7 @@
-//! Rigid-body dynamics of the DHKK tree: the generalized inertia matrix by the
-//! composite-rigid-body algorithm and generalized forces by recursive
-//! Newton–Euler (the thesis used SYMORO+'s recursive Newton–Euler; annex A.2
+//! Rigid-body dynamics of the DHKK tree: `M(q)` by the composite-rigid-body
+//! algorithm (CRBA: R. Featherstone, *Rigid Body Dynamics Algorithms*, Springer 2008,
+//! ch. 6) and generalized forces `τ` by recursive Newton–Euler (RNEA: same book,
+//! ch. 5), in `F_o` (the thesis used SYMORO+'s recursive Newton–Euler; annex A.2
 //! gives the Lagrange form `M q̈ + c = τ` these algorithms evaluate).
 //!
 //! Both work in the world frame `F_o` and need [`crate::kinematics::update`]
@@ -58,7 +59,7 @@ impl Composite {
 }
 
 /// Generalized inertia matrix `M(q)` (`n_q × n_q`) of the bodies of `set`, into
-/// `data.mass_matrix` (CRBA). Needs forward kinematics at `q`.
+/// `data.mass_matrix` (CRBA, Featherstone 2008, §6.2). Needs forward kinematics at `q`.
 pub fn mass_matrix(model: &Model, data: &mut Data, set: InertiaSet) {
     world_inertias(model, data, set);
     let inertias = model.inertias(set);
@@ -101,7 +102,7 @@ pub fn mass_matrix(model: &Model, data: &mut Data, set: InertiaSet) {
     }
 }
 
-/// Recursive Newton–Euler: generalized forces `τ = M(q) q̈ + c(q, q̇)` of the bodies
+/// Recursive Newton–Euler (RNEA, Featherstone 2008, §5.3): generalized forces `τ = M(q) q̈ + c(q, q̇)` of the bodies
 /// of `set`, with gravity if `gravity` is true, written into `out` (length `n_q`).
 /// Needs [`crate::kinematics::update`] at `(q, q̇)` with the same `qd`.
 pub fn rnea(

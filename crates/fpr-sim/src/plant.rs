@@ -46,7 +46,8 @@
 //!
 //! # Integration
 //! rapier's multibody integrator is semi-implicit Euler with a semi-implicit Coriolis
-//! term in its mass matrix (see `shared/STACK.md`): accelerations agree with
+//! term in its mass matrix (rapier 0.36 `Multibody`; measured against Pinocchio's ABA
+//! with RK4 on the two-drone tree: first order in dt): accelerations agree with
 //! `M⁻¹(τ − c)` to O(dt). [`PlantOptions::substeps`] splits each step (rapier's
 //! `num_solver_iterations`).
 

@@ -268,13 +268,14 @@ impl Metrics {
 /// The reference of the current tick.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Reference {
-    /// Names of the referenced coordinates (`q_p` or `q_x`).
+    /// Names of the referenced coordinates (`q_p` or `q_x`, the controller's
+    /// [`ReferenceSpace`]).
     pub names: Vec<String>,
-    /// Position, velocity, acceleration per coordinate.
+    /// Reference positions on `names`, m or rad per coordinate.
     pub q: Vec<f64>,
-    /// Rates.
+    /// Reference rates on `names`, m/s or rad/s per coordinate.
     pub qd: Vec<f64>,
-    /// Accelerations.
+    /// Reference accelerations on `names`, m/s² or rad/s² per coordinate.
     pub qdd: Vec<f64>,
 }
 
