@@ -18,7 +18,7 @@ fn main() -> ExitCode {
                     "{:<10} {:>5} {:>12} {:>12}",
                     "coordinate", "unit", "mean |e|", "max |e|"
                 );
-                for (k, name) in ["y1", "z1", "y2", "z2"].iter().enumerate() {
+                for (k, name) in fpr_sim::core::two_drone::Q_X.iter().enumerate() {
                     eprintln!("{:<10} {:>5} {:>12.5} {:>12.5}", name, "m", r.mean[k], r.max[k]);
                 }
             }
