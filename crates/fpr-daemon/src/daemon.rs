@@ -18,7 +18,7 @@
 
 use crate::clock::{monotonic_ns, sleep_until};
 use crate::config::DaemonConfig;
-use crate::flight::{Flight, N};
+use crate::flight::{Flight, FlightError, N};
 use crate::log::{Estimate, Log, ModeChange, Record};
 use crate::messages::ImuSample;
 use crate::messages::{MotorCommand, Request};
@@ -120,13 +120,11 @@ pub fn setup(o: &Options) -> Result<(Flight, DaemonConfig), Box<dyn std::error::
     let trajectory = match &cfg.flight.trajectory {
         Some(p) => {
             let t = parse::load_trajectory(p)?;
-            let want = fpr_core::two_drone::Q_X;
-            if t.coordinates.iter().map(String::as_str).ne(want) {
-                return Err(format!(
-                    "{}: field `coordinates` = {:?}: the daemon needs q_x = {want:?}",
-                    p.display(),
-                    t.coordinates
-                )
+            if t.coordinates.iter().map(String::as_str).ne(fpr_core::two_drone::Q_X) {
+                return Err(FlightError::TrajectoryCoordinates {
+                    file: p.display().to_string(),
+                    coordinates: t.coordinates,
+                }
                 .into());
             }
             Some(t.trajectory)
@@ -486,5 +484,37 @@ mod tests {
         let e = Options::parse(&args(&["--robot", "r.toml", "--turbo"])).unwrap_err();
         assert!(e.contains("--turbo"), "{e}");
         <Options as clap::CommandFactory>::command().debug_assert();
+    }
+
+    /// A trajectory over four coordinates that are not `q_x` (the singularity crossing's
+    /// `[y z phi q2]`) is refused by name, with its file and its coordinates; one over
+    /// `q_x` is accepted.
+    #[test]
+    fn setup_refuses_a_trajectory_not_over_q_x() {
+        let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let file = dir.join("trajectories/singularity_two_drones_44s.toml");
+        let mut o = Options {
+            robot: dir.join("robots/two_drones_prototype.toml"),
+            trajectory: Some(file.clone()),
+            ..Default::default()
+        };
+        let e = setup(&o).expect_err("a trajectory over [y z phi q2] was accepted");
+        let file = file.display().to_string();
+        assert_eq!(
+            e.downcast_ref::<FlightError>(),
+            Some(&FlightError::TrajectoryCoordinates {
+                file: file.clone(),
+                coordinates: ["y", "z", "phi", "q2"].map(String::from).to_vec(),
+            }),
+            "{e}"
+        );
+        let m = e.to_string();
+        assert!(
+            m.starts_with(&file) && m.contains("field `coordinates`") && m.contains(r#"["y", "z", "phi", "q2"]"#),
+            "{m}"
+        );
+        o.trajectory = Some(dir.join("trajectories/experiment_54s.toml"));
+        let (flight, _) = setup(&o).unwrap();
+        assert_eq!(flight.mode(), Mode::Disarmed);
     }
 }

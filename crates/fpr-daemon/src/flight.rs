@@ -26,7 +26,7 @@ use fpr_core::control::two_drone::{TwoDrone, TwoDroneParams, TwoDroneParamsError
 use fpr_core::control::{Controller, Estimate, Reference, ReferenceSpace};
 use fpr_core::estimation::experiment::{ExperimentEstimator, ExperimentEstimatorError, HealthLimits};
 use fpr_core::estimation::{self as est, EkfParams};
-use fpr_core::two_drone::AssemblyMode;
+use fpr_core::two_drone::{AssemblyMode, Q_X};
 use fpr_core::{Data, Model, kinematics};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use std::fmt;
@@ -34,7 +34,8 @@ use std::fmt;
 /// Number of drones of the two-drone robot.
 pub const N: usize = 2;
 
-/// Why the flight core could not be set up ([`Flight::new`]).
+/// Why the flight core could not be set up ([`Flight::new`], and the files refused by
+/// [`crate::daemon::setup`]).
 #[derive(Debug, Clone, PartialEq)]
 pub enum FlightError {
     /// The robot does not have two drones (its name, its number of drones).
@@ -43,6 +44,13 @@ pub enum FlightError {
     TooManyCoordinates(String, usize),
     /// The trajectory is not over `q_x = [y1 z1 y2 z2]` (its number of coordinates).
     TrajectoryDimension(usize),
+    /// The trajectory file's field `coordinates` is not `q_x` ([`Q_X`], in that order).
+    TrajectoryCoordinates {
+        /// The trajectory file, as given.
+        file: String,
+        /// Its field `coordinates`, as written.
+        coordinates: Vec<String>,
+    },
     /// The estimator refused the robot or its limits.
     Estimator(ExperimentEstimatorError),
     /// The two-drone controller's parameters do not fit the robot.
@@ -59,6 +67,10 @@ impl fmt::Display for FlightError {
             Self::TrajectoryDimension(n) => {
                 write!(f, "trajectory: {n} coordinates, the daemon needs q_x = [y1 z1 y2 z2]")
             }
+            Self::TrajectoryCoordinates { file, coordinates } => write!(
+                f,
+                "{file}: field `coordinates` = {coordinates:?}: the daemon needs q_x = {Q_X:?}"
+            ),
             Self::Estimator(e) => write!(f, "estimator: {e}"),
             Self::Controller(e) => write!(f, "controller: {e}"),
             Self::ReferenceSpace(name) => write!(
