@@ -143,131 +143,275 @@ fn ns(s: f64) -> u64 {
 
 /// Runs the daemon until SIGINT/SIGTERM (or, with `--auto`, the end of the flight).
 pub fn run(o: &Options) -> Result<RunSummary, Box<dyn std::error::Error>> {
-    let (mut flight, cfg) = setup(o)?;
-    // Install the SIGINT/SIGTERM handlers now (they only set a flag).
-    let _ = SignalHandler::termination_requested();
-    let ipc = services::config(o.root.as_deref())?;
-    let ports = DaemonPorts::open(&ipc)?;
-    let log = match &o.log {
-        Some(p) => Some(Log::start(p, cfg.log.queue, cfg.log.flush_period)?),
-        None => None,
-    };
-    // Dead-node monitor.
-    let stop = Arc::new(AtomicBool::new(false));
-    let dead = Arc::new(AtomicU64::new(0));
-    let monitor = {
-        let (stop, dead, ipc) = (stop.clone(), dead.clone(), ipc.clone());
-        std::thread::Builder::new().name("fpr-monitor".into()).spawn(move || {
-            while !stop.load(Ordering::Relaxed) {
-                let s = services::scan_drivers(&ipc);
-                if s.dead > 0 {
-                    dead.fetch_add(s.dead as u64, Ordering::Relaxed);
+    let mut d = Daemon::new(o)?;
+    while d.tick() {}
+    d.finish()
+}
+
+/// The dead-node monitor thread: lists the iceoryx2 nodes every 100 ms and counts the
+/// dead driver nodes (removing their stale resources).
+struct Monitor {
+    /// Set to stop the thread.
+    stop: Arc<AtomicBool>,
+    /// Dead driver nodes found so far (only ever increases).
+    dead: Arc<AtomicU64>,
+    thread: std::thread::JoinHandle<()>,
+}
+
+impl Monitor {
+    fn spawn(ipc: &iceoryx2::config::Config) -> std::io::Result<Self> {
+        let stop = Arc::new(AtomicBool::new(false));
+        let dead = Arc::new(AtomicU64::new(0));
+        let thread = {
+            let (stop, dead, ipc) = (stop.clone(), dead.clone(), ipc.clone());
+            std::thread::Builder::new().name("fpr-monitor".into()).spawn(move || {
+                while !stop.load(Ordering::Relaxed) {
+                    let s = services::scan_drivers(&ipc);
+                    if s.dead > 0 {
+                        dead.fetch_add(s.dead as u64, Ordering::Relaxed);
+                    }
+                    std::thread::sleep(Duration::from_millis(100));
                 }
-                std::thread::sleep(Duration::from_millis(100));
-            }
-        })?
-    };
-    if !o.quiet {
-        eprintln!(
-            "fpr-daemon: robot {}, {} Hz, {}, iceoryx2 root {}",
-            flight.model().name,
-            (1.0 / cfg.schedule.period).round(),
-            if cfg.schedule.lockstep {
-                "lock-step"
-            } else {
-                "real time"
-            },
-            o.root.as_deref().unwrap_or("(default)")
-        );
+            })?
+        };
+        Ok(Self { stop, dead, thread })
     }
-    let lockstep = cfg.schedule.lockstep;
-    let period = ns(cfg.schedule.period);
-    // Lock-step waits for the driver up to its timeout; once it is lost, ticks run on the
-    // deadlines of the real-time schedule.
-    let wait_driver = if lockstep {
-        ns(cfg.failsafe.driver_timeout)
-    } else {
-        ns(cfg.schedule.grace)
-    };
-    let mut sched = Schedule::new(period, wait_driver, ns(cfg.schedule.wake_margin), monotonic_ns());
-    let mut lost_sched = Schedule::new(
-        period,
-        ns(cfg.schedule.grace),
-        ns(cfg.schedule.wake_margin),
-        monotonic_ns(),
-    );
-    let mut driver_lost = false;
-    let driver_timeout = ns(cfg.failsafe.driver_timeout);
-    let mut last_imu_wall: Option<u64> = None;
-    let mut dead_seen = 0u64;
-    let mut lost_by_monitor = false;
-    let mut shutdown = false;
-    let mut loop_max = 0u64;
-    let mut prev_start: Option<u64> = None;
-    let mut jitter_max = 0u64;
-    let mut auto_ready_since: Option<f64> = None;
-    let mut auto_flown = false;
-    let mut flown = false;
-    // Only this thread becomes real time (the log and monitor threads exist already).
-    realtime::apply(&o.realtime)?;
-    if !o.quiet && o.realtime != RealtimeOptions::default() {
-        let (pol, prio) = realtime::current_policy();
-        eprintln!(
-            "fpr-daemon: control thread {} priority {prio}, CPUs {:?}, memory {}",
-            if pol == libc::SCHED_FIFO {
-                "SCHED_FIFO"
-            } else {
-                "normal"
-            },
-            realtime::current_cpus(),
-            if o.realtime.lock_memory { "locked" } else { "not locked" }
-        );
+
+    /// Stops the thread and waits for it.
+    fn stop(self) {
+        self.stop.store(true, Ordering::Relaxed);
+        let _ = self.thread.join();
     }
-    // Records of the critical path, logged after the commands are out.
-    let mut imu_rec = [(0u64, ImuSample::default(), false); 2 * N + 6];
-    let lg = |t: u64, r: Record| {
-        if let Some(l) = &log {
+}
+
+/// What `--auto` has done so far: arm once the estimator has been ready for 1 s, take
+/// off 1.5 s after it became ready, once.
+#[derive(Debug, Clone, Copy, Default)]
+struct Auto {
+    /// Daemon time since which the estimator has been ready while disarmed, s.
+    ready_since: Option<f64>,
+    /// The take-off request has been sent.
+    flown: bool,
+}
+
+/// The control loop: its ports, the flight core and the loop state kept between ticks
+/// (as a PX4 module keeps members and runs one `Run()` per cycle). Everything is
+/// allocated by [`Daemon::new`]; a [`Daemon::tick`] allocates nothing itself.
+struct Daemon {
+    /// `--auto`.
+    auto: bool,
+    /// `--exit-when-landed`.
+    exit_when_landed: bool,
+    /// `--quiet`.
+    quiet: bool,
+    flight: Flight,
+    ports: DaemonPorts,
+    log: Option<Log>,
+    monitor: Monitor,
+    /// Lock-step: ticks wait for the driver's samples (up to the driver timeout).
+    lockstep: bool,
+    /// Loop period, ns.
+    period: u64,
+    /// `failsafe.driver_timeout`, ns.
+    driver_timeout: u64,
+    /// The schedule of the loop (in lock-step, while the driver is there).
+    sched: Schedule,
+    /// Lock-step once the driver is lost: the real-time schedule's deadlines.
+    lost_sched: Schedule,
+    /// The driver was lost at the last tick.
+    driver_lost: bool,
+    /// Wall-clock instant of the last accepted IMU sample, ns (`None` before the first).
+    last_imu_wall: Option<u64>,
+    /// The monitor's dead-node count already acted on.
+    dead_seen: u64,
+    /// The monitor found a driver node dead, and no sample was accepted since.
+    lost_by_monitor: bool,
+    /// SIGINT/SIGTERM received, or `--exit-when-landed` and landed: the flight lands.
+    shutdown: bool,
+    /// Longest critical path (tick start → commands out), ns.
+    loop_max: u64,
+    /// Start of the previous tick, ns.
+    prev_start: Option<u64>,
+    /// Largest `|tick start interval − period|`, ns.
+    jitter_max: u64,
+    auto_state: Auto,
+    /// The robot has flown (for `--exit-when-landed`).
+    flown: bool,
+    /// Records of the critical path's IMU samples (receive instant, sample, accepted),
+    /// logged after the commands are out; beyond its length they are logged at once.
+    imu_rec: [(u64, ImuSample, bool); 2 * N + 6],
+}
+
+impl Daemon {
+    /// Builds the flight core ([`setup`]), opens the ports and the log, starts the
+    /// monitor, then makes this thread real time (the log and monitor threads exist
+    /// already and keep normal priority).
+    fn new(o: &Options) -> Result<Self, Box<dyn std::error::Error>> {
+        let (flight, cfg) = setup(o)?;
+        // Install the SIGINT/SIGTERM handlers now (they only set a flag).
+        let _ = SignalHandler::termination_requested();
+        let ipc = services::config(o.root.as_deref())?;
+        let ports = DaemonPorts::open(&ipc)?;
+        let log = match &o.log {
+            Some(p) => Some(Log::start(p, cfg.log.queue, cfg.log.flush_period)?),
+            None => None,
+        };
+        let monitor = Monitor::spawn(&ipc)?;
+        if !o.quiet {
+            eprintln!(
+                "fpr-daemon: robot {}, {} Hz, {}, iceoryx2 root {}",
+                flight.model().name,
+                (1.0 / cfg.schedule.period).round(),
+                if cfg.schedule.lockstep {
+                    "lock-step"
+                } else {
+                    "real time"
+                },
+                o.root.as_deref().unwrap_or("(default)")
+            );
+        }
+        let lockstep = cfg.schedule.lockstep;
+        let period = ns(cfg.schedule.period);
+        // Lock-step waits for the driver up to its timeout; once it is lost, ticks run on
+        // the deadlines of the real-time schedule.
+        let wait_driver = if lockstep {
+            ns(cfg.failsafe.driver_timeout)
+        } else {
+            ns(cfg.schedule.grace)
+        };
+        let sched = Schedule::new(period, wait_driver, ns(cfg.schedule.wake_margin), monotonic_ns());
+        let lost_sched = Schedule::new(
+            period,
+            ns(cfg.schedule.grace),
+            ns(cfg.schedule.wake_margin),
+            monotonic_ns(),
+        );
+        // Only this thread becomes real time (the log and monitor threads exist already).
+        realtime::apply(&o.realtime)?;
+        if !o.quiet && o.realtime != RealtimeOptions::default() {
+            let (pol, prio) = realtime::current_policy();
+            eprintln!(
+                "fpr-daemon: control thread {} priority {prio}, CPUs {:?}, memory {}",
+                if pol == libc::SCHED_FIFO {
+                    "SCHED_FIFO"
+                } else {
+                    "normal"
+                },
+                realtime::current_cpus(),
+                if o.realtime.lock_memory { "locked" } else { "not locked" }
+            );
+        }
+        Ok(Self {
+            auto: o.auto,
+            exit_when_landed: o.exit_when_landed,
+            quiet: o.quiet,
+            flight,
+            ports,
+            log,
+            monitor,
+            lockstep,
+            period,
+            driver_timeout: ns(cfg.failsafe.driver_timeout),
+            sched,
+            lost_sched,
+            driver_lost: false,
+            last_imu_wall: None,
+            dead_seen: 0,
+            lost_by_monitor: false,
+            shutdown: false,
+            loop_max: 0,
+            prev_start: None,
+            jitter_max: 0,
+            auto_state: Auto::default(),
+            flown: false,
+            imu_rec: [(0u64, ImuSample::default(), false); 2 * N + 6],
+        })
+    }
+
+    /// Hands a record to the log thread (if logging).
+    fn lg(&self, t: u64, r: Record) {
+        if let Some(l) = &self.log {
             l.log(t, r);
         }
-    };
-    loop {
+    }
+
+    /// The schedule in force: lock-step's own, or the real-time one once the driver is
+    /// lost (`lost`).
+    fn schedule(&mut self, lost: bool) -> &mut Schedule {
+        if lost { &mut self.lost_sched } else { &mut self.sched }
+    }
+
+    /// One cycle of the loop (see the [module documentation](self)): wait for the IMU,
+    /// the critical path, then the deferred work. Returns `false` once the flight asked
+    /// to exit (landed and disarmed after a shutdown).
+    fn tick(&mut self) -> bool {
         // Lock-step waits for the driver's samples; before the first and once it is lost,
         // the loop runs on the real-time schedule.
-        let paced = !lockstep || driver_lost || last_imu_wall.is_none();
-        let sch = if lockstep && driver_lost {
-            &mut lost_sched
-        } else {
-            &mut sched
-        };
+        let paced = !self.lockstep || self.driver_lost || self.last_imu_wall.is_none();
+        let lost = self.lockstep && self.driver_lost;
         if paced {
-            sleep_until(sch.wake_at());
+            sleep_until(self.schedule(lost).wake_at());
         }
+        let (trigger, n_imu) = self.wait_for_imu(lost, paced);
+        let start = monotonic_ns();
+        let jitter = self.prev_start.map_or(0, |p: u64| {
+            (start.saturating_sub(p) as i64 - self.period as i64).unsigned_abs()
+        });
+        self.prev_start = Some(start);
+        self.jitter_max = self.jitter_max.max(jitter);
+        let (sent, tick, commands_out) = self.critical_path(start);
+        // Deferred work: acts on the next tick.
+        self.flown |= self.flight.mode().flying();
+        for &(t, s, ok) in &self.imu_rec[..n_imu] {
+            self.lg(t, Record::Imu(s, ok));
+        }
+        for c in sent {
+            self.lg(c.timestamp_ns, Record::Command(c));
+        }
+        self.receive_deferred(start);
+        if self.auto {
+            self.auto_pilot();
+        }
+        if self.exit_when_landed && self.flight.mode() == Mode::Disarmed && self.flown {
+            self.shutdown = true;
+        }
+        let end = monotonic_ns();
+        self.schedule(lost).complete(trigger, start, end);
+        self.publish_status(tick, start, end, commands_out, jitter)
+    }
+
+    /// Polls the IMU service until every drone's sample is in, the deadline passes or
+    /// the monitor finds a driver node dead; the filters predict on each sample
+    /// ([`Flight::on_imu_at`]). Returns the trigger and how many samples `imu_rec` holds.
+    fn wait_for_imu(&mut self, lost: bool, paced: bool) -> (Trigger, usize) {
         let mut first = true;
         let mut n_imu = 0;
-        let trigger = loop {
-            while let Some(s) = recv(&ports.imu) {
-                let ok = flight.on_imu_at(&s, (!lockstep).then(monotonic_ns));
+        loop {
+            while let Some(s) = recv(&self.ports.imu) {
+                let ok = self.flight.on_imu_at(&s, (!self.lockstep).then(monotonic_ns));
                 let t = monotonic_ns();
                 if ok {
-                    last_imu_wall = Some(t);
-                    lost_by_monitor = false;
+                    self.last_imu_wall = Some(t);
+                    self.lost_by_monitor = false;
                 }
-                if n_imu < imu_rec.len() {
-                    imu_rec[n_imu] = (t, s, ok);
+                if n_imu < self.imu_rec.len() {
+                    self.imu_rec[n_imu] = (t, s, ok);
                     n_imu += 1;
                 } else {
-                    lg(t, Record::Imu(s, ok));
+                    self.lg(t, Record::Imu(s, ok));
                 }
             }
-            if flight.imu_complete() {
-                break Trigger::Sensor { early: first };
+            if self.flight.imu_complete() {
+                return (Trigger::Sensor { early: first }, n_imu);
             }
             // A driver node found dead ends the wait at once (lock-step waits long).
-            if monotonic_ns() >= sch.deadline() || dead.load(Ordering::Relaxed) != dead_seen {
-                break Trigger::Deadline;
+            if monotonic_ns() >= self.schedule(lost).deadline()
+                || self.monitor.dead.load(Ordering::Relaxed) != self.dead_seen
+            {
+                return (Trigger::Deadline, n_imu);
             }
             first = false;
-            if driver_lost || last_imu_wall.is_none() {
+            if self.driver_lost || self.last_imu_wall.is_none() {
                 // No driver: no need to poll hard.
                 std::thread::sleep(Duration::from_micros(100));
             } else if !paced {
@@ -275,25 +419,27 @@ pub fn run(o: &Options) -> Result<RunSummary, Box<dyn std::error::Error>> {
             } else {
                 std::hint::spin_loop();
             }
-        };
-        let start = monotonic_ns();
-        let jitter = prev_start.map_or(0, |p: u64| {
-            (start.saturating_sub(p) as i64 - period as i64).unsigned_abs()
-        });
-        prev_start = Some(start);
-        jitter_max = jitter_max.max(jitter);
-        // Critical path: the tick on the fresh IMU samples, the commands out.
-        let d = dead.load(Ordering::Relaxed);
-        if d != dead_seen {
-            dead_seen = d;
-            lost_by_monitor = true;
         }
-        driver_lost = lost_by_monitor || last_imu_wall.is_some_and(|t| start.saturating_sub(t) > driver_timeout);
-        shutdown |= SignalHandler::termination_requested();
-        flight.tick(driver_lost, shutdown);
-        let (sample_seq, sample_ts) = flight.imu_latest().unwrap_or((0, 0));
-        let mode = flight.mode() as u32;
-        let tick = flight.status.seq;
+    }
+
+    /// The critical path: driver loss, [`Flight::tick`] on the fresh IMU samples, the
+    /// motor commands published. Returns the commands sent, the tick's sequence number
+    /// and when the commands were out, ns.
+    fn critical_path(&mut self, start: u64) -> ([MotorCommand; N], u64, u64) {
+        let d = self.monitor.dead.load(Ordering::Relaxed);
+        if d != self.dead_seen {
+            self.dead_seen = d;
+            self.lost_by_monitor = true;
+        }
+        self.driver_lost = self.lost_by_monitor
+            || self
+                .last_imu_wall
+                .is_some_and(|t| start.saturating_sub(t) > self.driver_timeout);
+        self.shutdown |= SignalHandler::termination_requested();
+        self.flight.tick(self.driver_lost, self.shutdown);
+        let (sample_seq, sample_ts) = self.flight.imu_latest().unwrap_or((0, 0));
+        let mode = self.flight.mode() as u32;
+        let tick = self.flight.status.seq;
         let mut sent = [MotorCommand::default(); N];
         for (i, c) in sent.iter_mut().enumerate() {
             *c = MotorCommand {
@@ -303,145 +449,151 @@ pub fn run(o: &Options) -> Result<RunSummary, Box<dyn std::error::Error>> {
                 sample_timestamp_ns: sample_ts,
                 drone: i as u32,
                 mode,
-                rotor_rad_s: flight.commands()[i],
+                rotor_rad_s: self.flight.commands()[i],
             };
-            let _ = send(&ports.command, *c);
+            let _ = send(&self.ports.command, *c);
         }
-        let commands_out = monotonic_ns();
-        // Deferred work: acts on the next tick.
-        flown |= flight.mode().flying();
-        for &(t, s, ok) in &imu_rec[..n_imu] {
-            lg(t, Record::Imu(s, ok));
+        (sent, tick, monotonic_ns())
+    }
+
+    /// Deferred input: motion capture (the EKFs' delayed-measurement corrections), pilot
+    /// requests, setpoints, each logged at the tick's `start`.
+    fn receive_deferred(&mut self, start: u64) {
+        while let Some(m) = recv(&self.ports.mocap) {
+            let ok = self.flight.on_mocap_at(&m, (!self.lockstep).then(monotonic_ns));
+            self.lg(start, Record::Mocap(m, ok));
         }
-        for c in sent {
-            lg(c.timestamp_ns, Record::Command(c));
+        while let Some(r) = recv(&self.ports.request) {
+            let ok = self.flight.on_request(&r);
+            self.lg(start, Record::Request(r, ok));
         }
-        while let Some(m) = recv(&ports.mocap) {
-            let ok = flight.on_mocap_at(&m, (!lockstep).then(monotonic_ns));
-            lg(start, Record::Mocap(m, ok));
+        while let Some(s) = recv(&self.ports.setpoint) {
+            let ok = self.flight.on_setpoint(&s);
+            self.lg(start, Record::Setpoint(s, ok));
         }
-        while let Some(r) = recv(&ports.request) {
-            let ok = flight.on_request(&r);
-            lg(start, Record::Request(r, ok));
-        }
-        while let Some(s) = recv(&ports.setpoint) {
-            let ok = flight.on_setpoint(&s);
-            lg(start, Record::Setpoint(s, ok));
-        }
-        if o.auto {
-            let now = flight.time();
-            match flight.mode() {
-                Mode::Disarmed if !auto_flown => {
-                    if flight.status.estimator & 0b111 == 0b111 {
-                        let since = *auto_ready_since.get_or_insert(now);
-                        if now - since >= 1.0 {
-                            flight.on_request(&crate::messages::ModeRequest {
-                                request: Request::Arm as u32,
-                                ..Default::default()
-                            });
-                        }
-                    } else {
-                        auto_ready_since = None;
+    }
+
+    /// `--auto`: arms once the estimator has been ready (all three bits) for 1 s, takes
+    /// off 1.5 s after it became ready — once.
+    fn auto_pilot(&mut self) {
+        let now = self.flight.time();
+        let a = &mut self.auto_state;
+        match self.flight.mode() {
+            Mode::Disarmed if !a.flown => {
+                if self.flight.status.estimator & 0b111 == 0b111 {
+                    let since = *a.ready_since.get_or_insert(now);
+                    if now - since >= 1.0 {
+                        self.flight.on_request(&crate::messages::ModeRequest {
+                            request: Request::Arm as u32,
+                            ..Default::default()
+                        });
                     }
+                } else {
+                    a.ready_since = None;
                 }
-                Mode::Armed if !auto_flown && now - auto_ready_since.unwrap_or(now) >= 1.5 => {
-                    auto_flown = true;
-                    flight.on_request(&crate::messages::ModeRequest {
-                        request: Request::TakeOff as u32,
-                        ..Default::default()
-                    });
-                }
-                _ => {}
             }
+            Mode::Armed if !a.flown && now - a.ready_since.unwrap_or(now) >= 1.5 => {
+                a.flown = true;
+                self.flight.on_request(&crate::messages::ModeRequest {
+                    request: Request::TakeOff as u32,
+                    ..Default::default()
+                });
+            }
+            _ => {}
         }
-        if o.exit_when_landed && flight.mode() == Mode::Disarmed && flown {
-            shutdown = true;
-        }
-        let end = monotonic_ns();
-        sch.complete(trigger, start, end);
-        let overruns = sched.overruns + lost_sched.overruns;
+    }
+
+    /// The tick's loop figures into the status, the status published, then the mode
+    /// changes, the estimate and (every 10th tick) the status logged at `end`. Returns
+    /// `false` once the flight asked to exit.
+    fn publish_status(&mut self, tick: u64, start: u64, end: u64, commands_out: u64, jitter: u64) -> bool {
+        let overruns = self.sched.overruns + self.lost_sched.overruns;
         let dt_loop = commands_out - start;
-        loop_max = loop_max.max(dt_loop);
+        self.loop_max = self.loop_max.max(dt_loop);
         {
-            let s = &mut flight.status;
+            let s = &mut self.flight.status;
             s.timestamp_ns = end;
             s.loop_last_ns = dt_loop;
-            s.loop_max_ns = loop_max;
+            s.loop_max_ns = self.loop_max;
             s.jitter_last_ns = jitter;
-            s.jitter_max_ns = jitter_max;
+            s.jitter_max_ns = self.jitter_max;
             s.overruns = overruns;
-            s.log_dropped = log.as_ref().map_or(0, |l| l.dropped());
+            s.log_dropped = self.log.as_ref().map_or(0, |l| l.dropped());
         }
-        let status = flight.status;
-        let _ = send(&ports.status, status);
-        for c in flight.changes().iter() {
-            lg(
+        let status = self.flight.status;
+        let _ = send(&self.ports.status, status);
+        for c in self.flight.changes().iter() {
+            self.lg(
                 end,
                 Record::Mode(ModeChange {
-                    time_s: flight.time(),
+                    time_s: self.flight.time(),
                     from: c.from,
                     to: c.to,
                     failsafe: c.failsafe,
                 }),
             );
-            if !o.quiet {
+            if !self.quiet {
                 eprintln!(
                     "fpr-daemon: t = {:.3} s: {} → {} (failsafe {:#x})",
-                    flight.time(),
+                    self.flight.time(),
                     c.from,
                     c.to,
                     c.failsafe
                 );
             }
         }
-        flight.clear_changes();
-        if log.is_some() {
-            let (q, qd) = flight.q();
+        self.flight.clear_changes();
+        if self.log.is_some() {
+            let (q, qd) = self.flight.q();
             let mut e = Estimate {
-                time_s: flight.time(),
+                time_s: self.flight.time(),
                 n: q.len(),
-                q_x: flight.q_x(),
-                reference_q_x: flight.reference().q,
+                q_x: self.flight.q_x(),
+                reference_q_x: self.flight.reference().q,
                 ..Default::default()
             };
             e.q[..q.len()].copy_from_slice(q);
             e.qd[..qd.len()].copy_from_slice(qd);
-            lg(end, Record::Estimate(e));
+            self.lg(end, Record::Estimate(e));
             if tick.is_multiple_of(10) {
-                lg(end, Record::Status(status));
+                self.lg(end, Record::Status(status));
             }
         }
-        if flight.exit_requested() {
-            lg(end, Record::Status(status));
-            break;
+        if self.flight.exit_requested() {
+            self.lg(end, Record::Status(status));
+            return false;
         }
+        true
     }
-    stop.store(true, Ordering::Relaxed);
-    let _ = monitor.join();
-    let mut summary = RunSummary {
-        ticks: flight.status.seq,
-        overruns: sched.overruns + lost_sched.overruns,
-        ..Default::default()
-    };
-    if let Some(l) = log {
-        let s = l.finish()?;
-        summary.log_written = s.written;
-        summary.log_dropped = s.dropped;
+
+    /// Stops the monitor, closes the log and reports the run.
+    fn finish(self) -> Result<RunSummary, Box<dyn std::error::Error>> {
+        self.monitor.stop();
+        let mut summary = RunSummary {
+            ticks: self.flight.status.seq,
+            overruns: self.sched.overruns + self.lost_sched.overruns,
+            ..Default::default()
+        };
+        if let Some(l) = self.log {
+            let s = l.finish()?;
+            summary.log_written = s.written;
+            summary.log_dropped = s.dropped;
+        }
+        if !self.quiet {
+            let st = &self.flight.status;
+            eprintln!(
+                "fpr-daemon: exit after {} ticks, {} overruns, loop max {:.1} µs, IMU rejected {:?}, mocap rejected {:?}, log {} written / {} dropped",
+                summary.ticks,
+                summary.overruns,
+                self.loop_max as f64 * 1e-3,
+                st.rejected_imu,
+                st.rejected_mocap,
+                summary.log_written,
+                summary.log_dropped
+            );
+        }
+        Ok(summary)
     }
-    if !o.quiet {
-        let st = &flight.status;
-        eprintln!(
-            "fpr-daemon: exit after {} ticks, {} overruns, loop max {:.1} µs, IMU rejected {:?}, mocap rejected {:?}, log {} written / {} dropped",
-            summary.ticks,
-            summary.overruns,
-            loop_max as f64 * 1e-3,
-            st.rejected_imu,
-            st.rejected_mocap,
-            summary.log_written,
-            summary.log_dropped
-        );
-    }
-    Ok(summary)
 }
 
 #[cfg(test)]
