@@ -3,10 +3,15 @@
 //! of `J_p`, blended `q̇_p`, model at `(q, q̇_p)`, E5.20, `ν`, E5.13) for both robots, far
 //! from, in the blend zone of, and at a singularity of `J_p`. Target: ≤ 5 µs per tick.
 //!
+//! `…/crossing_law_tick_*`: one whole tick of the crossing controller (`kind = "crossing"`,
+//! `fpr_core::control::crossing_law`) through the `Controller` trait — outer law, the
+//! crossing step above, and the regular law's thrust, filters, inner loop and rotors.
+//!
 //! Run with `cargo bench -p fpr-core --bench crossing`.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use fpr_core::control::crossing::{CrossingParams, CrossingWorkspace, DroneCoordinateInput, drone_coordinate_step};
+use fpr_core::control::{Estimate, Reference};
 use fpr_core::kinematics::forward_kinematics;
 use fpr_core::singularity::platform_det_d;
 use fpr_core::{Data, Model, parse};
@@ -15,10 +20,39 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 fn robot(name: &str) -> Model {
+    robot_file(name).0
+}
+
+fn robot_file(name: &str) -> (Model, parse::RobotFile) {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("../../robots")
         .join(format!("{name}.toml"));
-    parse::load(&p).expect("robot file").0
+    parse::load(&p).expect("robot file")
+}
+
+/// One tick of the crossing law at `q` (reference: the same `q_p`, small rates).
+fn bench_law(c: &mut Criterion, name: &str, configs: &[(&str, Vec<f64>)]) {
+    let (m, mut f) = robot_file(name);
+    f.controller.insert("kind".into(), "crossing".into());
+    let eta = vec![0.0; 3 * m.n_spherical()];
+    let qd = vec![0.01; m.nq()];
+    for (label, q) in configs {
+        let mut law = parse::controller(&f, &m, 1e-3, name).expect("crossing law");
+        let qp: Vec<f64> = m.passive_coordinates.iter().map(|&k| q[k] + 0.01).collect();
+        let qdp = vec![0.02; m.np()];
+        let qddp = vec![0.0; m.np()];
+        let e = Estimate {
+            q,
+            qd: &qd,
+            eta: &eta,
+            eta_dot: &eta,
+        };
+        let r = Reference::new(&qp, &qdp, &qddp);
+        assert!(!law.step(&m, &r, &e, 1e-3).invalid_input, "{name} {label}");
+        c.bench_function(&format!("{name}/crossing_law_tick_{label}"), |b| {
+            b.iter(|| law.step(&m, black_box(&r), black_box(&e), 1e-3))
+        });
+    }
 }
 
 /// q3 with det D = 0 for legs q1 = q2 = 0.6 (bisection, as in tests/crossing.rs).
@@ -90,6 +124,18 @@ fn benches(c: &mut Criterion) {
         &two,
         &[("far", q2(-0.6)), ("blend", q2(0.15)), ("singular", q2(0.0))],
     );
+    // Drones level (φ1 = π, φ + q2 + q3 = 0) for the law's attitude loop.
+    let q2l = |q2: f64| {
+        let mut q = q2(q2);
+        q[7] = -std::f64::consts::FRAC_PI_2 - q2;
+        q[8] = std::f64::consts::PI;
+        q
+    };
+    bench_law(
+        c,
+        "two_drones_sim",
+        &[("far", q2l(-0.6)), ("blend", q2l(0.15)), ("singular", q2l(0.0))],
+    );
     let three = robot("three_drones");
     let mut d = Data::new(&three);
     let s = three_singular_q3(&three, &mut d);
@@ -97,6 +143,11 @@ fn benches(c: &mut Criterion) {
     bench_robot(
         c,
         &three,
+        &[("far", q3(-1.3)), ("near", q3(s + 0.05)), ("singular", q3(s))],
+    );
+    bench_law(
+        c,
+        "three_drones",
         &[("far", q3(-1.3)), ("near", q3(s + 0.05)), ("singular", q3(s))],
     );
 }

@@ -34,21 +34,31 @@ struct Case {
 }
 
 impl Case {
-    fn new(robot: &str) -> Self {
-        let (model, file) = load(robot);
+    /// `kind`: the law to select in the robot file's `[controller]` (else the file's own).
+    fn new(robot: &str, kind: &str) -> Self {
+        let (model, mut file) = load(robot);
+        if parse::controller_law(&file, &model, robot).unwrap().name != kind {
+            file.controller.insert("kind".into(), kind.into());
+        }
         let c = parse::controller(&file, &model, 1e-3, robot).unwrap();
+        let two_drone_hover = |model: &Model| {
+            // The "low" hover of the two-drone tests: joint 2 below, drones level.
+            let mut q = vec![0.0, 0.0, 1.2, 0.0, 0.0, -PI / 3.0, 2.0 * PI / 3.0, -PI / 3.0, PI, 0.0];
+            q.truncate(model.nq());
+            q
+        };
         let (q_ref, q, eta) = match c.reference_space() {
+            ReferenceSpace::Passive if model.n_spherical() == 0 => {
+                let q = two_drone_hover(&model);
+                let q_ref = model.passive_coordinates.iter().map(|&k| q[k]).collect();
+                (q_ref, q, Vec::new())
+            }
             ReferenceSpace::Passive => {
                 let q = vec![0.0, 0.0, 1.0, 0.0, 0.0, 0.0, -0.5, -0.5, -0.5];
                 let q_ref = model.passive_coordinates.iter().map(|&k| q[k]).collect();
                 (q_ref, q, vec![0.0; 3 * model.n_drones()])
             }
-            ReferenceSpace::TwoDroneJoints => {
-                // The "low" hover of the two-drone tests: joint 2 below, drones level.
-                let mut q = vec![0.0, 0.0, 1.2, 0.0, 0.0, -PI / 3.0, 2.0 * PI / 3.0, -PI / 3.0, PI, 0.0];
-                q.truncate(model.nq());
-                (vec![-0.3, 1.2, 0.5, 1.2], q, Vec::new())
-            }
+            ReferenceSpace::TwoDroneJoints => (vec![-0.3, 1.2, 0.5, 1.2], two_drone_hover(&model), Vec::new()),
         };
         Self {
             model,
@@ -249,7 +259,7 @@ macro_rules! conformance {
         mod $law {
             use super::*;
             fn case() -> Case {
-                let k = Case::new($robot);
+                let k = Case::new($robot, $name);
                 assert_eq!(
                     k.controller().name(),
                     $name,
@@ -281,6 +291,9 @@ macro_rules! conformance {
 conformance!(cascade_three_drones, "three_drones", "cascade");
 conformance!(two_drone_sim, "two_drones_sim", "two_drone");
 conformance!(two_drone_prototype, "two_drones_prototype", "two_drone");
+conformance!(crossing_three_drones, "three_drones", "crossing");
+conformance!(crossing_two_drones_sim, "two_drones_sim", "crossing");
+conformance!(crossing_two_drones_prototype, "two_drones_prototype", "crossing");
 
 /// The factory reads `[controller] kind` and otherwise chooses by the robot's structure.
 #[test]

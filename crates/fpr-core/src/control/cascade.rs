@@ -400,6 +400,56 @@ pub fn step(
     }
     st.pinv = s.pinv.solve_transpose(&s.j_alpha, &s.nu_vec, &mut s.nu_j_vec);
     flags.near_singular = st.pinv.via_svd;
+    finish_from_nu_j(p, model, s, sp, est, dt, flags)
+}
+
+/// `α̂_i` of the adaptive outer law (ones before any adaptation or for PID).
+pub(crate) fn alpha_hat(s: &CascadeState) -> &[f64] {
+    &s.adaptive.alpha_hat
+}
+
+/// The outer law on `n_p` coordinates from `e`, `ė` (in `s.status.e_p`, `ed_p`) and the
+/// feed-forward `qdd`, into `s.status.nu_p` and `s.status.sigma_p`.
+pub(crate) fn outer(p: &CascadeParams, s: &mut CascadeState, qdd: &[f64], dt: f64) {
+    let st = &mut s.status;
+    match &p.outer {
+        OuterLaw::Pid(g) => {
+            pid::step(g, &mut s.pid, &st.e_p, &st.ed_p, qdd, dt, &mut st.nu_p);
+            st.sigma_p.fill(0.0);
+        }
+        OuterLaw::Adaptive(g) => adaptive::outer_step(
+            g,
+            &mut s.adaptive,
+            &st.e_p,
+            &st.ed_p,
+            qdd,
+            dt,
+            &mut st.sigma_p,
+            &mut st.nu_p,
+        ),
+    }
+}
+
+/// Sets `ν_J` (world forces at the `O_i`, N, length `3n`) for [`finish_from_nu_j`].
+pub(crate) fn set_nu_j(s: &mut CascadeState, nu_j: &[f64]) {
+    s.nu_j_vec.as_mut_slice().copy_from_slice(nu_j);
+}
+
+/// Everything after `ν_J` (in `s.nu_j_vec`, with `s.data` evaluated at the estimate):
+/// thrust and tilt per drone, filters, sliding mode, rotors, adaptation (from
+/// `s.status.sigma_p`).
+pub(crate) fn finish_from_nu_j(
+    p: &CascadeParams,
+    model: &Model,
+    s: &mut CascadeState,
+    sp: &CascadeSetpoint<'_>,
+    est: &CascadeEstimate<'_>,
+    dt: f64,
+    mut flags: CascadeFlags,
+) -> CascadeFlags {
+    let (np, n) = (model.np(), model.n_drones());
+    let d = &s.data;
+    let st = &mut s.status;
     // Thrust and tilt per drone, filters, sliding mode, rotors.
     for i in 0..n {
         let nu = [s.nu_j_vec[3 * i], s.nu_j_vec[3 * i + 1], s.nu_j_vec[3 * i + 2]];

@@ -25,6 +25,7 @@ pub mod adaptive;
 pub mod butterworth;
 pub mod cascade;
 pub mod crossing;
+pub mod crossing_law;
 pub mod crossing_trajectory;
 pub mod pid;
 pub mod rotor_command;

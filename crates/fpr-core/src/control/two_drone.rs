@@ -597,16 +597,7 @@ pub fn step(
         && dt > 0.0
         && sp_ok
         && q.iter().chain(qd).all(|x| x.is_finite());
-    if !ok || full_model::evaluate_with(model, &mut s.data, q, qd, false).is_err() {
-        flags.invalid_input = true;
-        s.status.flags = flags;
-        return flags;
-    }
-    // Decoupled planar model at the same kinematics (no second forward pass).
-    kinematics::joint_jacobians(model, &mut s.data);
-    decoupled::lumped_dynamics(model, &mut s.data, qd);
-    decoupled::passive_jacobian(model, &mut s.data);
-    if decoupled::drone_rotations(model, &mut s.data, &[]).is_err() {
+    if !ok || !prepare(model, s, q, qd) {
         flags.invalid_input = true;
         s.status.flags = flags;
         return flags;
@@ -678,6 +669,85 @@ pub fn step(
     for k in 0..4 {
         st.nu_j[k] = s.nuj4[k];
     }
+    finish(p, model, s, sp, q, qd, dt, flags, lay)
+}
+
+/// The full model at `(q, q̇)` and the decoupled planar model at the same kinematics
+/// (no second forward pass) into `s.data`; `false` if the model cannot be evaluated.
+pub(crate) fn prepare(model: &Model, s: &mut TwoDroneState, q: &[f64], qd: &[f64]) -> bool {
+    if full_model::evaluate_with(model, &mut s.data, q, qd, false).is_err() {
+        return false;
+    }
+    kinematics::joint_jacobians(model, &mut s.data);
+    decoupled::lumped_dynamics(model, &mut s.data, qd);
+    decoupled::passive_jacobian(model, &mut s.data);
+    decoupled::drone_rotations(model, &mut s.data, &[]).is_ok()
+}
+
+/// The outer law on `q_x` (PID or adaptive) from `e_x`, `ė_x` (in `s.status`) and the
+/// feed-forward `q̈_x^d`, into `s.status.nu_x` and `s.status.sigma_x`.
+pub(crate) fn outer_x(p: &TwoDroneParams, s: &mut TwoDroneState, qdd: &[f64; 4], dt: f64) {
+    let st = &mut s.status;
+    match &p.outer {
+        OuterLaw::Pid(g) => {
+            pid::step(g, &mut s.pid, &st.e_x, &st.ed_x, qdd, dt, &mut st.nu_x);
+            st.sigma_x = [0.0; 4];
+        }
+        OuterLaw::Adaptive(g) => adaptive::outer_step(
+            g,
+            &mut s.adaptive,
+            &st.e_x,
+            &st.ed_x,
+            qdd,
+            dt,
+            &mut st.sigma_x,
+            &mut st.nu_x,
+        ),
+    }
+}
+
+/// `α̂_i` of the adaptive outer law (ones for PID).
+pub(crate) fn alpha_hat(s: &TwoDroneState) -> [f64; 2] {
+    [s.adaptive.alpha_hat[0], s.adaptive.alpha_hat[1]]
+}
+
+/// Everything after `ν_J` (in `s.status.nu_j`, with `s.data` prepared by [`prepare`]):
+/// lateral laws, thrust and angles, filters, inner loop, rotor speeds, adaptation.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn finish_from_nu_j(
+    p: &TwoDroneParams,
+    model: &Model,
+    s: &mut TwoDroneState,
+    sp: &TwoDroneSetpoint,
+    q: &[f64],
+    qd: &[f64],
+    dt: f64,
+    flags: TwoDroneFlags,
+) -> TwoDroneFlags {
+    let Some(lay) = s.layout else {
+        let mut f = flags;
+        f.invalid_input = true;
+        s.status.flags = f;
+        return f;
+    };
+    finish(p, model, s, sp, q, qd, dt, flags, lay)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn finish(
+    p: &TwoDroneParams,
+    model: &Model,
+    s: &mut TwoDroneState,
+    sp: &TwoDroneSetpoint,
+    q: &[f64],
+    qd: &[f64],
+    dt: f64,
+    mut flags: TwoDroneFlags,
+    lay: Layout,
+) -> TwoDroneFlags {
+    let nq = model.nq();
+    let d = &s.data;
+    let st = &mut s.status;
     // Lateral laws: with the pivot, lateral forces for x_G and ψ (E3.62–E3.68) with
     // the hand-over to drag moments; without it, x_G through θ (E3.55–E3.56) and ψ by
     // drag moments.

@@ -281,6 +281,10 @@ pub const LAWS: &[Law] = &[
         name: "two_drone",
         build: build_two_drone,
     },
+    Law {
+        name: "crossing",
+        build: super::crossing::build_crossing,
+    },
 ];
 
 /// The law that flies `model`: the one named by the file's `[controller] kind`, or

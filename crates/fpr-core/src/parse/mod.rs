@@ -62,11 +62,13 @@
 //! line in [`LAWS`].
 
 mod controller;
+mod crossing;
 mod robot;
 mod table;
 mod trajectory;
 
 pub use controller::{LAWS, Law, LawBuilder, cascade_params, controller, controller_law, two_drone_params};
+pub use crossing::crossing_params;
 pub use robot::{RobotFile, load, load_str, parse_str};
 pub use trajectory::{TrajectoryFile, load_trajectory, parse_trajectory};
 
