@@ -338,6 +338,27 @@ pub fn fly(a: FlyArgs) -> Result<(), String> {
         sim.scenario.metrics_from
     );
     print!("{}", sim.metrics.table());
+    if let Some(w) = &sim.window_metrics {
+        println!("tracking errors in [{:.1}, {:.1}) s:", w.from, w.to);
+        print!("{}", w.inside.table());
+        println!(
+            "tracking errors outside it (from t = {:.1} s):",
+            sim.scenario.metrics_from
+        );
+        print!("{}", w.outside.table());
+    }
+    println!(
+        "peak demanded thrust {:.2} N at t = {:.3} s; rotor limits active on {} ticks (thrust {}, roll/pitch {}, yaw {}){}",
+        sim.peaks.thrust_desired,
+        sim.peaks.thrust_desired_at,
+        sim.peaks.saturated_ticks,
+        sim.peaks.thrust_clamped_ticks,
+        sim.peaks.tilt_scaled_ticks,
+        sim.peaks.yaw_scaled_ticks,
+        sim.peaks
+            .first_saturation
+            .map_or(String::new(), |t| format!(" (first at t = {t:.3} s)"))
+    );
     if let (Some(em), Some(p)) = (&sim.estimation_metrics, &sim.sensor.experiment) {
         println!(
             "estimation errors q̂ − q (IMU + motion capture + EKF; {} poses refused, {} geometry failures):",

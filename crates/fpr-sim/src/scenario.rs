@@ -9,6 +9,7 @@
 //! duration = 17.0                              # s (default: end of the trajectory)
 //! seed = 1                                     # noise seed
 //! metrics_from = 0.0                           # start of the error statistics, s
+//! metrics_window = [16.0, 28.0]                # optional: tables inside / outside, s
 //! [sensing]
 //! mode = "thesis"                              # "perfect" | "thesis" | "experiment"
 //! noise = 0.01                                 # thesis: ± uniform, every coordinate
@@ -35,6 +36,8 @@
 //! friction = 0.8
 //! [log]
 //! every = 10                                   # log every N ticks (1 kHz / N)
+//! [controller]                                 # optional: keys replacing the robot
+//! kind = "crossing"                            # file's [controller] ones
 //! ```
 //!
 //! Files that are not found on disk are looked up by file name among the files
@@ -83,6 +86,11 @@ pub const EMBEDDED: &[(&str, &str, &str)] = &[
     ),
     (
         "trajectories",
+        "singularity_two_drones_44s.toml",
+        include_str!("../../../trajectories/singularity_two_drones_44s.toml"),
+    ),
+    (
+        "trajectories",
         "experiment_54s.toml",
         include_str!("../../../trajectories/experiment_54s.toml"),
     ),
@@ -105,6 +113,11 @@ pub const EMBEDDED: &[(&str, &str, &str)] = &[
         "scenarios",
         "two_drones_thesis.toml",
         include_str!("../../../scenarios/two_drones_thesis.toml"),
+    ),
+    (
+        "scenarios",
+        "singularity_two_drones.toml",
+        include_str!("../../../scenarios/singularity_two_drones.toml"),
     ),
     (
         "scenarios",
@@ -185,6 +198,7 @@ struct File {
     seed: u64,
     #[serde(default)]
     metrics_from: f64,
+    metrics_window: Option<[f64; 2]>,
     #[serde(default)]
     sensing: SensingFile,
     #[serde(default)]
@@ -194,6 +208,7 @@ struct File {
     #[serde(default)]
     log: LogFile,
     floor: Option<FloorFile>,
+    controller: Option<toml::Table>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -302,6 +317,9 @@ pub struct Scenario {
     pub seed: u64,
     /// Error statistics start here, s.
     pub metrics_from: f64,
+    /// A second error table inside `[from, to)` and one outside it, s (e.g. the 12 s
+    /// around a singularity crossing, thesis §5.3.2).
+    pub metrics_window: Option<(f64, f64)>,
     /// Sensing mode.
     pub sensing: Sensing,
     /// Assembly mode (two-drone robots).
@@ -318,6 +336,9 @@ pub struct Scenario {
     pub log_every: usize,
     /// Floor with contact (`None`: the robot flies in empty space).
     pub floor: Option<Floor>,
+    /// Keys that replace those of the robot file's `[controller]` table (e.g.
+    /// `kind = "crossing"`), checked by the law's reader like the file's own.
+    pub controller: toml::Table,
 }
 
 fn read_source(dir: &str, name: &str, base: Option<&Path>, owner: &str) -> Result<Source, ScenarioError> {
@@ -432,6 +453,13 @@ impl Scenario {
             }
         }
         positive("metrics_from", f.metrics_from)?;
+        if let Some([a, b]) = f.metrics_window
+            && !(a.is_finite() && b.is_finite() && 0.0 <= a && a < b)
+        {
+            return Err(err(format!(
+                "field `metrics_window` = [{a}, {b}]: expected [from, to] with 0 <= from < to, s"
+            )));
+        }
         let sf = &f.sensing;
         let experiment_only = [
             ("mocap_rate", sf.mocap_rate),
@@ -577,6 +605,7 @@ impl Scenario {
             dt: 1e-3,
             seed: f.seed,
             metrics_from: f.metrics_from,
+            metrics_window: f.metrics_window.map(|[a, b]| (a, b)),
             sensing,
             assembly,
             q_offset: f.initial.q_offset.into_iter().collect(),
@@ -591,6 +620,7 @@ impl Scenario {
             },
             log_every,
             floor,
+            controller: f.controller.unwrap_or_default(),
         })
     }
 

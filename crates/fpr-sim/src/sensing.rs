@@ -75,6 +75,12 @@ pub struct ExperimentPipeline {
     pub refused_poses: u64,
     /// Ticks at which `q` could not be computed (the last estimate was kept).
     pub geometry_failures: u64,
+    /// Index of `q_2` in the plant's coordinates: the sign of `q_2` is measured (§3.2.7)
+    /// and sets the estimator's assembly mode every tick, so the mode follows the robot
+    /// through a singularity crossing (`q_2 = 0`, where both modes give the same `q`).
+    pub q2_index: Option<usize>,
+    /// Assembly-mode changes made on the measured sign of `q_2`.
+    pub mode_switches: u64,
 }
 
 /// Why the experiment sensing could not be built.
@@ -175,6 +181,8 @@ impl Sensor {
             estimator,
             refused_poses: 0,
             geometry_failures: 0,
+            q2_index: model.coordinate_index("q2"),
+            mode_switches: 0,
         };
         p.sensors.sample_at(plant, 0.0, t0);
         p.fuse(model, 0.0);
@@ -195,6 +203,22 @@ impl Sensor {
     pub fn after_step(&mut self, plant: &Plant, model: &Model, dt: f64) {
         if let Some(p) = &mut self.experiment {
             p.sensors.sample(plant, dt);
+            if let Some(k) = p.q2_index
+                && let Some(&q2) = plant.state().q.get(k)
+            {
+                // The sign sensor of §3.2.7 (exact here; the thesis does not say how it is
+                // measured). At the switch |q_2| ≤ |q̇_2| dt: the two branches of the
+                // geometric model differ by 2|q_2| there, so q does not jump.
+                let mode = if q2 >= 0.0 {
+                    AssemblyMode::Positive
+                } else {
+                    AssemblyMode::Negative
+                };
+                if mode != p.estimator.robot().mode() {
+                    p.estimator.set_mode(mode);
+                    p.mode_switches += 1;
+                }
+            }
             p.fuse(model, dt);
         }
     }

@@ -265,6 +265,64 @@ impl Metrics {
     }
 }
 
+/// Error statistics inside and outside a time window (e.g. the 12 s around a crossing).
+#[derive(Debug, Clone, PartialEq)]
+pub struct WindowMetrics {
+    /// Start of the window, s.
+    pub from: f64,
+    /// End of the window, s.
+    pub to: f64,
+    /// Errors inside `[from, to)`.
+    pub inside: Metrics,
+    /// Errors outside it (from `metrics_from`).
+    pub outside: Metrics,
+}
+
+/// Peaks of the controller's demanded thrusts (its `thrust_desired_*` signals, N) and
+/// rotor saturation over the flight.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Peaks {
+    /// Largest demanded thrust of any drone, N.
+    pub thrust_desired: f64,
+    /// When it happened, s.
+    pub thrust_desired_at: f64,
+    /// Ticks with a rotor limit active (any of the three below).
+    pub saturated_ticks: u64,
+    /// First tick time with a rotor limit active, s.
+    pub first_saturation: Option<f64>,
+    /// Ticks where a drone's thrust was clamped to the rotor range.
+    pub thrust_clamped_ticks: u64,
+    /// Ticks where a drone's roll/pitch moments were scaled down.
+    pub tilt_scaled_ticks: u64,
+    /// Ticks where a drone's yaw (drag) moment was scaled down.
+    pub yaw_scaled_ticks: u64,
+}
+
+impl Peaks {
+    fn add(&mut self, t: f64, c: &dyn Controller) {
+        let mut peak = 0.0f64;
+        c.signals(&mut |s| {
+            if let fpr_core::control::Signal::Vector("thrust_desired_", v) = s {
+                for x in v {
+                    peak = peak.max(x.abs());
+                }
+            }
+        });
+        if peak > self.thrust_desired || peak.is_nan() {
+            self.thrust_desired = peak;
+            self.thrust_desired_at = t;
+        }
+        if c.flags().rotor_saturated {
+            self.saturated_ticks += 1;
+            self.first_saturation.get_or_insert(t);
+        }
+        let r = c.rotors();
+        self.thrust_clamped_ticks += u64::from(r.iter().any(|r| r.thrust_clamped));
+        self.tilt_scaled_ticks += u64::from(r.iter().any(|r| r.tilt_scale < 1.0));
+        self.yaw_scaled_ticks += u64::from(r.iter().any(|r| r.yaw_scale < 1.0));
+    }
+}
+
 /// The reference of the current tick.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Reference {
@@ -322,6 +380,16 @@ pub struct Simulation {
     pub estimation_metrics: Option<Metrics>,
     /// Estimation errors of the last step (experiment sensing; see `estimation_metrics`).
     pub estimation_errors: Vec<f64>,
+    /// Error statistics inside and outside `scenario.metrics_window` (from `metrics_from`).
+    pub window_metrics: Option<WindowMetrics>,
+    /// Peaks of the demanded thrusts and rotor saturation from `scenario.metrics_from`.
+    pub peaks: Peaks,
+    /// A two-drone robot flown on `q_p` (errors on `q_p`, then `q_x`, `x_G`, `ψ`, attitudes).
+    two_drone_passive: bool,
+    /// A two-drone law on `q_x` flying a `q_p` trajectory (converted each tick).
+    qp_to_qx: bool,
+    q_work: Vec<f64>,
+    qd_work: Vec<f64>,
     data: Data,
     traj_buf: Vec<[f64; 6]>,
     /// Trajectory coordinate → position in the controller's reference vector.
@@ -345,7 +413,10 @@ fn wrap(a: f64) -> f64 {
 impl Simulation {
     /// Sets up the simulation of `scenario` (robot, trajectory, initial state, controller).
     pub fn new(scenario: Scenario) -> Result<Self, SetupError> {
-        let (model, file) = parse::load_str(&scenario.robot.text, &scenario.robot.name)?;
+        let (model, mut file) = parse::load_str(&scenario.robot.text, &scenario.robot.name)?;
+        for (k, v) in &scenario.controller {
+            file.controller.insert(k.clone(), v.clone());
+        }
         let traj: TrajectoryFile = parse::parse_trajectory(&scenario.trajectory.text, &scenario.trajectory.name)?;
         let dt = scenario.dt;
         let duration = scenario.duration.unwrap_or(traj.trajectory.span().1);
@@ -359,9 +430,14 @@ impl Simulation {
         let mut traj_map = Vec::new();
         let names: Vec<String>;
         let psi_index;
+        let mut qp_to_qx = false;
         // Initial state and error names follow the coordinates the law tracks.
-        let spherical = controller.reference_space() == ReferenceSpace::Passive;
-        if spherical {
+        let passive = controller.reference_space() == ReferenceSpace::Passive;
+        // A two-drone robot flown on q_p (the crossing law, §5.3): start as the q_x path
+        // does (drones level, geometric model) at the joint points of the first q_p.
+        let two_drone_passive = passive && model.n_spherical() == 0 && Geometry::from_model(&model).is_some();
+        let spherical = passive && !two_drone_passive;
+        if passive {
             // Reference q_p (+ ψ_i = 0): map trajectory coordinates to q_p by name.
             let pnames: Vec<&str> = model
                 .passive_coordinates
@@ -391,11 +467,49 @@ impl Simulation {
                 q0[model.passive_coordinates[k]] = traj_buf[i][0];
             }
             names = pnames.iter().map(|s| s.to_string()).collect();
-            psi_index = 0;
+            psi_index = if two_drone_passive {
+                model.coordinate_index("psi").ok_or_else(|| SetupError::NotTwoDrone {
+                    robot: model.name.clone(),
+                })?
+            } else {
+                0
+            };
+            if two_drone_passive {
+                kinematics::forward_kinematics(&model, &mut data, &q0).map_err(|_| SetupError::NotTwoDrone {
+                    robot: model.name.clone(),
+                })?;
+                let o: Vec<Vector3<f64>> = model
+                    .drones
+                    .iter()
+                    .map(|d| kinematics::body_point(&data, d.joint_body, &d.joint_point))
+                    .collect();
+                let g = Geometry::from_model(&model).ok_or_else(|| SetupError::NotTwoDrone {
+                    robot: model.name.clone(),
+                })?;
+                let poses = DronePoses {
+                    r1: Vector3::new(0.0, o[0][1], o[0][2]),
+                    rotation1: fpr_core::rotation::zyx(0.0, 0.0, PI),
+                    r2: Vector3::new(0.0, o[1][1], o[1][2]),
+                    rotation2: Matrix3::identity(),
+                };
+                let mode = match scenario.assembly {
+                    Assembly::Low => AssemblyMode::Positive,
+                    Assembly::High => AssemblyMode::Negative,
+                };
+                let sol = geometric_model(&g, &poses, mode).map_err(|error| SetupError::FirstPoint {
+                    file: scenario.trajectory.name.clone(),
+                    error,
+                })?;
+                q0[..9].copy_from_slice(&sol.q);
+            }
         } else {
             // Two-drone robot: reference q_x = [y1 z1 y2 z2] (+ x_G = 0, ψ = 0).
+            // A trajectory on q_p (e.g. §5.3's) is converted to q_x every tick through
+            // the model, as the thesis does for its simulation (§5.3.1).
             let want = Q_X;
-            if traj.coordinates.iter().map(String::as_str).ne(want) {
+            let pnames = model.passive_coordinates.iter().map(|&c| model.coordinates[c].as_str());
+            qp_to_qx = traj.coordinates.len() == 4 && traj.coordinates.iter().map(String::as_str).eq(pnames);
+            if !qp_to_qx && traj.coordinates.iter().map(String::as_str).ne(want) {
                 return Err(SetupError::TwoDroneCoordinates {
                     file: scenario.trajectory.name.clone(),
                     coordinates: traj.coordinates.clone(),
@@ -405,11 +519,27 @@ impl Simulation {
             let g = Geometry::from_model(&model).ok_or_else(|| SetupError::NotTwoDrone {
                 robot: model.name.clone(),
             })?;
+            let mut first = [traj_buf[0][0], traj_buf[1][0], traj_buf[2][0], traj_buf[3][0]];
+            if qp_to_qx {
+                let mut qw = vec![0.0; nq];
+                for (k, &c) in model.passive_coordinates.iter().enumerate() {
+                    qw[c] = traj_buf[k][0];
+                }
+                kinematics::forward_kinematics(&model, &mut data, &qw).map_err(|_| SetupError::NotTwoDrone {
+                    robot: model.name.clone(),
+                })?;
+                for i in 0..2 {
+                    let d = &model.drones[i];
+                    let o = kinematics::body_point(&data, d.joint_body, &d.joint_point);
+                    first[2 * i] = o[1];
+                    first[2 * i + 1] = o[2];
+                }
+            }
             // Drones level (F_1 turned by φ_1 = π, F_2 level), joints at the first point.
             let poses = DronePoses {
-                r1: Vector3::new(0.0, traj_buf[0][0], traj_buf[1][0]),
+                r1: Vector3::new(0.0, first[0], first[1]),
                 rotation1: fpr_core::rotation::zyx(0.0, 0.0, PI),
-                r2: Vector3::new(0.0, traj_buf[2][0], traj_buf[3][0]),
+                r2: Vector3::new(0.0, first[2], first[3]),
                 rotation2: Matrix3::identity(),
             };
             let mode = match scenario.assembly {
@@ -479,6 +609,12 @@ impl Simulation {
                 }
             }
         } else {
+            if two_drone_passive {
+                for n in Q_X {
+                    names.push(n.to_string());
+                    units.push("m");
+                }
+            }
             names.push("x_G".into());
             units.push("m");
             names.push("psi".into());
@@ -515,6 +651,12 @@ impl Simulation {
                 robot: model.name.clone(),
             });
         }
+        let window_metrics = scenario.metrics_window.map(|(from, to)| WindowMetrics {
+            from,
+            to,
+            inside: Metrics::new(names.clone(), units.clone()),
+            outside: Metrics::new(names.clone(), units.clone()),
+        });
         let mut sim = Self {
             sensor: Sensor::new(scenario.sensing, scenario.seed),
             actuators: Actuators::new(&plant, scenario.actuators.clone(), dt, duration, &vec![[0.0; 4]; n]),
@@ -526,7 +668,11 @@ impl Simulation {
             dt,
             tick: 0,
             reference: Reference {
-                names: traj.coordinates.clone(),
+                names: if qp_to_qx {
+                    Q_X.iter().map(|s| s.to_string()).collect()
+                } else {
+                    traj.coordinates.clone()
+                },
                 q: vec![0.0; traj_map.len()],
                 qd: vec![0.0; traj_map.len()],
                 qdd: vec![0.0; traj_map.len()],
@@ -536,6 +682,12 @@ impl Simulation {
             metrics: Metrics::new(names, units),
             estimation_errors: vec![0.0; 2 * nq],
             estimation_metrics,
+            window_metrics,
+            peaks: Peaks::default(),
+            two_drone_passive,
+            qp_to_qx,
+            q_work: vec![0.0; nq],
+            qd_work: vec![0.0; nq],
             data: Data::new(&model),
             model,
             traj_buf,
@@ -593,6 +745,30 @@ impl Simulation {
             self.reference.qd[k] = self.traj_buf[i][1];
             self.reference.qdd[k] = self.traj_buf[i][2];
         }
+        if self.qp_to_qx {
+            // q_x^d = x(q_p^d), q̇_x^d = J_p q̇_p^d, q̈_x^d = J_p q̈_p^d + J̇_p q̇_p^d (E5.14–E5.15).
+            self.q_work.fill(0.0);
+            self.qd_work.fill(0.0);
+            for (k, &c) in self.model.passive_coordinates.iter().enumerate() {
+                self.q_work[c] = self.traj_buf[k][0];
+                self.qd_work[c] = self.traj_buf[k][1];
+            }
+            let m = &self.model;
+            if fpr_core::decoupled::evaluate(m, &mut self.data, &self.q_work, &self.qd_work, &[], &[]).is_ok() {
+                let d = &self.data;
+                for k in 0..4 {
+                    let (i, a) = (k / 2, 1 + k % 2);
+                    let (mut v, mut acc) = (0.0, d.joint_jdot_qdot[i][a]);
+                    for c in 0..4 {
+                        v += d.j_p[(k, c)] * self.traj_buf[c][1];
+                        acc += d.j_p[(k, c)] * self.traj_buf[c][2];
+                    }
+                    self.reference.q[k] = d.joint_points[i][a];
+                    self.reference.qd[k] = v;
+                    self.reference.qdd[k] = acc;
+                }
+            }
+        }
         let m = self.sensor.measure_plant(&self.plant);
         let estimate = Estimate {
             q: &m.q,
@@ -613,6 +789,45 @@ impl Simulation {
         let e = &mut self.errors;
         let qa_desired = self.controller.attitude_setpoint();
         match self.controller.reference_space() {
+            ReferenceSpace::Passive if self.two_drone_passive => {
+                let np = self.model.np();
+                for (k, &c) in self.model.passive_coordinates.iter().enumerate() {
+                    e[k] = st.q[c] - self.reference.q[k];
+                }
+                // q_x and its reference (joint points at the reference q_p, the other
+                // coordinates at the plant's).
+                let _ = kinematics::forward_kinematics(&self.model, &mut self.data, &st.q);
+                let mut o = [0.0; 4];
+                for i in 0..2 {
+                    let d = &self.model.drones[i];
+                    let p = kinematics::body_point(&self.data, d.joint_body, &d.joint_point);
+                    o[2 * i] = p[1];
+                    o[2 * i + 1] = p[2];
+                }
+                self.q_work.copy_from_slice(&st.q);
+                for (k, &c) in self.model.passive_coordinates.iter().enumerate() {
+                    self.q_work[c] = self.reference.q[k];
+                }
+                let _ = kinematics::forward_kinematics(&self.model, &mut self.data, &self.q_work);
+                for i in 0..2 {
+                    let d = &self.model.drones[i];
+                    let p = kinematics::body_point(&self.data, d.joint_body, &d.joint_point);
+                    e[np + 2 * i] = o[2 * i] - p[1];
+                    e[np + 2 * i + 1] = o[2 * i + 1] - p[2];
+                }
+                let b = np + 4;
+                e[b] = self.plant.center_of_mass()[0];
+                e[b + 1] = wrap(st.q[self.psi_index]);
+                let mut k = 0;
+                for (row, a) in self.model.attitude_names.iter().enumerate() {
+                    if a == "psi" {
+                        continue;
+                    }
+                    let v: f64 = (0..self.model.nq()).map(|c| self.model.psi[(row, c)] * st.q[c]).sum();
+                    e[b + 2 + k] = wrap(v - qa_desired[k]);
+                    k += 1;
+                }
+            }
             ReferenceSpace::Passive => {
                 let np = self.model.np();
                 for (k, &c) in self.model.passive_coordinates.iter().enumerate() {
@@ -654,6 +869,14 @@ impl Simulation {
         self.compute_errors();
         if t >= self.scenario.metrics_from - 1e-12 {
             self.metrics.add(&self.errors);
+            if let Some(w) = &mut self.window_metrics {
+                if t >= w.from - 1e-12 && t < w.to - 1e-12 {
+                    w.inside.add(&self.errors);
+                } else {
+                    w.outside.add(&self.errors);
+                }
+            }
+            self.peaks.add(t, &*self.controller);
         }
         self.plant.step(self.dt);
         self.sensor.after_step(&self.plant, &self.model, self.dt);
