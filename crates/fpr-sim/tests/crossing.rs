@@ -37,17 +37,28 @@ fn feed_forward_peak(sim: &Simulation, t0: f64, t1: f64) -> f64 {
 #[test]
 fn the_crossing_law_flies_through_the_singularity_with_bounded_thrust() {
     let mut sc = Scenario::load("singularity_two_drones").unwrap();
-    // To 28 s: the 12 s window around the crossing at 22 s ends there.
-    sc.duration = Some(28.0);
+    sc.duration = None; // the whole 44 s: crossing at 22 s, then the way back to rest
     let mut sim = Simulation::new(sc).unwrap();
     let q2 = sim.model.coordinate_index("q2").unwrap();
     let mut q2_min = f64::INFINITY;
     let mut q2_max = f64::NEG_INFINITY;
     // Ticks with a drone's roll/pitch moments scaled down by the rotor limits, per second.
-    let mut tilt = [0u32; 28];
+    let mut tilt = [0u32; 44];
+    let idx: Vec<usize> = ["y1", "z1", "y2", "z2"]
+        .iter()
+        .map(|n| sim.metrics.names.iter().position(|m| m == n).unwrap())
+        .collect();
+    // Mean |e| of the joint points over the last 6 s (after the crossing, back at rest).
+    let (mut late, mut late_n) = ([0.0f64; 4], 0.0);
     while !sim.done() {
         sim.step();
-        let k = ((sim.time() - 1e-3) as usize).min(27);
+        if sim.time() > 38.0 {
+            for (k, &i) in idx.iter().enumerate() {
+                late[k] += sim.errors[i].abs();
+            }
+            late_n += 1.0;
+        }
+        let k = ((sim.time() - 1e-3) as usize).min(43);
         tilt[k] += u32::from(sim.controller.rotors().iter().any(|r| r.tilt_scale < 1.0));
         let v = sim.plant.state().q[q2];
         if sim.time() > 16.0 {
@@ -58,7 +69,7 @@ fn the_crossing_law_flies_through_the_singularity_with_bounded_thrust() {
             assert!(sim.healthy(), "diverged at t = {}", sim.time());
         }
     }
-    let ff = feed_forward_peak(&sim, sim.scenario.metrics_from, 28.0);
+    let ff = feed_forward_peak(&sim, sim.scenario.metrics_from, 44.0);
     let p = &sim.peaks;
     let w = sim.window_metrics.as_ref().unwrap();
     eprintln!(
@@ -104,5 +115,11 @@ fn the_crossing_law_flies_through_the_singularity_with_bounded_thrust() {
         let (e_in, e_out) = (m(&w.inside), m(&w.outside));
         eprintln!("joint {y}/{z}: mean |e_y| + |e_z| = {e_in:.4} m in the window, {e_out:.4} m elsewhere");
         assert!(e_in < 3.0 * e_out, "{y}/{z}: {e_in} against {e_out}");
+    }
+    let late: Vec<f64> = late.iter().map(|v| v / late_n).collect();
+    eprintln!("mean |e| of y1 z1 y2 z2 over 38–44 s: {late:.4?}");
+    for (k, n) in ["y1", "z1", "y2", "z2"].iter().enumerate() {
+        let out = w.outside.get(n).unwrap().0;
+        assert!(late[k] < 3.0 * out, "{n} has not recovered: {} against {out}", late[k]);
     }
 }

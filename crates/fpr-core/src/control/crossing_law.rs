@@ -62,9 +62,9 @@ pub enum TrackingSpace {
 #[derive(Debug, Clone)]
 pub enum Backend {
     /// Two rigid drones (§3.2.5–§3.2.6).
-    TwoDrone(TwoDrone),
+    TwoDrone(Box<TwoDrone>),
     /// Spherical drones, chapter-2 cascade.
-    Cascade(Cascade),
+    Cascade(Box<Cascade>),
 }
 
 /// Why crossing-law parameters were refused.
@@ -315,7 +315,7 @@ impl CrossingLaw {
                 jp_times(
                     model,
                     backend_data,
-                    &qp_of(model, e.qd, &mut self.tmp_p),
+                    qp_of(model, e.qd, &mut self.tmp_p),
                     false,
                     &mut self.x_dot,
                 );

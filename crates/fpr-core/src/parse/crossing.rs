@@ -91,10 +91,10 @@ pub(crate) fn build_crossing(
     };
     let backend = if cascade::supports(model) && model.n_spherical() == model.n_drones() {
         let bp = cascade_params(&rest, model, dt, name)?;
-        Backend::Cascade(Cascade::new(bp, model).map_err(|e| refused(e.to_string()))?)
+        Backend::Cascade(Box::new(Cascade::new(bp, model).map_err(|e| refused(e.to_string()))?))
     } else {
         let bp = two_drone_params(&rest, model, dt, name)?;
-        Backend::TwoDrone(TwoDrone::new(bp, model).map_err(|e| refused(e.to_string()))?)
+        Backend::TwoDrone(Box::new(TwoDrone::new(bp, model).map_err(|e| refused(e.to_string()))?))
     };
     CrossingLaw::new(p, backend, model)
         .map(|c| Box::new(c) as Box<dyn Controller>)
