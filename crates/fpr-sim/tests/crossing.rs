@@ -123,3 +123,48 @@ fn the_crossing_law_flies_through_the_singularity_with_bounded_thrust() {
         assert!(late[k] < 3.0 * out, "{n} has not recovered: {} against {out}", late[k]);
     }
 }
+
+/// Experiment sensing (IMU + motion capture + EKF, the daemon's estimator): the assembly
+/// mode of the geometric model follows the measured sign of `q_2` through the crossing,
+/// so `q̂_2` follows `q_2` from −0.3 to +0.3 rad. With the mode declared at start the
+/// estimate would be the mirror image after 22 s (`q̂_2 = −|q_2|`, an error of 0.6 rad
+/// at 24 s).
+#[test]
+fn the_estimator_mode_follows_the_robot_through_the_crossing() {
+    let mut sc = Scenario::load("singularity_two_drones").unwrap();
+    sc.sensing = fpr_sim::sensing::Sensing::Experiment(fpr_sim::sensing::ExperimentSensing::default());
+    sc.duration = Some(24.0);
+    let mut sim = Simulation::new(sc).unwrap();
+    let k = sim.model.coordinate_index("q2").unwrap();
+    let mut worst = 0.0f64;
+    let mut worst_near = 0.0f64;
+    while !sim.done() {
+        sim.step();
+        let t = sim.time();
+        if t > 20.0 {
+            let p = sim.sensor.experiment.as_ref().unwrap();
+            let (est, truth) = (p.estimator.q()[k], sim.plant.state().q[k]);
+            let e = (est - truth).abs();
+            if truth.abs() > 0.1 {
+                worst = worst.max(e);
+            } else {
+                worst_near = worst_near.max(e);
+            }
+        }
+    }
+    let p = sim.sensor.experiment.as_ref().unwrap();
+    eprintln!(
+        "mode switches {}, final q2 {:.3} (estimate {:.3}); max |q̂2 − q2| after 20 s: {worst:.4} rad where |q2| > 0.1, {worst_near:.4} rad where |q2| ≤ 0.1",
+        p.mode_switches,
+        sim.plant.state().q[k],
+        p.estimator.q()[k]
+    );
+    assert!(sim.plant.state().q[k] > 0.25, "the robot crossed");
+    assert!(p.mode_switches >= 1 && p.mode_switches % 2 == 1, "{}", p.mode_switches);
+    assert_eq!(p.estimator.robot().mode(), fpr_core::two_drone::AssemblyMode::Positive);
+    assert!(worst < 0.05, "q̂2 follows q2 away from the singularity: {worst}");
+    assert!(
+        worst_near < 0.15,
+        "and near it (geometric model ill-conditioned there): {worst_near}"
+    );
+}
