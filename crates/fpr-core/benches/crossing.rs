@@ -125,9 +125,9 @@ fn benches(c: &mut Criterion) {
         &[("far", q2(-0.6)), ("blend", q2(0.15)), ("singular", q2(0.0))],
     );
     // Drones level (φ1 = π, φ + q2 + q3 = 0) for the law's attitude loop.
-    let q2l = |q2: f64| {
-        let mut q = q2(q2);
-        q[7] = -std::f64::consts::FRAC_PI_2 - q2;
+    let q2l = |a: f64| {
+        let mut q = q2(a);
+        q[7] = -std::f64::consts::FRAC_PI_2 - a;
         q[8] = std::f64::consts::PI;
         q
     };

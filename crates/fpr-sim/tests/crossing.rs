@@ -65,7 +65,7 @@ fn the_crossing_law_flies_through_the_singularity_with_bounded_thrust() {
             q2_min = q2_min.min(v);
             q2_max = q2_max.max(v);
         }
-        if sim.tick % 1000 == 0 {
+        if sim.tick.is_multiple_of(1000) {
             assert!(sim.healthy(), "diverged at t = {}", sim.time());
         }
     }
