@@ -10,7 +10,7 @@ use fpr_core::control::sliding_mode::{self, SlidingModeParams, SlidingModeState}
 use fpr_core::control::thrust_direction::thrust_direction;
 use fpr_core::rotation::bryant_xyz;
 use fpr_core::{Data, Model, attitude, decoupled};
-use nalgebra::{DVector, Vector3, Vector4};
+use nalgebra::{DVector, Matrix3, Rotation3, Vector3, Vector4};
 
 /// Exact decoupled plant (E2.24 + E2.22) driven by rotor speeds; `kt_scale[i]` is the
 /// true thrust coefficient over the model's (the controller's estimate).
@@ -169,27 +169,88 @@ fn with_a_perfect_model_the_outer_loop_yields_qdd_p_equal_nu_p() {
     }
 }
 
+/// Body angular velocity of Bryant angles `R = R_x(φ) R_y(θ) R_z(ψ)` from their rates,
+/// written here from the rotation matrices (not the crate's `bryant_t`):
+/// `ω = R_zᵀ R_yᵀ [φ̇ 0 0]ᵀ + R_zᵀ [0 θ̇ 0]ᵀ + [0 0 ψ̇]ᵀ`, as the matrix of that map.
+fn body_rate_map(eta: &[f64]) -> Matrix3<f64> {
+    let ry = Rotation3::from_axis_angle(&Vector3::y_axis(), eta[1]);
+    let rz = Rotation3::from_axis_angle(&Vector3::z_axis(), eta[2]);
+    let c0 = (rz.inverse() * ry.inverse()) * Vector3::x();
+    let c1 = rz.inverse() * Vector3::y();
+    Matrix3::from_columns(&[c0, c1, Vector3::z()])
+}
+
+/// Bryant angles of `R = R_x(φ) R_y(θ) R_z(ψ)` (|θ| < π/2).
+fn bryant_angles(r: &Matrix3<f64>) -> [f64; 3] {
+    [
+        (-r[(1, 2)]).atan2(r[(2, 2)]),
+        r[(0, 2)].asin(),
+        (-r[(0, 1)]).atan2(r[(0, 0)]),
+    ]
+}
+
 #[test]
 fn sliding_variable_decreases_outside_the_boundary_layer() {
-    // Attitude dynamics of one drone, exact inverse model, constant reference.
+    // The drones' attitudes integrated from Euler's equations `I ω̇ + ω × I ω = m` (body
+    // frame, rotation matrices, not the code's angle model), under the moments
+    // `m = M_a ν_a + c_a` the cascade would apply. A wrong `M_a` or `c_a` makes the
+    // realised `η̈` differ from `ν_a` (checked every step) and the sliding variable
+    // misbehave.
     let m = robot("three_drones");
     let mut d = data(&m);
     let p = SlidingModeParams::uniform(9, 15.0, 0.0, 15.0, 1.0);
     let mut s = SlidingModeState::new(9);
-    let mut eta = vec![0.6, -0.5, 0.8, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
-    let mut eta_d = vec![3.0, -2.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+    let inertia: Vec<Matrix3<f64>> = m
+        .drones
+        .iter()
+        .map(|dr| match &dr.attachment {
+            fpr_core::model::Attachment::Spherical { inertia } => *inertia,
+            _ => panic!("three_drones has spherical drones"),
+        })
+        .collect();
+    let eta0 = [0.6, -0.5, 0.8, 0.3, 0.2, -0.4, -0.2, 0.1, 0.5];
+    let rate0 = [3.0, -2.0, 1.0, -1.0, 0.5, 2.0, 0.0, 1.5, -1.0];
+    // Plant state per drone: R = R_x R_y R_z and body ω.
+    let mut rot: Vec<Matrix3<f64>> = (0..3)
+        .map(|i| {
+            (Rotation3::from_axis_angle(&Vector3::x_axis(), eta0[3 * i])
+                * Rotation3::from_axis_angle(&Vector3::y_axis(), eta0[3 * i + 1])
+                * Rotation3::from_axis_angle(&Vector3::z_axis(), eta0[3 * i + 2]))
+            .into_inner()
+        })
+        .collect();
+    let mut omega: Vec<Vector3<f64>> = (0..3)
+        .map(|i| body_rate_map(&eta0[3 * i..3 * i + 3]) * Vector3::from_column_slice(&rate0[3 * i..3 * i + 3]))
+        .collect();
     let dt = 1e-4;
     let (mut sigma, mut nu) = (vec![0.0; 9], vec![0.0; 9]);
-    let mut prev = [f64::INFINITY; 3];
-    let mut entered = [false; 3];
+    let mut prev = [f64::INFINITY; 9];
+    let mut entered = [false; 9];
+    let mut prev_rate: Option<(Vec<f64>, Vec<f64>)> = None;
+    let mut worst_accel: f64 = 0.0;
+    let (mut eta, mut eta_d) = (vec![0.0; 9], vec![0.0; 9]);
     for step in 0..20000 {
+        // Angles and their rates measured from the plant.
+        for i in 0..3 {
+            let e = bryant_angles(&rot[i]);
+            let ed = body_rate_map(&e).try_inverse().unwrap() * omega[i];
+            eta[3 * i..3 * i + 3].copy_from_slice(&e);
+            eta_d[3 * i..3 * i + 3].copy_from_slice(ed.as_slice());
+        }
+        // The realised η̈ of the last step against the ν it was commanded with.
+        if let Some((rate, nu_prev)) = &prev_rate {
+            for k in 0..9 {
+                let a = (eta_d[k] - rate[k]) / dt;
+                worst_accel = worst_accel.max((a - nu_prev[k]).abs() / (1.0 + nu_prev[k].abs()));
+            }
+        }
         let zero = vec![0.0; 9];
         sliding_mode::step(&p, &mut s, 0, &eta, &eta_d, &zero, dt, &mut sigma, &mut nu);
-        for k in 0..3 {
+        for k in 0..9 {
             if sigma[k].abs() > 1.0 {
                 assert!(!entered[k], "σ_{k} left the boundary layer at step {step}");
                 assert!(
-                    sigma[k].abs() < prev[k] + 1e-12,
+                    sigma[k].abs() < prev[k] + 1e-9,
                     "σ_{k} grew outside the layer: {} -> {}",
                     prev[k],
                     sigma[k]
@@ -199,18 +260,27 @@ fn sliding_variable_decreases_outside_the_boundary_layer() {
             }
             prev[k] = sigma[k].abs();
         }
-        // m = M_a ν_a + c_a applied to the exact dynamics ⇒ η̈ = ν_a.
+        // m = M_a ν_a + c_a (the code's inverse model) into Euler's equations.
         attitude::attitude_dynamics(&m, &mut d, &eta, &eta_d).unwrap();
-        let nu_v = DVector::from_column_slice(&nu);
-        let mom = &d.m_a * &nu_v + &d.c_a;
-        let acc = d.m_a.clone().lu().solve(&(mom - &d.c_a)).unwrap();
-        for k in 0..9 {
-            eta_d[k] += acc[k] * dt;
-            eta[k] += eta_d[k] * dt;
+        let mom = &d.m_a * DVector::from_column_slice(&nu) + &d.c_a;
+        prev_rate = Some((eta_d.clone(), nu.clone()));
+        for i in 0..3 {
+            let mi = Vector3::new(mom[3 * i], mom[3 * i + 1], mom[3 * i + 2]);
+            let w = omega[i];
+            let wd = inertia[i].try_inverse().unwrap() * (mi - w.cross(&(inertia[i] * w)));
+            // Midpoint rotation update with the mean rate (second order).
+            let w_new = w + wd * dt;
+            rot[i] *= Rotation3::new(0.5 * (w + w_new) * dt).into_inner();
+            omega[i] = w_new;
         }
     }
-    assert!(entered.iter().all(|x| *x));
-    assert!(eta[..3].iter().all(|x| x.abs() < 1e-3), "{eta:?}");
+    assert!(entered.iter().all(|x| *x), "{entered:?}");
+    assert!(eta.iter().all(|x| x.abs() < 1e-3), "{eta:?}");
+    // First-order differences over 0.1 ms: η̈ = ν_a to about dt · (jerk of η).
+    assert!(
+        worst_accel < 2e-2,
+        "realised η̈ differs from ν_a by {worst_accel} (relative)"
+    );
 }
 
 /// Closed loop on the exact model from an off-equilibrium start (drones level, as in §3.1.3).

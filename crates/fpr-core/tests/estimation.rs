@@ -5,12 +5,14 @@
 
 mod common;
 use common::{Rng, allocations, data, random_state, robot};
+use fpr_core::Data;
 use fpr_core::estimation::two_drone::{DroneEstimate, TwoDroneEstimator};
 use fpr_core::estimation::{Ekf, EkfParams, ImuSample, PoseMeasurement};
-use fpr_core::full_model::{self, rotor_frame};
+use fpr_core::full_model::rotor_frame;
 use fpr_core::kinematics::forward_kinematics;
 use fpr_core::rotation::zyx;
 use fpr_core::two_drone::AssemblyMode;
+use fpr_testkit::angle_error;
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use std::collections::VecDeque;
 
@@ -369,6 +371,16 @@ fn ekf_steps_do_not_allocate() {
     assert!(e.status().corrections > 90);
 }
 
+/// The error of coordinate `k`: lengths (m) as they are, angles wrapped to `(−π, π]`
+/// (an error of half a turn is not zero).
+fn q_error(m: &fpr_core::Model, est: f64, truth: f64, k: usize) -> f64 {
+    if matches!(m.coordinates[k].as_str(), "x" | "y" | "z") {
+        est - truth
+    } else {
+        angle_error(est, truth)
+    }
+}
+
 #[test]
 fn robot_coordinates_from_drone_estimates_round_trip() {
     for name in ["two_drones_sim", "two_drones_prototype", "two_drones_nopivot"] {
@@ -381,20 +393,31 @@ fn robot_coordinates_from_drone_estimates_round_trip() {
                 let (mut q, qd) = random_state(&m, &mut rng, 1.0);
                 let s = if mode == AssemblyMode::Positive { 1.0 } else { -1.0 };
                 q[6] = s * (0.2 + 2.0 * q[6].abs());
-                // Drone twists from the full model's rotor-frame Jacobian.
-                full_model::evaluate(&m, &mut d, &q, &qd).unwrap();
-                forward_kinematics(&m, &mut d, &q).unwrap();
+                // Drone twists by central differences of the rotor-frame poses along
+                // q ± h q̇ (not the Jacobian the estimator inverts): v = ṗ in F_o,
+                // ω = vee(Rᵀ Ṙ) in F_d.
+                let h = 1e-6;
+                let pose = |qq: &[f64], d: &mut Data, i: usize| {
+                    forward_kinematics(&m, d, qq).unwrap();
+                    rotor_frame(&m, d, i).unwrap()
+                };
+                let qp: Vec<f64> = q.iter().zip(&qd).map(|(a, b)| a + h * b).collect();
+                let qm: Vec<f64> = q.iter().zip(&qd).map(|(a, b)| a - h * b).collect();
                 let mut drones = Vec::new();
                 for i in 0..2 {
-                    let (r, o) = rotor_frame(&m, &d, i).unwrap();
-                    let t: Vec<f64> = (0..6)
-                        .map(|row| (0..m.nq()).map(|c| d.j[(6 * i + row, c)] * qd[c]).sum())
-                        .collect();
+                    let (rp, op) = pose(&qp, &mut d, i);
+                    let (rm, om) = pose(&qm, &mut d, i);
+                    let (r, o) = pose(&q, &mut d, i);
+                    let w = r.transpose() * (rp - rm) / (2.0 * h);
                     drones.push(DroneEstimate {
                         position: o,
                         rotation: r,
-                        velocity: r * Vector3::new(t[0], t[1], t[2]),
-                        angular_velocity: Vector3::new(t[3], t[4], t[5]),
+                        velocity: (op - om) / (2.0 * h),
+                        angular_velocity: Vector3::new(
+                            0.5 * (w[(2, 1)] - w[(1, 2)]),
+                            0.5 * (w[(0, 2)] - w[(2, 0)]),
+                            0.5 * (w[(1, 0)] - w[(0, 1)]),
+                        ),
                     });
                 }
                 let n = allocations(|| {
@@ -402,7 +425,7 @@ fn robot_coordinates_from_drone_estimates_round_trip() {
                 });
                 assert_eq!(n, 0, "{name}: estimator allocated");
                 for k in 0..m.nq() {
-                    let dq = (est.q()[k] - q[k]).sin().abs();
+                    let dq = q_error(&m, est.q()[k], q[k], k).abs();
                     assert!(dq < 1e-9, "{name} q[{k}] {} vs {}", est.q()[k], q[k]);
                     assert!((est.qd()[k] - qd[k]).abs() < 1e-8, "{name} q̇[{k}]");
                 }
@@ -539,7 +562,7 @@ fn experiment_pipeline_rests_goes_stale_and_recovers() {
     assert!(h.ok() && h.initialized, "{h:?}");
     for k in 0..m.nq() {
         assert!(
-            (est.q()[k] - q[k]).sin().abs() < 1e-6,
+            q_error(&m, est.q()[k], q[k], k).abs() < 1e-6,
             "q[{k}] {} vs {}",
             est.q()[k],
             q[k]
@@ -573,6 +596,6 @@ fn experiment_pipeline_rests_goes_stale_and_recovers() {
     }
     assert!(est.health().ok(), "{:?}", est.health());
     for k in 0..m.nq() {
-        assert!((est.q()[k] - q[k]).sin().abs() < 1e-4, "after recovery q[{k}]");
+        assert!(q_error(&m, est.q()[k], q[k], k).abs() < 1e-4, "after recovery q[{k}]");
     }
 }

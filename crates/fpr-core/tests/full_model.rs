@@ -188,14 +188,28 @@ fn rotor_jacobians_alone_match_the_full_evaluation_and_finite_differences() {
             let mut c = data(&m);
             for i in 0..2 {
                 fpr_core::kinematics::forward_kinematics(&m, &mut c, &qp).unwrap();
-                let (_, op) = rotor_frame(&m, &c, i).unwrap();
+                let (rp, op) = rotor_frame(&m, &c, i).unwrap();
                 fpr_core::kinematics::forward_kinematics(&m, &mut c, &qm).unwrap();
-                let (_, om) = rotor_frame(&m, &c, i).unwrap();
+                let (rm, om) = rotor_frame(&m, &c, i).unwrap();
                 let (r, _) = rotor_frame(&m, &b, i).unwrap();
                 let fd = r.transpose() * (op - om) / (2.0 * h);
                 for k in 0..3 {
                     let jv: f64 = (0..m.nq()).map(|col| b.j[(6 * i + k, col)] * qd[col]).sum();
                     assert!((jv - fd[k]).abs() < 1e-6, "{name}: drone {i} axis {k}: {jv} vs {fd}");
+                }
+                // Angular rows: ω in F_d = vee(Rᵀ Ṙ), Ṙ by the same central difference.
+                let w = r.transpose() * (rp - rm) / (2.0 * h);
+                let fdw = [
+                    0.5 * (w[(2, 1)] - w[(1, 2)]),
+                    0.5 * (w[(0, 2)] - w[(2, 0)]),
+                    0.5 * (w[(1, 0)] - w[(0, 1)]),
+                ];
+                for k in 0..3 {
+                    let jw: f64 = (0..m.nq()).map(|col| b.j[(6 * i + 3 + k, col)] * qd[col]).sum();
+                    assert!(
+                        (jw - fdw[k]).abs() < 1e-6,
+                        "{name}: drone {i} angular axis {k}: {jw} vs {fdw:?}"
+                    );
                 }
             }
         }

@@ -91,10 +91,15 @@ fn refusals_name_file_field_and_value() {
             replace_once(&three, "inertia = [0.015, 0.015, 0.03", "inertia = [0.015, 0.015, 0.04"),
             &["drone.D1.inertia", "triangle"],
         ),
-        // non-finite numbers
+        // non-finite numbers: refused where they are read, naming the field itself
         (
             replace_once(&three, "d = 0.1\n", "d = nan\n"),
-            &["body.B1.dhkk", "NaN", "finite"],
+            &["body.B1.d", "nan", "finite"],
+        ),
+        // out-of-scale numbers (|x| > 1e6, parse::table::MAX_MAGNITUDE)
+        (
+            replace_once(&three, "d = 0.1\n", "d = 1e20\n"),
+            &["body.B1.d", "100000000000000000000", "magnitude above 1e6"],
         ),
         (
             replace_once(&three, "k_d = 5e-7\nd =", "k_d = inf\nd ="),

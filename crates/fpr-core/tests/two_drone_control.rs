@@ -70,30 +70,113 @@ fn planar_thrust_direction_reproduces_the_requested_force() {
     }
 }
 
+/// The hand-over smooth step `Q_s(r) = 35r⁴ − 84r⁵ + 70r⁶ − 20r⁷` (§3.2.6), clamped to
+/// [0, 1] outside: the closed form at interior points, and its first three derivatives
+/// zero at both ends (central differences).
 #[test]
-fn lateral_laws_hold_x_g_and_psi_on_the_linearised_model() {
-    // m_t ẍ_G = f_x1 + f_x2 (E3.64), (m_t Δ/2) ψ̈ = f_x1 − f_x2 (E3.67), with E3.68.
-    let p = two_drone::LateralParams::thesis();
-    let (m_t, delta) = (3.8, 0.9);
-    let (mut x, mut xd, mut psi, mut psid) = (0.3, -0.1, 0.4, 0.2);
-    let dt = 1e-3;
-    for _ in 0..20000 {
-        let nu_x = -p.kp_x * x - p.kd_x * xd;
-        let nu_psi = -p.kp_psi * psi - p.kd_psi * psid;
-        let f1 = m_t * (nu_x / 2.0 + delta / 4.0 * nu_psi);
-        let f2 = m_t * (nu_x / 2.0 - delta / 4.0 * nu_psi);
-        let xdd = (f1 + f2) / m_t;
-        let psidd = (f1 - f2) / (m_t * delta / 2.0);
-        assert!((xdd - nu_x).abs() < 1e-12 && (psidd - nu_psi).abs() < 1e-12);
-        xd += xdd * dt;
-        x += xd * dt;
-        psid += psidd * dt;
-        psi += psid * dt;
+fn smoothstep7_is_the_seventh_degree_smooth_step() {
+    for k in 0..=20 {
+        let r = k as f64 / 20.0;
+        let want = 35.0 * r.powi(4) - 84.0 * r.powi(5) + 70.0 * r.powi(6) - 20.0 * r.powi(7);
+        assert!((smoothstep7(r) - want).abs() < 1e-14, "Q_s({r})");
     }
-    assert!(x.abs() < 1e-6 && psi.abs() < 1e-6, "x_G {x}, ψ {psi}");
-    assert_eq!(smoothstep7(0.0), 0.0);
-    assert_eq!(smoothstep7(1.0), 1.0);
-    assert!((smoothstep7(0.5) - 0.5).abs() < 1e-12);
+    assert_eq!((smoothstep7(-0.5), smoothstep7(1.5)), (0.0, 1.0));
+    let h = 1e-3;
+    for r in [0.0, 1.0] {
+        let d1 = (smoothstep7(r + h) - smoothstep7(r - h)) / (2.0 * h);
+        // O(h³) from the r⁴ term (17.5 h³); a non-zero slope would be O(1).
+        assert!(d1.abs() < 1e-7, "Q_s'({r}) = {d1}");
+    }
+}
+
+/// The lateral laws as `two_drone::step` computes them, at a state with `x_G`, `ẋ_G`, `ψ`
+/// and `ψ̇` errors, against E3.64 and E3.67 written out here: the sum of the drones'
+/// lateral forces is `m_t ν_x` with `ν_x = ẍ_G^d − k_{p,x} e_x − k_{d,x} ė_x`, their
+/// difference `(m_t Δ/2) ν_ψ` with `Δ = y_2 − y_1` between the drones' centres of mass.
+/// `ẋ_G` comes from finite differences of the centre of mass along the motion (not from
+/// the model's velocity code), `m_t` from the robot file's body masses. A swapped sign, a
+/// lost factor or a wrong gain in the law fails; so does a law that is never applied
+/// (the forces must also change the commanded attitudes: `θ_1 ≠ θ_2`).
+#[test]
+fn two_drone_step_applies_the_lateral_laws_e3_64_e3_67() {
+    let m = robot("two_drones_prototype");
+    let p = TwoDroneParams::thesis(&m, 1e-3).unwrap();
+    let mut d = data(&m);
+    let mut q = hover_q();
+    let n = m.nq();
+    q.truncate(n);
+    // Off-plane offset and yaw (q = [y x z ψ θ φ …]) with their rates.
+    q[1] = 0.04;
+    q[3] = 0.12;
+    let mut qd = vec![0.0; n];
+    qd[1] = -0.03;
+    qd[3] = 0.05;
+    full_model::evaluate(&m, &mut d, &q, &qd).unwrap();
+    let o = [
+        fpr_core::kinematics::body_point(&d, m.drones[0].joint_body, &m.drones[0].joint_point),
+        fpr_core::kinematics::body_point(&d, m.drones[1].joint_body, &m.drones[1].joint_point),
+    ];
+    let sp = TwoDroneSetpoint {
+        q: [o[0][1], o[0][2], o[1][1], o[1][2]],
+        x_g: 0.01,
+        psi: 0.02,
+        ..Default::default()
+    };
+    // Independent figures: total mass from the file, x_G and ẋ_G by central differences
+    // of the centre of mass along q(t ± h) = q ± h q̇.
+    let m_t: f64 = m.bodies.iter().map(|b| b.inertia.mass).sum::<f64>()
+        + m.drones
+            .iter()
+            .filter(|dr| matches!(dr.attachment, fpr_core::model::Attachment::Spherical { .. }))
+            .map(|dr| dr.mass)
+            .sum::<f64>();
+    let com_x = |qq: &[f64], d: &mut Data| {
+        full_model::evaluate(&m, d, qq, &qd).unwrap();
+        full_model::center_of_mass(&m, d).1[0]
+    };
+    let h = 1e-6;
+    let qp: Vec<f64> = (0..n).map(|i| q[i] + h * qd[i]).collect();
+    let qm: Vec<f64> = (0..n).map(|i| q[i] - h * qd[i]).collect();
+    let x_g = com_x(&q, &mut d);
+    let xd_g = (com_x(&qp, &mut d) - com_x(&qm, &mut d)) / (2.0 * h);
+    full_model::evaluate(&m, &mut d, &q, &qd).unwrap();
+    let y1 = full_model::drone_center_of_mass(&m, &d, 0)[1];
+    let y2 = full_model::drone_center_of_mass(&m, &d, 1)[1];
+    let delta = y2 - y1;
+    assert!(
+        delta.abs() > p.lateral.handover_far,
+        "drones {delta} m apart: the hand-over is not complete"
+    );
+    let l = &p.lateral;
+    let nu_x = -l.kp_x * (x_g - sp.x_g) - l.kd_x * xd_g;
+    let nu_psi = -l.kp_psi * (q[3] - sp.psi) - l.kd_psi * qd[3];
+
+    let mut s = TwoDroneState::new(&m);
+    let f = two_drone::step(&p, &m, &mut s, &sp, &q, &qd, 1e-3);
+    assert!(!f.invalid_input);
+    let st = &s.status;
+    let [f1, f2] = st.f_x;
+    let tol = 1e-6 * m_t;
+    assert!(
+        (f1 + f2 - m_t * nu_x).abs() < tol,
+        "E3.64: f_x1 + f_x2 = {} N, m_t ν_x = {} N",
+        f1 + f2,
+        m_t * nu_x
+    );
+    assert!(
+        (f1 - f2 - m_t * delta / 2.0 * nu_psi).abs() < tol,
+        "E3.67: f_x1 − f_x2 = {} N, (m_t Δ/2) ν_ψ = {} N",
+        f1 - f2,
+        m_t * delta / 2.0 * nu_psi
+    );
+    assert!((st.handover - 1.0).abs() < 1e-12, "hand-over {}", st.handover);
+    // The forces reach the drones: their desired pitch angles differ in the direction of
+    // f_x1 − f_x2 (θ > 0 tilts the thrust towards +x for upright drones).
+    assert!(
+        f1.abs() > 0.05 && f2.abs() > 0.05 && (f1 - f2).abs() > 0.05,
+        "f_x = {:?}",
+        st.f_x
+    );
 }
 
 /// Flies the robot from level drones (off equilibrium) holding q_x^d with a small

@@ -546,6 +546,18 @@ mod tests {
         }
     }
 
+    /// The configuration of the README's busy-poll latency row loads and changes only
+    /// `loop.wake_margin`.
+    #[test]
+    fn the_busy_poll_example_configuration_loads() {
+        let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../fpr-sim/examples/busy_poll.toml");
+        let c = DaemonConfig::load(&p).unwrap_or_else(|e| panic!("{e}"));
+        let mut want = DaemonConfig::default();
+        want.schedule.wake_margin = 0.00095;
+        assert_eq!(c.schedule.wake_margin, 0.00095);
+        assert_eq!(format!("{c:?}"), format!("{want:?}"));
+    }
+
     #[test]
     fn unreadable_file_is_a_read_error() {
         let p = std::env::temp_dir().join(format!("fpr-config-test-missing-{}/missing.toml", std::process::id()));

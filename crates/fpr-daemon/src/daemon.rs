@@ -17,17 +17,18 @@
 //! flushed and closed, exit status 0.
 
 use crate::clock::{monotonic_ns, sleep_until};
-use crate::config::DaemonConfig;
+use crate::config::{ConfigError, DaemonConfig};
 use crate::flight::{Flight, FlightError, N};
-use crate::log::{Estimate, Log, ModeChange, Record};
+use crate::log::{Estimate, Log, LogError, ModeChange, Record};
 use crate::messages::ImuSample;
 use crate::messages::{MotorCommand, Request};
 use crate::mode::Mode;
-use crate::realtime::{self, RealtimeOptions};
+use crate::realtime::{self, RealtimeError, RealtimeOptions};
 use crate::schedule::{Schedule, Trigger};
-use crate::services::{self, DaemonPorts, recv, send};
-use fpr_core::parse;
+use crate::services::{self, DaemonPorts, IpcError, recv, send};
+use fpr_core::parse::{self, LoadError};
 use iceoryx2_bb_posix::signal::SignalHandler;
+use std::fmt;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -99,8 +100,119 @@ pub struct RunSummary {
     pub log_dropped: u64,
 }
 
+/// Why [`setup`] refused the options: each variant carries the error of the file it
+/// read, which names the file, the field and the value.
+#[derive(Debug)]
+pub enum SetupError {
+    /// The configuration file (`--config`).
+    Config(ConfigError),
+    /// The robot file (`--robot`): unreadable, malformed, or its `[controller]`.
+    Robot(LoadError),
+    /// The trajectory file (`--trajectory` or `flight.trajectory`).
+    Trajectory(LoadError),
+    /// The files are valid but the flight core refuses them together (not a two-drone
+    /// robot, a trajectory not over `q_x`, a controller on other coordinates, …).
+    Flight(FlightError),
+}
+
+impl fmt::Display for SetupError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Config(e) => e.fmt(f),
+            Self::Robot(e) | Self::Trajectory(e) => e.fmt(f),
+            Self::Flight(e) => e.fmt(f),
+        }
+    }
+}
+
+impl std::error::Error for SetupError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::Config(e) => Some(e),
+            Self::Robot(e) | Self::Trajectory(e) => Some(e),
+            Self::Flight(e) => Some(e),
+        }
+    }
+}
+
+impl From<ConfigError> for SetupError {
+    fn from(e: ConfigError) -> Self {
+        Self::Config(e)
+    }
+}
+
+impl From<FlightError> for SetupError {
+    fn from(e: FlightError) -> Self {
+        Self::Flight(e)
+    }
+}
+
+/// Why [`run`] stopped with an error (a clean exit on SIGINT/SIGTERM or at the end of an
+/// `--auto` flight is `Ok`).
+#[derive(Debug)]
+pub enum RunError {
+    /// The options were refused before anything was opened.
+    Setup(SetupError),
+    /// iceoryx2: the configuration, a node, a service or a port.
+    Ipc(IpcError),
+    /// The MCAP log could not be opened or closed.
+    Log(LogError),
+    /// The dead-node monitor thread could not be spawned.
+    Monitor(std::io::Error),
+    /// A real-time setting (`--fifo`, `--cpu`, `--lock-memory`) could not be applied.
+    Realtime(RealtimeError),
+}
+
+impl fmt::Display for RunError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Setup(e) => e.fmt(f),
+            Self::Ipc(e) => write!(f, "iceoryx2: {e}"),
+            Self::Log(e) => write!(f, "log: {e}"),
+            Self::Monitor(e) => write!(f, "cannot spawn the node monitor thread: {e}"),
+            Self::Realtime(e) => write!(f, "real time: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for RunError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::Setup(e) => Some(e),
+            Self::Ipc(e) => Some(e),
+            Self::Log(e) => Some(e),
+            Self::Monitor(e) => Some(e),
+            Self::Realtime(e) => Some(e),
+        }
+    }
+}
+
+impl From<SetupError> for RunError {
+    fn from(e: SetupError) -> Self {
+        Self::Setup(e)
+    }
+}
+
+impl From<IpcError> for RunError {
+    fn from(e: IpcError) -> Self {
+        Self::Ipc(e)
+    }
+}
+
+impl From<LogError> for RunError {
+    fn from(e: LogError) -> Self {
+        Self::Log(e)
+    }
+}
+
+impl From<RealtimeError> for RunError {
+    fn from(e: RealtimeError) -> Self {
+        Self::Realtime(e)
+    }
+}
+
 /// Builds the flight core from the options.
-pub fn setup(o: &Options) -> Result<(Flight, DaemonConfig), Box<dyn std::error::Error>> {
+pub fn setup(o: &Options) -> Result<(Flight, DaemonConfig), SetupError> {
     let mut cfg = match &o.config {
         Some(p) => DaemonConfig::load(p)?,
         None => DaemonConfig::default(),
@@ -114,12 +226,12 @@ pub fn setup(o: &Options) -> Result<(Flight, DaemonConfig), Box<dyn std::error::
     if let Some(t) = &o.trajectory {
         cfg.flight.trajectory = Some(t.clone());
     }
-    let (model, file) = parse::load(&o.robot)?;
+    let (model, file) = parse::load(&o.robot).map_err(SetupError::Robot)?;
     let name = o.robot.display().to_string();
-    let controller = parse::controller(&file, &model, cfg.schedule.period, &name)?;
+    let controller = parse::controller(&file, &model, cfg.schedule.period, &name).map_err(SetupError::Robot)?;
     let trajectory = match &cfg.flight.trajectory {
         Some(p) => {
-            let t = parse::load_trajectory(p)?;
+            let t = parse::load_trajectory(p).map_err(SetupError::Trajectory)?;
             if t.coordinates.iter().map(String::as_str).ne(fpr_core::two_drone::Q_X) {
                 return Err(FlightError::TrajectoryCoordinates {
                     file: p.display().to_string(),
@@ -142,7 +254,7 @@ fn ns(s: f64) -> u64 {
 }
 
 /// Runs the daemon until SIGINT/SIGTERM (or, with `--auto`, the end of the flight).
-pub fn run(o: &Options) -> Result<RunSummary, Box<dyn std::error::Error>> {
+pub fn run(o: &Options) -> Result<RunSummary, RunError> {
     let mut d = Daemon::new(o)?;
     while d.tick() {}
     d.finish()
@@ -246,7 +358,7 @@ impl Daemon {
     /// Builds the flight core ([`setup`]), opens the ports and the log, starts the
     /// monitor, then makes this thread real time (the log and monitor threads exist
     /// already and keep normal priority).
-    fn new(o: &Options) -> Result<Self, Box<dyn std::error::Error>> {
+    fn new(o: &Options) -> Result<Self, RunError> {
         let (flight, cfg) = setup(o)?;
         // Install the SIGINT/SIGTERM handlers now (they only set a flag).
         let _ = SignalHandler::termination_requested();
@@ -256,7 +368,7 @@ impl Daemon {
             Some(p) => Some(Log::start(p, cfg.log.queue, cfg.log.flush_period)?),
             None => None,
         };
-        let monitor = Monitor::spawn(&ipc)?;
+        let monitor = Monitor::spawn(&ipc).map_err(RunError::Monitor)?;
         if !o.quiet {
             eprintln!(
                 "fpr-daemon: robot {}, {} Hz, {}, iceoryx2 root {}",
@@ -567,7 +679,7 @@ impl Daemon {
     }
 
     /// Stops the monitor, closes the log and reports the run.
-    fn finish(self) -> Result<RunSummary, Box<dyn std::error::Error>> {
+    fn finish(self) -> Result<RunSummary, RunError> {
         self.monitor.stop();
         let mut summary = RunSummary {
             ticks: self.flight.status.seq,
@@ -652,12 +764,15 @@ mod tests {
         };
         let e = setup(&o).expect_err("a trajectory over [y z phi q2] was accepted");
         let file = file.display().to_string();
+        let SetupError::Flight(f) = &e else {
+            panic!("not a flight error: {e:?}")
+        };
         assert_eq!(
-            e.downcast_ref::<FlightError>(),
-            Some(&FlightError::TrajectoryCoordinates {
+            f,
+            &FlightError::TrajectoryCoordinates {
                 file: file.clone(),
                 coordinates: ["y", "z", "phi", "q2"].map(String::from).to_vec(),
-            }),
+            },
             "{e}"
         );
         let m = e.to_string();

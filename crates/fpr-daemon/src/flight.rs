@@ -450,8 +450,13 @@ impl Flight {
             _ if !fresh => false,
             Some(SetpointKind::Stream) => {
                 let vals = s.q_x_m.iter().chain(&s.qd_x_m_s).chain(&s.qdd_x_m_s2);
+                // Plausible references only: positions within the divergence distance,
+                // velocities within the divergence speed, accelerations within the IMU's
+                // plausibility bound (a 1e300 m/s² feed-forward is garbage, not a command).
                 if vals.clone().all(|v| v.is_finite())
                     && s.q_x_m.iter().all(|v| v.abs() < self.cfg.failsafe.max_distance)
+                    && s.qd_x_m_s.iter().all(|v| v.abs() <= self.cfg.failsafe.max_speed)
+                    && s.qdd_x_m_s2.iter().all(|v| v.abs() <= self.cfg.limits.accel_max)
                 {
                     self.stream = Some((
                         RefPoint {

@@ -247,20 +247,69 @@ mod tests {
         .unwrap();
     }
 
+    /// CI runs as root (`CI=true`): there, a refused real-time setting is a failure, not
+    /// a pass; elsewhere the refusal (EPERM) is printed loudly and must be EPERM.
+    fn permitted_or_loud(what: &str, r: Result<(), RealtimeError>) -> bool {
+        match r {
+            Ok(()) => true,
+            Err(RealtimeError::Os { errno, .. }) if errno == libc::EPERM || errno == libc::ENOMEM => {
+                assert_ne!(
+                    std::env::var("CI").as_deref(),
+                    Ok("true"),
+                    "CI=true: {what} was refused (errno {errno}); CI runs as root and must apply it"
+                );
+                eprintln!("!!!!!!!! {what} NOT CHECKED: refused with errno {errno} (not root?) !!!!!!!!");
+                false
+            }
+            Err(e) => panic!("{what}: {e}"),
+        }
+    }
+
     #[test]
     fn fifo_when_permitted() {
         std::thread::spawn(|| {
-            match apply(&RealtimeOptions {
+            let r = apply(&RealtimeOptions {
                 fifo_priority: Some(10),
                 ..Default::default()
-            }) {
-                Ok(()) => assert_eq!(current_policy(), (libc::SCHED_FIFO, 10)),
-                Err(RealtimeError::Os { errno, .. }) => assert_eq!(errno, libc::EPERM),
-                Err(e) => panic!("{e}"),
+            });
+            if permitted_or_loud("SCHED_FIFO", r) {
+                assert_eq!(current_policy(), (libc::SCHED_FIFO, 10));
             }
         })
         .join()
         .unwrap();
+    }
+
+    /// `--lock-memory` locks the process's pages: `VmLck` in `/proc/self/status` goes from
+    /// (about) nothing to at least the resident heap touched here. Removing the mlockall
+    /// call from [`apply`] fails. The pages are unlocked again at the end.
+    #[test]
+    fn lock_memory_locks_the_pages() {
+        let locked_kb = || -> u64 {
+            let s = std::fs::read_to_string("/proc/self/status").unwrap();
+            let l = s
+                .lines()
+                .find(|l| l.starts_with("VmLck:"))
+                .expect("VmLck in /proc/self/status");
+            l.split_whitespace().nth(1).unwrap().parse().unwrap()
+        };
+        let before = locked_kb();
+        let r = apply(&RealtimeOptions {
+            lock_memory: true,
+            ..Default::default()
+        });
+        if permitted_or_loud("mlockall", r) {
+            // MCL_FUTURE: a buffer allocated and touched now is locked too.
+            let buf = vec![1u8; 8 << 20];
+            std::hint::black_box(&buf);
+            let after = locked_kb();
+            // SAFETY: munlockall takes no argument; it undoes the test's mlockall.
+            unsafe { libc::munlockall() };
+            assert!(
+                after >= before + 8 * 1024,
+                "VmLck {before} kB before, {after} kB after mlockall and an 8 MiB buffer"
+            );
+        }
     }
 
     #[test]

@@ -172,9 +172,10 @@ pub struct Setpoint {
     /// Reference `q_x = [y_1 z_1 y_2 z_2]` of the joint points `O_1`, `O_3`, m, in the
     /// vertical plane `x = 0` of `F_o`.
     pub q_x_m: [f64; 4],
-    /// `q̇_x`, m/s, `F_o`.
+    /// `q̇_x`, m/s, `F_o` (the daemon refuses a setpoint with a component above its
+    /// `failsafe.max_speed`).
     pub qd_x_m_s: [f64; 4],
-    /// `q̈_x`, m/s², `F_o`.
+    /// `q̈_x`, m/s², `F_o` (refused above the daemon's `limits.accel_max`).
     pub qdd_x_m_s2: [f64; 4],
 }
 

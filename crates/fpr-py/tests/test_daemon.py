@@ -64,7 +64,9 @@ warn_if_stale(BIN)
 if BIN is None and os.environ.get("CI") == "true":
     # CI builds the binaries (scripts/test-all.sh): a skip there would hide a broken build.
     raise RuntimeError("CI=true: fpr-daemon / fpr-sitl not found under target/{release,debug}")
-pytestmark = pytest.mark.skipif(
+# Only the tests that spawn the processes need the binaries; the others (client errors
+# without a daemon, GIL and signals) always run.
+needs_binaries = pytest.mark.skipif(
     BIN is None,
     reason="fpr-daemon / fpr-sitl not built under target/{release,debug}: "
     "run `cargo build -p fpr-daemon -p fpr-sim --bins` (scripts/test-all.sh does)",
@@ -191,6 +193,7 @@ def readme_block():
     return code
 
 
+@needs_binaries
 def test_flight_piloted_from_python(spawn):
     dl = Deadline()
     p = spawn("flight")
@@ -247,6 +250,7 @@ def test_flight_piloted_from_python(spawn):
     assert p.daemon.wait(timeout=15) == 0, p.logs()
 
 
+@needs_binaries
 def test_streamed_setpoint_is_followed_and_its_loss_holds(spawn):
     dl = Deadline()
     # failsafe.setpoint_timeout, s of daemon time: lock-step runs up to ~5x faster than real

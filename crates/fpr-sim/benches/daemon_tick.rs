@@ -12,9 +12,7 @@ use fpr_daemon::messages::Request;
 use fpr_daemon::mode::Mode;
 use std::time::{Duration, Instant};
 
-#[path = "../tests/support/flight_rig.rs"]
-mod flight_rig;
-use flight_rig::Rig;
+use fpr_sim::rig::Rig;
 
 /// Time spent in the timed parts of the ticks.
 #[derive(Default)]
@@ -65,7 +63,7 @@ fn fly(rig: &mut Rig) {
 }
 
 fn benches(c: &mut Criterion) {
-    let mut rig = Rig::new(1e4);
+    let mut rig = Rig::experiment_replica(1e4).expect("the experiment replica rig");
     fly(&mut rig);
     let mut g = c.benchmark_group("daemon_tick");
     g.bench_function("critical path (2 IMU samples, tick, commands)", |b| {

@@ -1,8 +1,10 @@
 //! Latency and jitter of `fpr-daemon` through shared memory, on this machine:
 //!
 //! ```sh
-//! cargo run --release -p fpr-sim --example daemon_latency [-- --ticks 10000]
+//! cargo run --release -p fpr-sim --example daemon_latency [-- --ticks 10000] [--rt]
+//!     [--config DAEMON.toml] [--spin-us N] [--dump FILE.csv]
 //! ```
+//! (`-- --help` lists the options.)
 //!
 //! Spawns the daemon (real time, 1 kHz, `--auto`: it arms and takes off, so every tick
 //! runs the EKFs, the robot coordinates and the two-drone controller) and plays the
@@ -17,7 +19,10 @@
 //! and locked memory, and the driver with priority 49 on the first CPU (as a flight
 //! computer would; needs the permission), so that the measurement shows the loop rather
 //! than the scheduler's treatment of two busy processes on a loaded machine.
-//! `--dump FILE`: per-tick figures as CSV.
+//! `--config`: a daemon configuration file passed to the daemon, e.g.
+//! `crates/fpr-sim/examples/busy_poll.toml` (`loop.wake_margin = 0.00095`: the daemon
+//! wakes 0.95 ms before each tick and busy-polls for the samples). `--spin-us`: the
+//! driver's busy-wait before each sampling instant. `--dump FILE`: per-tick figures as CSV.
 
 use fpr_daemon::clock::monotonic_ns;
 use fpr_daemon::realtime::{self, RealtimeOptions};
@@ -25,6 +30,31 @@ use fpr_sim::sitl::{SitlOptions, run};
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
+
+/// Options (clap, as the binaries).
+#[derive(Debug, clap::Parser)]
+#[command(
+    name = "daemon_latency",
+    about = "Latency and jitter of fpr-daemon through shared memory on this machine"
+)]
+struct Args {
+    /// Flying ticks to measure (the last ones of the run).
+    #[arg(long, default_value_t = 10_000)]
+    ticks: usize,
+    /// Real-time settings: daemon `--fifo 50 --cpu <last> --lock-memory`, driver `--fifo 49`
+    /// (and `--cpu <first>` when the machine has more than one CPU).
+    #[arg(long)]
+    rt: bool,
+    /// Daemon configuration file (e.g. crates/fpr-sim/examples/busy_poll.toml).
+    #[arg(long, value_name = "DAEMON.toml")]
+    config: Option<String>,
+    /// The driver's busy-wait before each sampling instant, µs. [default: the driver's]
+    #[arg(long, value_name = "N")]
+    spin_us: Option<u64>,
+    /// Write the per-tick figures as CSV.
+    #[arg(long, value_name = "FILE.csv")]
+    dump: Option<PathBuf>,
+}
 
 fn percentile(v: &mut [u64], p: f64) -> u64 {
     v.sort_unstable();
@@ -92,20 +122,8 @@ fn stalls(rt: RealtimeOptions, seconds: f64) -> Result<[u64; 5], String> {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<String> = std::env::args().collect();
-    let ticks: usize = args
-        .iter()
-        .position(|a| a == "--ticks")
-        .and_then(|k| args.get(k + 1))
-        .map(|v| v.parse())
-        .transpose()?
-        .unwrap_or(10_000);
-    let rt = args.iter().any(|a| a == "--rt");
-    let config: Option<String> = args
-        .iter()
-        .position(|a| a == "--config")
-        .and_then(|k| args.get(k + 1))
-        .cloned();
+    let args = <Args as clap::Parser>::parse();
+    let (ticks, rt, config) = (args.ticks, args.rt, args.config.clone());
     let ws = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
     let exe_dir = std::env::current_exe()?
         .parent()
@@ -166,12 +184,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         timing: true,
         hold_plant: true,
         realtime: driver_rt,
-        spin_us: args
-            .iter()
-            .position(|a| a == "--spin-us")
-            .and_then(|k| args.get(k + 1))
-            .map(|v| v.parse())
-            .transpose()?,
+        spin_us: args.spin_us,
         ..Default::default()
     });
     let _ = Command::new("kill").args(["-TERM", &daemon.id().to_string()]).status();
@@ -198,7 +211,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         )
         .into());
     }
-    if let Some(path) = args.iter().position(|a| a == "--dump").and_then(|k| args.get(k + 1)) {
+    if let Some(path) = &args.dump {
         let mut out = String::from("latency_ns,arrival_ns,loop_ns,jitter_ns\n");
         for &k in fly {
             out += &format!(

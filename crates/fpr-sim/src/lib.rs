@@ -14,6 +14,7 @@
 //! * [`log`] — MCAP logs for Foxglove.
 //! * [`run`] — a whole flight (progress, logging), as the `fpr fly` command runs it.
 //! * [`sitl`] — the simulator as the hardware driver of `fpr-daemon` (`fpr-sitl`).
+//! * [`rig`] — the daemon's flight core in process against the plant (no IPC).
 //!
 //! The core model is re-exported as [`core`].
 
@@ -24,6 +25,8 @@ pub mod cli;
 mod convert;
 pub mod log;
 pub mod plant;
+#[cfg(feature = "sitl")]
+pub mod rig;
 pub mod rng;
 pub mod run;
 pub mod scenario;

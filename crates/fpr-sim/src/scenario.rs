@@ -520,15 +520,29 @@ impl Scenario {
         let a = &f.actuators;
         positive("actuators.motor_tau", a.motor_tau)?;
         positive("actuators.motor_delay", a.motor_delay)?;
+        // The delay line holds delay/dt commands per rotor: bounded (ours) so that a
+        // mistyped delay is an error, not an allocation of the whole memory (found by
+        // the input fuzzer, tests/tests/fuzz.rs).
+        if a.motor_delay > 1.0 {
+            return Err(err(format!(
+                "field `actuators.motor_delay` = {}: expected at most 1 s (a motor delay, s)",
+                a.motor_delay
+            )));
+        }
+        // Upper bounds (ours) on the actuator figures: far above any real drone (the
+        // thesis's replicas use k_t scales of 1.03, drifts of a few %, A = 1 kg/s) and
+        // far below what overflows the plant's forces (found by the input fuzzer).
         for v in &a.kt_drift {
-            if !(v.is_finite() && *v > -1.0) {
-                return Err(err(format!("field `actuators.kt_drift` = {v}: expected a number > -1")));
+            if !(v.is_finite() && *v > -1.0 && *v <= 10.0) {
+                return Err(err(format!(
+                    "field `actuators.kt_drift` = {v}: expected a number in (-1, 10]"
+                )));
             }
         }
         for v in &a.kt_scale {
-            if !(v.is_finite() && *v > 0.0) {
+            if !(v.is_finite() && *v > 0.0 && *v <= 10.0) {
                 return Err(err(format!(
-                    "field `actuators.kt_scale` = {v}: expected a positive number"
+                    "field `actuators.kt_scale` = {v}: expected a number in (0, 10]"
                 )));
             }
         }
@@ -539,6 +553,9 @@ impl Scenario {
         };
         for v in drag {
             positive("actuators.drag", v)?;
+            if v > 100.0 {
+                return Err(err(format!("field `actuators.drag` = {v}: expected at most 100 kg/s")));
+            }
         }
         let floor = match &f.floor {
             None => None,
@@ -598,8 +615,11 @@ impl Scenario {
     pub fn default_for_robot(robot_name: &str) -> Option<&'static str> {
         match robot_name {
             "three_drones" => Some("three_drones_thesis"),
-            "two_drones_sim" => Some("two_drones_thesis"),
-            "two_drones_prototype" | "two_drones_nopivot" => Some("experiment_54s_low"),
+            // The robot without the pivot has the simulation parameters of §3.2.7
+            // (l1 = l2 = 0.856 m): the thesis's simulation, not the prototype's replicas
+            // (whose 0.45 m stands it does not fit).
+            "two_drones_sim" | "two_drones_nopivot" => Some("two_drones_thesis"),
+            "two_drones_prototype" => Some("experiment_54s_low"),
             _ => None,
         }
     }

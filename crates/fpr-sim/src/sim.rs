@@ -86,6 +86,17 @@ pub enum SetupError {
         /// The robot.
         robot: String,
     },
+    /// The robot's start (the trajectory's first point) puts part of it inside the
+    /// scenario's floor: a robot that does not fit the scenario (e.g. longer arms than
+    /// the robot the trajectory was written for).
+    StartsInFloor {
+        /// The scenario.
+        scenario: String,
+        /// The robot.
+        robot: String,
+        /// How deep the lowest contact point is below the floor, m (> 0).
+        depth: f64,
+    },
     /// No hover trim for the start.
     Trim(TrimError),
     /// The plant refused the robot or the initial state.
@@ -138,6 +149,11 @@ impl fmt::Display for SetupError {
                 f,
                 "{scenario}: field `sensing.mode` = \"experiment\": robot {robot} is not a two-drone robot (the experiment's estimator reconstructs q from two drones, §4.1.2)"
             ),
+            Self::StartsInFloor { scenario, robot, depth } => write!(
+                f,
+                "{scenario}: field `floor`: robot {robot} starts {:.0} mm inside the floor at the trajectory's first point (does the trajectory fit this robot?)",
+                depth * 1e3
+            ),
             Self::Trim(e) => e.fmt(f),
             Self::Plant(e) => e.fmt(f),
             Self::Sensing { scenario, error } => write!(f, "{scenario}: {error}"),
@@ -169,6 +185,7 @@ impl SetupError {
             | Self::FirstPoint { file, .. } => Some(file),
             Self::Offset { scenario, .. }
             | Self::SensingNeedsTwoDrones { scenario, .. }
+            | Self::StartsInFloor { scenario, .. }
             | Self::Sensing { scenario, .. } => Some(scenario),
             Self::NotTwoDrone { .. } | Self::Trim(_) | Self::Plant(_) => None,
         }
@@ -459,6 +476,17 @@ impl Simulation {
             ..Default::default()
         };
         let plant = Plant::with_options(&model, &q0, &zq, &eta0, &ze, options)?;
+        // The shipped replicas start on the floor within ±3 mm; more than 1 cm inside it
+        // is a robot that does not fit the scenario.
+        if let Some(c) = plant.floor_clearance()
+            && c < -0.01
+        {
+            return Err(SetupError::StartsInFloor {
+                scenario: scenario.name.clone(),
+                robot: model.name.clone(),
+                depth: -c,
+            });
+        }
         // Error names: reference coordinates, then x_G, ψ (two-drone), drone angles.
         let mut names = names;
         let mut units: Vec<&'static str> = names

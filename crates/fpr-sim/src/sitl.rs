@@ -153,6 +153,15 @@ pub struct SitlReport {
     pub last_failsafe: u32,
     /// Whether the plant stayed finite.
     pub healthy: bool,
+    /// The plant's truth after flight: floor clearance of the lowest contact point at the
+    /// end, m (NaN without a floor).
+    pub final_clearance: f64,
+    /// The largest tilt of a drone's thrust axis from the vertical over the run, rad
+    /// (truth: forward kinematics of the plant's state).
+    pub max_tilt: f64,
+    /// The fastest descent of the lowest contact point within 1 cm of the floor, m/s
+    /// (how hard the robot touched down; 0 without a floor).
+    pub max_touch_speed: f64,
     /// With [`SitlOptions::timing`]: per answered tick, IMU publication to the arrival
     /// of the last motor command answering it, ns (`CLOCK_MONOTONIC`).
     pub latency_ns: Vec<u64>,
@@ -184,7 +193,7 @@ impl SitlReport {
                 .join(",")
         };
         format!(
-            "{{\"ticks\":{},\"simulated\":{:.3},\"wall\":{:.3},\"tracking_ticks\":{},\"mean\":[{}],\"max\":[{}],\"timeouts\":{},\"late\":{},\"late_max\":{:.3},\"modes\":[{}],\"last_failsafe\":{},\"healthy\":{}}}",
+            "{{\"ticks\":{},\"simulated\":{:.3},\"wall\":{:.3},\"tracking_ticks\":{},\"mean\":[{}],\"max\":[{}],\"timeouts\":{},\"late\":{},\"late_max\":{:.3},\"modes\":[{}],\"last_failsafe\":{},\"healthy\":{},\"final_clearance\":{},\"max_tilt\":{:.6},\"max_touch_speed\":{:.6}}}",
             self.ticks,
             self.simulated,
             self.wall,
@@ -200,7 +209,14 @@ impl SitlReport {
                 .collect::<Vec<_>>()
                 .join(","),
             self.last_failsafe,
-            self.healthy
+            self.healthy,
+            if self.final_clearance.is_finite() {
+                format!("{:.6}", self.final_clearance)
+            } else {
+                "null".into()
+            },
+            self.max_tilt,
+            self.max_touch_speed
         )
     }
 }
@@ -287,6 +303,7 @@ pub fn run(o: &SitlOptions) -> Result<SitlReport, Box<dyn std::error::Error>> {
     realtime::apply(&o.realtime)?;
     let spin = o.spin_us.unwrap_or(100).min(period_ns / 1000) * 1000;
     let mut late_run = 0u64;
+    let mut clearance: Option<f64> = None;
     let wall0 = Instant::now();
     for k in 0..ticks {
         let t = k as f64 * dt;
@@ -420,6 +437,25 @@ pub fn run(o: &SitlOptions) -> Result<SitlReport, Box<dyn std::error::Error>> {
             plant.set_state(p, &zq, &st0.eta, &ze)?;
         }
         rep.ticks = k + 1;
+        // The plant's truth: drone tilts, touch-down speed.
+        if kinematics::forward_kinematics(&model, &mut data, &plant.state().q).is_ok() {
+            for i in 0..n {
+                if let Some((r, _)) = fpr_core::full_model::rotor_frame(&model, &data, i) {
+                    let tilt = r[(2, 2)].clamp(-1.0, 1.0).acos();
+                    if tilt > rep.max_tilt || tilt.is_nan() {
+                        rep.max_tilt = tilt;
+                    }
+                }
+            }
+        }
+        if let Some(c) = plant.floor_clearance() {
+            if let Some(c0) = clearance
+                && c < 0.01
+            {
+                rep.max_touch_speed = rep.max_touch_speed.max((c0 - c) / dt);
+            }
+            clearance = Some(c);
+        }
         if k % 1000 == 999 {
             let s = plant.state();
             if !(s.q.iter().chain(&s.qd).all(|v| v.is_finite())) {
@@ -437,6 +473,7 @@ pub fn run(o: &SitlOptions) -> Result<SitlReport, Box<dyn std::error::Error>> {
     }
     rep.simulated = rep.ticks as f64 * dt;
     rep.wall = wall0.elapsed().as_secs_f64();
+    rep.final_clearance = clearance.unwrap_or(f64::NAN);
     Ok(rep)
 }
 

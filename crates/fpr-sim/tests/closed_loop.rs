@@ -388,3 +388,113 @@ fn log_channels_are_stamped_with_the_instant_they_describe() {
     // Every tick but the first (no truth record at t = 0) and the last.
     assert!(checked >= 48, "{checked} instants checked");
 }
+
+/// The robot without the pivot (`robots/two_drones_nopivot.toml`: `x_G` through the
+/// common pitch θ, corrected E3.56, and `ψ` by drag moments) flown on its default
+/// scenario, the thesis's §3.2.7 simulation (its parameters, l1 = l2 = 0.856 m), judged
+/// like the robot with the pivot: the joint positions by the thesis's experiment bounds
+/// (T4.6), the rest by bounds about 1.5× what it flies today (measured 2026-12-17,
+/// printed by this test), so that a regression of its lateral laws shows. On the
+/// prototype's replica it does not fit (its arms reach below the 0.45 m stands): the
+/// set-up must refuse it rather than fly a robot started inside the floor.
+#[test]
+fn the_robot_without_pivot_flies_its_scenario_and_is_refused_where_it_does_not_fit() {
+    let robot = scenario::robot_source("two_drones_nopivot").unwrap();
+    assert_eq!(
+        Scenario::default_for_robot("two_drones_nopivot"),
+        Some("two_drones_thesis")
+    );
+    let mut sc = Scenario::load("two_drones_thesis").unwrap();
+    sc.robot = robot.clone();
+    let mut sim = Simulation::new(sc).unwrap();
+    let r = fpr_sim::run::fly::<Cursor<Vec<u8>>>(&mut sim, None, false).unwrap();
+    eprintln!("two_drones_nopivot on two_drones_thesis:\n{}", sim.metrics.table());
+    assert!(r.healthy, "two_drones_nopivot diverged");
+    assert_eq!(sim.model.name, "two_drones_nopivot");
+    // Measured (seed 2): y, z means 0.3–0.9 mm, maxima 6–11 mm; x_G 1.0 / 2.9 mm;
+    // ψ 0.18 / 0.54 mrad; θ 0.28 / 1.3 mrad; φ1, φ2 0.4–0.5 / 30–38 mrad.
+    for c in ["y1", "z1", "y2", "z2"] {
+        check(&sim, c, 0.0015, 0.016);
+    }
+    check(&sim, "x_G", 0.0015, 0.0045);
+    check(&sim, "psi", 3e-4, 8e-4);
+    check(&sim, "theta", 4.5e-4, 2e-3);
+    for c in ["phi1", "phi2"] {
+        check(&sim, c, 8e-4, 0.06);
+    }
+    let mut replica = Scenario::load("experiment_54s_low").unwrap();
+    replica.robot = robot;
+    match Simulation::new(replica) {
+        Err(e @ fpr_sim::sim::SetupError::StartsInFloor { .. }) => {
+            let m = e.to_string();
+            eprintln!("{m}");
+            assert!(
+                m.contains("experiment_54s_low") && m.contains("two_drones_nopivot") && m.contains("inside the floor"),
+                "{m}"
+            );
+        }
+        Err(e) => panic!("refused for another reason: {e}"),
+        Ok(_) => panic!("two_drones_nopivot accepted on the prototype's replica, inside the floor"),
+    }
+}
+
+/// `[sensing] mode = "perfect"` (README, scenario files): the controller sees the
+/// plant's true state, bit for bit, at every tick — `q`, `q̇` and the drones' `η`, `η̇`.
+/// The same scenario in the thesis mode must differ (its ±1e-2 noise), so a "perfect"
+/// mode that fell back to the default noise fails; and the perfect flight must track at
+/// least as well as the noisy one.
+#[test]
+fn perfect_sensing_hands_the_controller_the_true_state() {
+    let dir = fpr_testkit::repo_path("scenarios");
+    for name in ["three_drones_thesis", "two_drones_thesis"] {
+        let text = std::fs::read_to_string(dir.join(format!("{name}.toml"))).unwrap();
+        let perfect_text = text
+            .replace("mode = \"thesis\"", "mode = \"perfect\"")
+            .lines()
+            .filter(|l| !l.starts_with("noise ="))
+            .collect::<Vec<_>>()
+            .join("\n");
+        assert_ne!(perfect_text, text, "{name}: the mode line was not found");
+        let mut runs = Vec::new();
+        for (mode, t) in [("perfect", &perfect_text), ("thesis", &text)] {
+            let mut sc = Scenario::parse(t, name, Some(&dir)).unwrap();
+            sc.duration = Some(3.0);
+            let mut sim = Simulation::new(sc).unwrap();
+            let mut max_dev: f64 = 0.0;
+            while !sim.done() {
+                let truth = sim.plant.state().clone();
+                sim.step();
+                let m = &sim.sensor.measurement;
+                let pairs = [
+                    (&m.q, &truth.q),
+                    (&m.qd, &truth.qd),
+                    (&m.eta, &truth.eta),
+                    (&m.eta_dot, &truth.eta_dot),
+                ];
+                for (got, want) in pairs {
+                    assert_eq!(got.len(), want.len(), "{name} {mode}");
+                    for (a, b) in got.iter().zip(want) {
+                        max_dev = max_dev.max((a - b).abs());
+                    }
+                }
+            }
+            eprintln!("{name}, {mode} sensing: max |measured − true| = {max_dev:.3e}");
+            runs.push((max_dev, sim.metrics.clone()));
+        }
+        assert_eq!(
+            runs[0].0, 0.0,
+            "{name}: perfect sensing differs from the truth by {}",
+            runs[0].0
+        );
+        assert!(
+            runs[1].0 > 5e-3,
+            "{name}: the thesis mode shows no noise ({})",
+            runs[1].0
+        );
+        let mean = |m: &fpr_sim::sim::Metrics| m.sum.iter().sum::<f64>();
+        assert!(
+            mean(&runs[0].1) <= mean(&runs[1].1),
+            "{name}: perfect sensing tracks worse than noisy sensing"
+        );
+    }
+}

@@ -11,8 +11,7 @@ use fpr_daemon::flight::Flight;
 use fpr_daemon::messages::{Request, Setpoint, SetpointKind, failsafe};
 use fpr_daemon::mode::Mode;
 
-#[path = "support/flight_rig.rs"]
-mod flight_rig;
+use fpr_sim::rig as flight_rig;
 
 /// The rig, with the heap allocations counted inside the flight core's calls.
 struct Rig {
@@ -35,8 +34,12 @@ impl std::ops::DerefMut for Rig {
 
 impl Rig {
     fn new() -> Self {
+        Self::with(DaemonConfig::default())
+    }
+
+    fn with(cfg: DaemonConfig) -> Self {
         Self {
-            rig: flight_rig::Rig::new(60.0),
+            rig: flight_rig::Rig::experiment_replica_with(cfg, 60.0).expect("the experiment replica rig"),
             flight_allocs: 0,
         }
     }
@@ -53,7 +56,32 @@ impl Rig {
         }
         self.rig.flight.tick(false, false);
         self.flight_allocs += allocs() - a0;
+        // Every command within the rotor limits, or all stopped (disarmed).
+        let c = *self.rig.flight.commands();
+        let model = self.rig.flight.model();
+        for (i, w) in c.iter().enumerate() {
+            let r = &model.drones[i].rotors.params;
+            assert!(
+                w.iter().all(|x| *x == 0.0) || w.iter().all(|x| (r.speed_min..=r.speed_max).contains(x)),
+                "tick {}: drone {i} commands {w:?} outside [{}, {}] rad/s",
+                self.rig.k,
+                r.speed_min,
+                r.speed_max
+            );
+        }
         self.rig.advance();
+    }
+
+    /// The plant's true `q_x = [y_1 z_1 y_2 z_2]`: forward kinematics of the plant's
+    /// state (not the daemon's estimate), the joint points `O_i` of the robot file.
+    fn true_q_x(&self) -> [f64; 4] {
+        let model = self.rig.flight.model();
+        let mut d = fpr_core::Data::new(model);
+        fpr_core::kinematics::forward_kinematics(model, &mut d, &self.rig.plant.state().q).unwrap();
+        let o: Vec<_> = (0..2)
+            .map(|i| fpr_core::kinematics::body_point(&d, model.drones[i].joint_body, &model.drones[i].joint_point))
+            .collect();
+        [o[0][1], o[0][2], o[1][1], o[1][2]]
     }
 
     fn run(&mut self, seconds: f64) {
@@ -77,7 +105,7 @@ fn a_lost_setpoint_stream_holds_position_and_tracking_resumes_with_it() {
     rig.run(1.0);
     assert!(rig.request(Request::Arm));
     rig.run(0.5);
-    let start = rig.flight.q_x();
+    let start = rig.true_q_x();
     let target = [start[0], start[1] + 0.4, start[2], start[3] + 0.4];
     let mut seq = 0;
     let mut stream = |rig: &mut Rig| {
@@ -100,11 +128,11 @@ fn a_lost_setpoint_stream_holds_position_and_tracking_resumes_with_it() {
         rig.run(0.01);
     }
     assert_eq!(rig.flight.mode(), Mode::Tracking);
-    let q = rig.flight.q_x();
+    let q = rig.true_q_x();
     for k in 0..4 {
         assert!(
             (q[k] - target[k]).abs() < 0.03,
-            "at the streamed point: {q:?} vs {target:?}"
+            "at the streamed point (plant truth): {q:?} vs {target:?}"
         );
     }
     // The stream stops: hold within the 0.2 s timeout, at the last reference.
@@ -115,9 +143,12 @@ fn a_lost_setpoint_stream_holds_position_and_tracking_resumes_with_it() {
     assert_ne!(rig.flight.status.failsafe & failsafe::SETPOINT_LOST, 0);
     rig.run(3.0);
     assert_eq!(rig.flight.mode(), Mode::Hold, "a setpoint loss holds, it does not land");
-    let q = rig.flight.q_x();
+    let q = rig.true_q_x();
     for k in 0..4 {
-        assert!((q[k] - target[k]).abs() < 0.03, "holding: {q:?} vs {target:?}");
+        assert!(
+            (q[k] - target[k]).abs() < 0.03,
+            "holding (plant truth): {q:?} vs {target:?}"
+        );
     }
     // A repeated (old) setpoint is refused; a new one resumes tracking.
     assert!(!rig.flight.on_setpoint(&Setpoint {
@@ -140,16 +171,77 @@ fn a_lost_setpoint_stream_holds_position_and_tracking_resumes_with_it() {
         }
     }
     assert_eq!(rig.flight.mode(), Mode::Disarmed);
-    let q = rig.flight.q_x();
+    let q = rig.true_q_x();
     assert!(
         (q[1] - start[1]).abs() < 0.05 && (q[3] - start[3]).abs() < 0.05,
-        "landed: {q:?} vs {start:?}"
+        "landed (plant truth): {q:?} vs {start:?}"
     );
-    // Every command stayed within the rotor limits (checked on the last flight tick by
-    // construction; here: disarmed means stopped).
+    // Every command stayed within the rotor limits (checked at every tick in `step`);
+    // disarmed means stopped.
     assert_eq!(*rig.flight.commands(), [[0.0; 4]; 2]);
     assert!(allocs() > 0, "the counting allocator is in use");
     assert_eq!(rig.flight_allocs, 0, "the flight core allocated in a tick");
+}
+
+/// The estimator-divergence failsafe on distance (README: "an estimate farther than
+/// `failsafe.max_distance` … is a divergence"): with the bound set 0.15 m beyond where
+/// the drones take off, a streamed point 0.4 m higher carries the estimate past it; the
+/// flight must raise `ESTIMATOR_DIVERGED` and land (not hold, not keep tracking) before
+/// the robot's true height passes the bound by more than a few centimetres. Removing
+/// the distance check from `Flight::tick` makes the robot reach the point and fails.
+#[test]
+fn an_estimate_beyond_max_distance_is_a_divergence_and_lands() {
+    let mut probe = Rig::new();
+    probe.run(0.01);
+    let o: Vec<_> = (0..2).map(|i| probe.rig.sensors.truth(i).position.norm()).collect();
+    let bound = o.iter().cloned().fold(0.0, f64::max) + 0.15;
+    drop(probe);
+    let mut cfg = DaemonConfig::default();
+    cfg.failsafe.max_distance = bound;
+    let mut rig = Rig::with(cfg);
+    rig.run(1.0);
+    assert!(rig.request(Request::Arm));
+    rig.run(0.5);
+    let start = rig.true_q_x();
+    let target = [start[0], start[1] + 0.4, start[2], start[3] + 0.4];
+    let mut landed_at = None;
+    for k in 0..800u64 {
+        rig.flight.on_setpoint(&Setpoint {
+            seq: k + 1,
+            kind: SetpointKind::Stream as u32,
+            q_x_m: target,
+            ..Default::default()
+        });
+        if k == 0 {
+            assert!(rig.request(Request::TakeOff));
+        }
+        rig.run(0.01);
+        if rig.flight.mode() == Mode::Landing && landed_at.is_none() {
+            landed_at = Some(rig.true_q_x());
+        }
+    }
+    let fs = rig.flight.status.failsafe;
+    assert_ne!(
+        fs & failsafe::ESTIMATOR_DIVERGED,
+        0,
+        "failsafe bits {fs:#b}: no divergence raised"
+    );
+    let at = landed_at.expect("the divergence did not make the robot land");
+    let far = (0..2)
+        .map(|i| rig.rig.sensors.truth(i).position.norm())
+        .fold(0.0, f64::max);
+    eprintln!(
+        "max_distance {bound:.3} m: landing entered at q_x {at:?}; drones now at most {far:.3} m from the origin"
+    );
+    assert!(
+        at[1] < target[1] - 0.05 && at[3] < target[3] - 0.05,
+        "landing began only at {at:?}, near the point {target:?}"
+    );
+    assert!(
+        matches!(rig.flight.mode(), Mode::Landing | Mode::Disarmed),
+        "{:?}",
+        rig.flight.mode()
+    );
 }
 
 /// The flight core refuses what it cannot fly, with the error naming why.
@@ -170,4 +262,262 @@ fn the_flight_core_refuses_other_robots_and_trajectories() {
         .err()
         .unwrap();
     assert!(matches!(e, FlightError::TrajectoryDimension(n) if n != 4), "{e:?}");
+}
+
+/// Deterministic bit patterns for the message fuzzer.
+struct Bits(u64);
+
+impl Bits {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        self.0
+    }
+    /// Any f64 bit pattern, or one of the values that break naive checks.
+    fn f64(&mut self) -> f64 {
+        const SPECIAL: [f64; 8] = [
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            0.0,
+            -0.0,
+            1e308,
+            -1e-310,
+            36.0,
+        ];
+        match self.next() % 3 {
+            0 => SPECIAL[(self.next() % 8) as usize],
+            _ => f64::from_bits(self.next()),
+        }
+    }
+}
+
+/// Message bytes fuzzed on the sensor services, in flight (issue 18): every message type
+/// is plain integers and floats (`#[repr(C)]`, no enum or bool field), so any payload
+/// bytes the shared memory can deliver are some bit pattern of these fields — generated
+/// here directly. Each tick, beside the genuine samples, the flight core receives
+/// random IMU samples and poses (every field random) and mutants of the genuine ones
+/// (one field replaced, sent *before* the genuine sample). Every refused message must be
+/// counted in `rejected_imu`/`rejected_mocap` (the status published at the tick: one
+/// count per refusal, the genuine samples' own refusals included); an accepted one must be
+/// plausible (finite, a known drone, within the configured limits); nothing panics; and
+/// the flight, judged by the plant's truth, still holds its point with every command
+/// within the rotor limits.
+#[test]
+fn fuzzed_sensor_messages_are_rejected_and_counted_and_the_flight_holds() {
+    use fpr_daemon::messages::{ImuSample, MocapPose};
+    let mut rig = Rig::new();
+    rig.run(1.0);
+    assert!(rig.request(Request::Arm));
+    rig.run(0.5);
+    let start = rig.true_q_x();
+    let target = [start[0], start[1] + 0.3, start[2], start[3] + 0.3];
+    let mut seq = 0;
+    let mut bits = Bits(0x0dd_ba11);
+    let lim = DaemonConfig::default().limits;
+    let (mut sent, mut refused, mut accepted_garbage) = (0u64, 0u64, 0u64);
+    let rejected = |r: &Rig| -> u64 {
+        let s = &r.flight.status;
+        s.rejected_imu.iter().chain(&s.rejected_mocap).sum()
+    };
+    for k in 0..6000 {
+        if k % 10 == 0 {
+            seq += 1;
+            rig.flight.on_setpoint(&Setpoint {
+                seq,
+                kind: SetpointKind::Stream as u32,
+                q_x_m: target,
+                ..Default::default()
+            });
+            if k == 0 {
+                assert!(rig.request(Request::TakeOff));
+            }
+        }
+        let s = rig.rig.sample();
+        // Garbage first: random messages and mutants of this tick's genuine ones.
+        let mut garbage_imu = vec![ImuSample {
+            timestamp_ns: bits.next(),
+            seq: bits.next(),
+            drone: bits.next() as u32,
+            reserved: bits.next() as u32,
+            gyro_rad_s: [bits.f64(), bits.f64(), bits.f64()],
+            accel_m_s2: [bits.f64(), bits.f64(), bits.f64()],
+        }];
+        let mut m = s.imu[(k % 2) as usize];
+        match bits.next() % 4 {
+            0 => m.gyro_rad_s[(bits.next() % 3) as usize] = bits.f64(),
+            1 => m.accel_m_s2[(bits.next() % 3) as usize] = bits.f64(),
+            2 => m.timestamp_ns = bits.next(),
+            _ => m.drone = 2 + (bits.next() % 1000) as u32,
+        }
+        garbage_imu.push(m);
+        let mut garbage_pose = vec![MocapPose {
+            timestamp_ns: bits.next(),
+            seq: bits.next(),
+            body: bits.next() as u32,
+            reserved: 0,
+            position_m: [bits.f64(), bits.f64(), bits.f64()],
+            orientation_xyzw: [bits.f64(), bits.f64(), bits.f64(), bits.f64()],
+        }];
+        if let Some(p) = s.mocap.first() {
+            let mut p = *p;
+            match bits.next() % 3 {
+                0 => p.position_m[(bits.next() % 3) as usize] = bits.f64(),
+                1 => p.orientation_xyzw[(bits.next() % 4) as usize] = bits.f64(),
+                _ => p.body = 2 + (bits.next() % 1000) as u32,
+            }
+            garbage_pose.push(p);
+        }
+        let before = rejected(&rig);
+        let mut refused_now = 0;
+        for g in &garbage_imu {
+            sent += 1;
+            if rig.flight.on_imu(g) {
+                accepted_garbage += 1;
+                let ok = (g.drone as usize) < 2
+                    && g.gyro_rad_s.iter().all(|v| v.is_finite() && v.abs() <= lim.gyro_max)
+                    && g.accel_m_s2.iter().all(|v| v.is_finite() && v.abs() <= lim.accel_max);
+                assert!(ok, "tick {k}: implausible IMU sample accepted: {g:?}");
+            } else {
+                refused += 1;
+                refused_now += 1;
+            }
+        }
+        for g in &garbage_pose {
+            sent += 1;
+            if rig.flight.on_mocap(g) {
+                accepted_garbage += 1;
+                let n = g.orientation_xyzw.iter().map(|v| v * v).sum::<f64>().sqrt();
+                let ok = (g.body as usize) < 2
+                    && g.position_m
+                        .iter()
+                        .all(|v| v.is_finite() && v.abs() <= lim.position_max)
+                    && (n - 1.0).abs() <= lim.quaternion_tolerance;
+                assert!(ok, "tick {k}: implausible pose accepted: {g:?}");
+            } else {
+                refused += 1;
+                refused_now += 1;
+            }
+        }
+        // Then the genuine samples (a mutant that took a genuine sample's place makes
+        // it a duplicate: refused, counted).
+        for m in &s.imu {
+            refused_now += u64::from(!rig.flight.on_imu(m));
+        }
+        for m in &s.mocap {
+            refused_now += u64::from(!rig.flight.on_mocap(m));
+        }
+        rig.rig.flight.tick(false, false);
+        assert_eq!(
+            rejected(&rig),
+            before + refused_now,
+            "tick {k}: {refused_now} refusals, the status counts {}",
+            rejected(&rig) - before
+        );
+        let c = *rig.flight.commands();
+        let model = rig.flight.model();
+        for (i, w) in c.iter().enumerate() {
+            let r = &model.drones[i].rotors.params;
+            assert!(
+                w.iter().all(|x| *x == 0.0) || w.iter().all(|x| (r.speed_min..=r.speed_max).contains(x)),
+                "tick {k}: drone {i} commands {w:?}"
+            );
+        }
+        rig.rig.advance();
+    }
+    let q = rig.true_q_x();
+    eprintln!(
+        "{sent} fuzzed sensor messages: {refused} refused and counted, {accepted_garbage} accepted as plausible; \
+         failsafe {:#b}, mode {:?}; true q_x {q:?} vs target {target:?}",
+        rig.flight.status.failsafe,
+        rig.flight.mode()
+    );
+    assert!(
+        refused * 10 > sent * 8,
+        "most garbage must be refused: {refused} of {sent}"
+    );
+    assert_eq!(
+        rig.flight.mode(),
+        Mode::Tracking,
+        "failsafe {:#b}",
+        rig.flight.status.failsafe
+    );
+    for k in 0..4 {
+        assert!(
+            (q[k] - target[k]).abs() < 0.03,
+            "holding under fuzz (plant truth): {q:?} vs {target:?}"
+        );
+    }
+}
+
+/// Pilot messages fuzzed on the ground: random request codes are refused and counted;
+/// random setpoints are accepted only when plausible — finite, within
+/// `failsafe.max_distance`, velocities within `failsafe.max_speed` and accelerations
+/// within `limits.accel_max` — and each refusal is counted once.
+#[test]
+fn fuzzed_pilot_messages_are_refused_and_counted() {
+    use fpr_daemon::messages::ModeRequest;
+    let mut rig = Rig::new();
+    rig.run(0.5);
+    let cfg = DaemonConfig::default();
+    let mut bits = Bits(0xfeed);
+    let (mut refused, mut accepted) = (0u64, 0u64);
+    for k in 0..20000u64 {
+        let before = rig.flight.status.rejected_requests;
+        let code = bits.next() as u32;
+        if Request::from_u32(code).is_none() {
+            assert!(!rig.flight.on_request(&ModeRequest {
+                timestamp_ns: bits.next(),
+                seq: bits.next(),
+                request: code,
+                reserved: bits.next() as u32,
+            }));
+            assert_eq!(rig.flight.status.rejected_requests, before + 1);
+        }
+        let before = rig.flight.status.rejected_requests;
+        let mut sp = Setpoint {
+            timestamp_ns: bits.next(),
+            // Fresh sequence numbers: the values are what is fuzzed here.
+            seq: k + 1,
+            kind: if bits.next().is_multiple_of(4) {
+                bits.next() as u32
+            } else {
+                SetpointKind::Stream as u32
+            },
+            reserved: 0,
+            ..Default::default()
+        };
+        for v in sp.q_x_m.iter_mut().chain(&mut sp.qd_x_m_s).chain(&mut sp.qdd_x_m_s2) {
+            *v = if bits.next().is_multiple_of(2) {
+                bits.f64()
+            } else {
+                (bits.next() % 2000) as f64 * 0.01 - 10.0
+            };
+        }
+        if rig.flight.on_setpoint(&sp) {
+            accepted += 1;
+            let plausible = SetpointKind::from_u32(sp.kind) == Some(SetpointKind::Stream)
+                && sp
+                    .q_x_m
+                    .iter()
+                    .all(|v| v.is_finite() && v.abs() < cfg.failsafe.max_distance)
+                && sp
+                    .qd_x_m_s
+                    .iter()
+                    .all(|v| v.is_finite() && v.abs() <= cfg.failsafe.max_speed)
+                && sp
+                    .qdd_x_m_s2
+                    .iter()
+                    .all(|v| v.is_finite() && v.abs() <= cfg.limits.accel_max);
+            assert!(plausible, "implausible setpoint accepted: {sp:?}");
+        } else {
+            refused += 1;
+            assert_eq!(rig.flight.status.rejected_requests, before + 1, "{sp:?}");
+        }
+    }
+    eprintln!("pilot fuzz: {accepted} setpoints accepted, {refused} refused and counted");
+    assert!(accepted > 0 && refused > 0);
+    assert_eq!(rig.flight.mode(), Mode::Disarmed);
+    assert_eq!(*rig.flight.commands(), [[0.0; 4]; 2]);
 }

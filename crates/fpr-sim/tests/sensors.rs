@@ -211,7 +211,12 @@ fn pushed_flight(name: &str) {
         let (q, qd) = robot_est.update(&m, &d[0], &d[1]).unwrap();
         let s = p.state();
         for j in 0..9 {
-            let e = (q[j] - s.q[j]).sin();
+            // q = [y x z | angles]: lengths compared as they are, angles wrapped.
+            let e = if j < 3 {
+                q[j] - s.q[j]
+            } else {
+                fpr_testkit::angle_error(q[j], s.q[j])
+            };
             qe.add(e * e / 9.0);
             qmax = qmax.max(e.abs());
             qde.add((qd[j] - s.qd[j]).powi(2) / 9.0);

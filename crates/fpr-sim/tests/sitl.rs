@@ -545,9 +545,23 @@ fn bad_samples_are_rejected_counted_and_the_flight_goes_on() {
 
 #[test]
 fn sigterm_mid_flight_lands_exits_cleanly_and_leaves_a_readable_log() {
+    signal_mid_flight("-TERM", "term");
+}
+
+/// SIGINT (Ctrl-C at the daemon's terminal) is handled like SIGTERM: land, disarm,
+/// close the log, exit 0. Without its handler the daemon dies at once (exit status
+/// not 0, no landing, no summary in the log).
+#[test]
+fn sigint_mid_flight_lands_exits_cleanly_and_leaves_a_readable_log() {
+    signal_mid_flight("-INT", "int");
+}
+
+/// Flies the short experiment, sends `sig` (a `kill` option) while tracking, and checks
+/// the clean landing, exit and log.
+fn signal_mid_flight(sig: &str, name: &str) {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let root = Root::new("term");
-    let dir = tmpdir("term");
+    let root = Root::new(name);
+    let dir = tmpdir(name);
     let log = dir.join("flight.mcap");
     let mut daemon = spawn_daemon(
         &root,
@@ -559,9 +573,9 @@ fn sigterm_mid_flight_lands_exits_cleanly_and_leaves_a_readable_log() {
     pilot.until(Duration::from_secs(120), "tracking", |s| {
         mode(s) == Mode::Tracking && s.sensor_time_s > 6.0
     });
-    daemon.signal("-TERM");
+    daemon.signal(sig);
     let (ok, _) = daemon.wait(Duration::from_secs(60));
-    assert!(ok, "exit status 0 after SIGTERM");
+    assert!(ok, "exit status 0 after {sig}");
     let (sok, out) = sitl.wait(Duration::from_secs(30));
     assert!(sok);
     let r = report(&out);
@@ -691,9 +705,26 @@ fn real_time_flight_takes_off_tracks_and_lands_on_sigterm() {
     // test into the check of the failsafe landing; the lock-step tests check the flight
     // itself deterministically.
     let machine = failsafe::MOCAP_STALE | failsafe::DRIVER_LOST | failsafe::ESTIMATOR_DIVERGED;
+    // Either path ends with the robot back on the floor, judged by the plant's truth
+    // (the driver's report): resting on it (clearance within ±1 cm), never tilted past
+    // 0.5 rad (the experiment's attitudes stay below 0.3 rad; a flip or a fall shows),
+    // touching down no faster than twice the 0.3 m/s landing speed.
+    let truth = |r: &serde_json::Value| {
+        let c = r["final_clearance"].as_f64().expect("a floor: final_clearance");
+        let tilt = r["max_tilt"].as_f64().unwrap();
+        let touch = r["max_touch_speed"].as_f64().unwrap();
+        eprintln!(
+            "plant truth: final clearance {:.1} mm, max tilt {tilt:.3} rad, touch-down {touch:.3} m/s",
+            c * 1e3
+        );
+        assert!(c.abs() < 0.01, "not resting on the floor at the end: clearance {c} m");
+        assert!(tilt < 0.5, "a drone tilted {tilt} rad");
+        assert!(touch < 0.6, "touched down at {touch} m/s");
+    };
+    truth(&r);
     if modes != nominal && (stalled_ms > 100.0 || last.failsafe & machine != 0) {
         eprintln!(
-            "WARNING: the machine stalled the daemon or the driver {stalled_ms:.0} ms: failsafe {:#x}, modes {modes:?} — checking the failsafe landing only",
+            "!!!!!!!! PATH: DEGRADED — the machine stalled the daemon or the driver {stalled_ms:.0} ms: failsafe {:#x}, modes {modes:?} — checking the failsafe landing (modes, plant truth) only !!!!!!!!",
             last.failsafe
         );
         assert_eq!(modes[..3], ["disarmed", "armed", "takeoff"]);
@@ -704,7 +735,7 @@ fn real_time_flight_takes_off_tracks_and_lands_on_sigterm() {
         // driver's report — healthy plant, the modes above — is the judge.)
         return;
     }
-    eprintln!("longest stall (daemon loop jitter, driver lateness) {stalled_ms:.1} ms");
+    eprintln!("PATH: NOMINAL — longest stall (daemon loop jitter, driver lateness) {stalled_ms:.1} ms");
     assert_eq!(
         modes, nominal,
         "no failsafe (hold) on the way: failsafe {:#x}, driver {r}",

@@ -8,7 +8,9 @@
 //!   thread, so a test can prove that a control tick does not allocate; a test binary
 //!   installs it with `#[global_allocator] static A: fpr_testkit::Counting = fpr_testkit::Counting;`
 //!   and measures with [`allocations`] or [`count`];
-//! * [`repo_path`] — a path in the repository (robots, scenarios, trajectories).
+//! * [`repo_path`] — a path in the repository (robots, scenarios, trajectories);
+//! * [`angle_error`] — the difference of two angles wrapped to `(−π, π]`, written here
+//!   (not the crate's own `wrap_angle`) so that angle tests do not trust the code tested.
 #![allow(unsafe_code)]
 
 use std::path::PathBuf;
@@ -70,6 +72,15 @@ pub fn allocations<F: FnMut()>(mut f: F) -> u64 {
     count() - before
 }
 
+/// `a − b` wrapped to `(−π, π]`, rad: the error between two angles that may differ by
+/// whole turns. Unlike `(a − b).sin()`, it is `π`, not `0`, for angles half a turn apart
+/// (the flip between assembly modes a geometric model can make).
+pub fn angle_error(a: f64, b: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    let d = (a - b).rem_euclid(TAU);
+    if d > PI { d - TAU } else { d }
+}
+
 /// `rel` in the repository (e.g. `"robots/three_drones.toml"`).
 pub fn repo_path(rel: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..").join(rel)
@@ -78,6 +89,26 @@ pub fn repo_path(rel: &str) -> PathBuf {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn angle_error_wraps_to_the_half_open_interval() {
+        use std::f64::consts::PI;
+        for (a, b, e) in [
+            (0.1, 0.0, 0.1),
+            (PI, 0.0, PI),
+            (-PI, 0.0, PI),
+            (0.0, 2.0 * PI + 0.2, -0.2),
+            (3.0, -3.0, 6.0 - 2.0 * PI),
+        ] {
+            assert!(
+                (angle_error(a, b) - e).abs() < 1e-12,
+                "{a} - {b}: {} vs {e}",
+                angle_error(a, b)
+            );
+        }
+        // Half a turn apart is an error of π, which sin() would report as 0.
+        assert!((angle_error(1.0 + PI, 1.0).abs() - PI).abs() < 1e-12);
+    }
 
     #[global_allocator]
     static GLOBAL: Counting = Counting;

@@ -38,7 +38,42 @@ pub fn load_str(text: &str, file: &str) -> Result<(Model, RobotFile), LoadError>
         file: file.to_owned(),
         kind: LoadErrorKind::Model(e),
     })?;
+    check_mass_matrix(&model).map_err(|e| LoadError {
+        file: file.to_owned(),
+        kind: LoadErrorKind::Model(e),
+    })?;
     Ok((model, rf))
+}
+
+/// The generalized inertia matrix `M(q = 0)` of the whole tree must be finite and
+/// positive definite: every body valid on its own (checked by
+/// [`Model::from_description`]) can still make a robot whose joints are not independent
+/// (two prismatic joints along one axis, a revolute joint about an axis through a
+/// point mass only) or whose scales overflow (found by the input fuzzer,
+/// `tests/tests/fuzz.rs`). Such a model would fail every dynamics evaluation later.
+fn check_mass_matrix(model: &Model) -> Result<(), crate::error::ModelError> {
+    use crate::error::{ModelError, ModelErrorKind};
+    let mut d = crate::Data::new(model);
+    let q = std::vec![0.0; model.nq()];
+    let bad = |value: std::string::String| ModelError {
+        field: "body".into(),
+        value,
+        kind: ModelErrorKind::Invalid(
+            "the generalized inertia matrix M(q = 0) is not positive definite: joints that are not independent, or masses or lengths out of scale",
+        ),
+    };
+    crate::kinematics::forward_kinematics(model, &mut d, &q).map_err(|e| bad(e.to_string()))?;
+    crate::dynamics::mass_matrix(model, &mut d, crate::model::InertiaSet::Full);
+    let m = &d.mass_matrix;
+    if !m.iter().all(|x| x.is_finite()) {
+        return Err(bad("M(q = 0) with non-finite entries".into()));
+    }
+    let scale = m.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+    match m.clone().cholesky() {
+        // A pivot 1e-12 below the largest entry is rank loss in floating point.
+        Some(c) if c.l().diagonal().iter().all(|p| p * p > 1e-12 * scale) => Ok(()),
+        _ => Err(bad(format!("M(q = 0) (largest entry {scale:.3e})"))),
+    }
 }
 
 /// Parses a robot file's text into a description (no semantic validation).

@@ -129,17 +129,32 @@ impl<'a> Tab<'a> {
     }
 }
 
-/// A number, an integer or an expression string (`"pi/2"`) at `field`.
+/// The largest magnitude of any number of a robot, controller or trajectory file
+/// (ours): physical values of flying robots are many orders of magnitude below it
+/// (lengths of metres, masses of kilograms, speeds of 10³ rad/s), and the dynamics
+/// square lengths and the trajectories raise times to the 9th power, so much larger
+/// values overflow to infinities (found by the input fuzzer, `tests/tests/fuzz.rs`).
+pub(crate) const MAX_MAGNITUDE: f64 = 1e6;
+
+/// A finite number of magnitude at most [`MAX_MAGNITUDE`] — a float, an integer or an
+/// expression string (`"pi/2"`) — at `field`.
 pub(crate) fn number(field: &str, v: &Value) -> Result<f64, FieldErr> {
-    match v {
-        Value::Float(x) => Ok(*x),
-        Value::Integer(i) => Ok(*i as f64),
+    let x = match v {
+        Value::Float(x) => *x,
+        Value::Integer(i) => *i as f64,
         Value::String(s) => match crate::expr::eval(s) {
-            Some(x) => Ok(x),
-            None => err(field, v, "expected a number or an expression such as \"-2*pi/3\""),
+            Some(x) => x,
+            None => return err(field, v, "expected a number or an expression such as \"-2*pi/3\""),
         },
-        _ => err(field, v, "expected a number"),
+        _ => return err(field, v, "expected a number"),
+    };
+    if !x.is_finite() {
+        return err(field, v, "expected a finite number");
     }
+    if x.abs() > MAX_MAGNITUDE {
+        return err(field, v, "magnitude above 1e6: out of scale for a robot (SI units)");
+    }
+    Ok(x)
 }
 
 /// A number or an array of `n` numbers (a scalar is repeated).

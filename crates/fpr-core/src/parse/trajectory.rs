@@ -100,6 +100,25 @@ pub fn parse_trajectory(text: &str, file: &str) -> Result<TrajectoryFile, LoadEr
     }
     let trajectory =
         Trajectory::new(&wps, continuity as usize).map_err(|e| fe(("waypoint".into(), "…".into(), e.to_string())))?;
+    // Every segment must evaluate to finite values: waypoints far too close in time for
+    // their values overflow the polynomials (found by the input fuzzer).
+    let mut out = std::vec![[0.0; 6]; n];
+    for (i, pair) in wps.windows(2).enumerate() {
+        let (t0, t1) = (pair[0].t, pair[1].t);
+        for k in 0..=8 {
+            trajectory.eval(t0 + (t1 - t0) * k as f64 / 8.0, &mut out);
+            if out.iter().flatten().any(|x| !x.is_finite()) {
+                return Err(fe((
+                    std::format!("waypoint[{i}].t"),
+                    t0.to_string(),
+                    std::format!(
+                        "the segment to waypoint[{}] (t = {t1}) evaluates to non-finite values: waypoints too close in time for their values",
+                        i + 1
+                    ),
+                )));
+            }
+        }
+    }
     Ok(TrajectoryFile {
         name,
         description,
