@@ -510,6 +510,13 @@ impl Scenario {
                 )));
             }
         };
+        for (k, v) in [("drone_tilt", f.initial.drone_tilt), ("drone_yaw", f.initial.drone_yaw)] {
+            if !(v.is_finite() && v.abs() <= std::f64::consts::PI) {
+                return Err(err(format!(
+                    "field `initial.{k}` = {v}: expected an angle in [-π, π], rad"
+                )));
+            }
+        }
         for (k, v) in &f.initial.q_offset {
             if !v.is_finite() {
                 return Err(err(format!(
