@@ -623,6 +623,17 @@ fn build(desc: &RobotDescription) -> Result<Model, ModelError> {
                         _ => break,
                     }
                 }
+                // Drone-part bodies hanging from the drone's chain (a marker, a gimbal)
+                // belong to the drone (bodies come parents first).
+                for k in 0..nb {
+                    if bodies[k].part == BodyPart::Drone
+                        && drone_of_body[k].is_none()
+                        && bodies[k].parent.is_some_and(|p| drone_of_body[p] == Some(di))
+                    {
+                        drone_of_body[k] = Some(di);
+                        total.mass += bodies[k].inertia.mass;
+                    }
+                }
                 if bodies[bi].inertia.mass <= 0.0 {
                     return Err(ModelError::new(
                         format!("body.{body}.inertia.mass"),

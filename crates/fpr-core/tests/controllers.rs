@@ -39,9 +39,10 @@ impl Case {
         let c = parse::controller(&file, &model, 1e-3, robot).unwrap();
         let (q_ref, q, eta) = match c.reference_space() {
             ReferenceSpace::Passive => {
-                let q = vec![0.0, 0.0, 1.0, 0.0, 0.0, 0.0, -0.5, -0.5, -0.5];
+                let mut q = vec![0.0, 0.0, 1.0, 0.0, 0.0, 0.0, -0.5, -0.5, -0.5];
+                q.truncate(model.nq());
                 let q_ref = model.passive_coordinates.iter().map(|&k| q[k]).collect();
-                (q_ref, q, vec![0.0; 3 * model.n_drones()])
+                (q_ref, q, vec![0.0; 3 * model.n_spherical()])
             }
             ReferenceSpace::TwoDroneJoints => {
                 // The "low" hover of the two-drone tests: joint 2 below, drones level.
@@ -281,6 +282,7 @@ macro_rules! conformance {
 conformance!(cascade_three_drones, "three_drones", "cascade");
 conformance!(two_drone_sim, "two_drones_sim", "two_drone");
 conformance!(two_drone_prototype, "two_drones_prototype", "two_drone");
+conformance!(single_drone_pelican, "pelican_single", "single_drone");
 
 /// The factory reads `[controller] kind` and otherwise chooses by the robot's structure.
 #[test]

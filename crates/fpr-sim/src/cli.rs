@@ -39,6 +39,50 @@ pub enum Command {
     /// Write a robot file in another format.
     #[command(subcommand)]
     Export(Export),
+    /// Identify one drone's dynamic parameters from a flight log (thesis §4.2): prints
+    /// the parameters with σ (T4.1–T4.3) and the residuals per direction (T4.1, T4.4).
+    Identify(IdentifyArgs),
+}
+
+/// Options of `fpr identify` (see `fpr_sim::identify`).
+#[derive(Debug, Clone, PartialEq, Args)]
+pub struct IdentifyArgs {
+    /// MCAP log of `fpr fly` with `[log] sensors = true` (e.g. scenario pelican_identification).
+    #[arg(value_name = "LOG.mcap")]
+    pub log: std::path::PathBuf,
+    /// Robot file, or the name of an embedded robot: the rotor geometry, the known mass
+    /// and the values kept for the parameters not identified.
+    #[arg(long, value_name = "FILE")]
+    pub robot: String,
+    /// The drone to identify. [default: the robot's only drone]
+    #[arg(long, value_name = "NAME")]
+    pub drone: Option<String>,
+    /// Motion data: motion capture (differentiated twice) or IMU.
+    #[arg(long, value_enum, default_value = "mocap")]
+    pub source: crate::identify::DataSource,
+    /// Estimator: total least squares, weighted TLS (E4.24), or least squares under the
+    /// physical-consistency LMI.
+    #[arg(long, value_enum, default_value = "tls")]
+    pub method: crate::identify::IdentMethod,
+    /// Rotor speeds: as commanded, or as the rotors turned (after the motor lag).
+    #[arg(long, value_enum, default_value = "command")]
+    pub rotors: crate::identify::RotorSignal,
+    /// Also print k_t estimated on sliding windows of T seconds (half-overlapping).
+    #[arg(long, value_name = "T", value_parser = positive_seconds)]
+    pub window: Option<f64>,
+    /// Write the robot file with the identified values here.
+    #[arg(long, value_name = "FILE.toml")]
+    pub out: Option<std::path::PathBuf>,
+    /// A second log: print the cross-validation residuals on it (T4.4).
+    #[arg(long, value_name = "LOG2.mcap")]
+    pub validate: Option<std::path::PathBuf>,
+    /// Essential parameters: stop when max %σ / min %σ is below this (thesis: 10–30).
+    #[arg(long, value_name = "R", default_value_t = fpr_core::identification::estimation::DEFAULT_R_SIGMA)]
+    pub r_sigma: f64,
+    /// Refuse the log when the kept parameters' normalised regressor has a larger
+    /// condition number (too little excitation).
+    #[arg(long, value_name = "C", default_value_t = 1e3)]
+    pub max_condition: f64,
 }
 
 /// The formats of `fpr export`.
@@ -131,6 +175,7 @@ where
             Ok(())
         }
         Command::Export(Export::Urdf { robot, out }) => export_urdf(&robot, out.as_deref()),
+        Command::Identify(a) => identify(a),
     };
     match res {
         Ok(()) => 0,
@@ -235,6 +280,24 @@ pub fn robots_table() -> String {
         }
     }
     s
+}
+
+/// `fpr identify LOG --robot FILE [...]`: see [`crate::identify`].
+fn identify(a: IdentifyArgs) -> Result<(), String> {
+    let opts = crate::identify::IdentifyOptions {
+        drone: a.drone,
+        source: a.source,
+        method: a.method,
+        rotors: a.rotors,
+        window: a.window,
+        validate: a.validate,
+        r_sigma: a.r_sigma,
+        max_condition: a.max_condition,
+        ..crate::identify::IdentifyOptions::new(a.log, a.robot)
+    };
+    crate::identify::run(&opts, a.out.as_deref())
+        .map(|_| ())
+        .map_err(|e| e.to_string())
 }
 
 /// `fpr export urdf ROBOT [--out FILE]`: the URDF on stdout or in `out`, a note on stderr.

@@ -21,6 +21,7 @@ pub use fpr_core as core;
 
 pub mod actuator;
 pub mod cli;
+pub mod identify;
 mod convert;
 pub mod log;
 pub mod plant;

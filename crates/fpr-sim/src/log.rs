@@ -21,6 +21,19 @@
 //!   applied rotor speeds, thrust scales); with experiment sensing also `/estimator`
 //!   ([`ESTIMATOR_TOPIC`]: each drone's EKF state, biases, position σ, motion-capture
 //!   age and NIS, the refusal counters and the health flag).
+//! * with `[log] sensors = true` (identification logs, [`Logger::record_sensors`] at
+//!   every tick): [`IMU_TOPIC`] (each drone's IMU sample `<drone>_gyro_x..z` (rad/s) and
+//!   `<drone>_accel_x..z` (specific force, m/s²), `F_d`, stamped at the end of the step
+//!   it measures), [`MOCAP_TOPIC`] (one record per delivered pose: `drone` index, `stamp`
+//!   (s, the instant the pose was true), `x, y, z` of `D` (m, `F_o`) and `psi, theta,
+//!   phi` of `R_d = R_z(ψ)R_y(θ)R_x(φ)` (rad); logged at its delivery time, i.e. after
+//!   the latency), [`COMMANDS_TOPIC`] (the `/rotors` fields at every tick, stamped at
+//!   the tick: commands and applied speeds, rad/s, thrust scale), and the metadata
+//!   record [`TRUTH_METADATA`]: the plant's true parameters per drone (`<drone>.mass`
+//!   (kg), `.MX .MY .MZ` (kg·m) and `.XX .YY .ZZ .XY .XZ .YZ` (kg·m²) of the drone body
+//!   at `D` in `F_d` (Khalil), `.k_t` (the model's, N·s²), `.kt_scale` (true over the
+//!   model's at `t = 0`), `.kt_drift` (relative change over `duration`, linear), `.k_d`
+//!   (N·m·s²), `.motor_tau`, `.motor_delay` (s)) and `duration` (s).
 //!
 //! JSON numbers are written as `<integer>e-9` (absolute resolution 1e-9 in SI units).
 //! Logging only reads the simulation: results are bitwise identical with and without it.
@@ -43,6 +56,14 @@ pub const JSON_TOPICS: [&str; 6] = ["/reference", "/measurement", "/truth", "/er
 pub const SCENE_TOPIC: &str = "/scene";
 /// Topic of the estimator channel (experiment sensing only).
 pub const ESTIMATOR_TOPIC: &str = "/estimator";
+/// IMU samples at every tick (`[log] sensors = true`).
+pub const IMU_TOPIC: &str = "/imu";
+/// Motion-capture poses as delivered (`[log] sensors = true`).
+pub const MOCAP_TOPIC: &str = "/mocap";
+/// Rotor commands and speeds at every tick (`[log] sensors = true`).
+pub const COMMANDS_TOPIC: &str = "/rotor_commands";
+/// Name of the metadata record of the plant's true parameters (`[log] sensors = true`).
+pub const TRUTH_METADATA: &str = "fpr_truth";
 
 struct JsonChannel {
     id: u16,
@@ -83,6 +104,8 @@ pub struct Logger<W: Write + Seek> {
     text: String,
     values: Vec<f64>,
     body_names: Vec<(usize, String)>,
+    /// `[log] sensors`: indices in `json` of the IMU, motion-capture and command channels.
+    sensor_channels: Option<[usize; 3]>,
     /// Messages written.
     pub messages: u64,
 }
@@ -165,6 +188,36 @@ fn estimator_names(sim: &Simulation) -> Vec<String> {
     v
 }
 
+/// The plant's true parameters ([`TRUTH_METADATA`]; see the module documentation).
+fn truth_metadata(sim: &Simulation) -> BTreeMap<String, String> {
+    let mut m = BTreeMap::new();
+    let a = &sim.scenario.actuators;
+    let per = |v: &[f64], i: usize, d: f64| match v.len() {
+        0 => d,
+        1 => v[0],
+        _ => v.get(i).copied().unwrap_or(d),
+    };
+    for (i, d) in sim.model.drones.iter().enumerate() {
+        let n = &d.name;
+        let mut put = |k: &str, v: f64| {
+            m.insert(format!("{n}.{k}"), format!("{v:e}"));
+        };
+        put("k_t", d.rotors.params.k_t);
+        put("k_d", d.rotors.params.k_d);
+        put("kt_scale", per(&a.kt_scale, i, 1.0));
+        put("kt_drift", per(&a.kt_drift, i, 0.0));
+        put("motor_tau", a.tau);
+        put("motor_delay", a.delay);
+        let p = crate::identify::drone_parameters(&sim.model, i);
+        put("mass", p.mass);
+        for (k, v) in fpr_core::identification::drone::DRONE_PARAMETERS.iter().zip(p.chi).skip(2) {
+            put(k, v);
+        }
+    }
+    m.insert("duration".into(), format!("{:e}", sim.duration));
+    m
+}
+
 fn b(x: bool) -> f64 {
     if x { 1.0 } else { 0.0 }
 }
@@ -198,6 +251,25 @@ impl<W: Write + Seek> Logger<W> {
         if sim.sensor.experiment.is_some() {
             groups.push((ESTIMATOR_TOPIC, estimator_names(sim)));
         }
+        let sensor_channels = sim.log_sensors.is_some().then(|| {
+            let k = groups.len();
+            let mut imu = Vec::new();
+            for d in &sim.model.drones {
+                for f in ["gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z"] {
+                    imu.push(format!("{}_{f}", d.name));
+                }
+            }
+            groups.push((IMU_TOPIC, imu));
+            groups.push((
+                MOCAP_TOPIC,
+                ["drone", "stamp", "x", "y", "z", "psi", "theta", "phi"]
+                    .iter()
+                    .map(|s| s.to_string())
+                    .collect(),
+            ));
+            groups.push((COMMANDS_TOPIC, rotor_names(sim)));
+            [k, k + 1, k + 2]
+        });
         let mut json = Vec::new();
         for (topic, names) in groups {
             let s = writer.add_schema(&topic[1..], "jsonschema", schema_for(&names).as_bytes())?;
@@ -215,6 +287,12 @@ impl<W: Write + Seek> Logger<W> {
             name: "fpr".into(),
             metadata: meta,
         })?;
+        if sensor_channels.is_some() {
+            writer.write_metadata(&mcap::records::Metadata {
+                name: TRUTH_METADATA.into(),
+                metadata: truth_metadata(sim),
+            })?;
+        }
         let body_names = (0..sim.model.bodies.len())
             .filter(|&k| sim.plant.body_pose(k).is_some())
             .map(|k| (k, sim.model.bodies[k].name.clone()))
@@ -232,8 +310,40 @@ impl<W: Write + Seek> Logger<W> {
             text: String::with_capacity(4096),
             values: Vec::with_capacity(256),
             body_names,
+            sensor_channels,
             messages: 0,
         })
+    }
+
+    /// Writes the identification channels of the tick that just ran (call after every
+    /// [`Simulation::step`]; nothing without `[log] sensors = true`).
+    pub fn record_sensors(&mut self, sim: &Simulation) -> Result<(), mcap::McapError> {
+        let (Some([imu, mocap, cmd]), Some(sensors)) = (self.sensor_channels, &sim.log_sensors) else {
+            return Ok(());
+        };
+        let t = sim.time();
+        let tk = (t - sim.dt).max(0.0);
+        self.values.clear();
+        for s in sensors.imu() {
+            self.values.extend(s.gyro.iter());
+            self.values.extend(s.accel.iter());
+        }
+        self.write_json(imu, t)?;
+        for r in sensors.mocap() {
+            let a = fpr_core::rotation::zyx_angles(&r.pose.rotation);
+            self.values.clear();
+            self.values.extend([r.drone as f64, r.pose.time]);
+            self.values.extend(r.pose.position.iter());
+            self.values.extend(a.iter());
+            self.write_json(mocap, r.arrival)?;
+        }
+        self.values.clear();
+        for i in 0..sim.model.n_drones() {
+            self.values.extend_from_slice(&sim.commands[i]);
+            self.values.extend_from_slice(&sim.actuators.speeds[i]);
+            self.values.push(sim.actuators.thrust_scale[i]);
+        }
+        self.write_json(cmd, tk)
     }
 
     fn header(channel_id: u16, sequence: u32, t: f64) -> MessageHeader {

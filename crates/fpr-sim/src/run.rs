@@ -56,10 +56,11 @@ pub fn fly<W: Write + Seek>(
     let mut healthy = true;
     while !sim.done() {
         sim.step();
-        if let Some(l) = logger.as_mut()
-            && (sim.tick.is_multiple_of(every) || sim.done())
-        {
-            l.record(sim)?;
+        if let Some(l) = logger.as_mut() {
+            l.record_sensors(sim)?;
+            if sim.tick.is_multiple_of(every) || sim.done() {
+                l.record(sim)?;
+            }
         }
         if sim.tick.is_multiple_of(1000) {
             if !sim.healthy() {

@@ -35,6 +35,9 @@
 //! friction = 0.8
 //! [log]
 //! every = 10                                   # log every N ticks (1 kHz / N)
+//! sensors = false                              # also log the experiment's sensors
+//! # (IMU at 1 kHz and motion capture at 250 Hz, figures of `ExperimentSensing::default`)
+//! # and the rotor commands at every tick, for `fpr identify`, whatever the sensing mode
 //! ```
 //!
 //! Files that are not found on disk are looked up by file name among the files
@@ -72,6 +75,11 @@ pub const EMBEDDED: &[(&str, &str, &str)] = &[
         include_str!("../../../robots/two_drones_nopivot.toml"),
     ),
     (
+        "robots",
+        "pelican_single.toml",
+        include_str!("../../../robots/pelican_single.toml"),
+    ),
+    (
         "trajectories",
         "three_drones_17s.toml",
         include_str!("../../../trajectories/three_drones_17s.toml"),
@@ -95,6 +103,16 @@ pub const EMBEDDED: &[(&str, &str, &str)] = &[
         "trajectories",
         "experiment_26s.toml",
         include_str!("../../../trajectories/experiment_26s.toml"),
+    ),
+    (
+        "trajectories",
+        "pelican_excitation_60s.toml",
+        include_str!("../../../trajectories/pelican_excitation_60s.toml"),
+    ),
+    (
+        "trajectories",
+        "pelican_validation_60s.toml",
+        include_str!("../../../trajectories/pelican_validation_60s.toml"),
     ),
     (
         "scenarios",
@@ -135,6 +153,21 @@ pub const EMBEDDED: &[(&str, &str, &str)] = &[
         "scenarios",
         "experiment_26s_high.toml",
         include_str!("../../../scenarios/experiment_26s_high.toml"),
+    ),
+    (
+        "scenarios",
+        "pelican_identification.toml",
+        include_str!("../../../scenarios/pelican_identification.toml"),
+    ),
+    (
+        "scenarios",
+        "pelican_identification_drift.toml",
+        include_str!("../../../scenarios/pelican_identification_drift.toml"),
+    ),
+    (
+        "scenarios",
+        "pelican_validation.toml",
+        include_str!("../../../scenarios/pelican_validation.toml"),
     ),
 ];
 
@@ -263,6 +296,8 @@ struct ActuatorFile {
 #[serde(deny_unknown_fields)]
 struct LogFile {
     every: Option<usize>,
+    #[serde(default)]
+    sensors: bool,
 }
 
 /// Assembly mode of a two-drone robot.
@@ -316,6 +351,9 @@ pub struct Scenario {
     pub actuators: ActuatorOptions,
     /// Log every this many ticks.
     pub log_every: usize,
+    /// Also log the experiment's sensors (IMU, motion capture) and the rotor commands at
+    /// every tick (`[log] sensors = true`, for identification).
+    pub log_sensors: bool,
     /// Floor with contact (`None`: the robot flies in empty space).
     pub floor: Option<Floor>,
 }
@@ -590,6 +628,7 @@ impl Scenario {
                 drag,
             },
             log_every,
+            log_sensors: f.log.sensors,
             floor,
         })
     }
@@ -600,6 +639,7 @@ impl Scenario {
             "three_drones" => Some("three_drones_thesis"),
             "two_drones_sim" => Some("two_drones_thesis"),
             "two_drones_prototype" | "two_drones_nopivot" => Some("experiment_54s_low"),
+            "pelican_single" => Some("pelican_identification"),
             _ => None,
         }
     }

@@ -322,6 +322,10 @@ pub struct Simulation {
     pub estimation_metrics: Option<Metrics>,
     /// Estimation errors of the last step (experiment sensing; see `estimation_metrics`).
     pub estimation_errors: Vec<f64>,
+    /// The experiment's sensors read for the log only (`[log] sensors = true`; the
+    /// controller does not see them): IMU and motion capture of every drone, sampled
+    /// after each step, seeded by the scenario's seed + 1.
+    pub log_sensors: Option<crate::sensors::Sensors>,
     data: Data,
     traj_buf: Vec<[f64; 6]>,
     /// Trajectory coordinate → position in the controller's reference vector.
@@ -536,6 +540,7 @@ impl Simulation {
             metrics: Metrics::new(names, units),
             estimation_errors: vec![0.0; 2 * nq],
             estimation_metrics,
+            log_sensors: None,
             data: Data::new(&model),
             model,
             traj_buf,
@@ -547,6 +552,22 @@ impl Simulation {
         let first = sim.commands.clone();
         sim.actuators = Actuators::new(&sim.plant, sim.scenario.actuators.clone(), dt, duration, &first);
         sim.controller_reset()?;
+        if sim.scenario.log_sensors {
+            let f = crate::sensing::ExperimentSensing::default();
+            let params = crate::sensors::SensorParams {
+                imu: f.imu,
+                mocap: f.mocap,
+                seed: sim.scenario.seed.wrapping_add(1),
+            };
+            let mut s = crate::sensors::Sensors::new(sim.model.n_drones(), params, 0.0).map_err(|e| {
+                SetupError::Sensing {
+                    scenario: sim.scenario.name.clone(),
+                    error: ExperimentSetupError::Sensors(e),
+                }
+            })?;
+            s.sample_at(&sim.plant, 0.0, 0.0);
+            sim.log_sensors = Some(s);
+        }
         let _ = &mut data;
         Ok(sim)
     }
@@ -657,6 +678,9 @@ impl Simulation {
         }
         self.plant.step(self.dt);
         self.sensor.after_step(&self.plant, &self.model, self.dt);
+        if let Some(s) = &mut self.log_sensors {
+            s.sample(&self.plant, self.dt);
+        }
         self.tick += 1;
         let now = self.time();
         if let (Some(p), Some(em)) = (&self.sensor.experiment, &mut self.estimation_metrics)

@@ -28,6 +28,7 @@ pub mod crossing;
 pub mod crossing_trajectory;
 pub mod pid;
 pub mod rotor_command;
+pub mod single_drone;
 pub mod sliding_mode;
 pub mod thrust_direction;
 pub mod trajectory;

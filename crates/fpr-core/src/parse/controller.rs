@@ -281,6 +281,10 @@ pub const LAWS: &[Law] = &[
         name: "two_drone",
         build: build_two_drone,
     },
+    Law {
+        name: "single_drone",
+        build: super::single_drone::build_single_drone,
+    },
 ];
 
 /// The law that flies `model`: the one named by the file's `[controller] kind`, or

@@ -63,11 +63,13 @@
 
 mod controller;
 mod robot;
+mod single_drone;
 mod table;
 mod trajectory;
 
 pub use controller::{LAWS, Law, LawBuilder, cascade_params, controller, controller_law, two_drone_params};
 pub use robot::{RobotFile, load, load_str, parse_str};
+pub use single_drone::single_drone_params;
 pub use trajectory::{TrajectoryFile, load_trajectory, parse_trajectory};
 
 use crate::error::ModelError;

@@ -1,0 +1,1285 @@
+//! `fpr identify`: one drone's dynamic parameters from a flight log (thesis §4.2,
+//! E4.9–E4.25, tables T4.1–T4.4).
+//!
+//! The log is an MCAP file written by `fpr fly` with `[log] sensors = true`
+//! ([`crate::log`]): [`COMMANDS_TOPIC`] (rotor commands at every tick),
+//! [`MOCAP_TOPIC`] (motion-capture poses, 250 Hz) and [`IMU_TOPIC`] (1 kHz).
+//!
+//! # Pipeline
+//! 1. **Alignment.** Each motion (pose or IMU) sample at time `τ` takes the rotor command
+//!    in force just before `τ` (zero-order hold: the last command stamped `< τ`; the
+//!    commands are stamped at their tick, the IMU at the end of the step it measures, a
+//!    pose at the instant it was true). Samples before the first command are dropped.
+//!    Rows are checked as read: a non-finite value or a timestamp out of order is an
+//!    error naming the topic, the row and the field.
+//! 2. **Samples** by [`flight_data::drone_from_mocap`] (zero-phase Butterworth + central
+//!    differences, twice) or [`flight_data::drone_from_imu`] (specific force, gyro with
+//!    the bias measured over the first [`IdentifyOptions::rest`] seconds — the hover
+//!    before the excitation: these logs have no ground phase — filtered derivative of
+//!    `ω`), then E4.10 ([`drone::drone_system`], mass from the robot file). The filtered
+//!    `ω²` ring below zero after a command drops to the idle speed: clamped to 0.
+//! 3. **Parallel decimation** of every column, direction block by block
+//!    ([`flight_data::decimate_system`]): zero-phase 4th-order low-pass at 4 Hz,
+//!    decimated to 10 Hz (the settings of the identification tests of fpr-core: rows
+//!    nearly uncorrelated, as TLS's σ assume).
+//! 4. **Structure** of the data regressor: columns that are zero (not excited) or
+//!    linear combinations of others ([`base::base_parameters`] on the column-normalised
+//!    regressor, relative tolerance 1e-6) are reported "not excited" / "grouped".
+//! 5. **Essential parameters** (§4.2.4, [`estimation::essential_parameters`], TLS,
+//!    `r_σ` = [`IdentifyOptions::r_sigma`]) among the independent columns; the
+//!    removed ones are "not identifiable" (T4.1's "-"). Excitation check: the condition
+//!    number of the column-normalised regressor of the kept parameters must stay below
+//!    [`IdentifyOptions::max_condition`] and `k_t` must be kept, or the log is refused
+//!    ([`IdentifyError::TooLittleExcitation`]).
+//! 6. **Estimate** on the kept columns: TLS (E4.14–E4.22), WTLS (E4.24) or the
+//!    physically consistent least squares (the pseudo-inertia LMI,
+//!    [`consistent::consistent_ls`]; σ are then TLS's on the same columns).
+//! 7. **Residuals** per direction F_x … m_z (RMS of `A x − b` and its ratio to the RMS
+//!    rotor effort `D_k k`, T4.1), the same on a second log (`--validate`, T4.4), and
+//!    the sliding-window `k_t` (`--window`, [`windowed::windowed`] with TLS on all
+//!    eleven unknowns).
+
+use crate::log::{COMMANDS_TOPIC, IMU_TOPIC, MOCAP_TOPIC, TRUTH_METADATA};
+use fpr_core::Model;
+use fpr_core::control::butterworth::Butterworth;
+use fpr_core::identification::ahrs::AhrsParams;
+use fpr_core::identification::base::{Pivoting, base_parameters};
+use fpr_core::identification::consistent::{ConsistentSettings, consistent_ls};
+use fpr_core::identification::drone::{DRONE_PARAMETERS, DIRECTIONS, DroneSample, drone_body_map, drone_system};
+use fpr_core::identification::estimation::{
+    BlockResidual, DEFAULT_R_SIGMA, Method, block_residuals, essential_parameters, tls, wtls,
+};
+use fpr_core::identification::flight_data::{
+    self, DerivativeParams, FlightDataError, ImuReading, MocapPose, decimate_system,
+};
+use fpr_core::identification::windowed::{self, WindowError};
+use fpr_core::identification::{consistent, drone};
+use fpr_core::model::Attachment;
+use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
+use std::collections::BTreeMap;
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+/// Where the motion comes from (§4.2.2).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum DataSource {
+    /// Motion capture (positions and angles, differentiated twice).
+    Mocap,
+    /// IMU (specific force and gyro).
+    Imu,
+}
+
+/// The estimator (§4.2.3–§4.2.4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum IdentMethod {
+    /// Total least squares (E4.14–E4.18).
+    Tls,
+    /// Weighted TLS, one weight per direction (E4.24).
+    Wtls,
+    /// Least squares under the physical-consistency LMI (pseudo-inertia ⪰ 0).
+    Consistent,
+}
+
+/// Which rotor speeds the model is fed with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum RotorSignal {
+    /// The commanded speeds (`<drone>_cmd_j`), as the controller sent them.
+    Command,
+    /// The speeds the rotors had (`<drone>_omega_j`: after the motor delay and lag).
+    Measured,
+}
+
+/// Options of [`identify`] (the `fpr identify` arguments).
+#[derive(Debug, Clone, PartialEq)]
+pub struct IdentifyOptions {
+    /// The identification log.
+    pub log: PathBuf,
+    /// Robot file (path or embedded name): rotor geometry, the known mass, the values kept.
+    pub robot: String,
+    /// The drone (`None`: the robot's only drone).
+    pub drone: Option<String>,
+    /// Motion source.
+    pub source: DataSource,
+    /// Estimator.
+    pub method: IdentMethod,
+    /// Rotor speeds used.
+    pub rotors: RotorSignal,
+    /// Sliding-window length for the `k_t` drift, s.
+    pub window: Option<f64>,
+    /// Cross-validation log (T4.4).
+    pub validate: Option<PathBuf>,
+    /// `r_σ` of the essential parameters (thesis: 10–30).
+    pub r_sigma: f64,
+    /// Largest condition number of the kept, column-normalised regressor.
+    pub max_condition: f64,
+    /// IMU route: the gyro bias is the mean reading over the log's first `rest` seconds.
+    pub rest: f64,
+}
+
+impl IdentifyOptions {
+    /// Defaults for `log` and `robot`: mocap, TLS, commanded speeds, `r_σ` 20, condition
+    /// limit 1e3, 1 s of rest.
+    pub fn new(log: impl Into<PathBuf>, robot: impl Into<String>) -> Self {
+        Self {
+            log: log.into(),
+            robot: robot.into(),
+            drone: None,
+            source: DataSource::Mocap,
+            method: IdentMethod::Tls,
+            rotors: RotorSignal::Command,
+            window: None,
+            validate: None,
+            r_sigma: DEFAULT_R_SIGMA,
+            max_condition: 1e3,
+            rest: 1.0,
+        }
+    }
+}
+
+/// Why the identification failed (each names the file and, for data, the topic and row).
+#[derive(Debug, Clone, PartialEq)]
+pub enum IdentifyError {
+    /// The robot file could not be loaded.
+    Robot {
+        /// The robot given.
+        robot: String,
+        /// Why (file, field, value).
+        message: String,
+    },
+    /// `--drone` names no drone of the robot.
+    NoSuchDrone {
+        /// Robot.
+        robot: String,
+        /// Name given.
+        drone: String,
+        /// The robot's drones.
+        available: Vec<String>,
+    },
+    /// The robot has several drones and `--drone` was not given.
+    DroneRequired {
+        /// Robot.
+        robot: String,
+        /// Its drones.
+        available: Vec<String>,
+    },
+    /// The log cannot be read or is not a valid MCAP file.
+    Log {
+        /// File.
+        file: String,
+        /// Why.
+        message: String,
+    },
+    /// A channel identification needs is not in the log.
+    MissingChannel {
+        /// File.
+        file: String,
+        /// The topic.
+        topic: &'static str,
+        /// The topics the log has.
+        present: Vec<String>,
+    },
+    /// A record is not a JSON object or lacks a field.
+    BadRecord {
+        /// File.
+        file: String,
+        /// Topic.
+        topic: &'static str,
+        /// 0-based row of the topic.
+        row: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// A value needed is NaN or infinite (`null` in the JSON).
+    NonFinite {
+        /// File.
+        file: String,
+        /// Topic.
+        topic: &'static str,
+        /// 0-based row of the topic.
+        row: usize,
+        /// Field.
+        field: String,
+    },
+    /// A row's time is not after the previous row's.
+    OutOfOrder {
+        /// File.
+        file: String,
+        /// Topic.
+        topic: &'static str,
+        /// 0-based row of the topic.
+        row: usize,
+        /// Its time, s.
+        time: f64,
+        /// The previous row's, s.
+        previous: f64,
+    },
+    /// The log does not carry the drone (robot and log do not match).
+    DroneNotInLog {
+        /// File.
+        file: String,
+        /// The drone.
+        drone: String,
+        /// The drones the log carries.
+        log_drones: Vec<String>,
+        /// The robot the log was flown with (its metadata), if recorded.
+        log_robot: Option<String>,
+    },
+    /// The samples could not be built (too short, dropped frames, …).
+    Data {
+        /// File.
+        file: String,
+        /// Why (channel and row).
+        error: FlightDataError,
+    },
+    /// The trajectory does not excite the parameters enough.
+    TooLittleExcitation {
+        /// File.
+        file: String,
+        /// Condition number of the kept, column-normalised regressor.
+        condition: f64,
+        /// The limit.
+        limit: f64,
+        /// The parameters kept.
+        kept: Vec<&'static str>,
+    },
+    /// The estimator failed.
+    Estimation {
+        /// File.
+        file: String,
+        /// Why.
+        message: String,
+    },
+    /// The windowed estimate failed.
+    Window {
+        /// File.
+        file: String,
+        /// Why.
+        error: WindowError,
+    },
+    /// The identified robot file could not be written.
+    Write {
+        /// File.
+        file: String,
+        /// Why.
+        message: String,
+    },
+}
+
+impl fmt::Display for IdentifyError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Robot { robot, message } => write!(f, "robot {robot}: {message}"),
+            Self::NoSuchDrone {
+                robot,
+                drone,
+                available,
+            } => write!(
+                f,
+                "robot {robot}: --drone {drone}: no such drone ({})",
+                available.join(", ")
+            ),
+            Self::DroneRequired { robot, available } => write!(
+                f,
+                "robot {robot} has {} drones ({}): choose one with --drone",
+                available.len(),
+                available.join(", ")
+            ),
+            Self::Log { file, message } => write!(f, "{file}: {message}"),
+            Self::MissingChannel { file, topic, present } => write!(
+                f,
+                "{file}: no channel {topic} (the log has {}); fly a scenario with `[log] sensors = true`, e.g. pelican_identification",
+                present.join(", ")
+            ),
+            Self::BadRecord {
+                file,
+                topic,
+                row,
+                message,
+            } => write!(f, "{file}: {topic}, row {row}: {message}"),
+            Self::NonFinite { file, topic, row, field } => {
+                write!(f, "{file}: {topic}, row {row}: `{field}` is not finite")
+            }
+            Self::OutOfOrder {
+                file,
+                topic,
+                row,
+                time,
+                previous,
+            } => write!(
+                f,
+                "{file}: {topic}, row {row}: time {time} s is not after the previous row's {previous} s"
+            ),
+            Self::DroneNotInLog {
+                file,
+                drone,
+                log_drones,
+                log_robot,
+            } => write!(
+                f,
+                "{file}: the log has no drone {drone} (it has {}{}): robot file and log do not match",
+                if log_drones.is_empty() {
+                    "none".to_owned()
+                } else {
+                    log_drones.join(", ")
+                },
+                log_robot
+                    .as_ref()
+                    .map(|r| format!("; flown with robot {r}"))
+                    .unwrap_or_default()
+            ),
+            Self::Data { file, error } => write!(f, "{file}: {error}"),
+            Self::TooLittleExcitation {
+                file,
+                condition,
+                limit,
+                kept,
+            } => write!(
+                f,
+                "{file}: too little excitation: the regressor of [{}] (columns normalised) has condition number {condition:.3e} > {limit:.1e}{}; fly a more exciting trajectory",
+                kept.join(", "),
+                if kept.contains(&"k_t") { "" } else { " and k_t is not identifiable" }
+            ),
+            Self::Estimation { file, message } => write!(f, "{file}: estimation: {message}"),
+            Self::Window { file, error } => write!(f, "{file}: --window: {error}"),
+            Self::Write { file, message } => write!(f, "{file}: {message}"),
+        }
+    }
+}
+
+impl std::error::Error for IdentifyError {}
+
+/// A drone's parameters as a robot file gives them: mass, and the unknowns of E4.10
+/// ([`DRONE_PARAMETERS`]: `k_t, k_d, MX, MY, MZ` at the rotor-frame origin `D`, `XX …
+/// YZ` about `D`, all in `F_d`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DroneParameters {
+    /// Mass, kg (the drone body for a rigid drone, the drone for a spherical one).
+    pub mass: f64,
+    /// `[k_t, k_d, MX, MY, MZ, XX, YY, ZZ, XY, XZ, YZ]` (N·s², N·m·s², kg·m, kg·m²).
+    pub chi: [f64; 11],
+}
+
+/// The parameters of drone `i` of `model` (see [`DroneParameters`]): for a rigid drone,
+/// the drone body's inertia moved to `D` and turned into `F_d`.
+pub fn drone_parameters(model: &Model, i: usize) -> DroneParameters {
+    let d = &model.drones[i];
+    let (mass, ms, j) = match d.attachment {
+        Attachment::Rigid {
+            body, rotation, origin, ..
+        } => {
+            let bi = model.bodies[body].inertia;
+            let c = bi.ms / bi.mass;
+            let dc = c - origin;
+            (
+                bi.mass,
+                rotation.transpose() * dc * bi.mass,
+                rotation.transpose() * (bi.i_o - steiner(bi.mass, &c) + steiner(bi.mass, &dc)) * rotation,
+            )
+        }
+        Attachment::Spherical { inertia } => (d.mass, Vector3::zeros(), inertia),
+    };
+    DroneParameters {
+        mass,
+        chi: [
+            d.rotors.params.k_t,
+            d.rotors.params.k_d,
+            ms[0],
+            ms[1],
+            ms[2],
+            j[(0, 0)],
+            j[(1, 1)],
+            j[(2, 2)],
+            j[(0, 1)],
+            j[(0, 2)],
+            j[(1, 2)],
+        ],
+    }
+}
+
+/// `m (|r|² I − r rᵀ)`: the parallel-axis term, kg·m².
+fn steiner(m: f64, r: &Vector3<f64>) -> Matrix3<f64> {
+    (Matrix3::identity() * r.norm_squared() - r * r.transpose()) * m
+}
+
+/// How a parameter came out.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Status {
+    /// An essential parameter: identified.
+    Identified,
+    /// Removed by the essential-parameter procedure (its `%σ` when removed).
+    NotIdentifiable(f64),
+    /// Its column is zero in this flight.
+    NotExcited,
+    /// Its column is a combination of others in this flight (the leading ones named).
+    Grouped(Vec<&'static str>),
+}
+
+/// One row of the parameter table.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParameterRow {
+    /// Name ([`DRONE_PARAMETERS`]).
+    pub name: &'static str,
+    /// The robot file's value.
+    pub file_value: f64,
+    /// Identified value, σ and %σ (when identified).
+    pub estimate: Option<(f64, f64, f64)>,
+    /// Status.
+    pub status: Status,
+}
+
+/// The plant's true value of the log (`fpr_truth` metadata), when it has one.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Truth {
+    /// `[k_t, k_d, MX, …, YZ]`, with `k_t` the true value averaged over the samples used.
+    pub chi: [f64; 11],
+    /// True `k_t` at time `t` (s): `k_t s₀ (1 + drift t / T)`.
+    pub kt_at: (f64, f64, f64, f64),
+}
+
+impl Truth {
+    /// True `k_t` at time `t`, N·s².
+    pub fn k_t(&self, t: f64) -> f64 {
+        let (k, s0, drift, dur) = self.kt_at;
+        k * s0 * (1.0 + drift * (t / dur).clamp(0.0, 1.0))
+    }
+}
+
+/// One window of `--window`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WindowRow {
+    /// Window centre, s.
+    pub t_mid: f64,
+    /// `k_t`, N·s².
+    pub k_t: f64,
+    /// Its σ, N·s².
+    pub sigma: f64,
+    /// The true `k_t` at `t_mid` (when the log has the truth).
+    pub truth: Option<f64>,
+}
+
+/// The result of [`identify`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Identification {
+    /// Drone name.
+    pub drone: String,
+    /// Its known mass, kg.
+    pub mass: f64,
+    /// Options used.
+    pub options: IdentifyOptions,
+    /// One row per unknown ([`DRONE_PARAMETERS`] order).
+    pub parameters: Vec<ParameterRow>,
+    /// Residuals per direction ([`DIRECTIONS`]) on the identification log.
+    pub residuals: Vec<BlockResidual>,
+    /// Residuals on the `--validate` log.
+    pub validation: Option<Vec<BlockResidual>>,
+    /// Sliding-window `k_t`.
+    pub windows: Option<Vec<WindowRow>>,
+    /// Condition number of the kept, column-normalised regressor.
+    pub condition: f64,
+    /// Samples before decimation, rows after.
+    pub samples: (usize, usize),
+    /// The log's truth.
+    pub truth: Option<Truth>,
+    /// Estimate of the kept columns (in the order of `kept`).
+    pub kept: Vec<usize>,
+    /// Identified unknowns, full vector (file values where not identified).
+    pub chi: [f64; 11],
+}
+
+/// The JSON rows of one topic: `(log time, values of the requested fields)`.
+struct Rows {
+    t: Vec<f64>,
+    v: Vec<Vec<f64>>,
+}
+
+/// A read log: the topics asked for and the metadata.
+struct LogData {
+    file: String,
+    topics: BTreeMap<String, Vec<(f64, serde_json::Map<String, serde_json::Value>)>>,
+    present: Vec<String>,
+    metadata: BTreeMap<String, BTreeMap<String, String>>,
+}
+
+fn read_log(path: &Path) -> Result<LogData, IdentifyError> {
+    let file = path.display().to_string();
+    let err = |m: String| IdentifyError::Log {
+        file: file.clone(),
+        message: m,
+    };
+    let bytes = std::fs::read(path).map_err(|e| err(format!("cannot read: {e}")))?;
+    let stream = mcap::MessageStream::new(&bytes).map_err(|e| err(format!("not an MCAP file: {e}")))?;
+    let wanted = [IMU_TOPIC, MOCAP_TOPIC, COMMANDS_TOPIC, "/rotors"];
+    let mut topics: BTreeMap<String, Vec<_>> = BTreeMap::new();
+    let mut present: Vec<String> = Vec::new();
+    for m in stream {
+        let m = m.map_err(|e| err(format!("corrupt MCAP file: {e}")))?;
+        let topic = &m.channel.topic;
+        if !present.contains(topic) {
+            present.push(topic.clone());
+        }
+        if !wanted.contains(&topic.as_str()) {
+            continue;
+        }
+        let row = topics.get(topic).map_or(0, |v| v.len());
+        let name: &'static str = wanted.iter().find(|w| **w == topic.as_str()).copied().unwrap_or("?");
+        let value: serde_json::Value = serde_json::from_slice(&m.data).map_err(|e| IdentifyError::BadRecord {
+            file: file.clone(),
+            topic: name,
+            row,
+            message: format!("not JSON: {e}"),
+        })?;
+        let serde_json::Value::Object(obj) = value else {
+            return Err(IdentifyError::BadRecord {
+                file: file.clone(),
+                topic: name,
+                row,
+                message: "not a JSON object".into(),
+            });
+        };
+        topics
+            .entry(topic.clone())
+            .or_default()
+            .push((m.log_time as f64 * 1e-9, obj));
+    }
+    let mut metadata = BTreeMap::new();
+    if let Ok(Some(summary)) = mcap::Summary::read(&bytes) {
+        for idx in &summary.metadata_indexes {
+            let md = mcap::read::metadata(&bytes, idx).map_err(|e| err(format!("corrupt metadata record: {e}")))?;
+            metadata.insert(md.name, md.metadata);
+        }
+    }
+    Ok(LogData {
+        file,
+        topics,
+        present,
+        metadata,
+    })
+}
+
+impl LogData {
+    fn topic(&self, topic: &'static str) -> Result<&[(f64, serde_json::Map<String, serde_json::Value>)], IdentifyError> {
+        self.topics
+            .get(topic)
+            .map(|v| v.as_slice())
+            .ok_or_else(|| IdentifyError::MissingChannel {
+                file: self.file.clone(),
+                topic,
+                present: self.present.clone(),
+            })
+    }
+
+    /// `fields` of every row of `topic` (time: the log time, or the field `time_field`),
+    /// rows filtered by `keep`; checks finiteness and order.
+    fn rows(
+        &self,
+        topic: &'static str,
+        fields: &[String],
+        time_field: Option<&str>,
+        keep: impl Fn(&serde_json::Map<String, serde_json::Value>) -> bool,
+    ) -> Result<Rows, IdentifyError> {
+        let all = self.topic(topic)?;
+        let mut out = Rows {
+            t: Vec::with_capacity(all.len()),
+            v: Vec::with_capacity(all.len()),
+        };
+        let num = |row: usize, obj: &serde_json::Map<String, serde_json::Value>, f: &str| match obj.get(f) {
+            Some(serde_json::Value::Number(n)) => n.as_f64().ok_or(()).map_err(|_| IdentifyError::NonFinite {
+                file: self.file.clone(),
+                topic,
+                row,
+                field: f.to_owned(),
+            }),
+            Some(serde_json::Value::Null) => Err(IdentifyError::NonFinite {
+                file: self.file.clone(),
+                topic,
+                row,
+                field: f.to_owned(),
+            }),
+            Some(v) => Err(IdentifyError::BadRecord {
+                file: self.file.clone(),
+                topic,
+                row,
+                message: format!("field `{f}` = {v}: expected a number"),
+            }),
+            None => Err(IdentifyError::BadRecord {
+                file: self.file.clone(),
+                topic,
+                row,
+                message: format!("no field `{f}`"),
+            }),
+        };
+        for (row, (lt, obj)) in all.iter().enumerate() {
+            if !keep(obj) {
+                continue;
+            }
+            let t = match time_field {
+                Some(f) => num(row, obj, f)?,
+                None => *lt,
+            };
+            if let Some(&prev) = out.t.last()
+                && !(t > prev)
+            {
+                return Err(IdentifyError::OutOfOrder {
+                    file: self.file.clone(),
+                    topic,
+                    row,
+                    time: t,
+                    previous: prev,
+                });
+            }
+            let mut v = Vec::with_capacity(fields.len());
+            for f in fields {
+                let x = num(row, obj, f)?;
+                if !x.is_finite() {
+                    return Err(IdentifyError::NonFinite {
+                        file: self.file.clone(),
+                        topic,
+                        row,
+                        field: f.clone(),
+                    });
+                }
+                v.push(x);
+            }
+            out.t.push(t);
+            out.v.push(v);
+        }
+        Ok(out)
+    }
+
+    /// The drones the log carries (from the command channel's fields).
+    fn drones(&self) -> Vec<String> {
+        let mut v: Vec<String> = Vec::new();
+        if let Some(rows) = self.topics.get(COMMANDS_TOPIC)
+            && let Some((_, obj)) = rows.first()
+        {
+            for k in obj.keys() {
+                if let Some(n) = k.strip_suffix("_cmd_1") {
+                    v.push(n.to_owned());
+                }
+            }
+        }
+        v
+    }
+
+    fn truth(&self, drone: &str) -> Option<([f64; 11], (f64, f64, f64, f64))> {
+        let md = self.metadata.get(TRUTH_METADATA)?;
+        let get = |k: &str| md.get(&format!("{drone}.{k}")).and_then(|s| s.parse::<f64>().ok());
+        let mut chi = [0.0; 11];
+        for (k, n) in DRONE_PARAMETERS.iter().enumerate() {
+            chi[k] = get(n)?;
+        }
+        let dur = md.get("duration").and_then(|s| s.parse::<f64>().ok())?;
+        Some((chi, (chi[0], get("kt_scale")?, get("kt_drift")?, dur)))
+    }
+}
+
+/// The system of one log: decimated `A x ≈ b` (E4.10) and the sample times.
+struct Flight {
+    sys: drone::LinearSystem,
+    times: Vec<f64>,
+    samples: Vec<DroneSample>,
+    dt: f64,
+    n_samples: usize,
+}
+
+/// Rotor speeds in force just before each of `times` (zero-order hold); `None` before
+/// the first command.
+fn hold(cmd: &Rows, times: &[f64]) -> Vec<Option<[f64; 4]>> {
+    times
+        .iter()
+        .map(|&t| {
+            let k = cmd.t.partition_point(|&c| c < t - 1e-9);
+            (k > 0).then(|| {
+                let v = &cmd.v[k - 1];
+                [v[0], v[1], v[2], v[3]]
+            })
+        })
+        .collect()
+}
+
+/// Decimation of the identification tests: 4th order, 4 Hz, rows at 10 Hz.
+fn decimation(dt: f64, file: &str) -> Result<(Butterworth, usize), IdentifyError> {
+    let f = Butterworth::new(4, 4.0, dt).map_err(|e| IdentifyError::Data {
+        file: file.to_owned(),
+        error: FlightDataError::Filter(e),
+    })?;
+    Ok((f, ((0.1 / dt).round() as usize).max(1)))
+}
+
+fn flight(
+    log: &LogData,
+    drone_name: &str,
+    drone_index_in_log: usize,
+    rotors: &fpr_core::model::Rotors,
+    mass: f64,
+    opts: &IdentifyOptions,
+) -> Result<Flight, IdentifyError> {
+    let file = log.file.clone();
+    let log_drones = log.drones();
+    if !log_drones.iter().any(|d| d == drone_name) {
+        return Err(IdentifyError::DroneNotInLog {
+            file,
+            drone: drone_name.to_owned(),
+            log_drones,
+            log_robot: log.metadata.get("fpr").and_then(|m| m.get("robot").cloned()),
+        });
+    }
+    let key = match opts.rotors {
+        RotorSignal::Command => "cmd",
+        RotorSignal::Measured => "omega",
+    };
+    let cmd_fields: Vec<String> = (1..=4).map(|j| format!("{drone_name}_{key}_{j}")).collect();
+    let cmd = log.rows(COMMANDS_TOPIC, &cmd_fields, None, |_| true)?;
+    let data_err = |error| IdentifyError::Data {
+        file: log.file.clone(),
+        error,
+    };
+    let out = match opts.source {
+        DataSource::Mocap => {
+            let idx = drone_index_in_log as f64;
+            let fields: Vec<String> = ["x", "y", "z", "psi", "theta", "phi"]
+                .iter()
+                .map(|s| s.to_string())
+                .collect();
+            let rows = log.rows(MOCAP_TOPIC, &fields, Some("stamp"), |o| {
+                o.get("drone").and_then(|v| v.as_f64()) == Some(idx)
+            })?;
+            let held = hold(&cmd, &rows.t);
+            let mut poses = Vec::new();
+            let mut speeds = Vec::new();
+            for ((t, v), w) in rows.t.iter().zip(&rows.v).zip(held) {
+                if let Some(w) = w {
+                    poses.push(MocapPose {
+                        time: *t,
+                        position: Vector3::new(v[0], v[1], v[2]),
+                        angles: Vector3::new(v[3], v[4], v[5]),
+                    });
+                    speeds.push(w);
+                }
+            }
+            flight_data::drone_from_mocap(&poses, &speeds, &DerivativeParams::mocap()).map_err(data_err)?
+        }
+        DataSource::Imu => {
+            let fields: Vec<String> = ["gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z"]
+                .iter()
+                .map(|s| format!("{drone_name}_{s}"))
+                .collect();
+            let rows = log.rows(IMU_TOPIC, &fields, None, |_| true)?;
+            let held = hold(&cmd, &rows.t);
+            let mut imu = Vec::new();
+            let mut speeds = Vec::new();
+            for ((t, v), w) in rows.t.iter().zip(&rows.v).zip(held) {
+                if let Some(w) = w {
+                    imu.push(ImuReading {
+                        time: *t,
+                        gyro: Vector3::new(v[0], v[1], v[2]),
+                        accel: Vector3::new(v[3], v[4], v[5]),
+                        mag: None,
+                    });
+                    speeds.push(w);
+                }
+            }
+            let t0 = imu.first().map_or(0.0, |r| r.time);
+            let rest: Vec<&ImuReading> = imu.iter().take_while(|r| r.time < t0 + opts.rest).collect();
+            let bias = (!rest.is_empty()).then(|| rest.iter().map(|r| r.gyro).sum::<Vector3<f64>>() / rest.len() as f64);
+            flight_data::drone_from_imu(&imu, &speeds, &AhrsParams::default(), bias, &DerivativeParams::imu())
+                .map_err(data_err)?
+        }
+    };
+    // The zero-phase filter rings below zero after a command drops to the idle speed:
+    // a filtered ω² < 0 is clamped to 0 (no rotor pushes backwards).
+    let mut out = out;
+    for smp in &mut out.samples {
+        for w in &mut smp.omega_sq {
+            *w = w.max(0.0);
+        }
+    }
+    let sys = drone_system(rotors, mass, &out.samples).map_err(|e| IdentifyError::Estimation {
+        file: log.file.clone(),
+        message: e.to_string(),
+    })?;
+    let (filt, factor) = decimation(out.dt, &log.file)?;
+    let dec = decimate_system(&sys, &filt, factor).map_err(data_err)?;
+    Ok(Flight {
+        n_samples: out.samples.len(),
+        sys: dec,
+        times: out.times,
+        samples: out.samples,
+        dt: out.dt,
+    })
+}
+
+fn columns(a: &DMatrix<f64>, cols: &[usize]) -> DMatrix<f64> {
+    let mut m = DMatrix::zeros(a.nrows(), cols.len());
+    for (i, &c) in cols.iter().enumerate() {
+        m.set_column(i, &a.column(c));
+    }
+    m
+}
+
+/// Condition number of `a` with its columns scaled to unit norm.
+fn condition(a: &DMatrix<f64>) -> f64 {
+    let mut m = a.clone();
+    for mut c in m.column_iter_mut() {
+        let n = c.norm();
+        if n > 0.0 {
+            c /= n;
+        }
+    }
+    let s = m.svd(false, false).singular_values;
+    let (lo, hi) = (s.min(), s.max());
+    if lo > 0.0 { hi / lo } else { f64::INFINITY }
+}
+
+/// Runs the identification (see the [module documentation](self)).
+pub fn identify(opts: &IdentifyOptions) -> Result<Identification, IdentifyError> {
+    let src = crate::scenario::robot_source(&opts.robot).map_err(|e| IdentifyError::Robot {
+        robot: opts.robot.clone(),
+        message: e.to_string(),
+    })?;
+    let (model, _) = fpr_core::parse::load_str(&src.text, &src.name).map_err(|e| IdentifyError::Robot {
+        robot: opts.robot.clone(),
+        message: e.to_string(),
+    })?;
+    let names: Vec<String> = model.drones.iter().map(|d| d.name.clone()).collect();
+    let di = match &opts.drone {
+        Some(n) => names.iter().position(|d| d == n).ok_or_else(|| IdentifyError::NoSuchDrone {
+            robot: model.name.clone(),
+            drone: n.clone(),
+            available: names.clone(),
+        })?,
+        None if names.len() == 1 => 0,
+        None => {
+            return Err(IdentifyError::DroneRequired {
+                robot: model.name.clone(),
+                available: names,
+            });
+        }
+    };
+    let drone_name = names[di].clone();
+    let rotors = model.drones[di].rotors.clone();
+    let file_p = drone_parameters(&model, di);
+    let mass = file_p.mass;
+    let log = read_log(&opts.log)?;
+    let log_index = log.drones().iter().position(|d| *d == drone_name).unwrap_or(di);
+    let fl = flight(&log, &drone_name, log_index, &rotors, mass, opts)?;
+    let file = log.file.clone();
+    let est_err = |e: &dyn fmt::Display| IdentifyError::Estimation {
+        file: file.clone(),
+        message: e.to_string(),
+    };
+    let a = &fl.sys.a;
+    let b = &fl.sys.b;
+    // Structure of this flight's regressor.
+    let mut scaled = a.clone();
+    for mut c in scaled.column_iter_mut() {
+        let n = c.norm();
+        if n > 0.0 {
+            c /= n;
+        }
+    }
+    let bp = base_parameters(&scaled, Pivoting::Ordered, 1e-6).map_err(|e| est_err(&e))?;
+    let mut status: Vec<Status> = vec![Status::Identified; 11];
+    for &z in &bp.zero {
+        status[z] = Status::NotExcited;
+    }
+    for (j, &dcol) in bp.dependent.iter().enumerate() {
+        let with: Vec<&'static str> = (0..bp.independent.len())
+            .filter(|&i| bp.beta[(i, j)] != 0.0)
+            .map(|i| DRONE_PARAMETERS[bp.independent[i]])
+            .collect();
+        status[dcol] = Status::Grouped(with);
+    }
+    let independent: Vec<usize> = {
+        let mut v = bp.independent.clone();
+        v.sort_unstable();
+        v
+    };
+    let sub = columns(a, &independent);
+    let ess = essential_parameters(&sub, b, opts.r_sigma, Method::Tls).map_err(|e| est_err(&e))?;
+    let kept: Vec<usize> = ess.kept.iter().map(|&i| independent[i]).collect();
+    for &(i, pct) in &ess.removed {
+        status[independent[i]] = Status::NotIdentifiable(pct);
+    }
+    let a_k = columns(a, &kept);
+    let cond = condition(&a_k);
+    let kept_names: Vec<&'static str> = kept.iter().map(|&k| DRONE_PARAMETERS[k]).collect();
+    if !(cond <= opts.max_condition) || !kept.contains(&0) {
+        return Err(IdentifyError::TooLittleExcitation {
+            file: file.clone(),
+            condition: cond,
+            limit: opts.max_condition,
+            kept: kept_names,
+        });
+    }
+    let t = tls(&a_k, b).map_err(|e| est_err(&e))?;
+    let (x, sigma, sigma_pct) = match opts.method {
+        IdentMethod::Tls => (t.x.clone(), t.sigma.clone(), t.sigma_pct.clone()),
+        IdentMethod::Wtls => {
+            let w = wtls(&a_k, b, &fl.sys.blocks).map_err(|e| est_err(&e))?;
+            (w.estimate.x, w.estimate.sigma, w.estimate.sigma_pct)
+        }
+        IdentMethod::Consistent => {
+            // The unknowns not kept are fixed at the file's values (moved to b).
+            let map = drone_body_map(mass);
+            let mut bm = consistent::BodyMap {
+                columns: [None; 10],
+                fixed: map.fixed,
+            };
+            let mut b_fixed = b.clone();
+            for (k, c) in map.columns.iter().enumerate() {
+                let Some(u) = *c else { continue };
+                match kept.iter().position(|&q| q == u) {
+                    Some(p) => bm.columns[k] = Some(p),
+                    None => {
+                        bm.fixed[k] = file_p.chi[u];
+                        b_fixed.axpy(-file_p.chi[u], &a.column(u), 1.0);
+                    }
+                }
+            }
+            for (u, &v) in file_p.chi.iter().enumerate().take(2) {
+                if !kept.contains(&u) {
+                    b_fixed.axpy(-v, &a.column(u), 1.0);
+                }
+            }
+            let c = consistent_ls(&a_k, &b_fixed, &[bm], &ConsistentSettings::default()).map_err(|e| est_err(&e))?;
+            let pct = DVector::from_iterator(
+                c.x.len(),
+                c.x.iter().zip(t.sigma.iter()).map(|(x, s)| 100.0 * s / x.abs()),
+            );
+            (c.x, t.sigma.clone(), pct)
+        }
+    };
+    let mut chi = file_p.chi;
+    let mut parameters = Vec::with_capacity(11);
+    for (k, name) in DRONE_PARAMETERS.iter().enumerate() {
+        let est = kept
+            .iter()
+            .position(|&q| q == k)
+            .map(|p| (x[p], sigma[p], sigma_pct[p]));
+        if let Some((v, _, _)) = est {
+            chi[k] = v;
+        }
+        parameters.push(ParameterRow {
+            name,
+            file_value: file_p.chi[k],
+            estimate: est,
+            status: status[k].clone(),
+        });
+    }
+    let effort: Vec<usize> = kept.iter().enumerate().filter(|(_, k)| **k < 2).map(|(i, _)| i).collect();
+    let residuals = block_residuals(&a_k, b, &x, &fl.sys.blocks, &effort).map_err(|e| est_err(&e))?;
+    let validation = match &opts.validate {
+        None => None,
+        Some(p) => {
+            let vlog = read_log(p)?;
+            let vi = vlog.drones().iter().position(|d| *d == drone_name).unwrap_or(di);
+            let vf = flight(&vlog, &drone_name, vi, &rotors, mass, opts)?;
+            // The model identified: the kept parameters (the others are zero, §4.2.4).
+            let vb = vf.sys.b.clone();
+            let va = columns(&vf.sys.a, &kept);
+            Some(
+                block_residuals(&va, &vb, &x, &vf.sys.blocks, &effort).map_err(|e| IdentifyError::Estimation {
+                    file: vlog.file.clone(),
+                    message: e.to_string(),
+                })?,
+            )
+        }
+    };
+    let truth = log.truth(&drone_name).map(|(mut chi_t, kt)| {
+        let tr = Truth { chi: chi_t, kt_at: kt };
+        let mean = fl.times.iter().map(|&t| tr.k_t(t)).sum::<f64>() / fl.times.len().max(1) as f64;
+        chi_t[0] = mean;
+        Truth { chi: chi_t, kt_at: kt }
+    });
+    let windows = match opts.window {
+        None => None,
+        Some(w) => {
+            let (filt, factor) = decimation(fl.dt, &file)?;
+            let est = windowed::windowed(
+                &rotors,
+                mass,
+                &fl.times,
+                &fl.samples,
+                w,
+                w / 2.0,
+                Some((&filt, factor)),
+                Method::Tls,
+            )
+            .map_err(|error| IdentifyError::Window {
+                file: file.clone(),
+                error,
+            })?;
+            Some(
+                est.iter()
+                    .map(|e| WindowRow {
+                        t_mid: e.t_mid,
+                        k_t: e.estimate.x[0],
+                        sigma: e.estimate.sigma[0],
+                        truth: truth.as_ref().map(|t| t.k_t(e.t_mid)),
+                    })
+                    .collect(),
+            )
+        }
+    };
+    Ok(Identification {
+        drone: drone_name,
+        mass,
+        options: opts.clone(),
+        parameters,
+        residuals,
+        validation,
+        windows,
+        condition: cond,
+        samples: (fl.n_samples, fl.sys.a.nrows()),
+        truth,
+        kept,
+        chi,
+    })
+}
+
+const UNITS: [&str; 11] = [
+    "N.s^2", "N.m.s^2", "kg.m", "kg.m", "kg.m", "kg.m^2", "kg.m^2", "kg.m^2", "kg.m^2", "kg.m^2", "kg.m^2",
+];
+const DIRECTION_UNITS: [&str; 6] = ["N", "N", "N", "N.m", "N.m", "N.m"];
+
+fn pct(v: f64) -> String {
+    if v.is_finite() { format!("{v:.2}") } else { "-".into() }
+}
+
+impl Identification {
+    /// The tables (T4.1–T4.3 layout; T4.4 with `--validate`; the windows with `--window`).
+    pub fn tables(&self) -> String {
+        let o = &self.options;
+        let name = |v: &dyn fmt::Debug| format!("{v:?}").to_lowercase();
+        let mut s = format!(
+            "drone {} (mass {} kg, known), source {}, method {}, rotor speeds {}: {} samples, {} rows after decimation, condition number {:.1}\n\n",
+            self.drone,
+            self.mass,
+            name(&o.source),
+            name(&o.method),
+            name(&o.rotors),
+            self.samples.0,
+            self.samples.1,
+            self.condition
+        );
+        let truth = self.truth.as_ref();
+        s.push_str(&format!(
+            "{:<6} {:<8} {:>12} {:>10} {:>7}  {:<34} {:>12}{}\n",
+            "param",
+            "unit",
+            "value",
+            "sigma",
+            "sigma%",
+            "status",
+            "file",
+            if truth.is_some() { "        truth  error%" } else { "" }
+        ));
+        s.push_str(&format!("{}\n", "-".repeat(if truth.is_some() { 119 } else { 97 })));
+        for (k, p) in self.parameters.iter().enumerate() {
+            let (v, sg, sp) = match p.estimate {
+                Some((v, sg, sp)) => (format!("{v:.4e}"), format!("{sg:.2e}"), pct(sp)),
+                None => ("-".into(), "-".into(), "-".into()),
+            };
+            let st = match &p.status {
+                Status::Identified => "identifiable".to_owned(),
+                Status::NotIdentifiable(pc) => format!("not identifiable (%sigma {})", pct(*pc)),
+                Status::NotExcited => "not identifiable (not excited)".to_owned(),
+                Status::Grouped(w) => format!("grouped with {}", w.join(", ")),
+            };
+            s.push_str(&format!(
+                "{:<6} {:<8} {:>12} {:>10} {:>7}  {:<34} {:>12.4e}",
+                p.name, UNITS[k], v, sg, sp, st, p.file_value
+            ));
+            if let Some(t) = truth {
+                let e = p
+                    .estimate
+                    .map(|(v, _, _)| pct(100.0 * (v - t.chi[k]) / t.chi[k].abs()))
+                    .unwrap_or_else(|| "-".into());
+                s.push_str(&format!(" {:>12.4e} {:>7}", t.chi[k], e));
+            }
+            s.push('\n');
+        }
+        s.push('\n');
+        let table = |s: &mut String, title: &str, r: &[BlockResidual]| {
+            s.push_str(&format!(
+                "{title}\n{:<6} {:>12} {:>12} {:>10}\n{}\n",
+                "effort",
+                "residual",
+                "effort rms",
+                "relative%",
+                "-".repeat(43)
+            ));
+            for (k, b) in r.iter().enumerate() {
+                // The lateral forces have no rotor effort (T4.1 leaves their % blank).
+                let rel = if k < 2 { "-".to_owned() } else { pct(b.relative_pct) };
+                s.push_str(&format!(
+                    "{:<6} {:>8.3} {:<3} {:>8.3} {:<3} {:>10}\n",
+                    DIRECTIONS[k], b.rms, DIRECTION_UNITS[k], b.effort_rms, DIRECTION_UNITS[k], rel
+                ));
+            }
+        };
+        table(&mut s, "residuals on the identification flight (T4.1)", &self.residuals);
+        if let Some(v) = &self.validation {
+            s.push('\n');
+            table(&mut s, "cross-validation residuals (T4.4)", v);
+        }
+        if let Some(w) = &self.windows {
+            s.push_str(&format!(
+                "\nk_t on sliding windows of {} s (TLS, all eleven unknowns)\n{:>8} {:>12} {:>8}{}\n",
+                o.window.unwrap_or(0.0),
+                "t (s)",
+                "k_t",
+                "sigma%",
+                if truth.is_some() { "        truth  error%" } else { "" }
+            ));
+            for r in w {
+                s.push_str(&format!("{:>8.2} {:>12.5e} {:>8.3}", r.t_mid, r.k_t, 100.0 * r.sigma / r.k_t.abs()));
+                if let Some(t) = r.truth {
+                    s.push_str(&format!(" {:>12.5e} {:>7.3}", t, 100.0 * (r.k_t - t) / t));
+                }
+                s.push('\n');
+            }
+        }
+        s
+    }
+
+    /// The robot file (`robot_text`, named `robot_name`) with this drone's identified
+    /// values: the drone body's `first_moment` and `inertia` (Khalil, at the body frame's
+    /// origin, body axes; any `com`/`inertia_com` lines replaced) and the rotors' `k_t`,
+    /// `k_d`, each with a comment giving σ or saying the value was kept from the input.
+    pub fn robot_file(&self, robot_text: &str, model: &Model) -> Result<String, String> {
+        let di = model
+            .drones
+            .iter()
+            .position(|d| d.name == self.drone)
+            .ok_or_else(|| format!("no drone {}", self.drone))?;
+        let d = &model.drones[di];
+        let Attachment::Rigid {
+            body, rotation, origin, ..
+        } = d.attachment
+        else {
+            return Err("--out: only rigid drones (a drone body with [body.inertia]) are written".into());
+        };
+        let body_name = model.bodies[body].name.clone();
+        let m = self.mass;
+        let c = &self.chi;
+        // F_d at D → body frame at its origin.
+        let ms_d = Vector3::new(c[2], c[3], c[4]);
+        let j_d = Matrix3::new(c[5], c[8], c[9], c[8], c[6], c[10], c[9], c[10], c[7]);
+        let c_d = ms_d / m;
+        let i_g_body = rotation * (j_d - steiner(m, &c_d)) * rotation.transpose();
+        let c_body = origin + rotation * c_d;
+        let i_o = i_g_body + steiner(m, &c_body);
+        let ms_b = c_body * m;
+        let note = |k: usize| -> String {
+            match self.parameters[k].estimate {
+                Some((_, sg, sp)) => format!("{} identified, sigma {:.2e} ({:.2} %)", DRONE_PARAMETERS[k], sg, sp),
+                None => format!("{} kept from the input file", DRONE_PARAMETERS[k]),
+            }
+        };
+        let header = format!(
+            "# Identified by `fpr identify` from {} ({:?}, {:?}; mass {} kg known). In F_d at D:\n# {}.\n",
+            self.options.log.display(),
+            self.options.source,
+            self.options.method,
+            m,
+            (2..11).map(&note).collect::<Vec<_>>().join("; ")
+        );
+        let inertia_lines = format!(
+            "{header}first_moment = [{:e}, {:e}, {:e}]\ninertia = [{:e}, {:e}, {:e}, {:e}, {:e}, {:e}]\n",
+            ms_b[0],
+            ms_b[1],
+            ms_b[2],
+            i_o[(0, 0)],
+            i_o[(1, 1)],
+            i_o[(2, 2)],
+            i_o[(0, 1)],
+            i_o[(0, 2)],
+            i_o[(1, 2)]
+        );
+        let mut out = String::with_capacity(robot_text.len() + 1024);
+        // Line-based: track the current [[body]]/[[drone]] block's name and sub-table.
+        let mut section = String::new();
+        let mut block_name = String::new();
+        let (mut done_inertia, mut done_kt, mut done_kd) = (false, false, false);
+        for line in robot_text.lines() {
+            let tl = line.trim();
+            if tl.starts_with('[') {
+                section = tl.to_owned();
+                if tl == "[[body]]" || tl == "[[drone]]" {
+                    block_name.clear();
+                }
+            } else if let Some(v) = tl.strip_prefix("name") {
+                let v = v.trim_start();
+                if let Some(v) = v.strip_prefix('=') {
+                    block_name = v.trim().trim_matches('"').to_owned();
+                }
+            }
+            let key = tl.split('=').next().unwrap_or("").trim();
+            if section == "[body.inertia]" && block_name == body_name {
+                if ["first_moment", "inertia", "com", "inertia_com"].contains(&key) {
+                    if !done_inertia {
+                        out.push_str(&inertia_lines);
+                        done_inertia = true;
+                    }
+                    continue;
+                }
+            } else if section == "[drone.rotors]" && block_name == self.drone {
+                if key == "k_t" {
+                    out.push_str(&format!("k_t = {:e}  # {}\n", c[0], note(0)));
+                    done_kt = true;
+                    continue;
+                }
+                if key == "k_d" {
+                    out.push_str(&format!("k_d = {:e}  # {}\n", c[1], note(1)));
+                    done_kd = true;
+                    continue;
+                }
+            }
+            out.push_str(line);
+            out.push('\n');
+        }
+        if !(done_inertia && done_kt && done_kd) {
+            return Err(format!(
+                "--out: could not find the inertia of body {body_name} or the rotors of drone {} in the robot file",
+                self.drone
+            ));
+        }
+        Ok(out)
+    }
+}
+
+/// `fpr identify`: runs [`identify`], prints the tables, writes `--out`. Returns the
+/// process exit code (0, or 1 with the error on stderr).
+pub fn run(opts: &IdentifyOptions, out: Option<&Path>) -> Result<Identification, IdentifyError> {
+    let start = std::time::Instant::now();
+    let id = identify(opts)?;
+    print!("{}", id.tables());
+    println!("\nidentify: {:.2} s", start.elapsed().as_secs_f64());
+    if let Some(path) = out {
+        let src = crate::scenario::robot_source(&opts.robot).map_err(|e| IdentifyError::Robot {
+            robot: opts.robot.clone(),
+            message: e.to_string(),
+        })?;
+        let (model, _) = fpr_core::parse::load_str(&src.text, &src.name).map_err(|e| IdentifyError::Robot {
+            robot: opts.robot.clone(),
+            message: e.to_string(),
+        })?;
+        let file = path.display().to_string();
+        let text = id.robot_file(&src.text, &model).map_err(|message| IdentifyError::Write {
+            file: file.clone(),
+            message,
+        })?;
+        fpr_core::parse::load_str(&text, &file).map_err(|e| IdentifyError::Write {
+            file: file.clone(),
+            message: format!("the identified robot does not load: {e}"),
+        })?;
+        std::fs::write(path, text).map_err(|e| IdentifyError::Write {
+            file: file.clone(),
+            message: format!("cannot write: {e}"),
+        })?;
+        println!("identified robot written to {file}");
+    }
+    Ok(id)
+}

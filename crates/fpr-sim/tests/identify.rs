@@ -1,0 +1,311 @@
+//! `fpr identify` (thesis §4.2): acceptance on simulated flights of one Pelican with the
+//! experiment's sensors, against the plant's parameters as the thesis gives them (T4.1,
+//! written in robots/pelican_single.toml; the k_t scale of the scenario) — numbers
+//! typed here, not computed by the code under test — and the typed errors on bad input.
+
+use fpr_sim::identify::{DataSource, IdentMethod, IdentifyError, IdentifyOptions, Status, identify};
+use fpr_sim::scenario::Scenario;
+use fpr_sim::sim::Simulation;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+fn tmp(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("fpr-identify-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Flies `scenario` (optionally shortened, with another trajectory text) and logs it.
+fn fly(scenario: &str, duration: Option<f64>, trajectory: Option<&str>, sensors: bool, out: &Path) {
+    let mut sc = Scenario::load(scenario).unwrap();
+    if let Some(d) = duration {
+        sc.duration = Some(d);
+    }
+    if let Some(t) = trajectory {
+        sc.trajectory.text = t.to_owned();
+    }
+    sc.log_sensors = sensors;
+    let mut sim = Simulation::new(sc).unwrap();
+    let f = std::io::BufWriter::new(std::fs::File::create(out).unwrap());
+    let r = fpr_sim::run::fly(&mut sim, Some(f), false).unwrap();
+    assert!(r.healthy, "{scenario}: the flight diverged");
+}
+
+/// The 60 s identification flight (shared by the tests of this file).
+fn flight() -> &'static Path {
+    static P: OnceLock<PathBuf> = OnceLock::new();
+    P.get_or_init(|| {
+        let p = tmp("shared").join("identification.mcap");
+        fly("pelican_identification", None, None, true, &p);
+        p
+    })
+}
+
+/// The plant's parameters: T4.1 as written in robots/pelican_single.toml (F_d at D),
+/// true k_t = the file's 1.43e-5 × the scenario's kt_scale 1.02.
+const K_T: f64 = 1.43e-5 * 1.02;
+const MX: f64 = 9.63e-3;
+const MY: f64 = 2.18e-2;
+const MZ: f64 = -0.160;
+const XX: f64 = 3.65e-2;
+const YY: f64 = 3.25e-2;
+
+fn value(id: &fpr_sim::identify::Identification, name: &str) -> Option<f64> {
+    id.parameters
+        .iter()
+        .find(|p| p.name == name)
+        .and_then(|p| p.estimate.map(|e| e.0))
+}
+
+fn check_acceptance(id: &fpr_sim::identify::Identification, what: &str) {
+    print!("{what}\n{}", id.tables());
+    let kt = value(id, "k_t").expect("k_t identified");
+    assert!((kt / K_T - 1.0).abs() < 5e-3, "{what}: k_t {kt:e} vs {K_T:e}");
+    for (n, truth) in [("MX", MX), ("MY", MY), ("MZ", MZ), ("XX", XX), ("YY", YY)] {
+        let v = value(id, n).unwrap_or_else(|| panic!("{what}: {n} not identified"));
+        assert!((v / truth - 1.0).abs() < 0.05, "{what}: {n} = {v:e} vs {truth:e}");
+    }
+    // E4.25: the yaw axis is not excited, ZZ and k_d are not identifiable.
+    for n in ["ZZ", "k_d"] {
+        let p = id.parameters.iter().find(|p| p.name == n).unwrap();
+        assert!(
+            p.estimate.is_none() && p.status != Status::Identified,
+            "{what}: {n} reported {:?}",
+            p.status
+        );
+    }
+}
+
+/// The 60 s flight (seed 41, thesis sensing figures), motion capture route, TLS.
+#[test]
+fn mocap_identification_recovers_the_plant() {
+    let mut o = IdentifyOptions::new(flight(), "pelican_single");
+    o.source = DataSource::Mocap;
+    let id = identify(&o).unwrap();
+    check_acceptance(&id, "mocap, TLS");
+    // Residuals per direction: F_z within a few % of the thrust (T4.1: 1.82 %).
+    assert!(id.residuals[2].relative_pct < 5.0, "{:?}", id.residuals[2]);
+    let mut o = IdentifyOptions::new(flight(), "pelican_single");
+    o.method = IdentMethod::Wtls;
+    check_acceptance(&identify(&o).unwrap(), "mocap, WTLS");
+}
+
+#[test]
+fn imu_identification_recovers_the_plant() {
+    let mut o = IdentifyOptions::new(flight(), "pelican_single");
+    o.source = DataSource::Imu;
+    check_acceptance(&identify(&o).unwrap(), "imu, TLS");
+}
+
+/// Cross-validation (T4.4) on the second trajectory: the identified model explains the
+/// other flight about as well as its own.
+#[test]
+fn cross_validation_on_a_second_flight() {
+    let v = tmp("validate").join("validation.mcap");
+    fly("pelican_validation", None, None, true, &v);
+    let mut o = IdentifyOptions::new(flight(), "pelican_single");
+    o.validate = Some(v);
+    let id = identify(&o).unwrap();
+    print!("{}", id.tables());
+    let val = id.validation.as_ref().unwrap();
+    assert!(val[2].relative_pct < 5.0, "F_z on the validation flight: {:?}", val[2]);
+    for k in 0..5 {
+        assert!(
+            val[k].rms < 3.0 * id.residuals[k].rms + 1e-3,
+            "direction {k}: {:?} vs {:?}",
+            val[k],
+            id.residuals[k]
+        );
+    }
+}
+
+/// `--out`: the identified robot file loads and carries the identified values.
+#[test]
+fn identified_robot_file_loads_with_the_values() {
+    let d = tmp("out");
+    let out = d.join("identified.toml");
+    let o = IdentifyOptions::new(flight(), "pelican_single");
+    let id = fpr_sim::identify::run(&o, Some(&out)).unwrap();
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert!(text.contains("k_t identified, sigma") && text.contains("ZZ kept from the input file"), "{text}");
+    let (m, _) = fpr_core::parse::load(&out).unwrap();
+    let p = fpr_sim::identify::drone_parameters(&m, 0);
+    for k in 0..11 {
+        assert!(
+            (p.chi[k] - id.chi[k]).abs() <= 1e-9 * id.chi[k].abs().max(1e-6),
+            "parameter {k}: {} written, {} identified",
+            p.chi[k],
+            id.chi[k]
+        );
+    }
+    // The values not identified are the input's (T4.1's file values, typed here).
+    assert!((p.chi[1] - 5e-7).abs() < 1e-15 && (p.chi[7] - 7.339e-3).abs() < 1e-9);
+}
+
+/// The battery drift: `--window 10` follows the true k_t within 1 %.
+#[test]
+fn windowed_kt_follows_the_battery_drift() {
+    let p = tmp("drift").join("drift.mcap");
+    fly("pelican_identification_drift", None, None, true, &p);
+    let mut o = IdentifyOptions::new(&p, "pelican_single");
+    o.window = Some(10.0);
+    let id = identify(&o).unwrap();
+    print!("{}", id.tables());
+    let w = id.windows.as_ref().unwrap();
+    assert!(w.len() >= 8, "{} windows", w.len());
+    for r in w {
+        // Truth typed here: 1.43e-5 × 1.02 × (1 − 0.06 t / 60).
+        let truth = 1.43e-5 * 1.02 * (1.0 - 0.06 * r.t_mid / 60.0);
+        assert!(
+            (r.k_t / truth - 1.0).abs() < 0.01,
+            "t = {}: k_t {:e} vs {truth:e}",
+            r.t_mid,
+            r.k_t
+        );
+    }
+    // The first and last windows differ by most of the 6 % drift.
+    let drop = 1.0 - w.last().unwrap().k_t / w[0].k_t;
+    assert!(drop > 0.03, "drop {drop}");
+}
+
+#[test]
+fn a_log_without_the_sensor_channels_is_refused_naming_the_channel() {
+    let p = tmp("nochannel").join("plain.mcap");
+    fly("pelican_identification", Some(0.5), None, false, &p);
+    let e = identify(&IdentifyOptions::new(&p, "pelican_single")).unwrap_err();
+    assert!(matches!(e, IdentifyError::MissingChannel { .. }), "{e:?}");
+    let s = e.to_string();
+    assert!(s.contains("/rotor_commands") && s.contains("sensors = true"), "{s}");
+}
+
+#[test]
+fn a_hover_is_too_little_excitation() {
+    let traj = r#"name = "hover"
+coordinates = ["x", "y", "z"]
+[[waypoint]]
+t = 0
+q = [0, 0, 1.5]
+[[waypoint]]
+t = 20
+q = [0, 0, 1.5]
+"#;
+    let p = tmp("hover").join("hover.mcap");
+    fly("pelican_identification", Some(20.0), Some(traj), true, &p);
+    let e = identify(&IdentifyOptions::new(&p, "pelican_single")).unwrap_err();
+    let IdentifyError::TooLittleExcitation { condition, .. } = &e else {
+        panic!("{e:?}");
+    };
+    let s = e.to_string();
+    assert!(s.contains("condition number") && s.contains("more exciting"), "{s} ({condition})");
+}
+
+#[test]
+fn robot_and_log_mismatch_and_unknown_drones_are_refused() {
+    let p = tmp("mismatch").join("short.mcap");
+    fly("pelican_identification", Some(3.0), None, true, &p);
+    let mut o = IdentifyOptions::new(&p, "two_drones_prototype");
+    let e = identify(&o).unwrap_err();
+    assert!(matches!(e, IdentifyError::DroneRequired { .. }), "{e:?}");
+    o.drone = Some("D1".into());
+    let e = identify(&o).unwrap_err();
+    let s = e.to_string();
+    assert!(
+        matches!(e, IdentifyError::DroneNotInLog { .. }) && s.contains("D1") && s.contains("pelican_single"),
+        "{s}"
+    );
+    o.drone = Some("D7".into());
+    let s = identify(&o).unwrap_err().to_string();
+    assert!(s.contains("D7") && s.contains("D1, D2"), "{s}");
+    let o = IdentifyOptions::new(&p, "no_such_robot.toml");
+    assert!(matches!(identify(&o).unwrap_err(), IdentifyError::Robot { .. }));
+    let o = IdentifyOptions::new(p.with_extension("missing"), "pelican_single");
+    assert!(matches!(identify(&o).unwrap_err(), IdentifyError::Log { .. }));
+}
+
+/// A log written by hand: `/rotor_commands` at 1 kHz and `/mocap` at 250 Hz for drone P,
+/// with `edit` applied to the mocap rows (row index, JSON object).
+fn handmade(path: &Path, edit: impl Fn(usize, &mut BTreeMap<String, serde_json::Value>)) {
+    let f = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
+    let mut w = mcap::Writer::new(f).unwrap();
+    let meta = BTreeMap::new();
+    let s = w.add_schema("j", "jsonschema", b"{}").unwrap();
+    let cmd = w.add_channel(s, "/rotor_commands", "json", &meta).unwrap();
+    let moc = w.add_channel(s, "/mocap", "json", &meta).unwrap();
+    let mut write = |ch: u16, seq: u32, t: f64, v: &BTreeMap<String, serde_json::Value>| {
+        let ns = (t * 1e9) as u64;
+        let h = mcap::records::MessageHeader {
+            channel_id: ch,
+            sequence: seq,
+            log_time: ns,
+            publish_time: ns,
+        };
+        w.write_to_known_channel(&h, &serde_json::to_vec(v).unwrap()).unwrap();
+    };
+    for k in 0..5000u32 {
+        let t = k as f64 * 1e-3;
+        let mut v = BTreeMap::new();
+        for j in 1..=4 {
+            v.insert(format!("P_cmd_{j}"), serde_json::json!(540.0));
+        }
+        write(cmd, k, t, &v);
+        if k % 4 == 0 {
+            let row = (k / 4) as usize;
+            let mut v = BTreeMap::new();
+            v.insert("drone".into(), serde_json::json!(0));
+            v.insert("stamp".into(), serde_json::json!(t));
+            for f in ["x", "y", "psi", "theta", "phi"] {
+                v.insert(f.into(), serde_json::json!(0.01 * (t * 3.0).sin()));
+            }
+            v.insert("z".into(), serde_json::json!(1.5));
+            edit(row, &mut v);
+            write(moc, k / 4, t, &v);
+        }
+    }
+    w.finish().unwrap();
+}
+
+#[test]
+fn nan_and_out_of_order_rows_are_named() {
+    let d = tmp("rows");
+    let p = d.join("nan.mcap");
+    handmade(&p, |row, v| {
+        if row == 321 {
+            v.insert("theta".into(), serde_json::Value::Null);
+        }
+    });
+    let e = identify(&IdentifyOptions::new(&p, "pelican_single")).unwrap_err();
+    assert_eq!(
+        e,
+        IdentifyError::NonFinite {
+            file: p.display().to_string(),
+            topic: "/mocap",
+            row: 321,
+            field: "theta".into()
+        }
+    );
+    assert!(e.to_string().contains("/mocap, row 321: `theta`"), "{e}");
+    let p = d.join("order.mcap");
+    handmade(&p, |row, v| {
+        if row == 700 {
+            v.insert("stamp".into(), serde_json::json!(0.5));
+        }
+    });
+    let e = identify(&IdentifyOptions::new(&p, "pelican_single")).unwrap_err();
+    assert!(
+        matches!(e, IdentifyError::OutOfOrder { topic: "/mocap", row: 700, .. }),
+        "{e:?}"
+    );
+    // A missing field is named too.
+    let p = d.join("field.mcap");
+    handmade(&p, |row, v| {
+        if row == 12 {
+            v.remove("phi");
+        }
+    });
+    let s = identify(&IdentifyOptions::new(&p, "pelican_single")).unwrap_err().to_string();
+    assert!(s.contains("/mocap, row 12: no field `phi`"), "{s}");
+    // The CLI prints the error and exits with 1 (no panic).
+    let code = fpr_sim::cli::run(["fpr", "identify", p.to_str().unwrap(), "--robot", "pelican_single"]);
+    assert_eq!(code, 1);
+}
