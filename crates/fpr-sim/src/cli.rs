@@ -64,8 +64,9 @@ pub struct IdentifyArgs {
     /// physical-consistency LMI.
     #[arg(long, value_enum, default_value = "tls")]
     pub method: crate::identify::IdentMethod,
-    /// Rotor speeds: as commanded, or as the rotors turned (after the motor lag).
-    #[arg(long, value_enum, default_value = "command")]
+    /// Rotor speeds: as the rotors turned (after the motor delay and lag, what the
+    /// Pelican reports), or as commanded (biased by the lag and the chattering).
+    #[arg(long, value_enum, default_value = "measured")]
     pub rotors: crate::identify::RotorSignal,
     /// Also print k_t estimated on sliding windows of T seconds (half-overlapping).
     #[arg(long, value_name = "T", value_parser = positive_seconds)]
@@ -76,8 +77,9 @@ pub struct IdentifyArgs {
     /// A second log: print the cross-validation residuals on it (T4.4).
     #[arg(long, value_name = "LOG2.mcap")]
     pub validate: Option<std::path::PathBuf>,
-    /// Essential parameters: stop when max %σ / min %σ is below this (thesis: 10–30).
-    #[arg(long, value_name = "R", default_value_t = fpr_core::identification::estimation::DEFAULT_R_SIGMA)]
+    /// Essential parameters: stop when max %σ / min %σ is below this (thesis: 10–30;
+    /// ours 100, see fpr_sim::identify::R_SIGMA).
+    #[arg(long, value_name = "R", default_value_t = crate::identify::R_SIGMA)]
     pub r_sigma: f64,
     /// Refuse the log when the kept parameters' normalised regressor has a larger
     /// condition number (too little excitation).

@@ -6,35 +6,42 @@
 //! [`MOCAP_TOPIC`] (motion-capture poses, 250 Hz) and [`IMU_TOPIC`] (1 kHz).
 //!
 //! # Pipeline
-//! 1. **Alignment.** Each motion (pose or IMU) sample at time `τ` takes the rotor command
+//! 1. **Rotor speeds.** By default the speeds the rotors turned at (`<drone>_omega_j`,
+//!    what the Pelican's motor controllers report, §4.2.5), after the actuators' delay
+//!    and lag; `--rotors command` uses the commands instead: measured on
+//!    pelican_identification, the 50 ms lag and the commands' chattering then bias
+//!    `k_t` by −8.7 % (E[ω_c²] > E[ω²] once the lag has smoothed the chatter).
+//! 2. **Alignment.** Each motion (pose or IMU) sample at time `τ` takes the rotor command
 //!    in force just before `τ` (zero-order hold: the last command stamped `< τ`; the
 //!    commands are stamped at their tick, the IMU at the end of the step it measures, a
 //!    pose at the instant it was true). Samples before the first command are dropped.
 //!    Rows are checked as read: a non-finite value or a timestamp out of order is an
 //!    error naming the topic, the row and the field.
-//! 2. **Samples** by [`flight_data::drone_from_mocap`] (zero-phase Butterworth + central
+//! 3. **Samples** by [`flight_data::drone_from_mocap`] (zero-phase Butterworth + central
 //!    differences, twice) or [`flight_data::drone_from_imu`] (specific force, gyro with
 //!    the bias measured over the first [`IdentifyOptions::rest`] seconds — the hover
 //!    before the excitation: these logs have no ground phase — filtered derivative of
 //!    `ω`), then E4.10 ([`drone::drone_system`], mass from the robot file). The filtered
 //!    `ω²` ring below zero after a command drops to the idle speed: clamped to 0.
-//! 3. **Parallel decimation** of every column, direction block by block
+//! 4. **Parallel decimation** of every column, direction block by block
 //!    ([`flight_data::decimate_system`]): zero-phase 4th-order low-pass at 4 Hz,
 //!    decimated to 10 Hz (the settings of the identification tests of fpr-core: rows
 //!    nearly uncorrelated, as TLS's σ assume).
-//! 4. **Structure** of the data regressor: columns that are zero (not excited) or
+//! 5. **Structure** of the data regressor: columns that are zero (not excited) or
 //!    linear combinations of others ([`base::base_parameters`] on the column-normalised
 //!    regressor, relative tolerance 1e-6) are reported "not excited" / "grouped".
-//! 5. **Essential parameters** (§4.2.4, [`estimation::essential_parameters`], TLS,
-//!    `r_σ` = [`IdentifyOptions::r_sigma`]) among the independent columns; the
-//!    removed ones are "not identifiable" (T4.1's "-"). Excitation check: the condition
-//!    number of the column-normalised regressor of the kept parameters must stay below
-//!    [`IdentifyOptions::max_condition`] and `k_t` must be kept, or the log is refused
+//! 6. **Essential parameters** (§4.2.4, [`estimation::essential_parameters`], TLS,
+//!    `r_σ` = [`IdentifyOptions::r_sigma`], default [`R_SIGMA`]) among the independent columns; the
+//!    removed ones are "not identifiable" (T4.1's "-"). Excitation check: `k_t` and at
+//!    least one inertia must be kept (a still hover gives `k_t` and the static first
+//!    moments only), and the condition number of the kept columns weighted by their
+//!    estimates (each parameter's term in the wrench) must stay below
+//!    [`IdentifyOptions::max_condition`], or the log is refused
 //!    ([`IdentifyError::TooLittleExcitation`]).
-//! 6. **Estimate** on the kept columns: TLS (E4.14–E4.22), WTLS (E4.24) or the
+//! 7. **Estimate** on the kept columns: TLS (E4.14–E4.22), WTLS (E4.24) or the
 //!    physically consistent least squares (the pseudo-inertia LMI,
 //!    [`consistent::consistent_ls`]; σ are then TLS's on the same columns).
-//! 7. **Residuals** per direction F_x … m_z (RMS of `A x − b` and its ratio to the RMS
+//! 8. **Residuals** per direction F_x … m_z (RMS of `A x − b` and its ratio to the RMS
 //!    rotor effort `D_k k`, T4.1), the same on a second log (`--validate`, T4.4), and
 //!    the sliding-window `k_t` (`--window`, [`windowed::windowed`] with TLS on all
 //!    eleven unknowns).
@@ -45,10 +52,8 @@ use fpr_core::control::butterworth::Butterworth;
 use fpr_core::identification::ahrs::AhrsParams;
 use fpr_core::identification::base::{Pivoting, base_parameters};
 use fpr_core::identification::consistent::{ConsistentSettings, consistent_ls};
-use fpr_core::identification::drone::{DRONE_PARAMETERS, DIRECTIONS, DroneSample, drone_body_map, drone_system};
-use fpr_core::identification::estimation::{
-    BlockResidual, DEFAULT_R_SIGMA, Method, block_residuals, essential_parameters, tls, wtls,
-};
+use fpr_core::identification::drone::{DIRECTIONS, DRONE_PARAMETERS, DroneSample, drone_body_map, drone_system};
+use fpr_core::identification::estimation::{BlockResidual, Method, block_residuals, essential_parameters, tls, wtls};
 use fpr_core::identification::flight_data::{
     self, DerivativeParams, FlightDataError, ImuReading, MocapPose, decimate_system,
 };
@@ -89,6 +94,12 @@ pub enum RotorSignal {
     Measured,
 }
 
+/// Our default `r_σ` of the essential parameters: 100. Departure from §4.2.4 (10–30):
+/// the criterion compares every `%σ` with the smallest, `k_t`'s, which is 0.02–0.05 % on
+/// our flights (T4.1: 0.03 %, and T4.1's own ratio is 0.88/0.03 = 29); with 30 the
+/// inertias at 1–3 % are dropped although they are within a few % of the plant's.
+pub const R_SIGMA: f64 = 100.0;
+
 /// Options of [`identify`] (the `fpr identify` arguments).
 #[derive(Debug, Clone, PartialEq)]
 pub struct IdentifyOptions {
@@ -117,8 +128,8 @@ pub struct IdentifyOptions {
 }
 
 impl IdentifyOptions {
-    /// Defaults for `log` and `robot`: mocap, TLS, commanded speeds, `r_σ` 20, condition
-    /// limit 1e3, 1 s of rest.
+    /// Defaults for `log` and `robot`: mocap, TLS, the rotors' speeds ([`RotorSignal::Measured`]),
+    /// `r_σ` = [`R_SIGMA`], condition limit 1e3, 1 s of rest.
     pub fn new(log: impl Into<PathBuf>, robot: impl Into<String>) -> Self {
         Self {
             log: log.into(),
@@ -126,10 +137,10 @@ impl IdentifyOptions {
             drone: None,
             source: DataSource::Mocap,
             method: IdentMethod::Tls,
-            rotors: RotorSignal::Command,
+            rotors: RotorSignal::Measured,
             window: None,
             validate: None,
-            r_sigma: DEFAULT_R_SIGMA,
+            r_sigma: R_SIGMA,
             max_condition: 1e3,
             rest: 1.0,
         }
@@ -231,11 +242,13 @@ pub enum IdentifyError {
         /// Why (channel and row).
         error: FlightDataError,
     },
-    /// The trajectory does not excite the parameters enough.
+    /// The trajectory does not excite the parameters enough: `k_t` or every inertia is
+    /// not identifiable, or the kept columns weighted by their estimates have a condition
+    /// number above the limit.
     TooLittleExcitation {
         /// File.
         file: String,
-        /// Condition number of the kept, column-normalised regressor.
+        /// Condition number of the kept columns weighted by their estimates.
         condition: f64,
         /// The limit.
         limit: f64,
@@ -296,7 +309,12 @@ impl fmt::Display for IdentifyError {
                 row,
                 message,
             } => write!(f, "{file}: {topic}, row {row}: {message}"),
-            Self::NonFinite { file, topic, row, field } => {
+            Self::NonFinite {
+                file,
+                topic,
+                row,
+                field,
+            } => {
                 write!(f, "{file}: {topic}, row {row}: `{field}` is not finite")
             }
             Self::OutOfOrder {
@@ -335,9 +353,20 @@ impl fmt::Display for IdentifyError {
                 kept,
             } => write!(
                 f,
-                "{file}: too little excitation: the regressor of [{}] (columns normalised) has condition number {condition:.3e} > {limit:.1e}{}; fly a more exciting trajectory",
-                kept.join(", "),
-                if kept.contains(&"k_t") { "" } else { " and k_t is not identifiable" }
+                "{file}: too little excitation ({}): condition number {condition:.3e} (limit {limit:.1e}); fly a more exciting trajectory",
+                if !kept.contains(&"k_t") {
+                    format!("k_t is not identifiable; kept [{}]", kept.join(", "))
+                } else if !kept.iter().any(|k| ["XX", "YY", "ZZ"].contains(k)) {
+                    format!(
+                        "no inertia is identifiable, the rotation is not excited; kept [{}]; the condition number is that of the normalised regressor of [k_t, MX, MY, MZ, XX, YY]",
+                        kept.join(", ")
+                    )
+                } else {
+                    format!(
+                        "the regressor of [{}], columns weighted by the estimates",
+                        kept.join(", ")
+                    )
+                }
             ),
             Self::Estimation { file, message } => write!(f, "{file}: estimation: {message}"),
             Self::Window { file, error } => write!(f, "{file}: --window: {error}"),
@@ -474,7 +503,7 @@ pub struct Identification {
     pub validation: Option<Vec<BlockResidual>>,
     /// Sliding-window `k_t`.
     pub windows: Option<Vec<WindowRow>>,
-    /// Condition number of the kept, column-normalised regressor.
+    /// Excitation: condition number of the kept columns weighted by their estimates.
     pub condition: f64,
     /// Samples before decimation, rows after.
     pub samples: (usize, usize),
@@ -492,10 +521,15 @@ struct Rows {
     v: Vec<Vec<f64>>,
 }
 
+/// One JSON record: log time (s) and the object.
+type Record = (f64, serde_json::Map<String, serde_json::Value>);
+/// The truth of one drone: the unknowns and `(k_t, kt_scale, kt_drift, duration)`.
+type DroneTruth = ([f64; 11], (f64, f64, f64, f64));
+
 /// A read log: the topics asked for and the metadata.
 struct LogData {
     file: String,
-    topics: BTreeMap<String, Vec<(f64, serde_json::Map<String, serde_json::Value>)>>,
+    topics: BTreeMap<String, Vec<Record>>,
     present: Vec<String>,
     metadata: BTreeMap<String, BTreeMap<String, String>>,
 }
@@ -557,7 +591,7 @@ fn read_log(path: &Path) -> Result<LogData, IdentifyError> {
 }
 
 impl LogData {
-    fn topic(&self, topic: &'static str) -> Result<&[(f64, serde_json::Map<String, serde_json::Value>)], IdentifyError> {
+    fn topic(&self, topic: &'static str) -> Result<&[Record], IdentifyError> {
         self.topics
             .get(topic)
             .map(|v| v.as_slice())
@@ -661,7 +695,7 @@ impl LogData {
         v
     }
 
-    fn truth(&self, drone: &str) -> Option<([f64; 11], (f64, f64, f64, f64))> {
+    fn truth(&self, drone: &str) -> Option<DroneTruth> {
         let md = self.metadata.get(TRUTH_METADATA)?;
         let get = |k: &str| md.get(&format!("{drone}.{k}")).and_then(|s| s.parse::<f64>().ok());
         let mut chi = [0.0; 11];
@@ -715,6 +749,7 @@ fn flight(
     opts: &IdentifyOptions,
 ) -> Result<Flight, IdentifyError> {
     let file = log.file.clone();
+    log.topic(COMMANDS_TOPIC)?;
     let log_drones = log.drones();
     if !log_drones.iter().any(|d| d == drone_name) {
         return Err(IdentifyError::DroneNotInLog {
@@ -781,7 +816,8 @@ fn flight(
             }
             let t0 = imu.first().map_or(0.0, |r| r.time);
             let rest: Vec<&ImuReading> = imu.iter().take_while(|r| r.time < t0 + opts.rest).collect();
-            let bias = (!rest.is_empty()).then(|| rest.iter().map(|r| r.gyro).sum::<Vector3<f64>>() / rest.len() as f64);
+            let bias =
+                (!rest.is_empty()).then(|| rest.iter().map(|r| r.gyro).sum::<Vector3<f64>>() / rest.len() as f64);
             flight_data::drone_from_imu(&imu, &speeds, &AhrsParams::default(), bias, &DerivativeParams::imu())
                 .map_err(data_err)?
         }
@@ -817,6 +853,13 @@ fn columns(a: &DMatrix<f64>, cols: &[usize]) -> DMatrix<f64> {
     m
 }
 
+/// Condition number of `a`.
+fn condition_raw(a: &DMatrix<f64>) -> f64 {
+    let s = a.clone().svd(false, false).singular_values;
+    let (lo, hi) = (s.min(), s.max());
+    if lo > 0.0 { hi / lo } else { f64::INFINITY }
+}
+
 /// Condition number of `a` with its columns scaled to unit norm.
 fn condition(a: &DMatrix<f64>) -> f64 {
     let mut m = a.clone();
@@ -843,11 +886,14 @@ pub fn identify(opts: &IdentifyOptions) -> Result<Identification, IdentifyError>
     })?;
     let names: Vec<String> = model.drones.iter().map(|d| d.name.clone()).collect();
     let di = match &opts.drone {
-        Some(n) => names.iter().position(|d| d == n).ok_or_else(|| IdentifyError::NoSuchDrone {
-            robot: model.name.clone(),
-            drone: n.clone(),
-            available: names.clone(),
-        })?,
+        Some(n) => names
+            .iter()
+            .position(|d| d == n)
+            .ok_or_else(|| IdentifyError::NoSuchDrone {
+                robot: model.name.clone(),
+                drone: n.clone(),
+                available: names.clone(),
+            })?,
         None if names.len() == 1 => 0,
         None => {
             return Err(IdentifyError::DroneRequired {
@@ -902,17 +948,33 @@ pub fn identify(opts: &IdentifyOptions) -> Result<Identification, IdentifyError>
         status[independent[i]] = Status::NotIdentifiable(pct);
     }
     let a_k = columns(a, &kept);
-    let cond = condition(&a_k);
     let kept_names: Vec<&'static str> = kept.iter().map(|&k| DRONE_PARAMETERS[k]).collect();
-    if !(cond <= opts.max_condition) || !kept.contains(&0) {
+    // Excitation: the condition number of the kept columns weighted by the estimates
+    // (each parameter's contribution `A_j x_j` to the wrench): a parameter whose term
+    // stays tiny against the thrust's is poorly excited even if its column is
+    // independent (a hover's noise-driven motion).
+    let t0 = tls(&a_k, b).map_err(|e| est_err(&e))?;
+    let mut contrib = a_k.clone();
+    for (j, mut c) in contrib.column_iter_mut().enumerate() {
+        c *= t0.x[j];
+    }
+    let cond = condition_raw(&contrib);
+    // A flight must at least give k_t and one inertia (a still hover gives k_t and the
+    // static first moments only).
+    let inertia = kept.iter().any(|k| (5..8).contains(k));
+    if !(cond <= opts.max_condition) || !kept.contains(&0) || !inertia {
         return Err(IdentifyError::TooLittleExcitation {
             file: file.clone(),
-            condition: cond,
+            condition: if inertia {
+                cond
+            } else {
+                condition(&columns(a, &[0, 2, 3, 4, 5, 6]))
+            },
             limit: opts.max_condition,
             kept: kept_names,
         });
     }
-    let t = tls(&a_k, b).map_err(|e| est_err(&e))?;
+    let t = t0;
     let (x, sigma, sigma_pct) = match opts.method {
         IdentMethod::Tls => (t.x.clone(), t.sigma.clone(), t.sigma_pct.clone()),
         IdentMethod::Wtls => {
@@ -967,7 +1029,12 @@ pub fn identify(opts: &IdentifyOptions) -> Result<Identification, IdentifyError>
             status: status[k].clone(),
         });
     }
-    let effort: Vec<usize> = kept.iter().enumerate().filter(|(_, k)| **k < 2).map(|(i, _)| i).collect();
+    let effort: Vec<usize> = kept
+        .iter()
+        .enumerate()
+        .filter(|(_, k)| **k < 2)
+        .map(|(i, _)| i)
+        .collect();
     let residuals = block_residuals(&a_k, b, &x, &fl.sys.blocks, &effort).map_err(|e| est_err(&e))?;
     let validation = match &opts.validate {
         None => None,
@@ -1053,7 +1120,7 @@ impl Identification {
         let o = &self.options;
         let name = |v: &dyn fmt::Debug| format!("{v:?}").to_lowercase();
         let mut s = format!(
-            "drone {} (mass {} kg, known), source {}, method {}, rotor speeds {}: {} samples, {} rows after decimation, condition number {:.1}\n\n",
+            "drone {} (mass {} kg, known), source {}, method {}, rotor speeds {}: {} samples, {} rows after decimation, excitation condition number {:.1}\n\n",
             self.drone,
             self.mass,
             name(&o.source),
@@ -1134,7 +1201,12 @@ impl Identification {
                 if truth.is_some() { "        truth  error%" } else { "" }
             ));
             for r in w {
-                s.push_str(&format!("{:>8.2} {:>12.5e} {:>8.3}", r.t_mid, r.k_t, 100.0 * r.sigma / r.k_t.abs()));
+                s.push_str(&format!(
+                    "{:>8.2} {:>12.5e} {:>8.3}",
+                    r.t_mid,
+                    r.k_t,
+                    100.0 * r.sigma / r.k_t.abs()
+                ));
                 if let Some(t) = r.truth {
                     s.push_str(&format!(" {:>12.5e} {:>7.3}", t, 100.0 * (r.k_t - t) / t));
                 }
@@ -1267,10 +1339,12 @@ pub fn run(opts: &IdentifyOptions, out: Option<&Path>) -> Result<Identification,
             message: e.to_string(),
         })?;
         let file = path.display().to_string();
-        let text = id.robot_file(&src.text, &model).map_err(|message| IdentifyError::Write {
-            file: file.clone(),
-            message,
-        })?;
+        let text = id
+            .robot_file(&src.text, &model)
+            .map_err(|message| IdentifyError::Write {
+                file: file.clone(),
+                message,
+            })?;
         fpr_core::parse::load_str(&text, &file).map_err(|e| IdentifyError::Write {
             file: file.clone(),
             message: format!("the identified robot does not load: {e}"),

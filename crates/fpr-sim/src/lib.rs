@@ -21,8 +21,8 @@ pub use fpr_core as core;
 
 pub mod actuator;
 pub mod cli;
-pub mod identify;
 mod convert;
+pub mod identify;
 pub mod log;
 pub mod plant;
 pub mod rng;

@@ -210,7 +210,11 @@ fn truth_metadata(sim: &Simulation) -> BTreeMap<String, String> {
         put("motor_delay", a.delay);
         let p = crate::identify::drone_parameters(&sim.model, i);
         put("mass", p.mass);
-        for (k, v) in fpr_core::identification::drone::DRONE_PARAMETERS.iter().zip(p.chi).skip(2) {
+        for (k, v) in fpr_core::identification::drone::DRONE_PARAMETERS
+            .iter()
+            .zip(p.chi)
+            .skip(2)
+        {
             put(k, v);
         }
     }

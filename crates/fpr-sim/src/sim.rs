@@ -559,12 +559,11 @@ impl Simulation {
                 mocap: f.mocap,
                 seed: sim.scenario.seed.wrapping_add(1),
             };
-            let mut s = crate::sensors::Sensors::new(sim.model.n_drones(), params, 0.0).map_err(|e| {
-                SetupError::Sensing {
+            let mut s =
+                crate::sensors::Sensors::new(sim.model.n_drones(), params, 0.0).map_err(|e| SetupError::Sensing {
                     scenario: sim.scenario.name.clone(),
                     error: ExperimentSetupError::Sensors(e),
-                }
-            })?;
+                })?;
             s.sample_at(&sim.plant, 0.0, 0.0);
             sim.log_sensors = Some(s);
         }

@@ -30,7 +30,7 @@
 use super::rotor_command::{RotorCommand, rotor_speeds};
 use super::{Controller, Estimate, Flags, Reference, ReferenceSpace, Signal};
 use crate::data::Data;
-use crate::fmath::{sqrt, sin_cos};
+use crate::fmath::{sin_cos, sqrt};
 use crate::kinematics;
 use crate::model::{Attachment, Model};
 use crate::rotation::zyx;
@@ -371,4 +371,3 @@ impl Controller for SingleDrone {
         Box::new(self.clone())
     }
 }
-
