@@ -54,9 +54,10 @@ impl Case {
                 (q_ref, q, Vec::new())
             }
             ReferenceSpace::Passive => {
-                let q = vec![0.0, 0.0, 1.0, 0.0, 0.0, 0.0, -0.5, -0.5, -0.5];
+                let mut q = vec![0.0, 0.0, 1.0, 0.0, 0.0, 0.0, -0.5, -0.5, -0.5];
+                q.truncate(model.nq());
                 let q_ref = model.passive_coordinates.iter().map(|&k| q[k]).collect();
-                (q_ref, q, vec![0.0; 3 * model.n_drones()])
+                (q_ref, q, vec![0.0; 3 * model.n_spherical()])
             }
             ReferenceSpace::TwoDroneJoints => (vec![-0.3, 1.2, 0.5, 1.2], two_drone_hover(&model), Vec::new()),
         };
@@ -294,6 +295,7 @@ conformance!(two_drone_prototype, "two_drones_prototype", "two_drone");
 conformance!(crossing_three_drones, "three_drones", "crossing");
 conformance!(crossing_two_drones_sim, "two_drones_sim", "crossing");
 conformance!(crossing_two_drones_prototype, "two_drones_prototype", "crossing");
+conformance!(single_drone_pelican, "pelican_single", "single_drone");
 
 /// The factory reads `[controller] kind` and otherwise chooses by the robot's structure.
 #[test]

@@ -23,6 +23,7 @@ pub use fpr_core as core;
 pub mod actuator;
 pub mod cli;
 mod convert;
+pub mod identify;
 pub mod log;
 pub mod plant;
 #[cfg(feature = "sitl")]

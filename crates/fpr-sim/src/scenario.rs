@@ -38,6 +38,9 @@
 //! every = 10                                   # log every N ticks (1 kHz / N)
 //! [controller]                                 # optional: keys replacing the robot
 //! kind = "crossing"                            # file's [controller] ones
+//! sensors = false                              # also log the experiment's sensors
+//! # (IMU at 1 kHz and motion capture at 250 Hz, figures of `ExperimentSensing::default`)
+//! # and the rotor commands at every tick, for `fpr identify`, whatever the sensing mode
 //! ```
 //!
 //! Files that are not found on disk are looked up by file name among the files
@@ -75,6 +78,11 @@ pub const EMBEDDED: &[(&str, &str, &str)] = &[
         include_str!("../../../robots/two_drones_nopivot.toml"),
     ),
     (
+        "robots",
+        "pelican_single.toml",
+        include_str!("../../../robots/pelican_single.toml"),
+    ),
+    (
         "trajectories",
         "three_drones_17s.toml",
         include_str!("../../../trajectories/three_drones_17s.toml"),
@@ -103,6 +111,16 @@ pub const EMBEDDED: &[(&str, &str, &str)] = &[
         "trajectories",
         "experiment_26s.toml",
         include_str!("../../../trajectories/experiment_26s.toml"),
+    ),
+    (
+        "trajectories",
+        "pelican_excitation_60s.toml",
+        include_str!("../../../trajectories/pelican_excitation_60s.toml"),
+    ),
+    (
+        "trajectories",
+        "pelican_validation_60s.toml",
+        include_str!("../../../trajectories/pelican_validation_60s.toml"),
     ),
     (
         "scenarios",
@@ -148,6 +166,21 @@ pub const EMBEDDED: &[(&str, &str, &str)] = &[
         "scenarios",
         "experiment_26s_high.toml",
         include_str!("../../../scenarios/experiment_26s_high.toml"),
+    ),
+    (
+        "scenarios",
+        "pelican_identification.toml",
+        include_str!("../../../scenarios/pelican_identification.toml"),
+    ),
+    (
+        "scenarios",
+        "pelican_identification_drift.toml",
+        include_str!("../../../scenarios/pelican_identification_drift.toml"),
+    ),
+    (
+        "scenarios",
+        "pelican_validation.toml",
+        include_str!("../../../scenarios/pelican_validation.toml"),
     ),
 ];
 
@@ -278,6 +311,8 @@ struct ActuatorFile {
 #[serde(deny_unknown_fields)]
 struct LogFile {
     every: Option<usize>,
+    #[serde(default)]
+    sensors: bool,
 }
 
 /// Assembly mode of a two-drone robot.
@@ -334,6 +369,9 @@ pub struct Scenario {
     pub actuators: ActuatorOptions,
     /// Log every this many ticks.
     pub log_every: usize,
+    /// Also log the experiment's sensors (IMU, motion capture) and the rotor commands at
+    /// every tick (`[log] sensors = true`, for identification).
+    pub log_sensors: bool,
     /// Floor with contact (`None`: the robot flies in empty space).
     pub floor: Option<Floor>,
     /// Keys that replace those of the robot file's `[controller]` table (e.g.
@@ -643,6 +681,7 @@ impl Scenario {
                 drag,
             },
             log_every,
+            log_sensors: f.log.sensors,
             floor,
             controller: f.controller.unwrap_or_default(),
         })
@@ -657,6 +696,7 @@ impl Scenario {
             // (whose 0.45 m stands it does not fit).
             "two_drones_sim" | "two_drones_nopivot" => Some("two_drones_thesis"),
             "two_drones_prototype" => Some("experiment_54s_low"),
+            "pelican_single" => Some("pelican_identification"),
             _ => None,
         }
     }

@@ -285,6 +285,10 @@ pub const LAWS: &[Law] = &[
         name: "crossing",
         build: super::crossing::build_crossing,
     },
+    Law {
+        name: "single_drone",
+        build: super::single_drone::build_single_drone,
+    },
 ];
 
 /// The law that flies `model`: the one named by the file's `[controller] kind`, or
