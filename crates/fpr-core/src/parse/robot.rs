@@ -70,8 +70,9 @@ fn check_mass_matrix(model: &Model) -> Result<(), crate::error::ModelError> {
     }
     let scale = m.iter().fold(0.0f64, |a, x| a.max(x.abs()));
     match m.clone().cholesky() {
-        // A pivot 1e-12 below the largest entry is rank loss in floating point.
-        Some(c) if c.l().diagonal().iter().all(|p| p * p > 1e-12 * scale) => Ok(()),
+        // A squared pivot 1e-14 below the largest entry is rank loss in floating point
+        // (a light marker on a free joint, 1e-12 kg·m² beside a 1.7 kg drone, is 6e-13).
+        Some(c) if c.l().diagonal().iter().all(|p| p * p > 1e-14 * scale) => Ok(()),
         _ => Err(bad(format!("M(q = 0) (largest entry {scale:.3e})"))),
     }
 }
