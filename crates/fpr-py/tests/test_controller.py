@@ -298,5 +298,5 @@ def test_two_drone_without_pivot():
     assert omega.shape == (2, 4) and st["qa_desired"].shape == (3,) and st["handover"] == 0.0
     with pytest.raises(fpr.ParameterError, match="3 entries"):
         fpr.Controller(robot, inner={"ks": [1.0, 2.0, 3.0, 4.0]})
-    run = fpr.simulate(robot, "experiment_54s_low", duration=1.0)
+    run = fpr.simulate(robot, "two_drones_thesis", duration=1.0)
     assert run.healthy and run.error_names[6:] == ["theta", "phi1", "phi2"]
