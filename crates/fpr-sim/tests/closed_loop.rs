@@ -1,28 +1,30 @@
 //! Closed-loop flights of the shipped scenarios (plant + sensing + controller +
 //! actuators at 1 kHz), determinism, logging neutrality and the MCAP content.
 //!
-//! Error bounds (mean and max |error| over the flight, T4.6 format):
-//! * two-drone robots: the joint positions `q_x` no worse than the thesis's experiment
-//!   (T4.6: means 0.8–1.7 cm, maxima 3.3–5.8 cm) → mean < 1.7 cm, max < 6 cm; the lateral
-//!   `x_G` no worse than the experiment's 4–5 cm mean, 13–16 cm max → mean < 5 cm, max <
-//!   16 cm; `ψ` and the drone angles mean < 0.012 rad (the experiment's upper φ mean).
-//!   These bounds hold with the thesis's sensing noise (±1 cm, ±0.01 rad) and the
-//!   experiment's actuator lag, which is why the thesis bounds are the right scale.
-//!   The experiment replicas fly on the experiment's sensing (IMU + motion capture +
-//!   EKF), the two-drone thesis scenario on the thesis's.
-//! * estimation (experiment sensing), `q̂ − q` against the plant's truth: the fused
-//!   estimate must beat a raw motion-capture sample — position coordinates mean below
-//!   0.8 mm (the mean |n| of the 1 mm-σ mocap noise, σ√(2/π)), angles mean below 4 mrad
-//!   (same for 5 mrad), maxima below 5 mm and 0.03 rad; rates mean below 0.05 m/s and
-//!   0.2 rad/s (differencing two 250 Hz poses would give σ ≈ √2·1 mm/4 ms = 0.35 m/s);
-//!   fewer than 0.5 % of the poses refused (the 99.9 % χ² gate refuses 0.1 % of good
-//!   poses), no geometric failure.
-//! * three drones (§3.1.3, no experiment): after the 5 s stabilisation phase, platform
-//!   position mean < 1 cm and max < 5 cm, angles mean < 0.02 rad and max < 0.1 rad, on
-//!   the scale of the ±1e-2 measurement noise the controller sees; over the whole run
-//!   every error stays below the initial perturbation's scale (0.25 rad, 10 cm).
+//! # Error bounds: regression bounds, 1.5× what the flights do today
+//! Each flight is deterministic (its seed), so the bounds are set at about 1.5× the worst
+//! value measured over the scenarios of a class, and a regression of a third or more
+//! fails. Measured on 2026-12-17 at main `de003e1` with
+//! `cargo test -p fpr-sim --test closed_loop -- --nocapture` (the tables it prints);
+//! the worst value of each group is in the comment beside its bound. When a change
+//! legitimately moves a flight (a new disturbance, issue 14's `realistic` replica),
+//! re-measure and restate the figures here.
 //!
-//! Every scenario is flown whole (437 s of flight in all, about 10 s of test time on
+//! They imply the physical scales the tests used to check, which stay true:
+//! * two-drone robots no worse than the thesis's experiment (T4.6: `q_x` means
+//!   0.8–1.7 cm, maxima 3.3–5.8 cm; `x_G` 4–5 cm mean, 13–16 cm max; angles 0.012 rad
+//!   mean), with the thesis's sensing noise (±1 cm, ±0.01 rad) or the experiment's
+//!   (IMU + motion capture + EKF) and its actuator lag;
+//! * estimation (experiment sensing), `q̂ − q` against the plant's truth: the fused
+//!   estimate beats a raw motion-capture sample (0.8 mm, the mean |n| of the 1 mm-σ
+//!   mocap noise, σ√(2/π); 4 mrad for 5 mrad) and the velocity estimate beats differencing
+//!   two 250 Hz poses (σ ≈ √2·1 mm/4 ms = 0.35 m/s); fewer than 0.5 % of the poses
+//!   refused (the 99.9 % χ² gate refuses 0.1 % of good poses), no geometric failure;
+//! * three drones (§3.1.3, no experiment): after the 5 s stabilisation phase, errors on
+//!   the scale of the ±1e-2 measurement noise; over the whole run every error below the
+//!   initial perturbation's scale (0.25 rad, 10 cm).
+//!
+//! Every scenario is flown whole (437 s of flight in all, about 150 s of test time on
 //! two cores: the dependencies are optimised in test builds).
 
 use fpr_sim::log::{ESTIMATOR_TOPIC, JSON_TOPICS, Logger, SCENE_TOPIC};
@@ -54,13 +56,47 @@ fn check(sim: &Simulation, name: &str, mean_max: f64, max_max: f64) {
     );
 }
 
+/// Regression bounds of a two-drone flight, `(mean, max)` of |error|.
+struct TwoDroneBounds {
+    /// y1, z1, y2, z2, m.
+    q_x: (f64, f64),
+    /// x_G, m.
+    x_g: (f64, f64),
+    /// ψ, rad.
+    psi: (f64, f64),
+    /// The drone angles θ1, φ1, φ2, θ2, rad.
+    angles: (f64, f64),
+}
+
+/// The six experiment replicas (experiment sensing, floor, 26/34/54 s, both modes);
+/// worst of the six today in the comments.
+const REPLICA: TwoDroneBounds = TwoDroneBounds {
+    q_x: (0.0075, 0.038),    // 5.03 mm (26 s low z1), 25.6 mm (54 s high z2)
+    x_g: (0.011, 0.033),     // 7.20 mm, 22.0 mm (26 s high)
+    psi: (0.0034, 0.015),    // 2.25 mrad (54 s high), 9.93 mrad (34 s low)
+    angles: (0.0062, 0.049), // 4.15 mrad (34 s high φ2), 32.4 mrad (26 s low φ1)
+};
+
+/// two_drones_thesis (§3.2.7 sensing: ±1e-2 on q, q̇); its values today in the comments.
+const THESIS_TWO: TwoDroneBounds = TwoDroneBounds {
+    q_x: (0.0014, 0.0155),    // 0.92 mm (y2), 10.3 mm (y1)
+    x_g: (0.0016, 0.0056),    // 1.09 mm, 3.73 mm
+    psi: (0.00044, 0.0017),   // 0.29 mrad, 1.16 mrad
+    angles: (0.00087, 0.052), // 0.58 mrad (φ2), 34.5 mrad (φ2)
+};
+
 fn check_two_drone(name: &str) -> Simulation {
+    let b = if name.starts_with("experiment") {
+        &REPLICA
+    } else {
+        &THESIS_TWO
+    };
     let start = Simulation::new(Scenario::load(name).unwrap()).unwrap();
     let sim = fly(name, 0.0);
     if let Some(c0) = start.plant.floor_clearance() {
         // Take-off from the floor and landing back on it: the first and last waypoints
-        // put the gear on the floor; the robot starts on it (±3 mm) and ends within the
-        // tracking error of it (−3 mm … +6 mm).
+        // put the gear on the floor; the robot starts on it (today −0.00 mm: ±1 mm) and
+        // ends on it or just above (today 0 … 3.3 mm: −1 mm … +5 mm).
         let c1 = sim.plant.floor_clearance().unwrap();
         eprintln!(
             "{name}: floor clearance at start {:.2} mm, at the end {:.2} mm",
@@ -68,27 +104,30 @@ fn check_two_drone(name: &str) -> Simulation {
             c1 * 1e3
         );
         assert!(
-            c0.abs() < 3e-3 && c1 > -3e-3 && c1 < 6e-3,
+            c0.abs() < 1e-3 && c1 > -1e-3 && c1 < 5e-3,
             "{name}: clearance {c0} at start, {c1} at the end"
         );
     }
     for c in ["y1", "z1", "y2", "z2"] {
-        check(&sim, c, 0.017, 0.06);
+        check(&sim, c, b.q_x.0, b.q_x.1);
     }
-    check(&sim, "x_G", 0.05, 0.16);
-    for c in ["psi", "theta1", "phi1", "phi2", "theta2"] {
-        check(&sim, c, 0.012, 0.1);
+    check(&sim, "x_G", b.x_g.0, b.x_g.1);
+    check(&sim, "psi", b.psi.0, b.psi.1);
+    for c in ["theta1", "phi1", "phi2", "theta2"] {
+        check(&sim, c, b.angles.0, b.angles.1);
     }
     if let Some(em) = &sim.estimation_metrics {
         let p = sim.sensor.experiment.as_ref().unwrap();
         eprintln!("estimation errors:\n{}", em.table());
         let mean = em.mean();
         for (k, n) in em.names.iter().enumerate() {
+            // Worst of the six replicas today: 0.41 mm / 2.13 mm, 1.50 / 9.76 mrad,
+            // 21.8 / 126 mm/s, 0.108 / 0.626 rad/s.
             let (mb, xb) = match em.units[k] {
-                "m" => (8e-4, 5e-3),
-                "rad" => (4e-3, 0.03),
-                "m/s" => (0.05, f64::INFINITY),
-                _ => (0.2, f64::INFINITY),
+                "m" => (6.2e-4, 3.2e-3),
+                "rad" => (2.3e-3, 0.015),
+                "m/s" => (0.033, 0.19),
+                _ => (0.16, 0.94),
             };
             assert!(
                 mean[k] < mb && em.max[k] < xb,
@@ -120,16 +159,25 @@ fn check_two_drone(name: &str) -> Simulation {
 
 #[test]
 fn three_drones_thesis_converges_and_tracks() {
+    // After 5 s, today: positions 7.67 mm mean (x), 18.9 mm max (z); platform and leg
+    // angles 13.2 mrad mean (θ), 41.7 mrad max (q2); drone angles 0.32 / 1.45 mrad.
     let sim = fly("three_drones_thesis", 5.0);
     for c in ["x", "y", "z"] {
-        check(&sim, c, 0.01, 0.05);
+        check(&sim, c, 0.0115, 0.028);
     }
     for c in ["phi", "theta", "psi", "q1", "q2", "q3"] {
-        check(&sim, c, 0.02, 0.1);
+        check(&sim, c, 0.02, 0.063);
     }
+    for d in 1..=3 {
+        for a in ["phi", "theta", "psi"] {
+            check(&sim, &format!("{a}_D{d}"), 5e-4, 2.2e-3);
+        }
+    }
+    // Whole run, today: 37.3 mm (x) and 0.228 rad (θ_D1; ψ_Di start at the 0.2 rad
+    // perturbation): 1.5× for positions; the angles keep the perturbation's scale.
     let all = fly("three_drones_thesis", 0.0);
     for (k, n) in all.metrics.names.iter().enumerate() {
-        let bound = if all.metrics.units[k] == "m" { 0.1 } else { 0.25 };
+        let bound = if all.metrics.units[k] == "m" { 0.056 } else { 0.25 };
         assert!(
             all.metrics.max[k] < bound,
             "{n}: max {} over the whole run",

@@ -96,7 +96,8 @@ fn robots_hover_above_land_on_and_take_off_from_the_floor() {
             "{name}: fell {drop:.3} m onto the floor, deepest penetration {:.1} mm",
             -deepest * 1e3
         );
-        assert!(deepest > -5e-3, "{name}: {:.1} mm through the floor", -deepest * 1e3);
+        // Today 0.3–0.9 mm deep (three_drones the deepest): bound 1.5 mm.
+        assert!(deepest > -1.5e-3, "{name}: {:.1} mm through the floor", -deepest * 1e3);
         assert!(drop > 0.0, "{name}: did not fall");
         let vmax = p.state().qd.iter().fold(0.0f64, |a, v| a.max(v.abs()));
         assert!(vmax < 0.5, "{name}: still moving fast on the floor ({vmax})");
@@ -110,8 +111,14 @@ fn robots_hover_above_land_on_and_take_off_from_the_floor() {
             p.step(1e-3);
         }
         let rise = p.center_of_mass().z - c0;
-        // a = (1.05² − 1) g = 1.006 m/s² upwards with the attitude held: ½ a t² = 0.126 m.
-        assert!((rise - 0.126).abs() < 0.03, "{name}: rose {rise:.3} m in 0.5 s");
+        eprintln!("{name}: rose {rise:.4} m in 0.5 s from the floor (closed form 0.1257 m)");
+        // a = (1.05² − 1) g = 1.006 m/s² upwards with the attitude held: ½ a t² = 0.1257 m.
+        // Today every robot rises 0.1259 m (+0.2 mm, the gear leaving the contact): ±0.5 mm.
+        let want = 0.5 * (1.05f64.powi(2) - 1.0) * 9.81 * 0.25;
+        assert!(
+            (rise - want).abs() < 5e-4,
+            "{name}: rose {rise:.4} m in 0.5 s, closed form {want:.4} m"
+        );
         assert!(lowest(&p, &f) - f.height > 0.05, "{name}: did not leave the floor");
     }
 }
