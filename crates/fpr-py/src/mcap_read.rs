@@ -43,20 +43,51 @@ struct Topic {
 struct Log {
     topics: Vec<Topic>,
     metadata: Vec<(String, BTreeMap<String, String>)>,
+    damage: Option<String>,
 }
 
-fn read(path: &PathBuf) -> Result<Log> {
+/// Reads `path`. A damaged file (truncated, corrupted, concatenated: located by
+/// [`fpr_sim::log_scan::first_damage`] before any length in it is trusted) is an error
+/// naming the byte offset, or with `partial`, its readable prefix: the records before
+/// the damage, and the damage in [`Log::damage`].
+fn read(path: &PathBuf, partial: bool) -> Result<Log> {
     let file = path.display().to_string();
     let err = |m: String| Error::Log {
         message: format!("{file}: {m}"),
         file: file.clone(),
     };
-    let bytes = std::fs::read(path).map_err(|e| err(format!("cannot read: {e}")))?;
+    let all = std::fs::read(path).map_err(|e| err(format!("cannot read: {e}")))?;
+    let damage = fpr_sim::log_scan::first_damage(&all);
+    let bytes = match &damage {
+        None => &all[..],
+        Some(d) if partial && d.offset >= mcap::MAGIC.len() => &all[..d.offset],
+        Some(d) => {
+            return Err(err(format!(
+                "damaged MCAP file at {d}{}",
+                if partial {
+                    ""
+                } else {
+                    " (read_mcap(..., partial=True) reads the records before it)"
+                }
+            )));
+        }
+    };
+    let options = if damage.is_some() {
+        mcap::read::Options::IgnoreEndMagic.into()
+    } else {
+        Default::default()
+    };
     let mut topics: Vec<Topic> = Vec::new();
     let mut by_id: BTreeMap<u16, usize> = BTreeMap::new();
-    let stream = mcap::MessageStream::new(&bytes).map_err(|e| err(format!("not an MCAP file: {e}")))?;
+    let stream =
+        mcap::MessageStream::new_with_options(bytes, options).map_err(|e| err(format!("not an MCAP file: {e}")))?;
     for m in stream {
-        let m = m.map_err(|e| err(format!("corrupt MCAP file: {e}")))?;
+        let m = match m {
+            Ok(m) => m,
+            // The prefix ends without a footer: the stream's error at its end is expected.
+            Err(_) if damage.is_some() => break,
+            Err(e) => return Err(err(format!("corrupt MCAP file: {e}"))),
+        };
         let k = *by_id.entry(m.channel.id).or_insert_with(|| {
             let schema = m.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default();
             let data = if m.channel.message_encoding == "json" {
@@ -147,13 +178,19 @@ fn read(path: &PathBuf) -> Result<Log> {
         }
     }
     let mut metadata = Vec::new();
-    if let Ok(Some(summary)) = mcap::Summary::read(&bytes) {
+    if damage.is_none()
+        && let Ok(Some(summary)) = mcap::Summary::read(bytes)
+    {
         for idx in &summary.metadata_indexes {
-            let md = mcap::read::metadata(&bytes, idx).map_err(|e| err(format!("corrupt metadata record: {e}")))?;
+            let md = mcap::read::metadata(bytes, idx).map_err(|e| err(format!("corrupt metadata record: {e}")))?;
             metadata.push((md.name, md.metadata));
         }
     }
-    Ok(Log { topics, metadata })
+    Ok(Log {
+        topics,
+        metadata,
+        damage: damage.map(|d| d.to_string()),
+    })
 }
 
 fn v_iter(m: &FrameTransforms) -> impl Iterator<Item = &foxglove::messages::FrameTransform> {
@@ -189,6 +226,11 @@ pub struct McapLog {
     /// ``{topic: {field: array}}``.
     #[pyo3(get)]
     channels: Py<PyDict>,
+    /// ``None`` for an intact file; with ``read_mcap(..., partial=True)`` on a damaged
+    /// one, where and what the damage is (``"byte N: …"``): the arrays hold the records
+    /// before it (no metadata: it is in the lost summary).
+    #[pyo3(get)]
+    damage: Option<String>,
 }
 
 #[pymethods]
@@ -224,11 +266,15 @@ impl McapLog {
 
 /// Reads an MCAP log (e.g. written by :func:`simulate` with ``out=``) into an
 /// :class:`McapLog` of numpy arrays. The file is decoded with the GIL released.
-/// Raises :class:`fpr.LogError` (unreadable, not MCAP, corrupt, undecodable message).
+/// Raises :class:`fpr.LogError` (unreadable, not MCAP, undecodable message, or a
+/// damaged file: truncated, corrupted or two logs concatenated, named by its byte
+/// offset). With ``partial=True`` a damaged file gives its readable prefix instead, the
+/// damage in :attr:`McapLog.damage`.
 #[pyfunction]
-pub(crate) fn read_mcap(py: Python<'_>, path: PathBuf) -> PyResult<McapLog> {
+#[pyo3(signature = (path, partial = false))]
+pub(crate) fn read_mcap(py: Python<'_>, path: PathBuf, partial: bool) -> PyResult<McapLog> {
     let p = path.clone();
-    let log = py.detach(move || read(&p))?;
+    let log = py.detach(move || read(&p, partial))?;
     let channels = PyDict::new(py);
     let encodings = PyDict::new(py);
     let schemas = PyDict::new(py);
@@ -292,5 +338,6 @@ pub(crate) fn read_mcap(py: Python<'_>, path: PathBuf) -> PyResult<McapLog> {
         schemas: schemas.unbind(),
         metadata: metadata.unbind(),
         channels: channels.unbind(),
+        damage: log.damage,
     })
 }

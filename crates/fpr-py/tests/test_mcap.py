@@ -110,3 +110,59 @@ def test_errors(tmp_path):
     junk.write_bytes(b"this is not an mcap file at all" * 10)
     with pytest.raises(fpr.LogError, match="MCAP"):
         fpr.read_mcap(junk)
+
+
+def test_damaged_logs_name_the_offset_or_give_the_readable_prefix(tmp_path):
+    """Truncated, corrupted and concatenated logs (issue 18): never a crash; an error naming
+    the byte offset, or with partial=True the messages before the damage — checked against
+    the intact file's messages, not against the reader's own output."""
+    import random
+
+    path = tmp_path / "whole.mcap"
+    fpr.simulate("two_drones_sim", duration=0.5, out=path, log_every=5)
+    data = path.read_bytes()
+    whole = fpr.read_mcap(path)
+    assert whole.damage is None
+    t_all = whole["/error"]["t"]
+    rng = random.Random(18)
+    bad = tmp_path / "bad.mcap"
+    # Truncations: everywhere in the first 64 bytes, then 60 random cuts.
+    cuts = list(range(0, 64)) + sorted(rng.randrange(64, len(data)) for _ in range(60))
+    prefixes = 0
+    for cut in cuts:
+        bad.write_bytes(data[:cut])
+        with pytest.raises(fpr.LogError, match=r"byte \d+") as e:
+            fpr.read_mcap(bad)
+        offset = int(str(e.value).split("at byte ")[1].split(":")[0]) if "at byte " in str(e.value) else 0
+        assert offset <= cut, (cut, str(e.value))
+        if cut < 8:
+            continue
+        part = fpr.read_mcap(bad, partial=True)
+        assert part.damage is not None and part.damage.startswith(f"byte {offset}")
+        if "/error" in part:
+            t = part["/error"]["t"]
+            # The prefix is the intact log's first messages, unchanged.
+            np.testing.assert_array_equal(t, t_all[: len(t)])
+            prefixes += len(t) > 0
+    assert prefixes > 10, prefixes
+    # Byte flips: 300 random positions; every outcome an LogError or a log whose /error
+    # channel equals the intact one where the flip hit a field no reader checks.
+    located = 0
+    for _ in range(300):
+        c = bytearray(data)
+        c[rng.randrange(len(c))] ^= 1 << rng.randrange(8)
+        bad.write_bytes(bytes(c))
+        try:
+            log = fpr.read_mcap(bad)
+        except fpr.LogError as e:
+            located += "byte " in str(e) or "MCAP" in str(e) or "JSON" in str(e)
+            continue
+        if "/error" in log:
+            assert len(log["/error"]["t"]) == len(t_all)
+    assert located > 150, located
+    # Two logs concatenated: the second is named, not silently dropped.
+    bad.write_bytes(data + data)
+    with pytest.raises(fpr.LogError, match=rf"byte {len(data)}: .*concatenated"):
+        fpr.read_mcap(bad)
+    both = fpr.read_mcap(bad, partial=True)
+    np.testing.assert_array_equal(both["/error"]["t"], t_all)

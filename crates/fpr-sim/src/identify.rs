@@ -541,6 +541,11 @@ fn read_log(path: &Path) -> Result<LogData, IdentifyError> {
         message: m,
     };
     let bytes = std::fs::read(path).map_err(|e| err(format!("cannot read: {e}")))?;
+    // Truncated, corrupted or concatenated: named by its offset, before a reader trusts
+    // a length in it ([`crate::log_scan`]).
+    if let Some(d) = crate::log_scan::first_damage(&bytes) {
+        return Err(err(format!("damaged MCAP file at {d}")));
+    }
     let stream = mcap::MessageStream::new(&bytes).map_err(|e| err(format!("not an MCAP file: {e}")))?;
     let wanted = [IMU_TOPIC, MOCAP_TOPIC, COMMANDS_TOPIC, "/rotors"];
     let mut topics: BTreeMap<String, Vec<_>> = BTreeMap::new();

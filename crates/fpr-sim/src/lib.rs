@@ -25,6 +25,7 @@ pub mod cli;
 mod convert;
 pub mod identify;
 pub mod log;
+pub mod log_scan;
 pub mod plant;
 #[cfg(feature = "sitl")]
 pub mod rig;

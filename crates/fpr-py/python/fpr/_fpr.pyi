@@ -473,6 +473,7 @@ class McapLog:
     schemas: dict[str, str]
     metadata: dict[str, dict[str, str]]
     channels: dict[str, dict[str, Any]]
+    damage: str | None
     def keys(self) -> list[str]: ...
     def __getitem__(self, topic: str) -> dict[str, Any]: ...
     def __contains__(self, topic: str) -> bool: ...
@@ -497,8 +498,10 @@ def simulate(
 ) -> Run:
     """A closed-loop flight of the simulator (GIL released); see :class:`Run`."""
 
-def read_mcap(path: str | os.PathLike[str]) -> McapLog:
-    """An MCAP log back as numpy arrays (raises :class:`LogError`)."""
+def read_mcap(path: str | os.PathLike[str], partial: bool = False) -> McapLog:
+    """An MCAP log back as numpy arrays (raises :class:`LogError`, for a damaged file
+    naming the byte offset; ``partial=True``: the records before the damage, the damage in
+    :attr:`McapLog.damage`)."""
 
 
 _ModeLike = int | str
