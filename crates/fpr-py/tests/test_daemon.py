@@ -9,6 +9,7 @@ about 8x slower and may exceed the time limit on a loaded machine). Every test i
 end, the root is removed) and takes well under 60 s.
 """
 
+import json
 import math
 import os
 import re
@@ -122,10 +123,27 @@ class Processes:
                 "--lockstep",
                 "--duration",
                 "120",
+                "--truth",
+                str(tmp_path / "truth.jsonl"),
             ],
             stdout=subprocess.DEVNULL,
             stderr=self.sitl_err,
         )
+
+    def truth_at(self, t: float) -> np.ndarray:
+        """The plant's true q_x (m) at simulated time t, from fpr-sitl --truth (forward
+        kinematics of the plant's state every 10 ms): the judge of a flight, not the
+        daemon's own estimate. Waits up to 5 s for the driver to write that instant."""
+        end = time.monotonic() + 5.0
+        while True:
+            path = self.dir / "truth.jsonl"
+            rows = [json.loads(ln) for ln in path.read_text().splitlines() if ln.endswith("}")] if path.exists() else []
+            if rows and rows[-1]["t"] >= t:
+                best = min(rows, key=lambda r: abs(r["t"] - t))
+                assert abs(best["t"] - t) <= 0.006, (best["t"], t)
+                return np.array(best["q_x"], dtype=float)
+            assert time.monotonic() < end, f"no truth line at t = {t} s in {path}"
+            time.sleep(0.05)
 
     def logs(self) -> str:
         self.daemon_err.flush()
@@ -240,6 +258,9 @@ def test_flight_piloted_from_python(spawn):
         assert s["mode"] == Mode.TRACKING and s["failsafe"] == 0
         err = np.abs(s["q_x_m"] - s["reference_q_x_m"])
         assert np.all(err < 0.05), err
+        # Judged by the plant: its joint points are where the reference is.
+        truth = p.truth_at(float(s["sensor_time_s"]))
+        assert np.all(np.abs(truth - s["reference_q_x_m"]) < 0.05), truth - s["reference_q_x_m"]
         c.land()
         c.wait_for(Mode.LANDING, timeout=10)
         s = c.wait_for(Mode.DISARMED, timeout=dl.left())
@@ -309,6 +330,8 @@ def test_streamed_setpoint_is_followed_and_its_loss_holds(spawn):
         assert s["mode"] == Mode.TRACKING and s["failsafe"] == 0
         np.testing.assert_allclose(s["reference_q_x_m"], target, atol=1e-12)
         assert np.all(np.abs(s["q_x_m"] - target) < 0.05), s["q_x_m"] - target
+        truth = p.truth_at(float(s["sensor_time_s"]))
+        assert np.all(np.abs(truth - target) < 0.05), ("plant", truth - target)
         # A new setpoint 10 cm higher: followed.
         sent["q"] = target2 = target + [0.0, 0.1, 0.0, 0.1]
         t1 = float(s["time_s"])
@@ -316,6 +339,8 @@ def test_streamed_setpoint_is_followed_and_its_loss_holds(spawn):
         assert s["mode"] == Mode.TRACKING and s["failsafe"] == 0
         np.testing.assert_allclose(s["reference_q_x_m"], target2, atol=1e-12)
         assert np.all(np.abs(s["q_x_m"] - target2) < 0.05), s["q_x_m"] - target2
+        truth = p.truth_at(float(s["sensor_time_s"]))
+        assert np.all(np.abs(truth - target2) < 0.05), ("plant", truth - target2)
         # The daemon flies: motor commands flow, in the tracking mode.
         cmds = c.receive_all("fpr/motor_command")
         assert cmds.dtype == fm.MotorCommand and len(cmds) > 0
@@ -332,6 +357,8 @@ def test_streamed_setpoint_is_followed_and_its_loss_holds(spawn):
         s = until(c, lambda s: s["time_s"] > t2 + 1.5, "1.5 s of hold", dl)
         assert s["mode"] == Mode.HOLD and s["failsafe"] == Failsafe.SETPOINT_LOST
         assert np.all(np.abs(s["q_x_m"] - target2) < 0.05)
+        truth = p.truth_at(float(s["sensor_time_s"]))
+        assert np.all(np.abs(truth - target2) < 0.05), ("plant, holding", truth - target2)
         # The stream resumes: back to tracking, the loss is not latched.
         s = stream(lambda s: s["mode"] == Mode.TRACKING, "tracking again", 10)
         assert s["failsafe"] == 0

@@ -86,6 +86,14 @@ pub struct SitlOptions {
     /// this kind of virtual machine, see the latency example]
     #[arg(long, value_name = "US")]
     pub spin_us: Option<u64>,
+    /// Write the plant's truth to FILE as JSON lines, every 10 ms: `t` (simulated time, s,
+    /// since the driver's first sample: in lock-step, the daemon's `sensor_time_s`), the
+    /// daemon's `mode`, `q_x`
+    /// (the drones' joint points y1, z1, y2, z2, m, world frame: forward kinematics of the
+    /// plant's state) and `clearance` (m, floor, or null). For tests that judge a flight
+    /// by the plant rather than by the daemon's estimate. [default: none]
+    #[arg(long, value_name = "FILE")]
+    pub truth: Option<std::path::PathBuf>,
 }
 
 impl Default for SitlOptions {
@@ -103,6 +111,7 @@ impl Default for SitlOptions {
             hold_plant: false,
             realtime: RealtimeOptions::default(),
             spin_us: None,
+            truth: None,
         }
     }
 }
@@ -304,6 +313,12 @@ pub fn run(o: &SitlOptions) -> Result<SitlReport, Box<dyn std::error::Error>> {
     let spin = o.spin_us.unwrap_or(100).min(period_ns / 1000) * 1000;
     let mut late_run = 0u64;
     let mut clearance: Option<f64> = None;
+    let mut truth = match &o.truth {
+        Some(p) => Some(std::io::BufWriter::new(
+            std::fs::File::create(p).map_err(|e| format!("--truth {}: {e}", p.display()))?,
+        )),
+        None => None,
+    };
     let wall0 = Instant::now();
     for k in 0..ticks {
         let t = k as f64 * dt;
@@ -431,6 +446,29 @@ pub fn run(o: &SitlOptions) -> Result<SitlReport, Box<dyn std::error::Error>> {
                 rep.tracking_ticks += 1;
             }
         }
+        if let Some(w) = truth.as_mut()
+            && k % 10 == 0
+            && kinematics::forward_kinematics(&model, &mut data, &plant.state().q).is_ok()
+        {
+            use std::io::Write as _;
+            let mut q_x = [f64::NAN; 4];
+            for i in 0..2.min(n) {
+                let d = &model.drones[i];
+                let p = kinematics::body_point(&data, d.joint_body, &d.joint_point);
+                q_x[2 * i] = p[1];
+                q_x[2 * i + 1] = p[2];
+            }
+            let line = serde_json::json!({
+                "t": t,
+                "mode": mode.name(),
+                "q_x": q_x,
+                "clearance": plant.floor_clearance(),
+            });
+            // Flushed per line (100 Hz): a test reads it during the flight.
+            writeln!(w, "{line}")
+                .and_then(|()| w.flush())
+                .map_err(|e| format!("--truth: {e}"))?;
+        }
         actuators.apply(&mut plant, t, &commands);
         plant.step(dt);
         if let Some(p) = &pin {
@@ -474,6 +512,10 @@ pub fn run(o: &SitlOptions) -> Result<SitlReport, Box<dyn std::error::Error>> {
     rep.simulated = rep.ticks as f64 * dt;
     rep.wall = wall0.elapsed().as_secs_f64();
     rep.final_clearance = clearance.unwrap_or(f64::NAN);
+    if let Some(mut w) = truth {
+        use std::io::Write as _;
+        w.flush().map_err(|e| format!("--truth: {e}"))?;
+    }
     Ok(rep)
 }
 
