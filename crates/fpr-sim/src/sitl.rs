@@ -61,6 +61,10 @@ pub struct SitlOptions {
     /// the stale-motion-capture failsafe). [default: never]
     #[arg(long, value_name = "START:LENGTH", value_parser = parse_window)]
     pub freeze_mocap: Option<(f64, f64)>,
+    /// Withhold the IMU over [START, START + LENGTH), s of simulated time (to try the
+    /// driver-lost failsafe: `failsafe.driver_timeout` without an IMU sample). [default: never]
+    #[arg(long, value_name = "START:LENGTH", value_parser = parse_window)]
+    pub freeze_imu: Option<(f64, f64)>,
     /// Noise seed. [default: the scenario's]
     #[arg(long, value_name = "N")]
     pub seed: Option<u64>,
@@ -104,6 +108,7 @@ impl Default for SitlOptions {
             lockstep: false,
             duration: None,
             freeze_mocap: None,
+            freeze_imu: None,
             seed: None,
             exit_on_landed: false,
             quiet: false,
@@ -337,7 +342,8 @@ pub fn run(o: &SitlOptions) -> Result<SitlReport, Box<dyn std::error::Error>> {
         late_run = if late { late_run + 1 } else { 0 };
         rep.late_max = rep.late_max.max(late_run as f64 * dt);
         rep.late += u64::from(late);
-        for (i, s) in sensors.imu().iter().enumerate() {
+        let imu_frozen = o.freeze_imu.is_some_and(|(a, l)| t >= a && t < a + l);
+        for (i, s) in sensors.imu().iter().enumerate().filter(|_| !imu_frozen) {
             send(
                 &imu_pub,
                 ImuSample {

@@ -382,6 +382,96 @@ fn killed_driver_engages_the_failsafe_and_a_restarted_driver_is_reattached() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
+/// One real-time flight with the IMU withheld over [7 s, 7 s + `length`) of simulated
+/// time: the first status with DRIVER_LOST (if any), the driver's report, and whether
+/// the machine stalled the driver (a gap above 20 ms besides the freeze).
+fn imu_freeze(length: f64) -> (Option<DaemonStatus>, serde_json::Value) {
+    let root = Root::new(&format!("imu{}", (length * 1000.0) as u32));
+    let dir = tmpdir(&format!("imu{length}"));
+    let mut daemon = spawn_daemon_clocked(&root, &short_trajectory(&dir), false, &["--auto", "--exit-when-landed"]);
+    let mut pilot = Pilot::new(&root);
+    let mut sitl = spawn_sitl_clocked(
+        &root,
+        false,
+        &[
+            "--freeze-imu",
+            &format!("7:{length}"),
+            "--exit-on-landed",
+            "--duration",
+            "40",
+        ],
+    );
+    let t0 = Instant::now();
+    let mut first = None;
+    loop {
+        pilot.poll();
+        if first.is_none() && pilot.last.failsafe & failsafe::DRIVER_LOST != 0 {
+            first = Some(pilot.last);
+        }
+        if pilot.saw(Mode::TakeOff).is_some() && mode(&pilot.last) == Mode::Disarmed {
+            break;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "flight not over: {:?}",
+            pilot.modes
+        );
+        std::thread::sleep(Duration::from_micros(500));
+    }
+    let (ok, out) = sitl.wait(Duration::from_secs(60));
+    assert!(ok, "fpr-sitl: {out}");
+    assert!(daemon.wait(Duration::from_secs(30)).0);
+    let r = report(&out);
+    eprintln!(
+        "IMU withheld {:.0} ms: modes {:?}, report {r}",
+        length * 1e3,
+        pilot.modes
+    );
+    let _ = std::fs::remove_dir_all(dir);
+    (first, r)
+}
+
+/// The driver-lost failsafe in real time (README: "50 ms without IMU",
+/// `failsafe.driver_timeout`), bracketed: the driver withholds its IMU for 30 ms (below
+/// the timeout: the flight goes on) and for 0.5 s (above: the daemon latches
+/// DRIVER_LOST while the samples are still missing, holds, lands). Judged on the daemon's
+/// sensor clock and, for the landing, on the plant's truth (the driver's report). On
+/// this shared machine a stall of the driver itself (its report's `late_max` above
+/// 20 ms) can trip the failsafe in the 30 ms case: the test then says so loudly and
+/// does not judge that flight.
+#[test]
+fn imu_withheld_in_real_time_trips_the_driver_lost_failsafe_after_50_ms() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let (first, r) = imu_freeze(0.15);
+    let s = first.expect("a 0.15 s IMU gap trips the driver-lost failsafe");
+    eprintln!(
+        "0.15 s gap: DRIVER_LOST seen at sensor time {:.4} s (the last sample before the gap: 6.999 s)",
+        s.sensor_time_s
+    );
+    assert!(
+        s.sensor_time_s > 7.0 - 0.01 && s.sensor_time_s < 7.0,
+        "tripped while the samples were missing (sensor clock stopped before 7 s), not before the gap: {s:?}"
+    );
+    assert!(matches!(mode(&s), Mode::Hold | Mode::Landing), "{s:?}");
+    let c = r["final_clearance"].as_f64().unwrap();
+    assert!(
+        c.abs() < 0.01 && r["max_tilt"].as_f64().unwrap() < 0.5,
+        "landed on the floor, upright: {r}"
+    );
+    let (first, r) = imu_freeze(0.03);
+    let stalled = r["late_max"].as_f64().unwrap() > 0.02;
+    match (first, stalled) {
+        (None, _) => eprintln!("PATH NOMINAL: a 30 ms gap did not trip the 50 ms timeout"),
+        (Some(s), true) => eprintln!(
+            "!!!!!!!! PATH: DEGRADED — the driver stalled {:.0} ms: the failsafe {:#x} at sensor time {:.3} s is the machine's; the 30 ms case is not judged !!!!!!!!",
+            r["late_max"].as_f64().unwrap() * 1e3,
+            s.failsafe,
+            s.sensor_time_s
+        ),
+        (Some(s), false) => panic!("a 30 ms IMU gap tripped the 50 ms driver timeout: {s:?}, report {r}"),
+    }
+}
+
 fn freeze(length: f64) {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let root = Root::new(&format!("freeze{}", (length * 10.0) as u32));
