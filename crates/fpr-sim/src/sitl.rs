@@ -94,7 +94,8 @@ pub struct SitlOptions {
     /// since the driver's first sample: in lock-step, the daemon's `sensor_time_s`), the
     /// daemon's `mode`, `q_x`
     /// (the drones' joint points y1, z1, y2, z2, m, world frame: forward kinematics of the
-    /// plant's state) and `clearance` (m, floor, or null). For tests that judge a flight
+    /// plant's state), `q2` (rad, the two-drone robots' joint angle whose sign is the
+    /// assembly mode, §3.2.7; null for other robots) and `clearance` (m, floor, or null). For tests that judge a flight
     /// by the plant rather than by the daemon's estimate. [default: none]
     #[arg(long, value_name = "FILE")]
     pub truth: Option<std::path::PathBuf>,
@@ -318,6 +319,7 @@ pub fn run(o: &SitlOptions) -> Result<SitlReport, Box<dyn std::error::Error>> {
     let spin = o.spin_us.unwrap_or(100).min(period_ns / 1000) * 1000;
     let mut late_run = 0u64;
     let mut clearance: Option<f64> = None;
+    let q2_index = model.coordinate_index("q2");
     let mut truth = match &o.truth {
         Some(p) => Some(std::io::BufWriter::new(
             std::fs::File::create(p).map_err(|e| format!("--truth {}: {e}", p.display()))?,
@@ -468,6 +470,7 @@ pub fn run(o: &SitlOptions) -> Result<SitlReport, Box<dyn std::error::Error>> {
                 "t": t,
                 "mode": mode.name(),
                 "q_x": q_x,
+                "q2": q2_index.map(|j| plant.state().q[j]),
                 "clearance": plant.floor_clearance(),
             });
             // Flushed per line (100 Hz): a test reads it during the flight.

@@ -382,6 +382,77 @@ fn killed_driver_engages_the_failsafe_and_a_restarted_driver_is_reattached() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
+/// The daemon flies the high assembly mode (README: `[flight] assembly = "high"`): the
+/// same short trajectory as the low-mode tests, the plant started in the high mode
+/// (`experiment_54s_high`). Judged by the plant's truth (`fpr-sitl --truth`): `q2 < 0`
+/// (the high mode, §3.2.7) at every instant of the flight — an estimator or a geometric
+/// model stuck in the low mode flips the robot or diverges — and the tracking errors of
+/// the plant no worse than T4.6's high-mode experiment (means 0.8–1.7 cm, maxima
+/// 3.3–5.8 cm: mean < 1.7 cm, max < 6 cm).
+#[test]
+fn daemon_flies_the_high_assembly_mode() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let root = Root::new("high");
+    let dir = tmpdir("high");
+    std::fs::write(dir.join("high.toml"), "[flight]\nassembly = \"high\"\n").unwrap();
+    let cfg = dir.join("high.toml");
+    let mut daemon = spawn_daemon(
+        &root,
+        &short_trajectory(&dir),
+        &["--auto", "--exit-when-landed", "--config", cfg.to_str().unwrap()],
+    );
+    let truth = dir.join("truth.jsonl");
+    let mut c = Command::new(env!("CARGO_BIN_EXE_fpr-sitl"));
+    c.args([
+        "--scenario",
+        "experiment_54s_high",
+        "--root",
+        &root.0,
+        "--quiet",
+        "--lockstep",
+    ])
+    .args(["--exit-on-landed", "--duration", "60", "--truth"])
+    .arg(&truth)
+    .stdout(Stdio::piped());
+    let mut sitl = Proc(Some(c.spawn().expect("spawn fpr-sitl")), "fpr-sitl");
+    let (ok, out) = sitl.wait(Duration::from_secs(240));
+    assert!(ok, "fpr-sitl: {out}");
+    assert!(daemon.wait(Duration::from_secs(30)).0);
+    let r = report(&out);
+    eprintln!("high mode: {r}");
+    assert_eq!(
+        modes(&r),
+        ["disarmed", "armed", "takeoff", "tracking", "landing", "disarmed"]
+    );
+    assert_eq!(r["last_failsafe"], 0);
+    let (mut lines, mut flying, mut q2_max) = (0, 0, f64::NEG_INFINITY);
+    for l in std::fs::read_to_string(&truth).unwrap().lines() {
+        let v: serde_json::Value = serde_json::from_str(l).unwrap();
+        lines += 1;
+        let q2 = v["q2"].as_f64().expect("q2 in the truth");
+        if !["disarmed", "armed"].contains(&v["mode"].as_str().unwrap()) {
+            flying += 1;
+            q2_max = q2_max.max(q2);
+        }
+        assert!(q2 < 0.0, "the plant left the high mode: {l}");
+    }
+    eprintln!("{lines} truth lines, {flying} in flight, largest q2 {q2_max:.3} rad");
+    assert!(flying > 1000, "{flying} instants in flight");
+    let (mean, max) = (array4(&r["mean"]), array4(&r["max"]));
+    for k in 0..4 {
+        assert!(
+            mean[k] < 0.017 && max[k] < 0.06,
+            "{}: mean {} max {}",
+            Q_X_NAMES[k],
+            mean[k],
+            max[k]
+        );
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+const Q_X_NAMES: [&str; 4] = ["y1", "z1", "y2", "z2"];
+
 /// One real-time flight with the IMU withheld over [7 s, 7 s + `length`) of simulated
 /// time: the first status with DRIVER_LOST (if any), the driver's report, and whether
 /// the machine stalled the driver (a gap above 20 ms besides the freeze).
