@@ -58,7 +58,23 @@ for c in "${block[@]}"; do
     *) echo "readme-commands: unexpected line in the install block: $c"; exit 1 ;;
     esac
 done
+# The README's identification block (the fenced sh block with `fpr identify`), flown
+# whole (identification needs the 60 s exciting flights: a 1 s one is refused as too
+# little excitation), in the scratch directory, with the installed fpr.
+mapfile -t ident < <(awk '/^```sh/ {b = 1; n = ""; next} b && /^```/ {if (n ~ /fpr identify /) {printf "%s", n; exit} b = 0; next} b {n = n $0 "\n"}' README.md |
+    sed 's/[[:space:]]*#.*$//' | grep -v '^$')
+[ "${#ident[@]}" -ge 3 ] || { echo "readme-commands: no identification block (fpr identify ...) in README.md"; exit 1; }
+for c in "${ident[@]}"; do
+    case "$c" in "fpr "*) ;; *) echo "readme-commands: unexpected line in the identification block: $c"; exit 1 ;; esac
+    out=$(sed -nE 's/.*(--out|-o) +([^ ]+).*/\2/p' <<<"$c")
+    extra=""
+    case "$c" in "fpr fly "*) extra="--quiet" ;; esac
+    echo "+ (cd $scratch) $c $extra"
+    # shellcheck disable=SC2086
+    (cd "$scratch" && PATH="$root/target/install/bin:$PATH" $c $extra | tail -n 4)
+    [ -z "$out" ] || [ -s "$scratch/$out" ] || { echo "readme-commands: \`$c\` wrote nothing ($out)"; exit 1; }
+done
 "$root/target/install/bin/fpr" scenarios >/dev/null
 "$root/target/install/bin/fpr-sitl" --help >/dev/null
 rm -rf "$scratch"
-echo "readme-commands: the README's main-job commands and the installed fpr work"
+echo "readme-commands: the README's main-job commands, the installed fpr and the identification block work"

@@ -9,6 +9,7 @@
 //! ├── ParameterError(…, ValueError)  a controller gain / option / input is invalid: .field .value
 //! ├── ScenarioError                  a scenario cannot be loaded or set up: .file
 //! ├── LogError                       an MCAP log cannot be read or written: .file
+//! ├── IdentificationError            identification refused its data: .file .kind
 //! └── DaemonError                    shared memory with fpr-daemon failed (iceoryx2, closed client)
 //!     └── DaemonTimeout(…, TimeoutError)  no status / awaited state within the timeout: .status
 //! ```
@@ -33,6 +34,7 @@ pub(crate) struct Exceptions {
     pub(crate) parameter: Py<PyType>,
     pub(crate) scenario: Py<PyType>,
     pub(crate) log: Py<PyType>,
+    pub(crate) identification: Py<PyType>,
     pub(crate) daemon: Py<PyType>,
     pub(crate) timeout: Py<PyType>,
 }
@@ -110,6 +112,17 @@ fn build(py: Python<'_>) -> PyResult<Exceptions> {
          record, undecodable message).\n\n\
          Attribute: ``file`` (str).",
     )?;
+    let identification = make_type(
+        py,
+        "IdentificationError",
+        std::slice::from_ref(&base),
+        "Identification (:func:`fpr.identify`) refused its input: the robot file, the drone,\n\
+         a log missing a channel identification needs, a bad row (NaN, out of order: named by\n\
+         topic, row and field), too little excitation (the condition number), a robot that\n\
+         does not match the log.\n\n\
+         Attributes: ``file`` (str or None: the log or robot concerned), ``kind`` (str: the\n\
+         error's name, e.g. ``\"MissingChannel\"``, ``\"TooLittleExcitation\"``).",
+    )?;
     let daemon = make_type(
         py,
         "DaemonError",
@@ -137,6 +150,7 @@ fn build(py: Python<'_>) -> PyResult<Exceptions> {
         parameter,
         scenario,
         log,
+        identification,
     })
 }
 
@@ -157,6 +171,7 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("ParameterError", e.parameter.clone_ref(py))?;
     m.add("ScenarioError", e.scenario.clone_ref(py))?;
     m.add("LogError", e.log.clone_ref(py))?;
+    m.add("IdentificationError", e.identification.clone_ref(py))?;
     m.add("DaemonError", e.daemon.clone_ref(py))?;
     m.add("DaemonTimeout", e.timeout.clone_ref(py))?;
     Ok(())
@@ -201,6 +216,12 @@ pub(crate) enum Error {
     Log { message: String, file: String },
     /// A shared-memory operation with the daemon failed.
     Daemon(String),
+    /// Identification refused its input (`kind`: the variant's name).
+    Identification {
+        message: String,
+        file: Option<String>,
+        kind: String,
+    },
 }
 
 pub(crate) type Result<T, E = Error> = std::result::Result<T, E>;
@@ -266,9 +287,10 @@ impl Error {
             Self::Load(e) => e.to_string(),
             Self::Model(m) | Self::Value(m) | Self::Daemon(m) => m.clone(),
             Self::Geometry { message, .. } => message.clone(),
-            Self::Parameter { message, .. } | Self::Scenario { message, .. } | Self::Log { message, .. } => {
-                message.clone()
-            }
+            Self::Parameter { message, .. }
+            | Self::Scenario { message, .. }
+            | Self::Log { message, .. }
+            | Self::Identification { message, .. } => message.clone(),
         }
     }
 
@@ -332,6 +354,13 @@ impl Error {
             Self::Log { file, .. } => {
                 let err = PyErr::from_type(exc.log.bind(py).clone(), msg);
                 err.value(py).setattr("file", file)?;
+                err
+            }
+            Self::Identification { file, kind, .. } => {
+                let err = PyErr::from_type(exc.identification.bind(py).clone(), msg);
+                let v = err.value(py);
+                v.setattr("file", file)?;
+                v.setattr("kind", kind)?;
                 err
             }
         };

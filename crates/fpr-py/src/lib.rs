@@ -27,6 +27,7 @@ pub mod convert;
 pub mod daemon;
 pub mod errors;
 pub mod eval;
+pub mod identify;
 pub mod mcap_read;
 pub mod messages;
 pub mod params;
@@ -51,6 +52,8 @@ fn _fpr(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<controller::Status>()?;
     m.add_class::<sim::Run>()?;
     m.add_class::<mcap_read::McapLog>()?;
+    m.add_class::<identify::Identification>()?;
+    m.add_function(wrap_pyfunction!(identify::identify, m)?)?;
     m.add_function(wrap_pyfunction!(sim::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(cli::cli, m)?)?;
     m.add_function(wrap_pyfunction!(mcap_read::read_mcap, m)?)?;

@@ -146,10 +146,13 @@ fn fly(sim: &mut Simulation, opt: &Options) -> Result<Recording> {
             r.status.begin();
             record_status(&mut r.status, &*sim.controller);
         }
-        if let (Some(l), Some((path, every))) = (logger.as_mut(), &opt.log)
-            && (sim.tick.is_multiple_of(*every as u64) || sim.done())
-        {
-            l.record(sim).map_err(|e| log_err(path, &e))?;
+        if let (Some(l), Some((path, every))) = (logger.as_mut(), &opt.log) {
+            // The identification channels at their own rates (`[log] sensors = true`; as
+            // `fpr fly` does, fpr_sim::run::fly), the rest every `every` ticks.
+            l.record_sensors(sim).map_err(|e| log_err(path, &e))?;
+            if sim.tick.is_multiple_of(*every as u64) || sim.done() {
+                l.record(sim).map_err(|e| log_err(path, &e))?;
+            }
         }
         if sim.tick.is_multiple_of(1000) {
             if !sim.healthy() {

@@ -42,6 +42,8 @@ from ._fpr import (
     FullModel,
     GeometricSolution,
     GeometryError,
+    Identification,
+    IdentificationError,
     Kinematics,
     LoadError,
     LogError,
@@ -54,6 +56,7 @@ from ._fpr import (
     Singularity,
     Status,
     __version__,
+    identify,
     read_mcap,
     simulate,
 )
@@ -72,6 +75,8 @@ __all__ = [
     "FullModel",
     "GeometricSolution",
     "GeometryError",
+    "Identification",
+    "IdentificationError",
     "Kinematics",
     "LoadError",
     "LogError",
@@ -84,6 +89,7 @@ __all__ = [
     "Singularity",
     "Status",
     "__version__",
+    "identify",
     "read_mcap",
     "simulate",
 ]

@@ -28,6 +28,8 @@ __all__ = [
     "FullModel",
     "GeometricSolution",
     "GeometryError",
+    "Identification",
+    "IdentificationError",
     "Kinematics",
     "LoadError",
     "LogError",
@@ -40,6 +42,7 @@ __all__ = [
     "Singularity",
     "Status",
     "__version__",
+    "identify",
     "read_mcap",
     "simulate",
 ]
@@ -89,6 +92,12 @@ class LogError(FprError):
     """An MCAP log could not be written or read."""
 
     file: str
+
+class IdentificationError(FprError):
+    """Identification refused its input (robot, drone, missing channel, bad row, too little excitation)."""
+
+    file: str | None
+    kind: str
 
 class DaemonError(FprError):
     """Shared memory with fpr-daemon failed (iceoryx2 node/service/port, send), or the client is closed."""
@@ -595,3 +604,58 @@ def _message_decode(message: str, data: bytes) -> dict[str, Any]:
 
 def _message_encode(message: str, fields: dict[str, Any]) -> bytes:
     """The wire bytes Rust writes for these fields of ``message`` (missing ones 0)."""
+
+@final
+class Identification:
+    """One drone's parameters identified from a log (thesis §4.2): ``χ = [k_t, k_d, MX, MY,
+    MZ, XX, YY, ZZ, XY, XZ, YZ]`` at the rotor-cross centre ``D`` in ``F_d`` (Khalil)."""
+
+    names: list[str]
+    units: list[str]
+    directions: list[str]
+    drone: str
+    mass: float
+    """kg (known, from the robot file)."""
+    status: list[str]
+    condition: float
+    samples: tuple[int, int]
+    @property
+    def file_values(self) -> _FloatArray: ...
+    @property
+    def values(self) -> _FloatArray:
+        """``(11,)``, NaN where not identified."""
+    @property
+    def sigma(self) -> _FloatArray: ...
+    @property
+    def sigma_percent(self) -> _FloatArray: ...
+    @property
+    def chi(self) -> _FloatArray:
+        """Identified values, the file's elsewhere."""
+    @property
+    def truth(self) -> _FloatArray | None: ...
+    @property
+    def residuals(self) -> dict[str, _FloatArray]:
+        """``rms``, ``effort_rms``, ``relative_pct``, ``rows``: ``(6,)`` per direction F_x … m_z (T4.1)."""
+    @property
+    def validation(self) -> dict[str, _FloatArray] | None: ...
+    @property
+    def windows(self) -> dict[str, _FloatArray] | None:
+        """``t``, ``k_t``, ``sigma``, ``truth`` of the sliding windows."""
+    def table(self) -> str: ...
+    def to_toml(self) -> str: ...
+
+def identify(
+    log: str | os.PathLike[str],
+    robot: str | os.PathLike[str],
+    *,
+    drone: str | None = None,
+    source: Literal["mocap", "imu"] = "mocap",
+    method: Literal["tls", "wtls", "consistent"] = "tls",
+    rotors: Literal["measured", "command"] = "measured",
+    window: float | None = None,
+    validate: str | os.PathLike[str] | None = None,
+    r_sigma: float = 100.0,
+    max_condition: float = 1e3,
+    rest: float = 1.0,
+) -> Identification:
+    """A drone's dynamic parameters from an MCAP flight log (``fpr identify``)."""

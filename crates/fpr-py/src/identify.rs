@@ -1,0 +1,336 @@
+//! `fpr.identify`: one drone's dynamic parameters from a flight log (thesis §4.2,
+//! `fpr identify`), the same options and pipeline as the command line
+//! ([`fpr_sim::identify`]), the result as numpy arrays.
+
+use crate::errors::{Error, Result};
+use fpr_core::identification::drone::{DIRECTIONS, DRONE_PARAMETERS};
+use fpr_core::identification::estimation::BlockResidual;
+use fpr_sim::identify::{self as ident, DataSource, IdentMethod, IdentifyError, IdentifyOptions, RotorSignal, Status};
+use numpy::IntoPyArray;
+use numpy::ndarray::Array1;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use std::path::PathBuf;
+
+/// Units of [`DRONE_PARAMETERS`], in order.
+const UNITS: [&str; 11] = [
+    "N.s^2", "N.m.s^2", "kg.m", "kg.m", "kg.m", "kg.m^2", "kg.m^2", "kg.m^2", "kg.m^2", "kg.m^2", "kg.m^2",
+];
+
+fn convert(e: IdentifyError) -> Error {
+    use IdentifyError as E;
+    let message = e.to_string();
+    let (kind, file) = match &e {
+        E::Log { file, message } => {
+            return Error::Log {
+                message: format!("{file}: {message}"),
+                file: file.clone(),
+            };
+        }
+        E::Robot { robot, .. } => ("Robot", robot),
+        E::NoSuchDrone { robot, .. } => ("NoSuchDrone", robot),
+        E::DroneRequired { robot, .. } => ("DroneRequired", robot),
+        E::MissingChannel { file, .. } => ("MissingChannel", file),
+        E::BadRecord { file, .. } => ("BadRecord", file),
+        E::NonFinite { file, .. } => ("NonFinite", file),
+        E::OutOfOrder { file, .. } => ("OutOfOrder", file),
+        E::DroneNotInLog { file, .. } => ("DroneNotInLog", file),
+        E::Data { file, .. } => ("Data", file),
+        E::TooLittleExcitation { file, .. } => ("TooLittleExcitation", file),
+        E::Estimation { file, .. } => ("Estimation", file),
+        E::Window { file, .. } => ("Window", file),
+        E::Write { file, .. } => ("Write", file),
+    };
+    Error::Identification {
+        message,
+        file: Some(file.clone()),
+        kind: kind.into(),
+    }
+}
+
+fn choice<T: Copy>(field: &str, value: &str, options: &[(&str, T)]) -> Result<T> {
+    options
+        .iter()
+        .find(|(n, _)| *n == value)
+        .map(|(_, v)| *v)
+        .ok_or_else(|| {
+            let names: Vec<&str> = options.iter().map(|(n, _)| *n).collect();
+            Error::parameter(
+                field,
+                Some(value.into()),
+                &format!("expected one of {}", names.join(", ")),
+            )
+        })
+}
+
+/// Residual arrays of one log, one entry per direction (F_x … m_z).
+fn residual_dict<'py>(py: Python<'py>, r: &[BlockResidual]) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let col = |f: &dyn Fn(&BlockResidual) -> f64| Array1::from_iter(r.iter().map(f)).into_pyarray(py);
+    d.set_item("rms", col(&|b| b.rms))?;
+    d.set_item("effort_rms", col(&|b| b.effort_rms))?;
+    d.set_item("relative_pct", col(&|b| b.relative_pct))?;
+    d.set_item(
+        "rows",
+        Array1::from_iter(r.iter().map(|b| b.rows as u64)).into_pyarray(py),
+    )?;
+    Ok(d)
+}
+
+/// The result of :func:`identify`: one drone's parameters ``χ = [k_t, k_d, MX, MY, MZ,
+/// XX, YY, ZZ, XY, XZ, YZ]`` (E4.9; first moments and inertias of the drone body at the
+/// rotor-cross centre ``D``, in ``F_d``, Khalil's convention), their σ and status, the
+/// residuals (T4.1), the cross-validation (T4.4) and the sliding windows.
+#[pyclass(frozen, module = "fpr._fpr")]
+pub struct Identification {
+    inner: ident::Identification,
+    /// Parameter names, ``χ`` order.
+    #[pyo3(get)]
+    names: Vec<&'static str>,
+    /// Their units (``N.s^2``, ``kg.m``, ``kg.m^2``…).
+    #[pyo3(get)]
+    units: Vec<&'static str>,
+    /// Direction names of the residuals: ``F_x … m_z``.
+    #[pyo3(get)]
+    directions: Vec<&'static str>,
+    /// The drone identified.
+    #[pyo3(get)]
+    drone: String,
+    /// Its known mass (from the robot file), kg.
+    #[pyo3(get)]
+    mass: f64,
+    /// Status per parameter: ``"identified"``, ``"not identifiable"`` (removed as
+    /// non-essential, §4.2.4), ``"not excited"`` or ``"grouped with …"``.
+    #[pyo3(get)]
+    status: Vec<String>,
+    /// Excitation: condition number of the kept columns weighted by their estimates.
+    #[pyo3(get)]
+    condition: f64,
+    /// Samples before decimation, rows after.
+    #[pyo3(get)]
+    samples: (usize, usize),
+}
+
+#[pymethods]
+impl Identification {
+    /// The robot file's values, ``(11,)``.
+    #[getter]
+    fn file_values<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray1<f64>> {
+        Array1::from_iter(self.inner.parameters.iter().map(|p| p.file_value)).into_pyarray(py)
+    }
+
+    /// Identified values, ``(11,)``: NaN where not identified.
+    #[getter]
+    fn values<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray1<f64>> {
+        Array1::from_iter(
+            self.inner
+                .parameters
+                .iter()
+                .map(|p| p.estimate.map_or(f64::NAN, |e| e.0)),
+        )
+        .into_pyarray(py)
+    }
+
+    /// Standard deviations (E4.19–E4.22), ``(11,)``, the parameters' units: NaN where not identified.
+    #[getter]
+    fn sigma<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray1<f64>> {
+        Array1::from_iter(
+            self.inner
+                .parameters
+                .iter()
+                .map(|p| p.estimate.map_or(f64::NAN, |e| e.1)),
+        )
+        .into_pyarray(py)
+    }
+
+    /// Relative standard deviations (E4.23), %, ``(11,)``: NaN where not identified.
+    #[getter]
+    fn sigma_percent<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray1<f64>> {
+        Array1::from_iter(
+            self.inner
+                .parameters
+                .iter()
+                .map(|p| p.estimate.map_or(f64::NAN, |e| e.2)),
+        )
+        .into_pyarray(py)
+    }
+
+    /// ``χ`` for flying: identified values, the file's elsewhere, ``(11,)``.
+    #[getter]
+    fn chi<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray1<f64>> {
+        Array1::from_vec(self.inner.chi.to_vec()).into_pyarray(py)
+    }
+
+    /// The plant's true ``χ`` when the log carries it (a simulated flight), else None.
+    #[getter]
+    fn truth<'py>(&self, py: Python<'py>) -> Option<Bound<'py, numpy::PyArray1<f64>>> {
+        self.inner
+            .truth
+            .as_ref()
+            .map(|t| Array1::from_vec(t.chi.to_vec()).into_pyarray(py))
+    }
+
+    /// Residuals on the identification log, per direction: ``{"rms", "effort_rms",
+    /// "relative_pct", "rows"}`` arrays of ``(6,)`` (T4.1).
+    #[getter]
+    fn residuals<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        residual_dict(py, &self.inner.residuals)
+    }
+
+    /// The same on the ``validate`` log (T4.4), or None.
+    #[getter]
+    fn validation<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        self.inner
+            .validation
+            .as_deref()
+            .map(|r| residual_dict(py, r))
+            .transpose()
+    }
+
+    /// Sliding windows (``window=``): ``{"t", "k_t", "sigma", "truth"}`` arrays (s, N·s²;
+    /// ``truth`` NaN without the plant's truth), or None.
+    #[getter]
+    fn windows<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let Some(w) = &self.inner.windows else { return Ok(None) };
+        let d = PyDict::new(py);
+        let col = |f: &dyn Fn(&ident::WindowRow) -> f64| Array1::from_iter(w.iter().map(f)).into_pyarray(py);
+        d.set_item("t", col(&|r| r.t_mid))?;
+        d.set_item("k_t", col(&|r| r.k_t))?;
+        d.set_item("sigma", col(&|r| r.sigma))?;
+        d.set_item("truth", col(&|r| r.truth.unwrap_or(f64::NAN)))?;
+        Ok(Some(d))
+    }
+
+    /// The tables of ``fpr identify`` (T4.1–T4.3 layout; T4.4 with ``validate``; the windows).
+    fn table(&self) -> String {
+        self.inner.tables()
+    }
+
+    /// The robot file with the identified values (the drone body's first moments and
+    /// inertia, the rotors' ``k_t``, ``k_d``), each commented with its σ or "kept from the
+    /// input"; checked to load. Raises :class:`IdentificationError` for a drone that is not a
+    /// rigid body of the file.
+    fn to_toml(&self) -> PyResult<String> {
+        let robot = &self.inner.options.robot;
+        let err = |message: String| {
+            convert(IdentifyError::Write {
+                file: robot.clone(),
+                message,
+            })
+        };
+        let src = fpr_sim::scenario::robot_source(robot).map_err(|e| err(e.to_string()))?;
+        let (model, _) = fpr_core::parse::load_str(&src.text, &src.name).map_err(|e| err(e.to_string()))?;
+        let text = self.inner.robot_file(&src.text, &model).map_err(err)?;
+        fpr_core::parse::load_str(&text, &src.name)
+            .map_err(|e| err(format!("the identified robot does not load: {e}")))?;
+        Ok(text)
+    }
+
+    fn __repr__(&self) -> String {
+        let n = self.status.iter().filter(|s| *s == "identified").count();
+        format!(
+            "Identification(drone='{}', {n} of {} parameters identified, condition {:.3e})",
+            self.drone,
+            self.names.len(),
+            self.condition
+        )
+    }
+}
+
+/// Identifies one drone's parameters from an MCAP flight log (``fpr identify``; thesis
+/// §4.2, E4.9–E4.25). ``log``: written by :func:`simulate` or ``fpr fly`` with ``[log]
+/// sensors = true`` (IMU, motion capture, rotor commands). ``robot``: robot file or
+/// embedded name (rotor geometry, the known mass, the values kept). ``source``:
+/// ``"mocap"`` or ``"imu"``; ``method``: ``"tls"``, ``"wtls"`` or ``"consistent"``;
+/// ``rotors``: ``"measured"`` (the speeds the rotors turned at) or ``"command"``;
+/// ``window``: sliding-window length for the ``k_t`` drift, s; ``validate``: a second
+/// log for cross-validation (T4.4); ``r_sigma``: the essential-parameter ratio (§4.2.4);
+/// ``max_condition``: the excitation limit; ``rest``: s of hover at the start (the IMU
+/// route's gyro bias). Runs with the GIL released. Raises :class:`IdentificationError`
+/// (refused data, naming the channel, row or parameter), :class:`LogError` (unreadable
+/// or damaged log) or :class:`ParameterError` (an option).
+#[pyfunction]
+#[pyo3(signature = (log, robot, *, drone = None, source = "mocap", method = "tls", rotors = "measured",
+                    window = None, validate = None, r_sigma = ident::R_SIGMA, max_condition = 1e3, rest = 1.0))]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn identify(
+    py: Python<'_>,
+    log: PathBuf,
+    robot: PathBuf,
+    drone: Option<String>,
+    source: &str,
+    method: &str,
+    rotors: &str,
+    window: Option<f64>,
+    validate: Option<PathBuf>,
+    r_sigma: f64,
+    max_condition: f64,
+    rest: f64,
+) -> PyResult<Identification> {
+    let mut o = IdentifyOptions::new(log, robot.to_string_lossy().into_owned());
+    o.drone = drone;
+    o.source = choice(
+        "source",
+        source,
+        &[("mocap", DataSource::Mocap), ("imu", DataSource::Imu)],
+    )?;
+    o.method = choice(
+        "method",
+        method,
+        &[
+            ("tls", IdentMethod::Tls),
+            ("wtls", IdentMethod::Wtls),
+            ("consistent", IdentMethod::Consistent),
+        ],
+    )?;
+    o.rotors = choice(
+        "rotors",
+        rotors,
+        &[("measured", RotorSignal::Measured), ("command", RotorSignal::Command)],
+    )?;
+    for (field, v, ok) in [
+        (
+            "window",
+            window.unwrap_or(1.0),
+            window.is_none_or(|w| w.is_finite() && w > 0.0),
+        ),
+        ("r_sigma", r_sigma, r_sigma.is_finite() && r_sigma > 1.0),
+        (
+            "max_condition",
+            max_condition,
+            max_condition.is_finite() && max_condition > 1.0,
+        ),
+        ("rest", rest, rest.is_finite() && rest >= 0.0),
+    ] {
+        if !ok {
+            return Err(Error::parameter(field, Some(format!("{v}")), "must be a finite number in range").into());
+        }
+    }
+    o.window = window;
+    o.validate = validate;
+    o.r_sigma = r_sigma;
+    o.max_condition = max_condition;
+    o.rest = rest;
+    let id = py.detach(move || ident::identify(&o)).map_err(convert)?;
+    let status = id
+        .parameters
+        .iter()
+        .map(|p| match &p.status {
+            Status::Identified => "identified".to_owned(),
+            Status::NotIdentifiable(_) => "not identifiable".to_owned(),
+            Status::NotExcited => "not excited".to_owned(),
+            Status::Grouped(with) => format!("grouped with {}", with.join(", ")),
+        })
+        .collect();
+    Ok(Identification {
+        names: DRONE_PARAMETERS.to_vec(),
+        units: UNITS.to_vec(),
+        directions: DIRECTIONS.to_vec(),
+        drone: id.drone.clone(),
+        mass: id.mass,
+        status,
+        condition: id.condition,
+        samples: id.samples,
+        inner: id,
+    })
+}
