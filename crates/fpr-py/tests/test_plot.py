@@ -90,3 +90,35 @@ def test_plot_without_matplotlib(runs, monkeypatch):
     monkeypatch.setitem(sys.modules, "matplotlib.pyplot", None)
     with pytest.raises(ImportError, match=r"fpr\[plot\]"):
         runs[0].plot("errors")
+
+
+def test_plot_crossing():
+    """Fig. 5.11-5.14 layout for the crossing law through the T5.2 singularity: every line
+    is the run's own array (errors, thrusts, blend factors), and the shaded zone is where
+    the law's blend factors are below 1 — which must include the crossing of q2 = 0 on
+    the plant (the singular configuration of the two-drone robot, §5.3)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import fpr
+
+    run = fpr.simulate("two_drones_sim", "singularity_two_drones", duration=26.0, every=10)
+    assert run.controller == "crossing" and run.healthy
+    fig = run.plot("crossing")
+    ax_m, ax_rad, ax_f, ax_s = fig.axes
+    m = [k for k, u in enumerate(run.error_units) if u == "m"]
+    assert [ln.get_label() for ln in ax_m.lines] == [run.error_names[k] for k in m]
+    for ln, k in zip(ax_m.lines, m):
+        np.testing.assert_array_equal(ln.get_ydata(), run.errors[:, k])
+    np.testing.assert_array_equal(ax_f.lines[0].get_ydata(), run.status["thrust"][:, 0])
+    np.testing.assert_array_equal(ax_f.lines[1].get_ydata(), run.status["thrust_desired"][:, 0])
+    np.testing.assert_array_equal(ax_s.lines[1].get_ydata(), run.status["blend_projection"])
+    zone = np.minimum(run.status["blend_projection"], run.status["blend_kinematics"]) < 1.0
+    q2 = run.q[:, run.coordinates.index("q2")]
+    cross = np.flatnonzero(np.diff(np.sign(q2)) != 0)
+    assert len(cross) >= 1, "the plant crosses q2 = 0"
+    assert zone[cross].all(), "the crossing is inside the law's singular zone"
+    assert 0 < zone.mean() < 0.5  # a zone around the crossing, not the whole flight
+    assert len(ax_s.collections) >= 1  # the shading
+    with pytest.raises(fpr.ParameterError, match="crossing"):
+        fpr.simulate("two_drones_sim", "two_drones_thesis", duration=0.2).plot("crossing")

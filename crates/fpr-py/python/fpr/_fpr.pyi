@@ -469,7 +469,7 @@ class Run:
         """T4.6 table: ``{name: {"unit", "mean", "max"}}`` of ``|e|`` from ``metrics_from``."""
     def summary_table(self) -> str:
         """The T4.6 table as text."""
-    def plot(self, kind: Literal["errors", "trajectory", "rotors", "attitude", "thrust"] = "errors", **kwargs: Any) -> Any:
+    def plot(self, kind: Literal["errors", "trajectory", "rotors", "attitude", "thrust", "crossing"] = "errors", **kwargs: Any) -> Any:
         """A matplotlib ``Figure`` (see :func:`fpr.plot.plot_run`)."""
 
 @final

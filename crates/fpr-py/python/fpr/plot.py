@@ -73,7 +73,7 @@ def draw(
     return ax
 
 
-_KINDS = ("errors", "trajectory", "rotors", "attitude", "thrust")
+_KINDS = ("errors", "trajectory", "rotors", "attitude", "thrust", "crossing")
 
 
 def plot_run(run: Any, kind: str = "errors", *, figsize: tuple[float, float] | None = None) -> Any:
@@ -89,7 +89,13 @@ def plot_run(run: Any, kind: str = "errors", *, figsize: tuple[float, float] | N
     * ``"rotors"`` — applied rotor speeds (solid) and commands (dotted), one axes per drone;
     * ``"attitude"`` — desired (dashed) and true (solid) drone angles (Fig. 3.10), one
       axes per drone (cascade) or per angle row (two-drone robots);
-    * ``"thrust"`` — thrust of each drone after saturation and the estimates α̂.
+    * ``"thrust"`` — thrust of each drone after saturation and the estimates α̂;
+    * ``"crossing"`` — a flight of the crossing controller (``kind = "crossing"``) through a
+      singularity, in the layout of Fig. 5.11-5.14: the position errors (m), the angle
+      errors (rad), each drone's demanded thrust with its feed-forward (the law's desired
+      thrust), and the singularity measures — the inverse condition number ``1/κ`` of
+      ``J_p``, the two blend factors (E5.12, E5.19) and the sign of ``det D``. The ticks
+      where a blend factor is below 1 (the law's singular zone) are shaded on every axes.
 
     Returns the ``matplotlib.figure.Figure`` (no ``pyplot`` window is needed: works on
     the Agg backend). Time in s, lengths in m, angles in rad, speeds in rad/s.
@@ -173,6 +179,42 @@ def plot_run(run: Any, kind: str = "errors", *, figsize: tuple[float, float] | N
             ax.legend(loc="upper right", fontsize="x-small")
             ax.grid(True, alpha=0.3)
         title = "thrusts"
+    elif kind == "crossing":
+        st = run.status
+        if run.controller != "crossing":
+            err = ParameterError(
+                f"`kind` = 'crossing': the run's controller is {run.controller!r}, not the crossing law "
+                '(a robot or scenario with [controller] kind = "crossing")'
+            )
+            err.field, err.value = "kind", "'crossing'"
+            raise err
+        fig, axes = plt.subplots(4, 1, sharex=True, figsize=figsize, squeeze=False)
+        units = list(run.error_units)
+        for ax, unit in zip(axes[:2, 0], ("m", "rad")):
+            for k, (name, u) in enumerate(zip(run.error_names, units)):
+                if u == unit:
+                    ax.plot(t, run.errors[:, k], lw=1.0, label=name)
+            ax.set_ylabel(f"error ({unit})")
+            ax.legend(loc="upper right", fontsize="x-small", ncol=4)
+        thrust, desired = st["thrust"], st["thrust_desired"]
+        for i in range(thrust.shape[1]):
+            (line,) = axes[2, 0].plot(t, thrust[:, i], lw=1.0, label=f"drone {i + 1}")
+            axes[2, 0].plot(t, desired[:, i], "--", color=line.get_color(), lw=0.8, label=f"desired {i + 1}")
+        axes[2, 0].set_ylabel("thrust (N)")
+        axes[2, 0].legend(loc="upper right", fontsize="x-small", ncol=2)
+        ax = axes[3, 0]
+        ax.plot(t, st["inv_kappa"], lw=1.0, label="1/κ(J_p)")
+        ax.plot(t, st["blend_projection"], lw=1.0, label="blend E5.12")
+        ax.plot(t, st["blend_kinematics"], lw=1.0, label="blend E5.19")
+        ax.plot(t, np.sign(st["det_d"]), ":", color="0.3", lw=0.8, label="sign det D")
+        ax.set_ylabel("singularity")
+        ax.legend(loc="upper right", fontsize="x-small", ncol=2)
+        zone = np.minimum(st["blend_projection"], st["blend_kinematics"]) < 1.0
+        for a in axes[:, 0]:
+            a.grid(True, alpha=0.3)
+            if zone.any():
+                a.fill_between(t, 0, 1, where=zone, color="0.85", transform=a.get_xaxis_transform(), zorder=0)
+        title = "singularity crossing"
     else:
         err = ParameterError(f"`kind` = {kind!r}: unknown plot kind (kinds: {', '.join(_KINDS)})")
         err.field, err.value = "kind", repr(kind)
