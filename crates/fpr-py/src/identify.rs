@@ -111,6 +111,18 @@ pub struct Identification {
     samples: (usize, usize),
 }
 
+impl Identification {
+    /// One entry of each parameter's `(value, σ, %σ)`, NaN where not identified.
+    fn estimates<'py>(&self, py: Python<'py>, f: fn(&(f64, f64, f64)) -> f64) -> Bound<'py, numpy::PyArray1<f64>> {
+        let v = self
+            .inner
+            .parameters
+            .iter()
+            .map(|p| p.estimate.as_ref().map_or(f64::NAN, f));
+        Array1::from_iter(v).into_pyarray(py)
+    }
+}
+
 #[pymethods]
 impl Identification {
     /// The robot file's values, ``(11,)``.
@@ -122,37 +134,19 @@ impl Identification {
     /// Identified values, ``(11,)``: NaN where not identified.
     #[getter]
     fn values<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray1<f64>> {
-        Array1::from_iter(
-            self.inner
-                .parameters
-                .iter()
-                .map(|p| p.estimate.map_or(f64::NAN, |e| e.0)),
-        )
-        .into_pyarray(py)
+        self.estimates(py, |e| e.0)
     }
 
     /// Standard deviations (E4.19–E4.22), ``(11,)``, the parameters' units: NaN where not identified.
     #[getter]
     fn sigma<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray1<f64>> {
-        Array1::from_iter(
-            self.inner
-                .parameters
-                .iter()
-                .map(|p| p.estimate.map_or(f64::NAN, |e| e.1)),
-        )
-        .into_pyarray(py)
+        self.estimates(py, |e| e.1)
     }
 
     /// Relative standard deviations (E4.23), %, ``(11,)``: NaN where not identified.
     #[getter]
     fn sigma_percent<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray1<f64>> {
-        Array1::from_iter(
-            self.inner
-                .parameters
-                .iter()
-                .map(|p| p.estimate.map_or(f64::NAN, |e| e.2)),
-        )
-        .into_pyarray(py)
+        self.estimates(py, |e| e.2)
     }
 
     /// ``χ`` for flying: identified values, the file's elsewhere, ``(11,)``.
