@@ -1146,3 +1146,268 @@ fn finite_and_continuous_through_three_drone_singularities() {
         assert!(j2 / j1 < 0.6, "not Lipschitz: {j1} → {j2}");
     }
 }
+
+// --- Three-drone reconfiguration (issue 13 §3: `reconfiguration_three_drones`) -------
+
+/// Platform height of the reconfiguration, m (ours: drone 1 hangs up to 0.79 m below
+/// the platform; 1.5 m keeps it 0.7 m above the floor).
+const THREE_Z: f64 = 1.5;
+/// Legs 1 and 2 at the crossing: `q1 = −b`, `q2 = b`, leg 3 in the platform plane.
+const THREE_B: f64 = 1.1;
+/// Platform pitch θ of the whole flight, rad (ours, see the trajectory header).
+const THREE_THETA: f64 = 0.3;
+/// Swing of legs 1 and 2 on each side of the crossing, rad.
+const THREE_SWING: f64 = 0.3;
+
+fn three_q(phi: f64, legs: [f64; 3]) -> [f64; 9] {
+    [0.0, 0.0, THREE_Z, phi, THREE_THETA, 0.0, legs[0], legs[1], legs[2]]
+}
+
+/// E5.5 at rest (gravity only) along the unit kernel at legs `(−b, b, 0)`, platform roll `phi`.
+fn three_gravity_criterion(m: &Model, d: &mut Data, ws: &mut CrossingWorkspace, phi: f64) -> f64 {
+    eval(m, d, &three_q(phi, [-THREE_B, THREE_B, 0.0]), &[0.0; 9]);
+    ws.reset();
+    ws.analyse(&CrossingParams::default(), d).unwrap();
+    ws.kernel.dot(&d.c_t)
+}
+
+/// The platform roll that makes gravity orthogonal to the uncontrolled direction at the
+/// crossing (the thesis's choice for its two-drone crossing, §5.3: arms vertical), by
+/// bisection on [0.05, 0.35] rad.
+fn three_gravity_free_roll(m: &Model, d: &mut Data, ws: &mut CrossingWorkspace) -> f64 {
+    let (mut lo, mut hi) = (0.05, 0.35);
+    let f_lo = three_gravity_criterion(m, d, ws, lo);
+    assert!(f_lo * three_gravity_criterion(m, d, ws, hi) < 0.0);
+    for _ in 0..80 {
+        let mid = 0.5 * (lo + hi);
+        if three_gravity_criterion(m, d, ws, mid) * f_lo > 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// Durations of the reconfiguration flight, s: hold, to the crossing, from it, hold.
+const THREE_T: [f64; 4] = [8.0, 2.0, 2.0, 12.0];
+
+/// The reconfiguration flight of `three_drones` (see the header it writes).
+fn three_reconfiguration(m: &Model) -> (Vec<Waypoint>, String) {
+    let mut d = data(m);
+    let mut ws = CrossingWorkspace::new(m).unwrap();
+    let p = CrossingParams::default();
+    let tol = CrossingTolerance::default();
+    let phi = three_gravity_free_roll(m, &mut d, &mut ws);
+    let (b, s) = (THREE_B, THREE_SWING);
+    let start = three_q(phi, [-b + s, b + s, 0.0]);
+    let qs = three_q(phi, [-b, b, 0.0]);
+    let end = three_q(phi, [-b - s, b - s, 0.0]);
+    // Legs 1 and 2 turn together (the direction of grad det D at the crossing) at
+    // 0.26 rad/s, T5.1's ratio of crossing speed to mean speed (0.26 against 0.3 rad / 2 s).
+    let v = 0.26 * s / 0.3;
+    let qds = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -v, -v, 0.0];
+    let mut qdds = [0.0; 9];
+    let all: Vec<usize> = (0..9).collect();
+    let raw = solve_crossing_acceleration(m, &mut d, &mut ws, &p, &qs, &qs, &qds, &mut qdds, &all, &tol).unwrap();
+    // E5.5 already holds with q̈ = 0 (the header says so): keep the rounding out of the file.
+    assert!(raw.abs() < 1e-12, "E5.5 at q̈ = 0: {raw}");
+    qdds = [0.0; 9];
+    let gravity = three_gravity_criterion(m, &mut d, &mut ws, phi);
+    assert!(gravity.abs() < 1e-12, "gravity along the kernel: {gravity}");
+    let t0 = THREE_T[0];
+    let spec = CrossingSpec {
+        start: &start,
+        singular: &qs,
+        singular_velocity: &qds,
+        singular_acceleration: &qdds,
+        end: &end,
+        t_start: t0,
+        to_singular: THREE_T[1],
+        from_singular: THREE_T[2],
+    };
+    let (w, check) = crossing_waypoints(m, &mut d, &mut ws, &p, &qs, &spec, &tol).unwrap();
+    assert!(check.criterion.abs() < 1e-12, "E5.5 = {}", check.criterion);
+    let t_end = t0 + THREE_T[1] + THREE_T[2] + THREE_T[3];
+    let mut all_w = vec![rest_waypoint(0.0, &start)];
+    all_w.extend(w);
+    all_w.push(rest_waypoint(t_end, &end));
+    let det = |d: &mut Data, q: &[f64]| {
+        forward_kinematics(m, d, q).unwrap();
+        platform_det_d(m, d).unwrap()
+    };
+    let (d0, d1) = (det(&mut d, &start), det(&mut d, &end));
+    let ik = |d: &mut Data, ws: &mut CrossingWorkspace, q: &[f64]| {
+        eval(m, d, q, &[0.0; 9]);
+        ws.reset();
+        ws.analyse(&p, d).unwrap();
+        let sv = ws.singular_values();
+        (ws.analysis.inv_kappa, sv[7] / sv[0])
+    };
+    let (k0, _) = ik(&mut d, &mut ws, &start);
+    let (k1, _) = ik(&mut d, &mut ws, &end);
+    let (_, second) = ik(&mut d, &mut ws, &qs);
+    let header = format!(
+        "Three-drone robot (robots/three_drones.toml): an in-flight change of assembly mode through
+the singularity det D = 0 of the platform (E3.8-E3.9), which the thesis does not fly (§3.1.2:
+\"un changement de configuration ... nécessite de traverser une singularité\").
+Coordinates q_p = [x y z phi theta psi q1 q2 q3] (m, rad; Bryant angles E2.1; q_i > 0 raises
+drone i above the platform plane, SPEC §9). Written by the generator
+fpr_core::control::crossing_trajectory (test `shipped_reconfiguration_trajectory_is_the_generator_output`
+in crates/fpr-core/tests/crossing.rs rewrites it with FPR_WRITE_TRAJECTORY=1).
+Segments {t0} s (hold), {} s, {} s, {} s (hold), degree 9 (continuity 4): derivatives 3 and 4
+zero at every waypoint; rest at t = 0, {t0}, {}, {t_end}; the crossing at t = {}.
+
+Every number is ours (the thesis has no three-drone crossing); why:
+* the crossing configuration: legs 1 and 2 at q1 = -{b}, q2 = +{b} (drone 1 below, drone 2
+  above the platform plane), leg 3 in the platform plane. The whole line q1 = -q2, q3 = 0 is
+  singular (the planes P_1, P_2, P_3 and P_4 of E3.8 meet in a point). Maps of det D and of
+  the singular values of J_p over q_i in [-1.45, 1.45] (thesis Fig. 3.5's range) showed:
+  - the thesis's hint, all legs through the platform plane together (q1 = q2 = q3 = 0), is
+    a triple point of the singular set (J_p loses rank 3 there: only the in-plane forces
+    reach the platform); a straight path from the workspace [-pi/2, 0]^3 to all-positive
+    legs crosses det D = 0 once only through it, otherwise three times;
+  - on the other sheets, either the gravity part of E5.5 is large (e.g. legs 1, 2 through
+    the plane together, q1 = q2 = 0: the platform and legs would have to accelerate at
+    ~67 units/s^2 along the unit kernel, a 9 m/s^2 drop of the platform), or a second
+    singular value is small (the sheets with a kernel antisymmetric in q1, q2 come in
+    pairs 0.2-0.3 rad apart, and J_p is ill-conditioned between them);
+  - here J_p loses rank 1 only (s_8/s_1 = {second:.3} at the crossing), both ends are
+    regular (1/cond(J_p) = {k0:.4} at the start, {k1:.4} at the end; the crossing law is
+    purely regular above 0.03) and det D changes sign ({d0:+.4} m to {d1:+.4} m).
+* the platform attitude: theta = {THREE_THETA} rad, and phi = {phi:.6} rad found by bisection
+  so that gravity is orthogonal to the uncontrolled direction at the crossing (E5.5 at rest
+  below 1e-12 N, N·m), the thesis's choice for its crossing (§5.3, arms vertical). A
+  level platform would need the platform to accelerate at ~23 units/s^2 along the kernel.
+* the crossing motion: legs 1 and 2 turn together by -{s} rad on each side (the direction
+  of grad det D there), {v:.2} rad/s at the crossing (T5.1's ratio of crossing speed to mean
+  speed, 0.26 against 0.3 rad in 2 s); 2 s + 2 s as T5.1.
+* the crossing acceleration: q'' = 0. With the crossing velocity E5.5 holds already
+  (|E5.5| < 1e-12: the velocity terms vanish along the kernel too); otherwise the generator
+  takes the nearest acceleration (Euclidean, every coordinate free) that satisfies it.
+  Checked when the file is generated and by the tests.
+* z = {THREE_Z} m: drone 1 hangs up to 0.8 m below the platform.
+* hold {t0} s before (start from the static hover attitude) and {} s after (recovery).",
+        THREE_T[1],
+        THREE_T[2],
+        THREE_T[3],
+        t0 + THREE_T[1] + THREE_T[2],
+        t0 + THREE_T[1],
+        THREE_T[3],
+    );
+    (all_w, header)
+}
+
+fn three_reconfiguration_toml(m: &Model) -> String {
+    let (w, header) = three_reconfiguration(m);
+    to_toml(
+        "reconfiguration_three_drones",
+        "Three-drone robot: in-flight change of assembly mode through det D = 0 (legs 1 and 2 turn together, leg 3 in the platform plane)",
+        &header,
+        &["x", "y", "z", "phi", "theta", "psi", "q1", "q2", "q3"],
+        &w,
+        &[
+            "start at rest (det D < 0)",
+            "start of the crossing, at rest",
+            "the singularity det D = 0: E5.5 holds, gravity orthogonal to the kernel",
+            "end of the crossing, at rest (det D > 0)",
+            "end at rest",
+        ],
+        4,
+    )
+}
+
+#[test]
+fn reconfiguration_crossing_satisfies_e5_5_and_changes_the_assembly_mode() {
+    // Independent of the generator's own check: at t = 10 s of the generated trajectory,
+    // the kernel of J_p by nalgebra's SVD, M_t and c_t by the explicit sums of E2.15–E2.17.
+    let m = robot("three_drones");
+    let (w, _) = three_reconfiguration(&m);
+    let traj = Trajectory::new(&w, 4).unwrap();
+    let mut d = data(&m);
+    let mut o = [[0.0; 6]; 9];
+    let at = |t: f64, o: &mut [[f64; 6]; 9], k: usize| -> Vec<f64> {
+        traj.eval(t, o);
+        o.iter().map(|b| b[k]).collect()
+    };
+    let (q, qd, qdd) = (at(10.0, &mut o, 0), at(10.0, &mut o, 1), at(10.0, &mut o, 2));
+    eval(&m, &mut d, &q, &qd);
+    let (null, s_min, s_next) = nalgebra_null(&d.j_p);
+    decoupled::passive_dynamics(&m, &mut d, &qd);
+    let (mt, ct) = decoupled::explicit_lumping(&m, &d);
+    let f = &mt * DVector::from_vec(qdd) + &ct;
+    let e55 = null.dot(&f);
+    // Gravity alone (at rest) along the kernel: the reason for the platform's roll.
+    eval(&m, &mut d, &q, &[0.0; 9]);
+    decoupled::passive_dynamics(&m, &mut d, &[0.0; 9]);
+    let (_, c0) = decoupled::explicit_lumping(&m, &d);
+    let det = |d: &mut Data, q: &[f64]| {
+        forward_kinematics(&m, d, q).unwrap();
+        platform_det_d(&m, d).unwrap()
+    };
+    let (d0, ds, d1) = (
+        det(&mut d, &at(8.0, &mut o, 0)),
+        det(&mut d, &q),
+        det(&mut d, &at(12.0, &mut o, 0)),
+    );
+    // det D along the crossing, every 10 ms: one sign change, at the crossing.
+    let mut changes = Vec::new();
+    let mut prev = d0;
+    for k in 1..=400 {
+        let t = 8.0 + k as f64 * 0.01;
+        let v = det(&mut d, &at(t, &mut o, 0));
+        if v * prev < 0.0 {
+            changes.push(t);
+        }
+        prev = v;
+    }
+    eprintln!(
+        "reconfiguration crossing at 10 s: singular values {s_min:.1e}, next {s_next:.3}; E5.5 = {e55:.1e} (|M_t q̈ + c_t| = {:.2}), gravity along the kernel {:.1e} (|c_t| = {:.2}); det D {d0:+.4} (8 s), {ds:.1e} (10 s), {d1:+.4} (12 s), sign changes at {changes:?} s",
+        f.norm(),
+        null.dot(&c0),
+        c0.norm()
+    );
+    assert!(s_min < 1e-12 && s_next > 0.1, "rank loss 1");
+    assert!(e55.abs() < 1e-9 * f.norm(), "E5.5 = {e55}");
+    assert!(null.dot(&c0).abs() < 1e-9 * c0.norm());
+    assert!(d0 < -0.1 && d1 > 0.1 && ds.abs() < 1e-12);
+    assert!(changes.len() == 1 && (changes[0] - 10.0).abs() < 0.011, "{changes:?}");
+}
+
+#[test]
+fn shipped_reconfiguration_trajectory_is_the_generator_output() {
+    let m = robot("three_drones");
+    let text = three_reconfiguration_toml(&m);
+    let path = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../trajectories/reconfiguration_three_drones.toml");
+    if std::env::var_os("FPR_WRITE_TRAJECTORY").is_some() {
+        std::fs::write(&path, &text).unwrap();
+    }
+    let shipped = std::fs::read_to_string(&path).unwrap();
+    let strip = |t: &str| -> Vec<String> {
+        t.lines()
+            .filter(|l| !l.starts_with("qdd") && !l.starts_with("q = "))
+            .map(String::from)
+            .collect()
+    };
+    assert_eq!(
+        strip(&shipped),
+        strip(&text),
+        "trajectories/reconfiguration_three_drones.toml differs from the generator's output"
+    );
+    let file = fpr_core::parse::parse_trajectory(&shipped, "reconfiguration_three_drones.toml").unwrap();
+    let (w, _) = three_reconfiguration(&m);
+    let traj = Trajectory::new(&w, 4).unwrap();
+    let (mut a, mut b) = ([[0.0; 6]; 9], [[0.0; 6]; 9]);
+    let end = traj.span().1;
+    for k in 0..=(end * 10.0) as usize {
+        let t = k as f64 * 0.1;
+        traj.eval(t, &mut a);
+        file.trajectory.eval(t, &mut b);
+        for i in 0..9 {
+            for k in 0..6 {
+                assert!((a[i][k] - b[i][k]).abs() < 1e-9, "t = {t}: {a:?} vs {b:?}");
+            }
+        }
+    }
+}

@@ -123,6 +123,11 @@ pub const EMBEDDED: &[(&str, &str, &str)] = &[
         include_str!("../../../trajectories/pelican_validation_60s.toml"),
     ),
     (
+        "trajectories",
+        "reconfiguration_three_drones.toml",
+        include_str!("../../../trajectories/reconfiguration_three_drones.toml"),
+    ),
+    (
         "scenarios",
         "three_drones_thesis.toml",
         include_str!("../../../scenarios/three_drones_thesis.toml"),
@@ -136,6 +141,11 @@ pub const EMBEDDED: &[(&str, &str, &str)] = &[
         "scenarios",
         "singularity_two_drones.toml",
         include_str!("../../../scenarios/singularity_two_drones.toml"),
+    ),
+    (
+        "scenarios",
+        "reconfiguration_three_drones.toml",
+        include_str!("../../../scenarios/reconfiguration_three_drones.toml"),
     ),
     (
         "scenarios",

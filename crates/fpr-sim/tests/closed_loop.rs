@@ -315,7 +315,13 @@ fn logger_writes_to_a_file_too() {
 #[test]
 fn every_shipped_scenario_loads_and_names_its_files() {
     let names: Vec<&str> = scenario::shipped_scenarios().collect();
-    assert_eq!(names.len(), 12);
+    // Every file of scenarios/ is embedded.
+    let on_disk = std::fs::read_dir(fpr_testkit::repo_path("scenarios"))
+        .unwrap()
+        .filter(|e| e.as_ref().unwrap().path().extension().is_some_and(|x| x == "toml"))
+        .count();
+    assert_eq!(names.len(), on_disk);
+    assert!(names.contains(&"reconfiguration_three_drones"));
     for n in names {
         let sc = Scenario::load(n).unwrap();
         assert_eq!(sc.name, n);

@@ -168,3 +168,253 @@ fn the_estimator_mode_follows_the_robot_through_the_crossing() {
         "and near it (geometric model ill-conditioned there): {worst_near}"
     );
 }
+
+/// One flight of `reconfiguration_three_drones` with the law `kind`; prints and returns
+/// the figures of the acceptance test.
+struct Reconfiguration {
+    det_start: f64,
+    det_end: f64,
+    sign_changes: u32,
+    healthy: bool,
+    leg_range: [f64; 2],
+    tilt_max: f64,
+    z_min: f64,
+    thrust_peak: f64,
+    thrust_peak_at: f64,
+    ff_peak: f64,
+    saturated: u64,
+    thrust_clamped: u64,
+    first_saturation: Option<f64>,
+    left_workspace: Option<f64>,
+    thrust_peak_in_workspace: f64,
+    late: Vec<f64>,
+    before: Vec<f64>,
+    names: Vec<String>,
+}
+
+/// The scenario's workspace (its `[controller] workspace` and header): legs within
+/// ±1.5 rad, platform tilt below 0.6 rad, the platform within 1 m of its reference
+/// height 1.5 m and of the vertical through the origin.
+fn in_workspace(q: &[f64]) -> bool {
+    q[6..9].iter().all(|l| l.abs() <= 1.5)
+        && q[3].abs() < 0.6
+        && q[4].abs() < 0.6
+        && (q[2] - 1.5).abs() < 1.0
+        && q[0].hypot(q[1]) < 1.0
+}
+
+fn fly_reconfiguration(kind: &str) -> Reconfiguration {
+    let mut sc = Scenario::load("reconfiguration_three_drones").unwrap();
+    sc.controller.insert("kind".into(), kind.into());
+    if kind != "crossing" {
+        sc.controller.remove("space");
+        sc.controller.remove("crossing");
+    }
+    let mut sim = Simulation::new(sc).unwrap();
+    let m = sim.model.clone();
+    let mut d = fpr_core::Data::new(&m);
+    let det_of = |d: &mut fpr_core::Data, q: &[f64]| {
+        fpr_core::kinematics::forward_kinematics(&m, d, q).unwrap();
+        fpr_core::singularity::platform_det_d(&m, d).unwrap()
+    };
+    let det_start = det_of(&mut d, &sim.plant.state().q);
+    let (mut prev, mut sign_changes) = (det_start, 0u32);
+    let (mut leg_range, mut tilt_max, mut z_min) = ([f64::INFINITY, f64::NEG_INFINITY], 0.0f64, f64::INFINITY);
+    let n_err = sim.metrics.names.len();
+    let (mut late, mut before, mut n_late, mut n_before) = (vec![0.0; n_err], vec![0.0; n_err], 0.0f64, 0.0f64);
+    let mut healthy = true;
+    let mut left_workspace = None;
+    let mut thrust_peak_in_workspace = 0.0f64;
+    let mut blend = [f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY];
+    while !sim.done() {
+        sim.step();
+        let q = sim.plant.state().q.clone();
+        if !q.iter().all(|v| v.is_finite()) {
+            healthy = false;
+            break;
+        }
+        let det = det_of(&mut d, &q);
+        if det * prev < 0.0 {
+            sign_changes += 1;
+            eprintln!("{kind}: det D changes sign on the plant at {:.3} s", sim.time());
+        }
+        prev = det;
+        for &l in &q[6..9] {
+            leg_range[0] = leg_range[0].min(l);
+            leg_range[1] = leg_range[1].max(l);
+        }
+        tilt_max = tilt_max.max(q[3].abs().max(q[4].abs()));
+        z_min = z_min.min(q[2]);
+        let t = sim.time();
+        if left_workspace.is_none() && !in_workspace(&q) {
+            left_workspace = Some(t);
+        }
+        sim.controller.signals(&mut |s| {
+            if let fpr_core::control::Signal::Scalar("blend_kinematics", b) = s {
+                if b < 1.0 {
+                    blend[0] = blend[0].min(t);
+                    blend[1] = blend[1].max(t);
+                }
+                if b == 0.0 {
+                    blend[2] = blend[2].min(t);
+                    blend[3] = blend[3].max(t);
+                }
+            }
+        });
+        if left_workspace.is_none() && t >= sim.scenario.metrics_from {
+            sim.controller.signals(&mut |s| {
+                if let fpr_core::control::Signal::Vector("thrust_desired_", v) = s {
+                    for x in v {
+                        thrust_peak_in_workspace = thrust_peak_in_workspace.max(x.abs());
+                    }
+                }
+            });
+        }
+        if (4.0..8.0).contains(&t) {
+            for (a, e) in before.iter_mut().zip(&sim.errors) {
+                *a += e.abs();
+            }
+            n_before += 1.0;
+        }
+        if t > 20.0 {
+            for (a, e) in late.iter_mut().zip(&sim.errors) {
+                *a += e.abs();
+            }
+            n_late += 1.0;
+        }
+        if sim.tick.is_multiple_of(1000) && !sim.healthy() {
+            healthy = false;
+            break;
+        }
+    }
+    let det_end = det_of(&mut d, &sim.plant.state().q);
+    // Feed-forward peak: ν_J = J_p⁻ᵀ (M_t q̈^d + c_t) along the reference at the static
+    // drone attitudes (nalgebra pseudo-inverse; exact through the crossing, E5.5 holds).
+    let mut ff_peak = 0.0f64;
+    let mut o = vec![[0.0; 6]; 9];
+    for k in 0..=2400 {
+        let t = k as f64 * 0.01;
+        sim.trajectory.eval(t, &mut o);
+        let q: Vec<f64> = o.iter().map(|b| b[0]).collect();
+        let qd: Vec<f64> = o.iter().map(|b| b[1]).collect();
+        fpr_core::decoupled::evaluate(&m, &mut d, &q, &qd, &[0.0; 9], &[0.0; 9]).unwrap();
+        let qdd = nalgebra::DVector::from_iterator(9, o.iter().map(|b| b[2]));
+        let nu = &d.m_t * qdd + &d.c_t;
+        let nu_j = d.j_p.transpose().pseudo_inverse(1e-9).unwrap() * nu;
+        for i in 0..3 {
+            // Drone i's thrust (its mass is lumped into M_t, c_t at O_i).
+            ff_peak = ff_peak.max(nu_j.rows(3 * i, 3).norm());
+        }
+    }
+    let p = &sim.peaks;
+    let r = Reconfiguration {
+        det_start,
+        det_end,
+        sign_changes,
+        healthy,
+        leg_range,
+        tilt_max,
+        z_min,
+        thrust_peak: p.thrust_desired,
+        thrust_peak_at: p.thrust_desired_at,
+        ff_peak,
+        saturated: p.saturated_ticks,
+        thrust_clamped: p.thrust_clamped_ticks,
+        first_saturation: p.first_saturation,
+        left_workspace,
+        thrust_peak_in_workspace,
+        late: late.iter().map(|v| v / n_late.max(1.0)).collect(),
+        before: before.iter().map(|v| v / n_before.max(1.0)).collect(),
+        names: sim.metrics.names.clone(),
+    };
+    eprintln!(
+        "{kind}: healthy {}, det D {:+.4} → {:+.4} m ({} sign changes), legs in [{:.3}, {:.3}] rad, tilt ≤ {:.3} rad, z ≥ {:.3} m; \
+         peak demanded thrust {:.2} N at {:.2} s (feed-forward peak {:.2} N); saturated ticks {} (thrust clamped {}, roll/pitch {}, yaw {}), first at {:?} s; left the workspace at {:?} s, peak demanded thrust until then {:.2} N",
+        r.healthy,
+        r.det_start,
+        r.det_end,
+        r.sign_changes,
+        r.leg_range[0],
+        r.leg_range[1],
+        r.tilt_max,
+        r.z_min,
+        r.thrust_peak,
+        r.thrust_peak_at,
+        r.ff_peak,
+        r.saturated,
+        r.thrust_clamped,
+        p.tilt_scaled_ticks,
+        p.yaw_scaled_ticks,
+        r.first_saturation,
+        r.left_workspace,
+        r.thrust_peak_in_workspace
+    );
+    if kind == "crossing" {
+        eprintln!(
+            "blend factor of the kinematics below 1 over [{:.3}, {:.3}] s, zero (singular law only) over [{:.3}, {:.3}] s",
+            blend[0], blend[1], blend[2], blend[3]
+        );
+    }
+    if let Some(w) = &sim.window_metrics {
+        eprintln!(
+            "{kind} inside [4, 16) s:\n{}outside:\n{}",
+            w.inside.table(),
+            w.outside.table()
+        );
+    }
+    for (k, n) in r.names.iter().enumerate() {
+        eprintln!("  {n}: mean |e| 4–8 s {:.4}, 20–24 s {:.4}", r.before[k], r.late[k]);
+    }
+    r
+}
+
+/// `reconfiguration_three_drones` (issue 13 §3): the crossing law takes the three-drone
+/// robot through `det D = 0`. Measured on the plant (not the estimate): `det D` changes
+/// sign, the robot stays in the scenario's workspace, the demanded thrust stays within
+/// 1.5× the trajectory's feed-forward peak (independent reference: `J_p⁻ᵀ(M_t q̈^d + c_t)`
+/// by nalgebra's SVD along the reference) with no rotor limit reached, and the errors of
+/// the last 4 s (8 s after the crossing) are back within 3× those of the 4 s before it.
+#[test]
+fn the_three_drone_robot_changes_assembly_mode_in_flight() {
+    let r = fly_reconfiguration("crossing");
+    assert!(r.healthy, "the flight diverged");
+    assert!(
+        r.det_start < -0.1 && r.det_end > 0.1,
+        "det D {} → {}",
+        r.det_start,
+        r.det_end
+    );
+    assert!(r.sign_changes % 2 == 1, "det D changed sign {} times", r.sign_changes);
+    assert_eq!(r.left_workspace, None, "the robot left its workspace");
+    assert!(
+        r.thrust_peak < 1.5 * r.ff_peak,
+        "demanded thrust {} N against 1.5 × the feed-forward peak {} N",
+        r.thrust_peak,
+        r.ff_peak
+    );
+    assert_eq!(r.saturated, 0, "a rotor limit was reached");
+    // Platform pose and legs (the drone angles are the inner loop's, ~3e-4 rad throughout).
+    for k in 0..9 {
+        assert!(
+            r.late[k] < 3.0 * r.before[k].max(1e-3),
+            "{} has not recovered: {} after against {} before",
+            r.names[k],
+            r.late[k],
+            r.before[k]
+        );
+    }
+}
+
+/// The regular law (the chapter-2 cascade, `kind = "cascade"`) on the same trajectory:
+/// reported, and checked to fail where the crossing law does not (it saturates at the
+/// crossing and leaves the workspace).
+#[test]
+fn the_regular_law_loses_the_three_drone_robot_at_the_crossing() {
+    let r = fly_reconfiguration("cascade");
+    let t = r.left_workspace.expect("the regular law left the workspace");
+    assert!(
+        (9.5..12.0).contains(&t),
+        "it left the workspace at {t} s, not at the crossing"
+    );
+    assert!(r.first_saturation.is_some_and(|s| s > 9.0), "{:?}", r.first_saturation);
+}
