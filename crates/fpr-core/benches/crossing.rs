@@ -7,7 +7,21 @@
 //! `fpr_core::control::crossing_law`) through the `Controller` trait — outer law, the
 //! crossing step above, and the regular law's thrust, filters, inner loop and rotors.
 //!
+//! `…/<law>_tick_far (regular law, reference)`: the robot's regular law on the same
+//! machine load, for the ratio.
+//!
 //! Run with `cargo bench -p fpr-core --bench crossing`.
+//!
+//! Measured 2026-12-17 on the 2-core VM shared with two other sessions (load average
+//! 4–5, so wall times are ~2× inflated and noisy): crossing-law tick 24–41 µs on both
+//! robots, regular laws 11 µs (cascade) and 33 µs (two-drone) in the same run. Target
+//! (≤ 5 µs) not met. Instructions per tick (valgrind --tool=callgrind on this binary,
+//! load-independent): crossing law 85 k (two_drones_sim) and 84–93 k (three_drones),
+//! down from 98 k and 102–111 k by the reference's kinematics-only evaluation and the
+//! crossing step's velocity pass without a second forward pass; regular laws 60 k
+//! (two-drone) and 38 k (cascade). Remaining cost, three_drones far: the backend's model
+//! at the estimate 19 k, the 9×9 warm Jacobi SVD 18 k (one sweep), the lumped dynamics
+//! at the blended velocity 9 k, the reference's kinematics 9 k.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use fpr_core::control::crossing::{CrossingParams, CrossingWorkspace, DroneCoordinateInput, drone_coordinate_step};
@@ -33,6 +47,27 @@ fn robot_file(name: &str) -> (Model, parse::RobotFile) {
 /// One tick of the crossing law at `q` (reference: the same `q_p`, small rates).
 fn bench_law(c: &mut Criterion, name: &str, configs: &[(&str, Vec<f64>)]) {
     let (m, mut f) = robot_file(name);
+    // Reference under the same machine load: the robot's regular law (its file's kind)
+    // on the first configuration.
+    {
+        let mut law = parse::controller(&f, &m, 1e-3, name).expect("regular law");
+        let q = &configs[0].1;
+        let eta = vec![0.0; 3 * m.n_spherical()];
+        let qd = vec![0.01; m.nq()];
+        let e = Estimate {
+            q,
+            qd: &qd,
+            eta: &eta,
+            eta_dot: &eta,
+        };
+        let (qp, qdp, qddp) = law_reference(&m, q, law.reference_space());
+        let r = Reference::new(&qp, &qdp, &qddp);
+        assert!(!law.step(&m, &r, &e, 1e-3).invalid_input, "{name} regular");
+        c.bench_function(
+            &format!("{name}/{}_tick_{} (regular law, reference)", law.name(), configs[0].0),
+            |b| b.iter(|| law.step(&m, black_box(&r), black_box(&e), 1e-3)),
+        );
+    }
     f.controller.insert("kind".into(), "crossing".into());
     let eta = vec![0.0; 3 * m.n_spherical()];
     let qd = vec![0.01; m.nq()];
@@ -53,6 +88,27 @@ fn bench_law(c: &mut Criterion, name: &str, configs: &[(&str, Vec<f64>)]) {
             b.iter(|| law.step(&m, black_box(&r), black_box(&e), 1e-3))
         });
     }
+}
+
+/// A reference near `q` in the law's space: `q_p + 0.01` (passive) or the drone points
+/// of `q` + 0.01 (the two-drone law's `q_x`), rates 0.02, no acceleration.
+fn law_reference(m: &Model, q: &[f64], space: fpr_core::control::ReferenceSpace) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let v: Vec<f64> = match space {
+        fpr_core::control::ReferenceSpace::Passive => m.passive_coordinates.iter().map(|&k| q[k] + 0.01).collect(),
+        _ => {
+            let mut d = Data::new(m);
+            forward_kinematics(m, &mut d, q).unwrap();
+            m.drones
+                .iter()
+                .flat_map(|dr| {
+                    let p = fpr_core::kinematics::body_point(&d, dr.joint_body, &dr.joint_point);
+                    m.force_axes.iter().map(move |&a| p[a] + 0.01).collect::<Vec<_>>()
+                })
+                .collect()
+        }
+    };
+    let n = v.len();
+    (v, vec![0.02; n], vec![0.0; n])
 }
 
 /// q3 with det D = 0 for legs q1 = q2 = 0.6 (bisection, as in tests/crossing.rs).

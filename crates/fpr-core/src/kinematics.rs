@@ -47,6 +47,16 @@ pub fn forward_kinematics(model: &Model, data: &mut Data, q: &[f64]) -> Result<(
 pub fn update(model: &Model, data: &mut Data, q: &[f64], qd: &[f64]) -> Result<(), DimensionError> {
     check_len("qd", model.nq(), qd.len())?;
     forward_kinematics(model, data, q)?;
+    velocities(model, data, qd)
+}
+
+/// The velocity part of [`update`]: velocities and velocity-product accelerations
+/// (`q̈ = 0`, no gravity) of every body for `q̇` (length `n_q`), at the configuration of
+/// the last [`forward_kinematics`] (not repeated: a new `q̇` at the same `q` costs no
+/// forward pass, and the dynamics' cached world inertias stay valid).
+pub fn velocities(model: &Model, data: &mut Data, qd: &[f64]) -> Result<(), DimensionError> {
+    check_len("qd", model.nq(), qd.len())?;
+    check_len("data", model.nq(), data.nq)?;
     for (k, b) in model.bodies.iter().enumerate() {
         let z: Vector3<f64> = data.rotations[k].column(2).into_owned();
         let (w_a, v_a, dw_a, a_a, p_a) = match b.parent {

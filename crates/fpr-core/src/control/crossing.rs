@@ -718,9 +718,10 @@ pub struct DroneCoordinateInput<'a> {
     /// Velocities of the coordinates outside `q_p` (length `n_q`; the `q_p` entries are
     /// ignored and replaced by the blended `q̇_p`).
     pub qd: &'a [f64],
-    /// Bryant angles of the spherical drones (length `3 n_spherical`), rad.
+    /// Bryant angles of the spherical drones (length `3 n_spherical`), rad. Checked
+    /// (length, finite) but not used: the drone attitudes do not enter E5.13–E5.20.
     pub eta: &'a [f64],
-    /// Their rates, rad/s.
+    /// Their rates, rad/s (checked likewise).
     pub eta_dot: &'a [f64],
     /// Measured drone-point velocities `q̇_x` (length `n_f`), m/s, world frame.
     pub qx_dot: &'a [f64],
@@ -730,8 +731,10 @@ pub struct DroneCoordinateInput<'a> {
     pub nu_x: &'a [f64],
 }
 
-/// One evaluation of the crossing outer loop in drone coordinates (Fig. 5.6): model at
-/// `q` → SVD of `J_p` → blended `q̇_p` → model at `(q, q̇_p)` → `q̈_p` (E5.20 with
+/// One evaluation of the crossing outer loop in drone coordinates (Fig. 5.6): kinematics
+/// and `J_p` at `q` → SVD of `J_p` → blended `q̇_p` → velocity terms and `M_t`, `c_t` at
+/// `(q, q̇_p)` (`data` then holds the kinematics and lumped dynamics, not the drone
+/// attitudes of [`decoupled::evaluate`]) → `q̈_p` (E5.20 with
 /// `q̈_x = ν_x`) → `ν = M_t q̈_p + c_t` → `ν_J` (E5.13). Results in `ws.qp_dot`, `ws.qp_ddot`,
 /// `ws.nu`, `ws.nu_j`, `ws.analysis`; returns E5.5's value for the demanded `q̈_p`
 /// (`q̇_{p,s}ᵀ ν`, the part of `ν` the projection removes at the singularity).
@@ -755,6 +758,8 @@ pub fn drone_coordinate_step(
     check("qx_dot", nf, input.qx_dot)?;
     check("qp_dot_desired", np, input.qp_dot_desired)?;
     check("nu_x", nf, input.nu_x)?;
+    check("eta", 3 * model.n_spherical(), input.eta)?;
+    check("eta_dot", 3 * model.n_spherical(), input.eta_dot)?;
     kinematics::forward_kinematics(model, data, input.q)
         .map_err(|_| CrossingError::Dimension("q", nq, input.q.len()))?;
     kinematics::joint_jacobians(model, data);
@@ -768,10 +773,17 @@ pub fn drone_coordinate_step(
     for (k, &c) in model.passive_coordinates.iter().enumerate() {
         ws.qd_full[c] = ws.qp_dot[k];
     }
+    // The velocity-dependent terms at the blended q̇ (J̇_p q̇_p, c_t; M_t again, from the
+    // cached world inertias): the configuration is the one analysed, so no second
+    // forward pass, and J_p is unchanged.
     let qd_full = core::mem::take(&mut ws.qd_full);
-    let r = decoupled::evaluate(model, data, input.q, &qd_full, input.eta, input.eta_dot);
+    let r = kinematics::velocities(model, data, &qd_full);
+    if r.is_ok() {
+        kinematics::joint_jacobians(model, data);
+        decoupled::lumped_dynamics(model, data, &qd_full);
+    }
     ws.qd_full = qd_full;
-    r.map_err(|_| CrossingError::Dimension("eta", 3 * model.n_spherical(), input.eta.len()))?;
+    r.map_err(|_| CrossingError::Dimension("qd", nq, input.qd.len()))?;
     let mut qdd = core::mem::take(&mut ws.qp_ddot);
     let r = ws.joint_acceleration(model, data, input.nu_x, qdd.as_mut_slice());
     ws.qp_ddot = qdd;

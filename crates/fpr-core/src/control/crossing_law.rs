@@ -41,6 +41,7 @@ use super::{Controller, Estimate, Flags, Reference, ReferenceSpace, Signal};
 use crate::data::Data;
 use crate::decoupled;
 use crate::fmath::abs;
+use crate::kinematics;
 use crate::model::Model;
 use crate::singularity::platform_det_d;
 use alloc::boxed::Box;
@@ -285,9 +286,12 @@ impl CrossingLaw {
             self.q_ref[c] = self.qp_ref[k];
             self.qd_ref[c] = r.qd[k];
         }
-        if decoupled::evaluate(model, &mut self.data, &self.q_ref, &self.qd_ref, e.eta, e.eta_dot).is_err() {
+        // Kinematics only (x(q_p^d), J_p, J̇_p q̇): no dynamics, no drone attitudes.
+        if kinematics::update(model, &mut self.data, &self.q_ref, &self.qd_ref).is_err() {
             return false;
         }
+        kinematics::joint_jacobians(model, &mut self.data);
+        decoupled::passive_jacobian(model, &mut self.data);
         drone_points(model, &self.data, &mut self.x_d);
         jp_times(model, &self.data, r.qd, false, &mut self.xd_d);
         jp_times(model, &self.data, r.qdd, true, &mut self.xdd_d);
