@@ -452,13 +452,14 @@ fn random_two_drone(rng: &mut Rng) -> (Model, f64, f64) {
 }
 
 /// Runs [`drone_coordinate_step`] along `q2 ∈ [−0.1, 0.1]` in `steps` steps; returns the
-/// largest change of `(q̇_p, q̈_p, ν_J)` between consecutive steps (sup norm) and the
-/// largest `|ν_J|`.
+/// largest change of `(q̇_p, q̈_p, ν_J, E5.5)` between consecutive steps (sup norm) and
+/// the largest `|ν_J|`.
 fn sweep(m: &Model, phi: f64, steps: usize) -> (f64, f64) {
     let mut d = data(m);
     let mut ws = CrossingWorkspace::new(m).unwrap();
     let p = CrossingParams::default();
     let (mut prev, mut max_jump, mut max_nu) = (None::<Vec<f64>>, 0.0f64, 0.0f64);
+    let mut prev_kernel = None::<DVector<f64>>;
     for k in 0..=steps {
         let q2 = -0.1 + 0.2 * k as f64 / steps as f64;
         let q = two_q(0.05, 1.5, phi, q2);
@@ -471,13 +472,22 @@ fn sweep(m: &Model, phi: f64, steps: usize) -> (f64, f64) {
             qp_dot_desired: &[0.0, 0.0, -0.1, 0.26],
             nu_x: &[0.2, 0.1, -0.3, 0.05],
         };
-        drone_coordinate_step(m, &mut d, &mut ws, &p, &input).unwrap();
+        let mut crit = drone_coordinate_step(m, &mut d, &mut ws, &p, &input).unwrap();
+        // E5.5's value with the kernel's sign aligned step to step (it is a direction).
+        if let Some(pk) = &prev_kernel
+            && pk.dot(&ws.kernel) < 0.0
+        {
+            crit = -crit;
+            ws.kernel.neg_mut();
+        }
+        prev_kernel = Some(ws.kernel.clone());
         let v: Vec<f64> = ws
             .qp_dot
             .iter()
             .chain(ws.qp_ddot.iter())
             .chain(ws.nu_j.iter())
             .copied()
+            .chain([crit])
             .collect();
         assert!(v.iter().all(|x| x.is_finite()), "non-finite at q2 = {q2}");
         max_nu = max_nu.max(ws.nu_j.amax());
@@ -494,7 +504,7 @@ fn sweep(m: &Model, phi: f64, steps: usize) -> (f64, f64) {
 fn finite_and_continuous_through_the_singularity_on_random_robots() {
     // Property over random two-drone robots (arm lengths, drone masses) and their
     // singular configurations (q2 = 0, any φ): along q2 ∈ [−0.1, 0.1] the blended
-    // velocity, acceleration and forces are finite, and halving the step halves the
+    // velocity, acceleration, forces and E5.5's value are finite, and halving the step halves the
     // largest change between steps (Lipschitz: no jump), with a bound ∝ the step.
     let mut rng = Rng(77);
     let mut worst = 0.0f64;
@@ -1409,5 +1419,150 @@ fn shipped_reconfiguration_trajectory_is_the_generator_output() {
                 assert!((a[i][k] - b[i][k]).abs() < 1e-9, "t = {t}: {a:?} vs {b:?}");
             }
         }
+    }
+}
+
+// --- Property: random three-drone robots through their singular configurations -------
+
+/// `three_drones` with each leg's platform radius ℓ_p ∈ [0.07, 0.13] m, length
+/// ℓ_{R_i O_i} ∈ [0.65, 0.95] m, leg mass ∈ [0.4, 0.8] kg and drone mass ∈ [1.2, 1.8] kg
+/// drawn independently (so the robot has no symmetry left).
+fn random_three_drone(rng: &mut Rng) -> (Model, String) {
+    let path = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../robots/three_drones.toml");
+    let mut text = std::fs::read_to_string(path).unwrap();
+    let mut desc = String::new();
+    for _ in 0..3 {
+        let (lp, l) = (0.1 + 0.03 * rng.next(), 0.8 + 0.15 * rng.next());
+        let (ml, md) = (0.6 + 0.2 * rng.next(), 1.5 + 0.3 * rng.next());
+        text = text
+            .replacen("d = 0.1\n", &format!("d = {lp}\n"), 1)
+            .replacen("mass = 0.6\n", &format!("mass = {ml}\n"), 1)
+            .replacen(
+                "point = [0.8, 0.0, 0.0]\nmass = 1.5\n",
+                &format!("point = [{l}, 0.0, 0.0]\nmass = {md}\n"),
+                1,
+            );
+        desc += &format!("(ℓp {lp:.3}, ℓ {l:.3}, m {ml:.2}/{md:.2}) ");
+    }
+    let (m, _) = fpr_core::parse::load_str(&text, "random three_drones").unwrap();
+    (m, desc)
+}
+
+/// A rank-1 singular configuration of `m` (det D = 0, second-smallest singular value of
+/// `J_p` above 3 % of the largest) on a random line through random legs: `(q_s, u)` with
+/// `u` the unit direction of the line in leg space.
+fn random_three_singular(m: &Model, rng: &mut Rng) -> ([f64; 9], [f64; 3]) {
+    let mut d = data(m);
+    let mut ws = CrossingWorkspace::new(m).unwrap();
+    // A tilted platform (det D does not depend on the platform pose, J_p's conditioning does).
+    let pose = |l: [f64; 3]| [0.0, 0.0, 1.5, 0.14, -0.08, 0.0, l[0], l[1], l[2]];
+    let det = |d: &mut Data, l: [f64; 3]| {
+        forward_kinematics(m, d, &pose(l)).unwrap();
+        platform_det_d(m, d).unwrap()
+    };
+    loop {
+        let a = [1.2 * rng.next(), 1.2 * rng.next(), 1.2 * rng.next()];
+        let u = [rng.next(), rng.next(), rng.next()];
+        let n = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt();
+        let u = [u[0] / n, u[1] / n, u[2] / n];
+        let at = |s: f64| [a[0] + s * u[0], a[1] + s * u[1], a[2] + s * u[2]];
+        let (mut lo, mut f_lo) = (-0.5, det(&mut d, at(-0.5)));
+        let mut hi = None;
+        for k in 1..=50 {
+            let s = -0.5 + k as f64 / 50.0;
+            if det(&mut d, at(s)) * f_lo < 0.0 {
+                hi = Some(s);
+                break;
+            }
+            lo = s;
+            f_lo = det(&mut d, at(s));
+        }
+        let Some(mut hi) = hi else { continue };
+        for _ in 0..100 {
+            let mid = 0.5 * (lo + hi);
+            if det(&mut d, at(mid)) * f_lo > 0.0 {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        let qs = pose(at(0.5 * (lo + hi)));
+        eval(m, &mut d, &qs, &[0.0; 9]);
+        ws.reset();
+        ws.analyse(&CrossingParams::default(), &d).unwrap();
+        let s = ws.singular_values();
+        if s[7] / s[0] > 0.03 && s[8] / s[0] < 1e-9 {
+            return (qs, u);
+        }
+    }
+}
+
+#[test]
+fn criterion_and_blended_kinematics_are_continuous_through_random_three_drone_singularities() {
+    // Property over random (asymmetric) three-drone robots and random rank-1 singular
+    // configurations of each: along a line through the singularity (±0.05 rad of the
+    // legs), with fixed demanded motion, the blended q̇_p, q̈_p, ν_J and E5.5's value
+    // (the kernel's sign aligned step to step: the kernel is a direction) are finite, and
+    // halving the step halves the largest change between steps (Lipschitz: no jump).
+    let mut rng = Rng(2026);
+    let p = CrossingParams::default();
+    for _ in 0..5 {
+        let (m, desc) = random_three_drone(&mut rng);
+        let (qs, u) = random_three_singular(&m, &mut rng);
+        let qd: Vec<f64> = (0..9).map(|_| 0.1 * rng.next()).collect();
+        let nu_x: Vec<f64> = (0..9).map(|_| 0.5 * rng.next()).collect();
+        let qx_dot: Vec<f64> = (0..9).map(|_| 0.1 * rng.next()).collect();
+        let run = |steps: usize| {
+            let mut d = data(&m);
+            let mut ws = CrossingWorkspace::new(&m).unwrap();
+            let (mut prev, mut prev_kernel) = (None::<Vec<f64>>, None::<DVector<f64>>);
+            let (mut jump, mut max_crit) = (0.0f64, 0.0f64);
+            for k in 0..=steps {
+                let s = -0.05 + 0.1 * k as f64 / steps as f64;
+                let mut q = qs.to_vec();
+                for i in 0..3 {
+                    q[6 + i] += s * u[i];
+                }
+                let input = DroneCoordinateInput {
+                    q: &q,
+                    qd: &qd,
+                    eta: &[0.0; 9],
+                    eta_dot: &[0.0; 9],
+                    qx_dot: &qx_dot,
+                    qp_dot_desired: &qd,
+                    nu_x: &nu_x,
+                };
+                let mut crit = drone_coordinate_step(&m, &mut d, &mut ws, &p, &input).unwrap();
+                if let Some(pk) = &prev_kernel
+                    && pk.dot(&ws.kernel) < 0.0
+                {
+                    crit = -crit;
+                    ws.kernel.neg_mut();
+                }
+                prev_kernel = Some(ws.kernel.clone());
+                let v: Vec<f64> = ws
+                    .qp_dot
+                    .iter()
+                    .chain(ws.qp_ddot.iter())
+                    .chain(ws.nu_j.iter())
+                    .copied()
+                    .chain([crit])
+                    .collect();
+                assert!(v.iter().all(|x| x.is_finite()), "non-finite at s = {s}");
+                max_crit = max_crit.max(crit.abs());
+                if let Some(pv) = &prev {
+                    jump = jump.max(v.iter().zip(pv).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max));
+                }
+                prev = Some(v);
+            }
+            (jump, max_crit)
+        };
+        let (j1, crit) = run(1000);
+        let (j2, _) = run(2000);
+        eprintln!(
+            "{desc}: singular legs {:.3?}, line {u:.2?}: max jump {j1:.3e} (step 1e-4), {j2:.3e} (step 5e-5); max |E5.5| {crit:.3}",
+            &qs[6..]
+        );
+        assert!(j2 / j1 < 0.6, "not Lipschitz: {j1} → {j2}");
     }
 }
