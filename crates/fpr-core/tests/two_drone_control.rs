@@ -323,3 +323,63 @@ fn two_drone_invalid_inputs_hold_the_command_and_setpoints_are_clamped() {
     assert!(f.setpoint_clamped && !f.invalid_input);
     assert!(s.status.rotors.iter().flat_map(|r| r.omega).all(|w| w.is_finite()));
 }
+
+#[test]
+fn moment_damping_damps_the_weak_directions_of_the_attitude_inverse() {
+    // Arms near vertical (singularity_two_drones at 18 s): A_m's smallest singular value is
+    // ~0.35 against ~67. The damped inverse must equal the damped SVD solution computed
+    // here with nalgebra (s⁺ = 1/s above λ = damping·s_max, s/λ² below) of the same
+    // right-hand side, which is A_m times the exact (undamped) solution of the same tick.
+    let m = robot("two_drones_sim");
+    let q = [0.001, 0.004, 1.5, 0.019, -0.002, 1.577, -0.308, -1.273, 3.144, 0.003];
+    let qd = [0.01, -0.02, 0.005, 0.03, -0.01, 0.02, 0.05, -0.04, 0.01, 0.02];
+    let mut d = data(&m);
+    fpr_core::kinematics::forward_kinematics(&m, &mut d, &q).unwrap();
+    let mut sp = TwoDroneSetpoint::default();
+    for i in 0..2 {
+        let dr = &m.drones[i];
+        let o = fpr_core::kinematics::body_point(&d, dr.joint_body, &dr.joint_point);
+        sp.q[2 * i] = o[1] + 0.01;
+        sp.q[2 * i + 1] = o[2] - 0.01;
+    }
+    let run = |damping: Option<f64>| {
+        let mut p = TwoDroneParams::thesis(&m, 1e-3).unwrap();
+        p.moment_damping = damping;
+        p.validate(&m).unwrap();
+        let mut s = TwoDroneState::new(&m);
+        two_drone::step(&p, &m, &mut s, &sp, &q, &qd, 1e-3);
+        let mo: Vec<f64> = s.status.moment.iter().flatten().copied().collect();
+        (DVector::from_vec(mo), s.data.a_m.clone())
+    };
+    let (exact, a_m) = run(None);
+    let (damped, _) = run(Some(0.01));
+    let rhs = &a_m * &exact;
+    let svd = a_m.clone().svd(true, true);
+    let (u, vt, sv) = (svd.u.unwrap(), svd.v_t.unwrap(), &svd.singular_values);
+    let s_max = sv.max();
+    let lam = 0.01 * s_max;
+    let mut reference = DVector::zeros(6);
+    for j in 0..sv.len() {
+        let s = sv[j];
+        let sp = if s >= lam { 1.0 / s } else { s / (lam * lam) };
+        reference += vt.row(j).transpose() * (sp * u.column(j).dot(&rhs));
+    }
+    eprintln!(
+        "A_m singular values {:.3?}; exact moments {:.3?}, damped {:.3?}",
+        sv.as_slice(),
+        exact.as_slice(),
+        damped.as_slice()
+    );
+    assert!(sv.min() < lam, "the configuration has a weak direction");
+    assert!(
+        (&damped - &reference).amax() < 1e-9 * (1.0 + reference.amax()),
+        "{damped} vs {reference}"
+    );
+    assert!(damped.norm() < exact.norm());
+    // Out-of-range values are refused.
+    let mut p = TwoDroneParams::thesis(&m, 1e-3).unwrap();
+    for bad in [0.0, 1.0, f64::NAN] {
+        p.moment_damping = Some(bad);
+        assert!(p.validate(&m).is_err(), "{bad}");
+    }
+}

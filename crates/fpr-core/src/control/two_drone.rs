@@ -117,6 +117,17 @@ pub struct TwoDroneParams {
     pub filter_phi: Butterworth,
     /// Smallest accepted vertical force per drone, N.
     pub min_vertical_thrust: f64,
+    /// Relative damping `λ/s_max` of the attitude inverse `A_m⁺` of E3.57 on every tick
+    /// (ours; `None`: the default pseudo-inverse, exact below `cond(A_m) ≈ 1e3`). With
+    /// `Some(λ)` the SVD path is always taken and the singular values of `A_m` below
+    /// `λ s_max` are damped (`s/λ²`), which bounds the moments asked along a weakly
+    /// actuated direction at `1/(λ s_max)` per unit of demanded attitude acceleration.
+    /// Why: with the arms near vertical, `A_m`'s rows for the robot's pitch `θ` and yaw
+    /// `ψ` become nearly collinear (the drones' yaw moments turn and tilt the robot
+    /// alike); its smallest singular value, 100–190× below the largest, then carries the
+    /// sliding mode's noise-driven `θ_1` demand into 2–4 N·m of drone-1 pitch moment,
+    /// beyond its rotors (`tests/crossing.rs` of fpr-sim, `singularity_two_drones`).
+    pub moment_damping: Option<f64>,
     /// Workspace of the setpoint `q_x^d`, lower bounds, m.
     pub q_min: [f64; 4],
     /// Workspace of the setpoint `q_x^d`, upper bounds, m.
@@ -136,6 +147,7 @@ impl TwoDroneParams {
             filter_theta: Butterworth::new(4, 1.0, dt).map_err(|_| TwoDroneParamsError::Invalid("filter design"))?,
             filter_phi: Butterworth::new(3, 3.0, dt).map_err(|_| TwoDroneParamsError::Invalid("filter design"))?,
             min_vertical_thrust: 1.0,
+            moment_damping: None,
             q_min: [f64::NEG_INFINITY; 4],
             q_max: [f64::INFINITY; 4],
         };
@@ -171,6 +183,11 @@ impl TwoDroneParams {
         }
         if !(self.min_vertical_thrust > 0.0 && self.min_vertical_thrust.is_finite()) {
             return Err(TwoDroneParamsError::Invalid("min_vertical_thrust must be positive"));
+        }
+        if let Some(d) = self.moment_damping
+            && !(d > 0.0 && d < 1.0)
+        {
+            return Err(TwoDroneParamsError::Invalid("moment_damping must be in (0, 1)"));
         }
         if (0..4).any(|i| !(self.q_min[i] <= self.q_max[i])) {
             return Err(TwoDroneParamsError::Invalid(
@@ -860,6 +877,10 @@ fn finish(
     s.tmp_q -= &d.c;
     s.rhs_a.gemv_tr(-1.0, &d.minv_psit, &s.tmp_q, 1.0);
     s.amt.tr_copy_from(&d.a_m);
+    if let Some(damping) = p.moment_damping {
+        s.pinv_am.switch_ratio = 1.0; // always the (damped) SVD path
+        s.pinv_am.damping = damping;
+    }
     s.pinv_am.solve_transpose(&s.amt, &s.rhs_a, &mut s.moments); // A_m⁺ rhs
     for i in 0..2 {
         let m = Vector3::new(s.moments[3 * i], s.moments[3 * i + 1], s.moments[3 * i + 2]);

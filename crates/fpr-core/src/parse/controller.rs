@@ -163,7 +163,8 @@ pub fn cascade_params(file: &RobotFile, model: &Model, dt: f64, file_name: &str)
 /// = { kp, kd, ki }`, `inner = { lambda, lambda_i, ks, epsilon }` (rows θ1, φ1, φ2, θ2;
 /// θ, φ1, φ2 without the pivot),
 /// `filter_theta`, `filter_phi = { order, cutoff_hz }`, `min_vertical_thrust`,
-/// `workspace = { q_min, q_max }` (on `q_x`).
+/// `moment_damping` (relative damping of the attitude inverse, in (0, 1); absent: the
+/// default pseudo-inverse), `workspace = { q_min, q_max }` (on `q_x`).
 pub fn two_drone_params(
     file: &RobotFile,
     model: &Model,
@@ -187,6 +188,7 @@ pub fn two_drone_params(
             "filter_theta",
             "filter_phi",
             "min_vertical_thrust",
+            "moment_damping",
             "workspace",
         ])?;
         if let Some(l) = c.table("lateral")? {
@@ -221,6 +223,9 @@ pub fn two_drone_params(
             p.filter_phi = filter_from(&f, dt)?;
         }
         p.min_vertical_thrust = c.opt_num("min_vertical_thrust", p.min_vertical_thrust)?;
+        if c.get("moment_damping").is_some() {
+            p.moment_damping = Some(c.opt_num("moment_damping", 0.0)?);
+        }
         if let Some(w) = c.table("workspace")? {
             w.keys(&["q_min", "q_max"])?;
             let lo = per_coordinate(&w, "q_min", 4, Some(f64::NEG_INFINITY))?;
