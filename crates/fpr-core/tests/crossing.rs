@@ -1274,12 +1274,13 @@ Every number is ours (the thesis has no three-drone crossing); why:
   singular (the planes P_1, P_2, P_3 and P_4 of E3.8 meet in a point). Maps of det D and of
   the singular values of J_p over q_i in [-1.45, 1.45] (thesis Fig. 3.5's range) showed:
   - the thesis's hint, all legs through the platform plane together (q1 = q2 = q3 = 0), is
-    a triple point of the singular set (J_p loses rank 3 there: only the in-plane forces
-    reach the platform); a straight path from the workspace [-pi/2, 0]^3 to all-positive
-    legs crosses det D = 0 once only through it, otherwise three times;
+    a degenerate point of the singular set (the four planes coincide: only in-plane forces
+    reach the platform); of the straight paths we sampled from the workspace [-pi/2, 0]^3
+    to all-positive legs, those that cross det D = 0 only once all pass through it;
   - on the other sheets, either the gravity part of E5.5 is large (e.g. legs 1, 2 through
     the plane together, q1 = q2 = 0: the platform and legs would have to accelerate at
-    ~67 units/s^2 along the unit kernel, a 9 m/s^2 drop of the platform), or a second
+    ~67 units/s^2 along the unit kernel; the nearest E5.5-consistent acceleration drops
+    the platform at 9 m/s^2), or a second
     singular value is small (the sheets with a kernel antisymmetric in q1, q2 come in
     pairs 0.2-0.3 rad apart, and J_p is ill-conditioned between them);
   - here J_p loses rank 1 only (s_8/s_1 = {second:.3} at the crossing), both ends are
