@@ -1567,3 +1567,83 @@ fn criterion_and_blended_kinematics_are_continuous_through_random_three_drone_si
         assert!(j2 / j1 < 0.6, "not Lipschitz: {j1} → {j2}");
     }
 }
+
+// --- The T5.1 optimiser (§5.3.1) ------------------------------------------------------
+
+#[test]
+fn optimised_crossing_against_t51() {
+    // T5.1's setting: configurations at start / crossing / end fixed (φ = π/2, π/2, 1.54;
+    // q2 = −0.3, 0, 0.3), joint (1) fixed; free: q̇2 and φ̈ at the crossing, q̈2 from E5.5.
+    // Starting point: T5.1's own values (q̇2 = 0.26, φ̈ = −0.016).
+    use fpr_core::control::crossing_trajectory::{CrossingFreeValues, crossing_cost, optimise_crossing};
+    let m = robot("two_drones_sim");
+    let mut d = data(&m);
+    let mut ws = CrossingWorkspace::new(&m).unwrap();
+    let p = CrossingParams::default();
+    let tol = CrossingTolerance::default();
+    let spec = CrossingSpec {
+        start: &[0.0, Z0, FRAC_PI_2, -0.3],
+        singular: &[0.0, Z0, FRAC_PI_2, 0.0],
+        singular_velocity: &[0.0, 0.0, 0.0, 0.26],
+        singular_acceleration: &[0.0, 0.0, -0.016, -0.028],
+        end: &[0.0, Z0, 1.54, 0.3],
+        t_start: 0.0,
+        to_singular: 2.0,
+        from_singular: 2.0,
+    };
+    for w_angle in [10.0, 1000.0] {
+        let free = CrossingFreeValues {
+            velocity: &[3],
+            acceleration: &[2],
+            solve_for: 3,
+            w_angle,
+            dt: 0.01,
+            max_evaluations: 150,
+        };
+        let opt = optimise_crossing(&m, &mut d, &mut ws, &p, &[0.0; 10], &spec, &free, &tol).unwrap();
+        let (qd, qdd) = (&opt.singular_velocity, &opt.singular_acceleration);
+        eprintln!(
+            "w_angle {w_angle}: optimum q̇2 = {:.4}, φ̈ = {:.5}, q̈2 = {:.5} (T5.1: 0.26, −0.016, −0.028); cost {:.4} (thrust {:.3} N², angle {:.3e}, peak {:.2} N) against {:.4} at T5.1's q̇2, φ̈ ({} evaluations)",
+            qd[3],
+            qdd[2],
+            qdd[3],
+            opt.cost.total,
+            opt.cost.thrust,
+            opt.cost.angle,
+            opt.cost.thrust_peak,
+            opt.start_cost.total,
+            opt.evaluations
+        );
+        assert!(opt.cost.total <= opt.start_cost.total);
+        // E5.5 at the optimum, independently: closed-form kernel, explicit sums.
+        let qf = two_q(0.0, Z0, FRAC_PI_2, 0.0);
+        let qdf = two_qd(&[qd[0], qd[1], qd[2], qd[3]]);
+        decoupled::evaluate(&m, &mut d, &qf, &qdf, &[], &[]).unwrap();
+        decoupled::passive_dynamics(&m, &mut d, &qdf);
+        let (mt, ct) = decoupled::explicit_lumping(&m, &d);
+        let kernel = DVector::from_vec(vec![0.0, 0.0, -1.0 / 1.712, 1.0 / 0.856]).normalize();
+        let f = &mt * DVector::from_row_slice(qdd) + &ct;
+        assert!(kernel.dot(&f).abs() < 1e-9 * f.norm(), "E5.5 = {}", kernel.dot(&f));
+        // A local minimum: no better point on a small cross around it.
+        let cost_at = |d: &mut Data, ws: &mut CrossingWorkspace, v: f64, a: f64| {
+            let mut qdd = [0.0, 0.0, a, 0.0];
+            let qd = [0.0, 0.0, 0.0, v];
+            solve_crossing_acceleration(&m, d, ws, &p, &[0.0; 10], spec.singular, &qd, &mut qdd, &[3], &tol).unwrap();
+            let s = CrossingSpec {
+                singular_velocity: &qd,
+                singular_acceleration: &qdd,
+                ..spec
+            };
+            let (w, _) = crossing_waypoints(&m, d, ws, &p, &[0.0; 10], &s, &tol).unwrap();
+            let traj = Trajectory::new(&w, 4).unwrap();
+            crossing_cost(&m, d, ws, &p, &[0.0; 10], &traj, (0.0, 4.0, 0.01), w_angle)
+                .unwrap()
+                .total
+        };
+        let c0 = cost_at(&mut d, &mut ws, qd[3], qdd[2]);
+        for (dv, da) in [(0.01, 0.0), (-0.01, 0.0), (0.0, 0.002), (0.0, -0.002)] {
+            let c = cost_at(&mut d, &mut ws, qd[3] + dv, qdd[2] + da);
+            assert!(c >= c0 - 1e-9 * c0, "({dv}, {da}): {c} < {c0}");
+        }
+    }
+}

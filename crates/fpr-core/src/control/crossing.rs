@@ -435,6 +435,35 @@ impl CrossingWorkspace {
         Ok(())
     }
 
+    /// The pseudo-inverse `ν_J = (J_pᵀ)⁺ ν = Σ_j u_j (v_jᵀ ν)/s_j` over the singular
+    /// values above `1e-9 s_1` (an exact zero dropped, nothing blended) into `nu_j`
+    /// (length `n_f`) from `nu` (length `n_p`): the feed-forward of a trajectory, exact
+    /// through a crossing when E5.5 holds there. Planning use (no blend).
+    pub fn pseudo_inverse_transpose(&self, nu: &[f64], nu_j: &mut [f64]) -> Result<(), CrossingError> {
+        self.ready()?;
+        check("nu", self.cols, nu)?;
+        if nu_j.len() != self.rows {
+            return Err(CrossingError::Dimension("nu_j", self.rows, nu_j.len()));
+        }
+        nu_j.fill(0.0);
+        let floor = 1e-9 * self.s[0];
+        for j in 0..self.cols {
+            let sj = self.s[j];
+            if !(sj > floor) {
+                continue;
+            }
+            let mut vt = 0.0;
+            for i in 0..self.cols {
+                vt += self.v[(i, j)] * nu[i];
+            }
+            let c = vt / (sj * sj);
+            for r in 0..self.rows {
+                nu_j[r] += self.us[(r, j)] * c;
+            }
+        }
+        Ok(())
+    }
+
     /// Joint velocity near the singularity (end of §5.2.2, ours in detail, see the
     /// header): from the measured `q̇_x` (length `n_f`, m/s) and the desired `q̇_p^d`
     /// (length `n_p`) into `out` (length `n_p`). Far from it, `J_p⁺ q̇_x`.

@@ -15,6 +15,17 @@
 //! criterion's value in the error. [`solve_crossing_acceleration`] completes a crossing
 //! acceleration so that it does (E5.5 is linear in `q̈`).
 //!
+//! [`optimise_crossing`] chooses free values at the crossing as the thesis's optimiser
+//! does for T5.1 (it minimises "la norme des forces de poussée et l'accélération des
+//! angles sur les drones" under E5.5; the formula and weights are not printed): ours is
+//! [`crossing_cost`] (mean squared drone force of the feed-forward plus a weighted mean
+//! squared angular acceleration of the force directions over the crossing), Nelder–Mead
+//! over the chosen entries of `q̇_s`, `q̈_s`, one entry of `q̈_s` set by E5.5 at every
+//! evaluation. On T5.1's setting (`tests/crossing.rs`, `optimised_crossing_against_t51`)
+//! it finds `q̇_2 ≈ 0.25–0.26 rad/s` (T5.1: 0.26) and accelerations ten times smaller
+//! than T5.1's printed ones (`φ̈ ≈ 3e-4`, `q̈_2 ≈ −3e-3` against −0.016, −0.028, which
+//! violate E5.5 with our model).
+//!
 //! Coordinates of `q` outside `q_p` (e.g. the two-drone robot's `x, ψ, θ`, drone angles)
 //! take the values of a `base` configuration and zero velocity. Planning code: it
 //! allocates (waypoint vectors), unlike the per-tick functions of [`super::crossing`].
@@ -414,4 +425,255 @@ pub fn to_toml(
         }
     }
     s
+}
+
+/// Cost of a crossing trajectory, the thesis's optimiser objective (§5.3.1: "minimiser la
+/// norme des forces de poussée et l'accélération des angles sur les drones"), as we
+/// define it (the thesis gives no formula or weights): over `[t0, t1]` sampled every
+/// `dt`, the mean of `Σ_i ‖f_i‖²` (N²) plus `w_angle` times the mean of `Σ_i ‖f̂_i''‖²`
+/// ((rad/s²)², the angular acceleration of the direction of drone `i`'s force, by
+/// second differences), with `f_i` the drone forces of the feed-forward
+/// `ν_J = (J_pᵀ)⁺(M_t q̈_p + c_t)` along the trajectory (exact through the crossing when
+/// E5.5 holds there).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CrossingCost {
+    /// Mean `Σ_i ‖f_i‖²`, N².
+    pub thrust: f64,
+    /// Mean `Σ_i ‖f̂_i''‖²`, (rad/s²)².
+    pub angle: f64,
+    /// `thrust + w_angle · angle`.
+    pub total: f64,
+    /// Largest `‖f_i‖`, N.
+    pub thrust_peak: f64,
+}
+
+/// [`CrossingCost`] of `traj` (on `q_p`, other coordinates from `base` at rest).
+pub fn crossing_cost(
+    model: &Model,
+    data: &mut Data,
+    ws: &mut CrossingWorkspace,
+    params: &CrossingParams,
+    base: &[f64],
+    traj: &Trajectory,
+    (t0, t1, dt): (f64, f64, f64),
+    w_angle: f64,
+) -> Result<CrossingCost, CrossingTrajectoryError> {
+    let (np, nf) = (model.np(), model.n_force_rows());
+    let na = model.force_axes.len();
+    if !(dt > 0.0 && t1 > t0 && w_angle >= 0.0) {
+        return Err(CrossingTrajectoryError::Duration("dt"));
+    }
+    let steps = ((t1 - t0) / dt).round() as usize;
+    let mut o = vec![[0.0; 6]; np];
+    let (mut q, mut qd) = (vec![0.0; np], vec![0.0; np]);
+    let mut nu = vec![0.0; np];
+    let mut nu_j = vec![0.0; nf];
+    let mut dirs: alloc::vec::Vec<f64> = alloc::vec::Vec::with_capacity((steps + 1) * nf);
+    let (mut thrust, mut peak) = (0.0, 0.0f64);
+    for k in 0..=steps {
+        traj.eval(t0 + k as f64 * dt, &mut o);
+        for i in 0..np {
+            q[i] = o[i][0];
+            qd[i] = o[i][1];
+        }
+        evaluate_at(model, data, ws, params, base, &q, &qd)?;
+        for i in 0..np {
+            let mut f = data.c_t[i];
+            for j in 0..np {
+                f += data.m_t[(i, j)] * o[j][2];
+            }
+            nu[i] = f;
+        }
+        // The pseudo-inverse: every singular value kept (Q = 1) except an exact zero.
+        ws.pseudo_inverse_transpose(&nu, &mut nu_j)?;
+        for d in 0..model.n_drones() {
+            let f = &nu_j[d * na..(d + 1) * na];
+            let n2: f64 = f.iter().map(|x| x * x).sum();
+            thrust += n2;
+            peak = peak.max(sqrt(n2));
+            let n = sqrt(n2).max(1e-12);
+            dirs.extend(f.iter().map(|x| x / n));
+        }
+    }
+    let mut angle = 0.0;
+    for k in 1..steps {
+        for r in 0..nf {
+            let a = (dirs[(k + 1) * nf + r] - 2.0 * dirs[k * nf + r] + dirs[(k - 1) * nf + r]) / (dt * dt);
+            angle += a * a;
+        }
+    }
+    let thrust = thrust / (steps + 1) as f64;
+    let angle = if steps > 1 { angle / (steps - 1) as f64 } else { 0.0 };
+    Ok(CrossingCost {
+        thrust,
+        angle,
+        total: thrust + w_angle * angle,
+        thrust_peak: peak,
+    })
+}
+
+/// The free values of a crossing chosen by the optimiser.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CrossingOptimum {
+    /// `q̇_s` at the optimum (length `n_p`).
+    pub singular_velocity: alloc::vec::Vec<f64>,
+    /// `q̈_s` at the optimum (length `n_p`), E5.5 satisfied.
+    pub singular_acceleration: alloc::vec::Vec<f64>,
+    /// Its cost.
+    pub cost: CrossingCost,
+    /// Cost of the starting values (with `q̈_s[solve_for]` made to satisfy E5.5).
+    pub start_cost: CrossingCost,
+    /// Cost evaluations.
+    pub evaluations: usize,
+}
+
+/// What [`optimise_crossing`] may change.
+#[derive(Debug, Clone, Copy)]
+pub struct CrossingFreeValues<'a> {
+    /// Coordinates of `q̇_s` that are free.
+    pub velocity: &'a [usize],
+    /// Coordinates of `q̈_s` that are free.
+    pub acceleration: &'a [usize],
+    /// The coordinate of `q̈_s` set by E5.5 from the others.
+    pub solve_for: usize,
+    /// Weight of the angular term of [`CrossingCost`], N²/(rad/s²)².
+    pub w_angle: f64,
+    /// Cost sampling step, s.
+    pub dt: f64,
+    /// Largest number of cost evaluations.
+    pub max_evaluations: usize,
+}
+
+/// The T5.1-style optimiser (§5.3.1; ours in detail): from `spec`'s crossing velocity and
+/// acceleration, a Nelder–Mead search over the free entries of `q̇_s` and `q̈_s` (the
+/// configurations stay those of `spec`) minimising [`crossing_cost`] over the crossing,
+/// with `q̈_s[solve_for]` set by E5.5 at every evaluation (the constraint holds exactly).
+/// A local minimum, as the thesis's. Planning code (allocates).
+pub fn optimise_crossing(
+    model: &Model,
+    data: &mut Data,
+    ws: &mut CrossingWorkspace,
+    params: &CrossingParams,
+    base: &[f64],
+    spec: &CrossingSpec<'_>,
+    free: &CrossingFreeValues<'_>,
+    tol: &CrossingTolerance,
+) -> Result<CrossingOptimum, CrossingTrajectoryError> {
+    let np = model.np();
+    let nv = free.velocity.len();
+    let n = nv + free.acceleration.len();
+    if let Some(&k) = free
+        .velocity
+        .iter()
+        .chain(free.acceleration)
+        .chain(core::iter::once(&free.solve_for))
+        .find(|&&k| k >= np)
+    {
+        return Err(CrossingTrajectoryError::FreeCoordinate(k));
+    }
+    let t0 = spec.t_start;
+    let t1 = t0 + spec.to_singular + spec.from_singular;
+    let evaluations = core::cell::Cell::new(0usize);
+    // x → (q̇_s, q̈_s) with E5.5 solved, and its cost.
+    let eval_x = |x: &[f64],
+                  data: &mut Data,
+                  ws: &mut CrossingWorkspace|
+     -> Result<(CrossingCost, alloc::vec::Vec<f64>, alloc::vec::Vec<f64>), CrossingTrajectoryError> {
+        evaluations.set(evaluations.get() + 1);
+        let mut qd = spec.singular_velocity.to_vec();
+        let mut qdd = spec.singular_acceleration.to_vec();
+        for (k, &c) in free.velocity.iter().enumerate() {
+            qd[c] = x[k];
+        }
+        for (k, &c) in free.acceleration.iter().enumerate() {
+            qdd[c] = x[nv + k];
+        }
+        solve_crossing_acceleration(
+            model,
+            data,
+            ws,
+            params,
+            base,
+            spec.singular,
+            &qd,
+            &mut qdd,
+            &[free.solve_for],
+            tol,
+        )?;
+        let s = CrossingSpec {
+            singular_velocity: &qd,
+            singular_acceleration: &qdd,
+            ..*spec
+        };
+        let (w, _) = crossing_waypoints(model, data, ws, params, base, &s, tol)?;
+        let traj = Trajectory::new(&w, 4).map_err(CrossingTrajectoryError::Trajectory)?;
+        let c = crossing_cost(model, data, ws, params, base, &traj, (t0, t1, free.dt), free.w_angle)?;
+        Ok((c, qd, qdd))
+    };
+    let x0: alloc::vec::Vec<f64> = free
+        .velocity
+        .iter()
+        .map(|&c| spec.singular_velocity[c])
+        .chain(free.acceleration.iter().map(|&c| spec.singular_acceleration[c]))
+        .collect();
+    let start = eval_x(&x0, data, ws)?;
+    // Nelder–Mead (standard coefficients 1, 2, 0.5, 0.5); initial steps 10 % of each
+    // value or 0.01.
+    let mut simplex: alloc::vec::Vec<(alloc::vec::Vec<f64>, f64)> = alloc::vec![(x0.clone(), start.0.total)];
+    for k in 0..n {
+        let mut x = x0.clone();
+        x[k] += if abs(x[k]) > 1e-3 { 0.1 * x[k] } else { 0.01 };
+        let c = eval_x(&x, data, ws)?.0.total;
+        simplex.push((x, c));
+    }
+    while evaluations.get() < free.max_evaluations {
+        simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
+        let spread = simplex[n].1 - simplex[0].1;
+        if spread <= 1e-12 * (1.0 + abs(simplex[0].1)) {
+            break;
+        }
+        let mut centroid = alloc::vec![0.0; n];
+        for (x, _) in &simplex[..n] {
+            for k in 0..n {
+                centroid[k] += x[k] / n as f64;
+            }
+        }
+        let along = |t: f64| -> alloc::vec::Vec<f64> {
+            (0..n)
+                .map(|k| centroid[k] + t * (simplex[n].0[k] - centroid[k]))
+                .collect()
+        };
+        let xr = along(-1.0);
+        let cr = eval_x(&xr, data, ws)?.0.total;
+        if cr < simplex[0].1 {
+            let xe = along(-2.0);
+            let ce = eval_x(&xe, data, ws)?.0.total;
+            simplex[n] = if ce < cr { (xe, ce) } else { (xr, cr) };
+        } else if cr < simplex[n - 1].1 {
+            simplex[n] = (xr, cr);
+        } else {
+            let xc = along(0.5);
+            let cc = eval_x(&xc, data, ws)?.0.total;
+            if cc < simplex[n].1 {
+                simplex[n] = (xc, cc);
+            } else {
+                let best = simplex[0].0.clone();
+                for item in simplex.iter_mut().skip(1) {
+                    let x: alloc::vec::Vec<f64> = (0..n).map(|k| best[k] + 0.5 * (item.0[k] - best[k])).collect();
+                    let c = eval_x(&x, data, ws)?.0.total;
+                    *item = (x, c);
+                }
+            }
+        }
+    }
+    simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
+    let best = simplex[0].0.clone();
+    let (cost, qd, qdd) = eval_x(&best, data, ws)?;
+    Ok(CrossingOptimum {
+        singular_velocity: qd,
+        singular_acceleration: qdd,
+        cost,
+        start_cost: start.0,
+        evaluations: evaluations.get(),
+    })
 }
