@@ -435,6 +435,35 @@ impl CrossingWorkspace {
         Ok(())
     }
 
+    /// The pseudo-inverse `ν_J = (J_pᵀ)⁺ ν = Σ_j u_j (v_jᵀ ν)/s_j` over the singular
+    /// values above `1e-9 s_1` (an exact zero dropped, nothing blended) into `nu_j`
+    /// (length `n_f`) from `nu` (length `n_p`): the feed-forward of a trajectory, exact
+    /// through a crossing when E5.5 holds there. Planning use (no blend).
+    pub fn pseudo_inverse_transpose(&self, nu: &[f64], nu_j: &mut [f64]) -> Result<(), CrossingError> {
+        self.ready()?;
+        check("nu", self.cols, nu)?;
+        if nu_j.len() != self.rows {
+            return Err(CrossingError::Dimension("nu_j", self.rows, nu_j.len()));
+        }
+        nu_j.fill(0.0);
+        let floor = 1e-9 * self.s[0];
+        for j in 0..self.cols {
+            let sj = self.s[j];
+            if !(sj > floor) {
+                continue;
+            }
+            let mut vt = 0.0;
+            for i in 0..self.cols {
+                vt += self.v[(i, j)] * nu[i];
+            }
+            let c = vt / (sj * sj);
+            for r in 0..self.rows {
+                nu_j[r] += self.us[(r, j)] * c;
+            }
+        }
+        Ok(())
+    }
+
     /// Joint velocity near the singularity (end of §5.2.2, ours in detail, see the
     /// header): from the measured `q̇_x` (length `n_f`, m/s) and the desired `q̇_p^d`
     /// (length `n_p`) into `out` (length `n_p`). Far from it, `J_p⁺ q̇_x`.
@@ -718,9 +747,10 @@ pub struct DroneCoordinateInput<'a> {
     /// Velocities of the coordinates outside `q_p` (length `n_q`; the `q_p` entries are
     /// ignored and replaced by the blended `q̇_p`).
     pub qd: &'a [f64],
-    /// Bryant angles of the spherical drones (length `3 n_spherical`), rad.
+    /// Bryant angles of the spherical drones (length `3 n_spherical`), rad. Checked
+    /// (length, finite) but not used: the drone attitudes do not enter E5.13–E5.20.
     pub eta: &'a [f64],
-    /// Their rates, rad/s.
+    /// Their rates, rad/s (checked likewise).
     pub eta_dot: &'a [f64],
     /// Measured drone-point velocities `q̇_x` (length `n_f`), m/s, world frame.
     pub qx_dot: &'a [f64],
@@ -730,8 +760,10 @@ pub struct DroneCoordinateInput<'a> {
     pub nu_x: &'a [f64],
 }
 
-/// One evaluation of the crossing outer loop in drone coordinates (Fig. 5.6): model at
-/// `q` → SVD of `J_p` → blended `q̇_p` → model at `(q, q̇_p)` → `q̈_p` (E5.20 with
+/// One evaluation of the crossing outer loop in drone coordinates (Fig. 5.6): kinematics
+/// and `J_p` at `q` → SVD of `J_p` → blended `q̇_p` → velocity terms and `M_t`, `c_t` at
+/// `(q, q̇_p)` (`data` then holds the kinematics and lumped dynamics, not the drone
+/// attitudes of [`decoupled::evaluate`]) → `q̈_p` (E5.20 with
 /// `q̈_x = ν_x`) → `ν = M_t q̈_p + c_t` → `ν_J` (E5.13). Results in `ws.qp_dot`, `ws.qp_ddot`,
 /// `ws.nu`, `ws.nu_j`, `ws.analysis`; returns E5.5's value for the demanded `q̈_p`
 /// (`q̇_{p,s}ᵀ ν`, the part of `ν` the projection removes at the singularity).
@@ -755,6 +787,8 @@ pub fn drone_coordinate_step(
     check("qx_dot", nf, input.qx_dot)?;
     check("qp_dot_desired", np, input.qp_dot_desired)?;
     check("nu_x", nf, input.nu_x)?;
+    check("eta", 3 * model.n_spherical(), input.eta)?;
+    check("eta_dot", 3 * model.n_spherical(), input.eta_dot)?;
     kinematics::forward_kinematics(model, data, input.q)
         .map_err(|_| CrossingError::Dimension("q", nq, input.q.len()))?;
     kinematics::joint_jacobians(model, data);
@@ -768,10 +802,17 @@ pub fn drone_coordinate_step(
     for (k, &c) in model.passive_coordinates.iter().enumerate() {
         ws.qd_full[c] = ws.qp_dot[k];
     }
+    // The velocity-dependent terms at the blended q̇ (J̇_p q̇_p, c_t; M_t again, from the
+    // cached world inertias): the configuration is the one analysed, so no second
+    // forward pass, and J_p is unchanged.
     let qd_full = core::mem::take(&mut ws.qd_full);
-    let r = decoupled::evaluate(model, data, input.q, &qd_full, input.eta, input.eta_dot);
+    let r = kinematics::velocities(model, data, &qd_full);
+    if r.is_ok() {
+        kinematics::joint_jacobians(model, data);
+        decoupled::lumped_dynamics(model, data, &qd_full);
+    }
     ws.qd_full = qd_full;
-    r.map_err(|_| CrossingError::Dimension("eta", 3 * model.n_spherical(), input.eta.len()))?;
+    r.map_err(|_| CrossingError::Dimension("qd", nq, input.qd.len()))?;
     let mut qdd = core::mem::take(&mut ws.qp_ddot);
     let r = ws.joint_acceleration(model, data, input.nu_x, qdd.as_mut_slice());
     ws.qp_ddot = qdd;
