@@ -453,3 +453,84 @@ fn consistent_estimate_is_physical_and_fits_as_well() {
     assert!(nonphysical > 0, "the test needs non-physical plain estimates");
     assert!(worst_ratio < 1.1);
 }
+
+/// Issue 12 §2 acceptance: short noisy logs of the flat drone (`I₃ = I₁ + I₂` at G, the
+/// LMI's boundary, where T4.5 went wrong) with the mass known. TLS, the thesis's
+/// estimator, often returns a non-physical set; the consistent estimate, by two
+/// independent solvers (ADMM, `no_std`; clarabel's interior point on the LMI's
+/// supporting half-spaces), is physical on every one of 100 seeds, the two agree, and
+/// where TLS is non-physical the consistent residual is within 10 % of TLS's.
+#[test]
+fn consistent_estimate_by_admm_and_clarabel_agree_and_beat_nonphysical_tls() {
+    use fpr_core::identification::consistent::{ConsistentSettings, consistent_ls};
+    use fpr_core::identification::consistent_clarabel::consistent_ls_clarabel;
+    use fpr_core::identification::drone::drone_body_map;
+    use fpr_core::identification::rigid_body::{consistency_margin, pseudo_inertia};
+    let model = fpr_core::parse::load(format!(
+        "{}/../../robots/two_drones_prototype.toml",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap()
+    .0;
+    let rotors = &model.drones[0].rotors;
+    let m = 1.6758;
+    let c = Vector3::new(0.006, 0.013, -0.09);
+    let ig = Matrix3::from_diagonal(&Vector3::new(0.020, 0.018, 0.038)); // planar: I₃ = I₁ + I₂
+    let map = drone_body_map(m);
+    let settings = ConsistentSettings::default();
+    let (mut nonphysical, mut worst_ratio, mut worst_agree, mut worst_res) = (0, 0.0f64, 0.0f64, 0.0f64);
+    let (mut t_admm, mut t_cl, mut max_rounds) = (0.0, 0.0, 0);
+    for seed in 0..100 {
+        let mut rng = SplitMix64::new(5000 + seed);
+        let mut samples = synthetic_drone(&mut rng, rotors, m, &c, &ig, 40, 2.0);
+        for s in &mut samples {
+            s.specific_force += Vector3::new(rng.normal(), rng.normal(), rng.normal()) * 0.5;
+            s.omega_dot += Vector3::new(rng.normal(), rng.normal(), rng.normal()) * 0.5;
+        }
+        let sys = drone_system(rotors, m, &samples).unwrap();
+        let plain = tls(&sys.a, &sys.b).unwrap();
+        let margin = consistency_margin(&map.parameters(&plain.x));
+        let t = std::time::Instant::now();
+        let admm = consistent_ls(&sys.a, &sys.b, std::slice::from_ref(&map), &settings).unwrap();
+        t_admm += t.elapsed().as_secs_f64();
+        let t = std::time::Instant::now();
+        let cl = consistent_ls_clarabel(&sys.a, &sys.b, std::slice::from_ref(&map), &settings).unwrap();
+        t_cl += t.elapsed().as_secs_f64();
+        max_rounds = max_rounds.max(cl.iterations);
+        for (what, e) in [("ADMM", &admm), ("clarabel", &cl)] {
+            // The LMI, recomputed here from the estimate (eigenvalues of J).
+            let j = pseudo_inertia(&map.parameters(&e.x));
+            let lmin = j.symmetric_eigen().eigenvalues.min();
+            assert!(lmin > -1e-7 * j.abs().max(), "seed {seed}, {what}: λ_min(J) = {lmin:e}");
+        }
+        // The two solvers agree: same residual, same parameters (each relative to its
+        // column's scale, ‖A_j‖ x_j, so k_t and the inertias weigh alike).
+        worst_res = worst_res.max((admm.residual_norm / cl.residual_norm - 1.0).abs());
+        let dev = (0..11)
+            .map(|j| sys.a.column(j).norm() * (admm.x[j] - cl.x[j]))
+            .map(|v| v * v)
+            .sum::<f64>()
+            .sqrt()
+            / sys.b.norm();
+        worst_agree = worst_agree.max(dev);
+        if margin < 0.0 {
+            nonphysical += 1;
+            worst_ratio = worst_ratio.max(cl.residual_norm / plain.residual_norm);
+        }
+    }
+    println!(
+        "100 seeds: TLS non-physical on {nonphysical}; consistent/TLS residual at worst {worst_ratio:.4}; \
+         ADMM vs clarabel: residual {worst_res:.1e}, parameters {worst_agree:.1e} (relative); \
+         time per solve ADMM {:.2} ms, clarabel {:.2} ms ({max_rounds} cutting-plane rounds at most)",
+        t_admm * 10.0,
+        t_cl * 10.0
+    );
+    assert!(
+        nonphysical >= 10,
+        "the test needs non-physical TLS estimates ({nonphysical})"
+    );
+    assert!(worst_ratio < 1.1, "{worst_ratio}");
+    // Agreement at the solvers' tolerances (ADMM 1e-9 on its residuals, clarabel's
+    // interior point stops a little inside the cone).
+    assert!(worst_res < 1e-7 && worst_agree < 1e-5, "{worst_res:e} {worst_agree:e}");
+}

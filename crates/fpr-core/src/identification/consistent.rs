@@ -7,9 +7,10 @@
 //! `AᵀA + ρ Σ L_kᵀL_k`, factorised once), `Z_k ← Π_⪰0(J_k(x) + U_k)` (eigenvalues of a
 //! 4 × 4 clipped at 0), `U_k ← U_k + J_k(x) − Z_k`. The problem is convex, so ADMM
 //! converges to its solution; the iteration stops when the primal and dual residuals
-//! are below `tolerance` (relative). Pure `no_std` math — a stand-in until the clarabel
-//! SDP of issue 12 §2 (same problem) exists. The returned set satisfies the LMI to the
-//! ADMM tolerance (checked; otherwise [`ConsistentError::NotConverged`]).
+//! are below `tolerance` (relative). Pure `no_std` math; the same problem is solved by
+//! clarabel in `consistent_clarabel` (`std` feature), the reference of this solver.
+//! The returned set satisfies the LMI to the ADMM tolerance (checked; otherwise
+//! [`ConsistentError::NotConverged`]).
 
 use super::rigid_body::{N_STANDARD, pseudo_inertia};
 use crate::linalg::{cholesky, cholesky_solve_vec};
@@ -59,8 +60,14 @@ pub enum ConsistentError {
     Singular,
     /// No convergence within `max_iterations`.
     NotConverged {
-        /// Primal residual reached.
+        /// Primal residual reached (ADMM), or the worst LMI violation relative to the
+        /// size of `J` (clarabel's cutting planes).
         primal: f64,
+    },
+    /// The interior-point solver (clarabel) stopped without a solution.
+    Solver {
+        /// Its status (`PrimalInfeasible`, `NumericalError`, …).
+        status: &'static str,
     },
 }
 
@@ -70,7 +77,8 @@ impl core::fmt::Display for ConsistentError {
             Self::Dimension { expected, got } => write!(f, "size {got}, expected {expected}"),
             Self::NonFinite { row } => write!(f, "row {row} is not finite"),
             Self::Singular => f.write_str("an unknown is neither excited nor constrained"),
-            Self::NotConverged { primal } => write!(f, "ADMM did not converge (primal residual {primal:e})"),
+            Self::NotConverged { primal } => write!(f, "the solver did not converge (primal residual {primal:e})"),
+            Self::Solver { status } => write!(f, "clarabel stopped with status {status}"),
         }
     }
 }
@@ -115,7 +123,7 @@ pub struct ConsistentEstimate {
 
 /// The 10 unique entries of a symmetric 4 × 4 matrix (off-diagonal × √2, so the
 /// Euclidean norm is the Frobenius norm).
-fn svec(m: &Matrix4<f64>) -> [f64; 10] {
+pub(crate) fn svec(m: &Matrix4<f64>) -> [f64; 10] {
     let s = core::f64::consts::SQRT_2;
     let mut v = [0.0; 10];
     let mut k = 0;
@@ -128,7 +136,7 @@ fn svec(m: &Matrix4<f64>) -> [f64; 10] {
     v
 }
 
-fn smat(v: &[f64; 10]) -> Matrix4<f64> {
+pub(crate) fn smat(v: &[f64; 10]) -> Matrix4<f64> {
     let s = core::f64::consts::SQRT_2;
     let mut m = Matrix4::zeros();
     let mut k = 0;
@@ -150,14 +158,33 @@ fn project_psd(v: &[f64; 10]) -> [f64; 10] {
     svec(&m)
 }
 
-/// Physically consistent least squares of `A x ≈ b` (see the module documentation);
-/// `bodies` maps the unknowns to each constrained body's standard parameters. Allocates.
-pub fn consistent_ls(
-    a: &DMatrix<f64>,
-    b: &DVector<f64>,
-    bodies: &[BodyMap],
-    settings: &ConsistentSettings,
-) -> Result<ConsistentEstimate, ConsistentError> {
+/// `J_k(x) = smat(c_k + L_k x)` for every body (svec form, [`svec`]): the offsets
+/// `c_k = svec(J(fixed))` and the 10 × n maps `L_k` (column j = svec of `J(e_j)`, the
+/// pseudo-inertia being linear in the standard parameters).
+pub(crate) fn linear_maps(bodies: &[BodyMap], n: usize) -> (Vec<[f64; 10]>, Vec<DMatrix<f64>>) {
+    let nb = bodies.len();
+    let mut offs = vec![[0.0; 10]; nb];
+    let mut lin = vec![DMatrix::zeros(10, n); nb];
+    for (k, bm) in bodies.iter().enumerate() {
+        let zero = DVector::zeros(n);
+        offs[k] = svec(&pseudo_inertia(&bm.parameters(&zero)));
+        for (p, c) in bm.columns.iter().enumerate() {
+            if let Some(j) = c {
+                let mut unit = [0.0; N_STANDARD];
+                unit[p] = 1.0;
+                // pseudo_inertia is linear: J(p) = Σ p_k J(e_k).
+                let d = svec(&pseudo_inertia(&unit));
+                for (i, v) in d.iter().enumerate() {
+                    lin[k][(i, *j)] += *v;
+                }
+            }
+        }
+    }
+    (offs, lin)
+}
+
+/// Checks of [`consistent_ls`] and [`super::consistent_clarabel::consistent_ls_clarabel`].
+pub(crate) fn check_problem(a: &DMatrix<f64>, b: &DVector<f64>, bodies: &[BodyMap]) -> Result<(), ConsistentError> {
     let (r, n) = a.shape();
     if b.len() != r {
         return Err(ConsistentError::Dimension {
@@ -178,25 +205,51 @@ pub fn consistent_ls(
             return Err(ConsistentError::NonFinite { row: usize::MAX });
         }
     }
-    // J_k(x) = c_k + L_k x in svec form: L_k column j = svec(J(e_j)) − svec(J(0)).
-    let nb = bodies.len();
-    let mut offs = vec![[0.0; 10]; nb];
-    let mut lin = vec![DMatrix::zeros(10, n); nb];
-    for (k, bm) in bodies.iter().enumerate() {
-        let zero = DVector::zeros(n);
-        offs[k] = svec(&pseudo_inertia(&bm.parameters(&zero)));
-        for (p, c) in bm.columns.iter().enumerate() {
-            if let Some(j) = c {
-                let mut unit = [0.0; N_STANDARD];
-                unit[p] = 1.0;
-                // pseudo_inertia is linear: J(p) = Σ p_k J(e_k).
-                let d = svec(&pseudo_inertia(&unit));
-                for (i, v) in d.iter().enumerate() {
-                    lin[k][(i, *j)] += *v;
-                }
-            }
-        }
+    Ok(())
+}
+
+/// The estimate at `x`: residual and margins; `NotConverged` when a body's LMI is
+/// violated by more than `slack` relative to the size of its `J`.
+pub(crate) fn finish(
+    a: &DMatrix<f64>,
+    b: &DVector<f64>,
+    bodies: &[BodyMap],
+    x: DVector<f64>,
+    iterations: usize,
+    slack: f64,
+    primal: f64,
+) -> Result<ConsistentEstimate, ConsistentError> {
+    let margins: Vec<f64> = bodies
+        .iter()
+        .map(|bm| super::rigid_body::consistency_margin(&bm.parameters(&x)))
+        .collect();
+    let infeasible = bodies.iter().zip(&margins).any(|(bm, m)| {
+        let size = pseudo_inertia(&bm.parameters(&x)).abs().max();
+        *m < -slack * size
+    });
+    if infeasible {
+        return Err(ConsistentError::NotConverged { primal });
     }
+    Ok(ConsistentEstimate {
+        residual_norm: (a * &x - b).norm(),
+        x,
+        margins,
+        iterations,
+    })
+}
+
+/// Physically consistent least squares of `A x ≈ b` (see the module documentation);
+/// `bodies` maps the unknowns to each constrained body's standard parameters. Allocates.
+pub fn consistent_ls(
+    a: &DMatrix<f64>,
+    b: &DVector<f64>,
+    bodies: &[BodyMap],
+    settings: &ConsistentSettings,
+) -> Result<ConsistentEstimate, ConsistentError> {
+    check_problem(a, b, bodies)?;
+    let n = a.ncols();
+    let (offs, lin) = linear_maps(bodies, n);
+    let nb = bodies.len();
     let ata = a.transpose() * a;
     let atb = a.transpose() * b;
     // ρ scaled to the data: geometric mean over the constrained unknowns of
@@ -263,22 +316,6 @@ pub fn consistent_ls(
             break;
         }
     }
-    let margins: Vec<f64> = bodies
-        .iter()
-        .map(|bm| super::rigid_body::consistency_margin(&bm.parameters(&x)))
-        .collect();
     // Feasibility to the ADMM tolerance, relative to the size of each J.
-    let infeasible = bodies.iter().zip(&margins).any(|(bm, m)| {
-        let size = pseudo_inertia(&bm.parameters(&x)).abs().max();
-        *m < -1e3 * settings.tolerance * size
-    });
-    if infeasible {
-        return Err(ConsistentError::NotConverged { primal });
-    }
-    Ok(ConsistentEstimate {
-        residual_norm: (a * &x - b).norm(),
-        x,
-        margins,
-        iterations,
-    })
+    finish(a, b, bodies, x, iterations, 1e3 * settings.tolerance, primal)
 }

@@ -12,7 +12,8 @@
 //! * [`estimation`]: TLS (E4.14–E4.18), its standard deviations (E4.19–E4.23), ordinary
 //!   LS, weighted TLS (E4.24) and essential parameters;
 //! * [`consistent`]: least squares under the physical-consistency LMI of every body
-//!   (ADMM; the clarabel SDP of the issue is still to come);
+//!   (ADMM, `no_std`), and `consistent_clarabel` (`std` feature): the same problem by
+//!   clarabel's interior point on the LMI's supporting half-spaces (cutting planes);
 //! * [`decimation`]: zero-phase low-pass filtering and decimation of every column;
 //! * [`rng`]: a seeded generator (no `std` randomness);
 //! * [`ahrs`]: the attitude filter of annex B.1 (Mahony's complementary filter with gyro
@@ -65,6 +66,8 @@
 pub mod ahrs;
 pub mod base;
 pub mod consistent;
+#[cfg(feature = "std")]
+pub mod consistent_clarabel;
 pub mod decimation;
 pub mod drone;
 pub mod estimation;
