@@ -55,8 +55,15 @@ pub struct IdentifyArgs {
     #[arg(long, value_name = "FILE")]
     pub robot: String,
     /// The drone to identify. [default: the robot's only drone]
-    #[arg(long, value_name = "NAME")]
+    #[arg(long, value_name = "NAME", conflicts_with = "whole")]
     pub drone: Option<String>,
+    /// Identify the whole robot (two-drone robots: q from both drones' motion capture):
+    /// its base parameters and every drone's k_t, k_d.
+    #[arg(long)]
+    pub whole: bool,
+    /// --whole: the assembly mode flown, "low" (q2 > 0) or "high" (q2 < 0).
+    #[arg(long, value_enum, default_value = "low")]
+    pub assembly: AssemblyArg,
     /// Motion data: motion capture (differentiated twice) or IMU.
     #[arg(long, value_enum, default_value = "mocap")]
     pub source: crate::identify::DataSource,
@@ -64,6 +71,9 @@ pub struct IdentifyArgs {
     /// physical-consistency LMI.
     #[arg(long, value_enum, default_value = "tls")]
     pub method: crate::identify::IdentMethod,
+    /// Solver of `--method consistent`: clarabel (interior point, the default) or ADMM.
+    #[arg(long, value_enum, default_value = "clarabel")]
+    pub solver: crate::identify::ConsistentSolver,
     /// Rotor speeds: as the rotors turned (after the motor delay and lag, what the
     /// Pelican reports), or as commanded (biased by the lag and the chattering).
     #[arg(long, value_enum, default_value = "measured")]
@@ -85,6 +95,15 @@ pub struct IdentifyArgs {
     /// condition number (too little excitation).
     #[arg(long, value_name = "C", default_value_t = 1e3)]
     pub max_condition: f64,
+}
+
+/// The assembly mode of `fpr identify --whole` (as the scenarios' `[initial] assembly`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum AssemblyArg {
+    /// `q2 > 0`.
+    Low,
+    /// `q2 < 0`.
+    High,
 }
 
 /// The formats of `fpr export`.
@@ -290,13 +309,24 @@ fn identify(a: IdentifyArgs) -> Result<(), String> {
         drone: a.drone,
         source: a.source,
         method: a.method,
+        solver: a.solver,
         rotors: a.rotors,
         window: a.window,
         validate: a.validate,
         r_sigma: a.r_sigma,
         max_condition: a.max_condition,
+        whole: a.whole,
+        assembly: match a.assembly {
+            AssemblyArg::Low => fpr_core::two_drone::AssemblyMode::Positive,
+            AssemblyArg::High => fpr_core::two_drone::AssemblyMode::Negative,
+        },
         ..crate::identify::IdentifyOptions::new(a.log, a.robot)
     };
+    if opts.whole {
+        return crate::identify_whole::run_whole(&opts, a.out.as_deref())
+            .map(|_| ())
+            .map_err(|e| e.to_string());
+    }
     crate::identify::run(&opts, a.out.as_deref())
         .map(|_| ())
         .map_err(|e| e.to_string())

@@ -39,8 +39,11 @@
 //!    [`IdentifyOptions::max_condition`], or the log is refused
 //!    ([`IdentifyError::TooLittleExcitation`]).
 //! 7. **Estimate** on the kept columns: TLS (E4.14–E4.22), WTLS (E4.24) or the
-//!    physically consistent least squares (the pseudo-inertia LMI,
-//!    [`consistent::consistent_ls`]; σ are then TLS's on the same columns).
+//!    physically consistent least squares (the pseudo-inertia LMI; clarabel,
+//!    [`consistent_ls_clarabel`], by default, or ADMM, [`consistent::consistent_ls`],
+//!    `--solver admm`; the unknowns not kept are fixed at the file's values, as the LMI
+//!    needs every inertia; σ are then TLS's on the same columns). Every method reports
+//!    the smallest eigenvalue of the pseudo-inertia of the TLS set and of its own.
 //! 8. **Residuals** per direction F_x … m_z (RMS of `A x − b` and its ratio to the RMS
 //!    rotor effort `D_k k`, T4.1), the same on a second log (`--validate`, T4.4), and
 //!    the sliding-window `k_t` (`--window`, [`windowed::windowed`] with TLS on all
@@ -52,6 +55,7 @@ use fpr_core::control::butterworth::Butterworth;
 use fpr_core::identification::ahrs::AhrsParams;
 use fpr_core::identification::base::{Pivoting, base_parameters};
 use fpr_core::identification::consistent::{ConsistentSettings, consistent_ls};
+use fpr_core::identification::consistent_clarabel::consistent_ls_clarabel;
 use fpr_core::identification::drone::{DIRECTIONS, DRONE_PARAMETERS, DroneSample, drone_body_map, drone_system};
 use fpr_core::identification::estimation::{BlockResidual, Method, block_residuals, essential_parameters, tls, wtls};
 use fpr_core::identification::flight_data::{
@@ -85,6 +89,16 @@ pub enum IdentMethod {
     Consistent,
 }
 
+/// The solver of [`IdentMethod::Consistent`] (both solve the same convex problem).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ConsistentSolver {
+    /// clarabel's interior point on the LMI's supporting half-spaces
+    /// ([`fpr_core::identification::consistent_clarabel`]; the default).
+    Clarabel,
+    /// ADMM with projections on the PSD cone ([`consistent::consistent_ls`], `no_std`).
+    Admm,
+}
+
 /// Which rotor speeds the model is fed with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum RotorSignal {
@@ -113,6 +127,8 @@ pub struct IdentifyOptions {
     pub source: DataSource,
     /// Estimator.
     pub method: IdentMethod,
+    /// Solver of [`IdentMethod::Consistent`].
+    pub solver: ConsistentSolver,
     /// Rotor speeds used.
     pub rotors: RotorSignal,
     /// Sliding-window length for the `k_t` drift, s.
@@ -125,10 +141,16 @@ pub struct IdentifyOptions {
     pub max_condition: f64,
     /// IMU route: the gyro bias is the mean reading over the log's first `rest` seconds.
     pub rest: f64,
+    /// Identify the whole robot ([`crate::identify_whole`]) instead of one drone.
+    pub whole: bool,
+    /// `--whole`: the assembly mode of the flight (the sign of q2, §3.2.7), for the
+    /// geometric model that turns the drones' poses into `q`.
+    pub assembly: fpr_core::two_drone::AssemblyMode,
 }
 
 impl IdentifyOptions {
-    /// Defaults for `log` and `robot`: mocap, TLS, the rotors' speeds ([`RotorSignal::Measured`]),
+    /// Defaults for `log` and `robot`: mocap, TLS (clarabel for `consistent`), the rotors'
+    /// speeds ([`RotorSignal::Measured`]),
     /// `r_σ` = [`R_SIGMA`], condition limit 1e3, 1 s of rest.
     pub fn new(log: impl Into<PathBuf>, robot: impl Into<String>) -> Self {
         Self {
@@ -137,12 +159,15 @@ impl IdentifyOptions {
             drone: None,
             source: DataSource::Mocap,
             method: IdentMethod::Tls,
+            solver: ConsistentSolver::Clarabel,
             rotors: RotorSignal::Measured,
             window: None,
             validate: None,
             r_sigma: R_SIGMA,
             max_condition: 1e3,
             rest: 1.0,
+            whole: false,
+            assembly: fpr_core::two_drone::AssemblyMode::Positive,
         }
     }
 }
@@ -513,28 +538,32 @@ pub struct Identification {
     pub kept: Vec<usize>,
     /// Identified unknowns, full vector (file values where not identified).
     pub chi: [f64; 11],
+    /// Smallest eigenvalue of the drone's pseudo-inertia `J` (kg·m², at `D` in `F_d`;
+    /// `≥ 0` iff physically consistent), parameters not identified at the file's values:
+    /// `(TLS set, this estimate)`.
+    pub consistency: (f64, f64),
 }
 
 /// The JSON rows of one topic: `(log time, values of the requested fields)`.
-struct Rows {
-    t: Vec<f64>,
-    v: Vec<Vec<f64>>,
+pub(crate) struct Rows {
+    pub(crate) t: Vec<f64>,
+    pub(crate) v: Vec<Vec<f64>>,
 }
 
 /// One JSON record: log time (s) and the object.
-type Record = (f64, serde_json::Map<String, serde_json::Value>);
+pub(crate) type Record = (f64, serde_json::Map<String, serde_json::Value>);
 /// The truth of one drone: the unknowns and `(k_t, kt_scale, kt_drift, duration)`.
 type DroneTruth = ([f64; 11], (f64, f64, f64, f64));
 
 /// A read log: the topics asked for and the metadata.
-struct LogData {
-    file: String,
+pub(crate) struct LogData {
+    pub(crate) file: String,
     topics: BTreeMap<String, Vec<Record>>,
     present: Vec<String>,
-    metadata: BTreeMap<String, BTreeMap<String, String>>,
+    pub(crate) metadata: BTreeMap<String, BTreeMap<String, String>>,
 }
 
-fn read_log(path: &Path) -> Result<LogData, IdentifyError> {
+pub(crate) fn read_log(path: &Path) -> Result<LogData, IdentifyError> {
     let file = path.display().to_string();
     let err = |m: String| IdentifyError::Log {
         file: file.clone(),
@@ -591,7 +620,7 @@ fn read_log(path: &Path) -> Result<LogData, IdentifyError> {
 }
 
 impl LogData {
-    fn topic(&self, topic: &'static str) -> Result<&[Record], IdentifyError> {
+    pub(crate) fn topic(&self, topic: &'static str) -> Result<&[Record], IdentifyError> {
         self.topics
             .get(topic)
             .map(|v| v.as_slice())
@@ -604,7 +633,7 @@ impl LogData {
 
     /// `fields` of every row of `topic` (time: the log time, or the field `time_field`),
     /// rows filtered by `keep`; checks finiteness and order.
-    fn rows(
+    pub(crate) fn rows(
         &self,
         topic: &'static str,
         fields: &[String],
@@ -681,7 +710,7 @@ impl LogData {
     }
 
     /// The drones the log carries (from the command channel's fields).
-    fn drones(&self) -> Vec<String> {
+    pub(crate) fn drones(&self) -> Vec<String> {
         let mut v: Vec<String> = Vec::new();
         if let Some(rows) = self.topics.get(COMMANDS_TOPIC)
             && let Some((_, obj)) = rows.first()
@@ -732,7 +761,7 @@ fn hold(cmd: &Rows, times: &[f64]) -> Vec<Option<[f64; 4]>> {
 }
 
 /// Decimation of the identification tests: 4th order, 4 Hz, rows at 10 Hz.
-fn decimation(dt: f64, file: &str) -> Result<(Butterworth, usize), IdentifyError> {
+pub(crate) fn decimation(dt: f64, file: &str) -> Result<(Butterworth, usize), IdentifyError> {
     let f = Butterworth::new(4, 4.0, dt).map_err(|e| IdentifyError::Data {
         file: file.to_owned(),
         error: FlightDataError::Filter(e),
@@ -845,7 +874,7 @@ fn flight(
     })
 }
 
-fn columns(a: &DMatrix<f64>, cols: &[usize]) -> DMatrix<f64> {
+pub(crate) fn columns(a: &DMatrix<f64>, cols: &[usize]) -> DMatrix<f64> {
     let mut m = DMatrix::zeros(a.nrows(), cols.len());
     for (i, &c) in cols.iter().enumerate() {
         m.set_column(i, &a.column(c));
@@ -861,7 +890,7 @@ fn condition_raw(a: &DMatrix<f64>) -> f64 {
 }
 
 /// Condition number of `a` with its columns scaled to unit norm.
-fn condition(a: &DMatrix<f64>) -> f64 {
+pub(crate) fn condition(a: &DMatrix<f64>) -> f64 {
     let mut m = a.clone();
     for mut c in m.column_iter_mut() {
         let n = c.norm();
@@ -975,6 +1004,21 @@ pub fn identify(opts: &IdentifyOptions) -> Result<Identification, IdentifyError>
         });
     }
     let t = t0;
+    // The consistent estimate fixes the unknowns not kept at the file's values (their
+    // terms move to b): the LMI needs every inertia (the others' §4.2.4 zero is not
+    // physical). TLS and WTLS drop them (zero), as the thesis does.
+    let fixed: Vec<usize> = match opts.method {
+        IdentMethod::Consistent => (0..11).filter(|u| !kept.contains(u)).collect(),
+        _ => Vec::new(),
+    };
+    let with_fixed = |a: &DMatrix<f64>, b: &DVector<f64>| -> DVector<f64> {
+        let mut b = b.clone();
+        for &u in &fixed {
+            b.axpy(-file_p.chi[u], &a.column(u), 1.0);
+        }
+        b
+    };
+    let b_fit = with_fixed(a, b);
     let (x, sigma, sigma_pct) = match opts.method {
         IdentMethod::Tls => (t.x.clone(), t.sigma.clone(), t.sigma_pct.clone()),
         IdentMethod::Wtls => {
@@ -982,29 +1026,26 @@ pub fn identify(opts: &IdentifyOptions) -> Result<Identification, IdentifyError>
             (w.estimate.x, w.estimate.sigma, w.estimate.sigma_pct)
         }
         IdentMethod::Consistent => {
-            // The unknowns not kept are fixed at the file's values (moved to b).
             let map = drone_body_map(mass);
             let mut bm = consistent::BodyMap {
                 columns: [None; 10],
                 fixed: map.fixed,
             };
-            let mut b_fixed = b.clone();
             for (k, c) in map.columns.iter().enumerate() {
                 let Some(u) = *c else { continue };
                 match kept.iter().position(|&q| q == u) {
                     Some(p) => bm.columns[k] = Some(p),
-                    None => {
-                        bm.fixed[k] = file_p.chi[u];
-                        b_fixed.axpy(-file_p.chi[u], &a.column(u), 1.0);
-                    }
+                    None => bm.fixed[k] = file_p.chi[u],
                 }
             }
-            for (u, &v) in file_p.chi.iter().enumerate().take(2) {
-                if !kept.contains(&u) {
-                    b_fixed.axpy(-v, &a.column(u), 1.0);
-                }
+            let settings = ConsistentSettings::default();
+            let c = match opts.solver {
+                ConsistentSolver::Clarabel => consistent_ls_clarabel(&a_k, &b_fit, &[bm], &settings),
+                ConsistentSolver::Admm => consistent_ls(&a_k, &b_fit, &[bm], &settings),
             }
-            let c = consistent_ls(&a_k, &b_fixed, &[bm], &ConsistentSettings::default()).map_err(|e| est_err(&e))?;
+            .map_err(|e| est_err(&e))?;
+            // σ: TLS's on the same columns (the LMI is inactive unless the data push
+            // the estimate out of the physical set).
             let pct = DVector::from_iterator(
                 c.x.len(),
                 c.x.iter().zip(t.sigma.iter()).map(|(x, s)| 100.0 * s / x.abs()),
@@ -1012,6 +1053,16 @@ pub fn identify(opts: &IdentifyOptions) -> Result<Identification, IdentifyError>
             (c.x, t.sigma.clone(), pct)
         }
     };
+    // Physical consistency (λ_min of the pseudo-inertia, parameters not kept at the
+    // file's values) of the TLS set and of this estimate.
+    let margin_of = |xk: &DVector<f64>| -> f64 {
+        let mut full = DVector::from_column_slice(&file_p.chi);
+        for (p, &k) in kept.iter().enumerate() {
+            full[k] = xk[p];
+        }
+        fpr_core::identification::rigid_body::consistency_margin(&drone_body_map(mass).parameters(&full))
+    };
+    let consistency = (margin_of(&t.x), margin_of(&x));
     let mut chi = file_p.chi;
     let mut parameters = Vec::with_capacity(11);
     for (k, name) in DRONE_PARAMETERS.iter().enumerate() {
@@ -1035,15 +1086,16 @@ pub fn identify(opts: &IdentifyOptions) -> Result<Identification, IdentifyError>
         .filter(|(_, k)| **k < 2)
         .map(|(i, _)| i)
         .collect();
-    let residuals = block_residuals(&a_k, b, &x, &fl.sys.blocks, &effort).map_err(|e| est_err(&e))?;
+    let residuals = block_residuals(&a_k, &b_fit, &x, &fl.sys.blocks, &effort).map_err(|e| est_err(&e))?;
     let validation = match &opts.validate {
         None => None,
         Some(p) => {
             let vlog = read_log(p)?;
             let vi = vlog.drones().iter().position(|d| *d == drone_name).unwrap_or(di);
             let vf = flight(&vlog, &drone_name, vi, &rotors, mass, opts)?;
-            // The model identified: the kept parameters (the others are zero, §4.2.4).
-            let vb = vf.sys.b.clone();
+            // The model identified: the kept parameters (the others are zero, §4.2.4,
+            // or the file's for the consistent estimate).
+            let vb = with_fixed(&vf.sys.a, &vf.sys.b);
             let va = columns(&vf.sys.a, &kept);
             Some(
                 block_residuals(&va, &vb, &x, &vf.sys.blocks, &effort).map_err(|e| IdentifyError::Estimation {
@@ -1102,6 +1154,7 @@ pub fn identify(opts: &IdentifyOptions) -> Result<Identification, IdentifyError>
         truth,
         kept,
         chi,
+        consistency,
     })
 }
 
@@ -1110,7 +1163,7 @@ const UNITS: [&str; 11] = [
 ];
 const DIRECTION_UNITS: [&str; 6] = ["N", "N", "N", "N.m", "N.m", "N.m"];
 
-fn pct(v: f64) -> String {
+pub(crate) fn pct(v: f64) -> String {
     if v.is_finite() { format!("{v:.2}") } else { "-".into() }
 }
 
@@ -1186,6 +1239,16 @@ impl Identification {
                 ));
             }
         };
+        s.push_str(&format!(
+            "physical consistency, smallest eigenvalue of the pseudo-inertia (>= 0: physical): TLS set {:.3e} kg.m^2, this estimate {:.3e} kg.m^2{}\n\n",
+            self.consistency.0,
+            self.consistency.1,
+            if o.method == IdentMethod::Consistent {
+                format!(" (solver {}; not identified: the file's values)", name(&o.solver))
+            } else {
+                String::new()
+            }
+        ));
         table(&mut s, "residuals on the identification flight (T4.1)", &self.residuals);
         if let Some(v) = &self.validation {
             s.push('\n');

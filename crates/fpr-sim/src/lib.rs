@@ -24,6 +24,7 @@ pub mod actuator;
 pub mod cli;
 mod convert;
 pub mod identify;
+pub mod identify_whole;
 pub mod log;
 pub mod plant;
 #[cfg(feature = "sitl")]

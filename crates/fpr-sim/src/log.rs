@@ -188,7 +188,8 @@ fn estimator_names(sim: &Simulation) -> Vec<String> {
     v
 }
 
-/// The plant's true parameters ([`TRUTH_METADATA`]; see the module documentation).
+/// The plant's true parameters ([`TRUTH_METADATA`]; see the module documentation), from
+/// the plant's robot ([`Simulation::plant_model`]).
 fn truth_metadata(sim: &Simulation) -> BTreeMap<String, String> {
     let mut m = BTreeMap::new();
     let a = &sim.scenario.actuators;
@@ -197,7 +198,7 @@ fn truth_metadata(sim: &Simulation) -> BTreeMap<String, String> {
         1 => v[0],
         _ => v.get(i).copied().unwrap_or(d),
     };
-    for (i, d) in sim.model.drones.iter().enumerate() {
+    for (i, d) in sim.plant_model.drones.iter().enumerate() {
         let n = &d.name;
         let mut put = |k: &str, v: f64| {
             m.insert(format!("{n}.{k}"), format!("{v:e}"));
@@ -208,7 +209,7 @@ fn truth_metadata(sim: &Simulation) -> BTreeMap<String, String> {
         put("kt_drift", per(&a.kt_drift, i, 0.0));
         put("motor_tau", a.tau);
         put("motor_delay", a.delay);
-        let p = crate::identify::drone_parameters(&sim.model, i);
+        let p = crate::identify::drone_parameters(&sim.plant_model, i);
         put("mass", p.mass);
         for (k, v) in fpr_core::identification::drone::DRONE_PARAMETERS
             .iter()

@@ -5,6 +5,8 @@
 //! name = "three_drones_thesis"
 //! description = "…"
 //! robot = "../robots/three_drones.toml"        # relative to the scenario file
+//! plant_robot = "../robots/three_drones.toml"  # optional: the plant's robot when the
+//!                                              # controller flies another file (identified)
 //! trajectory = "../trajectories/three_drones_17s.toml"
 //! duration = 17.0                              # s (default: end of the trajectory)
 //! seed = 1                                     # noise seed
@@ -123,6 +125,11 @@ pub const EMBEDDED: &[(&str, &str, &str)] = &[
         include_str!("../../../trajectories/pelican_validation_60s.toml"),
     ),
     (
+        "trajectories",
+        "two_drones_prototype_excitation_60s.toml",
+        include_str!("../../../trajectories/two_drones_prototype_excitation_60s.toml"),
+    ),
+    (
         "scenarios",
         "three_drones_thesis.toml",
         include_str!("../../../scenarios/three_drones_thesis.toml"),
@@ -182,6 +189,11 @@ pub const EMBEDDED: &[(&str, &str, &str)] = &[
         "pelican_validation.toml",
         include_str!("../../../scenarios/pelican_validation.toml"),
     ),
+    (
+        "scenarios",
+        "two_drones_prototype_identification.toml",
+        include_str!("../../../scenarios/two_drones_prototype_identification.toml"),
+    ),
 ];
 
 /// Names of the shipped scenarios.
@@ -225,6 +237,7 @@ struct File {
     #[serde(default)]
     description: String,
     robot: String,
+    plant_robot: Option<String>,
     trajectory: String,
     duration: Option<f64>,
     #[serde(default = "one")]
@@ -342,6 +355,10 @@ pub struct Scenario {
     pub description: String,
     /// The robot file.
     pub robot: Source,
+    /// The plant's robot when it is not `robot` (the controller's and the estimator's):
+    /// e.g. an identified robot file flown against the true robot. Same structure
+    /// (coordinates, bodies, drones) required.
+    pub plant_robot: Option<Source>,
     /// The trajectory file.
     pub trajectory: Source,
     /// Flight duration, s (`None`: the trajectory's end).
@@ -473,6 +490,10 @@ impl Scenario {
         };
         let f: File = toml::from_str(text).map_err(|e| err(e.to_string().trim_end().replace('\n', " | ")))?;
         let robot = read_source("robots", &f.robot, base, file)?;
+        let plant_robot = match &f.plant_robot {
+            Some(p) => Some(read_source("robots", p, base, file)?),
+            None => None,
+        };
         let trajectory = read_source("trajectories", &f.trajectory, base, file)?;
         let positive = |field: &str, v: f64| {
             if v.is_finite() && v >= 0.0 {
@@ -662,6 +683,7 @@ impl Scenario {
             name: f.name,
             description: f.description,
             robot,
+            plant_robot,
             trajectory,
             duration: f.duration,
             dt: 1e-3,

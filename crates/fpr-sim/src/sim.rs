@@ -86,6 +86,13 @@ pub enum SetupError {
         /// The robot.
         robot: String,
     },
+    /// `plant_robot` is not the same robot structure as `robot`.
+    PlantRobot {
+        /// The scenario.
+        scenario: String,
+        /// What differs (file, field, value).
+        message: String,
+    },
     /// The robot's start (the trajectory's first point) puts part of it inside the
     /// scenario's floor: a robot that does not fit the scenario (e.g. longer arms than
     /// the robot the trajectory was written for).
@@ -149,6 +156,7 @@ impl fmt::Display for SetupError {
                 f,
                 "{scenario}: field `sensing.mode` = \"experiment\": robot {robot} is not a two-drone robot (the experiment's estimator reconstructs q from two drones, §4.1.2)"
             ),
+            Self::PlantRobot { scenario, message } => write!(f, "{scenario}: field `plant_robot`: {message}"),
             Self::StartsInFloor { scenario, robot, depth } => write!(
                 f,
                 "{scenario}: field `floor`: robot {robot} starts {:.0} mm inside the floor at the trajectory's first point (does the trajectory fit this robot?)",
@@ -186,6 +194,7 @@ impl SetupError {
             Self::Offset { scenario, .. }
             | Self::SensingNeedsTwoDrones { scenario, .. }
             | Self::StartsInFloor { scenario, .. }
+            | Self::PlantRobot { scenario, .. }
             | Self::Sensing { scenario, .. } => Some(scenario),
             Self::NotTwoDrone { .. } | Self::Trim(_) | Self::Plant(_) => None,
         }
@@ -365,8 +374,10 @@ impl Reference {
 pub struct Simulation {
     /// The scenario.
     pub scenario: Scenario,
-    /// The robot model.
+    /// The robot model (the controller's and the estimator's).
     pub model: Model,
+    /// The plant's robot model (= `model` unless the scenario gives `plant_robot`).
+    pub plant_model: Model,
     /// The plant.
     pub plant: Plant,
     /// The controller.
@@ -609,7 +620,28 @@ impl Simulation {
             floor: scenario.floor,
             ..Default::default()
         };
-        let plant = Plant::with_options(&model, &q0, &zq, &eta0, &ze, options)?;
+        // The plant flies its own robot file when the scenario gives one (an identified
+        // file in the controller against the true robot); same structure required.
+        let plant_model = match &scenario.plant_robot {
+            None => model.clone(),
+            Some(src) => {
+                let (pm, _) = parse::load_str(&src.text, &src.name)?;
+                let drones = |m: &Model| m.drones.iter().map(|d| d.name.clone()).collect::<Vec<_>>();
+                let bodies = |m: &Model| m.bodies.iter().map(|b| b.name.clone()).collect::<Vec<_>>();
+                if pm.coordinates != model.coordinates || drones(&pm) != drones(&model) || bodies(&pm) != bodies(&model)
+                {
+                    return Err(SetupError::PlantRobot {
+                        scenario: scenario.name.clone(),
+                        message: format!(
+                            "robot {} ({}) and plant robot {} ({}) differ in coordinates, bodies or drones",
+                            model.name, scenario.robot.name, pm.name, src.name
+                        ),
+                    });
+                }
+                pm
+            }
+        };
+        let plant = Plant::with_options(&plant_model, &q0, &zq, &eta0, &ze, options)?;
         // The shipped replicas start on the floor within ±3 mm; more than 1 cm inside it
         // is a robot that does not fit the scenario.
         if let Some(c) = plant.floor_clearance()
@@ -723,6 +755,7 @@ impl Simulation {
             log_sensors: None,
             data: Data::new(&model),
             model,
+            plant_model,
             traj_buf,
             traj_map,
             psi_index,

@@ -315,7 +315,7 @@ fn logger_writes_to_a_file_too() {
 #[test]
 fn every_shipped_scenario_loads_and_names_its_files() {
     let names: Vec<&str> = scenario::shipped_scenarios().collect();
-    assert_eq!(names.len(), 12);
+    assert_eq!(names.len(), 13);
     for n in names {
         let sc = Scenario::load(n).unwrap();
         assert_eq!(sc.name, n);

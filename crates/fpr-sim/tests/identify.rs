@@ -3,7 +3,8 @@
 //! written in robots/pelican_single.toml; the k_t scale of the scenario) — numbers
 //! typed here, not computed by the code under test — and the typed errors on bad input.
 
-use fpr_sim::identify::{DataSource, IdentMethod, IdentifyError, IdentifyOptions, Status, identify};
+use fpr_core::identification::drone::DRONE_PARAMETERS;
+use fpr_sim::identify::{ConsistentSolver, DataSource, IdentMethod, IdentifyError, IdentifyOptions, Status, identify};
 use fpr_sim::scenario::Scenario;
 use fpr_sim::sim::Simulation;
 use std::collections::BTreeMap;
@@ -355,4 +356,203 @@ fn nan_and_out_of_order_rows_are_named() {
     // The CLI prints the error and exits with 1 (no panic).
     let code = fpr_sim::cli::run(["fpr", "identify", p.to_str().unwrap(), "--robot", "pelican_single"]);
     assert_eq!(code, 1);
+}
+
+/// `--method consistent` (issue 12 §2) through the CLI function and `identify`: both
+/// solvers run from the command line; on the 60 s flight the estimate is physical, the
+/// two solvers agree, and it meets the same acceptance as TLS against the plant.
+#[test]
+fn consistent_method_through_the_cli() {
+    let log = flight().to_str().unwrap().to_owned();
+    for solver in ["clarabel", "admm"] {
+        let code = fpr_sim::cli::run([
+            "fpr",
+            "identify",
+            &log,
+            "--robot",
+            "pelican_single",
+            "--method",
+            "consistent",
+            "--solver",
+            solver,
+        ]);
+        assert_eq!(code, 0, "--solver {solver}");
+    }
+    let mut o = IdentifyOptions::new(flight(), "pelican_single");
+    o.method = IdentMethod::Consistent;
+    let cl = identify(&o).unwrap();
+    o.solver = ConsistentSolver::Admm;
+    let admm = identify(&o).unwrap();
+    check_acceptance(&cl, "mocap, consistent (clarabel)");
+    // Physical: λ_min of the pseudo-inertia, recomputed here from the identified values.
+    for (what, id) in [("clarabel", &cl), ("ADMM", &admm)] {
+        let p = |k: usize| id.chi[k];
+        // J at D in F_d from [k_t k_d MX MY MZ XX YY ZZ XY XZ YZ] and the mass.
+        let io = nalgebra::Matrix3::new(p(5), p(8), p(9), p(8), p(6), p(10), p(9), p(10), p(7));
+        let sigma = nalgebra::Matrix3::identity() * (0.5 * io.trace()) - io;
+        let mut j = nalgebra::Matrix4::zeros();
+        j.fixed_view_mut::<3, 3>(0, 0).copy_from(&sigma);
+        for i in 0..3 {
+            j[(i, 3)] = p(2 + i);
+            j[(3, i)] = p(2 + i);
+        }
+        j[(3, 3)] = id.mass;
+        let lmin = j.symmetric_eigen().eigenvalues.min();
+        println!(
+            "{what}: λ_min(J) {lmin:.3e} (reported {:.3e}; TLS set {:.3e})",
+            id.consistency.1, id.consistency.0
+        );
+        assert!(
+            lmin >= -1e-9 && (lmin - id.consistency.1).abs() < 1e-12,
+            "{what}: {lmin:e}"
+        );
+    }
+    for k in 0..11 {
+        let (a, c) = (admm.chi[k], cl.chi[k]);
+        assert!(
+            (a - c).abs() <= 1e-5 * c.abs(),
+            "{}: ADMM {a:e}, clarabel {c:e}",
+            DRONE_PARAMETERS[k]
+        );
+    }
+}
+
+/// Issue 12 §3–4, whole robot: `two_drones_prototype_identification` (60 s, experiment
+/// sensing) → `fpr identify --whole`. The truth base parameters are computed here from
+/// the true robot file (the plant's) through the same base map, and the true k_t are
+/// the file's × the scenario's kt_scale 1.03 (typed here). Every base parameter the
+/// flight identifies with %σ ≤ 1.5 (so that 5 % is ≥ 3σ) is within 5 % of its truth;
+/// the weaker ones within 3σ.
+#[test]
+fn whole_robot_base_parameters_from_an_exciting_flight() {
+    use fpr_core::identification::robot::{BodySelection, RobotRegressor};
+    let p = tmp("whole").join("whole.mcap");
+    fly("two_drones_prototype_identification", None, None, true, &p);
+    let mut o = IdentifyOptions::new(&p, "two_drones_prototype");
+    o.whole = true;
+    let id = fpr_sim::identify_whole::identify_whole(&o).unwrap();
+    print!("{}", id.tables());
+    let (model, _) = fpr_core::parse::load(fpr_testkit::repo_path("robots/two_drones_prototype.toml")).unwrap();
+    let rr = RobotRegressor::new(&model, BodySelection::Massive);
+    let chi = rr.model_parameters(&model);
+    let chi_u =
+        nalgebra::DVector::from_iterator(id.standard_columns.len(), id.standard_columns.iter().map(|&c| chi[c]));
+    let truth = id.base.base_values(&chi_u).unwrap();
+    let kt = [1.42e-5 * 1.03, 5e-7, 1.37e-5 * 1.03, 5e-7];
+    let nb = truth.len();
+    let (mut strong, mut weak) = (0, 0);
+    println!(
+        "{:>3} {:>12} {:>12} {:>8} {:>7}  name",
+        "#", "identified", "truth", "error%", "sigma%"
+    );
+    for (i, r) in id.rows.iter().enumerate().filter(|(_, r)| !r.known) {
+        let tv = if i < nb { truth[i] } else { kt[i - nb] };
+        let Some((v, sg, sp)) = r.estimate else { continue };
+        let err = 100.0 * (v - tv) / tv.abs();
+        println!("{i:>3} {v:>12.4e} {tv:>12.4e} {err:>8.2} {sp:>7.2}  {}", r.name);
+        if sp <= 1.5 {
+            strong += 1;
+            assert!(err.abs() < 5.0, "{}: {v:e} vs truth {tv:e} ({err:.2} %)", r.name);
+        } else {
+            weak += 1;
+            assert!(
+                (v - tv).abs() < 3.0 * sg,
+                "{}: {v:e} vs truth {tv:e} (σ {sg:e})",
+                r.name
+            );
+        }
+    }
+    println!("{strong} identified with %σ ≤ 1.5, {weak} weaker");
+    // Both drones' k_t, within 0.5 % (the one-drone acceptance).
+    for i in [nb, nb + 2] {
+        let (v, _, _) = id.rows[i]
+            .estimate
+            .unwrap_or_else(|| panic!("{} not identified", id.rows[i].name));
+        assert!((v / kt[i - nb] - 1.0).abs() < 5e-3, "{}: {v:e}", id.rows[i].name);
+    }
+    assert!(strong >= 6, "{strong} strongly identified");
+    // The driven rows are used, the out-of-plane noise rows of the base are not.
+    let used = |c: &str| id.rows_used[id.coordinates.iter().position(|n| n == c).unwrap()];
+    assert!(["y", "z", "phi", "q2", "q3", "phi1"].iter().all(|c| used(c)));
+    assert!(!used("psi"));
+    // The command line: the tables, exit 0; `--out` with `--whole` is refused (exit 1).
+    let log = p.to_str().unwrap();
+    let args = ["fpr", "identify", log, "--robot", "two_drones_prototype", "--whole"];
+    assert_eq!(fpr_sim::cli::run(args), 0);
+    let out = tmp("whole").join("whole.toml");
+    let mut args: Vec<&str> = args.to_vec();
+    args.extend(["--out", out.to_str().unwrap()]);
+    assert_eq!(fpr_sim::cli::run(args), 1);
+    assert!(!out.exists());
+}
+
+/// Issue 12 §4: the identified file flown. `--out` from the 60 s identification flight,
+/// then pelican_validation (another trajectory, another seed) with the controller on the
+/// identified file against the true plant (`plant_robot` = pelican_single with the
+/// scenario's kt_scale 1.02), and the same flight with the controller on the plant's own
+/// parameters (pelican_single.toml with k_t = 1.43e-5 × 1.02, typed here): mean |e| per
+/// coordinate within 10 %. Also flown, for the report: the nominal file (k_t 2 % low) —
+/// it tracks z ~20 % *better* than the exact parameters (measured: the law's thrust
+/// bias from the 2 % low k_t offsets its lag), so it is not the reference.
+#[test]
+fn the_identified_robot_file_flies_like_the_true_one() {
+    let out = tmp("fly-identified").join("identified.toml");
+    let o = IdentifyOptions::new(flight(), "pelican_single");
+    fpr_sim::identify::run(&o, Some(&out)).unwrap();
+    let nominal = std::fs::read_to_string(fpr_testkit::repo_path("robots/pelican_single.toml")).unwrap();
+    let exact: String = nominal
+        .lines()
+        .map(|l| {
+            if l.trim_start().starts_with("k_t =") {
+                format!("k_t = {:e}", 1.43e-5 * 1.02)
+            } else {
+                l.to_owned()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    assert!(exact != nominal);
+    let errors = |name: &str, text: &str| {
+        let mut sc = Scenario::load("pelican_validation").unwrap();
+        sc.plant_robot = Some(sc.robot.clone());
+        sc.robot = fpr_sim::scenario::Source {
+            name: name.into(),
+            text: text.to_owned(),
+        };
+        let mut sim = Simulation::new(sc).unwrap();
+        let r = fpr_sim::run::fly(&mut sim, None::<std::io::Cursor<Vec<u8>>>, false).unwrap();
+        assert!(r.healthy, "{name}");
+        sim.metrics.clone()
+    };
+    let truth = errors("exact", &exact);
+    let ident = errors("identified", &std::fs::read_to_string(&out).unwrap());
+    let nom = errors("nominal", &nominal);
+    print!(
+        "plant's parameters:\n{}identified file:\n{}nominal file:\n{}",
+        truth.table(),
+        ident.table(),
+        nom.table()
+    );
+    for (k, name) in truth.names.iter().enumerate() {
+        let (t, i, n) = (truth.mean()[k], ident.mean()[k], nom.mean()[k]);
+        if t == 0.0 && i == 0.0 {
+            continue; // ψ of the single-drone law: not tracked (0)
+        }
+        println!(
+            "{name}: mean |e| exact {t:.4e}, identified {i:.4e} (ratio {:.3}), nominal {n:.4e} (ratio {:.3})",
+            i / t,
+            n / t
+        );
+        assert!((i / t - 1.0).abs() <= 0.10, "{name}: identified {i:e} vs exact {t:e}");
+    }
+    // A plant robot of another structure is refused, naming the field.
+    let mut sc = Scenario::load("pelican_validation").unwrap();
+    sc.plant_robot = Some(fpr_sim::scenario::robot_source("two_drones_prototype").unwrap());
+    let Err(e) = Simulation::new(sc) else {
+        panic!("a plant robot of another structure was accepted");
+    };
+    assert!(
+        matches!(e, fpr_sim::sim::SetupError::PlantRobot { .. }) && e.to_string().contains("plant_robot"),
+        "{e}"
+    );
 }
