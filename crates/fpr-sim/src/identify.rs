@@ -17,12 +17,13 @@
 //!    pose at the instant it was true). Samples before the first command are dropped.
 //!    Rows are checked as read: a non-finite value or a timestamp out of order is an
 //!    error naming the topic, the row and the field.
-//! 3. **Samples** by [`flight_data::drone_from_mocap`] (zero-phase Butterworth + central
-//!    differences, twice) or [`flight_data::drone_from_imu`] (specific force, gyro with
-//!    the bias measured over the first [`IdentifyOptions::rest`] seconds — the hover
-//!    before the excitation: these logs have no ground phase — filtered derivative of
-//!    `ω`), then E4.10 ([`drone::drone_system`], mass from the robot file). The filtered
-//!    `ω²` ring below zero after a command drops to the idle speed: clamped to 0.
+//! 3. **Samples** by [`flight_data::drone_from_mocap`] (zero-phase Butterworth at
+//!    [`MOCAP_CUTOFF_HZ`] + central differences, twice) or
+//!    [`flight_data::drone_from_imu`] (specific force, gyro with the bias measured over
+//!    the first [`IdentifyOptions::rest`] seconds — the hover before the excitation:
+//!    these logs have no ground phase — filtered derivative of `ω`), then E4.10
+//!    ([`drone::drone_system`], mass from the robot file). The filtered `ω²` ring below
+//!    zero after a command drops to the idle speed: clamped to 0.
 //! 4. **Parallel decimation** of every column, direction block by block
 //!    ([`flight_data::decimate_system`]): zero-phase 4th-order low-pass at 4 Hz,
 //!    decimated to 10 Hz (the settings of the identification tests of fpr-core: rows
@@ -31,19 +32,22 @@
 //!    linear combinations of others ([`base::base_parameters`] on the column-normalised
 //!    regressor, relative tolerance 1e-6) are reported "not excited" / "grouped".
 //! 6. **Essential parameters** (§4.2.4, [`estimation::essential_parameters`], TLS,
-//!    `r_σ` = [`IdentifyOptions::r_sigma`], default [`R_SIGMA`]) among the independent columns; the
-//!    removed ones are "not identifiable" (T4.1's "-"). Excitation check: `k_t` and at
+//!    `r_σ` = [`IdentifyOptions::r_sigma`], default [`R_SIGMA`]) among the independent
+//!    columns; the removed ones are "not identifiable" (T4.1's "-"), and so is any parameter left
+//!    with `%σ` above [`MAX_SIGMA_PCT`] (worst first). Excitation check: `k_t` and at
 //!    least one inertia must be kept (a still hover gives `k_t` and the static first
 //!    moments only), and the condition number of the kept columns weighted by their
 //!    estimates (each parameter's term in the wrench) must stay below
 //!    [`IdentifyOptions::max_condition`], or the log is refused
 //!    ([`IdentifyError::TooLittleExcitation`]).
-//! 7. **Estimate** on the kept columns: TLS (E4.14–E4.22), WTLS (E4.24) or the
-//!    physically consistent least squares (the pseudo-inertia LMI; clarabel,
-//!    [`consistent_ls_clarabel`], by default, or ADMM, [`consistent::consistent_ls`],
-//!    `--solver admm`; the unknowns not kept are fixed at the file's values, as the LMI
-//!    needs every inertia; σ are then TLS's on the same columns). Every method reports
-//!    the smallest eigenvalue of the pseudo-inertia of the TLS set and of its own.
+//! 7. **Estimate** on the kept columns, the unknowns not kept at the robot file's
+//!    values (departure from §4.2.4, which zeroes them: with ZZ = 0 the gyroscopic
+//!    terms of the roll and pitch rows biased MY by +5.75 %, at the file's ZZ +1.7 %):
+//!    TLS (E4.14–E4.22), WTLS (E4.24) or the physically consistent least squares (the
+//!    pseudo-inertia LMI; clarabel, [`consistent_ls_clarabel`], by default, or ADMM,
+//!    [`consistent::consistent_ls`], `--solver admm`; σ are then TLS's on the same
+//!    columns). Every method reports the smallest eigenvalue of the pseudo-inertia of
+//!    the TLS set and of its own.
 //! 8. **Residuals** per direction F_x … m_z (RMS of `A x − b` and its ratio to the RMS
 //!    rotor effort `D_k k`, T4.1), the same on a second log (`--validate`, T4.4), and
 //!    the sliding-window `k_t` (`--window`, [`windowed::windowed`] with TLS on all
@@ -113,6 +117,22 @@ pub enum RotorSignal {
 /// our flights (T4.1: 0.03 %, and T4.1's own ratio is 0.88/0.03 = 29); with 30 the
 /// inertias at 1–3 % are dropped although they are within a few % of the plant's.
 pub const R_SIGMA: f64 = 100.0;
+
+/// Cut-off of the motion-capture route's derivative filter, Hz (ours; fpr-core's
+/// [`DerivativeParams::mocap`] has 10 Hz). The kinematic terms of E4.9 (`Rᵀ(ξ̈ − g)`,
+/// `ω = T η̇`, `ω̇`, `ω × (ω × ms)`) are nonlinear in the filtered signals, so the filter
+/// distorts them where the flight has content (the attitude loop's, up to ~10 Hz on
+/// pelican_identification); the noise it would pass is removed by the 4 Hz parallel
+/// decimation that follows (linear in the columns, exact for `A x = b`). Measured on
+/// pelican_identification (seed 41), error of MX, MY, MZ, XX, YY: at 10 Hz +1.3, +1.7,
+/// +0.8 (5 σ), −0.6, −0.1 %; at 20 Hz −0.4, −0.3, +0.4 (2 σ), −0.2, −0.1 %; at 6 Hz MZ
+/// +3.3 %; at 30 Hz MX +3.6 % (noise).
+pub const MOCAP_CUTOFF_HZ: f64 = 20.0;
+
+/// Largest relative standard deviation of an identified parameter, % (ours): above,
+/// the parameter is reported not identifiable whatever the ratio criterion of the
+/// essential parameters says (see [`identify`], step 6).
+pub const MAX_SIGMA_PCT: f64 = 50.0;
 
 /// Options of [`identify`] (the `fpr identify` arguments).
 #[derive(Debug, Clone, PartialEq)]
@@ -821,7 +841,15 @@ fn flight(
                     speeds.push(w);
                 }
             }
-            flight_data::drone_from_mocap(&poses, &speeds, &DerivativeParams::mocap()).map_err(data_err)?
+            flight_data::drone_from_mocap(
+                &poses,
+                &speeds,
+                &DerivativeParams {
+                    cutoff_hz: MOCAP_CUTOFF_HZ,
+                    ..DerivativeParams::mocap()
+                },
+            )
+            .map_err(data_err)?
         }
         DataSource::Imu => {
             let fields: Vec<String> = ["gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z"]
@@ -972,9 +1000,27 @@ pub fn identify(opts: &IdentifyOptions) -> Result<Identification, IdentifyError>
     };
     let sub = columns(a, &independent);
     let ess = essential_parameters(&sub, b, opts.r_sigma, Method::Tls).map_err(|e| est_err(&e))?;
-    let kept: Vec<usize> = ess.kept.iter().map(|&i| independent[i]).collect();
+    let mut kept: Vec<usize> = ess.kept.iter().map(|&i| independent[i]).collect();
     for &(i, pct) in &ess.removed {
         status[independent[i]] = Status::NotIdentifiable(pct);
+    }
+    // The ratio criterion is relative: when every parameter is poorly determined (a
+    // hover's noise-driven motion) it keeps them all. A parameter whose σ exceeds
+    // MAX_SIGMA_PCT % of its value is not determined by the data: removed too, worst
+    // first (ours; on exciting flights the kept ones are at 0.02–3 %).
+    let mut est = ess.estimate.clone();
+    while kept.len() > 1 {
+        let (imax, pmax) = est
+            .sigma_pct
+            .iter()
+            .enumerate()
+            .fold((0, f64::NEG_INFINITY), |m, (i, p)| if *p > m.1 { (i, *p) } else { m });
+        if pmax <= MAX_SIGMA_PCT {
+            break;
+        }
+        status[kept[imax]] = Status::NotIdentifiable(pmax);
+        kept.remove(imax);
+        est = tls(&columns(a, &kept), b).map_err(|e| est_err(&e))?;
     }
     let a_k = columns(a, &kept);
     let kept_names: Vec<&'static str> = kept.iter().map(|&k| DRONE_PARAMETERS[k]).collect();
@@ -982,7 +1028,23 @@ pub fn identify(opts: &IdentifyOptions) -> Result<Identification, IdentifyError>
     // (each parameter's contribution `A_j x_j` to the wrench): a parameter whose term
     // stays tiny against the thrust's is poorly excited even if its column is
     // independent (a hover's noise-driven motion).
-    let t0 = tls(&a_k, b).map_err(|e| est_err(&e))?;
+    // The unknowns not kept keep the robot file's values (their terms move to b), for
+    // every method. Departure from §4.2.4, which sets them to zero: measured on
+    // pelican_identification, ZZ = 0 (not identifiable) biased MY by +5.75 % (6 σ)
+    // through the gyroscopic terms (ZZ − YY) ω_y ω_z, (XX − ZZ) ω_x ω_z of the roll and
+    // pitch rows; at the file's 7.339e-3, +1.7 %. The consistent estimate needs them too
+    // (the LMI involves every inertia). A file value that is wrong propagates in
+    // proportion, as the zero did.
+    let fixed: Vec<usize> = (0..11).filter(|u| !kept.contains(u)).collect();
+    let with_fixed = |a: &DMatrix<f64>, b: &DVector<f64>| -> DVector<f64> {
+        let mut b = b.clone();
+        for &u in &fixed {
+            b.axpy(-file_p.chi[u], &a.column(u), 1.0);
+        }
+        b
+    };
+    let b_fit = with_fixed(a, b);
+    let t0 = tls(&a_k, &b_fit).map_err(|e| est_err(&e))?;
     let mut contrib = a_k.clone();
     for (j, mut c) in contrib.column_iter_mut().enumerate() {
         c *= t0.x[j];
@@ -1004,25 +1066,10 @@ pub fn identify(opts: &IdentifyOptions) -> Result<Identification, IdentifyError>
         });
     }
     let t = t0;
-    // The consistent estimate fixes the unknowns not kept at the file's values (their
-    // terms move to b): the LMI needs every inertia (the others' §4.2.4 zero is not
-    // physical). TLS and WTLS drop them (zero), as the thesis does.
-    let fixed: Vec<usize> = match opts.method {
-        IdentMethod::Consistent => (0..11).filter(|u| !kept.contains(u)).collect(),
-        _ => Vec::new(),
-    };
-    let with_fixed = |a: &DMatrix<f64>, b: &DVector<f64>| -> DVector<f64> {
-        let mut b = b.clone();
-        for &u in &fixed {
-            b.axpy(-file_p.chi[u], &a.column(u), 1.0);
-        }
-        b
-    };
-    let b_fit = with_fixed(a, b);
     let (x, sigma, sigma_pct) = match opts.method {
         IdentMethod::Tls => (t.x.clone(), t.sigma.clone(), t.sigma_pct.clone()),
         IdentMethod::Wtls => {
-            let w = wtls(&a_k, b, &fl.sys.blocks).map_err(|e| est_err(&e))?;
+            let w = wtls(&a_k, &b_fit, &fl.sys.blocks).map_err(|e| est_err(&e))?;
             (w.estimate.x, w.estimate.sigma, w.estimate.sigma_pct)
         }
         IdentMethod::Consistent => {
@@ -1093,8 +1140,7 @@ pub fn identify(opts: &IdentifyOptions) -> Result<Identification, IdentifyError>
             let vlog = read_log(p)?;
             let vi = vlog.drones().iter().position(|d| *d == drone_name).unwrap_or(di);
             let vf = flight(&vlog, &drone_name, vi, &rotors, mass, opts)?;
-            // The model identified: the kept parameters (the others are zero, §4.2.4,
-            // or the file's for the consistent estimate).
+            // The model identified: the kept parameters, the others at the file's values.
             let vb = with_fixed(&vf.sys.a, &vf.sys.b);
             let va = columns(&vf.sys.a, &kept);
             Some(

@@ -75,11 +75,11 @@ fn check_acceptance(id: &fpr_sim::identify::Identification, what: &str) {
     print!("{what}\n{}", id.tables());
     let kt = value(id, "k_t").expect("k_t identified");
     assert!((kt / K_T - 1.0).abs() < 5e-3, "{what}: k_t {kt:e} vs {K_T:e}");
-    // 5 % (the issue's bound), except MY: measured 5.75 % off (6 σ) on the mocap route
-    // of this flight, a bias not explained yet (reported), bounded at 8 %.
+    // 5 % (the issue's bound). MY was 5.75 % off (6 σ) while the unidentified ZZ was
+    // set to zero (§4.2.4) instead of the file's value (see fpr_sim::identify, step 7).
     for (n, truth, tol) in [
         ("MX", MX, 0.05),
-        ("MY", MY, 0.08),
+        ("MY", MY, 0.05),
         ("MZ", MZ, 0.05),
         ("XX", XX, 0.05),
         ("YY", YY, 0.05),
@@ -555,4 +555,64 @@ fn the_identified_robot_file_flies_like_the_true_one() {
         matches!(e, fpr_sim::sim::SetupError::PlantRobot { .. }) && e.to_string().contains("plant_robot"),
         "{e}"
     );
+}
+
+/// Issue 12 acceptance, σ honesty: 20 seeds of the identification flight (30 s each, the
+/// first half of the 60 s trajectory; mocap, TLS): the plant's value is inside ±3σ of
+/// the estimate for at least 95 % of the identified parameters (k_t, MX, MY, MZ, XX, YY
+/// when the essential-parameter step keeps them: XX is dropped on these 30 s flights,
+/// MX on some). Two flights at a time (~80 s in the test profile).
+#[test]
+fn standard_deviations_are_honest_over_20_seeds() {
+    let truth = [("k_t", K_T), ("MX", MX), ("MY", MY), ("MZ", MZ), ("XX", XX), ("YY", YY)];
+    let dir = tmp("seeds");
+    let one = |seed: u64| -> Vec<(&'static str, f64, f64)> {
+        let p = dir.join(format!("seed{seed}.mcap"));
+        fly_with("pelican_identification", Some(30.0), None, true, &p, |sc| {
+            sc.seed = 1000 + seed
+        });
+        let id = identify(&IdentifyOptions::new(&p, "pelican_single")).unwrap();
+        std::fs::remove_file(&p).unwrap();
+        truth
+            .iter()
+            .filter_map(|(n, _)| {
+                let r = id.parameters.iter().find(|r| r.name == *n)?;
+                r.estimate.map(|(v, s, _)| (*n, v, s))
+            })
+            .collect()
+    };
+    let results: Vec<Vec<(&str, f64, f64)>> = std::thread::scope(|s| {
+        let h: Vec<_> = (0..2u64)
+            .map(|w| s.spawn(move || (0..10u64).map(|k| one(2 * k + w)).collect::<Vec<_>>()))
+            .collect();
+        h.into_iter().flat_map(|h| h.join().unwrap()).collect()
+    });
+    let (mut inside, mut total) = (0, 0);
+    println!(
+        "{:<4} {:>6} {:>10} {:>10} {:>8}",
+        "par", "n", "mean err%", "mean σ%", "max |z|"
+    );
+    for (n, t) in truth {
+        let z: Vec<(f64, f64)> = results
+            .iter()
+            .flatten()
+            .filter(|r| r.0 == n)
+            .map(|r| ((r.1 - t) / r.2, 100.0 * (r.1 - t) / t.abs()))
+            .collect();
+        let sig: f64 = results
+            .iter()
+            .flatten()
+            .filter(|r| r.0 == n)
+            .map(|r| 100.0 * r.2 / t.abs())
+            .sum::<f64>()
+            / z.len().max(1) as f64;
+        let mean_err = z.iter().map(|v| v.1).sum::<f64>() / z.len().max(1) as f64;
+        let zmax = z.iter().map(|v| v.0.abs()).fold(0.0, f64::max);
+        println!("{n:<4} {:>6} {mean_err:>10.3} {sig:>10.3} {zmax:>8.2}", z.len());
+        inside += z.iter().filter(|v| v.0.abs() <= 3.0).count();
+        total += z.len();
+    }
+    println!("truth inside ±3σ: {inside}/{total}");
+    assert!(total >= 80, "{total} estimates");
+    assert!(inside as f64 >= 0.95 * total as f64, "{inside}/{total} inside ±3σ");
 }
