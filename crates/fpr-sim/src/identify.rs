@@ -17,12 +17,13 @@
 //!    pose at the instant it was true). Samples before the first command are dropped.
 //!    Rows are checked as read: a non-finite value or a timestamp out of order is an
 //!    error naming the topic, the row and the field.
-//! 3. **Samples** by [`flight_data::drone_from_mocap`] (zero-phase Butterworth + central
-//!    differences, twice) or [`flight_data::drone_from_imu`] (specific force, gyro with
-//!    the bias measured over the first [`IdentifyOptions::rest`] seconds — the hover
-//!    before the excitation: these logs have no ground phase — filtered derivative of
-//!    `ω`), then E4.10 ([`drone::drone_system`], mass from the robot file). The filtered
-//!    `ω²` ring below zero after a command drops to the idle speed: clamped to 0.
+//! 3. **Samples** by [`flight_data::drone_from_mocap`] (zero-phase Butterworth at
+//!    [`MOCAP_CUTOFF_HZ`] + central differences, twice) or
+//!    [`flight_data::drone_from_imu`] (specific force, gyro with the bias measured over
+//!    the first [`IdentifyOptions::rest`] seconds — the hover before the excitation:
+//!    these logs have no ground phase — filtered derivative of `ω`), then E4.10
+//!    ([`drone::drone_system`], mass from the robot file). The filtered `ω²` ring below
+//!    zero after a command drops to the idle speed: clamped to 0.
 //! 4. **Parallel decimation** of every column, direction block by block
 //!    ([`flight_data::decimate_system`]): zero-phase 4th-order low-pass at 4 Hz,
 //!    decimated to 10 Hz (the settings of the identification tests of fpr-core: rows
@@ -31,16 +32,22 @@
 //!    linear combinations of others ([`base::base_parameters`] on the column-normalised
 //!    regressor, relative tolerance 1e-6) are reported "not excited" / "grouped".
 //! 6. **Essential parameters** (§4.2.4, [`estimation::essential_parameters`], TLS,
-//!    `r_σ` = [`IdentifyOptions::r_sigma`], default [`R_SIGMA`]) among the independent columns; the
-//!    removed ones are "not identifiable" (T4.1's "-"). Excitation check: `k_t` and at
+//!    `r_σ` = [`IdentifyOptions::r_sigma`], default [`R_SIGMA`]) among the independent
+//!    columns; the removed ones are "not identifiable" (T4.1's "-"), and so is any parameter left
+//!    with `%σ` above [`MAX_SIGMA_PCT`] (worst first). Excitation check: `k_t` and at
 //!    least one inertia must be kept (a still hover gives `k_t` and the static first
 //!    moments only), and the condition number of the kept columns weighted by their
 //!    estimates (each parameter's term in the wrench) must stay below
 //!    [`IdentifyOptions::max_condition`], or the log is refused
 //!    ([`IdentifyError::TooLittleExcitation`]).
-//! 7. **Estimate** on the kept columns: TLS (E4.14–E4.22), WTLS (E4.24) or the
-//!    physically consistent least squares (the pseudo-inertia LMI,
-//!    [`consistent::consistent_ls`]; σ are then TLS's on the same columns).
+//! 7. **Estimate** on the kept columns, the unknowns not kept at the robot file's
+//!    values (departure from §4.2.4, which zeroes them: with ZZ = 0 the gyroscopic
+//!    terms of the roll and pitch rows biased MY by +5.75 %, at the file's ZZ +1.7 %):
+//!    TLS (E4.14–E4.22), WTLS (E4.24) or the physically consistent least squares (the
+//!    pseudo-inertia LMI; clarabel, [`consistent_ls_clarabel`], by default, or ADMM,
+//!    [`consistent::consistent_ls`], `--solver admm`; σ are then TLS's on the same
+//!    columns). Every method reports the smallest eigenvalue of the pseudo-inertia of
+//!    the TLS set and of its own.
 //! 8. **Residuals** per direction F_x … m_z (RMS of `A x − b` and its ratio to the RMS
 //!    rotor effort `D_k k`, T4.1), the same on a second log (`--validate`, T4.4), and
 //!    the sliding-window `k_t` (`--window`, [`windowed::windowed`] with TLS on all
@@ -52,6 +59,7 @@ use fpr_core::control::butterworth::Butterworth;
 use fpr_core::identification::ahrs::AhrsParams;
 use fpr_core::identification::base::{Pivoting, base_parameters};
 use fpr_core::identification::consistent::{ConsistentSettings, consistent_ls};
+use fpr_core::identification::consistent_clarabel::consistent_ls_clarabel;
 use fpr_core::identification::drone::{DIRECTIONS, DRONE_PARAMETERS, DroneSample, drone_body_map, drone_system};
 use fpr_core::identification::estimation::{BlockResidual, Method, block_residuals, essential_parameters, tls, wtls};
 use fpr_core::identification::flight_data::{
@@ -85,6 +93,16 @@ pub enum IdentMethod {
     Consistent,
 }
 
+/// The solver of [`IdentMethod::Consistent`] (both solve the same convex problem).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ConsistentSolver {
+    /// clarabel's interior point on the LMI's supporting half-spaces
+    /// ([`fpr_core::identification::consistent_clarabel`]; the default).
+    Clarabel,
+    /// ADMM with projections on the PSD cone ([`consistent::consistent_ls`], `no_std`).
+    Admm,
+}
+
 /// Which rotor speeds the model is fed with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum RotorSignal {
@@ -100,6 +118,22 @@ pub enum RotorSignal {
 /// inertias at 1–3 % are dropped although they are within a few % of the plant's.
 pub const R_SIGMA: f64 = 100.0;
 
+/// Cut-off of the motion-capture route's derivative filter, Hz (ours; fpr-core's
+/// [`DerivativeParams::mocap`] has 10 Hz). The kinematic terms of E4.9 (`Rᵀ(ξ̈ − g)`,
+/// `ω = T η̇`, `ω̇`, `ω × (ω × ms)`) are nonlinear in the filtered signals, so the filter
+/// distorts them where the flight has content (the attitude loop's, up to ~10 Hz on
+/// pelican_identification); the noise it would pass is removed by the 4 Hz parallel
+/// decimation that follows (linear in the columns, exact for `A x = b`). Measured on
+/// pelican_identification (seed 41), error of MX, MY, MZ, XX, YY: at 10 Hz +1.3, +1.7,
+/// +0.8 (5 σ), −0.6, −0.1 %; at 20 Hz −0.4, −0.3, +0.4 (2 σ), −0.2, −0.1 %; at 6 Hz MZ
+/// +3.3 %; at 30 Hz MX +3.6 % (noise).
+pub const MOCAP_CUTOFF_HZ: f64 = 20.0;
+
+/// Largest relative standard deviation of an identified parameter, % (ours): above,
+/// the parameter is reported not identifiable whatever the ratio criterion of the
+/// essential parameters says (see [`identify`], step 6).
+pub const MAX_SIGMA_PCT: f64 = 50.0;
+
 /// Options of [`identify`] (the `fpr identify` arguments).
 #[derive(Debug, Clone, PartialEq)]
 pub struct IdentifyOptions {
@@ -113,6 +147,8 @@ pub struct IdentifyOptions {
     pub source: DataSource,
     /// Estimator.
     pub method: IdentMethod,
+    /// Solver of [`IdentMethod::Consistent`].
+    pub solver: ConsistentSolver,
     /// Rotor speeds used.
     pub rotors: RotorSignal,
     /// Sliding-window length for the `k_t` drift, s.
@@ -125,10 +161,16 @@ pub struct IdentifyOptions {
     pub max_condition: f64,
     /// IMU route: the gyro bias is the mean reading over the log's first `rest` seconds.
     pub rest: f64,
+    /// Identify the whole robot ([`crate::identify_whole`]) instead of one drone.
+    pub whole: bool,
+    /// `--whole`: the assembly mode of the flight (the sign of q2, §3.2.7), for the
+    /// geometric model that turns the drones' poses into `q`.
+    pub assembly: fpr_core::two_drone::AssemblyMode,
 }
 
 impl IdentifyOptions {
-    /// Defaults for `log` and `robot`: mocap, TLS, the rotors' speeds ([`RotorSignal::Measured`]),
+    /// Defaults for `log` and `robot`: mocap, TLS (clarabel for `consistent`), the rotors'
+    /// speeds ([`RotorSignal::Measured`]),
     /// `r_σ` = [`R_SIGMA`], condition limit 1e3, 1 s of rest.
     pub fn new(log: impl Into<PathBuf>, robot: impl Into<String>) -> Self {
         Self {
@@ -137,12 +179,15 @@ impl IdentifyOptions {
             drone: None,
             source: DataSource::Mocap,
             method: IdentMethod::Tls,
+            solver: ConsistentSolver::Clarabel,
             rotors: RotorSignal::Measured,
             window: None,
             validate: None,
             r_sigma: R_SIGMA,
             max_condition: 1e3,
             rest: 1.0,
+            whole: false,
+            assembly: fpr_core::two_drone::AssemblyMode::Positive,
         }
     }
 }
@@ -513,28 +558,32 @@ pub struct Identification {
     pub kept: Vec<usize>,
     /// Identified unknowns, full vector (file values where not identified).
     pub chi: [f64; 11],
+    /// Smallest eigenvalue of the drone's pseudo-inertia `J` (kg·m², at `D` in `F_d`;
+    /// `≥ 0` iff physically consistent), parameters not identified at the file's values:
+    /// `(TLS set, this estimate)`.
+    pub consistency: (f64, f64),
 }
 
 /// The JSON rows of one topic: `(log time, values of the requested fields)`.
-struct Rows {
-    t: Vec<f64>,
-    v: Vec<Vec<f64>>,
+pub(crate) struct Rows {
+    pub(crate) t: Vec<f64>,
+    pub(crate) v: Vec<Vec<f64>>,
 }
 
 /// One JSON record: log time (s) and the object.
-type Record = (f64, serde_json::Map<String, serde_json::Value>);
+pub(crate) type Record = (f64, serde_json::Map<String, serde_json::Value>);
 /// The truth of one drone: the unknowns and `(k_t, kt_scale, kt_drift, duration)`.
 type DroneTruth = ([f64; 11], (f64, f64, f64, f64));
 
 /// A read log: the topics asked for and the metadata.
-struct LogData {
-    file: String,
+pub(crate) struct LogData {
+    pub(crate) file: String,
     topics: BTreeMap<String, Vec<Record>>,
     present: Vec<String>,
-    metadata: BTreeMap<String, BTreeMap<String, String>>,
+    pub(crate) metadata: BTreeMap<String, BTreeMap<String, String>>,
 }
 
-fn read_log(path: &Path) -> Result<LogData, IdentifyError> {
+pub(crate) fn read_log(path: &Path) -> Result<LogData, IdentifyError> {
     let file = path.display().to_string();
     let err = |m: String| IdentifyError::Log {
         file: file.clone(),
@@ -596,7 +645,7 @@ fn read_log(path: &Path) -> Result<LogData, IdentifyError> {
 }
 
 impl LogData {
-    fn topic(&self, topic: &'static str) -> Result<&[Record], IdentifyError> {
+    pub(crate) fn topic(&self, topic: &'static str) -> Result<&[Record], IdentifyError> {
         self.topics
             .get(topic)
             .map(|v| v.as_slice())
@@ -609,7 +658,7 @@ impl LogData {
 
     /// `fields` of every row of `topic` (time: the log time, or the field `time_field`),
     /// rows filtered by `keep`; checks finiteness and order.
-    fn rows(
+    pub(crate) fn rows(
         &self,
         topic: &'static str,
         fields: &[String],
@@ -686,7 +735,7 @@ impl LogData {
     }
 
     /// The drones the log carries (from the command channel's fields).
-    fn drones(&self) -> Vec<String> {
+    pub(crate) fn drones(&self) -> Vec<String> {
         let mut v: Vec<String> = Vec::new();
         if let Some(rows) = self.topics.get(COMMANDS_TOPIC)
             && let Some((_, obj)) = rows.first()
@@ -737,7 +786,7 @@ fn hold(cmd: &Rows, times: &[f64]) -> Vec<Option<[f64; 4]>> {
 }
 
 /// Decimation of the identification tests: 4th order, 4 Hz, rows at 10 Hz.
-fn decimation(dt: f64, file: &str) -> Result<(Butterworth, usize), IdentifyError> {
+pub(crate) fn decimation(dt: f64, file: &str) -> Result<(Butterworth, usize), IdentifyError> {
     let f = Butterworth::new(4, 4.0, dt).map_err(|e| IdentifyError::Data {
         file: file.to_owned(),
         error: FlightDataError::Filter(e),
@@ -797,7 +846,15 @@ fn flight(
                     speeds.push(w);
                 }
             }
-            flight_data::drone_from_mocap(&poses, &speeds, &DerivativeParams::mocap()).map_err(data_err)?
+            flight_data::drone_from_mocap(
+                &poses,
+                &speeds,
+                &DerivativeParams {
+                    cutoff_hz: MOCAP_CUTOFF_HZ,
+                    ..DerivativeParams::mocap()
+                },
+            )
+            .map_err(data_err)?
         }
         DataSource::Imu => {
             let fields: Vec<String> = ["gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z"]
@@ -850,7 +907,7 @@ fn flight(
     })
 }
 
-fn columns(a: &DMatrix<f64>, cols: &[usize]) -> DMatrix<f64> {
+pub(crate) fn columns(a: &DMatrix<f64>, cols: &[usize]) -> DMatrix<f64> {
     let mut m = DMatrix::zeros(a.nrows(), cols.len());
     for (i, &c) in cols.iter().enumerate() {
         m.set_column(i, &a.column(c));
@@ -866,7 +923,7 @@ fn condition_raw(a: &DMatrix<f64>) -> f64 {
 }
 
 /// Condition number of `a` with its columns scaled to unit norm.
-fn condition(a: &DMatrix<f64>) -> f64 {
+pub(crate) fn condition(a: &DMatrix<f64>) -> f64 {
     let mut m = a.clone();
     for mut c in m.column_iter_mut() {
         let n = c.norm();
@@ -948,9 +1005,27 @@ pub fn identify(opts: &IdentifyOptions) -> Result<Identification, IdentifyError>
     };
     let sub = columns(a, &independent);
     let ess = essential_parameters(&sub, b, opts.r_sigma, Method::Tls).map_err(|e| est_err(&e))?;
-    let kept: Vec<usize> = ess.kept.iter().map(|&i| independent[i]).collect();
+    let mut kept: Vec<usize> = ess.kept.iter().map(|&i| independent[i]).collect();
     for &(i, pct) in &ess.removed {
         status[independent[i]] = Status::NotIdentifiable(pct);
+    }
+    // The ratio criterion is relative: when every parameter is poorly determined (a
+    // hover's noise-driven motion) it keeps them all. A parameter whose σ exceeds
+    // MAX_SIGMA_PCT % of its value is not determined by the data: removed too, worst
+    // first (ours; on exciting flights the kept ones are at 0.02–3 %).
+    let mut est = ess.estimate.clone();
+    while kept.len() > 1 {
+        let (imax, pmax) = est
+            .sigma_pct
+            .iter()
+            .enumerate()
+            .fold((0, f64::NEG_INFINITY), |m, (i, p)| if *p > m.1 { (i, *p) } else { m });
+        if pmax <= MAX_SIGMA_PCT {
+            break;
+        }
+        status[kept[imax]] = Status::NotIdentifiable(pmax);
+        kept.remove(imax);
+        est = tls(&columns(a, &kept), b).map_err(|e| est_err(&e))?;
     }
     let a_k = columns(a, &kept);
     let kept_names: Vec<&'static str> = kept.iter().map(|&k| DRONE_PARAMETERS[k]).collect();
@@ -958,7 +1033,23 @@ pub fn identify(opts: &IdentifyOptions) -> Result<Identification, IdentifyError>
     // (each parameter's contribution `A_j x_j` to the wrench): a parameter whose term
     // stays tiny against the thrust's is poorly excited even if its column is
     // independent (a hover's noise-driven motion).
-    let t0 = tls(&a_k, b).map_err(|e| est_err(&e))?;
+    // The unknowns not kept keep the robot file's values (their terms move to b), for
+    // every method. Departure from §4.2.4, which sets them to zero: measured on
+    // pelican_identification, ZZ = 0 (not identifiable) biased MY by +5.75 % (6 σ)
+    // through the gyroscopic terms (ZZ − YY) ω_y ω_z, (XX − ZZ) ω_x ω_z of the roll and
+    // pitch rows; at the file's 7.339e-3, +1.7 %. The consistent estimate needs them too
+    // (the LMI involves every inertia). A file value that is wrong propagates in
+    // proportion, as the zero did.
+    let fixed: Vec<usize> = (0..11).filter(|u| !kept.contains(u)).collect();
+    let with_fixed = |a: &DMatrix<f64>, b: &DVector<f64>| -> DVector<f64> {
+        let mut b = b.clone();
+        for &u in &fixed {
+            b.axpy(-file_p.chi[u], &a.column(u), 1.0);
+        }
+        b
+    };
+    let b_fit = with_fixed(a, b);
+    let t0 = tls(&a_k, &b_fit).map_err(|e| est_err(&e))?;
     let mut contrib = a_k.clone();
     for (j, mut c) in contrib.column_iter_mut().enumerate() {
         c *= t0.x[j];
@@ -983,33 +1074,30 @@ pub fn identify(opts: &IdentifyOptions) -> Result<Identification, IdentifyError>
     let (x, sigma, sigma_pct) = match opts.method {
         IdentMethod::Tls => (t.x.clone(), t.sigma.clone(), t.sigma_pct.clone()),
         IdentMethod::Wtls => {
-            let w = wtls(&a_k, b, &fl.sys.blocks).map_err(|e| est_err(&e))?;
+            let w = wtls(&a_k, &b_fit, &fl.sys.blocks).map_err(|e| est_err(&e))?;
             (w.estimate.x, w.estimate.sigma, w.estimate.sigma_pct)
         }
         IdentMethod::Consistent => {
-            // The unknowns not kept are fixed at the file's values (moved to b).
             let map = drone_body_map(mass);
             let mut bm = consistent::BodyMap {
                 columns: [None; 10],
                 fixed: map.fixed,
             };
-            let mut b_fixed = b.clone();
             for (k, c) in map.columns.iter().enumerate() {
                 let Some(u) = *c else { continue };
                 match kept.iter().position(|&q| q == u) {
                     Some(p) => bm.columns[k] = Some(p),
-                    None => {
-                        bm.fixed[k] = file_p.chi[u];
-                        b_fixed.axpy(-file_p.chi[u], &a.column(u), 1.0);
-                    }
+                    None => bm.fixed[k] = file_p.chi[u],
                 }
             }
-            for (u, &v) in file_p.chi.iter().enumerate().take(2) {
-                if !kept.contains(&u) {
-                    b_fixed.axpy(-v, &a.column(u), 1.0);
-                }
+            let settings = ConsistentSettings::default();
+            let c = match opts.solver {
+                ConsistentSolver::Clarabel => consistent_ls_clarabel(&a_k, &b_fit, &[bm], &settings),
+                ConsistentSolver::Admm => consistent_ls(&a_k, &b_fit, &[bm], &settings),
             }
-            let c = consistent_ls(&a_k, &b_fixed, &[bm], &ConsistentSettings::default()).map_err(|e| est_err(&e))?;
+            .map_err(|e| est_err(&e))?;
+            // σ: TLS's on the same columns (the LMI is inactive unless the data push
+            // the estimate out of the physical set).
             let pct = DVector::from_iterator(
                 c.x.len(),
                 c.x.iter().zip(t.sigma.iter()).map(|(x, s)| 100.0 * s / x.abs()),
@@ -1017,6 +1105,16 @@ pub fn identify(opts: &IdentifyOptions) -> Result<Identification, IdentifyError>
             (c.x, t.sigma.clone(), pct)
         }
     };
+    // Physical consistency (λ_min of the pseudo-inertia, parameters not kept at the
+    // file's values) of the TLS set and of this estimate.
+    let margin_of = |xk: &DVector<f64>| -> f64 {
+        let mut full = DVector::from_column_slice(&file_p.chi);
+        for (p, &k) in kept.iter().enumerate() {
+            full[k] = xk[p];
+        }
+        fpr_core::identification::rigid_body::consistency_margin(&drone_body_map(mass).parameters(&full))
+    };
+    let consistency = (margin_of(&t.x), margin_of(&x));
     let mut chi = file_p.chi;
     let mut parameters = Vec::with_capacity(11);
     for (k, name) in DRONE_PARAMETERS.iter().enumerate() {
@@ -1040,15 +1138,15 @@ pub fn identify(opts: &IdentifyOptions) -> Result<Identification, IdentifyError>
         .filter(|(_, k)| **k < 2)
         .map(|(i, _)| i)
         .collect();
-    let residuals = block_residuals(&a_k, b, &x, &fl.sys.blocks, &effort).map_err(|e| est_err(&e))?;
+    let residuals = block_residuals(&a_k, &b_fit, &x, &fl.sys.blocks, &effort).map_err(|e| est_err(&e))?;
     let validation = match &opts.validate {
         None => None,
         Some(p) => {
             let vlog = read_log(p)?;
             let vi = vlog.drones().iter().position(|d| *d == drone_name).unwrap_or(di);
             let vf = flight(&vlog, &drone_name, vi, &rotors, mass, opts)?;
-            // The model identified: the kept parameters (the others are zero, §4.2.4).
-            let vb = vf.sys.b.clone();
+            // The model identified: the kept parameters, the others at the file's values.
+            let vb = with_fixed(&vf.sys.a, &vf.sys.b);
             let va = columns(&vf.sys.a, &kept);
             Some(
                 block_residuals(&va, &vb, &x, &vf.sys.blocks, &effort).map_err(|e| IdentifyError::Estimation {
@@ -1107,6 +1205,7 @@ pub fn identify(opts: &IdentifyOptions) -> Result<Identification, IdentifyError>
         truth,
         kept,
         chi,
+        consistency,
     })
 }
 
@@ -1115,7 +1214,7 @@ const UNITS: [&str; 11] = [
 ];
 const DIRECTION_UNITS: [&str; 6] = ["N", "N", "N", "N.m", "N.m", "N.m"];
 
-fn pct(v: f64) -> String {
+pub(crate) fn pct(v: f64) -> String {
     if v.is_finite() { format!("{v:.2}") } else { "-".into() }
 }
 
@@ -1191,6 +1290,16 @@ impl Identification {
                 ));
             }
         };
+        s.push_str(&format!(
+            "physical consistency, smallest eigenvalue of the pseudo-inertia (>= 0: physical): TLS set {:.3e} kg.m^2, this estimate {:.3e} kg.m^2{}\n\n",
+            self.consistency.0,
+            self.consistency.1,
+            if o.method == IdentMethod::Consistent {
+                format!(" (solver {}; not identified: the file's values)", name(&o.solver))
+            } else {
+                String::new()
+            }
+        ));
         table(&mut s, "residuals on the identification flight (T4.1)", &self.residuals);
         if let Some(v) = &self.validation {
             s.push('\n');

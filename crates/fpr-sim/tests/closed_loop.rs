@@ -370,6 +370,7 @@ fn every_shipped_scenario_loads_and_names_its_files() {
         .count();
     assert_eq!(names.len(), on_disk);
     assert!(names.contains(&"reconfiguration_three_drones"));
+    assert!(names.contains(&"two_drones_prototype_identification"));
     for n in names {
         let sc = Scenario::load(n).unwrap();
         assert_eq!(sc.name, n);
