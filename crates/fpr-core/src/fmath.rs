@@ -44,6 +44,11 @@ pub fn asin(x: f64) -> f64 {
 pub fn abs(x: f64) -> f64 {
     <f64 as ComplexField>::abs(x)
 }
+/// Nearest integer, half-way cases away from zero.
+#[inline]
+pub fn round(x: f64) -> f64 {
+    <f64 as ComplexField>::round(x)
+}
 
 /// `a` wrapped to `(−π, π]`, rad.
 #[inline]

@@ -34,7 +34,7 @@ use super::crossing::{CrossingError, CrossingParams, CrossingWorkspace};
 use super::trajectory::{Trajectory, TrajectoryError, Waypoint};
 use crate::data::Data;
 use crate::decoupled;
-use crate::fmath::{abs, sqrt};
+use crate::fmath::{abs, round, sqrt};
 use crate::model::Model;
 use alloc::string::String;
 use alloc::vec;
@@ -463,7 +463,7 @@ pub fn crossing_cost(
     if !(dt > 0.0 && t1 > t0 && w_angle >= 0.0) {
         return Err(CrossingTrajectoryError::Duration("dt"));
     }
-    let steps = ((t1 - t0) / dt).round() as usize;
+    let steps = round((t1 - t0) / dt) as usize;
     let mut o = vec![[0.0; 6]; np];
     let (mut q, mut qd) = (vec![0.0; np], vec![0.0; np]);
     let mut nu = vec![0.0; np];
