@@ -4,7 +4,20 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-step() { printf '\n==> %s\n' "$*"; }
+# Each step prints its start and the previous step's duration; the summary at the end
+# lists them all, so a slow CI run says where its time went.
+T0=$(date +%s)
+TLAST=$T0
+TIMES=""
+LAST=""
+step() {
+    local now
+    now=$(date +%s)
+    [ -z "$LAST" ] || TIMES="$TIMES$(printf '%6d s  %s' $((now - TLAST)) "$LAST")"$'\n'
+    TLAST=$now
+    LAST="$*"
+    printf '\n==> [%d s] %s\n' $((now - T0)) "$*"
+}
 SKIPPED=""
 
 step "toolchain components"
@@ -83,6 +96,9 @@ fi
 
 step "benchmarks compile"
 cargo bench --workspace --exclude fpr-py --no-run
+
+step "done"
+printf '\nstep durations:\n%s%6d s  total\n' "$TIMES" $(($(date +%s) - T0))
 
 if [ -n "$SKIPPED" ]; then
     printf '\nchecks passed, but SKIPPED:%s\n' "$SKIPPED"
