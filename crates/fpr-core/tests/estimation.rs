@@ -72,6 +72,14 @@ struct Run {
     ba_err: f64,
     anees: f64,
     nis_mean: f64,
+    /// Inside the IMU gap (`Options::gap`): the largest attitude error, rad; the largest
+    /// angular-velocity error, rad/s; the largest change of the true rate since the gap
+    /// began (the held sample's error), rad/s.
+    gap_att_max: f64,
+    gap_rate_max: f64,
+    gap_rate_change: f64,
+    /// The bias estimates `[b_ω, b_a]` just before the gap and just after it.
+    gap_biases: [(Vector3<f64>, Vector3<f64>); 2],
     ekf: Ekf,
 }
 
@@ -82,11 +90,22 @@ struct Options {
     /// Tell the filter the true measurement time (else pretend there is no delay).
     honest_time: bool,
     outlier_every: usize,
+    /// `(start, length)`, s: the IMU samples are missing, [`Ekf::predict_held`] instead.
+    gap: (f64, f64),
+    /// Speed of the analytic trajectory (1: as written).
+    pace: f64,
 }
 
 /// Flies the analytic trajectory with noisy IMU (1 kHz) and mocap (250 Hz), metrics over
 /// the second half.
 fn fly(p: &EkfParams, o: &Options) -> Run {
+    // The analytic trajectory at `o.pace` times its speed.
+    let pace = o.pace;
+    let truth = |t: f64| {
+        let (p, v, a, r) = truth(pace * t);
+        (p, v * pace, a * (pace * pace), r)
+    };
+    let body_rate = |t: f64| body_rate(pace * t) * pace;
     let mut g = Gauss(Rng(o.seed));
     let dt = 1e-3;
     let mut ekf = Ekf::new(p.clone()).unwrap();
@@ -106,6 +125,9 @@ fn fly(p: &EkfParams, o: &Options) -> Run {
     let (mut sp, mut sv, mut sa, mut n) = (0.0, 0.0, 0.0, 0usize);
     let (mut nees, mut nees_n, mut nis, mut nis_n) = (0.0, 0usize, 0.0, 0usize);
     let mut mocap_count = 0usize;
+    let (mut gap_att_max, mut gap_rate_max, mut gap_rate_change) = (0.0f64, 0.0f64, 0.0f64);
+    let mut gap_biases = [None; 2];
+    let mut rate0 = Vector3::zeros();
     for k in 0..steps {
         let t_mid = (k as f64 + 0.5) * dt;
         let (_, _, acc, r) = truth(t_mid);
@@ -115,8 +137,27 @@ fn fly(p: &EkfParams, o: &Options) -> Run {
             gyro: body_rate(t_mid) + bg + g.v(p.gyro_noise / dt.sqrt()),
             accel: r.transpose() * (acc - G) + ba + g.v(p.accel_noise / dt.sqrt()),
         };
-        ekf.predict(&imu, dt);
+        let in_gap = t_mid >= o.gap.0 && t_mid < o.gap.0 + o.gap.1;
+        if in_gap {
+            if gap_biases[0].is_none() {
+                gap_biases[0] = Some((ekf.gyro_bias(), ekf.accel_bias()));
+                rate0 = body_rate(t_mid);
+            }
+            ekf.predict_held(dt);
+        } else {
+            ekf.predict(&imu, dt);
+            if gap_biases[0].is_some() && gap_biases[1].is_none() {
+                gap_biases[1] = Some((ekf.gyro_bias(), ekf.accel_bias()));
+            }
+        }
         let t = (k + 1) as f64 * dt;
+        if in_gap {
+            let (pt, vt, _, rt) = truth(t);
+            let e = ekf.error_to(&pt, &vt, &rt, &bg, &ba);
+            gap_att_max = gap_att_max.max(e.fixed_rows::<3>(6).norm());
+            gap_rate_max = gap_rate_max.max((ekf.angular_velocity() - body_rate(t)).norm());
+            gap_rate_change = gap_rate_change.max((body_rate(t) - rate0).norm());
+        }
         if (k + 1) % 4 == 0 {
             let (pt, _, _, rt) = truth(t);
             mocap_count += 1;
@@ -172,6 +213,10 @@ fn fly(p: &EkfParams, o: &Options) -> Run {
         ba_err: (ekf.accel_bias() - ba).norm(),
         anees: nees / nees_n as f64,
         nis_mean: nis / nis_n.max(1) as f64,
+        gap_att_max,
+        gap_rate_max,
+        gap_rate_change,
+        gap_biases: gap_biases.map(|b| b.unwrap_or_default()),
         ekf,
     }
 }
@@ -183,6 +228,8 @@ fn opts(seconds: f64, seed: u64) -> Options {
         delay_steps: 0,
         honest_time: true,
         outlier_every: 0,
+        gap: (0.0, 0.0),
+        pace: 1.0,
     }
 }
 
@@ -598,4 +645,72 @@ fn experiment_pipeline_rests_goes_stale_and_recovers() {
     for k in 0..m.nq() {
         assert!(q_error(&m, est.q()[k], q[k], k).abs() < 1e-4, "after recovery q[{k}]");
     }
+}
+
+/// An IMU gap (`Ekf::predict_held`, 0.6 s of a 12 s flight on a trajectory whose body
+/// rate changes by ~0.9 rad/s in that time): the motion-capture corrections keep the
+/// attitude and, through the held walks of the bias states, the angular velocity on the
+/// truth; the biases of before the gap come back with the first genuine sample. With the
+/// sensor's own bias walks instead (the held sample's error not estimated), the rate
+/// error is the rate's change; freezing the filter through the gap (no prediction) loses
+/// the poses too.
+#[test]
+fn ekf_bridges_an_imu_gap_on_motion_capture() {
+    let p = EkfParams::default();
+    let mut o = opts(12.0, 21);
+    o.gap = (8.0, 0.6);
+    o.pace = 5.0;
+    let r = fly(&p, &o);
+    let plain = EkfParams {
+        held_gyro_walk: p.gyro_bias_walk,
+        held_accel_walk: p.accel_bias_walk,
+        ..p.clone()
+    };
+    let r0 = fly(&plain, &o);
+    eprintln!(
+        "gap 0.6 s: true rate change {:.3} rad/s; held walks: attitude error <= {:.4} rad, rate error <= {:.3} rad/s; \
+         sensor walks: attitude <= {:.4} rad, rate <= {:.3} rad/s; held predictions {}",
+        r.gap_rate_change,
+        r.gap_att_max,
+        r.gap_rate_max,
+        r0.gap_att_max,
+        r0.gap_rate_max,
+        r.ekf.status().held_predictions
+    );
+    assert_eq!(r.ekf.status().held_predictions, 600);
+    assert!(
+        r.gap_rate_change > 0.3,
+        "the trajectory must change its rate in the gap"
+    );
+    // The attitude stays within a few motion-capture sigmas (5 mrad; today 13 mrad).
+    assert!(
+        r.gap_att_max < 0.02,
+        "attitude error {:.4} rad in the gap",
+        r.gap_att_max
+    );
+    // The rate follows the truth much better than the held sample does (today 0.29 of
+    // the change: the held walk trades lag for motion-capture noise, 0.63 rad/s).
+    assert!(
+        r.gap_rate_max < 0.45 * r.gap_rate_change,
+        "rate error {:.3} rad/s against the held sample's {:.3}",
+        r.gap_rate_max,
+        r.gap_rate_change
+    );
+    assert!(
+        r0.gap_rate_max > 0.8 * r.gap_rate_change,
+        "sensor walks: the held error is not estimated"
+    );
+    // The biases of before the gap are back.
+    let [(bg0, ba0), (bg1, ba1)] = r.gap_biases;
+    assert!(
+        (bg1 - bg0).norm() < 1e-3 && (ba1 - ba0).norm() < 1e-2,
+        "{bg0} {bg1} {ba0} {ba1}"
+    );
+    // And the filter is as good as without a gap over the second half.
+    assert!(
+        r.pos_rms < 2e-3 && r.att_rms < 5e-3,
+        "pos {} att {}",
+        r.pos_rms,
+        r.att_rms
+    );
 }

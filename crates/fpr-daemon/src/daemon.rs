@@ -548,6 +548,10 @@ impl Daemon {
                 .last_imu_wall
                 .is_some_and(|t| start.saturating_sub(t) > self.driver_timeout);
         self.shutdown |= SignalHandler::termination_requested();
+        if !self.lockstep {
+            // The driver stamps with this clock: an IMU gap is bridged on motion capture.
+            self.flight.bridge_imu_gap(start);
+        }
         self.flight.tick(self.driver_lost, self.shutdown);
         let (sample_seq, sample_ts) = self.flight.imu_latest().unwrap_or((0, 0));
         let mode = self.flight.mode() as u32;

@@ -34,6 +34,15 @@ use std::fmt;
 /// Number of drones of the two-drone robot.
 pub const N: usize = 2;
 
+/// A drone's IMU stream has a gap when its newest sample is this many periods old
+/// ([`Flight::bridge_imu_gap`]): a sample arrives within one period of its stamp; three
+/// leave room for scheduling jitter without bridging a stream that is only late.
+pub const BRIDGE_AFTER: u64 = 3;
+
+/// At most this many periods are bridged per tick ([`Flight::bridge_imu_gap`]), so a
+/// tick after a stall of the daemon itself stays short; the rest follow on later ticks.
+pub const BRIDGE_MAX_STEPS: u32 = 20;
+
 /// Why the flight core could not be set up ([`Flight::new`], and the files refused by
 /// [`crate::daemon::setup`]).
 #[derive(Debug, Clone, PartialEq)]
@@ -123,6 +132,11 @@ pub struct Flight {
     imu_prev_ns: [Option<u64>; N],
     imu_new: [bool; N],
     imu_latest: Option<(u64, u64)>,
+    /// IMU gaps were bridged since the driver was lost (the sensor clock is continuous).
+    bridged: bool,
+    /// The newest stamp the filters were bridged to, ns (motion capture is checked
+    /// against it as against an IMU stamp).
+    bridged_to: Option<u64>,
     ramp: Option<Ramp>,
     hold: RefPoint,
     track_t0: f64,
@@ -245,6 +259,8 @@ impl Flight {
             imu_prev_ns: [None; N],
             imu_new: [false; N],
             imu_latest: None,
+            bridged: false,
+            bridged_to: None,
             ramp: None,
             hold: RefPoint::default(),
             track_t0: 0.0,
@@ -345,6 +361,8 @@ impl Flight {
         self.imu_prev_ns = [None; N];
         self.imu_new = [false; N];
         self.imu_latest = None;
+        self.bridged = false;
+        self.bridged_to = None;
         self.est.reset(0.0);
         self.status.driver_reattached += 1;
         self.driver_lost = false;
@@ -368,7 +386,10 @@ impl Flight {
     /// accepted. `now_ns`: the daemon's `CLOCK_MONOTONIC` at reception, ns, in real time
     /// (the driver stamps with that clock); `None` in lock-step ([`Validator::imu`]).
     pub fn on_imu_at(&mut self, s: &ImuSample, now_ns: Option<u64>) -> bool {
-        if self.driver_lost {
+        // A driver back after a loss: in real time, once the gap was bridged (same
+        // clock, the filters kept running on motion capture), the filters go on; else
+        // its clock may be new, and everything restarts from it.
+        if self.driver_lost && !(now_ns.is_some() && self.bridged) {
             self.reattach();
         }
         let Ok(accepted) = self.imu_check.imu(s, now_ns) else {
@@ -377,7 +398,14 @@ impl Flight {
         let i = s.drone as usize;
         let epoch = *self.epoch_ns.get_or_insert(s.timestamp_ns);
         let prev = self.imu_prev_ns[i].unwrap_or(epoch);
-        self.imu_prev_ns[i] = Some(s.timestamp_ns);
+        // A sample stamped inside a bridged span ([`Flight::bridge_imu_gap`]) does not
+        // move the filter's clock back (its span was predicted already); a confirmed
+        // clock jump does.
+        self.imu_prev_ns[i] = Some(if accepted == Accepted::Resync {
+            s.timestamp_ns
+        } else {
+            s.timestamp_ns.max(prev)
+        });
         if s.timestamp_ns > prev {
             let dt = (s.timestamp_ns - prev) as f64 * 1e-9;
             let sample = est::ImuSample {
@@ -408,6 +436,7 @@ impl Flight {
             self.mocap_check.counters.rejected[messages::reject::STALE] += 1;
             return false;
         };
+        let now = now.max(self.bridged_to.unwrap_or(0));
         if self.mocap_check.mocap(m, Some(now), now_ns).is_err() {
             return false;
         }
@@ -562,6 +591,49 @@ impl Flight {
         out.iter().all(|v| v.is_finite()).then_some(out)
     }
 
+    /// Real time only: bridges a gap in a drone's IMU stream. When the newest sample of a
+    /// drone is more than [`BRIDGE_AFTER`] periods older than `now_ns` (the daemon's
+    /// `CLOCK_MONOTONIC`, the clock the driver stamps with), its filter predicts one
+    /// period at a time without a sample (`Ekf::predict_held`: the recent samples' average
+    /// held, its error estimated in the bias states), up to [`BRIDGE_AFTER`] − 1 periods
+    /// behind `now_ns`, and the clock that motion capture is checked against moves with
+    /// it (not [`Flight::imu_latest`], the newest genuine sample):
+    /// the poses keep correcting the filter (a motion-capture filter with a random-walk
+    /// input), so the estimate stays on the robot while the driver-lost failsafe holds
+    /// and lands. Without it, a lost IMU froze the estimate: after a 0.5 s gap the
+    /// landing flipped the robot (2.9 rad, 9 m/s). Samples that arrive later stamped
+    /// inside the bridged span are accepted but not re-integrated (their span was
+    /// predicted with the held sample). At most [`BRIDGE_MAX_STEPS`] periods per call,
+    /// to bound the tick; each bridged tick is counted in
+    /// [`DaemonStatus::imu_missed_ticks`] as before. Lock-step has no gaps (it waits for
+    /// the samples): do not call it there.
+    pub fn bridge_imu_gap(&mut self, now_ns: u64) {
+        let period = (self.dt * 1e9).round() as u64;
+        if period == 0 {
+            return;
+        }
+        let mut newest = None;
+        for i in 0..N {
+            let Some(mut prev) = self.imu_prev_ns[i] else {
+                continue;
+            };
+            if now_ns <= prev + BRIDGE_AFTER * period {
+                continue;
+            }
+            let target = now_ns - (BRIDGE_AFTER - 1) * period;
+            let mut steps = 0;
+            while prev + period <= target && steps < BRIDGE_MAX_STEPS {
+                self.est.predict_held(i, self.dt);
+                prev += period;
+                steps += 1;
+            }
+            self.imu_prev_ns[i] = Some(prev);
+            newest = newest.max(Some(prev));
+            self.bridged = true;
+        }
+        self.bridged_to = self.bridged_to.max(newest);
+    }
+
     /// One tick. `driver_lost`: the driver is gone (node dead or no IMU within the
     /// timeout); `shutdown`: SIGINT/SIGTERM received. Commands in [`Flight::commands`],
     /// status in [`Flight::status`], mode changes in [`Flight::changes`].
@@ -572,6 +644,9 @@ impl Flight {
             // Samples from before the loss must not block the returning driver.
             self.imu_check.reset();
             self.mocap_check.reset();
+        }
+        if !driver_lost {
+            self.bridged = false;
         }
         self.driver_lost = driver_lost;
         let had_imu = self.imu_complete();

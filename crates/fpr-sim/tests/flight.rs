@@ -521,3 +521,96 @@ fn fuzzed_pilot_messages_are_refused_and_counted() {
     assert_eq!(rig.flight.mode(), Mode::Disarmed);
     assert_eq!(*rig.flight.commands(), [[0.0; 4]; 2]);
 }
+
+/// What a real-time IMU gap of `gap` s from `start` s into a streamed hover does to the
+/// robot, judged by the plant's truth: `(largest drone tilt after the gap starts, rad;
+/// lowest clearance of a drone's rotor frame over its take-off height, m; the final
+/// mode; the failsafe bits)`. The daemon's real-time order per tick: samples received
+/// with the daemon clock (`on_imu_at`/`on_mocap_at`, arrival 0.2 ms after the stamp),
+/// then, if `bridge`, [`Flight::bridge_imu_gap`], then the tick with the driver lost
+/// once the newest IMU sample is older than `failsafe.driver_timeout` (50 ms).
+fn real_time_imu_gap(start: f64, gap: f64, bridge: bool) -> (f64, f64, Mode, u32) {
+    let mut rig = Rig::new();
+    let timeout = (DaemonConfig::default().failsafe.driver_timeout * 1e9) as u64;
+    let mut last_imu = None;
+    let mut tilt: f64 = 0.0;
+    let mut low = f64::INFINITY;
+    let mut z0 = [0.0; 2];
+    let target = std::cell::Cell::new(None);
+    let ticks = ((start + gap + 6.0) * 1000.0) as u64;
+    for k in 0..ticks {
+        let t = k as f64 * 1e-3;
+        if k == 1000 {
+            assert!(rig.request(Request::Arm));
+        }
+        if k == 1500 {
+            let s = rig.true_q_x();
+            target.set(Some([s[0], s[1] + 0.4, s[2], s[3] + 0.4]));
+        }
+        if let Some(q) = target.get() {
+            rig.rig.flight.on_setpoint(&Setpoint {
+                seq: k + 1,
+                kind: SetpointKind::Stream as u32,
+                q_x_m: q,
+                ..Default::default()
+            });
+            if k == 1500 {
+                assert!(rig.request(Request::TakeOff));
+            }
+        }
+        let s = rig.rig.sample();
+        let withheld = t >= start && t < start + gap;
+        let arrival = |ts: u64| ts + 200_000;
+        let now = arrival(s.imu[0].timestamp_ns);
+        if !withheld {
+            for m in &s.imu {
+                // (A tumbling drone's samples beyond the plausible range are refused.)
+                rig.rig.flight.on_imu_at(m, Some(arrival(m.timestamp_ns)));
+            }
+            last_imu = Some(now);
+        }
+        for m in &s.mocap {
+            rig.rig.flight.on_mocap_at(m, Some(now));
+        }
+        if bridge {
+            rig.rig.flight.bridge_imu_gap(now);
+        }
+        let lost = last_imu.is_some_and(|l| now - l > timeout);
+        rig.rig.flight.tick(lost, false);
+        rig.rig.advance();
+        if k == 10 {
+            z0 = [0, 1].map(|i| rig.rig.sensors.truth(i).position[2]);
+        }
+        if t >= start {
+            for i in 0..2 {
+                let d = rig.rig.sensors.truth(i);
+                tilt = tilt.max(d.rotation[(2, 2)].clamp(-1.0, 1.0).acos());
+                low = low.min(d.position[2] - z0[i]);
+            }
+        }
+    }
+    (tilt, low, rig.rig.flight.mode(), rig.rig.flight.status.failsafe)
+}
+
+/// A 0.5 s IMU gap in flight in real time (README: "no IMU within 50 ms → driver lost →
+/// hold, land"): the failsafe holds then lands, and the robot must stay upright and
+/// land on its stands, judged by the plant's truth. Before [`Flight::bridge_imu_gap`]
+/// the estimate froze at the last sample and the hold flew the robot on it: the same gap
+/// tipped a drone over (2.9 rad) and crashed it. Removing the bridging (the run with
+/// `bridge = false`, printed for comparison) fails the bounds.
+#[test]
+fn a_half_second_imu_gap_in_real_time_is_bridged_on_motion_capture_and_the_robot_lands_upright() {
+    let (tilt0, low0, mode0, fs0) = real_time_imu_gap(5.0, 0.5, false);
+    eprintln!(
+        "without bridging: largest tilt {tilt0:.3} rad, lowest {low0:+.3} m, final mode {mode0:?}, failsafe {fs0:#x}"
+    );
+    let (tilt, low, mode, fs) = real_time_imu_gap(5.0, 0.5, true);
+    eprintln!("bridged: largest tilt {tilt:.3} rad, lowest {low:+.3} m, final mode {mode:?}, failsafe {fs:#x}");
+    assert_ne!(fs & failsafe::DRIVER_LOST, 0, "the gap trips the driver-lost failsafe");
+    assert_eq!(mode, Mode::Disarmed, "held, landed and disarmed");
+    // Bounds, 1.5x of today's flight: the hold and the landing on the bridged estimate
+    // tilt the drones by at most 0.068 rad, and no drone goes below its take-off stand
+    // (today -0.000 m; the gear's contact compresses by under a millimetre).
+    assert!(tilt < 0.1, "a drone tilted {tilt:.3} rad");
+    assert!(low > -0.003, "a drone went {low:.3} m below its take-off height");
+}

@@ -513,10 +513,10 @@ fn imu_freeze(length: f64) -> (Option<DaemonStatus>, serde_json::Value) {
 #[test]
 fn imu_withheld_in_real_time_trips_the_driver_lost_failsafe_after_50_ms() {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let (first, r) = imu_freeze(0.15);
-    let s = first.expect("a 0.15 s IMU gap trips the driver-lost failsafe");
+    let (first, r) = imu_freeze(0.5);
+    let s = first.expect("a 0.5 s IMU gap trips the driver-lost failsafe");
     eprintln!(
-        "0.15 s gap: DRIVER_LOST seen at sensor time {:.4} s (the last sample before the gap: 6.999 s)",
+        "0.5 s gap: DRIVER_LOST seen at sensor time {:.4} s (the last sample before the gap: 6.999 s)",
         s.sensor_time_s
     );
     assert!(
@@ -526,7 +526,9 @@ fn imu_withheld_in_real_time_trips_the_driver_lost_failsafe_after_50_ms() {
     assert!(matches!(mode(&s), Mode::Hold | Mode::Landing), "{s:?}");
     let c = r["final_clearance"].as_f64().unwrap();
     assert!(
-        c.abs() < 0.01 && r["max_tilt"].as_f64().unwrap() < 0.5,
+        // The estimate is bridged on motion capture through the gap
+        // (`Flight::bridge_imu_gap`): before it, this gap flipped the robot (2.9 rad).
+        c.abs() < 0.01 && r["max_tilt"].as_f64().unwrap() < 0.2,
         "landed on the floor, upright: {r}"
     );
     let (first, r) = imu_freeze(0.03);

@@ -83,6 +83,21 @@ pub struct PoseMeasurement {
     pub rotation: Matrix3<f64>,
 }
 
+/// Time constant of the average of recent IMU samples that [`Ekf::predict_held`] holds,
+/// s (ours): one sample carries the sensor's full white noise (3e-2 m/s²/√Hz at 1 kHz
+/// is ~1 m/s² per sample); 20 ms of averaging divides it by ~6 and lags a hovering
+/// drone's signals little.
+pub const HELD_AVERAGE: f64 = 0.02;
+
+/// Default [`EkfParams::held_gyro_walk`], rad/s²/√Hz (ours): a drone's angular rate
+/// changes by a few rad/s within a fraction of a second in a hold or a landing; with
+/// 5 mrad motion-capture attitudes at 250 Hz this density lets the bias state follow
+/// such changes within a few tens of milliseconds.
+pub const HELD_GYRO_WALK: f64 = 3.0;
+/// Default [`EkfParams::held_accel_walk`], m/s³/√Hz (ours): the specific force changes
+/// by a few m/s² within a fraction of a second (thrust and attitude changes).
+pub const HELD_ACCEL_WALK: f64 = 10.0;
+
 /// Filter constants. Noise figures are one-sigma **densities** of continuous white noise.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EkfParams {
@@ -110,6 +125,13 @@ pub struct EkfParams {
     pub reinit_after_rejections: u32,
     /// Number of snapshots kept for late measurements (covers `history_len` IMU periods).
     pub history_len: usize,
+    /// Gyroscope "bias" random walk while the IMU is missing ([`Ekf::predict_held`]),
+    /// rad/s²/√Hz: the held sample's error (the change of the true rate since the last
+    /// sample) is estimated in the bias state from the motion-capture attitude.
+    pub held_gyro_walk: f64,
+    /// Accelerometer "bias" random walk while the IMU is missing, m/s³/√Hz (as
+    /// [`EkfParams::held_gyro_walk`], for the specific force).
+    pub held_accel_walk: f64,
 }
 
 impl Default for EkfParams {
@@ -128,6 +150,8 @@ impl Default for EkfParams {
             gate: 22.46,
             reinit_after_rejections: 50,
             history_len: 64,
+            held_gyro_walk: HELD_GYRO_WALK,
+            held_accel_walk: HELD_ACCEL_WALK,
         }
     }
 }
@@ -172,6 +196,8 @@ impl EkfParams {
             ("accel_bias_walk", self.accel_bias_walk),
             ("mocap_position_noise", self.mocap_position_noise),
             ("mocap_attitude_noise", self.mocap_attitude_noise),
+            ("held_gyro_walk", self.held_gyro_walk),
+            ("held_accel_walk", self.held_accel_walk),
         ] {
             if !ok(x) {
                 return Err(EkfParamsError::BadNoise(name));
@@ -222,6 +248,8 @@ pub struct EkfStatus {
     pub last_nis: f64,
     /// Delay between the last applied measurement and the filter time, s.
     pub last_delay: f64,
+    /// Predictions without an IMU sample ([`Ekf::predict_held`]).
+    pub held_predictions: u64,
 }
 
 /// Nominal (full) state.
@@ -254,6 +282,16 @@ struct Snapshot {
     /// IMU sample and period that led to this snapshot from the previous one.
     imu: ImuSample,
     dt: f64,
+    /// The sample was held ([`Ekf::predict_held`]): re-integrated with the held walks.
+    held: bool,
+}
+
+/// The biases and their covariance block when an IMU gap began ([`Ekf::predict_held`]).
+#[derive(Debug, Clone, Copy)]
+struct BeforeGap {
+    bg: Vector3<f64>,
+    ba: Vector3<f64>,
+    p: SMatrix<f64, 6, 6>,
 }
 
 /// The filter (see the [module documentation](self)).
@@ -262,10 +300,14 @@ pub struct Ekf {
     params: EkfParams,
     p0: Covariance,
     q_std: [f64; 4],
+    q_held: [f64; 4],
+    before_gap: Option<BeforeGap>,
     time: f64,
     x: Nominal,
     p: Covariance,
     last_imu: ImuSample,
+    /// Recent samples averaged over [`HELD_AVERAGE`] s: the sample held in a gap.
+    imu_average: Option<ImuSample>,
     history: Vec<Snapshot>,
     head: usize,
     len: usize,
@@ -360,6 +402,7 @@ impl Ekf {
             p: p0,
             imu: ImuSample::default(),
             dt: 0.0,
+            held: false,
         };
         let history = alloc::vec![snap; params.history_len];
         Ok(Self {
@@ -369,11 +412,19 @@ impl Ekf {
                 params.gyro_bias_walk,
                 params.accel_bias_walk,
             ],
+            q_held: [
+                params.accel_noise,
+                params.gyro_noise,
+                params.held_gyro_walk,
+                params.held_accel_walk,
+            ],
+            before_gap: None,
             p0,
             time: 0.0,
             x: Nominal::zero(),
             p: p0,
             last_imu: ImuSample::default(),
+            imu_average: None,
             history,
             head: 0,
             len: 0,
@@ -391,6 +442,8 @@ impl Ekf {
         self.head = 0;
         self.len = 0;
         self.status = EkfStatus::default();
+        self.before_gap = None;
+        self.imu_average = None;
     }
 
     /// Sets the state at the current filter time: rotor-frame origin (m, `F_o`), attitude
@@ -408,7 +461,8 @@ impl Ekf {
         self.len = 0;
         self.status.initialized = true;
         self.status.consecutive_rejections = 0;
-        self.push_snapshot(ImuSample::default(), 0.0);
+        self.before_gap = None;
+        self.push_snapshot(ImuSample::default(), 0.0, false);
     }
 
     /// Parameters.
@@ -488,7 +542,7 @@ impl Ekf {
         (self.head + i) % self.history.len()
     }
 
-    fn push_snapshot(&mut self, imu: ImuSample, dt: f64) {
+    fn push_snapshot(&mut self, imu: ImuSample, dt: f64, held: bool) {
         let n = self.history.len();
         let slot = if self.len < n {
             self.len += 1;
@@ -503,12 +557,13 @@ impl Ekf {
             x: self.x,
             p: self.p,
             imu,
+            held,
             dt,
         };
     }
 
     /// Propagates `(x, p)` over `dt` with one IMU sample (held constant over the period).
-    fn propagate(&self, x: &mut Nominal, p: &mut Covariance, imu: &ImuSample, dt: f64) {
+    fn propagate(&self, x: &mut Nominal, p: &mut Covariance, imu: &ImuSample, dt: f64, held: bool) {
         let w = imu.gyro - x.bg;
         let f = imu.accel - x.ba;
         let r0 = x.q.to_rotation_matrix().into_inner();
@@ -534,7 +589,8 @@ impl Ekf {
         phi[2][2] = Block::Full(dq.inverse().to_rotation_matrix().into_inner());
         phi[2][3] = Block::Full(i3 * (-dt));
         let mut np = congruence(&phi, p);
-        for (b, s) in self.q_std.iter().enumerate() {
+        let q_std = if held { &self.q_held } else { &self.q_std };
+        for (b, s) in q_std.iter().enumerate() {
             let var = s * s * dt;
             for k in 0..3 {
                 np[(3 * (b + 1) + k, 3 * (b + 1) + k)] += var;
@@ -554,6 +610,11 @@ impl Ekf {
         }
         let finite = imu.gyro.iter().chain(imu.accel.iter()).all(|v| v.is_finite());
         let sample = if finite {
+            // The first sample starts the average; then a first-order filter.
+            let a = (dt / HELD_AVERAGE).min(1.0);
+            let avg = self.imu_average.get_or_insert(*imu);
+            avg.gyro += (imu.gyro - avg.gyro) * a;
+            avg.accel += (imu.accel - avg.accel) * a;
             self.last_imu = *imu;
             *imu
         } else {
@@ -564,12 +625,68 @@ impl Ekf {
         if !self.status.initialized {
             return;
         }
+        if let Some(b) = self.before_gap.take() {
+            self.end_gap(&b);
+        }
         let (mut x, mut p) = (self.x, self.p);
-        self.propagate(&mut x, &mut p, &sample, dt);
+        self.propagate(&mut x, &mut p, &sample, dt, false);
         self.x = x;
         self.p = p;
         self.status.predictions += 1;
-        self.push_snapshot(sample, dt);
+        self.push_snapshot(sample, dt, false);
+    }
+
+    /// Prediction over `dt` seconds **without** an IMU sample (the sample missed: a
+    /// driver stall, a lost stream): the average of the recent samples ([`HELD_AVERAGE`])
+    /// is held, and the bias states
+    /// absorb its error — their random walks are [`EkfParams::held_gyro_walk`] and
+    /// [`EkfParams::held_accel_walk`] instead of the sensor's — so that the
+    /// motion-capture corrections estimate the true rate and specific force (the filter
+    /// runs as a motion-capture filter with a random-walk input). The biases and their
+    /// covariance at the gap's start are kept and restored by the next genuine
+    /// [`Ekf::predict`] (the sensor's biases did not change with the gap; the estimated
+    /// input errors are not biases), with their cross-covariances zeroed. Counted in
+    /// [`EkfStatus::held_predictions`]. Before initialisation only the clock advances;
+    /// a non-finite or non-positive `dt` skips the step (counted).
+    pub fn predict_held(&mut self, dt: f64) {
+        if !(dt.is_finite() && dt > 0.0) {
+            self.status.rejected_imu += 1;
+            return;
+        }
+        self.time += dt;
+        if !self.status.initialized {
+            return;
+        }
+        if self.before_gap.is_none() {
+            self.before_gap = Some(BeforeGap {
+                bg: self.x.bg,
+                ba: self.x.ba,
+                p: self.p.fixed_view::<6, 6>(9, 9).into_owned(),
+            });
+        }
+        let sample = self.imu_average.unwrap_or(self.last_imu);
+        self.last_imu = sample;
+        let (mut x, mut p) = (self.x, self.p);
+        self.propagate(&mut x, &mut p, &sample, dt, true);
+        self.x = x;
+        self.p = p;
+        self.status.held_predictions += 1;
+        self.push_snapshot(sample, dt, true);
+    }
+
+    /// Back from an IMU gap: the biases and their covariance of before it.
+    fn end_gap(&mut self, b: &BeforeGap) {
+        self.x.bg = b.bg;
+        self.x.ba = b.ba;
+        for r in 0..15 {
+            for c in 9..15 {
+                if r < 9 {
+                    self.p[(r, c)] = 0.0;
+                    self.p[(c, r)] = 0.0;
+                }
+            }
+        }
+        self.p.fixed_view_mut::<6, 6>(9, 9).copy_from(&b.p);
     }
 
     /// Correction with one motion-capture pose (applied at its [`PoseMeasurement::time`],
@@ -629,8 +746,8 @@ impl Ekf {
         self.history[sj].p = p;
         for i in j + 1..self.len {
             let s = self.idx(i);
-            let (imu, dt) = (self.history[s].imu, self.history[s].dt);
-            self.propagate(&mut x, &mut p, &imu, dt);
+            let (imu, dt, held) = (self.history[s].imu, self.history[s].dt, self.history[s].held);
+            self.propagate(&mut x, &mut p, &imu, dt, held);
             self.history[s].x = x;
             self.history[s].p = p;
         }

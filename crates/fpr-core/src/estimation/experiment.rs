@@ -176,6 +176,15 @@ impl ExperimentEstimator {
         }
     }
 
+    /// Prediction of drone `i`'s filter over `dt` seconds without an IMU sample (the
+    /// sample missed; [`Ekf::predict_held`]).
+    pub fn predict_held(&mut self, i: usize, dt: f64) {
+        debug_assert!(i < 2, "drone index {i}");
+        if let Some(e) = self.ekf.get_mut(i) {
+            e.predict_held(dt);
+        }
+    }
+
     /// Correction of drone `i`'s filter with a motion-capture pose of its rotor frame.
     /// Returns whether it was applied (see [`Ekf::correct`] for the refusals).
     pub fn correct(&mut self, i: usize, pose: &PoseMeasurement) -> bool {
