@@ -94,8 +94,11 @@ else
     SKIPPED="$SKIPPED no_std-build"
 fi
 
-step "benchmarks compile"
-cargo bench --workspace --exclude fpr-py --no-run
+step "benchmarks compile (test profile: the artefacts of the tests above)"
+# `cargo bench --no-run` would build the whole workspace a third time (bench profile,
+# with the dev-dependencies' features): ~5 min for what clippy --all-targets has already
+# type-checked. Linking them in the test profile proves they build; `cargo bench` runs them.
+cargo test --workspace --exclude fpr-py --benches --no-run
 
 step "done"
 printf '\nstep durations:\n%s%6d s  total\n' "$TIMES" $(($(date +%s) - T0))

@@ -120,7 +120,7 @@ fn read(path: &PathBuf, partial: bool) -> Result<Log> {
         let at = |what: &str| format!("topic {} message {} (sequence {}): {what}", topic.name, row, m.sequence);
         match &mut topic.data {
             Channel::Json { fields, values } => {
-                let obj: serde_json::Map<String, serde_json::Value> =
+                let Ordered(obj) =
                     serde_json::from_slice(&m.data).map_err(|e| err(at(&format!("invalid JSON object: {e}"))))?;
                 for (key, v) in obj {
                     let x = match v {
@@ -340,4 +340,31 @@ pub(crate) fn read_mcap(py: Python<'_>, path: PathBuf, partial: bool) -> PyResul
         channels: channels.unbind(),
         damage: log.damage,
     })
+}
+
+/// A JSON object's fields in the order they are written (the log's column order).
+/// Written here rather than with serde_json's `preserve_order` feature: that feature
+/// changes serde_json for every crate of the build, so the Python extension's release
+/// build could not reuse the artefacts of `fpr`'s (everything downstream of serde_json,
+/// rapier3d included, built twice: ~5 min of the test command).
+struct Ordered(Vec<(String, serde_json::Value)>);
+
+impl<'de> serde::Deserialize<'de> for Ordered {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = Ordered;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str("a JSON object")
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(self, mut a: A) -> Result<Ordered, A::Error> {
+                let mut v = Vec::with_capacity(a.size_hint().unwrap_or(0));
+                while let Some(e) = a.next_entry()? {
+                    v.push(e);
+                }
+                Ok(Ordered(v))
+            }
+        }
+        d.deserialize_map(V)
+    }
 }
