@@ -163,4 +163,47 @@ impl Data {
             tau_scratch: DVector::zeros(nq),
         }
     }
+
+    /// Copies from `src` (same model) what depends on the configuration only: the
+    /// forward kinematics (rotations, positions, motion subspaces, world inertias of the
+    /// inertia set last cached), the joint points and Jacobians `J_i`, `J_p` and `M_t`.
+    /// As if [`crate::kinematics::forward_kinematics`], [`crate::kinematics::joint_jacobians`],
+    /// [`crate::decoupled::passive_jacobian`] and [`crate::decoupled::lumped_mass_matrix`]
+    /// had been run on `self` at `src`'s configuration (bit for bit: the same numbers),
+    /// at a fraction of their cost; velocity terms (`J̇_i q̇`, `c_t`, …) are not copied.
+    /// `false` (nothing copied) if the sizes differ. No allocation.
+    pub(crate) fn copy_configuration_from(&mut self, src: &Data) -> bool {
+        let same = self.nq == src.nq
+            && self.rotations.len() == src.rotations.len()
+            && self.joint_jacobians.len() == src.joint_jacobians.len()
+            && self.j_p.shape() == src.j_p.shape()
+            && self.m_t.shape() == src.m_t.shape()
+            && self
+                .joint_jacobians
+                .iter()
+                .zip(&src.joint_jacobians)
+                .all(|(a, b)| a.shape() == b.shape());
+        if !same {
+            return false;
+        }
+        self.rotations.copy_from_slice(&src.rotations);
+        self.positions.copy_from_slice(&src.positions);
+        self.subspace.copy_from_slice(&src.subspace);
+        self.generation = self.generation.wrapping_add(1);
+        self.inertia_cache = match src.inertia_cache {
+            Some((g, set)) if g == src.generation => {
+                self.world_ms.copy_from_slice(&src.world_ms);
+                self.world_inertia.copy_from_slice(&src.world_inertia);
+                Some((self.generation, set))
+            }
+            _ => None,
+        };
+        self.joint_points.copy_from_slice(&src.joint_points);
+        for (a, b) in self.joint_jacobians.iter_mut().zip(&src.joint_jacobians) {
+            a.copy_from(b);
+        }
+        self.j_p.copy_from(&src.j_p);
+        self.m_t.copy_from(&src.m_t);
+        true
+    }
 }

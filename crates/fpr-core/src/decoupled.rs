@@ -42,10 +42,22 @@ pub fn passive_dynamics(model: &Model, data: &mut Data, qd: &[f64]) {
 
 /// `M_t`, `c_t` (E2.17) into `data.m_t`, `data.c_t`. Needs [`update`] at `(q, q̇)`.
 pub fn lumped_dynamics(model: &Model, data: &mut Data, qd: &[f64]) {
+    lumped_mass_matrix(model, data);
+    lumped_bias(model, data, qd);
+}
+
+/// `M_t` (E2.17) alone into `data.m_t` (kg, kg·m, kg·m² by the units of `q_p`).
+/// Needs forward kinematics at `q` (no velocity).
+pub fn lumped_mass_matrix(model: &Model, data: &mut Data) {
     mass_matrix(model, data, InertiaSet::Lumped);
     let mut m_t = core::mem::take(&mut data.m_t);
     sub_block(&data.mass_matrix, &model.passive_coordinates, &mut m_t);
     data.m_t = m_t;
+}
+
+/// `c_t` (E2.17) alone into `data.c_t` (N, N·m): for a new `q̇` at a configuration
+/// whose `M_t` is known. Needs [`update`] (or [`crate::kinematics::velocities`]) at `(q, q̇)`.
+pub fn lumped_bias(model: &Model, data: &mut Data, qd: &[f64]) {
     let mut tau = core::mem::take(&mut data.tau_scratch);
     rnea(model, data, InertiaSet::Lumped, qd, None, true, &mut tau);
     let mut c_t = core::mem::take(&mut data.c_t);

@@ -146,3 +146,12 @@ pub fn joint_jacobians(model: &Model, data: &mut Data) {
         data.joint_jdot_qdot[i] = point_jdot_qdot(data, d.joint_body, &p);
     }
 }
+
+/// `J̇_i q̇` of every drone's joint point `O_i` alone into `data.joint_jdot_qdot`, at the
+/// joint points of the last [`joint_jacobians`] (same configuration, new `q̇`: the
+/// Jacobians do not depend on `q̇`). Needs [`velocities`] at the new `q̇`.
+pub fn joint_jdot_qdots(model: &Model, data: &mut Data) {
+    for (i, d) in model.drones.iter().enumerate() {
+        data.joint_jdot_qdot[i] = point_jdot_qdot(data, d.joint_body, &data.joint_points[i]);
+    }
+}

@@ -926,14 +926,38 @@ fn warm_started_svd_converges_at_the_singularity_and_matches_nalgebra() {
         eprintln!("{name}: warm analyses at the singularity use ≤ {max_sweeps} sweeps (last {last})");
         assert!(max_sweeps <= 3, "{name}: {max_sweeps} sweeps when warm");
         // A 1 kHz-like path through the singularity: every analysis equals nalgebra's SVD.
+        // A cold-started SVD (V = I) at every tick: the warm one must give the same
+        // singular values and right singular vectors (up to sign, where the singular
+        // value is separated from its neighbours) to 1e-12.
         let idx = if name == "two_drones_sim" { 6 } else { 8 };
-        let (mut worst, mut sweeps) = (0.0f64, 0);
+        let (mut worst, mut sweeps, mut worst_cold, mut worst_v) = (0.0f64, 0, 0.0f64, 0.0f64);
+        let mut cold = CrossingWorkspace::new(&m).unwrap();
         for k in -300..=300 {
             let mut q = qs.clone();
             q[idx] += k as f64 * 2.6e-4;
             eval(&m, &mut d, &q, &zero);
             let a = ws.analyse(&p, &d).unwrap();
             sweeps = sweeps.max(a.sweeps);
+            cold.reset();
+            cold.analyse(&p, &d).unwrap();
+            let (sw, sc) = (ws.singular_values(), cold.singular_values());
+            let np = m.np();
+            for j in 0..np {
+                worst_cold = worst_cold.max((sw[j] - sc[j]).abs() / sc[0]);
+                let gap = [j.checked_sub(1), (j + 1 < np).then_some(j + 1)]
+                    .iter()
+                    .flatten()
+                    .map(|&i| (sc[i] - sc[j]).abs() / sc[0])
+                    .fold(f64::INFINITY, f64::min);
+                if gap > 1e-2 {
+                    let (vw, vc) = (
+                        ws.right_singular_vectors().column(j),
+                        cold.right_singular_vectors().column(j),
+                    );
+                    let sign = vw.dot(&vc).signum();
+                    worst_v = worst_v.max((vw - vc * sign).amax());
+                }
+            }
             let mut sv: Vec<f64> = d
                 .j_p
                 .clone()
@@ -949,8 +973,12 @@ fn warm_started_svd_converges_at_the_singularity_and_matches_nalgebra() {
             let v = ws.right_singular_vectors();
             assert!((v.transpose() * v - DMatrix::identity(m.np(), m.np())).amax() < 1e-13);
         }
-        eprintln!("{name}: warm-started SVD along the path: max |Δs|/s_1 = {worst:.1e}, ≤ {sweeps} sweeps per tick");
+        eprintln!(
+            "{name}: warm-started SVD along the path: max |Δs|/s_1 = {worst:.1e} (nalgebra), \
+             {worst_cold:.1e} (cold start), max |Δv| = {worst_v:.1e} (cold start), ≤ {sweeps} sweeps per tick"
+        );
         assert!(worst < 1e-13, "{name}: {worst}");
+        assert!(worst_cold < 1e-12 && worst_v < 1e-12, "{name}: {worst_cold} {worst_v}");
         assert!(sweeps <= 4, "{name}: {sweeps}");
     }
 }

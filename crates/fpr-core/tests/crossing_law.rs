@@ -201,3 +201,103 @@ fn far_from_the_singularity_the_crossing_law_is_the_regular_law() {
         r.regular
     );
 }
+
+/// `q3` with `det D = 0` for legs `q1 = q2 = 0.6` of `three_drones` (bisection).
+fn three_singular_q3(m: &Model) -> f64 {
+    let mut d = data(m);
+    let mut det_at = |q3: f64| {
+        kinematics::forward_kinematics(m, &mut d, &[0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.6, 0.6, q3]).unwrap();
+        fpr_core::singularity::platform_det_d(m, &d).unwrap()
+    };
+    let (mut lo, mut hi) = (-1.0, -0.75);
+    let f_lo = det_at(lo);
+    assert!(f_lo * det_at(hi) < 0.0);
+    for _ in 0..100 {
+        let mid = 0.5 * (lo + hi);
+        if det_at(mid) * f_lo > 0.0 { lo = mid } else { hi = mid }
+    }
+    0.5 * (lo + hi)
+}
+
+#[test]
+fn the_law_reuses_the_estimate_model_bit_for_bit() {
+    // The law copies the backend's kinematics, J_p and M_t at the estimate into the
+    // crossing step instead of evaluating them again: its q̇_p, q̈_p, ν and ν_J must be
+    // exactly (==) those of the stand-alone `drone_coordinate_step`, which evaluates the
+    // model itself, from the same workspace state (warm SVD) and inputs.
+    use fpr_core::control::crossing::{DroneCoordinateInput, drone_coordinate_step};
+    use fpr_core::control::crossing_law::Backend;
+    use std::f64::consts::{FRAC_PI_2, PI};
+    let three = load("three_drones").0;
+    let s = three_singular_q3(&three);
+    let two_q = |a: f64| vec![0.0, 0.0, 1.5, 0.0, 0.0, FRAC_PI_2, a, -FRAC_PI_2 - a, PI, 0.0];
+    let three_q = |a: f64| vec![0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.6, 0.6, a];
+    let cases: Vec<(&str, Vec<f64>)> = vec![
+        ("two_drones_sim", two_q(-0.6)),
+        ("two_drones_sim", two_q(0.15)),
+        ("two_drones_sim", two_q(0.0)),
+        ("three_drones", three_q(-1.3)),
+        ("three_drones", three_q(s + 0.05)),
+        ("three_drones", three_q(s)),
+    ];
+    let mut blends = Vec::new();
+    for (name, q) in &cases {
+        let (m, mut f) = load(name);
+        f.controller.insert("kind".into(), "crossing".into());
+        let mut law = parse::controller(&f, &m, 1e-3, name).unwrap();
+        let eta = vec![0.0; 3 * m.n_spherical()];
+        let qd: Vec<f64> = (0..m.nq()).map(|k| 0.01 + 0.003 * k as f64).collect();
+        let qp: Vec<f64> = m.passive_coordinates.iter().map(|&k| q[k] + 0.01).collect();
+        let (qdp, qddp) = (vec![0.02; m.np()], vec![0.1; m.np()]);
+        let r = Reference::new(&qp, &qdp, &qddp);
+        let e = Estimate {
+            q,
+            qd: &qd,
+            eta: &eta,
+            eta_dot: &eta,
+        };
+        assert!(!law.step(&m, &r, &e, 1e-3).invalid_input);
+        let mut ws = law.as_any().downcast_ref::<CrossingLaw>().unwrap().ws.clone();
+        assert!(!law.step(&m, &r, &e, 1e-3).invalid_input);
+        let c = law.as_any().downcast_ref::<CrossingLaw>().unwrap();
+        let nf = m.n_force_rows();
+        let nu_x: Vec<f64> = match &c.backend {
+            Backend::TwoDrone(t) => t.state.status.nu_x.to_vec(),
+            Backend::Cascade(k) => k.state.status.nu_p[..nf].to_vec(),
+        };
+        // q̇_x = J_p q̇_p at the estimate, summed in the law's order.
+        let mut d = data(&m);
+        decoupled::evaluate(&m, &mut d, q, &qd, &eta, &eta).unwrap();
+        let qx_dot: Vec<f64> = (0..nf)
+            .map(|k| {
+                let mut acc = 0.0;
+                for (col, &ci) in m.passive_coordinates.iter().enumerate() {
+                    acc += d.j_p[(k, col)] * qd[ci];
+                }
+                acc
+            })
+            .collect();
+        let input = DroneCoordinateInput {
+            q,
+            qd: &qd,
+            eta: &eta,
+            eta_dot: &eta,
+            qx_dot: &qx_dot,
+            qp_dot_desired: &qdp,
+            nu_x: &nu_x,
+        };
+        let crit = drone_coordinate_step(&m, &mut data(&m), &mut ws, &c.params.crossing, &input).unwrap();
+        assert_eq!(crit, c.status.criterion, "{name} {q:?}");
+        assert_eq!(ws.qp_dot, c.ws.qp_dot, "{name} {q:?}");
+        assert_eq!(ws.qp_ddot, c.ws.qp_ddot, "{name} {q:?}");
+        assert_eq!(ws.nu, c.ws.nu, "{name} {q:?}");
+        assert_eq!(ws.nu_j, c.ws.nu_j, "{name} {q:?}");
+        blends.push(c.status.analysis.blend_kinematics);
+    }
+    // Regular, blended and singular cases were all exercised.
+    assert!(
+        blends.iter().any(|&b| b == 1.0) && blends.iter().any(|&b| b == 0.0),
+        "{blends:?}"
+    );
+    assert!(blends.iter().any(|&b| b > 0.0 && b < 1.0), "{blends:?}");
+}

@@ -381,6 +381,16 @@ impl CrossingWorkspace {
         Ok(self.analysis)
     }
 
+    /// Column `j` of `V` (length `n_p`; column-major storage).
+    fn v_col(&self, j: usize) -> &[f64] {
+        &self.v.as_slice()[j * self.cols..(j + 1) * self.cols]
+    }
+
+    /// Column `j` of `U S` (length `n_f`).
+    fn us_col(&self, j: usize) -> &[f64] {
+        &self.us.as_slice()[j * self.rows..(j + 1) * self.rows]
+    }
+
     fn ready(&self) -> Result<(), CrossingError> {
         if self.analysed {
             Ok(())
@@ -423,13 +433,13 @@ impl CrossingWorkspace {
                 continue;
             }
             let mut vt = 0.0;
-            for i in 0..self.cols {
-                vt += self.v[(i, j)] * nu[i];
+            for (v, x) in self.v_col(j).iter().zip(nu) {
+                vt += v * x;
             }
             // u_j / s_j = (s_j u_j) / s_j².
             let c = qj * vt / (sj * sj);
-            for r in 0..self.rows {
-                nu_j[r] += self.us[(r, j)] * c;
+            for (o, u) in nu_j.iter_mut().zip(self.us_col(j)) {
+                *o += u * c;
             }
         }
         Ok(())
@@ -453,12 +463,12 @@ impl CrossingWorkspace {
                 continue;
             }
             let mut vt = 0.0;
-            for i in 0..self.cols {
-                vt += self.v[(i, j)] * nu[i];
+            for (v, x) in self.v_col(j).iter().zip(nu) {
+                vt += v * x;
             }
             let c = vt / (sj * sj);
-            for r in 0..self.rows {
-                nu_j[r] += self.us[(r, j)] * c;
+            for (o, u) in nu_j.iter_mut().zip(self.us_col(j)) {
+                *o += u * c;
             }
         }
         Ok(())
@@ -483,20 +493,20 @@ impl CrossingWorkspace {
             let w = if j + 1 == n { b } else { 1.0 };
             if w > 0.0 && sj > 0.0 {
                 let mut ut = 0.0;
-                for r in 0..self.rows {
-                    ut += self.us[(r, j)] * qx_dot[r];
+                for (u, x) in self.us_col(j).iter().zip(qx_dot) {
+                    ut += u * x;
                 }
                 coef = w * ut / (sj * sj);
             }
             if j + 1 == n && b < 1.0 {
                 let mut vd = 0.0;
-                for i in 0..n {
-                    vd += self.v[(i, j)] * qp_dot_desired[i];
+                for (v, x) in self.v_col(j).iter().zip(qp_dot_desired) {
+                    vd += v * x;
                 }
                 coef += (1.0 - b) * vd;
             }
-            for i in 0..n {
-                out[i] += self.v[(i, j)] * coef;
+            for (o, v) in out.iter_mut().zip(self.v_col(j)) {
+                *o += v * coef;
             }
         }
         Ok(())
@@ -547,12 +557,12 @@ impl CrossingWorkspace {
                     continue;
                 }
                 let mut ut = 0.0;
-                for r in 0..m {
-                    ut += self.us[(r, j)] * self.tmp_f[r];
+                for (u, x) in self.us_col(j).iter().zip(self.tmp_f.as_slice()) {
+                    ut += u * x;
                 }
                 let c = b * ut / (sj * sj);
-                for i in 0..n {
-                    out[i] += self.v[(i, j)] * c;
+                for (o, v) in out.iter_mut().zip(self.v_col(j)) {
+                    *o += v * c;
                 }
             }
         }
@@ -706,7 +716,7 @@ fn jacobi_svd(
         return None;
     }
     for j in 0..n {
-        s[j] = sqrt(us.column(j).iter().map(|x| x * x).sum());
+        s[j] = sqrt(us.as_slice()[j * m..(j + 1) * m].iter().map(|x| x * x).sum());
     }
     for j in 0..n {
         let mut best = j;
@@ -775,6 +785,30 @@ pub fn drone_coordinate_step(
     params: &CrossingParams,
     input: &DroneCoordinateInput<'_>,
 ) -> Result<f64, CrossingError> {
+    check_step(model, ws, input)?;
+    kinematics::forward_kinematics(model, data, input.q)
+        .map_err(|_| CrossingError::Dimension("q", model.nq(), input.q.len()))?;
+    kinematics::joint_jacobians(model, data);
+    decoupled::passive_jacobian(model, data);
+    decoupled::lumped_mass_matrix(model, data);
+    step_at_configuration(model, data, ws, params, input)
+}
+
+/// [`drone_coordinate_step`] with `data` already holding the forward kinematics, the
+/// joint Jacobians, `J_p` and `M_t` at `input.q` (e.g. copied from another workspace by
+/// `Data::copy_configuration_from`): the same results without evaluating them again.
+pub(crate) fn drone_coordinate_step_configured(
+    model: &Model,
+    data: &mut Data,
+    ws: &mut CrossingWorkspace,
+    params: &CrossingParams,
+    input: &DroneCoordinateInput<'_>,
+) -> Result<f64, CrossingError> {
+    check_step(model, ws, input)?;
+    step_at_configuration(model, data, ws, params, input)
+}
+
+fn check_step(model: &Model, ws: &CrossingWorkspace, input: &DroneCoordinateInput<'_>) -> Result<(), CrossingError> {
     let (nq, np, nf) = (model.nq(), model.np(), model.n_force_rows());
     if (ws.rows, ws.cols) != (nf, np) || ws.qd_full.len() != nq {
         return Err(CrossingError::Dimension("workspace", nf * np, ws.rows * ws.cols));
@@ -789,10 +823,18 @@ pub fn drone_coordinate_step(
     check("nu_x", nf, input.nu_x)?;
     check("eta", 3 * model.n_spherical(), input.eta)?;
     check("eta_dot", 3 * model.n_spherical(), input.eta_dot)?;
-    kinematics::forward_kinematics(model, data, input.q)
-        .map_err(|_| CrossingError::Dimension("q", nq, input.q.len()))?;
-    kinematics::joint_jacobians(model, data);
-    decoupled::passive_jacobian(model, data);
+    Ok(())
+}
+
+/// The step after the configuration terms (kinematics, `J_i`, `J_p`, `M_t` at `input.q`).
+fn step_at_configuration(
+    model: &Model,
+    data: &mut Data,
+    ws: &mut CrossingWorkspace,
+    params: &CrossingParams,
+    input: &DroneCoordinateInput<'_>,
+) -> Result<f64, CrossingError> {
+    let nq = model.nq();
     ws.analyse(params, data)?;
     let mut qp_dot = core::mem::take(&mut ws.qp_dot);
     let r = ws.joint_velocity(input.qx_dot, input.qp_dot_desired, qp_dot.as_mut_slice());
@@ -802,14 +844,13 @@ pub fn drone_coordinate_step(
     for (k, &c) in model.passive_coordinates.iter().enumerate() {
         ws.qd_full[c] = ws.qp_dot[k];
     }
-    // The velocity-dependent terms at the blended q̇ (J̇_p q̇_p, c_t; M_t again, from the
-    // cached world inertias): the configuration is the one analysed, so no second
-    // forward pass, and J_p is unchanged.
+    // The velocity-dependent terms at the blended q̇ (J̇_p q̇_p, c_t): the configuration
+    // is the one analysed, so no second forward pass, and J_i, J_p, M_t are unchanged.
     let qd_full = core::mem::take(&mut ws.qd_full);
     let r = kinematics::velocities(model, data, &qd_full);
     if r.is_ok() {
-        kinematics::joint_jacobians(model, data);
-        decoupled::lumped_dynamics(model, data, &qd_full);
+        kinematics::joint_jdot_qdots(model, data);
+        decoupled::lumped_bias(model, data, &qd_full);
     }
     ws.qd_full = qd_full;
     r.map_err(|_| CrossingError::Dimension("qd", nq, input.qd.len()))?;

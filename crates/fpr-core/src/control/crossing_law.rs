@@ -9,7 +9,7 @@
 //!   (`q_x^d = x(q_p^d)`, `q̇_x^d = J_p q̇_p^d`, `q̈_x^d = J_p q̈_p^d + J̇_p q̇_p^d`, E5.14–E5.15,
 //!   at the reference configuration); the measured `q_x`, `q̇_x = J_p q̇_p` (the kernel
 //!   component of a noisy `q̇_p` is annihilated by `J_p`); the backend's outer law (PID or
-//!   adaptive, chapter 3) gives `ν_x`; [`drone_coordinate_step`] gives the blended `q̇_p`
+//!   adaptive, chapter 3) gives `ν_x`; [`super::crossing::drone_coordinate_step`] gives the blended `q̇_p`
 //!   (kernel component from `q̇_p^d`), `q̈_p` (E5.20 with `q̈_p` on its left, the misprint
 //!   corrected), `ν = M_t q̈_p + c_t` and `ν_J` (E5.13 corrected: `U (Sᵀ)⁺ Q Vᵀ ν`). Needs
 //!   `n_f = n_p`.
@@ -34,7 +34,9 @@
 //! [`Flags::near_singular`] is raised while a blend factor is below 1.
 
 use super::cascade::{self, Cascade, CascadeEstimate, CascadeSetpoint, OuterLaw};
-use super::crossing::{Analysis, CrossingParams, CrossingWorkspace, DroneCoordinateInput, drone_coordinate_step};
+use super::crossing::{
+    Analysis, CrossingParams, CrossingWorkspace, DroneCoordinateInput, drone_coordinate_step_configured,
+};
 use super::rotor_command::RotorCommand;
 use super::two_drone::{self, TwoDrone, TwoDroneSetpoint};
 use super::{Controller, Estimate, Flags, Reference, ReferenceSpace, Signal};
@@ -216,36 +218,46 @@ fn finite(x: &[f64]) -> bool {
 }
 
 /// Determinant of the square `a` by Gaussian elimination with partial pivoting in the
-/// scratch `lu` (same size); no allocation.
+/// scratch `lu` (same size); no allocation. Works on the column-major slice, column by
+/// column (each entry receives the same operations as in row order: the same result).
 fn determinant(a: &DMatrix<f64>, lu: &mut DMatrix<f64>) -> f64 {
     if a.nrows() != a.ncols() || lu.shape() != a.shape() {
         return 0.0;
     }
     lu.copy_from(a);
     let n = a.nrows();
+    let x = lu.as_mut_slice();
     let mut det = 1.0;
     for k in 0..n {
+        let col_k = k * n;
         let mut p = k;
         for r in k + 1..n {
-            if abs(lu[(r, k)]) > abs(lu[(p, k)]) {
+            if abs(x[col_k + r]) > abs(x[col_k + p]) {
                 p = r;
             }
         }
-        if lu[(p, k)] == 0.0 {
+        if x[col_k + p] == 0.0 {
             return 0.0;
         }
         if p != k {
-            lu.swap_rows(p, k);
+            for c in 0..n {
+                x.swap(c * n + p, c * n + k);
+            }
             det = -det;
         }
-        let piv = lu[(k, k)];
+        let piv = x[col_k + k];
         det *= piv;
+        // The multipliers f_r = a_rk / a_kk replace column k below the pivot.
         for r in k + 1..n {
-            let f = lu[(r, k)] / piv;
-            if f != 0.0 {
-                for c in k + 1..n {
-                    let v = lu[(k, c)];
-                    lu[(r, c)] -= f * v;
+            x[col_k + r] /= piv;
+        }
+        let (left, right) = x.split_at_mut((k + 1) * n);
+        let f = &left[col_k + k + 1..col_k + n];
+        for col in right.chunks_exact_mut(n) {
+            let v = col[k];
+            for (o, &fr) in col[k + 1..].iter_mut().zip(f) {
+                if fr != 0.0 {
+                    *o -= fr * v;
                 }
             }
         }
@@ -332,7 +344,18 @@ impl CrossingLaw {
                     qp_dot_desired: r.qd,
                     nu_x: &nu_track[..model.n_force_rows()],
                 };
-                match drone_coordinate_step(model, &mut self.data, &mut self.ws, &self.params.crossing, &input) {
+                // The backend evaluated the model at the estimate: its kinematics, J_p and
+                // M_t are copied instead of evaluated again (the same numbers).
+                if !self.data.copy_configuration_from(backend_data) {
+                    return false;
+                }
+                match drone_coordinate_step_configured(
+                    model,
+                    &mut self.data,
+                    &mut self.ws,
+                    &self.params.crossing,
+                    &input,
+                ) {
                     Ok(c) => c,
                     Err(_) => return false,
                 }
