@@ -199,11 +199,12 @@ impl Data {
             _ => None,
         };
         self.joint_points.copy_from_slice(&src.joint_points);
+        // Slice copies (memcpy): nalgebra's `copy_from` copies entry by entry.
         for (a, b) in self.joint_jacobians.iter_mut().zip(&src.joint_jacobians) {
-            a.copy_from(b);
+            a.as_mut_slice().copy_from_slice(b.as_slice());
         }
-        self.j_p.copy_from(&src.j_p);
-        self.m_t.copy_from(&src.m_t);
+        self.j_p.as_mut_slice().copy_from_slice(src.j_p.as_slice());
+        self.m_t.as_mut_slice().copy_from_slice(src.m_t.as_slice());
         true
     }
 }

@@ -4,7 +4,7 @@
 //! forward kinematics, the explicit sums of E2.15–E2.17.
 
 mod common;
-use common::{Rng, allocations, data, robot};
+use common::{Rng, allocations, data, robot, three_singular};
 use fpr_core::control::crossing::{
     Blend, CrossingParams, CrossingWorkspace, DroneCoordinateInput, drone_coordinate_step, smoothstep,
 };
@@ -70,28 +70,6 @@ fn nalgebra_null(a: &DMatrix<f64>) -> (DVector<f64>, f64, f64) {
 fn aligned(a: &DVector<f64>, b: &DVector<f64>) -> f64 {
     let c = a.dot(b) / (a.norm() * b.norm());
     1.0 - c.abs()
-}
-
-/// A singular configuration of three_drones (det D = 0) by bisection on q3, legs q1 = q2 = a.
-fn three_singular(m: &Model, d: &mut Data, a: f64, mut lo: f64, mut hi: f64) -> [f64; 9] {
-    let det_at = |d: &mut Data, q3: f64| {
-        let q = [0.0, 0.0, 1.0, 0.0, 0.0, 0.0, a, a, q3];
-        forward_kinematics(m, d, &q).unwrap();
-        platform_det_d(m, d).unwrap()
-    };
-    let mut f_lo = det_at(d, lo);
-    assert!(f_lo * det_at(d, hi) < 0.0, "no sign change of det D in [{lo}, {hi}]");
-    for _ in 0..200 {
-        let mid = 0.5 * (lo + hi);
-        let f = det_at(d, mid);
-        if f * f_lo > 0.0 {
-            lo = mid;
-            f_lo = f;
-        } else {
-            hi = mid;
-        }
-    }
-    [0.0, 0.0, 1.0, 0.0, 0.0, 0.0, a, a, 0.5 * (lo + hi)]
 }
 
 #[test]
@@ -253,6 +231,21 @@ fn smoothstep_and_blend() {
     assert!((b.factor(0.02) - 0.5).abs() < 1e-12);
 }
 
+/// A regular and a singular configuration of robot `name`: `two_drones_sim` at
+/// `φ = 1.2, q2 = −1` and at `φ = phi_singular, q2 = 0` (arms aligned); `three_drones`
+/// with legs `−0.5, −0.6, −0.7` and at `det D = 0` with legs `q1 = q2 = 0.6`.
+fn far_and_singular(name: &str, m: &Model, d: &mut Data, phi_singular: f64) -> (Vec<f64>, Vec<f64>) {
+    if name == "two_drones_sim" {
+        (
+            two_q(0.1, 1.5, 1.2, -1.0).to_vec(),
+            two_q(0.1, 1.5, phi_singular, 0.0).to_vec(),
+        )
+    } else {
+        let qs = three_singular(m, d, 0.6, -1.0, -0.75);
+        (vec![0.1, -0.1, 1.0, 0.05, -0.05, 0.2, -0.5, -0.6, -0.7], qs.to_vec())
+    }
+}
+
 #[test]
 fn projection_is_the_pseudo_inverse_far_and_a_projection_at_the_singularity() {
     let p = CrossingParams::default();
@@ -262,12 +255,7 @@ fn projection_is_the_pseudo_inverse_far_and_a_projection_at_the_singularity() {
         let mut d = data(&m);
         let mut ws = CrossingWorkspace::new(&m).unwrap();
         let np = m.np();
-        let (q_far, q_sing): (Vec<f64>, Vec<f64>) = if name == "two_drones_sim" {
-            (two_q(0.1, 1.5, 1.2, -1.0).to_vec(), two_q(0.1, 1.5, 1.2, 0.0).to_vec())
-        } else {
-            let qs = three_singular(&m, &mut d, 0.6, -1.0, -0.75);
-            (vec![0.1, -0.1, 1.0, 0.05, -0.05, 0.2, -0.5, -0.6, -0.7], qs.to_vec())
-        };
+        let (q_far, q_sing) = far_and_singular(name, &m, &mut d, 1.2);
         let zero = vec![0.0; m.nq()];
         // Far: ν_J = (J_pᵀ)⁺ ν.
         eval(&m, &mut d, &q_far, &zero);
@@ -357,15 +345,7 @@ fn second_order_kinematics_regular_and_at_the_singularity() {
         let mut d = data(&m);
         let mut ws = CrossingWorkspace::new(&m).unwrap();
         let np = m.np();
-        let (q_far, q_sing): (Vec<f64>, Vec<f64>) = if name == "two_drones_sim" {
-            (
-                two_q(0.1, 1.5, 1.2, -1.0).to_vec(),
-                two_q(0.1, 1.5, FRAC_PI_2, 0.0).to_vec(),
-            )
-        } else {
-            let qs = three_singular(&m, &mut d, 0.6, -1.0, -0.75);
-            (vec![0.1, -0.1, 1.0, 0.05, -0.05, 0.2, -0.5, -0.6, -0.7], qs.to_vec())
-        };
+        let (q_far, q_sing) = far_and_singular(name, &m, &mut d, FRAC_PI_2);
         for (label, q) in [("far", &q_far), ("singular", &q_sing)] {
             for _ in 0..4 {
                 let qdp = rng.vec(np, 0.3);
@@ -451,6 +431,60 @@ fn random_two_drone(rng: &mut Rng) -> (Model, f64, f64) {
     (m, l1, l2)
 }
 
+/// Step-to-step continuity along a path of [`drone_coordinate_step`] calls: the largest
+/// change (sup norm) of `(q̇_p, q̈_p, ν_J)` and, when given, of E5.5's value, between
+/// consecutive steps. E5.5's value is taken with the kernel's sign aligned step to step
+/// (the kernel is a direction; `ws.kernel` is flipped to match).
+#[derive(Default)]
+struct Continuity {
+    prev: Option<Vec<f64>>,
+    prev_kernel: Option<DVector<f64>>,
+    jump: f64,
+}
+
+impl Continuity {
+    /// Records the outputs in `ws` of the step just taken (`crit`: its E5.5 value, or
+    /// `None` to track the outputs alone); asserts they are finite (`at`: the path
+    /// parameter, for the message). Returns the sign-aligned E5.5 value (0 for `None`).
+    fn record(&mut self, ws: &mut CrossingWorkspace, crit: Option<f64>, at: f64) -> f64 {
+        let mut c = crit.unwrap_or(0.0);
+        if crit.is_some() {
+            if let Some(pk) = &self.prev_kernel
+                && pk.dot(&ws.kernel) < 0.0
+            {
+                c = -c;
+                ws.kernel.neg_mut();
+            }
+            self.prev_kernel = Some(ws.kernel.clone());
+        }
+        let v: Vec<f64> = ws
+            .qp_dot
+            .iter()
+            .chain(ws.qp_ddot.iter())
+            .chain(ws.nu_j.iter())
+            .copied()
+            .chain(crit.map(|_| c))
+            .collect();
+        assert!(v.iter().all(|x| x.is_finite()), "non-finite at {at}");
+        if let Some(pv) = &self.prev {
+            let j = v.iter().zip(pv).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            self.jump = self.jump.max(j);
+        }
+        self.prev = Some(v);
+        c
+    }
+}
+
+/// Runs a path at `steps` and `2·steps` steps (`run` returns its largest step-to-step
+/// change and a figure of interest) and asserts that halving the step halves the
+/// change (Lipschitz: no jump). Returns `(change, change at the half step, figure)`.
+fn halving_the_step_halves_the_jumps(run: impl Fn(usize) -> (f64, f64), steps: usize) -> (f64, f64, f64) {
+    let (j1, x) = run(steps);
+    let (j2, _) = run(2 * steps);
+    assert!(j2 / j1 < 0.6, "not Lipschitz: jumps {j1} → {j2} when the step halves");
+    (j1, j2, x)
+}
+
 /// Runs [`drone_coordinate_step`] along `q2 ∈ [−0.1, 0.1]` in `steps` steps; returns the
 /// largest change of `(q̇_p, q̈_p, ν_J, E5.5)` between consecutive steps (sup norm) and
 /// the largest `|ν_J|`.
@@ -458,8 +492,7 @@ fn sweep(m: &Model, phi: f64, steps: usize) -> (f64, f64) {
     let mut d = data(m);
     let mut ws = CrossingWorkspace::new(m).unwrap();
     let p = CrossingParams::default();
-    let (mut prev, mut max_jump, mut max_nu) = (None::<Vec<f64>>, 0.0f64, 0.0f64);
-    let mut prev_kernel = None::<DVector<f64>>;
+    let (mut track, mut max_nu) = (Continuity::default(), 0.0f64);
     for k in 0..=steps {
         let q2 = -0.1 + 0.2 * k as f64 / steps as f64;
         let q = two_q(0.05, 1.5, phi, q2);
@@ -472,32 +505,11 @@ fn sweep(m: &Model, phi: f64, steps: usize) -> (f64, f64) {
             qp_dot_desired: &[0.0, 0.0, -0.1, 0.26],
             nu_x: &[0.2, 0.1, -0.3, 0.05],
         };
-        let mut crit = drone_coordinate_step(m, &mut d, &mut ws, &p, &input).unwrap();
-        // E5.5's value with the kernel's sign aligned step to step (it is a direction).
-        if let Some(pk) = &prev_kernel
-            && pk.dot(&ws.kernel) < 0.0
-        {
-            crit = -crit;
-            ws.kernel.neg_mut();
-        }
-        prev_kernel = Some(ws.kernel.clone());
-        let v: Vec<f64> = ws
-            .qp_dot
-            .iter()
-            .chain(ws.qp_ddot.iter())
-            .chain(ws.nu_j.iter())
-            .copied()
-            .chain([crit])
-            .collect();
-        assert!(v.iter().all(|x| x.is_finite()), "non-finite at q2 = {q2}");
+        let crit = drone_coordinate_step(m, &mut d, &mut ws, &p, &input).unwrap();
+        track.record(&mut ws, Some(crit), q2);
         max_nu = max_nu.max(ws.nu_j.amax());
-        if let Some(pv) = &prev {
-            let j = v.iter().zip(pv).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-            max_jump = max_jump.max(j);
-        }
-        prev = Some(v);
     }
-    (max_jump, max_nu)
+    (track.jump, max_nu)
 }
 
 #[test]
@@ -511,14 +523,12 @@ fn finite_and_continuous_through_the_singularity_on_random_robots() {
     for _ in 0..6 {
         let (m, l1, l2) = random_two_drone(&mut rng);
         let phi = 0.4 + 2.3 * (0.5 + 0.5 * rng.next());
-        let (j1, nu1) = sweep(&m, phi, 2000);
-        let (j2, _) = sweep(&m, phi, 4000);
+        let (j1, j2, nu1) = halving_the_step_halves_the_jumps(|steps| sweep(&m, phi, steps), 2000);
         let h = 0.2 / 2000.0;
         eprintln!(
             "l1 = {l1:.3}, l2 = {l2:.3}, φ = {phi:.3}: max jump {j1:.3e} (step {h:.0e}), {j2:.3e} (step {:.0e}); max |ν_J| {nu1:.1} N",
             h / 2.0
         );
-        assert!(j2 / j1 < 0.6, "not Lipschitz: jumps {j1} → {j2} when the step halves");
         assert!(j1 < 2e4 * h, "jump {j1} at step {h}");
         worst = worst.max(j1 / h);
     }
@@ -543,17 +553,17 @@ fn crossing_evaluation_does_not_allocate() {
         let (qx_dot, qp_d, nu_x) = (vec![0.02; nf], vec![0.03; np], vec![0.1; nf]);
         let mut out_p = vec![0.0; np];
         let mut out_f = vec![0.0; nf];
+        let input = DroneCoordinateInput {
+            q: &q,
+            qd: &qd,
+            eta: &eta,
+            eta_dot: &eta,
+            qx_dot: &qx_dot,
+            qp_dot_desired: &qp_d,
+            nu_x: &nu_x,
+        };
         let n = allocations(|| {
             for _ in 0..10 {
-                let input = DroneCoordinateInput {
-                    q: &q,
-                    qd: &qd,
-                    eta: &eta,
-                    eta_dot: &eta,
-                    qx_dot: &qx_dot,
-                    qp_dot_desired: &qp_d,
-                    nu_x: &nu_x,
-                };
                 std::hint::black_box(drone_coordinate_step(&m, &mut d, &mut ws, &p, &input).unwrap());
                 ws.analyse(&p, &d).unwrap();
                 std::hint::black_box(ws.criterion(&d, &qp_d).unwrap());
@@ -574,15 +584,7 @@ fn crossing_evaluation_does_not_allocate() {
         assert!(bad.validate().is_err() && CrossingParams::default().validate().is_ok());
         let mut nan_q = q.clone();
         nan_q[0] = f64::NAN;
-        let input = DroneCoordinateInput {
-            q: &nan_q,
-            qd: &qd,
-            eta: &eta,
-            eta_dot: &eta,
-            qx_dot: &qx_dot,
-            qp_dot_desired: &qp_d,
-            nu_x: &nu_x,
-        };
+        let input = DroneCoordinateInput { q: &nan_q, ..input };
         assert!(drone_coordinate_step(&m, &mut d, &mut ws, &p, &input).is_err());
         assert!(ws.project(&qp_d[1..], &mut out_f).is_err());
         assert!(ws.joint_velocity(&qx_dot, &qp_d, &mut out_p[1..]).is_err());
@@ -1145,7 +1147,7 @@ fn finite_and_continuous_through_three_drone_singularities() {
         let run = |steps: usize| {
             let mut d = data(&m);
             let mut ws = CrossingWorkspace::new(&m).unwrap();
-            let (mut prev, mut jump, mut max_nu) = (None::<Vec<f64>>, 0.0f64, 0.0f64);
+            let (mut track, mut max_nu) = (Continuity::default(), 0.0f64);
             for k in 0..=steps {
                 let mut q = qs.to_vec();
                 q[8] += -0.05 + 0.1 * k as f64 / steps as f64;
@@ -1159,29 +1161,16 @@ fn finite_and_continuous_through_three_drone_singularities() {
                     nu_x: &[0.2, 0.1, -0.3, 0.05, 0.0, 0.1, -0.1, 0.2, 0.0],
                 };
                 drone_coordinate_step(&m, &mut d, &mut ws, &p, &input).unwrap();
-                let v: Vec<f64> = ws
-                    .qp_dot
-                    .iter()
-                    .chain(ws.qp_ddot.iter())
-                    .chain(ws.nu_j.iter())
-                    .copied()
-                    .collect();
-                assert!(v.iter().all(|x| x.is_finite()));
+                track.record(&mut ws, None, q[8]);
                 max_nu = max_nu.max(ws.nu_j.amax());
-                if let Some(pv) = &prev {
-                    jump = jump.max(v.iter().zip(pv).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max));
-                }
-                prev = Some(v);
             }
-            (jump, max_nu)
+            (track.jump, max_nu)
         };
-        let (j1, nu) = run(2000);
-        let (j2, _) = run(4000);
+        let (j1, j2, nu) = halving_the_step_halves_the_jumps(run, 2000);
         eprintln!(
             "three_drones q1 = q2 = {a}, q3 = {:.4} ± 0.05: max jump {j1:.3e} (step 5e-5), {j2:.3e} (step 2.5e-5); max |ν_J| {nu:.1} N",
             qs[8]
         );
-        assert!(j2 / j1 < 0.6, "not Lipschitz: {j1} → {j2}");
     }
 }
 
@@ -1544,8 +1533,7 @@ fn criterion_and_blended_kinematics_are_continuous_through_random_three_drone_si
         let run = |steps: usize| {
             let mut d = data(&m);
             let mut ws = CrossingWorkspace::new(&m).unwrap();
-            let (mut prev, mut prev_kernel) = (None::<Vec<f64>>, None::<DVector<f64>>);
-            let (mut jump, mut max_crit) = (0.0f64, 0.0f64);
+            let (mut track, mut max_crit) = (Continuity::default(), 0.0f64);
             for k in 0..=steps {
                 let s = -0.05 + 0.1 * k as f64 / steps as f64;
                 let mut q = qs.to_vec();
@@ -1561,38 +1549,17 @@ fn criterion_and_blended_kinematics_are_continuous_through_random_three_drone_si
                     qp_dot_desired: &qd,
                     nu_x: &nu_x,
                 };
-                let mut crit = drone_coordinate_step(&m, &mut d, &mut ws, &p, &input).unwrap();
-                if let Some(pk) = &prev_kernel
-                    && pk.dot(&ws.kernel) < 0.0
-                {
-                    crit = -crit;
-                    ws.kernel.neg_mut();
-                }
-                prev_kernel = Some(ws.kernel.clone());
-                let v: Vec<f64> = ws
-                    .qp_dot
-                    .iter()
-                    .chain(ws.qp_ddot.iter())
-                    .chain(ws.nu_j.iter())
-                    .copied()
-                    .chain([crit])
-                    .collect();
-                assert!(v.iter().all(|x| x.is_finite()), "non-finite at s = {s}");
+                let crit = drone_coordinate_step(&m, &mut d, &mut ws, &p, &input).unwrap();
+                let crit = track.record(&mut ws, Some(crit), s);
                 max_crit = max_crit.max(crit.abs());
-                if let Some(pv) = &prev {
-                    jump = jump.max(v.iter().zip(pv).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max));
-                }
-                prev = Some(v);
             }
-            (jump, max_crit)
+            (track.jump, max_crit)
         };
-        let (j1, crit) = run(1000);
-        let (j2, _) = run(2000);
+        let (j1, j2, crit) = halving_the_step_halves_the_jumps(run, 1000);
         eprintln!(
             "{desc}: singular legs {:.3?}, line {u:.2?}: max jump {j1:.3e} (step 1e-4), {j2:.3e} (step 5e-5); max |E5.5| {crit:.3}",
             &qs[6..]
         );
-        assert!(j2 / j1 < 0.6, "not Lipschitz: {j1} → {j2}");
     }
 }
 

@@ -7,7 +7,7 @@
 //! SVD pseudo-inverse of `J_pᵀ` (exact at the crossing because E5.5 holds there).
 
 mod common;
-use common::data;
+use common::{data, three_singular};
 use fpr_core::control::crossing_law::CrossingLaw;
 use fpr_core::control::two_drone::TwoDrone;
 use fpr_core::control::{Estimate, Reference};
@@ -202,23 +202,6 @@ fn far_from_the_singularity_the_crossing_law_is_the_regular_law() {
     );
 }
 
-/// `q3` with `det D = 0` for legs `q1 = q2 = 0.6` of `three_drones` (bisection).
-fn three_singular_q3(m: &Model) -> f64 {
-    let mut d = data(m);
-    let mut det_at = |q3: f64| {
-        kinematics::forward_kinematics(m, &mut d, &[0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.6, 0.6, q3]).unwrap();
-        fpr_core::singularity::platform_det_d(m, &d).unwrap()
-    };
-    let (mut lo, mut hi) = (-1.0, -0.75);
-    let f_lo = det_at(lo);
-    assert!(f_lo * det_at(hi) < 0.0);
-    for _ in 0..100 {
-        let mid = 0.5 * (lo + hi);
-        if det_at(mid) * f_lo > 0.0 { lo = mid } else { hi = mid }
-    }
-    0.5 * (lo + hi)
-}
-
 #[test]
 fn the_law_reuses_the_estimate_model_bit_for_bit() {
     // The law copies the backend's kinematics, J_p and M_t at the estimate into the
@@ -229,7 +212,7 @@ fn the_law_reuses_the_estimate_model_bit_for_bit() {
     use fpr_core::control::crossing_law::Backend;
     use std::f64::consts::{FRAC_PI_2, PI};
     let three = load("three_drones").0;
-    let s = three_singular_q3(&three);
+    let s = three_singular(&three, &mut data(&three), 0.6, -1.0, -0.75)[8];
     let two_q = |a: f64| vec![0.0, 0.0, 1.5, 0.0, 0.0, FRAC_PI_2, a, -FRAC_PI_2 - a, PI, 0.0];
     let three_q = |a: f64| vec![0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.6, 0.6, a];
     let cases: Vec<(&str, Vec<f64>)> = vec![

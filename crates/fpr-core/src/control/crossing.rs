@@ -791,21 +791,7 @@ pub fn drone_coordinate_step(
     kinematics::joint_jacobians(model, data);
     decoupled::passive_jacobian(model, data);
     decoupled::lumped_mass_matrix(model, data);
-    step_at_configuration(model, data, ws, params, input)
-}
-
-/// [`drone_coordinate_step`] with `data` already holding the forward kinematics, the
-/// joint Jacobians, `J_p` and `M_t` at `input.q` (e.g. copied from another workspace by
-/// `Data::copy_configuration_from`): the same results without evaluating them again.
-pub(crate) fn drone_coordinate_step_configured(
-    model: &Model,
-    data: &mut Data,
-    ws: &mut CrossingWorkspace,
-    params: &CrossingParams,
-    input: &DroneCoordinateInput<'_>,
-) -> Result<f64, CrossingError> {
-    check_step(model, ws, input)?;
-    step_at_configuration(model, data, ws, params, input)
+    drone_coordinate_step_configured(model, data, ws, params, input)
 }
 
 fn check_step(model: &Model, ws: &CrossingWorkspace, input: &DroneCoordinateInput<'_>) -> Result<(), CrossingError> {
@@ -826,14 +812,17 @@ fn check_step(model: &Model, ws: &CrossingWorkspace, input: &DroneCoordinateInpu
     Ok(())
 }
 
-/// The step after the configuration terms (kinematics, `J_i`, `J_p`, `M_t` at `input.q`).
-fn step_at_configuration(
+/// [`drone_coordinate_step`] with `data` already holding the forward kinematics, the
+/// joint Jacobians, `J_p` and `M_t` at `input.q` (e.g. copied from another workspace by
+/// `Data::copy_configuration_from`): the same results without evaluating them again.
+pub(crate) fn drone_coordinate_step_configured(
     model: &Model,
     data: &mut Data,
     ws: &mut CrossingWorkspace,
     params: &CrossingParams,
     input: &DroneCoordinateInput<'_>,
 ) -> Result<f64, CrossingError> {
+    check_step(model, ws, input)?;
     let nq = model.nq();
     ws.analyse(params, data)?;
     let mut qp_dot = core::mem::take(&mut ws.qp_dot);

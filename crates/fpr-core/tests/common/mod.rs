@@ -22,6 +22,28 @@ pub fn random_state(model: &Model, rng: &mut Rng, scale: f64) -> (Vec<f64>, Vec<
     (q, qd)
 }
 
+/// A singular configuration of three_drones (det D = 0) by bisection on q3, legs q1 = q2 = a.
+pub fn three_singular(m: &Model, d: &mut Data, a: f64, mut lo: f64, mut hi: f64) -> [f64; 9] {
+    let det_at = |d: &mut Data, q3: f64| {
+        let q = [0.0, 0.0, 1.0, 0.0, 0.0, 0.0, a, a, q3];
+        fpr_core::kinematics::forward_kinematics(m, d, &q).unwrap();
+        fpr_core::singularity::platform_det_d(m, d).unwrap()
+    };
+    let mut f_lo = det_at(d, lo);
+    assert!(f_lo * det_at(d, hi) < 0.0, "no sign change of det D in [{lo}, {hi}]");
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        let f = det_at(d, mid);
+        if f * f_lo > 0.0 {
+            lo = mid;
+            f_lo = f;
+        } else {
+            hi = mid;
+        }
+    }
+    [0.0, 0.0, 1.0, 0.0, 0.0, 0.0, a, a, 0.5 * (lo + hi)]
+}
+
 pub fn data(model: &Model) -> Data {
     Data::new(model)
 }
