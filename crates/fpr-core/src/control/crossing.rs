@@ -324,7 +324,7 @@ impl CrossingWorkspace {
     pub fn analyse(&mut self, params: &CrossingParams, data: &Data) -> Result<Analysis, CrossingError> {
         self.analysed = false;
         self.check_jp(data)?;
-        if data.j_p.iter().any(|x| !x.is_finite()) {
+        if data.j_p.as_slice().iter().any(|x| !x.is_finite()) {
             return Err(CrossingError::NonFinite("J_p"));
         }
         // Rotations keep V orthogonal to rounding; the drift (a random walk of ~1e-16 per
@@ -339,7 +339,7 @@ impl CrossingWorkspace {
             self.since_orthonormal = 0;
         }
         self.since_orthonormal += 1;
-        let sweeps = match jacobi_svd(&data.j_p, &mut self.us, &mut self.s, &mut self.v, params.max_sweeps) {
+        let sweeps = match jacobi_svd_sized(&data.j_p, &mut self.us, &mut self.s, &mut self.v, params.max_sweeps) {
             Some(k) => k,
             None => {
                 self.warm = false;
@@ -636,6 +636,124 @@ fn orthonormalise(v: &mut DMatrix<f64>) -> bool {
     true
 }
 
+/// [`jacobi_svd`] through a copy with the sizes known at compile time for the shipped
+/// robots' square `J_p` (4×4: `two_drones_*`; 9×9: `three_drones`), [`jacobi_svd`] itself
+/// otherwise. The same operations in the same order (the same result to the bit, checked
+/// by the unit test below); the fixed sizes let the compiler unroll the length-`m` loops
+/// and drop their bounds checks, which were most of the cost of the dynamic version.
+fn jacobi_svd_sized(
+    a: &DMatrix<f64>,
+    us: &mut DMatrix<f64>,
+    s: &mut DVector<f64>,
+    v: &mut DMatrix<f64>,
+    max_sweeps: usize,
+) -> Option<usize> {
+    match a.shape() {
+        (4, 4) => jacobi_svd_fixed::<4, 4>(a, us, s, v, max_sweeps),
+        (9, 9) => jacobi_svd_fixed::<9, 9>(a, us, s, v, max_sweeps),
+        _ => jacobi_svd(a, us, s, v, max_sweeps),
+    }
+}
+
+/// [`jacobi_svd`] for `a` of size `M × N` on stack arrays of columns (no allocation).
+fn jacobi_svd_fixed<const M: usize, const N: usize>(
+    a: &DMatrix<f64>,
+    us: &mut DMatrix<f64>,
+    s: &mut DVector<f64>,
+    v: &mut DMatrix<f64>,
+    max_sweeps: usize,
+) -> Option<usize> {
+    if a.shape() != (M, N) || us.shape() != (M, N) || v.shape() != (N, N) || s.len() != N {
+        return None;
+    }
+    let mut ac = [[0.0; M]; N];
+    let mut vc = [[0.0; N]; N];
+    for (j, col) in ac.iter_mut().enumerate() {
+        col.copy_from_slice(&a.as_slice()[j * M..(j + 1) * M]);
+    }
+    for (j, col) in vc.iter_mut().enumerate() {
+        col.copy_from_slice(&v.as_slice()[j * N..(j + 1) * N]);
+    }
+    // us = a v by columns (as in jacobi_svd).
+    let mut uc = [[0.0; M]; N];
+    for (out, vj) in uc.iter_mut().zip(&vc) {
+        for (k, &c) in vj.iter().enumerate() {
+            if c != 0.0 {
+                for (o, x) in out.iter_mut().zip(&ac[k]) {
+                    *o += c * x;
+                }
+            }
+        }
+    }
+    let frob2: f64 = uc.iter().flat_map(|c| c.iter()).map(|x| x * x).sum();
+    let tiny = 1e-30 * frob2;
+    let mut sq = [0.0; N];
+    let mut sweeps = 0;
+    let mut converged = false;
+    while sweeps < max_sweeps {
+        sweeps += 1;
+        let mut rotated = false;
+        for (sj, c) in sq.iter_mut().zip(&uc) {
+            *sj = c.iter().map(|x| x * x).sum();
+        }
+        for q in 1..N {
+            for p in 0..q {
+                let (alpha, beta) = (sq[p], sq[q]);
+                let gamma: f64 = uc[p].iter().zip(uc[q].iter()).map(|(x, y)| x * y).sum();
+                if gamma == 0.0 || abs(gamma) <= 1e-13 * sqrt(alpha * beta) || alpha.min(beta) <= tiny {
+                    continue;
+                }
+                rotated = true;
+                let zeta = (beta - alpha) / (2.0 * gamma);
+                let t = if zeta == 0.0 {
+                    1.0
+                } else {
+                    zeta.signum() / (abs(zeta) + sqrt(1.0 + zeta * zeta))
+                };
+                let c = 1.0 / sqrt(1.0 + t * t);
+                let sn = c * t;
+                sq[p] = (alpha - t * gamma).max(0.0);
+                sq[q] = beta + t * gamma;
+                let (lo, hi) = uc.split_at_mut(q);
+                rotate(&mut lo[p], &mut hi[0], c, sn);
+                let (lo, hi) = vc.split_at_mut(q);
+                rotate(&mut lo[p], &mut hi[0], c, sn);
+            }
+        }
+        if !rotated {
+            converged = true;
+            break;
+        }
+    }
+    if !converged {
+        return None;
+    }
+    for (sj, c) in sq.iter_mut().zip(&uc) {
+        *sj = sqrt(c.iter().map(|x| x * x).sum());
+    }
+    for j in 0..N {
+        let mut best = j;
+        for k in (j + 1)..N {
+            if sq[k] > sq[best] {
+                best = k;
+            }
+        }
+        if best != j {
+            sq.swap(j, best);
+            uc.swap(j, best);
+            vc.swap(j, best);
+        }
+    }
+    for (j, col) in uc.iter().enumerate() {
+        us.as_mut_slice()[j * M..(j + 1) * M].copy_from_slice(col);
+    }
+    for (j, col) in vc.iter().enumerate() {
+        v.as_mut_slice()[j * N..(j + 1) * N].copy_from_slice(col);
+    }
+    s.as_mut_slice().copy_from_slice(&sq);
+    Some(sweeps)
+}
+
 /// One-sided Jacobi SVD of `a` (`m × n`, `m ≥ n`) starting from the orthogonal `v`:
 /// on return `us = a v` has orthogonal columns `s_j u_j`, `s` holds their norms
 /// (descending, columns of `us` and `v` sorted alike). Returns the sweeps used, or
@@ -857,4 +975,56 @@ pub(crate) fn drone_coordinate_step_configured(
     ws.nu_j = nu_j;
     r?;
     Ok(criterion)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Deterministic entries in [−1, 1) (a linear congruential generator).
+    fn entries(seed: &mut u64, n: usize) -> alloc::vec::Vec<f64> {
+        (0..n)
+            .map(|_| {
+                *seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                ((*seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+            })
+            .collect()
+    }
+
+    fn same<const N: usize>(seed: &mut u64, rank_deficient: bool) {
+        let mut a = DMatrix::from_column_slice(N, N, &entries(seed, N * N));
+        if rank_deficient {
+            // Last column = a combination of the first two: s_n = 0 to rounding.
+            for i in 0..N {
+                a[(i, N - 1)] = 0.3 * a[(i, 0)] - 0.7 * a[(i, 1)];
+            }
+        }
+        let (mut us1, mut s1, mut v1) = (DMatrix::zeros(N, N), DVector::zeros(N), DMatrix::identity(N, N));
+        let (mut us2, mut s2, mut v2) = (us1.clone(), s1.clone(), v1.clone());
+        // Cold, then warm from the previous V on a slightly moved matrix (as at 1 kHz).
+        for step in 0..3 {
+            let k1 = jacobi_svd(&a, &mut us1, &mut s1, &mut v1, 30);
+            let k2 = jacobi_svd_fixed::<N, N>(&a, &mut us2, &mut s2, &mut v2, 30);
+            assert_eq!(k1, k2, "sweeps, step {step}");
+            assert!(k1.is_some());
+            assert_eq!(s1, s2, "singular values, step {step}");
+            assert_eq!(us1, us2, "U S, step {step}");
+            assert_eq!(v1, v2, "V, step {step}");
+            let d = entries(seed, N * N);
+            for (x, e) in a.as_mut_slice().iter_mut().zip(d) {
+                *x += 1e-3 * e;
+            }
+        }
+    }
+
+    #[test]
+    fn fixed_size_jacobi_is_the_dynamic_one_to_the_bit() {
+        let mut seed = 2026;
+        for _ in 0..20 {
+            same::<4>(&mut seed, false);
+            same::<4>(&mut seed, true);
+            same::<9>(&mut seed, false);
+            same::<9>(&mut seed, true);
+        }
+    }
 }
