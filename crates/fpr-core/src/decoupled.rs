@@ -79,6 +79,36 @@ pub fn passive_jacobian(model: &Model, data: &mut Data) {
     }
 }
 
+/// `J_p` straight from the motion subspaces, with the joint points `O_i` and `J̇_i q̇`
+/// (into `data.j_p`, `data.joint_points`, `data.joint_jdot_qdot`), without the full
+/// `6 × n_q` joint Jacobians (`data.joint_jacobians` is left as it was): the entries of
+/// [`crate::kinematics::joint_jacobians`] + [`passive_jacobian`], computed by the same
+/// formula (`v = v_O + ω × p` of each ancestor's subspace), bit for bit. For a caller that
+/// needs `J_p` alone (the crossing law's reference). Needs [`update`].
+pub fn passive_jacobian_direct(model: &Model, data: &mut Data) {
+    let na = model.force_axes.len();
+    let nf = data.j_p.nrows();
+    data.j_p.as_mut_slice().fill(0.0);
+    for (i, d) in model.drones.iter().enumerate() {
+        let p = crate::kinematics::body_point(data, d.joint_body, &d.joint_point);
+        data.joint_points[i] = p;
+        for &j in model.chain(d.joint_body) {
+            let Some(c) = model.bodies[j].coordinate else { continue };
+            let Some(col) = model.passive_coordinates.iter().position(|&x| x == c) else {
+                continue;
+            };
+            let s = &data.subspace[j];
+            let w = Vector3::new(s[0], s[1], s[2]);
+            let v = Vector3::new(s[3], s[4], s[5]) + w.cross(&p);
+            let out = &mut data.j_p.as_mut_slice()[col * nf..(col + 1) * nf];
+            for (ai, &axis) in model.force_axes.iter().enumerate() {
+                out[i * na + ai] = v[axis];
+            }
+        }
+        data.joint_jdot_qdot[i] = crate::kinematics::point_jdot_qdot(data, d.joint_body, &p);
+    }
+}
+
 /// Drone rotations `R_i` and `R_r` (E2.25): spherical drones take Bryant angles
 /// `η_i = [φ_i, θ_i, ψ_i]` from `eta` (3 per spherical drone, in drone order,
 /// `R_i = R_x(φ)R_y(θ)R_z(ψ)`); rigid drones take their rotor frame from the tree.

@@ -241,3 +241,27 @@ fn two_drone_jp_matches_e3_29_and_j1_matches_e3_24() {
         }
     }
 }
+
+#[test]
+fn direct_passive_jacobian_is_the_joint_jacobians_one_to_the_bit() {
+    // decoupled::passive_jacobian_direct (J_p from the motion subspaces) against
+    // joint_jacobians + passive_jacobian (the full 6 × n_q Jacobians first), with J̇_i q̇
+    // and the joint points, on every shipped robot with J_p and random states.
+    let mut rng = Rng(13);
+    for name in ["two_drones_sim", "two_drones_prototype", "three_drones"] {
+        let m = robot(name);
+        let (mut a, mut b) = (data(&m), data(&m));
+        for _ in 0..20 {
+            let (q, qd) = random_state(&m, &mut rng, 1.0);
+            update(&m, &mut a, &q, &qd).unwrap();
+            update(&m, &mut b, &q, &qd).unwrap();
+            joint_jacobians(&m, &mut a);
+            decoupled::passive_jacobian(&m, &mut a);
+            b.j_p.fill(f64::NAN); // every entry must be written
+            decoupled::passive_jacobian_direct(&m, &mut b);
+            assert_eq!(a.j_p, b.j_p, "{name}");
+            assert_eq!(a.joint_points, b.joint_points, "{name}");
+            assert_eq!(a.joint_jdot_qdot, b.joint_jdot_qdot, "{name}");
+        }
+    }
+}

@@ -298,12 +298,12 @@ impl CrossingLaw {
             self.q_ref[c] = self.qp_ref[k];
             self.qd_ref[c] = r.qd[k];
         }
-        // Kinematics only (x(q_p^d), J_p, J̇_p q̇): no dynamics, no drone attitudes.
+        // Kinematics only (x(q_p^d), J_p, J̇_p q̇): no dynamics, no drone attitudes, no
+        // full joint Jacobians.
         if kinematics::update(model, &mut self.data, &self.q_ref, &self.qd_ref).is_err() {
             return false;
         }
-        kinematics::joint_jacobians(model, &mut self.data);
-        decoupled::passive_jacobian(model, &mut self.data);
+        decoupled::passive_jacobian_direct(model, &mut self.data);
         drone_points(model, &self.data, &mut self.x_d);
         jp_times(model, &self.data, r.qd, false, &mut self.xd_d);
         jp_times(model, &self.data, r.qdd, true, &mut self.xdd_d);
