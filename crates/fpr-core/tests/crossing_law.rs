@@ -279,7 +279,7 @@ fn the_law_reuses_the_estimate_model_bit_for_bit() {
     }
     // Regular, blended and singular cases were all exercised.
     assert!(
-        blends.iter().any(|&b| b == 1.0) && blends.iter().any(|&b| b == 0.0),
+        blends.contains(&1.0) && blends.contains(&0.0),
         "{blends:?}"
     );
     assert!(blends.iter().any(|&b| b > 0.0 && b < 1.0), "{blends:?}");
