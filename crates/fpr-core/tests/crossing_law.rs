@@ -278,9 +278,6 @@ fn the_law_reuses_the_estimate_model_bit_for_bit() {
         blends.push(c.status.analysis.blend_kinematics);
     }
     // Regular, blended and singular cases were all exercised.
-    assert!(
-        blends.contains(&1.0) && blends.contains(&0.0),
-        "{blends:?}"
-    );
+    assert!(blends.contains(&1.0) && blends.contains(&0.0), "{blends:?}");
     assert!(blends.iter().any(|&b| b > 0.0 && b < 1.0), "{blends:?}");
 }
