@@ -49,6 +49,7 @@ impl From<DimensionError> for FullModelError {
 }
 
 /// Rotor frame of drone `i` in the world: `(R_d, D)`. Needs forward kinematics.
+#[inline]
 pub fn rotor_frame(model: &Model, data: &Data, i: usize) -> Option<(Matrix3<f64>, Vector3<f64>)> {
     match &model.drones[i].attachment {
         Attachment::Rigid {
