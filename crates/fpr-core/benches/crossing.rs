@@ -13,15 +13,29 @@
 //! Run with `cargo bench -p fpr-core --bench crossing`.
 //!
 //! Measured 2026-12-17 on the 2-core VM shared with two other sessions (load average
-//! 4–5, so wall times are ~2× inflated and noisy): crossing-law tick 24–41 µs on both
-//! robots, regular laws 11 µs (cascade) and 33 µs (two-drone) in the same run. Target
-//! (≤ 5 µs) not met. Instructions per tick (valgrind --tool=callgrind on this binary,
-//! load-independent): crossing law 85 k (two_drones_sim) and 84–93 k (three_drones),
-//! down from 98 k and 102–111 k by the reference's kinematics-only evaluation and the
-//! crossing step's velocity pass without a second forward pass; regular laws 60 k
-//! (two-drone) and 38 k (cascade). Remaining cost, three_drones far: the backend's model
-//! at the estimate 19 k, the 9×9 warm Jacobi SVD 18 k (one sweep), the lumped dynamics
-//! at the blended velocity 9 k, the reference's kinematics 9 k.
+//! 5–7, so wall times are ~2× inflated and noisy: ±30 % between runs of unchanged code):
+//! crossing-law tick 25–36 µs on both robots, regular laws 15 µs (cascade) and 29 µs
+//! (two-drone) in the same run. Target (≤ 5 µs) not met. Instructions per tick (valgrind
+//! --tool=callgrind on this binary, `--bench --profile-time 1 <name>`, inclusive cost of
+//! the law's `step` over its calls from criterion's `iter`; load-independent):
+//!
+//! | tick                       | before (main 1275c9a) | after (branch cross3) |
+//! |----------------------------|-----------------------|-----------------------|
+//! | two_drones_sim crossing far/blend/singular | 83.4 / 86.3 / 85.3 k | 72.5 / 75.6 / 74.8 k |
+//! | three_drones crossing far/near/singular    | 82.8 / 91.9 / 91.8 k | 62.3 / 71.5 / 71.4 k |
+//! | two_drones_sim regular two-drone law       | 58.7 k               | 59.9 k                |
+//! | three_drones regular cascade               | 38.2 k               | 38.1 k                |
+//! | 9×9 `analyse` (warm Jacobi SVD)            | 16.1 k               | 7.4 k                 |
+//!
+//! Removed: the crossing step evaluated the forward kinematics, the joint Jacobians, `J_p`
+//! and `M_t` at the estimate again (the backend had just done it: now copied,
+//! `Data::copy_configuration_from`, the same numbers) and `M_t` and the full `J_i` again
+//! at the blended velocity (only `c_t` and `J̇_i q̇` depend on it); the SVD ran on dynamic
+//! sizes (now stack arrays for 4×4 and 9×9, bit-identical); the reference built the full
+//! `6 × n_q` joint Jacobians for `J_p`. Remaining, three_drones far: the backend's model
+//! at the estimate 18.7 k, the crossing step 19 k (SVD 7.4 k, `c_t` 3 k), the reference's
+//! kinematics 9 k, the cascade after `ν_J` 4.7 k; two_drones_sim: the backend's full
+//! and planar models 40 k (as in the regular law), the law after `ν_J` 12.8 k.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use fpr_core::control::crossing::{CrossingParams, CrossingWorkspace, DroneCoordinateInput, drone_coordinate_step};

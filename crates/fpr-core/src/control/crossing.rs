@@ -57,7 +57,8 @@
 //! `nalgebra_dynamic_svd_allocates`) and its fixed-size SVD needs the sizes at compile
 //! time, which a robot file does not give. Ours is warm-started from the previous
 //! tick's `V` (re-orthonormalised by Gram–Schmidt every 64 calls): `J_p` changes little in 1 ms, so
-//! one or two sweeps suffice. `U` is kept unnormalised (`J_p V = U S`), so no formula
+//! one or two sweeps suffice. For the shipped robots' sizes (4×4, 9×9) it runs on stack arrays
+//! with the sizes known at compile time (the same operations, bit-identical: unit test). `U` is kept unnormalised (`J_p V = U S`), so no formula
 //! divides by a vanishing `s_n` and the zero-singular-value column needs no special case.
 
 use crate::data::Data;
