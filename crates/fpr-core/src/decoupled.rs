@@ -42,10 +42,22 @@ pub fn passive_dynamics(model: &Model, data: &mut Data, qd: &[f64]) {
 
 /// `M_t`, `c_t` (E2.17) into `data.m_t`, `data.c_t`. Needs [`update`] at `(q, q̇)`.
 pub fn lumped_dynamics(model: &Model, data: &mut Data, qd: &[f64]) {
+    lumped_mass_matrix(model, data);
+    lumped_bias(model, data, qd);
+}
+
+/// `M_t` (E2.17) alone into `data.m_t` (kg, kg·m, kg·m² by the units of `q_p`).
+/// Needs forward kinematics at `q` (no velocity).
+pub fn lumped_mass_matrix(model: &Model, data: &mut Data) {
     mass_matrix(model, data, InertiaSet::Lumped);
     let mut m_t = core::mem::take(&mut data.m_t);
     sub_block(&data.mass_matrix, &model.passive_coordinates, &mut m_t);
     data.m_t = m_t;
+}
+
+/// `c_t` (E2.17) alone into `data.c_t` (N, N·m): for a new `q̇` at a configuration
+/// whose `M_t` is known. Needs [`update`] (or [`crate::kinematics::velocities`]) at `(q, q̇)`.
+pub fn lumped_bias(model: &Model, data: &mut Data, qd: &[f64]) {
     let mut tau = core::mem::take(&mut data.tau_scratch);
     rnea(model, data, InertiaSet::Lumped, qd, None, true, &mut tau);
     let mut c_t = core::mem::take(&mut data.c_t);
@@ -64,6 +76,36 @@ pub fn passive_jacobian(model: &Model, data: &mut Data) {
                 data.j_p[(i * na + ai, col)] = data.joint_jacobians[i][(axis, c)];
             }
         }
+    }
+}
+
+/// `J_p` straight from the motion subspaces, with the joint points `O_i` and `J̇_i q̇`
+/// (into `data.j_p`, `data.joint_points`, `data.joint_jdot_qdot`), without the full
+/// `6 × n_q` joint Jacobians (`data.joint_jacobians` is left as it was): the entries of
+/// [`crate::kinematics::joint_jacobians`] + [`passive_jacobian`], computed by the same
+/// formula (`v = v_O + ω × p` of each ancestor's subspace), bit for bit. For a caller that
+/// needs `J_p` alone (the crossing law's reference). Needs [`update`].
+pub fn passive_jacobian_direct(model: &Model, data: &mut Data) {
+    let na = model.force_axes.len();
+    let nf = data.j_p.nrows();
+    data.j_p.as_mut_slice().fill(0.0);
+    for (i, d) in model.drones.iter().enumerate() {
+        let p = crate::kinematics::body_point(data, d.joint_body, &d.joint_point);
+        data.joint_points[i] = p;
+        for &j in model.chain(d.joint_body) {
+            let Some(c) = model.bodies[j].coordinate else { continue };
+            let Some(col) = model.passive_coordinates.iter().position(|&x| x == c) else {
+                continue;
+            };
+            let s = &data.subspace[j];
+            let w = Vector3::new(s[0], s[1], s[2]);
+            let v = Vector3::new(s[3], s[4], s[5]) + w.cross(&p);
+            let out = &mut data.j_p.as_mut_slice()[col * nf..(col + 1) * nf];
+            for (ai, &axis) in model.force_axes.iter().enumerate() {
+                out[i * na + ai] = v[axis];
+            }
+        }
+        data.joint_jdot_qdot[i] = crate::kinematics::point_jdot_qdot(data, d.joint_body, &p);
     }
 }
 

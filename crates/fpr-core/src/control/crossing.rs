@@ -57,7 +57,8 @@
 //! `nalgebra_dynamic_svd_allocates`) and its fixed-size SVD needs the sizes at compile
 //! time, which a robot file does not give. Ours is warm-started from the previous
 //! tick's `V` (re-orthonormalised by Gram–Schmidt every 64 calls): `J_p` changes little in 1 ms, so
-//! one or two sweeps suffice. `U` is kept unnormalised (`J_p V = U S`), so no formula
+//! one or two sweeps suffice. For the shipped robots' sizes (4×4, 9×9) it runs on stack arrays
+//! with the sizes known at compile time (the same operations, bit-identical: unit test). `U` is kept unnormalised (`J_p V = U S`), so no formula
 //! divides by a vanishing `s_n` and the zero-singular-value column needs no special case.
 
 use crate::data::Data;
@@ -324,7 +325,7 @@ impl CrossingWorkspace {
     pub fn analyse(&mut self, params: &CrossingParams, data: &Data) -> Result<Analysis, CrossingError> {
         self.analysed = false;
         self.check_jp(data)?;
-        if data.j_p.iter().any(|x| !x.is_finite()) {
+        if data.j_p.as_slice().iter().any(|x| !x.is_finite()) {
             return Err(CrossingError::NonFinite("J_p"));
         }
         // Rotations keep V orthogonal to rounding; the drift (a random walk of ~1e-16 per
@@ -339,7 +340,7 @@ impl CrossingWorkspace {
             self.since_orthonormal = 0;
         }
         self.since_orthonormal += 1;
-        let sweeps = match jacobi_svd(&data.j_p, &mut self.us, &mut self.s, &mut self.v, params.max_sweeps) {
+        let sweeps = match jacobi_svd_sized(&data.j_p, &mut self.us, &mut self.s, &mut self.v, params.max_sweeps) {
             Some(k) => k,
             None => {
                 self.warm = false;
@@ -379,6 +380,16 @@ impl CrossingWorkspace {
         };
         self.analysed = true;
         Ok(self.analysis)
+    }
+
+    /// Column `j` of `V` (length `n_p`; column-major storage).
+    fn v_col(&self, j: usize) -> &[f64] {
+        &self.v.as_slice()[j * self.cols..(j + 1) * self.cols]
+    }
+
+    /// Column `j` of `U S` (length `n_f`).
+    fn us_col(&self, j: usize) -> &[f64] {
+        &self.us.as_slice()[j * self.rows..(j + 1) * self.rows]
     }
 
     fn ready(&self) -> Result<(), CrossingError> {
@@ -423,13 +434,13 @@ impl CrossingWorkspace {
                 continue;
             }
             let mut vt = 0.0;
-            for i in 0..self.cols {
-                vt += self.v[(i, j)] * nu[i];
+            for (v, x) in self.v_col(j).iter().zip(nu) {
+                vt += v * x;
             }
             // u_j / s_j = (s_j u_j) / s_j².
             let c = qj * vt / (sj * sj);
-            for r in 0..self.rows {
-                nu_j[r] += self.us[(r, j)] * c;
+            for (o, u) in nu_j.iter_mut().zip(self.us_col(j)) {
+                *o += u * c;
             }
         }
         Ok(())
@@ -453,12 +464,12 @@ impl CrossingWorkspace {
                 continue;
             }
             let mut vt = 0.0;
-            for i in 0..self.cols {
-                vt += self.v[(i, j)] * nu[i];
+            for (v, x) in self.v_col(j).iter().zip(nu) {
+                vt += v * x;
             }
             let c = vt / (sj * sj);
-            for r in 0..self.rows {
-                nu_j[r] += self.us[(r, j)] * c;
+            for (o, u) in nu_j.iter_mut().zip(self.us_col(j)) {
+                *o += u * c;
             }
         }
         Ok(())
@@ -483,20 +494,20 @@ impl CrossingWorkspace {
             let w = if j + 1 == n { b } else { 1.0 };
             if w > 0.0 && sj > 0.0 {
                 let mut ut = 0.0;
-                for r in 0..self.rows {
-                    ut += self.us[(r, j)] * qx_dot[r];
+                for (u, x) in self.us_col(j).iter().zip(qx_dot) {
+                    ut += u * x;
                 }
                 coef = w * ut / (sj * sj);
             }
             if j + 1 == n && b < 1.0 {
                 let mut vd = 0.0;
-                for i in 0..n {
-                    vd += self.v[(i, j)] * qp_dot_desired[i];
+                for (v, x) in self.v_col(j).iter().zip(qp_dot_desired) {
+                    vd += v * x;
                 }
                 coef += (1.0 - b) * vd;
             }
-            for i in 0..n {
-                out[i] += self.v[(i, j)] * coef;
+            for (o, v) in out.iter_mut().zip(self.v_col(j)) {
+                *o += v * coef;
             }
         }
         Ok(())
@@ -547,12 +558,12 @@ impl CrossingWorkspace {
                     continue;
                 }
                 let mut ut = 0.0;
-                for r in 0..m {
-                    ut += self.us[(r, j)] * self.tmp_f[r];
+                for (u, x) in self.us_col(j).iter().zip(self.tmp_f.as_slice()) {
+                    ut += u * x;
                 }
                 let c = b * ut / (sj * sj);
-                for i in 0..n {
-                    out[i] += self.v[(i, j)] * c;
+                for (o, v) in out.iter_mut().zip(self.v_col(j)) {
+                    *o += v * c;
                 }
             }
         }
@@ -624,6 +635,124 @@ fn orthonormalise(v: &mut DMatrix<f64>) -> bool {
         }
     }
     true
+}
+
+/// [`jacobi_svd`] through a copy with the sizes known at compile time for the shipped
+/// robots' square `J_p` (4×4: `two_drones_*`; 9×9: `three_drones`), [`jacobi_svd`] itself
+/// otherwise. The same operations in the same order (the same result to the bit, checked
+/// by the unit test below); the fixed sizes let the compiler unroll the length-`m` loops
+/// and drop their bounds checks, which were most of the cost of the dynamic version.
+fn jacobi_svd_sized(
+    a: &DMatrix<f64>,
+    us: &mut DMatrix<f64>,
+    s: &mut DVector<f64>,
+    v: &mut DMatrix<f64>,
+    max_sweeps: usize,
+) -> Option<usize> {
+    match a.shape() {
+        (4, 4) => jacobi_svd_fixed::<4, 4>(a, us, s, v, max_sweeps),
+        (9, 9) => jacobi_svd_fixed::<9, 9>(a, us, s, v, max_sweeps),
+        _ => jacobi_svd(a, us, s, v, max_sweeps),
+    }
+}
+
+/// [`jacobi_svd`] for `a` of size `M × N` on stack arrays of columns (no allocation).
+fn jacobi_svd_fixed<const M: usize, const N: usize>(
+    a: &DMatrix<f64>,
+    us: &mut DMatrix<f64>,
+    s: &mut DVector<f64>,
+    v: &mut DMatrix<f64>,
+    max_sweeps: usize,
+) -> Option<usize> {
+    if a.shape() != (M, N) || us.shape() != (M, N) || v.shape() != (N, N) || s.len() != N {
+        return None;
+    }
+    let mut ac = [[0.0; M]; N];
+    let mut vc = [[0.0; N]; N];
+    for (j, col) in ac.iter_mut().enumerate() {
+        col.copy_from_slice(&a.as_slice()[j * M..(j + 1) * M]);
+    }
+    for (j, col) in vc.iter_mut().enumerate() {
+        col.copy_from_slice(&v.as_slice()[j * N..(j + 1) * N]);
+    }
+    // us = a v by columns (as in jacobi_svd).
+    let mut uc = [[0.0; M]; N];
+    for (out, vj) in uc.iter_mut().zip(&vc) {
+        for (k, &c) in vj.iter().enumerate() {
+            if c != 0.0 {
+                for (o, x) in out.iter_mut().zip(&ac[k]) {
+                    *o += c * x;
+                }
+            }
+        }
+    }
+    let frob2: f64 = uc.iter().flat_map(|c| c.iter()).map(|x| x * x).sum();
+    let tiny = 1e-30 * frob2;
+    let mut sq = [0.0; N];
+    let mut sweeps = 0;
+    let mut converged = false;
+    while sweeps < max_sweeps {
+        sweeps += 1;
+        let mut rotated = false;
+        for (sj, c) in sq.iter_mut().zip(&uc) {
+            *sj = c.iter().map(|x| x * x).sum();
+        }
+        for q in 1..N {
+            for p in 0..q {
+                let (alpha, beta) = (sq[p], sq[q]);
+                let gamma: f64 = uc[p].iter().zip(uc[q].iter()).map(|(x, y)| x * y).sum();
+                if gamma == 0.0 || abs(gamma) <= 1e-13 * sqrt(alpha * beta) || alpha.min(beta) <= tiny {
+                    continue;
+                }
+                rotated = true;
+                let zeta = (beta - alpha) / (2.0 * gamma);
+                let t = if zeta == 0.0 {
+                    1.0
+                } else {
+                    zeta.signum() / (abs(zeta) + sqrt(1.0 + zeta * zeta))
+                };
+                let c = 1.0 / sqrt(1.0 + t * t);
+                let sn = c * t;
+                sq[p] = (alpha - t * gamma).max(0.0);
+                sq[q] = beta + t * gamma;
+                let (lo, hi) = uc.split_at_mut(q);
+                rotate(&mut lo[p], &mut hi[0], c, sn);
+                let (lo, hi) = vc.split_at_mut(q);
+                rotate(&mut lo[p], &mut hi[0], c, sn);
+            }
+        }
+        if !rotated {
+            converged = true;
+            break;
+        }
+    }
+    if !converged {
+        return None;
+    }
+    for (sj, c) in sq.iter_mut().zip(&uc) {
+        *sj = sqrt(c.iter().map(|x| x * x).sum());
+    }
+    for j in 0..N {
+        let mut best = j;
+        for k in (j + 1)..N {
+            if sq[k] > sq[best] {
+                best = k;
+            }
+        }
+        if best != j {
+            sq.swap(j, best);
+            uc.swap(j, best);
+            vc.swap(j, best);
+        }
+    }
+    for (j, col) in uc.iter().enumerate() {
+        us.as_mut_slice()[j * M..(j + 1) * M].copy_from_slice(col);
+    }
+    for (j, col) in vc.iter().enumerate() {
+        v.as_mut_slice()[j * N..(j + 1) * N].copy_from_slice(col);
+    }
+    s.as_mut_slice().copy_from_slice(&sq);
+    Some(sweeps)
 }
 
 /// One-sided Jacobi SVD of `a` (`m × n`, `m ≥ n`) starting from the orthogonal `v`:
@@ -706,7 +835,7 @@ fn jacobi_svd(
         return None;
     }
     for j in 0..n {
-        s[j] = sqrt(us.column(j).iter().map(|x| x * x).sum());
+        s[j] = sqrt(us.as_slice()[j * m..(j + 1) * m].iter().map(|x| x * x).sum());
     }
     for j in 0..n {
         let mut best = j;
@@ -775,6 +904,16 @@ pub fn drone_coordinate_step(
     params: &CrossingParams,
     input: &DroneCoordinateInput<'_>,
 ) -> Result<f64, CrossingError> {
+    check_step(model, ws, input)?;
+    kinematics::forward_kinematics(model, data, input.q)
+        .map_err(|_| CrossingError::Dimension("q", model.nq(), input.q.len()))?;
+    kinematics::joint_jacobians(model, data);
+    decoupled::passive_jacobian(model, data);
+    decoupled::lumped_mass_matrix(model, data);
+    drone_coordinate_step_configured(model, data, ws, params, input)
+}
+
+fn check_step(model: &Model, ws: &CrossingWorkspace, input: &DroneCoordinateInput<'_>) -> Result<(), CrossingError> {
     let (nq, np, nf) = (model.nq(), model.np(), model.n_force_rows());
     if (ws.rows, ws.cols) != (nf, np) || ws.qd_full.len() != nq {
         return Err(CrossingError::Dimension("workspace", nf * np, ws.rows * ws.cols));
@@ -789,10 +928,21 @@ pub fn drone_coordinate_step(
     check("nu_x", nf, input.nu_x)?;
     check("eta", 3 * model.n_spherical(), input.eta)?;
     check("eta_dot", 3 * model.n_spherical(), input.eta_dot)?;
-    kinematics::forward_kinematics(model, data, input.q)
-        .map_err(|_| CrossingError::Dimension("q", nq, input.q.len()))?;
-    kinematics::joint_jacobians(model, data);
-    decoupled::passive_jacobian(model, data);
+    Ok(())
+}
+
+/// [`drone_coordinate_step`] with `data` already holding the forward kinematics, the
+/// joint Jacobians, `J_p` and `M_t` at `input.q` (e.g. copied from another workspace by
+/// `Data::copy_configuration_from`): the same results without evaluating them again.
+pub(crate) fn drone_coordinate_step_configured(
+    model: &Model,
+    data: &mut Data,
+    ws: &mut CrossingWorkspace,
+    params: &CrossingParams,
+    input: &DroneCoordinateInput<'_>,
+) -> Result<f64, CrossingError> {
+    check_step(model, ws, input)?;
+    let nq = model.nq();
     ws.analyse(params, data)?;
     let mut qp_dot = core::mem::take(&mut ws.qp_dot);
     let r = ws.joint_velocity(input.qx_dot, input.qp_dot_desired, qp_dot.as_mut_slice());
@@ -802,14 +952,13 @@ pub fn drone_coordinate_step(
     for (k, &c) in model.passive_coordinates.iter().enumerate() {
         ws.qd_full[c] = ws.qp_dot[k];
     }
-    // The velocity-dependent terms at the blended q̇ (J̇_p q̇_p, c_t; M_t again, from the
-    // cached world inertias): the configuration is the one analysed, so no second
-    // forward pass, and J_p is unchanged.
+    // The velocity-dependent terms at the blended q̇ (J̇_p q̇_p, c_t): the configuration
+    // is the one analysed, so no second forward pass, and J_i, J_p, M_t are unchanged.
     let qd_full = core::mem::take(&mut ws.qd_full);
     let r = kinematics::velocities(model, data, &qd_full);
     if r.is_ok() {
-        kinematics::joint_jacobians(model, data);
-        decoupled::lumped_dynamics(model, data, &qd_full);
+        kinematics::joint_jdot_qdots(model, data);
+        decoupled::lumped_bias(model, data, &qd_full);
     }
     ws.qd_full = qd_full;
     r.map_err(|_| CrossingError::Dimension("qd", nq, input.qd.len()))?;
@@ -827,4 +976,56 @@ pub fn drone_coordinate_step(
     ws.nu_j = nu_j;
     r?;
     Ok(criterion)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Deterministic entries in [−1, 1) (a linear congruential generator).
+    fn entries(seed: &mut u64, n: usize) -> alloc::vec::Vec<f64> {
+        (0..n)
+            .map(|_| {
+                *seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                ((*seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+            })
+            .collect()
+    }
+
+    fn same<const N: usize>(seed: &mut u64, rank_deficient: bool) {
+        let mut a = DMatrix::from_column_slice(N, N, &entries(seed, N * N));
+        if rank_deficient {
+            // Last column = a combination of the first two: s_n = 0 to rounding.
+            for i in 0..N {
+                a[(i, N - 1)] = 0.3 * a[(i, 0)] - 0.7 * a[(i, 1)];
+            }
+        }
+        let (mut us1, mut s1, mut v1) = (DMatrix::zeros(N, N), DVector::zeros(N), DMatrix::identity(N, N));
+        let (mut us2, mut s2, mut v2) = (us1.clone(), s1.clone(), v1.clone());
+        // Cold, then warm from the previous V on a slightly moved matrix (as at 1 kHz).
+        for step in 0..3 {
+            let k1 = jacobi_svd(&a, &mut us1, &mut s1, &mut v1, 30);
+            let k2 = jacobi_svd_fixed::<N, N>(&a, &mut us2, &mut s2, &mut v2, 30);
+            assert_eq!(k1, k2, "sweeps, step {step}");
+            assert!(k1.is_some());
+            assert_eq!(s1, s2, "singular values, step {step}");
+            assert_eq!(us1, us2, "U S, step {step}");
+            assert_eq!(v1, v2, "V, step {step}");
+            let d = entries(seed, N * N);
+            for (x, e) in a.as_mut_slice().iter_mut().zip(d) {
+                *x += 1e-3 * e;
+            }
+        }
+    }
+
+    #[test]
+    fn fixed_size_jacobi_is_the_dynamic_one_to_the_bit() {
+        let mut seed = 2026;
+        for _ in 0..20 {
+            same::<4>(&mut seed, false);
+            same::<4>(&mut seed, true);
+            same::<9>(&mut seed, false);
+            same::<9>(&mut seed, true);
+        }
+    }
 }
