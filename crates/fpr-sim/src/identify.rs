@@ -575,15 +575,17 @@ pub(crate) type Record = (f64, serde_json::Map<String, serde_json::Value>);
 /// The truth of one drone: the unknowns and `(k_t, kt_scale, kt_drift, duration)`.
 type DroneTruth = ([f64; 11], (f64, f64, f64, f64));
 
-/// A read log: the topics asked for and the metadata.
-pub(crate) struct LogData {
+/// A read log ([`read_log`]): the topics identification needs, decoded, and the metadata.
+pub struct LogData {
     pub(crate) file: String,
     topics: BTreeMap<String, Vec<Record>>,
     present: Vec<String>,
     pub(crate) metadata: BTreeMap<String, BTreeMap<String, String>>,
 }
 
-pub(crate) fn read_log(path: &Path) -> Result<LogData, IdentifyError> {
+/// Stage (a) of [`identify`]: reads an MCAP log (the topics [`COMMANDS_TOPIC`],
+/// [`MOCAP_TOPIC`], [`IMU_TOPIC`], `/rotors` and the metadata).
+pub fn read_log(path: &Path) -> Result<LogData, IdentifyError> {
     let file = path.display().to_string();
     let err = |m: String| IdentifyError::Log {
         file: file.clone(),
@@ -761,8 +763,9 @@ impl LogData {
     }
 }
 
-/// The system of one log: decimated `A x ≈ b` (E4.10) and the sample times.
-struct Flight {
+/// The system of one log ([`prepare`]): decimated `A x ≈ b` (E4.10) and the samples.
+#[derive(Debug, Clone)]
+pub struct Flight {
     sys: drone::LinearSystem,
     times: Vec<f64>,
     samples: Vec<DroneSample>,
@@ -936,8 +939,18 @@ pub(crate) fn condition(a: &DMatrix<f64>) -> f64 {
     if lo > 0.0 { hi / lo } else { f64::INFINITY }
 }
 
-/// Runs the identification (see the [module documentation](self)).
-pub fn identify(opts: &IdentifyOptions) -> Result<Identification, IdentifyError> {
+/// The drone of a robot file that [`identify`] works on: stage 0, before the log is read.
+#[derive(Debug, Clone)]
+pub struct DroneSetup {
+    di: usize,
+    drone_name: String,
+    rotors: fpr_core::model::Rotors,
+    file_p: DroneParameters,
+    mass: f64,
+}
+
+/// Loads `opts.robot` and picks `opts.drone` (its rotors, mass and file values).
+pub fn load_drone(opts: &IdentifyOptions) -> Result<DroneSetup, IdentifyError> {
     let src = crate::scenario::robot_source(&opts.robot).map_err(|e| IdentifyError::Robot {
         robot: opts.robot.clone(),
         message: e.to_string(),
@@ -964,13 +977,51 @@ pub fn identify(opts: &IdentifyOptions) -> Result<Identification, IdentifyError>
             });
         }
     };
-    let drone_name = names[di].clone();
-    let rotors = model.drones[di].rotors.clone();
     let file_p = drone_parameters(&model, di);
-    let mass = file_p.mass;
+    Ok(DroneSetup {
+        di,
+        drone_name: names[di].clone(),
+        rotors: model.drones[di].rotors.clone(),
+        file_p,
+        mass: file_p.mass,
+    })
+}
+
+/// Stage (b) of [`identify`]: the data pipeline of one log (steps 1–4 of the
+/// [module documentation](self): rotor speeds, alignment, samples, E4.10, decimation).
+pub fn prepare(setup: &DroneSetup, log: &LogData, opts: &IdentifyOptions) -> Result<Flight, IdentifyError> {
+    let log_index = log
+        .drones()
+        .iter()
+        .position(|d| *d == setup.drone_name)
+        .unwrap_or(setup.di);
+    flight(log, &setup.drone_name, log_index, &setup.rotors, setup.mass, opts)
+}
+
+/// Runs the identification (see the [module documentation](self)): [`load_drone`],
+/// [`read_log`], [`prepare`], [`estimate`].
+pub fn identify(opts: &IdentifyOptions) -> Result<Identification, IdentifyError> {
+    let setup = load_drone(opts)?;
     let log = read_log(&opts.log)?;
-    let log_index = log.drones().iter().position(|d| *d == drone_name).unwrap_or(di);
-    let fl = flight(&log, &drone_name, log_index, &rotors, mass, opts)?;
+    let fl = prepare(&setup, &log, opts)?;
+    estimate(&setup, &log, &fl, opts)
+}
+
+/// Steps 5–8 of [`identify`] on a prepared flight of `log` (`opts.method`; the
+/// `--validate` log and the windows included).
+pub fn estimate(
+    setup: &DroneSetup,
+    log: &LogData,
+    fl: &Flight,
+    opts: &IdentifyOptions,
+) -> Result<Identification, IdentifyError> {
+    let DroneSetup {
+        di,
+        drone_name,
+        rotors,
+        file_p,
+        mass,
+    } = setup.clone();
     let file = log.file.clone();
     let est_err = |e: &dyn fmt::Display| IdentifyError::Estimation {
         file: file.clone(),
