@@ -152,3 +152,57 @@ fn polynomial_and_refusals() {
         Err(FilterError::Cutoff(_))
     ));
 }
+
+/// `filtfilt_lanes` (the identification's zero-phase pass, interleaved and specialised
+/// per order) gives bitwise the values of `step` run forward, then backward from rest,
+/// for every order, one or four channels, and lengths 0, 1, 2 and long.
+#[test]
+fn filtfilt_lanes_is_bitwise_step_forward_then_backward() {
+    let reference = |filt: &Butterworth, x: &[f64]| -> Vec<f64> {
+        let mut y = x.to_vec();
+        let mut s = FilterState::default();
+        for v in y.iter_mut() {
+            *v = filt.step(&mut s, *v).value;
+        }
+        let mut s = FilterState::default();
+        for v in y.iter_mut().rev() {
+            *v = filt.step(&mut s, *v).value;
+        }
+        y
+    };
+    let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+    let mut rnd = || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    for order in 1..=fpr_core::control::butterworth::MAX_ORDER {
+        let filt = Butterworth::new(order, 7.0, 1e-3).unwrap();
+        for len in [0, 1, 2, 500] {
+            let cols: Vec<Vec<f64>> = (0..4).map(|_| (0..len).map(|_| rnd()).collect()).collect();
+            let want: Vec<Vec<f64>> = cols.iter().map(|c| reference(&filt, c)).collect();
+            let mut one = cols[0].clone();
+            assert!(filt.filtfilt_lanes(&mut [&mut one[..]]));
+            assert_eq!(
+                one.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                want[0].iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                "order {order}, len {len}, one lane"
+            );
+            let mut four = cols.clone();
+            let [a, b, c, d] = &mut four[..] else { panic!() };
+            assert!(filt.filtfilt_lanes(&mut [&mut a[..], &mut b[..], &mut c[..], &mut d[..]]));
+            for (k, (got, w)) in four.iter().zip(&want).enumerate() {
+                assert!(
+                    got.iter().zip(w).all(|(g, w)| g.to_bits() == w.to_bits()),
+                    "order {order}, len {len}, lane {k}"
+                );
+            }
+        }
+    }
+    // Unequal lengths: refused, untouched.
+    let filt = Butterworth::new(4, 7.0, 1e-3).unwrap();
+    let (mut a, mut b) = (vec![1.0; 5], vec![1.0; 6]);
+    assert!(!filt.filtfilt_lanes(&mut [&mut a[..], &mut b[..]]));
+    assert_eq!(a, vec![1.0; 5]);
+}

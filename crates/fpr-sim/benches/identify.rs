@@ -8,7 +8,8 @@
 //! residuals), (d) the physically consistent one (clarabel), and the whole command for
 //! both methods.
 //!
-//! Run with `cargo bench -p fpr-sim --bench identify`.
+//! Run with `cargo bench -p fpr-sim --bench identify` (with `FPR_BENCH_TABLES=1` it
+//! also prints the tables of the four runs it times, to compare two builds).
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use fpr_sim::identify::{DataSource, IdentMethod, IdentifyOptions, estimate, identify, load_drone, prepare, read_log};
@@ -18,18 +19,30 @@ use std::hint::black_box;
 use std::path::PathBuf;
 use std::time::Duration;
 
-/// Flies the 60 s identification scenario with the sensor channels logged.
+/// Flies the 60 s identification scenario with the sensor channels logged (to
+/// `$FPR_BENCH_LOG` when set, and not again if that file exists: for profiling the
+/// stages without the flight).
 fn log_once() -> PathBuf {
+    if let Some(p) = std::env::var_os("FPR_BENCH_LOG").map(PathBuf::from) {
+        if !p.exists() {
+            fly(&p);
+        }
+        return p;
+    }
     let dir = std::env::temp_dir().join(format!("fpr-bench-identify-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
     let path = dir.join("pelican_identification.mcap");
+    fly(&path);
+    path
+}
+
+fn fly(path: &std::path::Path) {
     let mut sc = Scenario::load("pelican_identification").expect("shipped scenario");
     sc.log_sensors = true;
     let mut sim = Simulation::new(sc).expect("scenario");
-    let f = std::io::BufWriter::new(std::fs::File::create(&path).expect("log file"));
+    let f = std::io::BufWriter::new(std::fs::File::create(path).expect("log file"));
     let r = fpr_sim::run::fly(&mut sim, Some(f), false).expect("flight");
     assert!(r.healthy, "the identification flight diverged");
-    path
 }
 
 fn bench(c: &mut Criterion) {
@@ -47,6 +60,21 @@ fn bench(c: &mut Criterion) {
         source: DataSource::Imu,
         ..tls.clone()
     };
+    // The results the timings are of (compare runs: the optimisations keep them).
+    if std::env::var_os("FPR_BENCH_TABLES").is_some() {
+        let wtls = IdentifyOptions {
+            method: IdentMethod::Wtls,
+            ..tls.clone()
+        };
+        for o in [&tls, &consistent, &wtls, &imu] {
+            eprintln!(
+                "{:?} {:?}\n{}",
+                o.source,
+                o.method,
+                identify(o).expect("identify").tables()
+            );
+        }
+    }
     let setup = load_drone(&tls).expect("robot");
     g.bench_function("a_read_log", |b| b.iter(|| black_box(read_log(&path).expect("log"))));
     let log = read_log(&path).expect("log");
@@ -68,7 +96,9 @@ fn bench(c: &mut Criterion) {
         b.iter(|| black_box(identify(&consistent).expect("consistent")))
     });
     g.finish();
-    let _ = std::fs::remove_dir_all(path.parent().expect("dir"));
+    if std::env::var_os("FPR_BENCH_LOG").is_none() {
+        let _ = std::fs::remove_dir_all(path.parent().expect("dir"));
+    }
 }
 
 criterion_group!(benches, bench);

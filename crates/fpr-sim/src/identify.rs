@@ -562,6 +562,11 @@ pub struct Identification {
     /// `≥ 0` iff physically consistent), parameters not identified at the file's values:
     /// `(TLS set, this estimate)`.
     pub consistency: (f64, f64),
+    /// The rows of the fit ([`Series::evaluate`] with [`Self::chi`]: measured and
+    /// predicted wrench per direction).
+    pub series: Series,
+    /// The same rows of the `--validate` log.
+    pub validation_series: Option<Series>,
 }
 
 /// The JSON rows of one topic: `(log time, values of the requested fields)`.
@@ -570,21 +575,101 @@ pub(crate) struct Rows {
     pub(crate) v: Vec<Vec<f64>>,
 }
 
-/// One JSON record: log time (s) and the object.
-pub(crate) type Record = (f64, serde_json::Map<String, serde_json::Value>);
 /// The truth of one drone: the unknowns and `(k_t, kt_scale, kt_drift, duration)`.
 type DroneTruth = ([f64; 11], (f64, f64, f64, f64));
 
-/// A read log ([`read_log`]): the topics identification needs, decoded, and the metadata.
+/// A read log ([`read_log`]): the raw JSON records of the topics identification needs
+/// (decoded field by field when asked, [`LogData::rows`]) and the metadata.
 pub struct LogData {
     pub(crate) file: String,
-    topics: BTreeMap<String, Vec<Record>>,
+    /// The payloads of the kept records, end to end.
+    bytes: Vec<u8>,
+    /// Per kept topic: `(log time in s, byte range in `bytes`)` of each record.
+    topics: BTreeMap<String, Vec<(f64, std::ops::Range<usize>)>>,
     present: Vec<String>,
     pub(crate) metadata: BTreeMap<String, BTreeMap<String, String>>,
 }
 
-/// Stage (a) of [`identify`]: reads an MCAP log (the topics [`COMMANDS_TOPIC`],
-/// [`MOCAP_TOPIC`], [`IMU_TOPIC`], `/rotors` and the metadata).
+/// One field of a record as [`LogData::rows`] finds it.
+#[derive(Debug, Clone, PartialEq)]
+enum Slot {
+    Missing,
+    Number(f64),
+    Null,
+    /// Anything else (kept for the error message).
+    Other(serde_json::Value),
+}
+
+/// Deserializes one JSON object keeping only the fields named in `names` (their values
+/// into `slots`, the others skipped without allocation): what `serde_json::Value`
+/// would give for them, without building the whole object.
+struct Pick<'a> {
+    names: &'a [&'a str],
+    slots: &'a mut [Slot],
+}
+
+struct SlotSeed;
+
+/// A key of the object → its index in the names (no allocation for the key).
+struct KeySeed<'a>(&'a [&'a str]);
+
+impl<'de> serde::de::DeserializeSeed<'de> for KeySeed<'_> {
+    type Value = Option<usize>;
+    fn deserialize<D: serde::Deserializer<'de>>(self, d: D) -> Result<Option<usize>, D::Error> {
+        d.deserialize_str(self)
+    }
+}
+
+impl<'de> serde::de::Visitor<'de> for KeySeed<'_> {
+    type Value = Option<usize>;
+    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        f.write_str("a field name")
+    }
+    fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<Option<usize>, E> {
+        Ok(self.0.iter().position(|n| *n == v))
+    }
+}
+
+impl<'de> serde::de::DeserializeSeed<'de> for SlotSeed {
+    type Value = Slot;
+    fn deserialize<D: serde::Deserializer<'de>>(self, d: D) -> Result<Slot, D::Error> {
+        // Numbers the way `serde_json::Value` reads them (`Number::as_f64`).
+        let v: serde_json::Value = match serde::Deserialize::deserialize(d)? {
+            serde_json::Value::Number(n) => return Ok(n.as_f64().map_or(Slot::Null, Slot::Number)),
+            serde_json::Value::Null => return Ok(Slot::Null),
+            v => v,
+        };
+        Ok(Slot::Other(v))
+    }
+}
+
+impl<'de> serde::de::Visitor<'de> for Pick<'_> {
+    type Value = ();
+    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        f.write_str("a JSON object")
+    }
+    fn visit_map<M: serde::de::MapAccess<'de>>(self, mut map: M) -> Result<(), M::Error> {
+        while let Some(found) = map.next_key_seed(KeySeed(self.names))? {
+            match found {
+                Some(i) => self.slots[i] = map.next_value_seed(SlotSeed)?,
+                None => {
+                    map.next_value::<serde::de::IgnoredAny>()?;
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+impl<'de> serde::de::DeserializeSeed<'de> for Pick<'_> {
+    type Value = ();
+    fn deserialize<D: serde::Deserializer<'de>>(self, d: D) -> Result<(), D::Error> {
+        d.deserialize_any(self)
+    }
+}
+
+/// Stage (a) of [`identify`]: reads an MCAP log (the records of [`COMMANDS_TOPIC`],
+/// [`MOCAP_TOPIC`], [`IMU_TOPIC`], undecoded, and the metadata).
 pub fn read_log(path: &Path) -> Result<LogData, IdentifyError> {
     let file = path.display().to_string();
     let err = |m: String| IdentifyError::Log {
@@ -593,43 +678,38 @@ pub fn read_log(path: &Path) -> Result<LogData, IdentifyError> {
     };
     let bytes = std::fs::read(path).map_err(|e| err(format!("cannot read: {e}")))?;
     // Truncated, corrupted or concatenated: named by its offset, before a reader trusts
-    // a length in it ([`crate::log_scan`]).
-    if let Some(d) = crate::log_scan::first_damage(&bytes) {
-        return Err(err(format!("damaged MCAP file at {d}")));
-    }
-    let stream = mcap::MessageStream::new(&bytes).map_err(|e| err(format!("not an MCAP file: {e}")))?;
-    let wanted = [IMU_TOPIC, MOCAP_TOPIC, COMMANDS_TOPIC, "/rotors"];
+    // a length in it ([`crate::log_scan`]); the messages come from the same pass (one
+    // decompression of each chunk).
+    let wanted = [IMU_TOPIC, MOCAP_TOPIC, COMMANDS_TOPIC];
     let mut topics: BTreeMap<String, Vec<_>> = BTreeMap::new();
     let mut present: Vec<String> = Vec::new();
-    for m in stream {
-        let m = m.map_err(|e| err(format!("corrupt MCAP file: {e}")))?;
-        let topic = &m.channel.topic;
-        if !present.contains(topic) {
-            present.push(topic.clone());
-        }
-        if !wanted.contains(&topic.as_str()) {
-            continue;
-        }
-        let row = topics.get(topic).map_or(0, |v| v.len());
-        let name: &'static str = wanted.iter().find(|w| **w == topic.as_str()).copied().unwrap_or("?");
-        let value: serde_json::Value = serde_json::from_slice(&m.data).map_err(|e| IdentifyError::BadRecord {
-            file: file.clone(),
-            topic: name,
-            row,
-            message: format!("not JSON: {e}"),
-        })?;
-        let serde_json::Value::Object(obj) = value else {
-            return Err(IdentifyError::BadRecord {
-                file: file.clone(),
-                topic: name,
-                row,
-                message: "not a JSON object".into(),
-            });
+    let mut kept = Vec::new();
+    let mut orphan = None;
+    let damage = crate::log_scan::first_damage_with(&bytes, &mut |m, data| {
+        let Some(topic) = m.topic else {
+            orphan.get_or_insert(m.channel_id);
+            return;
         };
+        if !present.iter().any(|p| p == topic) {
+            present.push(topic.to_owned());
+        }
+        if !wanted.contains(&topic) {
+            return;
+        }
+        let start = kept.len();
+        kept.extend_from_slice(data);
         topics
-            .entry(topic.clone())
+            .entry(topic.to_owned())
             .or_default()
-            .push((m.log_time as f64 * 1e-9, obj));
+            .push((m.log_time as f64 * 1e-9, start..kept.len()));
+    });
+    if let Some(d) = damage {
+        return Err(err(format!("damaged MCAP file at {d}")));
+    }
+    if let Some(id) = orphan {
+        return Err(err(format!(
+            "corrupt MCAP file: a message on channel {id}, which no channel record defines"
+        )));
     }
     let mut metadata = BTreeMap::new();
     if let Ok(Some(summary)) = mcap::Summary::read(&bytes) {
@@ -640,6 +720,7 @@ pub fn read_log(path: &Path) -> Result<LogData, IdentifyError> {
     }
     Ok(LogData {
         file,
+        bytes: kept,
         topics,
         present,
         metadata,
@@ -647,7 +728,7 @@ pub fn read_log(path: &Path) -> Result<LogData, IdentifyError> {
 }
 
 impl LogData {
-    pub(crate) fn topic(&self, topic: &'static str) -> Result<&[Record], IdentifyError> {
+    pub(crate) fn topic(&self, topic: &'static str) -> Result<&[(f64, std::ops::Range<usize>)], IdentifyError> {
         self.topics
             .get(topic)
             .map(|v| v.as_slice())
@@ -658,53 +739,92 @@ impl LogData {
             })
     }
 
+    /// Decodes `names` of record `row` of `topic` into `slots`.
+    fn pick(
+        &self,
+        topic: &'static str,
+        row: usize,
+        range: &std::ops::Range<usize>,
+        names: &[&str],
+        slots: &mut [Slot],
+    ) -> Result<(), IdentifyError> {
+        slots.iter_mut().for_each(|s| *s = Slot::Missing);
+        let data = &self.bytes[range.clone()];
+        let bad = |message: String| IdentifyError::BadRecord {
+            file: self.file.clone(),
+            topic,
+            row,
+            message,
+        };
+        let mut de = serde_json::Deserializer::from_slice(data);
+        match serde::de::DeserializeSeed::deserialize(Pick { names, slots }, &mut de).and_then(|()| de.end()) {
+            Ok(()) => Ok(()),
+            // What `serde_json::from_slice::<Value>` says, as before: not JSON at all, or
+            // valid JSON that is not an object.
+            Err(_) => match serde_json::from_slice::<serde_json::Value>(data) {
+                Ok(_) => Err(bad("not a JSON object".into())),
+                Err(e) => Err(bad(format!("not JSON: {e}"))),
+            },
+        }
+    }
+
     /// `fields` of every row of `topic` (time: the log time, or the field `time_field`),
-    /// rows filtered by `keep`; checks finiteness and order.
+    /// keeping the rows whose field `only.0` is the number `only.1` when given; checks
+    /// finiteness and order.
     pub(crate) fn rows(
         &self,
         topic: &'static str,
         fields: &[String],
         time_field: Option<&str>,
-        keep: impl Fn(&serde_json::Map<String, serde_json::Value>) -> bool,
+        only: Option<(&str, f64)>,
     ) -> Result<Rows, IdentifyError> {
         let all = self.topic(topic)?;
         let mut out = Rows {
             t: Vec::with_capacity(all.len()),
             v: Vec::with_capacity(all.len()),
         };
-        let num = |row: usize, obj: &serde_json::Map<String, serde_json::Value>, f: &str| match obj.get(f) {
-            Some(serde_json::Value::Number(n)) => n.as_f64().ok_or(()).map_err(|_| IdentifyError::NonFinite {
+        // Slots: the fields, then the time field, then the selecting field.
+        let mut names: Vec<&str> = fields.iter().map(|f| f.as_str()).collect();
+        let time_slot = time_field.map(|f| {
+            names.push(f);
+            names.len() - 1
+        });
+        let only_slot = only.map(|(f, _)| {
+            names.push(f);
+            names.len() - 1
+        });
+        let mut slots = vec![Slot::Missing; names.len()];
+        let num = |row: usize, slot: &Slot, f: &str| match slot {
+            Slot::Number(x) => Ok(*x),
+            Slot::Null => Err(IdentifyError::NonFinite {
                 file: self.file.clone(),
                 topic,
                 row,
                 field: f.to_owned(),
             }),
-            Some(serde_json::Value::Null) => Err(IdentifyError::NonFinite {
-                file: self.file.clone(),
-                topic,
-                row,
-                field: f.to_owned(),
-            }),
-            Some(v) => Err(IdentifyError::BadRecord {
+            Slot::Other(v) => Err(IdentifyError::BadRecord {
                 file: self.file.clone(),
                 topic,
                 row,
                 message: format!("field `{f}` = {v}: expected a number"),
             }),
-            None => Err(IdentifyError::BadRecord {
+            Slot::Missing => Err(IdentifyError::BadRecord {
                 file: self.file.clone(),
                 topic,
                 row,
                 message: format!("no field `{f}`"),
             }),
         };
-        for (row, (lt, obj)) in all.iter().enumerate() {
-            if !keep(obj) {
+        for (row, (lt, range)) in all.iter().enumerate() {
+            self.pick(topic, row, range, &names, &mut slots)?;
+            if let (Some(k), Some((_, want))) = (only_slot, only)
+                && slots[k] != Slot::Number(want)
+            {
                 continue;
             }
-            let t = match time_field {
-                Some(f) => num(row, obj, f)?,
-                None => *lt,
+            let t = match (time_field, time_slot) {
+                (Some(f), Some(k)) => num(row, &slots[k], f)?,
+                _ => *lt,
             };
             if let Some(&prev) = out.t.last()
                 && !(t > prev)
@@ -718,8 +838,8 @@ impl LogData {
                 });
             }
             let mut v = Vec::with_capacity(fields.len());
-            for f in fields {
-                let x = num(row, obj, f)?;
+            for (f, slot) in fields.iter().zip(&slots) {
+                let x = num(row, slot, f)?;
                 if !x.is_finite() {
                     return Err(IdentifyError::NonFinite {
                         file: self.file.clone(),
@@ -740,7 +860,9 @@ impl LogData {
     pub(crate) fn drones(&self) -> Vec<String> {
         let mut v: Vec<String> = Vec::new();
         if let Some(rows) = self.topics.get(COMMANDS_TOPIC)
-            && let Some((_, obj)) = rows.first()
+            && let Some((_, range)) = rows.first()
+            && let Ok(obj) =
+                serde_json::from_slice::<serde_json::Map<String, serde_json::Value>>(&self.bytes[range.clone()])
         {
             for k in obj.keys() {
                 if let Some(n) = k.strip_suffix("_cmd_1") {
@@ -767,6 +889,8 @@ impl LogData {
 #[derive(Debug, Clone)]
 pub struct Flight {
     sys: drone::LinearSystem,
+    /// Time of each decimated row (of every direction block), s.
+    row_times: Vec<f64>,
     times: Vec<f64>,
     samples: Vec<DroneSample>,
     dt: f64,
@@ -821,7 +945,7 @@ fn flight(
         RotorSignal::Measured => "omega",
     };
     let cmd_fields: Vec<String> = (1..=4).map(|j| format!("{drone_name}_{key}_{j}")).collect();
-    let cmd = log.rows(COMMANDS_TOPIC, &cmd_fields, None, |_| true)?;
+    let cmd = log.rows(COMMANDS_TOPIC, &cmd_fields, None, None)?;
     let data_err = |error| IdentifyError::Data {
         file: log.file.clone(),
         error,
@@ -833,9 +957,7 @@ fn flight(
                 .iter()
                 .map(|s| s.to_string())
                 .collect();
-            let rows = log.rows(MOCAP_TOPIC, &fields, Some("stamp"), |o| {
-                o.get("drone").and_then(|v| v.as_f64()) == Some(idx)
-            })?;
+            let rows = log.rows(MOCAP_TOPIC, &fields, Some("stamp"), Some(("drone", idx)))?;
             let held = hold(&cmd, &rows.t);
             let mut poses = Vec::new();
             let mut speeds = Vec::new();
@@ -864,7 +986,7 @@ fn flight(
                 .iter()
                 .map(|s| format!("{drone_name}_{s}"))
                 .collect();
-            let rows = log.rows(IMU_TOPIC, &fields, None, |_| true)?;
+            let rows = log.rows(IMU_TOPIC, &fields, None, None)?;
             let held = hold(&cmd, &rows.t);
             let mut imu = Vec::new();
             let mut speeds = Vec::new();
@@ -903,6 +1025,7 @@ fn flight(
     let dec = decimate_system(&sys, &filt, factor).map_err(data_err)?;
     Ok(Flight {
         n_samples: out.samples.len(),
+        row_times: out.times.iter().step_by(factor).copied().collect(),
         sys: dec,
         times: out.times,
         samples: out.samples,
@@ -1190,6 +1313,7 @@ pub fn estimate(
         .map(|(i, _)| i)
         .collect();
     let residuals = block_residuals(&a_k, &b_fit, &x, &fl.sys.blocks, &effort).map_err(|e| est_err(&e))?;
+    let mut validation_series = None;
     let validation = match &opts.validate {
         None => None,
         Some(p) => {
@@ -1199,6 +1323,7 @@ pub fn estimate(
             // The model identified: the kept parameters, the others at the file's values.
             let vb = with_fixed(&vf.sys.a, &vf.sys.b);
             let va = columns(&vf.sys.a, &kept);
+            validation_series = Some(Series::new(&vf));
             Some(
                 block_residuals(&va, &vb, &x, &vf.sys.blocks, &effort).map_err(|e| IdentifyError::Estimation {
                     file: vlog.file.clone(),
@@ -1257,7 +1382,60 @@ pub fn estimate(
         kept,
         chi,
         consistency,
+        series: Series::new(fl),
+        validation_series,
     })
+}
+
+/// The rows of one log's fit, per direction ([`DIRECTIONS`]): the decimated system
+/// `A χ_k ≈ b` of E4.10 (`A = [−D_k  D]`, `b = −m_d d_m`) with the time of each row, to
+/// compare what the rotors gave with what the model says the measured motion needed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Series {
+    /// Time of each row (log time of the decimated sample), s.
+    pub time: Vec<f64>,
+    sys: drone::LinearSystem,
+}
+
+impl Series {
+    fn new(fl: &Flight) -> Self {
+        Self {
+            time: fl.row_times.clone(),
+            sys: fl.sys.clone(),
+        }
+    }
+
+    /// Rows per direction.
+    pub fn len(&self) -> usize {
+        self.time.len()
+    }
+
+    /// No row.
+    pub fn is_empty(&self) -> bool {
+        self.time.is_empty()
+    }
+
+    /// `(measured, predicted)` for the unknowns `chi` ([`DRONE_PARAMETERS`] order, SI),
+    /// each `len × 6` (columns [`DIRECTIONS`]: N for `F_x…F_z`, N·m for `m_x…m_z`, in
+    /// `F_d` at `D`): *measured* is the rotor wrench `D_k k` (the measured rotor speeds
+    /// through `k_t`, `k_d`: the table's "effort"); *predicted* is `m_d d_m + D χ`, the
+    /// wrench the model needs for the measured motion — gravity is in it, through the
+    /// specific force `d_m` (E4.9). `predicted − measured = A χ_k − b`, the residual of
+    /// [`Identification::residuals`] (its RMS per direction). Allocates.
+    pub fn evaluate(&self, chi: &[f64; 11]) -> (DMatrix<f64>, DMatrix<f64>) {
+        let n = self.len();
+        let (a, b) = (&self.sys.a, &self.sys.b);
+        let mut measured = DMatrix::zeros(n, 6);
+        let mut predicted = DMatrix::zeros(n, 6);
+        for dir in 0..6 {
+            for i in 0..n {
+                let row = dir * n + i;
+                measured[(i, dir)] = -(a[(row, 0)] * chi[0] + a[(row, 1)] * chi[1]);
+                predicted[(i, dir)] = (2..11).map(|c| a[(row, c)] * chi[c]).sum::<f64>() - b[row];
+            }
+        }
+        (measured, predicted)
+    }
 }
 
 const UNITS: [&str; 11] = [

@@ -104,6 +104,47 @@ pub struct WholeIdentification {
     pub truth_kt: Option<Vec<f64>>,
     /// The coordinate names (the blocks of [`Self::residuals`]).
     pub coordinates: Vec<String>,
+    /// Time of each decimated row, s (the rows of [`Self::measured`], [`Self::predicted`]).
+    pub time: Vec<f64>,
+    /// Per row and coordinate (`time.len() × coordinates.len()`, N or N·m): the
+    /// generalized force of the rotors, `W_k k` with the identified `k_t`, `k_d` (the
+    /// effort of [`Self::residuals`]).
+    pub measured: DMatrix<f64>,
+    /// The same rows: what the identified model (`W χ` with the identified base
+    /// parameters and the known masses) needs for the measured motion; `predicted −
+    /// measured` is the residual of [`Self::residuals`] (its RMS per coordinate).
+    pub predicted: DMatrix<f64>,
+}
+
+/// `(measured, predicted)` of `A x − b` split per row (see
+/// [`WholeIdentification::measured`]): measured `= −Σ_{c ∈ effort} A[r, c] x_c`,
+/// predicted `= Σ_{c ∉ effort} A[r, c] x_c − b[r]`, as `rows per block × blocks`
+/// (`blocks` contiguous and equally long, as [`decimate_system`] leaves them).
+fn block_series(
+    a: &DMatrix<f64>,
+    b: &DVector<f64>,
+    x: &DVector<f64>,
+    blocks: &[usize],
+    effort: &[usize],
+) -> (DMatrix<f64>, DMatrix<f64>) {
+    let nblocks = blocks.iter().max().map_or(0, |m| m + 1);
+    let len = a.nrows().checked_div(nblocks).unwrap_or(0);
+    let mut measured = DMatrix::zeros(len, nblocks);
+    let mut predicted = DMatrix::zeros(len, nblocks);
+    for (r, &blk) in blocks.iter().enumerate() {
+        let i = r - blk * len;
+        let (mut m, mut p) = (0.0, -b[r]);
+        for c in 0..a.ncols() {
+            if effort.contains(&c) {
+                m -= a[(r, c)] * x[c];
+            } else {
+                p += a[(r, c)] * x[c];
+            }
+        }
+        measured[(i, blk)] = m;
+        predicted[(i, blk)] = p;
+    }
+    (measured, predicted)
 }
 
 /// Cut-off of the derivative filter and of the decimation, Hz (ours): the exciting
@@ -195,9 +236,7 @@ fn coordinates_from_mocap(
     let mut per = Vec::new();
     for &idx in &log_index {
         let i = idx as f64;
-        per.push(log.rows(MOCAP_TOPIC, &fields, Some("stamp"), |o| {
-            o.get("drone").and_then(|v| v.as_f64()) == Some(i)
-        })?);
+        per.push(log.rows(MOCAP_TOPIC, &fields, Some("stamp"), Some(("drone", i)))?);
     }
     let (a, b) = (&per[0], &per[1]);
     let pose = |v: &[f64]| DroneEstimate {
@@ -286,7 +325,7 @@ pub fn identify_whole(opts: &IdentifyOptions) -> Result<WholeIdentification, Ide
         .iter()
         .flat_map(|d| (1..=4).map(move |j| format!("{}_{key}_{j}", d.name)))
         .collect();
-    let cmd = log.rows(COMMANDS_TOPIC, &cmd_fields, None, |_| true)?;
+    let cmd = log.rows(COMMANDS_TOPIC, &cmd_fields, None, None)?;
     let held = hold_all(&cmd, &times);
     let nq = model.nq();
     let n_rot = cmd_fields.len();
@@ -436,6 +475,7 @@ pub fn identify_whole(opts: &IdentifyOptions) -> Result<WholeIdentification, Ide
     // Residuals on every row (the rows not used show how little the model explains them).
     let residuals = block_residuals(&columns(a_all, &kept), b_all, &xk, &dec.blocks, &effort)
         .map_err(|e| est_err(e.to_string()))?;
+    let (measured, predicted) = block_series(&columns(a_all, &kept), b_all, &xk, &dec.blocks, &effort);
     // The robot file's values on the same data (every unknown; its k_t unscaled).
     let x_file = DVector::from_iterator(
         n,
@@ -496,6 +536,9 @@ pub fn identify_whole(opts: &IdentifyOptions) -> Result<WholeIdentification, Ide
         samples: (fl.len(), dec.a.nrows()),
         truth_kt,
         coordinates: model.coordinates.clone(),
+        time: fl.times.iter().step_by(factor).copied().collect(),
+        measured,
+        predicted,
     })
 }
 

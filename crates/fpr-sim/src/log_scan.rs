@@ -42,6 +42,27 @@ const MAX_EXPANSION: u64 = 256;
 /// its CRC or holds a bad record; a file that stops before its footer; bytes after the
 /// closing magic (e.g. two logs concatenated: the second is not read by MCAP readers).
 pub fn first_damage(bytes: &[u8]) -> Option<Damage> {
+    first_damage_with(bytes, &mut |_, _| {})
+}
+
+/// One message seen by [`first_damage_with`].
+#[derive(Debug, Clone, Copy)]
+pub struct Seen<'a> {
+    /// Its channel's topic (`None`: no channel record with its id came before it).
+    pub topic: Option<&'a str>,
+    /// Its channel id.
+    pub channel_id: u16,
+    /// Log time, ns.
+    pub log_time: u64,
+}
+
+/// [`first_damage`], also handing every message record it parses (in chunks or not, in
+/// file order, as `mcap::MessageStream` yields them) to `on_message` with its data: a
+/// reader that needs the messages gets them from the same, single decompression of the
+/// chunks (a chunk's CRC is checked before any of its messages is handed over; on damage,
+/// the messages before the damaged record have been).
+pub fn first_damage_with(bytes: &[u8], on_message: &mut dyn FnMut(Seen<'_>, &[u8])) -> Option<Damage> {
+    let mut channels: std::collections::BTreeMap<u16, String> = std::collections::BTreeMap::new();
     let magic = mcap::MAGIC;
     let damage = |offset: usize, what: String| Some(Damage { offset, what });
     if bytes.len() < magic.len() || &bytes[..magic.len()] != magic {
@@ -100,10 +121,19 @@ pub fn first_damage(bytes: &[u8]) -> Option<Damage> {
                         ),
                     );
                 }
-                if let Err(e) = check_chunk(&bytes[pos..body_start + len as usize], header.uncompressed_size) {
+                if let Err(e) = check_chunk(
+                    &bytes[pos..body_start + len as usize],
+                    header.uncompressed_size,
+                    &mut channels,
+                    on_message,
+                ) {
                     return damage(pos, format!("chunk of {len} bytes: {e}"));
                 }
             }
+            Ok(Record::Channel(ch)) => {
+                channels.insert(ch.id, ch.topic);
+            }
+            Ok(Record::Message { header, data }) => on_message(seen(&channels, &header), &data),
             Ok(_) => {}
         }
         pos = body_start + len as usize;
@@ -130,9 +160,23 @@ pub fn first_damage(bytes: &[u8]) -> Option<Damage> {
     }
 }
 
+fn seen<'a>(channels: &'a std::collections::BTreeMap<u16, String>, h: &mcap::records::MessageHeader) -> Seen<'a> {
+    Seen {
+        topic: channels.get(&h.channel_id).map(|t| t.as_str()),
+        channel_id: h.channel_id,
+        log_time: h.log_time,
+    }
+}
+
 /// Decompresses one chunk record (`op, len, body`, no magic), checks its CRC before
-/// parsing the records inside, each no longer than the chunk's uncompressed size.
-fn check_chunk(record: &[u8], uncompressed: u64) -> Result<(), String> {
+/// parsing the records inside, each no longer than the chunk's uncompressed size; the
+/// channels it defines go to `channels`, its messages to `on_message`.
+fn check_chunk(
+    record: &[u8],
+    uncompressed: u64,
+    channels: &mut std::collections::BTreeMap<u16, String>,
+    on_message: &mut dyn FnMut(Seen<'_>, &[u8]),
+) -> Result<(), String> {
     let limit = usize::try_from(uncompressed).unwrap_or(usize::MAX).max(record.len());
     let mut r = LinearReader::new_with_options(
         LinearReaderOptions::default()
@@ -151,8 +195,15 @@ fn check_chunk(record: &[u8], uncompressed: u64) -> Result<(), String> {
                 rest = &rest[n..];
             }
             LinearReadEvent::Record { opcode, data } => {
-                parse_record(opcode, data)
-                    .map_err(|e| format!("a record inside (opcode {opcode:#04x}) does not parse: {e}"))?;
+                match parse_record(opcode, data)
+                    .map_err(|e| format!("a record inside (opcode {opcode:#04x}) does not parse: {e}"))?
+                {
+                    Record::Channel(ch) => {
+                        channels.insert(ch.id, ch.topic);
+                    }
+                    Record::Message { header, data } => on_message(seen(channels, &header), &data),
+                    _ => {}
+                }
             }
         }
     }

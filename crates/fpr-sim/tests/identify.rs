@@ -471,6 +471,28 @@ fn whole_robot_base_parameters_from_an_exciting_flight() {
         assert!((v / kt[i - nb] - 1.0).abs() < 5e-3, "{}: {v:e}", id.rows[i].name);
     }
     assert!(strong >= 6, "{strong} strongly identified");
+    // The per-row series (the figure of measured vs predicted generalized forces): their
+    // RMS difference per coordinate is the table's residual, the measured side its effort.
+    let n = id.time.len();
+    assert_eq!(id.measured.shape(), (n, id.coordinates.len()));
+    assert_eq!(id.predicted.shape(), (n, id.coordinates.len()));
+    assert!(
+        id.time.windows(2).all(|w| (w[1] - w[0] - 0.2).abs() < 1e-6),
+        "5 Hz rows"
+    );
+    let rms = |v: &mut dyn Iterator<Item = f64>| (v.map(|x| x * x).sum::<f64>() / n as f64).sqrt();
+    for (k, r) in id.residuals.iter().enumerate() {
+        assert_eq!(r.rows, n);
+        let res = rms(&mut (0..n).map(|i| id.predicted[(i, k)] - id.measured[(i, k)]));
+        assert!(
+            (res - r.rms).abs() <= 1e-9 * r.rms.max(1e-300),
+            "{}: {res} vs {}",
+            id.coordinates[k],
+            r.rms
+        );
+        let eff = rms(&mut (0..n).map(|i| id.measured[(i, k)]));
+        assert!((eff - r.effort_rms).abs() <= 1e-9 * r.effort_rms.max(1e-300));
+    }
     // The driven rows are used, the out-of-plane noise rows of the base are not.
     let used = |c: &str| id.rows_used[id.coordinates.iter().position(|n| n == c).unwrap()];
     assert!(["y", "z", "phi", "q2", "q3", "phi1"].iter().all(|c| used(c)));

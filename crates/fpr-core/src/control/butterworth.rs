@@ -207,6 +207,87 @@ impl Butterworth {
         self.dt
     }
 
+    /// Zero-phase (forward, then backward on the reversed output) filtering of `L`
+    /// channels of equal length in place, each starting at rest on its first sample as
+    /// [`Self::step`] does: every output is bitwise the `value` that `step` run forward
+    /// then backward gives (the same operations in the same order), the channels
+    /// interleaved so that their recurrences overlap and the order a compile-time
+    /// constant. Channels of unequal length: refused (`false`, nothing done). No allocation.
+    pub fn filtfilt_lanes<const L: usize>(&self, x: &mut [&mut [f64]; L]) -> bool {
+        if L == 0 {
+            return true;
+        }
+        let len = x[0].len();
+        if x.iter().any(|c| c.len() != len) {
+            return false;
+        }
+        match self.order {
+            1 => self.pass_lanes::<1, L>(x),
+            2 => self.pass_lanes::<2, L>(x),
+            3 => self.pass_lanes::<3, L>(x),
+            4 => self.pass_lanes::<4, L>(x),
+            5 => self.pass_lanes::<5, L>(x),
+            6 => self.pass_lanes::<6, L>(x),
+            7 => self.pass_lanes::<7, L>(x),
+            _ => self.pass_lanes::<MAX_ORDER, L>(x),
+        }
+        true
+    }
+
+    /// Both passes of [`Self::filtfilt_lanes`] for order `N` (`N == self.order`).
+    fn pass_lanes<const N: usize, const L: usize>(&self, x: &mut [&mut [f64]; L]) {
+        let len = x[0].len();
+        if len == 0 {
+            return;
+        }
+        let mut phi = [[0.0; N]; N];
+        let mut gamma = [0.0; N];
+        for i in 0..N {
+            gamma[i] = self.gamma[i];
+            phi[i].copy_from_slice(&self.phi[i][..N]);
+        }
+        for backward in [false, true] {
+            let at = |k: usize| if backward { len - 1 - k } else { k };
+            // State `st[j][l]` (state j of channel l: the channels side by side, so that
+            // the same operation on every channel is one vector instruction).
+            // First sample: the state at rest on it (as `step`), output = input.
+            let mut st = [[0.0; L]; N];
+            let mut u_prev = [0.0; L];
+            for l in 0..L {
+                let u = x[l][at(0)];
+                st[0][l] = u;
+                u_prev[l] = u;
+            }
+            for k in 1..len {
+                let idx = at(k);
+                let mut uu = [0.0; L];
+                let mut u = [0.0; L];
+                for l in 0..L {
+                    u[l] = x[l][idx];
+                    uu[l] = u_prev[l] + u[l];
+                }
+                let mut next = [[0.0; L]; N];
+                for i in 0..N {
+                    let mut acc = [0.0; L];
+                    for l in 0..L {
+                        acc[l] = gamma[i] * uu[l];
+                    }
+                    for j in 0..N {
+                        for l in 0..L {
+                            acc[l] += phi[i][j] * st[j][l];
+                        }
+                    }
+                    next[i] = acc;
+                }
+                st = next;
+                u_prev = u;
+                for l in 0..L {
+                    x[l][idx] = st[0][l];
+                }
+            }
+        }
+    }
+
     /// Filters one sample `u` (taken `dt` after the previous one). No allocation.
     pub fn step(&self, s: &mut FilterState, u: f64) -> Filtered {
         let n = self.order;

@@ -9,7 +9,7 @@
 //! then backward on the reversed output (forward–backward filtering: squared magnitude,
 //! zero phase). Each pass starts at rest on its first sample (no start-up step).
 
-use crate::control::butterworth::{Butterworth, FilterState};
+use crate::control::butterworth::Butterworth;
 use alloc::vec::Vec;
 use nalgebra::DMatrix;
 
@@ -50,21 +50,28 @@ impl core::fmt::Display for DecimationError {
 
 impl core::error::Error for DecimationError {}
 
-/// Zero-phase (forward–backward) filtering of `x` in place.
+/// Zero-phase (forward–backward) filtering of `x` in place: [`Butterworth::step`]'s
+/// values forward, then backward on the reversed output, each pass from rest on its
+/// first sample ([`Butterworth::filtfilt_lanes`], the same arithmetic).
 pub fn filtfilt(filter: &Butterworth, x: &mut [f64]) {
-    let mut s = FilterState::default();
-    for v in x.iter_mut() {
-        *v = filter.step(&mut s, *v).value;
-    }
-    let mut s = FilterState::default();
-    for v in x.iter_mut().rev() {
-        *v = filter.step(&mut s, *v).value;
-    }
+    filter.filtfilt_lanes(&mut [x]);
 }
+
+/// Channels filtered together by [`decimate`] (their recurrences overlap).
+const LANES: usize = 4;
 
 /// Filters every column of `m` (samples in rows, at the filter's sample time) with
 /// [`filtfilt`] and keeps rows `0, factor, 2·factor, …`. Allocates the result.
 pub fn decimate(m: &DMatrix<f64>, filter: &Butterworth, factor: usize) -> Result<DMatrix<f64>, DecimationError> {
+    decimate_in_place(m.clone(), filter, factor)
+}
+
+/// [`decimate`] filtering `m` itself (no copy of the input). Allocates the result.
+pub(crate) fn decimate_in_place(
+    m: DMatrix<f64>,
+    filter: &Butterworth,
+    factor: usize,
+) -> Result<DMatrix<f64>, DecimationError> {
     if factor == 0 {
         return Err(DecimationError::Factor);
     }
@@ -85,10 +92,19 @@ pub fn decimate(m: &DMatrix<f64>, filter: &Butterworth, factor: usize) -> Result
     }
     let out_rows = r.div_ceil(factor);
     let mut out = DMatrix::zeros(out_rows, n);
-    let mut col: Vec<f64> = alloc::vec![0.0; r];
-    for c in 0..n {
-        col.copy_from_slice(m.column(c).as_slice());
-        filtfilt(filter, &mut col);
+    // Column-major: column c is `work[c r .. (c + 1) r]`.
+    let mut work = m;
+    let mut cols: Vec<&mut [f64]> = work.as_mut_slice().chunks_mut(r.max(1)).collect();
+    let mut groups = cols.chunks_exact_mut(LANES);
+    for g in &mut groups {
+        if let [a, b, c, d] = g {
+            filter.filtfilt_lanes(&mut [&mut **a, &mut **b, &mut **c, &mut **d]);
+        }
+    }
+    for c in groups.into_remainder() {
+        filter.filtfilt_lanes(&mut [&mut **c]);
+    }
+    for (c, col) in cols.iter().enumerate() {
         for (k, row) in (0..r).step_by(factor).enumerate() {
             out[(k, c)] = col[row];
         }

@@ -53,7 +53,7 @@
 //! dynamics that the decimation filter then removes.
 
 use super::ahrs::{Ahrs, AhrsParams, AhrsParamsError};
-use super::decimation::{DecimationError, decimate, filtfilt};
+use super::decimation::{DecimationError, decimate_in_place, filtfilt};
 use super::drone::{DroneSample, LinearSystem, sample_from_mocap};
 use crate::control::butterworth::{Butterworth, FilterError};
 use alloc::vec;
@@ -807,7 +807,7 @@ pub fn decimate_system(
         m.view_mut((0, 0), (len, n))
             .copy_from(&sys.a.view((blk * len, 0), (len, n)));
         m.set_column(n, &sys.b.rows(blk * len, len));
-        let d = decimate(&m, filter, factor).map_err(FlightDataError::Decimation)?;
+        let d = decimate_in_place(m, filter, factor).map_err(FlightDataError::Decimation)?;
         a.view_mut((blk * out_len, 0), (out_len, n)).copy_from(&d.columns(0, n));
         b.rows_mut(blk * out_len, out_len).copy_from(&d.column(n));
         blocks[blk * out_len..(blk + 1) * out_len].fill(blk);
