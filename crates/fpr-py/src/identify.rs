@@ -7,7 +7,7 @@ use fpr_core::identification::drone::{DIRECTIONS, DRONE_PARAMETERS};
 use fpr_core::identification::estimation::BlockResidual;
 use fpr_sim::identify::{self as ident, DataSource, IdentMethod, IdentifyError, IdentifyOptions, RotorSignal, Status};
 use numpy::IntoPyArray;
-use numpy::ndarray::Array1;
+use numpy::ndarray::{Array1, Array2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::path::PathBuf;
@@ -74,6 +74,17 @@ fn residual_dict<'py>(py: Python<'py>, r: &[BlockResidual]) -> PyResult<Bound<'p
         "rows",
         Array1::from_iter(r.iter().map(|b| b.rows as u64)).into_pyarray(py),
     )?;
+    Ok(d)
+}
+
+/// The rows of one log's fit (``time``, ``measured``, ``predicted``) at ``chi``.
+fn series_dict<'py>(py: Python<'py>, s: &ident::Series, chi: &[f64; 11]) -> PyResult<Bound<'py, PyDict>> {
+    let (measured, predicted) = s.evaluate(chi);
+    let d = PyDict::new(py);
+    let m2 = |m: &numpy::nalgebra::DMatrix<f64>| Array2::from_shape_fn(m.shape(), |(i, j)| m[(i, j)]).into_pyarray(py);
+    d.set_item("time", Array1::from_vec(s.time.clone()).into_pyarray(py))?;
+    d.set_item("measured", m2(&measured))?;
+    d.set_item("predicted", m2(&predicted))?;
     Ok(d)
 }
 
@@ -193,6 +204,66 @@ impl Identification {
         d.set_item("sigma", col(&|r| r.sigma))?;
         d.set_item("truth", col(&|r| r.truth.unwrap_or(f64::NAN)))?;
         Ok(Some(d))
+    }
+
+    /// The rows of the fit, per direction (``directions``: F_x, F_y, F_z in N, m_x, m_y,
+    /// m_z in N·m, ``F_d`` at ``D``), at the identified ``chi``: ``{"time": (n,) s,
+    /// "measured": (n, 6), "predicted": (n, 6)}`` (the decimated rows, 10 Hz).
+    /// ``measured``: the rotor wrench ``D_k k`` (the measured rotor speeds through the
+    /// identified ``k_t``, ``k_d``); ``predicted``: ``m d_m + D χ``, what the identified
+    /// model needs for the measured motion (gravity enters through the specific force
+    /// ``d_m``, E4.9). The RMS of ``predicted − measured`` per direction is
+    /// ``residuals["rms"]``.
+    #[getter]
+    fn series<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        series_dict(py, &self.inner.series, &self.inner.chi)
+    }
+
+    /// The same rows on the ``validate`` log (cross-validation, Fig. 4.11–4.14), or None.
+    #[getter]
+    fn validation_series<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        self.inner
+            .validation_series
+            .as_ref()
+            .map(|s| series_dict(py, s, &self.inner.chi))
+            .transpose()
+    }
+
+    /// The rows of :attr:`series` (or of :attr:`validation_series` with
+    /// ``validation=True``) evaluated for another parameter set ``chi`` (``(11,)``, the
+    /// ``names`` order, SI), e.g. the plant's :attr:`truth`.
+    #[pyo3(signature = (chi, *, validation = false))]
+    fn predict<'py>(
+        &self,
+        py: Python<'py>,
+        chi: crate::convert::ArrayArg<'py>,
+        validation: bool,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let v = crate::convert::vector(&chi, "chi", 11)?;
+        let mut c = [0.0; 11];
+        c.copy_from_slice(&v);
+        let s = if validation {
+            self.inner.validation_series.as_ref().ok_or_else(|| {
+                Error::parameter(
+                    "validation",
+                    Some("True".into()),
+                    "the identification has no validate log",
+                )
+            })?
+        } else {
+            &self.inner.series
+        };
+        series_dict(py, s, &c)
+    }
+
+    /// Measured vs predicted forces and moments (Fig. 4.11–4.14) with matplotlib: one
+    /// axes per direction, the residual % of the table in each title; ``validation=True``
+    /// plots the ``validate`` log. Returns the ``Figure``; keywords go to
+    /// :func:`fpr.plot.plot_identification`.
+    #[pyo3(signature = (**kwargs))]
+    fn plot<'py>(slf: &Bound<'py, Self>, kwargs: Option<&Bound<'py, PyDict>>) -> PyResult<Bound<'py, PyAny>> {
+        let f = slf.py().import("fpr.plot")?.getattr("plot_identification")?;
+        f.call((slf,), kwargs)
     }
 
     /// The tables of ``fpr identify`` (T4.1–T4.3 layout; T4.4 with ``validate``; the windows).

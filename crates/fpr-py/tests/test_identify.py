@@ -3,6 +3,8 @@ experiment's sensors identified from Python, against the plant's parameters as t
 here from T4.1 (robots/pelican_single.toml, × the scenario's kt_scale 1.02) — not
 values computed by the code under test — and the typed errors on bad input."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -94,3 +96,97 @@ def test_identify_errors(flight, tmp_path):
     with pytest.raises(fpr.IdentificationError) as e:
         fpr.identify(flight, "pelican_single", drone="D9")
     assert e.value.kind == "NoSuchDrone"
+
+
+@pytest.fixture(scope="module")
+def with_validation(flight, tmp_path_factory):
+    """The 60 s flight identified, cross-validated on a second flight (another seed, 30 s)."""
+    val = tmp_path_factory.mktemp("ident_val") / "validation.mcap"
+    run = fpr.simulate("pelican_single", "pelican_identification", seed=7, duration=30.0, out=val)
+    assert run.healthy
+    return fpr.identify(flight, "pelican_single", validate=val)
+
+
+def _rms(x):
+    return np.sqrt(np.mean(x**2, axis=0))
+
+
+def test_series_reproduce_the_table(with_validation):
+    """The RMS of measured − predicted, computed here from the series, is the residual of
+    the table (computed in Rust on the kept columns, the others moved to the known side:
+    another path); the measured side is the table's effort where every rotor coefficient
+    is identified (F_x … m_y; m_z's k_d is kept from the file)."""
+    id = with_validation
+    for series, res, duration in ((id.series, id.residuals, 60.0), (id.validation_series, id.validation, 30.0)):
+        t, m, p = series["time"], series["measured"], series["predicted"]
+        n = len(t)
+        assert n == res["rows"][0] and m.shape == (n, 6) and p.shape == (n, 6)
+        assert 0.0 < t[0] and t[-1] < duration and np.allclose(np.diff(t), 0.1, atol=1e-6)  # 10 Hz rows
+        np.testing.assert_allclose(_rms(p - m), res["rms"], rtol=1e-9)
+        np.testing.assert_allclose(_rms(m)[:5], res["effort_rms"][:5], rtol=1e-9, atol=1e-12)
+        # Not a copy: the model explains the thrust row to a few % of it, and not exactly.
+        assert 0.0 < res["rms"][2] < 0.05 * _rms(m)[2]
+    # predict() at the identified chi is the series.
+    again = id.predict(id.chi, validation=True)
+    np.testing.assert_array_equal(again["predicted"], id.validation_series["predicted"])
+
+
+def test_truth_predicts_as_well_as_the_fit(with_validation):
+    """The plant's true parameters (its robot file, pelican_single, with the scenario's
+    k_t scale) predict the validation flight as well as the identified set, within the
+    identified set's own residual plus a margin: the prediction depends on the parameters
+    (the series are the model's, not the data's)."""
+    import tomllib
+
+    id = with_validation
+    repo = Path(__file__).resolve().parents[3]
+    with open(repo / "scenarios" / "pelican_identification.toml", "rb") as f:
+        scale = tomllib.load(f)["actuators"]["kt_scale"][0]
+    truth = fpr.Robot.load(repo / "robots" / "pelican_single.toml")
+    (d,) = truth.drones
+    chi = np.array(id.file_values)  # the file the identification read is the plant's
+    assert chi[0] == pytest.approx(d.k_t)
+    chi[0] *= scale
+    np.testing.assert_allclose(chi, id.truth, rtol=1e-9)  # the log's truth agrees
+    for validation, res in ((False, id.residuals), (True, id.validation)):
+        s = id.predict(chi, validation=validation)
+        rms_true = _rms(s["predicted"] - s["measured"])
+        print("validation" if validation else "identification", "true:", rms_true, "fit:", res["rms"])
+        for k in (2, 3, 4):  # F_z, m_x, m_y: the directions the rotors drive
+            assert rms_true[k] <= 1.05 * res["rms"][k], (id.directions[k], rms_true[k], res["rms"][k])
+    # A wrong set predicts worse: k_t 5 % off doubles the thrust row's residual at least.
+    wrong = chi.copy()
+    wrong[0] *= 1.05
+    s = id.predict(wrong, validation=True)
+    assert _rms(s["predicted"] - s["measured"])[2] > 2 * id.validation["rms"][2]
+    with pytest.raises(fpr.DimensionError):
+        id.predict(chi[:5])
+
+
+def test_plot_identification(with_validation, flight):
+    pytest.importorskip("matplotlib")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    id = with_validation
+    for validation, series, res in ((False, id.series, id.residuals), (True, id.validation_series, id.validation)):
+        fig = id.plot(validation=validation)
+        assert len(fig.axes) == 6
+        for k, ax in enumerate(fig.axes):
+            measured, predicted = ax.lines
+            np.testing.assert_array_equal(measured.get_xdata(), series["time"])
+            np.testing.assert_array_equal(measured.get_ydata(), series["measured"][:, k])
+            np.testing.assert_array_equal(predicted.get_ydata(), series["predicted"][:, k])
+            title = ax.get_title()
+            assert title.startswith(id.directions[k])
+            pct = res["relative_pct"][k]
+            assert (f"{pct:.2f} %" if np.isfinite(pct) else "(-)") in title, title
+    # fpr.plot.plot_identification is what ident.plot() calls; no validate log: refused.
+    from fpr.plot import plot_identification
+
+    plain = fpr.identify(flight, "pelican_single")
+    assert len(plot_identification(plain).axes) == 6 and plain.validation_series is None
+    with pytest.raises(fpr.ParameterError):
+        plain.plot(validation=True)
+    with pytest.raises(fpr.ParameterError):
+        plain.predict(plain.chi, validation=True)

@@ -51,7 +51,14 @@
 //! 8. **Residuals** per direction F_x … m_z (RMS of `A x − b` and its ratio to the RMS
 //!    rotor effort `D_k k`, T4.1), the same on a second log (`--validate`, T4.4), and
 //!    the sliding-window `k_t` (`--window`, [`windowed::windowed`] with TLS on all
-//!    eleven unknowns).
+//!    eleven unknowns), and the rows themselves ([`Series`]: per direction, the rotor
+//!    wrench measured and the model's prediction, for the figure of Fig. 4.11–4.14).
+//!
+//! # Stages
+//! [`identify`] = [`load_drone`] (the robot file) → [`read_log`] (one pass over the
+//! MCAP file: its damage check and the records of the three topics, kept undecoded) →
+//! [`prepare`] (steps 1–4; the JSON fields needed are decoded there) → [`estimate`]
+//! (steps 5–8); `benches/identify.rs` times each on a 60 s log.
 
 use crate::log::{COMMANDS_TOPIC, IMU_TOPIC, MOCAP_TOPIC, TRUTH_METADATA};
 use fpr_core::Model;

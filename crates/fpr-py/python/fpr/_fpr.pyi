@@ -641,6 +641,17 @@ class Identification:
     @property
     def windows(self) -> dict[str, _FloatArray] | None:
         """``t``, ``k_t``, ``sigma``, ``truth`` of the sliding windows."""
+    @property
+    def series(self) -> dict[str, _FloatArray]:
+        """The fit's rows at ``chi``: ``time`` ``(n,)`` s, ``measured`` (rotor wrench ``D_k k``) and
+        ``predicted`` (``m d_m + D χ``), ``(n, 6)`` per direction F_x … m_z (N, N.m)."""
+    @property
+    def validation_series(self) -> dict[str, _FloatArray] | None:
+        """The same rows on the ``validate`` log, or None."""
+    def predict(self, chi: npt.ArrayLike, *, validation: bool = False) -> dict[str, _FloatArray]:
+        """The rows of ``series`` (``validation_series``) for another ``chi`` ``(11,)``."""
+    def plot(self, **kwargs: Any) -> Any:
+        """Measured vs predicted forces and moments (see :func:`fpr.plot.plot_identification`)."""
     def table(self) -> str: ...
     def to_toml(self) -> str: ...
 

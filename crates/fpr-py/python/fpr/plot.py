@@ -222,3 +222,50 @@ def plot_run(run: Any, kind: str = "errors", *, figsize: tuple[float, float] | N
     axes[-1, 0].set_xlabel("t (s)")
     fig.suptitle(f"{run.scenario}: {title}")
     return fig
+
+
+_DIRECTION_UNITS = ("N", "N", "N", "N.m", "N.m", "N.m")
+
+
+def plot_identification(
+    ident: Any, *, validation: bool = False, figsize: tuple[float, float] | None = None
+) -> Any:
+    """Measured vs predicted forces and moments of an identification (:class:`fpr.Identification`),
+    in the layout of Fig. 4.11-4.14: one axes per direction (``ident.directions``: F_x, F_y,
+    F_z in N, m_x, m_y, m_z in N·m, ``F_d`` at ``D``), the measured wrench (the rotors
+    through the identified ``k_t``, ``k_d``, solid) and the identified model's prediction
+    for the measured motion (dashed) overlaid against time, the table's relative residual
+    (%, ``-`` where the rotors give nothing, e.g. F_x) in each title.
+
+    ``validation=True``: the rows of the ``validate`` log (cross-validation, T4.4) instead
+    of the identification log. Returns the ``matplotlib.figure.Figure`` (Agg is enough).
+    """
+    try:
+        import matplotlib.pyplot as plt
+    except ImportError as e:
+        raise ImportError('ident.plot() needs matplotlib: pip install "fpr[plot]" (or matplotlib)') from e
+
+    if validation:
+        series, residuals = ident.validation_series, ident.validation
+        if series is None:
+            err = ParameterError("`validation` = True: the identification has no validate log")
+            err.field, err.value = "validation", "True"
+            raise err
+    else:
+        series, residuals = ident.series, ident.residuals
+    t = series["time"]
+    names = list(ident.directions)
+    fig, axes = plt.subplots(len(names), 1, sharex=True, figsize=figsize, squeeze=False)
+    for k, (ax, name) in enumerate(zip(axes[:, 0], names)):
+        ax.plot(t, series["measured"][:, k], color="tab:blue", lw=1.0, label="measured (rotors)")
+        ax.plot(t, series["predicted"][:, k], "--", color="tab:red", lw=1.0, label="predicted (model)")
+        pct = residuals["relative_pct"][k]
+        pct_text = f"{pct:.2f} %" if np.isfinite(pct) else "-"
+        ax.set_title(f"{name}: residual {residuals['rms'][k]:.3g} {_DIRECTION_UNITS[k]} ({pct_text})", fontsize="small")
+        ax.set_ylabel(f"{name} ({_DIRECTION_UNITS[k]})")
+        ax.grid(True, alpha=0.3)
+    axes[0, 0].legend(loc="upper right", fontsize="x-small")
+    axes[-1, 0].set_xlabel("t (s)")
+    which = "cross-validation" if validation else "identification"
+    fig.suptitle(f"{ident.drone}: measured vs predicted wrench ({which})")
+    return fig
