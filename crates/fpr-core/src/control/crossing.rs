@@ -699,22 +699,11 @@ fn jacobi_svd_fixed<const M: usize, const N: usize>(
         }
         for q in 1..N {
             for p in 0..q {
-                let (alpha, beta) = (sq[p], sq[q]);
                 let gamma: f64 = uc[p].iter().zip(uc[q].iter()).map(|(x, y)| x * y).sum();
-                if gamma == 0.0 || abs(gamma) <= 1e-13 * sqrt(alpha * beta) || alpha.min(beta) <= tiny {
+                let Some((c, sn)) = jacobi_rotation(&mut sq, p, q, gamma, tiny) else {
                     continue;
-                }
-                rotated = true;
-                let zeta = (beta - alpha) / (2.0 * gamma);
-                let t = if zeta == 0.0 {
-                    1.0
-                } else {
-                    zeta.signum() / (abs(zeta) + sqrt(1.0 + zeta * zeta))
                 };
-                let c = 1.0 / sqrt(1.0 + t * t);
-                let sn = c * t;
-                sq[p] = (alpha - t * gamma).max(0.0);
-                sq[q] = beta + t * gamma;
+                rotated = true;
                 let (lo, hi) = uc.split_at_mut(q);
                 rotate(&mut lo[p], &mut hi[0], c, sn);
                 let (lo, hi) = vc.split_at_mut(q);
@@ -804,23 +793,11 @@ fn jacobi_svd(
         for q in 1..n {
             for p in 0..q {
                 let (up, uq) = two_columns(us.as_mut_slice(), m, p, q);
-                let (alpha, beta) = (s[p], s[q]);
                 let gamma: f64 = up.iter().zip(uq.iter()).map(|(x, y)| x * y).sum();
-                if gamma == 0.0 || abs(gamma) <= 1e-13 * sqrt(alpha * beta) || alpha.min(beta) <= tiny {
+                let Some((c, sn)) = jacobi_rotation(s.as_mut_slice(), p, q, gamma, tiny) else {
                     continue;
-                }
-                rotated = true;
-                let zeta = (beta - alpha) / (2.0 * gamma);
-                let t = if zeta == 0.0 {
-                    1.0
-                } else {
-                    zeta.signum() / (abs(zeta) + sqrt(1.0 + zeta * zeta))
                 };
-                let c = 1.0 / sqrt(1.0 + t * t);
-                let sn = c * t;
-                // The rotation zeroes γ: ‖u_p‖² = α − tγ, ‖u_q‖² = β + tγ.
-                s[p] = (alpha - t * gamma).max(0.0);
-                s[q] = beta + t * gamma;
+                rotated = true;
                 rotate(up, uq, c, sn);
                 let (vp, vq) = two_columns(v.as_mut_slice(), n, p, q);
                 rotate(vp, vq, c, sn);
@@ -854,6 +831,29 @@ fn jacobi_svd(
 }
 
 /// Columns `p < q` (length `m`) of a column-major slice, both mutable.
+/// The Jacobi rotation of the column pair `(p, q)` of squared norms `sq[p]`, `sq[q]` and
+/// inner product `gamma`, shared by [`jacobi_svd`] and [`jacobi_svd_fixed`]: `None` when
+/// the pair is orthogonal enough (cosine ≤ 1e-13) or a column is numerically zero (below
+/// `tiny`); else `(cos, sin)`, with `sq` updated exactly (the rotation zeroes γ:
+/// ‖u_p‖² = α − tγ, ‖u_q‖² = β + tγ).
+#[inline(always)]
+fn jacobi_rotation(sq: &mut [f64], p: usize, q: usize, gamma: f64, tiny: f64) -> Option<(f64, f64)> {
+    let (alpha, beta) = (sq[p], sq[q]);
+    if gamma == 0.0 || abs(gamma) <= 1e-13 * sqrt(alpha * beta) || alpha.min(beta) <= tiny {
+        return None;
+    }
+    let zeta = (beta - alpha) / (2.0 * gamma);
+    let t = if zeta == 0.0 {
+        1.0
+    } else {
+        zeta.signum() / (abs(zeta) + sqrt(1.0 + zeta * zeta))
+    };
+    let c = 1.0 / sqrt(1.0 + t * t);
+    sq[p] = (alpha - t * gamma).max(0.0);
+    sq[q] = beta + t * gamma;
+    Some((c, c * t))
+}
+
 fn two_columns(x: &mut [f64], m: usize, p: usize, q: usize) -> (&mut [f64], &mut [f64]) {
     let (a, b) = x.split_at_mut(q * m);
     (&mut a[p * m..(p + 1) * m], &mut b[..m])
