@@ -81,6 +81,10 @@ pub struct IdentifyArgs {
     /// Also print k_t estimated on sliding windows of T seconds (half-overlapping).
     #[arg(long, value_name = "T", value_parser = positive_seconds)]
     pub window: Option<f64>,
+    /// --source imu: the accelerometer bias, estimated from the log's force rows (three
+    /// more unknowns, ours) or none (the readings as they are, the thesis's E4.9).
+    #[arg(long, value_enum, default_value = "estimate")]
+    pub accel_bias: crate::identify::AccelBiasArg,
     /// Write the robot file with the identified values here.
     #[arg(long, value_name = "FILE.toml")]
     pub out: Option<std::path::PathBuf>,
@@ -315,6 +319,10 @@ fn identify(a: IdentifyArgs) -> Result<(), String> {
         validate: a.validate,
         r_sigma: a.r_sigma,
         max_condition: a.max_condition,
+        accel_bias: match a.accel_bias {
+            crate::identify::AccelBiasArg::None => crate::identify::AccelBias::None,
+            crate::identify::AccelBiasArg::Estimate => crate::identify::AccelBias::Estimate,
+        },
         whole: a.whole,
         assembly: match a.assembly {
             AssemblyArg::Low => fpr_core::two_drone::AssemblyMode::Positive,

@@ -24,6 +24,22 @@
 //!    these logs have no ground phase — filtered derivative of `ω`), then E4.10
 //!    ([`drone::drone_system`], mass from the robot file). The filtered `ω²` ring below
 //!    zero after a command drops to the idle speed: clamped to 0.
+//!    **Accelerometer bias** (IMU route, ours: E4.9 has no bias term, and the hover
+//!    that starts these logs cannot calibrate it — at rest in hover `b_z` and `k_t` are
+//!    one unknown): by default ([`AccelBias::Estimate`]) the constant bias `b` (`F_d`)
+//!    is estimated from the three force rows with three more unknowns
+//!    ([`accel_bias_estimate`]: OLS on `k_t, MX, MY, MZ, b`, decimated as step 4) and
+//!    subtracted from the specific force before E4.10 — which corrects the moment rows
+//!    too, where it enters as `ms × b`. Measured on pelican_identification (seed 41,
+//!    the log's sensors draw `b = [−0.138, 0.077, −0.615]` m/s²), errors of k_t, MY,
+//!    MZ, XX, YY (MX not identified without the correction): without it (`--accel-bias
+//!    none`) −5.60, +7.70, +1.06, −2.34, −0.76 % — `b_z` read as thrust (k_t ≈
+//!    `b_z / g` low) and `MZ b_y` in the roll moment read as `MY g`; with the true `b`
+//!    subtracted +0.09, +0.64, −0.19, −0.04, +0.02 % (MX +2.83 %); with `b` estimated
+//!    (`[−0.135, 0.075, −0.627] ± [0.004, 0.004, 0.020]`) +0.20, +0.68, −0.18, −0.01,
+//!    +0.09 % (MX +1.86 %). The σ of the parameters that follow do not include the
+//!    bias's uncertainty (`b_z` is separated from `k_t` by the variation of the total
+//!    thrust only: σ(b_z) / g ≈ 0.2 % on `k_t`).
 //! 4. **Parallel decimation** of every column, direction block by block
 //!    ([`flight_data::decimate_system`]): zero-phase 4th-order low-pass at 4 Hz,
 //!    decimated to 10 Hz (the settings of the identification tests of fpr-core: rows
@@ -110,6 +126,28 @@ pub enum ConsistentSolver {
     Admm,
 }
 
+/// The IMU route's accelerometer bias (a constant in `F_d`, m/s²): what is subtracted
+/// from the specific force before E4.10 (see [`identify`], step 3).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum AccelBias {
+    /// None: the readings as they are (the thesis's E4.9, which has no bias term).
+    None,
+    /// Estimated from the log (ours, the default): the three force rows of E4.10 with
+    /// three more unknowns, the bias, by ordinary least squares ([`accel_bias_estimate`]).
+    Estimate,
+    /// Known otherwise (m/s², `F_d`; e.g. from a bench calibration of the IMU).
+    Known(Vector3<f64>),
+}
+
+/// `--accel-bias` of `fpr identify` (the [`AccelBias`] the command line can express).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum AccelBiasArg {
+    /// [`AccelBias::None`].
+    None,
+    /// [`AccelBias::Estimate`].
+    Estimate,
+}
+
 /// Which rotor speeds the model is fed with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum RotorSignal {
@@ -168,6 +206,8 @@ pub struct IdentifyOptions {
     pub max_condition: f64,
     /// IMU route: the gyro bias is the mean reading over the log's first `rest` seconds.
     pub rest: f64,
+    /// IMU route: the accelerometer bias.
+    pub accel_bias: AccelBias,
     /// Identify the whole robot ([`crate::identify_whole`]) instead of one drone.
     pub whole: bool,
     /// `--whole`: the assembly mode of the flight (the sign of q2, §3.2.7), for the
@@ -178,7 +218,8 @@ pub struct IdentifyOptions {
 impl IdentifyOptions {
     /// Defaults for `log` and `robot`: mocap, TLS (clarabel for `consistent`), the rotors'
     /// speeds ([`RotorSignal::Measured`]),
-    /// `r_σ` = [`R_SIGMA`], condition limit 1e3, 1 s of rest.
+    /// `r_σ` = [`R_SIGMA`], condition limit 1e3, 1 s of rest, accelerometer bias
+    /// estimated ([`AccelBias::Estimate`]).
     pub fn new(log: impl Into<PathBuf>, robot: impl Into<String>) -> Self {
         Self {
             log: log.into(),
@@ -193,6 +234,7 @@ impl IdentifyOptions {
             r_sigma: R_SIGMA,
             max_condition: 1e3,
             rest: 1.0,
+            accel_bias: AccelBias::Estimate,
             whole: false,
             assembly: fpr_core::two_drone::AssemblyMode::Positive,
         }
@@ -561,6 +603,8 @@ pub struct Identification {
     pub samples: (usize, usize),
     /// The log's truth.
     pub truth: Option<Truth>,
+    /// IMU route: the accelerometer bias subtracted (`None`: none).
+    pub accel_bias: Option<AccelBiasRow>,
     /// Estimate of the kept columns (in the order of `kept`).
     pub kept: Vec<usize>,
     /// Identified unknowns, full vector (file values where not identified).
@@ -902,6 +946,63 @@ pub struct Flight {
     samples: Vec<DroneSample>,
     dt: f64,
     n_samples: usize,
+    accel_bias: Option<AccelBiasRow>,
+}
+
+/// The accelerometer bias subtracted on the IMU route (m/s², `F_d`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AccelBiasRow {
+    /// The bias.
+    pub value: Vector3<f64>,
+    /// Its standard deviation when estimated ([`AccelBias::Estimate`]; OLS's, E4.19 with
+    /// the residual of the force rows), `None` when given.
+    pub sigma: Option<Vector3<f64>>,
+}
+
+/// The accelerometer bias of IMU samples (ours; E4.9 has no bias term). With a reading
+/// `a_m = f + b` (`f` the specific force of `O_d`, `b` constant in `F_d`), the three
+/// force rows of E4.10 are `−D_k k + D χ − m_d b = −m_d a_m`: linear in `k_t`, `MX`,
+/// `MY`, `MZ` (the only columns of `D` in those rows, independent of `f`) and `b`. They
+/// are stacked over `samples`, decimated as the main system (`filter`, `factor`) and
+/// solved by ordinary least squares; returns `(b, σ_b)`, m/s². `b_x`, `b_y` are fixed by
+/// the lateral force rows (no rotor force there), `b_z` against `k_t` by the variation of
+/// the total thrust along the flight (a hover alone cannot separate them). The moment
+/// rows are not used: they hold the bias as `ms × b` (bilinear); subtracting `b` from
+/// the readings corrects them too.
+pub fn accel_bias_estimate(
+    rotors: &fpr_core::model::Rotors,
+    mass: f64,
+    samples: &[DroneSample],
+    filter: &Butterworth,
+    factor: usize,
+) -> Result<(Vector3<f64>, Vector3<f64>), String> {
+    let sys = drone_system(rotors, mass, samples).map_err(|e| e.to_string())?;
+    let n = samples.len();
+    // Unknowns: k_t, MX, MY, MZ (columns 0, 2, 3, 4 of E4.10), b_x, b_y, b_z.
+    let cols = [0usize, 2, 3, 4];
+    let mut a = DMatrix::zeros(3 * n, 7);
+    let mut blocks = Vec::with_capacity(3 * n);
+    for dir in 0..3 {
+        for i in 0..n {
+            let row = dir * n + i;
+            for (c, &k) in cols.iter().enumerate() {
+                a[(row, c)] = sys.a[(row, k)];
+            }
+            a[(row, 4 + dir)] = -mass;
+            blocks.push(dir);
+        }
+    }
+    let forces = drone::LinearSystem {
+        a,
+        b: sys.b.rows(0, 3 * n).into_owned(),
+        blocks,
+    };
+    let dec = decimate_system(&forces, filter, factor).map_err(|e| e.to_string())?;
+    let e = fpr_core::identification::estimation::ols(&dec.a, &dec.b).map_err(|e| e.to_string())?;
+    Ok((
+        Vector3::new(e.x[4], e.x[5], e.x[6]),
+        Vector3::new(e.sigma[4], e.sigma[5], e.sigma[6]),
+    ))
 }
 
 /// Rotor speeds in force just before each of `times` (zero-order hold); `None` before
@@ -1024,14 +1125,36 @@ fn flight(
             *w = w.max(0.0);
         }
     }
+    let (filt, factor) = decimation(out.dt, &log.file)?;
+    let accel_bias = match (opts.source, opts.accel_bias) {
+        (DataSource::Mocap, _) | (_, AccelBias::None) => None,
+        (DataSource::Imu, AccelBias::Known(value)) => Some(AccelBiasRow { value, sigma: None }),
+        (DataSource::Imu, AccelBias::Estimate) => {
+            let (value, sigma) = accel_bias_estimate(rotors, mass, &out.samples, &filt, factor).map_err(|message| {
+                IdentifyError::Estimation {
+                    file: log.file.clone(),
+                    message: format!("accelerometer bias: {message}"),
+                }
+            })?;
+            Some(AccelBiasRow {
+                value,
+                sigma: Some(sigma),
+            })
+        }
+    };
+    if let Some(b) = &accel_bias {
+        for smp in &mut out.samples {
+            smp.specific_force -= b.value;
+        }
+    }
     let sys = drone_system(rotors, mass, &out.samples).map_err(|e| IdentifyError::Estimation {
         file: log.file.clone(),
         message: e.to_string(),
     })?;
-    let (filt, factor) = decimation(out.dt, &log.file)?;
     let dec = decimate_system(&sys, &filt, factor).map_err(data_err)?;
     Ok(Flight {
         n_samples: out.samples.len(),
+        accel_bias,
         row_times: out.times.iter().step_by(factor).copied().collect(),
         sys: dec,
         times: out.times,
@@ -1386,6 +1509,7 @@ pub fn estimate(
         condition: cond,
         samples: (fl.n_samples, fl.sys.a.nrows()),
         truth,
+        accel_bias: fl.accel_bias,
         kept,
         chi,
         consistency,
@@ -1508,6 +1632,19 @@ impl Identification {
             s.push('\n');
         }
         s.push('\n');
+        if let Some(b) = &self.accel_bias {
+            let v = b.value;
+            match b.sigma {
+                Some(sg) => s.push_str(&format!(
+                    "accelerometer bias (estimated, subtracted): [{:.4}, {:.4}, {:.4}] m/s^2, sigma [{:.1e}, {:.1e}, {:.1e}]\n\n",
+                    v[0], v[1], v[2], sg[0], sg[1], sg[2]
+                )),
+                None => s.push_str(&format!(
+                    "accelerometer bias (given, subtracted): [{:.4}, {:.4}, {:.4}] m/s^2\n\n",
+                    v[0], v[1], v[2]
+                )),
+            }
+        }
         let table = |s: &mut String, title: &str, r: &[BlockResidual]| {
             s.push_str(&format!(
                 "{title}\n{:<6} {:>12} {:>12} {:>10}\n{}\n",

@@ -4,7 +4,9 @@
 //! typed here, not computed by the code under test — and the typed errors on bad input.
 
 use fpr_core::identification::drone::DRONE_PARAMETERS;
-use fpr_sim::identify::{ConsistentSolver, DataSource, IdentMethod, IdentifyError, IdentifyOptions, Status, identify};
+use fpr_sim::identify::{
+    AccelBias, ConsistentSolver, DataSource, IdentMethod, IdentifyError, IdentifyOptions, Status, identify,
+};
 use fpr_sim::scenario::Scenario;
 use fpr_sim::sim::Simulation;
 use std::collections::BTreeMap;
@@ -112,19 +114,146 @@ fn mocap_identification_recovers_the_plant() {
     check_acceptance(&identify(&o).unwrap(), "mocap, WTLS");
 }
 
-/// The IMU route on the same flight. Known gap (reported): the accelerometer's constant
-/// bias (0.2 m/s² σ per axis, the experiment mode's figure) is not calibrated in these
-/// logs (no ground phase), and the thrust row reads it as thrust: k_t comes out ≈ 6 %
-/// low. Checked here: k_t within 10 %, the thrust residual within 5 %.
+/// The accelerometer bias the log's IMU had: the constant bias [`Sensors::new`] draws
+/// for the sensors logged by `fpr fly` (`ExperimentSensing::default()`, seed = the
+/// scenario's + 1, sim.rs), read from the simulator's truth — independent of the code
+/// under test (it never sees it). The random walk (1e-3 m/s³/√Hz, ≈ 0.008 m/s² after
+/// 60 s) is not included.
+fn true_accel_bias(scenario_seed: u64) -> nalgebra::Vector3<f64> {
+    let f = fpr_sim::sensing::ExperimentSensing::default();
+    let params = fpr_sim::sensors::SensorParams {
+        imu: f.imu,
+        mocap: f.mocap,
+        seed: scenario_seed.wrapping_add(1),
+    };
+    fpr_sim::sensors::Sensors::new(1, params, 0.0)
+        .unwrap()
+        .truth(0)
+        .accel_bias
+}
+
+/// The IMU route on the same flight (issue 12). Without a bias term (the thesis's
+/// E4.9, `--accel-bias none`) the accelerometer's constant bias is read as thrust
+/// (`b_z` → `k_t`) and, through `ms × f` in the moment rows (`MZ b_y` in `m_x`, `MZ b_x`
+/// in `m_y`), as first moments: k_t −5.6 %, MY +7.7 %. With the true bias subtracted
+/// (the evidence that it is the cause) and with the bias estimated from the log (the
+/// fix, [`AccelBias::Estimate`], the default), the acceptance of the mocap route holds
+/// except k_t within 1 % (the IMU route's k_t is separated from `b_z` by the thrust's
+/// variation only).
 #[test]
-fn imu_identification_runs_with_the_accelerometer_bias_as_its_limit() {
-    let mut o = IdentifyOptions::new(flight(), "pelican_single");
-    o.source = DataSource::Imu;
-    let id = identify(&o).unwrap();
-    print!("imu, TLS\n{}", id.tables());
-    let kt = value(&id, "k_t").unwrap();
-    assert!((kt / K_T - 1.0).abs() < 0.10, "k_t {kt:e}");
-    assert!(id.residuals[2].relative_pct < 5.0, "{:?}", id.residuals[2]);
+fn imu_identification_estimates_the_accelerometer_bias() {
+    let truth = true_accel_bias(41);
+    let run = |bias: AccelBias, what: &str| {
+        let mut o = IdentifyOptions::new(flight(), "pelican_single");
+        o.source = DataSource::Imu;
+        o.accel_bias = bias;
+        let id = identify(&o).unwrap();
+        print!("{what}\n{}", id.tables());
+        let err = |n: &str, t: f64| value(&id, n).map_or(f64::NAN, |v| 100.0 * (v / t - 1.0));
+        println!(
+            "{what}: error % k_t {:+.2} MX {:+.2} MY {:+.2} MZ {:+.2} XX {:+.2} YY {:+.2}\n",
+            err("k_t", K_T),
+            err("MX", MX),
+            err("MY", MY),
+            err("MZ", MZ),
+            err("XX", XX),
+            err("YY", YY)
+        );
+        id
+    };
+    println!("true accelerometer bias {truth:?} m/s^2");
+    let none = run(AccelBias::None, "imu, no bias term");
+    // Before the fix: the bias's signature (k_t off by about b_z / g).
+    let kt = value(&none, "k_t").unwrap();
+    assert!((kt / K_T - 1.0).abs() > 0.02, "k_t {kt:e}: the bias no longer shows");
+    for (bias, what) in [
+        (AccelBias::Known(truth), "imu, true bias subtracted"),
+        (AccelBias::Estimate, "imu, bias estimated"),
+    ] {
+        let id = run(bias, what);
+        let kt = value(&id, "k_t").expect("k_t identified");
+        assert!((kt / K_T - 1.0).abs() < 0.01, "{what}: k_t {kt:e} vs {K_T:e}");
+        for (n, t) in [("MX", MX), ("MY", MY), ("MZ", MZ), ("XX", XX), ("YY", YY)] {
+            let v = value(&id, n).unwrap_or_else(|| panic!("{what}: {n} not identified"));
+            assert!((v / t - 1.0).abs() < 0.05, "{what}: {n} = {v:e} vs {t:e}");
+        }
+        assert!(id.residuals[2].relative_pct < 5.0, "{:?}", id.residuals[2]);
+        // The estimated bias against the simulator's (a few σ, and the random walk,
+        // not in this truth).
+        if bias == AccelBias::Estimate {
+            let b = id.accel_bias.unwrap();
+            let sg = b.sigma.unwrap();
+            for k in 0..3 {
+                assert!(
+                    (b.value[k] - truth[k]).abs() < 0.02 + 3.0 * sg[k],
+                    "bias axis {k}: {} ± {} vs {}",
+                    b.value[k],
+                    sg[k],
+                    truth[k]
+                );
+            }
+        }
+    }
+}
+
+/// The IMU route's bias estimate on other seeds (other noise, other biases drawn by the
+/// sensors): with the bias term, k_t within 1 %, MX, MY, MZ, XX, YY within 5 % and the
+/// bias within 0.02 m/s² + 3σ of the simulator's; the errors without it are printed
+/// (measured: k_t +0.4 … +2.1 %, MY −3.6 … +11.4 %, MX 105 % or not identified).
+#[test]
+fn imu_accelerometer_bias_on_other_seeds() {
+    let dir = tmp("imu-seeds");
+    let one = |seed: u64| {
+        let p = dir.join(format!("seed{seed}.mcap"));
+        fly_with("pelican_identification", None, None, true, &p, |sc| sc.seed = seed);
+        let mut o = IdentifyOptions::new(&p, "pelican_single");
+        o.source = DataSource::Imu;
+        let with = identify(&o).unwrap();
+        o.accel_bias = AccelBias::None;
+        let without = identify(&o).unwrap();
+        std::fs::remove_file(&p).unwrap();
+        (seed, with, without)
+    };
+    let runs: Vec<_> = std::thread::scope(|s| {
+        let h: Vec<_> = [[2001u64, 2003], [2002, 2004]]
+            .into_iter()
+            .map(|seeds| s.spawn(move || seeds.map(one)))
+            .collect();
+        h.into_iter().flat_map(|h| h.join().unwrap()).collect()
+    });
+    for (seed, with, without) in &runs {
+        let truth = true_accel_bias(*seed);
+        for (id, what) in [(without, "none"), (with, "estimated")] {
+            let err = |n: &str, t: f64| value(id, n).map_or(f64::NAN, |v| 100.0 * (v / t - 1.0));
+            println!(
+                "seed {seed}, bias {what}: error % k_t {:+.2} MX {:+.2} MY {:+.2} MZ {:+.2} XX {:+.2} YY {:+.2}",
+                err("k_t", K_T),
+                err("MX", MX),
+                err("MY", MY),
+                err("MZ", MZ),
+                err("XX", XX),
+                err("YY", YY)
+            );
+        }
+        let b = with.accel_bias.unwrap();
+        let sg = b.sigma.unwrap();
+        println!("seed {seed}: bias {:?} ± {:?}, truth {:?}", b.value, sg, truth);
+        let kt = value(with, "k_t").unwrap();
+        assert!((kt / K_T - 1.0).abs() < 0.01, "seed {seed}: k_t {kt:e} vs {K_T:e}");
+        for (n, t) in [("MX", MX), ("MY", MY), ("MZ", MZ), ("XX", XX), ("YY", YY)] {
+            let v = value(with, n).unwrap_or_else(|| panic!("seed {seed}: {n} not identified"));
+            assert!((v / t - 1.0).abs() < 0.05, "seed {seed}: {n} = {v:e} vs {t:e}");
+        }
+        for k in 0..3 {
+            assert!(
+                (b.value[k] - truth[k]).abs() < 0.02 + 3.0 * sg[k],
+                "seed {seed}, bias axis {k}: {} ± {} vs {}",
+                b.value[k],
+                sg[k],
+                truth[k]
+            );
+        }
+    }
 }
 
 /// Cross-validation (T4.4) on the second trajectory: the identified model explains the
