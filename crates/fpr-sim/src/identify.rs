@@ -179,6 +179,12 @@ pub const MOCAP_CUTOFF_HZ: f64 = 20.0;
 /// essential parameters says (see [`identify`], step 6).
 pub const MAX_SIGMA_PCT: f64 = 50.0;
 
+/// Largest standard deviation of the estimated accelerometer bias, m/s² (ours): 0.05,
+/// i.e. 0.5 % of `g` on `k_t` (the tolerance on `k_t`); above, the log is refused
+/// ([`IdentifyError::BiasNotSeparable`]). Measured on the 60 s pelican_identification
+/// flights: σ ≈ [0.004, 0.004, 0.020] m/s².
+pub const ACCEL_BIAS_SIGMA_MAX: f64 = 0.05;
+
 /// Options of [`identify`] (the `fpr identify` arguments).
 #[derive(Debug, Clone, PartialEq)]
 pub struct IdentifyOptions {
@@ -349,6 +355,17 @@ pub enum IdentifyError {
         /// The parameters kept.
         kept: Vec<&'static str>,
     },
+    /// IMU route, [`AccelBias::Estimate`]: the force rows do not fix the accelerometer
+    /// bias (a standard deviation above the limit; `b_z` is told from `k_t` by the
+    /// variation of the total thrust only, which a hover lacks).
+    BiasNotSeparable {
+        /// File.
+        file: String,
+        /// The bias's standard deviations, m/s² (`F_d`).
+        sigma: [f64; 3],
+        /// The limit, m/s² ([`ACCEL_BIAS_SIGMA_MAX`]).
+        limit: f64,
+    },
     /// The estimator failed.
     Estimation {
         /// File.
@@ -440,6 +457,11 @@ impl fmt::Display for IdentifyError {
                     .unwrap_or_default()
             ),
             Self::Data { file, error } => write!(f, "{file}: {error}"),
+            Self::BiasNotSeparable { file, sigma, limit } => write!(
+                f,
+                "{file}: too little excitation for the accelerometer bias: its standard deviations [{:.3e}, {:.3e}, {:.3e}] m/s^2 exceed {limit:.2e} m/s^2 (the total thrust must vary along the flight to tell b_z from k_t); fly a more exciting trajectory, or give --accel-bias none",
+                sigma[0], sigma[1], sigma[2]
+            ),
             Self::TooLittleExcitation {
                 file,
                 condition,
@@ -1136,6 +1158,13 @@ fn flight(
                     message: format!("accelerometer bias: {message}"),
                 }
             })?;
+            if sigma.iter().any(|s| !(*s <= ACCEL_BIAS_SIGMA_MAX)) {
+                return Err(IdentifyError::BiasNotSeparable {
+                    file: log.file.clone(),
+                    sigma: sigma.into(),
+                    limit: ACCEL_BIAS_SIGMA_MAX,
+                });
+            }
             Some(AccelBiasRow {
                 value,
                 sigma: Some(sigma),

@@ -365,6 +365,16 @@ q = [0, 0, 1.5]
         s.contains("condition number") && s.contains("more exciting"),
         "{s} ({condition})"
     );
+    // The IMU route: the bias's z component is not told from k_t without thrust changes.
+    let mut o = IdentifyOptions::new(&p, "pelican_single");
+    o.source = DataSource::Imu;
+    let e = identify(&o).unwrap_err();
+    let IdentifyError::BiasNotSeparable { sigma, limit, .. } = &e else {
+        panic!("{e:?}");
+    };
+    println!("{e}");
+    assert!(sigma[2] > *limit, "{sigma:?}");
+    assert!(e.to_string().contains("accelerometer bias"), "{e}");
 }
 
 #[test]
