@@ -143,10 +143,11 @@ fn true_accel_bias(scenario_seed: u64) -> nalgebra::Vector3<f64> {
 #[test]
 fn imu_identification_estimates_the_accelerometer_bias() {
     let truth = true_accel_bias(41);
-    let run = |bias: AccelBias, what: &str| {
+    let run = |bias: AccelBias, method: IdentMethod, what: &str| {
         let mut o = IdentifyOptions::new(flight(), "pelican_single");
         o.source = DataSource::Imu;
         o.accel_bias = bias;
+        o.method = method;
         let id = identify(&o).unwrap();
         print!("{what}\n{}", id.tables());
         let err = |n: &str, t: f64| value(&id, n).map_or(f64::NAN, |v| 100.0 * (v / t - 1.0));
@@ -162,15 +163,16 @@ fn imu_identification_estimates_the_accelerometer_bias() {
         id
     };
     println!("true accelerometer bias {truth:?} m/s^2");
-    let none = run(AccelBias::None, "imu, no bias term");
+    let none = run(AccelBias::None, IdentMethod::Tls, "imu, no bias term");
     // Before the fix: the bias's signature (k_t off by about b_z / g).
     let kt = value(&none, "k_t").unwrap();
     assert!((kt / K_T - 1.0).abs() > 0.02, "k_t {kt:e}: the bias no longer shows");
-    for (bias, what) in [
-        (AccelBias::Known(truth), "imu, true bias subtracted"),
-        (AccelBias::Estimate, "imu, bias estimated"),
+    for (bias, method, what) in [
+        (AccelBias::Known(truth), IdentMethod::Tls, "imu, true bias subtracted"),
+        (AccelBias::Estimate, IdentMethod::Tls, "imu, bias estimated"),
+        (AccelBias::Estimate, IdentMethod::Wtls, "imu, bias estimated, WTLS"),
     ] {
-        let id = run(bias, what);
+        let id = run(bias, method, what);
         let kt = value(&id, "k_t").expect("k_t identified");
         assert!((kt / K_T - 1.0).abs() < 0.01, "{what}: k_t {kt:e} vs {K_T:e}");
         for (n, t) in [("MX", MX), ("MY", MY), ("MZ", MZ), ("XX", XX), ("YY", YY)] {
