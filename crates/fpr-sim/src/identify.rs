@@ -31,8 +31,8 @@
 //!    ([`accel_bias_estimate`]: OLS on `k_t, MX, MY, MZ, b`, decimated as step 4) and
 //!    subtracted from the specific force before E4.10 — which corrects the moment rows
 //!    too, where it enters as `ms × b`. Measured on pelican_identification (seed 41,
-//!    the log's sensors draw `b = [−0.138, 0.077, −0.615]` m/s²), errors of k_t, MY,
-//!    MZ, XX, YY (MX not identified without the correction): without it (`--accel-bias
+//!    the log's sensors draw `b = [−0.138, 0.077, −0.615]` m/s²), errors `v / truth − 1`
+//!    of k_t, MY, MZ, XX, YY (MX not identified without the correction): without it (`--accel-bias
 //!    none`) −5.60, +7.70, +1.06, −2.34, −0.76 % — `b_z` read as thrust (k_t ≈
 //!    `b_z / g` low) and `MZ b_y` in the roll moment read as `MY g`; with the true `b`
 //!    subtracted +0.09, +0.64, −0.19, −0.04, +0.02 % (MX +2.83 %); with `b` estimated
