@@ -192,11 +192,13 @@ fn the_estimator_mode_follows_the_robot_through_the_crossing() {
     let mut sc = Scenario::load("singularity_two_drones").unwrap();
     sc.sensing = fpr_sim::sensing::Sensing::Experiment(fpr_sim::sensing::ExperimentSensing::default());
     sc.duration = Some(24.0);
-    // Open (measured 2026-12-17): with the scenario's moment_damping this flight
-    // saturates less (2 418 ticks against 12 048 in 24 s) but the robot bounces back from
-    // the singularity (2 mode switches, q2 ends at −0.31) for seeds 1, 2, 3 and 5; with
-    // the exact attitude inverse it crosses for seeds 2, 3 and 5 (not 1). The damping is
-    // tuned for the thesis sensing of the scenario; this test checks the estimator.
+    // Open (measured again 2026-12-17, cross4): with the scenario's moment_damping this
+    // flight saturates less (2 381–2 478 ticks against 11 712–12 048 in 24 s) but the
+    // robot bounces back from the singularity (2 mode switches, q2 ends at −0.29…−0.33)
+    // for seeds 1–5; with the exact attitude inverse it crosses for seeds 2–5 (not 1).
+    // Why: the_crossing_law_snaps_through_ahead_of_the_reference (the law's early snap
+    // through q2 = 0, then a landing inside the blend zone with the damping). This test
+    // checks the estimator.
     sc.controller.remove("moment_damping");
     let mut sim = Simulation::new(sc).unwrap();
     let k = sim.model.coordinate_index("q2").unwrap();
@@ -481,4 +483,145 @@ fn the_regular_law_loses_the_three_drone_robot_at_the_crossing() {
         "it left the workspace at {t} s, not at the crossing"
     );
     assert!(r.first_saturation.is_some_and(|s| s > 9.0), "{:?}", r.first_saturation);
+}
+
+/// Figures of one flight of `singularity_two_drones` to 24 s ([`fly_to_24s`]).
+#[derive(Debug)]
+struct Snap {
+    /// First time the plant's `q_2` is positive (the reference crosses at 22.0 s), s.
+    crossed_at: Option<f64>,
+    /// Largest `|q̇_2|` of the plant over 20–23 s (the reference's peak: 0.267 rad/s).
+    qd2_peak: f64,
+    /// First time `q_2` is negative again after `crossed_at`, s.
+    back_at: Option<f64>,
+    /// The plant's `q_2` at 22.1 s, rad.
+    q2_landed: f64,
+    /// `q_2` at 24 s, rad.
+    q2_end: f64,
+    /// RMS of `q̂̇_2 − q̇_2` over 20–23 s where `|q_2| < 0.1` and elsewhere, rad/s
+    /// (experiment sensing only; NaN otherwise).
+    qd2_error: [f64; 2],
+}
+
+/// `singularity_two_drones` to 24 s with the sensing `exp` (`None`: the scenario's,
+/// thesis) and `seed`, `moment_damping` kept or removed.
+fn fly_to_24s(exp: Option<fpr_sim::sensing::ExperimentSensing>, seed: u64, damped: bool) -> Snap {
+    let mut sc = Scenario::load("singularity_two_drones").unwrap();
+    if let Some(e) = exp {
+        sc.sensing = fpr_sim::sensing::Sensing::Experiment(e);
+    }
+    sc.duration = Some(24.0);
+    sc.seed = seed;
+    if !damped {
+        sc.controller.remove("moment_damping");
+    }
+    let mut sim = Simulation::new(sc).unwrap();
+    let k = sim.model.coordinate_index("q2").unwrap();
+    let mut r = Snap {
+        crossed_at: None,
+        qd2_peak: 0.0,
+        back_at: None,
+        q2_landed: f64::NAN,
+        q2_end: f64::NAN,
+        qd2_error: [f64::NAN; 2],
+    };
+    let mut err = [0.0f64; 4];
+    while !sim.done() {
+        sim.step();
+        let t = sim.time();
+        let (q2, qd2) = (sim.plant.state().q[k], sim.plant.state().qd[k]);
+        if !(20.0..23.0).contains(&t) {
+            continue;
+        }
+        r.qd2_peak = r.qd2_peak.max(qd2.abs());
+        if r.crossed_at.is_none() && q2 > 0.0 {
+            r.crossed_at = Some(t);
+        }
+        if r.crossed_at.is_some() && r.back_at.is_none() && q2 < 0.0 {
+            r.back_at = Some(t);
+        }
+        if (t - 22.1).abs() < 0.5e-3 {
+            r.q2_landed = q2;
+        }
+        if let Some(p) = sim.sensor.experiment.as_ref() {
+            let i = if q2.abs() < 0.1 { 0 } else { 2 };
+            err[i] += (p.estimator.qd()[k] - qd2).powi(2);
+            err[i + 1] += 1.0;
+        }
+    }
+    r.q2_end = sim.plant.state().q[k];
+    r.qd2_error = [(err[0] / err[1]).sqrt(), (err[2] / err[3]).sqrt()];
+    eprintln!(
+        "seed {seed}, damped {damped}, experiment sensing {}: {r:?}",
+        exp.is_some()
+    );
+    r
+}
+
+/// Why the experiment-sensing flight bounces back from the singularity with
+/// `moment_damping` (issue 13; measured 2026-12-17, seeds 1–5, 24 s flights):
+///
+/// * The crossing law does not track `q_2` through the singularity, with any sensing:
+///   from ≈ 20.5 s (still the regular law) `q_2` runs ahead of the reference and snaps
+///   through `q_2 = 0` early at 4–6× the planned kernel speed — thesis sensing and
+///   perfect sensing: at 21.55 s (reference 22.0 s), peak `|q̇_2|` 1.11 rad/s (reference
+///   0.267); experiment sensing, damped: 21.33–21.64 s, 1.15–1.67 rad/s; exact inverse:
+///   21.35–21.87 s, 0.97–1.58 rad/s. Drone-coordinate tracking sees the kernel
+///   coordinate only to second order near `q_2 = 0` and the singular law takes the kernel
+///   velocity from the reference, so nothing holds `q_2` back. (Tried, not kept: applying
+///   the reference's `J_p(q_p^d)⁻ᵀ (M_t q̈_p^d + c_t)` in full and projecting only the rest
+///   — the kernel component E5.13 drops in the blend zone, where `v_nᵀ ν ≈ −0.05…−0.1`
+///   — cut the perfect-sensing snap to 0.29 s early at 0.87 rad/s, but with experiment
+///   sensing crossed 1 seed of 5 and diverged on seed 3; thresholds `ε, n_s` = 0.005/3,
+///   0.01/2, 0.02/3 do not remove the snap either.)
+/// * Where it lands decides the outcome: at 22.1 s the reference is at 0.026 rad, the
+///   robot at 0.257–0.259 (thesis and perfect sensing; outside the blend zone,
+///   `|q_2| > 0.245`), 0.28–0.29 with the
+///   exact inverse (seeds 3–5; seed 2 0.204) — it stays — but 0.205–0.231 with
+///   `moment_damping` on every seed, inside the blend zone: the drone-point tracking pulls
+///   it towards the reference (still near 0), the singular law again takes the kernel
+///   velocity from `q̇_2^d = +0.25` while the robot moves at −0.3…−1.1 rad/s, and it
+///   re-crosses at 22.72–22.97 s (q2 −0.29…−0.33 at 24 s, 2 mode switches).
+/// * Not the cause: the latency (motion capture at 0 ms instead of 8 ms: the same bounce
+///   on 5 seeds of 5), the assembly-mode switch (on the plant's sign of `q_2`, one switch
+///   per plant crossing, no jump in `q̂`), rotor saturation (damped: 2 381–2 478 saturated
+///   ticks of 24 000, mostly yaw, 45–97 per second around the crossing; the exact inverse
+///   saturates 11 712–12 048 ticks, its demanded drone-1 pitch moments of ±5–7 N·m clipped
+///   to ±2.3 N·m, and crosses on 4 seeds of 5).
+///   The estimator's `q̇_2` is noise there (RMS error 1.2–2.7 rad/s where `|q_2| < 0.1`,
+///   0.34–0.47 elsewhere), which is why the thesis's choice — the kernel velocity from
+///   the reference — is kept: the measured one is worse.
+///
+/// This test pins the mechanism on the scenario's flight (thesis sensing) and on seed 2
+/// with the experiment's sensing (the other seeds' figures above were measured with the same
+/// helper); it fails when a fix makes the law track `q_2` through the crossing.
+#[test]
+fn the_crossing_law_snaps_through_ahead_of_the_reference() {
+    let perfect = {
+        // Thesis sensing, the scenario's: the snap is the law's, not the noise's.
+        fly_to_24s(None, 5, true)
+    };
+    let t = perfect.crossed_at.expect("the robot crossed");
+    assert!(t < 21.7, "crossed at {t} s, the reference at 22.0 s");
+    assert!(perfect.qd2_peak > 3.0 * 0.267, "peak q̇2 {}", perfect.qd2_peak);
+    assert!(
+        perfect.q2_landed > 0.245,
+        "landed outside the blend zone: {}",
+        perfect.q2_landed
+    );
+    assert!(perfect.back_at.is_none() && perfect.q2_end > 0.25, "{perfect:?}");
+    let exp = fly_to_24s(Some(fpr_sim::sensing::ExperimentSensing::default()), 2, true);
+    let t = exp.crossed_at.expect("the robot crossed once");
+    assert!(t < 21.8 && exp.qd2_peak > 3.0 * 0.267, "{exp:?}");
+    assert!(
+        exp.q2_landed > 0.0 && exp.q2_landed < 0.245,
+        "landed inside the blend zone: {}",
+        exp.q2_landed
+    );
+    assert!(exp.back_at.is_some() && exp.q2_end < -0.25, "and bounced back: {exp:?}");
+    assert!(
+        exp.qd2_error[0] > 2.0 * exp.qd2_error[1],
+        "q̇2 estimate near the singularity: {:?}",
+        exp.qd2_error
+    );
 }
