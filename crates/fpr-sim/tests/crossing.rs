@@ -562,8 +562,9 @@ fn fly_to_24s(exp: Option<fpr_sim::sensing::ExperimentSensing>, seed: u64, dampe
 /// `moment_damping` (issue 13; measured 2026-12-17, seeds 1–5, 24 s flights):
 ///
 /// * The crossing law does not track `q_2` through the singularity, with any sensing:
-///   from ≈ 20.5 s (still the regular law) `q_2` runs ahead of the reference and snaps
-///   through `q_2 = 0` early at 4–6× the planned kernel speed — thesis sensing and
+///   from ≈ 20.7 s (still the regular law, `1/κ ≈ 0.036`) `q̇_2` exceeds the reference's,
+///   from 21.05 s `q_2` is ahead, and it snaps through `q_2 = 0` early at 4–6× the
+///   planned kernel speed — thesis sensing and
 ///   perfect sensing: at 21.55 s (reference 22.0 s), peak `|q̇_2|` 1.11 rad/s (reference
 ///   0.267); experiment sensing, damped: 21.33–21.64 s, 1.15–1.67 rad/s; exact inverse:
 ///   21.35–21.87 s, 0.97–1.58 rad/s. Drone-coordinate tracking sees the kernel
