@@ -5,7 +5,9 @@
 use crate::errors::{Error, Result};
 use fpr_core::identification::drone::{DIRECTIONS, DRONE_PARAMETERS};
 use fpr_core::identification::estimation::BlockResidual;
-use fpr_sim::identify::{self as ident, DataSource, IdentMethod, IdentifyError, IdentifyOptions, RotorSignal, Status};
+use fpr_sim::identify::{
+    self as ident, AccelBias, DataSource, IdentMethod, IdentifyError, IdentifyOptions, RotorSignal, Status,
+};
 use numpy::IntoPyArray;
 use numpy::ndarray::{Array1, Array2};
 use pyo3::prelude::*;
@@ -37,6 +39,7 @@ fn convert(e: IdentifyError) -> Error {
         E::DroneNotInLog { file, .. } => ("DroneNotInLog", file),
         E::Data { file, .. } => ("Data", file),
         E::TooLittleExcitation { file, .. } => ("TooLittleExcitation", file),
+        E::BiasNotSeparable { file, .. } => ("BiasNotSeparable", file),
         E::Estimation { file, .. } => ("Estimation", file),
         E::Window { file, .. } => ("Window", file),
         E::Write { file, .. } => ("Write", file),
@@ -46,6 +49,15 @@ fn convert(e: IdentifyError) -> Error {
         file: Some(file.clone()),
         kind: kind.into(),
     }
+}
+
+/// ``accel_bias`` of :func:`identify`: a name or the bias itself.
+#[derive(FromPyObject)]
+pub(crate) enum BiasArg {
+    /// ``"estimate"`` or ``"none"``.
+    Name(String),
+    /// The bias, m/s², drone frame.
+    Vector([f64; 3]),
 }
 
 fn choice<T: Copy>(field: &str, value: &str, options: &[(&str, T)]) -> Result<T> {
@@ -311,12 +323,16 @@ impl Identification {
 /// ``window``: sliding-window length for the ``k_t`` drift, s; ``validate``: a second
 /// log for cross-validation (T4.4); ``r_sigma``: the essential-parameter ratio (§4.2.4);
 /// ``max_condition``: the excitation limit; ``rest``: s of hover at the start (the IMU
-/// route's gyro bias). Runs with the GIL released. Raises :class:`IdentificationError`
+/// route's gyro bias); ``accel_bias`` (IMU route): ``"estimate"`` (the default: a
+/// constant bias in the drone frame, estimated from the force rows; ours, E4.9 has no
+/// bias term), ``"none"`` (the readings as they are) or the bias itself, m/s² (3 floats,
+/// drone frame, e.g. from a bench calibration). Runs with the GIL released. Raises :class:`IdentificationError`
 /// (refused data, naming the channel, row or parameter), :class:`LogError` (unreadable
 /// or damaged log) or :class:`ParameterError` (an option).
 #[pyfunction]
 #[pyo3(signature = (log, robot, *, drone = None, source = "mocap", method = "tls", rotors = "measured",
-                    window = None, validate = None, r_sigma = ident::R_SIGMA, max_condition = 1e3, rest = 1.0))]
+                    window = None, validate = None, r_sigma = ident::R_SIGMA, max_condition = 1e3, rest = 1.0,
+                    accel_bias = None))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn identify(
     py: Python<'_>,
@@ -331,6 +347,7 @@ pub(crate) fn identify(
     r_sigma: f64,
     max_condition: f64,
     rest: f64,
+    accel_bias: Option<BiasArg>,
 ) -> PyResult<Identification> {
     let mut o = IdentifyOptions::new(log, robot.to_string_lossy().into_owned());
     o.drone = drone;
@@ -376,6 +393,18 @@ pub(crate) fn identify(
     o.r_sigma = r_sigma;
     o.max_condition = max_condition;
     o.rest = rest;
+    o.accel_bias = match accel_bias {
+        None => AccelBias::Estimate,
+        Some(BiasArg::Name(n)) => choice(
+            "accel_bias",
+            &n,
+            &[("estimate", AccelBias::Estimate), ("none", AccelBias::None)],
+        )?,
+        Some(BiasArg::Vector(b)) if b.iter().all(|x| x.is_finite()) => AccelBias::Known(b.into()),
+        Some(BiasArg::Vector(b)) => {
+            return Err(Error::parameter("accel_bias", Some(format!("{b:?}")), "must be finite (m/s^2)").into());
+        }
+    };
     let id = py.detach(move || ident::identify(&o)).map_err(convert)?;
     let status = id
         .parameters

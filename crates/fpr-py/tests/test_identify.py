@@ -28,8 +28,8 @@ def test_identify_recovers_the_plant(flight):
     assert id.names == ["k_t", "k_d", "MX", "MY", "MZ", "XX", "YY", "ZZ", "XY", "XZ", "YZ"]
     v = dict(zip(id.names, id.values))
     assert abs(v["k_t"] / TRUTH["k_t"] - 1) < 5e-3, v["k_t"]
-    # 5 % (the issue's bound), MY 8 % (5.75 % today, reported in issue 12).
-    for n, tol in [("MX", 0.05), ("MY", 0.08), ("MZ", 0.05), ("XX", 0.05), ("YY", 0.05)]:
+    # 5 % (the issue's bound; today all within 0.5 %).
+    for n, tol in [("MX", 0.05), ("MY", 0.05), ("MZ", 0.05), ("XX", 0.05), ("YY", 0.05)]:
         assert abs(v[n] / TRUTH[n] - 1) < tol, (n, v[n], TRUTH[n])
     # E4.25: no yaw excitation, ZZ and k_d not identified (NaN, a non-"identified" status).
     for n in ("ZZ", "k_d"):
@@ -190,3 +190,20 @@ def test_plot_identification(with_validation, flight):
         plain.plot(validation=True)
     with pytest.raises(fpr.ParameterError):
         plain.predict(plain.chi, validation=True)
+
+
+def test_imu_route_estimates_the_accelerometer_bias(flight):
+    """The IMU route (issue 12): the log's accelerometer bias (drawn by the sensor model)
+    reads as thrust through E4.9; ``accel_bias="estimate"`` (the default) solves it with
+    the force rows, ``"none"`` keeps the readings, a given bias is subtracted as it is."""
+    kt = lambda i: dict(zip(i.names, i.values))["k_t"]
+    est = fpr.identify(flight, "pelican_single", source="imu")
+    none = fpr.identify(flight, "pelican_single", source="imu", accel_bias="none")
+    zero = fpr.identify(flight, "pelican_single", source="imu", accel_bias=[0.0, 0.0, 0.0])
+    assert abs(kt(est) / TRUTH["k_t"] - 1) < 0.01, kt(est)
+    assert abs(kt(none) / TRUTH["k_t"] - 1) > 0.02, kt(none)
+    assert kt(zero) == kt(none)  # a zero bias given is no bias
+    with pytest.raises(fpr.ParameterError):
+        fpr.identify(flight, "pelican_single", source="imu", accel_bias="maybe")
+    with pytest.raises(fpr.ParameterError):
+        fpr.identify(flight, "pelican_single", source="imu", accel_bias=[0.0, float("nan"), 0.0])

@@ -8,7 +8,7 @@ Batched methods return the same classes with a leading axis ``N`` on every field
 """
 
 import os
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from typing import Any, Literal, final
 
 import numpy as np
@@ -668,5 +668,6 @@ def identify(
     r_sigma: float = 100.0,
     max_condition: float = 1e3,
     rest: float = 1.0,
+    accel_bias: Literal["estimate", "none"] | Sequence[float] | None = None,
 ) -> Identification:
     """A drone's dynamic parameters from an MCAP flight log (``fpr identify``)."""
