@@ -33,8 +33,13 @@ step "tests (Rust workspace)"
 cargo test --workspace --exclude fpr-py
 
 step "fpr-daemon and fpr-sitl binaries (spawned by the Python end-to-end test)"
-# The test profile (optimised, in target/debug), as `cargo test` above builds them.
-cargo build --profile test -p fpr-daemon -p fpr-sim --bins
+# The test profile (optimised, in target/debug). The tests above built both: fpr-sitl for
+# fpr-sim's integration tests (`cargo test` puts it in target/debug), fpr-daemon by
+# crates/fpr-sim/tests/sitl.rs (`daemon_exe`) with exactly the command below, so both are
+# no-ops. Another package selection (`-p fpr-daemon -p fpr-sim --bins`) resolves other
+# features and compiles fpr-daemon and fpr-sim once more.
+cargo build --profile test -j2 -p fpr-daemon --bin fpr-daemon
+[ -x target/debug/fpr-sitl ] || cargo build --profile test -p fpr-sim --bin fpr-sitl
 
 step "README main job, exactly as written (short --duration), and \`fpr\` installed by cargo install"
 # scripts/readme-commands.sh runs the README's main-job commands from the checkout root
