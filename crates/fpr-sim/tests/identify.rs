@@ -132,6 +132,45 @@ fn true_accel_bias(scenario_seed: u64) -> nalgebra::Vector3<f64> {
         .accel_bias
 }
 
+/// The six identified parameters' errors against the plant, %, in one line.
+fn error_line(id: &fpr_sim::identify::Identification) -> String {
+    let err = |n: &str, t: f64| value(id, n).map_or(f64::NAN, |v| 100.0 * (v / t - 1.0));
+    format!(
+        "error % k_t {:+.2} MX {:+.2} MY {:+.2} MZ {:+.2} XX {:+.2} YY {:+.2}",
+        err("k_t", K_T),
+        err("MX", MX),
+        err("MY", MY),
+        err("MZ", MZ),
+        err("XX", XX),
+        err("YY", YY)
+    )
+}
+
+/// The IMU route's acceptance: k_t within 1 %, MX, MY, MZ, XX, YY within 5 %, and, when
+/// estimated, the bias within 0.02 m/s² + 3σ of the simulator's `truth` (a few σ, and the
+/// random walk, not in this truth).
+fn assert_imu_acceptance(id: &fpr_sim::identify::Identification, truth: &nalgebra::Vector3<f64>, what: &str) {
+    let kt = value(id, "k_t").unwrap_or_else(|| panic!("{what}: k_t not identified"));
+    assert!((kt / K_T - 1.0).abs() < 0.01, "{what}: k_t {kt:e} vs {K_T:e}");
+    for (n, t) in [("MX", MX), ("MY", MY), ("MZ", MZ), ("XX", XX), ("YY", YY)] {
+        let v = value(id, n).unwrap_or_else(|| panic!("{what}: {n} not identified"));
+        assert!((v / t - 1.0).abs() < 0.05, "{what}: {n} = {v:e} vs {t:e}");
+    }
+    if let Some(b) = id.accel_bias.as_ref()
+        && let Some(sg) = b.sigma
+    {
+        for k in 0..3 {
+            assert!(
+                (b.value[k] - truth[k]).abs() < 0.02 + 3.0 * sg[k],
+                "{what}, bias axis {k}: {} ± {} vs {}",
+                b.value[k],
+                sg[k],
+                truth[k]
+            );
+        }
+    }
+}
+
 /// The IMU route on the same flight (issue 12). Without a bias term (the thesis's
 /// E4.9, `--accel-bias none`) the accelerometer's constant bias is read as thrust
 /// (`b_z` → `k_t`) and, through `ms × f` in the moment rows (`MZ b_y` in `m_x`, `MZ b_x`
@@ -150,16 +189,7 @@ fn imu_identification_estimates_the_accelerometer_bias() {
         o.method = method;
         let id = identify(&o).unwrap();
         print!("{what}\n{}", id.tables());
-        let err = |n: &str, t: f64| value(&id, n).map_or(f64::NAN, |v| 100.0 * (v / t - 1.0));
-        println!(
-            "{what}: error % k_t {:+.2} MX {:+.2} MY {:+.2} MZ {:+.2} XX {:+.2} YY {:+.2}\n",
-            err("k_t", K_T),
-            err("MX", MX),
-            err("MY", MY),
-            err("MZ", MZ),
-            err("XX", XX),
-            err("YY", YY)
-        );
+        println!("{what}: {}\n", error_line(&id));
         id
     };
     println!("true accelerometer bias {truth:?} m/s^2");
@@ -173,28 +203,8 @@ fn imu_identification_estimates_the_accelerometer_bias() {
         (AccelBias::Estimate, IdentMethod::Wtls, "imu, bias estimated, WTLS"),
     ] {
         let id = run(bias, method, what);
-        let kt = value(&id, "k_t").expect("k_t identified");
-        assert!((kt / K_T - 1.0).abs() < 0.01, "{what}: k_t {kt:e} vs {K_T:e}");
-        for (n, t) in [("MX", MX), ("MY", MY), ("MZ", MZ), ("XX", XX), ("YY", YY)] {
-            let v = value(&id, n).unwrap_or_else(|| panic!("{what}: {n} not identified"));
-            assert!((v / t - 1.0).abs() < 0.05, "{what}: {n} = {v:e} vs {t:e}");
-        }
+        assert_imu_acceptance(&id, &truth, what);
         assert!(id.residuals[2].relative_pct < 5.0, "{:?}", id.residuals[2]);
-        // The estimated bias against the simulator's (a few σ, and the random walk,
-        // not in this truth).
-        if bias == AccelBias::Estimate {
-            let b = id.accel_bias.unwrap();
-            let sg = b.sigma.unwrap();
-            for k in 0..3 {
-                assert!(
-                    (b.value[k] - truth[k]).abs() < 0.02 + 3.0 * sg[k],
-                    "bias axis {k}: {} ± {} vs {}",
-                    b.value[k],
-                    sg[k],
-                    truth[k]
-                );
-            }
-        }
     }
 }
 
@@ -225,36 +235,12 @@ fn imu_accelerometer_bias_on_other_seeds() {
     });
     for (seed, with, without) in &runs {
         let truth = true_accel_bias(*seed);
-        for (id, what) in [(without, "none"), (with, "estimated")] {
-            let err = |n: &str, t: f64| value(id, n).map_or(f64::NAN, |v| 100.0 * (v / t - 1.0));
-            println!(
-                "seed {seed}, bias {what}: error % k_t {:+.2} MX {:+.2} MY {:+.2} MZ {:+.2} XX {:+.2} YY {:+.2}",
-                err("k_t", K_T),
-                err("MX", MX),
-                err("MY", MY),
-                err("MZ", MZ),
-                err("XX", XX),
-                err("YY", YY)
-            );
-        }
-        let b = with.accel_bias.unwrap();
-        let sg = b.sigma.unwrap();
-        println!("seed {seed}: bias {:?} ± {:?}, truth {:?}", b.value, sg, truth);
-        let kt = value(with, "k_t").unwrap();
-        assert!((kt / K_T - 1.0).abs() < 0.01, "seed {seed}: k_t {kt:e} vs {K_T:e}");
-        for (n, t) in [("MX", MX), ("MY", MY), ("MZ", MZ), ("XX", XX), ("YY", YY)] {
-            let v = value(with, n).unwrap_or_else(|| panic!("seed {seed}: {n} not identified"));
-            assert!((v / t - 1.0).abs() < 0.05, "seed {seed}: {n} = {v:e} vs {t:e}");
-        }
-        for k in 0..3 {
-            assert!(
-                (b.value[k] - truth[k]).abs() < 0.02 + 3.0 * sg[k],
-                "seed {seed}, bias axis {k}: {} ± {} vs {}",
-                b.value[k],
-                sg[k],
-                truth[k]
-            );
-        }
+        println!("seed {seed}, bias none: {}", error_line(without));
+        println!("seed {seed}, bias estimated: {}", error_line(with));
+        let b = with.accel_bias.as_ref().unwrap();
+        println!("seed {seed}: bias {:?} ± {:?}, truth {:?}", b.value, b.sigma, truth);
+        assert!(b.sigma.is_some(), "seed {seed}: the bias was estimated");
+        assert_imu_acceptance(with, &truth, &format!("seed {seed}"));
     }
 }
 
