@@ -628,12 +628,8 @@ impl Ekf {
         if let Some(b) = self.before_gap.take() {
             self.end_gap(&b);
         }
-        let (mut x, mut p) = (self.x, self.p);
-        self.propagate(&mut x, &mut p, &sample, dt, false);
-        self.x = x;
-        self.p = p;
         self.status.predictions += 1;
-        self.push_snapshot(sample, dt, false);
+        self.advance(sample, dt, false);
     }
 
     /// Prediction over `dt` seconds **without** an IMU sample (the sample missed: a
@@ -666,12 +662,18 @@ impl Ekf {
         }
         let sample = self.imu_average.unwrap_or(self.last_imu);
         self.last_imu = sample;
+        self.status.held_predictions += 1;
+        self.advance(sample, dt, true);
+    }
+
+    /// One propagation of the state over `dt` with `sample` (`held`: with the held walks),
+    /// stored as a snapshot for late measurements.
+    fn advance(&mut self, sample: ImuSample, dt: f64, held: bool) {
         let (mut x, mut p) = (self.x, self.p);
-        self.propagate(&mut x, &mut p, &sample, dt, true);
+        self.propagate(&mut x, &mut p, &sample, dt, held);
         self.x = x;
         self.p = p;
-        self.status.held_predictions += 1;
-        self.push_snapshot(sample, dt, true);
+        self.push_snapshot(sample, dt, held);
     }
 
     /// Back from an IMU gap: the biases and their covariance of before it.
