@@ -5,7 +5,7 @@ use fpr_core::control::butterworth::Butterworth;
 use fpr_core::identification::decimation::{DecimationError, decimate};
 use fpr_core::identification::drone::{DroneSample, drone_system};
 use fpr_core::identification::estimation::{
-    EstimationError, Method, block_residuals, essential_parameters, ols, tls, wtls,
+    EstimationError, Method, block_residuals, essential_parameters, essential_parameters_held, ols, tls, wtls,
 };
 use fpr_core::identification::rng::SplitMix64;
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
@@ -78,6 +78,60 @@ fn tls_and_ols_standard_deviations_are_honest_by_monte_carlo() {
             assert!((mean[j] - x_true[j]).abs() < 4.0 * emp[j] / (trials as f64).sqrt() + 0.1 * emp[j]);
         }
     }
+}
+
+/// A parameter the data barely excite on its own but whose column leans on a kept one
+/// (`a₃ = 0.3 a₀ + small`): dropped to zero (the thesis's rule) its effect `0.3 x₃` goes
+/// into `x₀`; held at its true value the kept estimates are unbiased, and equal TLS on
+/// the kept columns with `b − a₃ x₃` computed here.
+#[test]
+fn essential_parameters_held_at_prior_values_do_not_bias_the_kept_ones() {
+    let (r, sigma) = (600, 0.01);
+    let mut rng = SplitMix64::new(31);
+    let mut a0 = gaussian_matrix(&mut rng, r, 4, 1.0);
+    let lean = a0.column(0) * 0.3 + gaussian_matrix(&mut rng, r, 1, 0.01).column(0);
+    a0.set_column(3, &lean);
+    let x_true = DVector::from_row_slice(&[1.0, -2.0, 0.5, 2.0]);
+    let b = &a0 * &x_true + gaussian_matrix(&mut rng, r, 1, sigma).column(0);
+    let a = &a0 + gaussian_matrix(&mut rng, r, 4, sigma);
+    let zero = essential_parameters(&a, &b, 20.0, Method::Tls).unwrap();
+    let held_values = DVector::from_row_slice(&[0.0, 0.0, 0.0, 2.0]);
+    let held = essential_parameters_held(&a, &b, 20.0, Method::Tls, Some(&held_values)).unwrap();
+    println!(
+        "dropped: x0 = {:.4} (σ {:.1e}); held: x0 = {:.4}; removed {:?}",
+        zero.estimate.x[0], zero.estimate.sigma[0], held.estimate.x[0], held.removed
+    );
+    assert_eq!(zero.kept, vec![0, 1, 2]);
+    assert_eq!(held.kept, vec![0, 1, 2]);
+    // Dropped: x0 ≈ 1 + 0.3·2, far outside its σ.
+    assert!((zero.estimate.x[0] - 1.6).abs() < 0.05, "{}", zero.estimate.x[0]);
+    // Held: every kept estimate within 4σ of the truth.
+    for (i, &c) in held.kept.iter().enumerate() {
+        assert!((held.estimate.x[i] - x_true[c]).abs() < 4.0 * held.estimate.sigma[i]);
+    }
+    // The same as TLS on the kept columns with the held column moved to b by hand.
+    let kept = a.columns(0, 3).into_owned();
+    let b_known = &b - a.column(3) * 2.0;
+    let direct = tls(&kept, &b_known).unwrap();
+    for i in 0..3 {
+        assert!((held.estimate.x[i] - direct.x[i]).abs() <= 1e-12 * direct.x[i].abs());
+        assert!((held.estimate.sigma[i] - direct.sigma[i]).abs() <= 1e-9 * direct.sigma[i]);
+    }
+    // `None` is the thesis's rule exactly.
+    assert_eq!(
+        essential_parameters_held(&a, &b, 20.0, Method::Tls, None).unwrap(),
+        zero
+    );
+    // Bad held values.
+    let short = DVector::from_row_slice(&[0.0, 2.0]);
+    assert_eq!(
+        essential_parameters_held(&a, &b, 20.0, Method::Tls, Some(&short)).unwrap_err(),
+        EstimationError::Dimension { rows: 4, got: 2 }
+    );
+    let nan = DVector::from_row_slice(&[0.0, f64::NAN, 0.0, 2.0]);
+    let e = essential_parameters_held(&a, &b, 20.0, Method::Tls, Some(&nan)).unwrap_err();
+    assert_eq!(e, EstimationError::HeldValue { col: 1 });
+    assert!(e.to_string().contains("column 1"), "{e}");
 }
 
 #[test]

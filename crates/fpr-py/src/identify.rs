@@ -1,6 +1,7 @@
 //! `fpr.identify`: one drone's dynamic parameters from a flight log (thesis §4.2,
 //! `fpr identify`), the same options and pipeline as the command line
-//! ([`fpr_sim::identify`]), the result as numpy arrays.
+//! ([`fpr_sim::identify`]), the result as numpy arrays; `fpr.identify_whole`: the whole
+//! robot's base parameters (`fpr identify --whole`, [`fpr_sim::identify_whole`]).
 
 use crate::errors::{Error, Result};
 use fpr_core::identification::drone::{DIRECTIONS, DRONE_PARAMETERS};
@@ -425,6 +426,207 @@ pub(crate) fn identify(
         status,
         condition: id.condition,
         samples: id.samples,
+        inner: id,
+    })
+}
+
+/// The result of :func:`identify_whole`: a two-drone robot's base parameters (each a
+/// combination of the standard parameters of its massive bodies, Khalil's convention,
+/// in each body's DHKK frame), every drone's ``k_t``, ``k_d``, and the known masses; the
+/// residuals per generalized coordinate.
+#[pyclass(frozen, module = "fpr._fpr")]
+pub struct WholeIdentification {
+    inner: fpr_sim::identify_whole::WholeIdentification,
+    /// Row names: the base parameters' expressions (``"B1.MZ + 1.000000*B2.MZ + …"``),
+    /// ``"<drone>.k_t"``, ``"<drone>.k_d"``, then the known masses (``"<body>.M"``).
+    #[pyo3(get)]
+    names: Vec<String>,
+    /// Status per row: ``"identified"``, ``"not identifiable"`` (removed as
+    /// non-essential, §4.2.4), ``"not excited"``, ``"dependent on this flight"`` or
+    /// ``"known"`` (a weighed mass).
+    #[pyo3(get)]
+    status: Vec<String>,
+    /// Generalized coordinate names (the residuals' and the series' columns).
+    #[pyo3(get)]
+    coordinates: Vec<String>,
+    /// Whether each coordinate's rows were used in the fit (the others are the noise of
+    /// ``q̈`` reconstructed from the drones' poses).
+    #[pyo3(get)]
+    rows_used: Vec<bool>,
+    /// Condition number of the kept, column-normalised regressor.
+    #[pyo3(get)]
+    condition: f64,
+    /// Poses used, rows after decimation.
+    #[pyo3(get)]
+    samples: (usize, usize),
+    /// What the estimate did with the parameters it did not identify: ``"file"`` (held at
+    /// the robot file's values) or ``"zero"``.
+    #[pyo3(get)]
+    unidentified: &'static str,
+}
+
+impl WholeIdentification {
+    fn estimates<'py>(&self, py: Python<'py>, f: fn(&(f64, f64, f64)) -> f64) -> Bound<'py, numpy::PyArray1<f64>> {
+        Array1::from_iter(self.inner.rows.iter().map(|r| r.estimate.as_ref().map_or(f64::NAN, f))).into_pyarray(py)
+    }
+}
+
+#[pymethods]
+impl WholeIdentification {
+    /// The robot file's value of each row (its base values; its ``k_t``, ``k_d``; the masses).
+    #[getter]
+    fn file_values<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray1<f64>> {
+        Array1::from_iter(self.inner.rows.iter().map(|r| r.file_value)).into_pyarray(py)
+    }
+
+    /// Identified values (SI: kg·m, kg·m², N·s², N·m·s²; the masses as weighed): NaN where
+    /// not identified.
+    #[getter]
+    fn values<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray1<f64>> {
+        self.estimates(py, |e| e.0)
+    }
+
+    /// Standard deviations (E4.19–E4.22), the rows' units: NaN where not identified, 0
+    /// for the known masses.
+    #[getter]
+    fn sigma<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray1<f64>> {
+        self.estimates(py, |e| e.1)
+    }
+
+    /// Relative standard deviations (E4.23), %: NaN where not identified.
+    #[getter]
+    fn sigma_percent<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray1<f64>> {
+        self.estimates(py, |e| e.2)
+    }
+
+    /// The log's true ``k_t`` of each drone (a simulated flight: the file's × the
+    /// scenario's ``kt_scale``), N·s², or None.
+    #[getter]
+    fn truth_kt<'py>(&self, py: Python<'py>) -> Option<Bound<'py, numpy::PyArray1<f64>>> {
+        self.inner
+            .truth_kt
+            .as_ref()
+            .map(|k| Array1::from_vec(k.clone()).into_pyarray(py))
+    }
+
+    /// Residuals per coordinate (generalized forces, N or N·m): ``{"rms", "effort_rms",
+    /// "relative_pct", "rows"}`` arrays, one entry per :attr:`coordinates`.
+    #[getter]
+    fn residuals<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        residual_dict(py, &self.inner.residuals)
+    }
+
+    /// The same for the robot file's own values on these data.
+    #[getter]
+    fn file_residuals<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        residual_dict(py, &self.inner.file_residuals)
+    }
+
+    /// The rows of the fit: ``{"time": (n,) s, "measured": (n, nq), "predicted": (n,
+    /// nq)}`` (decimated rows, 5 Hz; columns :attr:`coordinates`, N or N·m).
+    /// ``measured``: the rotors' generalized force ``W_k k`` with the identified ``k_t``,
+    /// ``k_d``; ``predicted``: what the identified model needs for the measured motion.
+    /// The RMS of ``predicted − measured`` per coordinate is ``residuals["rms"]``.
+    #[getter]
+    fn series<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        let m2 =
+            |m: &numpy::nalgebra::DMatrix<f64>| Array2::from_shape_fn(m.shape(), |(i, j)| m[(i, j)]).into_pyarray(py);
+        d.set_item("time", Array1::from_vec(self.inner.time.clone()).into_pyarray(py))?;
+        d.set_item("measured", m2(&self.inner.measured))?;
+        d.set_item("predicted", m2(&self.inner.predicted))?;
+        Ok(d)
+    }
+
+    /// The tables of ``fpr identify --whole``.
+    fn table(&self) -> String {
+        self.inner.tables()
+    }
+
+    fn __repr__(&self) -> String {
+        let n = self.status.iter().filter(|s| *s == "identified").count();
+        format!(
+            "WholeIdentification(robot='{}', {n} of {} rows identified, condition {:.3e})",
+            self.inner.robot,
+            self.names.len(),
+            self.condition
+        )
+    }
+}
+
+/// Identifies a two-drone robot's base parameters and every drone's rotor coefficients
+/// from an MCAP flight log (``fpr identify --whole``; thesis §4.2 generalised to the
+/// whole robot). ``q`` comes from both drones' motion capture by the geometric model of
+/// §3.2 in the ``assembly`` mode flown (``"low"``: q2 > 0, or ``"high"``); the masses are
+/// known (the robot file's). ``unidentified``: the parameters the flight does not
+/// identify are held at the robot file's values (``"file"``, ours, the default) or set
+/// to zero (``"zero"``, the thesis's §4.2.4). ``r_sigma``: the essential-parameter ratio.
+/// Runs with the GIL released. Raises :class:`IdentificationError` (refused data or
+/// robot, naming the channel, row or parameter), :class:`LogError` or
+/// :class:`ParameterError`.
+#[pyfunction]
+#[pyo3(signature = (log, robot, *, assembly = "low", unidentified = "file", rotors = "measured",
+                    r_sigma = ident::R_SIGMA))]
+pub(crate) fn identify_whole(
+    py: Python<'_>,
+    log: PathBuf,
+    robot: PathBuf,
+    assembly: &str,
+    unidentified: &str,
+    rotors: &str,
+    r_sigma: f64,
+) -> PyResult<WholeIdentification> {
+    use fpr_core::two_drone::AssemblyMode;
+    let mut o = IdentifyOptions::new(log, robot.to_string_lossy().into_owned());
+    o.whole = true;
+    o.assembly = choice(
+        "assembly",
+        assembly,
+        &[("low", AssemblyMode::Positive), ("high", AssemblyMode::Negative)],
+    )?;
+    o.unidentified = choice(
+        "unidentified",
+        unidentified,
+        &[("file", ident::Unidentified::File), ("zero", ident::Unidentified::Zero)],
+    )?;
+    o.rotors = choice(
+        "rotors",
+        rotors,
+        &[("measured", RotorSignal::Measured), ("command", RotorSignal::Command)],
+    )?;
+    if !(r_sigma.is_finite() && r_sigma > 1.0) {
+        return Err(Error::parameter("r_sigma", Some(format!("{r_sigma}")), "must be a finite number > 1").into());
+    }
+    o.r_sigma = r_sigma;
+    let id = py
+        .detach(move || fpr_sim::identify_whole::identify_whole(&o))
+        .map_err(convert)?;
+    let status = id
+        .rows
+        .iter()
+        .map(|r| {
+            if r.known {
+                return "known".to_owned();
+            }
+            match &r.status {
+                Status::Identified => "identified".to_owned(),
+                Status::NotIdentifiable(_) => "not identifiable".to_owned(),
+                Status::NotExcited => "not excited".to_owned(),
+                Status::Grouped(_) => "dependent on this flight".to_owned(),
+            }
+        })
+        .collect();
+    Ok(WholeIdentification {
+        names: id.rows.iter().map(|r| r.name.clone()).collect(),
+        status,
+        coordinates: id.coordinates.clone(),
+        rows_used: id.rows_used.clone(),
+        condition: id.condition,
+        samples: id.samples,
+        unidentified: match id.options.unidentified {
+            ident::Unidentified::File => "file",
+            ident::Unidentified::Zero => "zero",
+        },
         inner: id,
     })
 }

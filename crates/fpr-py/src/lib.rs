@@ -54,6 +54,8 @@ fn _fpr(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<mcap_read::McapLog>()?;
     m.add_class::<identify::Identification>()?;
     m.add_function(wrap_pyfunction!(identify::identify, m)?)?;
+    m.add_class::<identify::WholeIdentification>()?;
+    m.add_function(wrap_pyfunction!(identify::identify_whole, m)?)?;
     m.add_function(wrap_pyfunction!(sim::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(cli::cli, m)?)?;
     m.add_function(wrap_pyfunction!(mcap_read::read_mcap, m)?)?;

@@ -207,3 +207,70 @@ def test_imu_route_estimates_the_accelerometer_bias(flight):
         fpr.identify(flight, "pelican_single", source="imu", accel_bias="maybe")
     with pytest.raises(fpr.ParameterError):
         fpr.identify(flight, "pelican_single", source="imu", accel_bias=[0.0, float("nan"), 0.0])
+
+
+# The whole robot: the plant flies robots/two_drones_prototype.toml with k_t × 1.03
+# (scenario two_drones_prototype_identification); its base values are the file's, so the
+# file's values are the truth of every base parameter, typed here for B1.MX (the
+# worst-determined one, T4.5: m·x_G of the first arm, 0.129 kg × 0.2116 m).
+B1_MX = 2.73e-2
+
+
+@pytest.fixture(scope="module")
+def whole_flight(tmp_path_factory):
+    path = tmp_path_factory.mktemp("whole") / "whole.mcap"
+    run = fpr.simulate("two_drones_prototype", "two_drones_prototype_identification", out=path)
+    assert run.healthy
+    return path
+
+
+def test_identify_whole_robot(whole_flight):
+    w = fpr.identify_whole(whole_flight, "two_drones_prototype")
+    assert w.unidentified == "file"
+    v, s, st = w.values, w.sigma, w.status
+    assert len(w.names) == len(v) == len(s) == len(st) == len(w.file_values)
+    names = dict(zip(w.names, range(len(w.names))))
+    # Both drones' k_t within 0.5 % of the log's truth (the file's × kt_scale).
+    truth_kt = w.truth_kt
+    assert truth_kt is not None and truth_kt == pytest.approx([1.42e-5 * 1.03, 1.37e-5 * 1.03])
+    for d, kt in zip(["D1", "D2"], truth_kt):
+        i = names[f"{d}.k_t"]
+        assert st[i] == "identified" and abs(v[i] / kt - 1) < 5e-3, (d, v[i])
+    # Every identified base parameter within 5 % of the file's (= the plant's) value.
+    n_id = 0
+    for i, (name, status) in enumerate(zip(w.names, st)):
+        if status == "identified" and not name.endswith("k_t"):
+            n_id += 1
+            assert abs(v[i] / w.file_values[i] - 1) < 0.05, (name, v[i], w.file_values[i])
+        if status == "known":
+            assert s[i] == 0 and v[i] == w.file_values[i]
+        if status not in ("identified", "known"):
+            assert np.isnan(v[i])
+    assert n_id >= 7, n_id
+    assert w.file_values[names["B1.MX"]] == pytest.approx(B1_MX)
+    # Thesis's rule: the non-identified parameters at zero bias B1.MX more (measured on
+    # this seed: −5.3 % against −2.3 %).
+    z = fpr.identify_whole(whole_flight, "two_drones_prototype", unidentified="zero")
+    assert z.unidentified == "zero"
+    err = lambda r: abs(r.values[names["B1.MX"]] / B1_MX - 1)  # noqa: E731
+    print(f"B1.MX error: held at the file {100 * err(w):.2f} %, zero {100 * err(z):.2f} %")
+    assert err(w) < err(z)
+    # The series reproduce the table's residuals; the unused rows are the base's noise.
+    ser, res = w.series, w.residuals
+    n = len(ser["time"])
+    assert ser["measured"].shape == ser["predicted"].shape == (n, len(w.coordinates))
+    rms = np.sqrt(np.mean((ser["predicted"] - ser["measured"]) ** 2, axis=0))
+    np.testing.assert_allclose(rms, res["rms"], rtol=1e-9)
+    used = dict(zip(w.coordinates, w.rows_used))
+    assert used["z"] and used["q2"] and not used["psi"]
+    assert "held at the robot file's values" in w.table()
+    assert "WholeIdentification(robot='two_drones_prototype'" in repr(w)
+    # Bad input.
+    with pytest.raises(fpr.ParameterError) as e:
+        fpr.identify_whole(whole_flight, "two_drones_prototype", unidentified="cad")
+    assert e.value.field == "unidentified"
+    with pytest.raises(fpr.ParameterError):
+        fpr.identify_whole(whole_flight, "two_drones_prototype", assembly="middle")
+    with pytest.raises(fpr.IdentificationError) as e:
+        fpr.identify_whole(whole_flight, "pelican_single")
+    assert e.value.kind == "Robot"

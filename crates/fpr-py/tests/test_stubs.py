@@ -43,7 +43,7 @@ def test_module_names_match():
     assert set(classes) == runtime
     functions = {n for n, v in vars(ext).items() if inspect.isbuiltin(v) or inspect.isfunction(v)}
     private = {"_cli", "_cleanup", "_message_layouts", "_message_constants", "_message_decode", "_message_encode"}
-    assert set(stub_functions()) == functions == {"simulate", "read_mcap", "identify"} | private
+    assert set(stub_functions()) == functions == {"simulate", "read_mcap", "identify", "identify_whole"} | private
     assert sorted(fpr.__all__) == sorted([*classes, *(functions - private), "__version__"])
 
 

@@ -64,6 +64,10 @@ pub struct IdentifyArgs {
     /// --whole: the assembly mode flown, "low" (q2 > 0) or "high" (q2 < 0).
     #[arg(long, value_enum, default_value = "low")]
     pub assembly: AssemblyArg,
+    /// --whole: the parameters the flight does not identify are held at the robot file's
+    /// values ("file", ours) or set to zero ("zero", the thesis's §4.2.4).
+    #[arg(long, value_enum, default_value = "file")]
+    pub unidentified: crate::identify::Unidentified,
     /// Motion data: motion capture (differentiated twice) or IMU.
     #[arg(long, value_enum, default_value = "mocap")]
     pub source: crate::identify::DataSource,
@@ -324,6 +328,7 @@ fn identify(a: IdentifyArgs) -> Result<(), String> {
             crate::identify::AccelBiasArg::Estimate => crate::identify::AccelBias::Estimate,
         },
         whole: a.whole,
+        unidentified: a.unidentified,
         assembly: match a.assembly {
             AssemblyArg::Low => fpr_core::two_drone::AssemblyMode::Positive,
             AssemblyArg::High => fpr_core::two_drone::AssemblyMode::Negative,

@@ -11,10 +11,12 @@
 //!    and lag; `--rotors command` uses the commands instead: measured on
 //!    pelican_identification, the 50 ms lag and the commands' chattering then bias
 //!    `k_t` by −8.7 % (E[ω_c²] > E[ω²] once the lag has smoothed the chatter).
-//! 2. **Alignment.** Each motion (pose or IMU) sample at time `τ` takes the rotor command
-//!    in force just before `τ` (zero-order hold: the last command stamped `< τ`; the
-//!    commands are stamped at their tick, the IMU at the end of the step it measures, a
-//!    pose at the instant it was true). Samples before the first command are dropped.
+//! 2. **Alignment.** Each motion sample at time `τ` takes the rotor speeds of one row of
+//!    the commands (a zero-order hold: the commands are stamped at their tick and act
+//!    until the next, [`HoldAt`]): an IMU sample (stamped at the end of the step it
+//!    measures) the row stamped `< τ`; a pose (stamped at the instant it was true, its
+//!    acceleration by central differences at `τ`) the row in force at `τ`, stamped `≤ τ`.
+//!    Samples before the first command are dropped.
 //!    Rows are checked as read: a non-finite value or a timestamp out of order is an
 //!    error naming the topic, the row and the field.
 //! 3. **Samples** by [`flight_data::drone_from_mocap`] (zero-phase Butterworth at
@@ -148,6 +150,18 @@ pub enum AccelBiasArg {
     Estimate,
 }
 
+/// What the estimate does with the parameters it cannot identify on a flight (removed
+/// by the essential-parameter rule, or not excited / grouped on it) — `--unidentified`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Unidentified {
+    /// Set to zero: the thesis's rule (§4.2.4, the non-essential parameters are dropped).
+    Zero,
+    /// Held at the robot file's values (ours): their contribution is moved to the known
+    /// side ([`fpr_core::identification::estimation::essential_parameters_held`]). The
+    /// default of `--whole`, where the dropped parameters are not negligible.
+    File,
+}
+
 /// Which rotor speeds the model is fed with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum RotorSignal {
@@ -219,6 +233,8 @@ pub struct IdentifyOptions {
     /// `--whole`: the assembly mode of the flight (the sign of q2, §3.2.7), for the
     /// geometric model that turns the drones' poses into `q`.
     pub assembly: fpr_core::two_drone::AssemblyMode,
+    /// `--whole`: the parameters this flight does not identify.
+    pub unidentified: Unidentified,
 }
 
 impl IdentifyOptions {
@@ -243,6 +259,7 @@ impl IdentifyOptions {
             accel_bias: AccelBias::Estimate,
             whole: false,
             assembly: fpr_core::two_drone::AssemblyMode::Positive,
+            unidentified: Unidentified::File,
         }
     }
 }
@@ -1027,17 +1044,32 @@ pub fn accel_bias_estimate(
     ))
 }
 
-/// Rotor speeds in force just before each of `times` (zero-order hold); `None` before
-/// the first command.
-fn hold(cmd: &Rows, times: &[f64]) -> Vec<Option<[f64; 4]>> {
+/// Which row of a zero-order-hold signal (the rotor speeds: a row stamped `t_k` acts over
+/// `[t_k, t_k + dt)`) goes with a sample at `t`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum HoldAt {
+    /// The row in force just before `t` (stamp `< t`): an IMU sample stamped `t` measures
+    /// the step that ends at `t`.
+    Before,
+    /// The row in force at `t` (stamp `≤ t`): motion-capture accelerations by central
+    /// differences at `t`. (In the plant's symplectic Euler the second difference of
+    /// positions at `t_k` is exactly the acceleration of the row stamped `t_k`; with the
+    /// row before, the forces lag the motion by one tick — measured on the whole robot:
+    /// drone 2's pitch inertia −1.6 % on average over 3 seeds, −0.4 % with this row.)
+    InForce,
+}
+
+/// Rotor speeds held ([`HoldAt`]) at each of `times`; `None` before the first command.
+pub(crate) fn hold<'a>(cmd: &'a Rows, times: &[f64], at: HoldAt) -> Vec<Option<&'a [f64]>> {
+    let eps = match at {
+        HoldAt::Before => -1e-9,
+        HoldAt::InForce => 1e-9,
+    };
     times
         .iter()
         .map(|&t| {
-            let k = cmd.t.partition_point(|&c| c < t - 1e-9);
-            (k > 0).then(|| {
-                let v = &cmd.v[k - 1];
-                [v[0], v[1], v[2], v[3]]
-            })
+            let k = cmd.t.partition_point(|&c| c < t + eps);
+            (k > 0).then(|| cmd.v[k - 1].as_slice())
         })
         .collect()
 }
@@ -1088,7 +1120,7 @@ fn flight(
                 .map(|s| s.to_string())
                 .collect();
             let rows = log.rows(MOCAP_TOPIC, &fields, Some("stamp"), Some(("drone", idx)))?;
-            let held = hold(&cmd, &rows.t);
+            let held = hold(&cmd, &rows.t, HoldAt::InForce);
             let mut poses = Vec::new();
             let mut speeds = Vec::new();
             for ((t, v), w) in rows.t.iter().zip(&rows.v).zip(held) {
@@ -1098,7 +1130,7 @@ fn flight(
                         position: Vector3::new(v[0], v[1], v[2]),
                         angles: Vector3::new(v[3], v[4], v[5]),
                     });
-                    speeds.push(w);
+                    speeds.push([w[0], w[1], w[2], w[3]]); // the 4 fields asked
                 }
             }
             flight_data::drone_from_mocap(
@@ -1117,7 +1149,7 @@ fn flight(
                 .map(|s| format!("{drone_name}_{s}"))
                 .collect();
             let rows = log.rows(IMU_TOPIC, &fields, None, None)?;
-            let held = hold(&cmd, &rows.t);
+            let held = hold(&cmd, &rows.t, HoldAt::Before);
             let mut imu = Vec::new();
             let mut speeds = Vec::new();
             for ((t, v), w) in rows.t.iter().zip(&rows.v).zip(held) {
@@ -1128,7 +1160,7 @@ fn flight(
                         accel: Vector3::new(v[3], v[4], v[5]),
                         mag: None,
                     });
-                    speeds.push(w);
+                    speeds.push([w[0], w[1], w[2], w[3]]); // the 4 fields asked
                 }
             }
             let t0 = imu.first().map_or(0.0, |r| r.time);

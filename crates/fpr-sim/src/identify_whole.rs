@@ -35,6 +35,13 @@
 //!    "not excited" / "grouped"), the essential parameters (§4.2.4, TLS, `r_σ`) and TLS
 //!    on the kept columns (E4.14–E4.22) with σ, on unit-norm columns (TLS is not
 //!    scale-invariant and the rotor columns are ~1e6 times the inertias').
+//!    **The parameters not identified are held at the robot file's values** (ours,
+//!    [`Unidentified::File`], the default; [`essential_parameters_held`]): their
+//!    contribution moves to the known side. The thesis's rule drops them (zero,
+//!    `--unidentified zero`); for the whole robot they are not negligible — 22 base
+//!    parameters of the prototype, `B1.XX + D1.YY + B2.YY` = 0.204 kg·m² among them —
+//!    and zero biased the ones kept (B1.MX −4…−8 % over six seeds; −1…−4.8 % held at
+//!    the file, and within 5 % still with a file 20 % off: `tests/identify.rs`).
 //!
 //! The table gives, per base parameter (its expression in standard parameters) and per
 //! rotor coefficient, the estimate, σ, %σ, the status and the robot file's value (the
@@ -42,7 +49,8 @@
 //! log's `fpr_truth` gives it).
 
 use crate::identify::{
-    IdentifyError, IdentifyOptions, LogData, RotorSignal, Rows, Status, columns, condition, pct, read_log,
+    HoldAt, IdentifyError, IdentifyOptions, LogData, RotorSignal, Status, Unidentified, columns, condition, hold, pct,
+    read_log,
 };
 use crate::log::{COMMANDS_TOPIC, MOCAP_TOPIC, TRUTH_METADATA};
 use fpr_core::Model;
@@ -51,7 +59,9 @@ use fpr_core::description::JointKind;
 use fpr_core::estimation::two_drone::{DroneEstimate, TwoDroneEstimator};
 use fpr_core::identification::base::{BaseParameters, Pivoting, base_parameters};
 use fpr_core::identification::drone::LinearSystem;
-use fpr_core::identification::estimation::{BlockResidual, Method, block_residuals, essential_parameters, split_known};
+use fpr_core::identification::estimation::{
+    BlockResidual, Method, block_residuals, essential_parameters_held, split_known,
+};
 use fpr_core::identification::flight_data::{self, DerivativeParams, decimate_system};
 use fpr_core::identification::robot::{BodySelection, RobotRegressor};
 use nalgebra::{DMatrix, DVector, Vector3};
@@ -210,18 +220,6 @@ fn robot_error(robot: &str, message: String) -> IdentifyError {
     }
 }
 
-/// Rows of `cmd` in force just before each of `times` (zero-order hold); `None` before
-/// the first.
-fn hold_all(cmd: &Rows, times: &[f64]) -> Vec<Option<Vec<f64>>> {
-    times
-        .iter()
-        .map(|&t| {
-            let k = cmd.t.partition_point(|&c| c < t - 1e-9);
-            (k > 0).then(|| cmd.v[k - 1].clone())
-        })
-        .collect()
-}
-
 /// Both drones' poses paired by stamp → `(times, q rows)`.
 fn coordinates_from_mocap(
     log: &LogData,
@@ -326,7 +324,7 @@ pub fn identify_whole(opts: &IdentifyOptions) -> Result<WholeIdentification, Ide
         .flat_map(|d| (1..=4).map(move |j| format!("{}_{key}_{j}", d.name)))
         .collect();
     let cmd = log.rows(COMMANDS_TOPIC, &cmd_fields, None, None)?;
-    let held = hold_all(&cmd, &times);
+    let held = hold(&cmd, &times, HoldAt::InForce);
     let nq = model.nq();
     let n_rot = cmd_fields.len();
     let (mut t_use, mut x, mut w) = (Vec::new(), Vec::new(), Vec::new());
@@ -334,7 +332,7 @@ pub fn identify_whole(opts: &IdentifyOptions) -> Result<WholeIdentification, Ide
         if let Some(h) = h {
             t_use.push(*t);
             x.extend_from_slice(qv);
-            w.extend_from_slice(&h);
+            w.extend_from_slice(h);
         }
     }
     let angles: Vec<usize> = model
@@ -454,8 +452,32 @@ pub fn identify_whole(opts: &IdentifyOptions) -> Result<WholeIdentification, Ide
     independent.sort_unstable();
     // Essential parameters and TLS on the scaled problem (unit-norm columns and known
     // side: TLS is not scale-invariant; the rotor columns are ~1e6 times the inertias').
-    let (a_s, b_s, unscale) = scaled(&columns(a, &independent), b);
-    let ess = essential_parameters(&a_s, &b_s, opts.r_sigma, Method::Tls).map_err(|e| est_err(e.to_string()))?;
+    // The robot file's values on the same data (every unknown; its k_t unscaled).
+    let x_file = DVector::from_iterator(
+        n,
+        split
+            .unknown
+            .iter()
+            .map(|&c| if c < nb { base_file[c] } else { k_file[c - nb] }),
+    );
+    // The values of the parameters this flight does not identify (--unidentified).
+    let x_held = match opts.unidentified {
+        Unidentified::File => x_file.clone(),
+        Unidentified::Zero => DVector::zeros(n),
+    };
+    // Columns not independent on this flight (not excited, grouped) are held too: they
+    // leave the unknowns, their contribution goes to the known side.
+    let mut b_ind = b.clone();
+    for u in (0..n).filter(|u| !independent.contains(u)) {
+        b_ind.axpy(-x_held[u], &a.column(u), 1.0);
+    }
+    let (a_s, b_s, unscale) = scaled(&columns(a, &independent), &b_ind);
+    let held_s = DVector::from_iterator(
+        independent.len(),
+        independent.iter().zip(&unscale).map(|(&u, s)| x_held[u] / s),
+    );
+    let ess = essential_parameters_held(&a_s, &b_s, opts.r_sigma, Method::Tls, Some(&held_s))
+        .map_err(|e| est_err(e.to_string()))?;
     let kept: Vec<usize> = ess.kept.iter().map(|&i| independent[i]).collect();
     for &(i, p) in &ess.removed {
         status[independent[i]] = Status::NotIdentifiable(p);
@@ -471,20 +493,16 @@ pub fn identify_whole(opts: &IdentifyOptions) -> Result<WholeIdentification, Ide
     );
     let a_k = columns(a, &kept);
     let cond = condition(&a_k);
-    let effort: Vec<usize> = (0..kept.len()).filter(|&i| is_input(kept[i])).collect();
-    // Residuals on every row (the rows not used show how little the model explains them).
-    let residuals = block_residuals(&columns(a_all, &kept), b_all, &xk, &dec.blocks, &effort)
-        .map_err(|e| est_err(e.to_string()))?;
-    let (measured, predicted) = block_series(&columns(a_all, &kept), b_all, &xk, &dec.blocks, &effort);
-    // The robot file's values on the same data (every unknown; its k_t unscaled).
-    let x_file = DVector::from_iterator(
-        n,
-        split
-            .unknown
-            .iter()
-            .map(|&c| if c < nb { base_file[c] } else { k_file[c - nb] }),
-    );
+    // Every unknown: the estimates, and the held values of the others.
+    let mut x_all = x_held.clone();
+    for (p, &k) in kept.iter().enumerate() {
+        x_all[k] = xk[p];
+    }
     let effort_all: Vec<usize> = (0..n).filter(|&u| is_input(u)).collect();
+    // Residuals on every row (the rows not used show how little the model explains them).
+    let residuals =
+        block_residuals(a_all, b_all, &x_all, &dec.blocks, &effort_all).map_err(|e| est_err(e.to_string()))?;
+    let (measured, predicted) = block_series(a_all, b_all, &x_all, &dec.blocks, &effort_all);
     let file_residuals =
         block_residuals(a_all, b_all, &x_file, &dec.blocks, &effort_all).map_err(|e| est_err(e.to_string()))?;
     // Rows: base parameters in order, the rotor coefficients, then the known masses.
@@ -560,6 +578,14 @@ impl WholeIdentification {
         );
         s.push_str(&"-".repeat(110));
         s.push('\n');
+        let _ = writeln!(
+            s,
+            "(the parameters not identified are {} in the estimate and the residuals)",
+            match self.options.unidentified {
+                Unidentified::File => "held at the robot file's values",
+                Unidentified::Zero => "set to zero (--unidentified zero)",
+            }
+        );
         for (i, r) in self.rows.iter().enumerate() {
             let (v, sg, sp) = match r.estimate {
                 Some((v, sg, sp)) => (format!("{v:.4e}"), format!("{sg:.2e}"), pct(sp)),

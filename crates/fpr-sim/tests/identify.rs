@@ -544,21 +544,33 @@ fn consistent_method_through_the_cli() {
     }
 }
 
-/// Issue 12 §3–4, whole robot: `two_drones_prototype_identification` (60 s, experiment
-/// sensing) → `fpr identify --whole`. The truth base parameters are computed here from
-/// the true robot file (the plant's) through the same base map, and the true k_t are
-/// the file's × the scenario's kt_scale 1.03 (typed here). Every base parameter the
-/// flight identifies with %σ ≤ 1.5 (so that 5 % is ≥ 3σ) is within 5 % of its truth;
-/// the weaker ones within 3σ.
-#[test]
-fn whole_robot_base_parameters_from_an_exciting_flight() {
+/// The robot file with every first moment and inertia (`com`, `inertia`, `inertia_com`)
+/// scaled by `f`, the masses kept: a CAD model that is `f − 1` off, as the prior of the
+/// parameters a flight does not identify.
+fn scaled_inertias(path: &Path, f: f64) -> String {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut out = String::new();
+    for line in text.lines() {
+        let key = line.split('=').next().unwrap_or("").trim();
+        if ["com", "inertia", "inertia_com"].contains(&key) {
+            let inner = line.split('[').nth(1).unwrap().split(']').next().unwrap();
+            let v: Vec<String> = inner
+                .split(',')
+                .map(|x| format!("{:e}", x.trim().parse::<f64>().unwrap() * f))
+                .collect();
+            out += &format!("{key} = [{}]\n", v.join(", "));
+        } else {
+            out += line;
+            out += "\n";
+        }
+    }
+    out
+}
+
+/// The identified base parameters of `id` against the truth: `(name, value, truth, σ, %σ)`
+/// of every one identified, and the truth's `k_t` (the file's × kt_scale 1.03, typed here).
+fn whole_errors(id: &fpr_sim::identify_whole::WholeIdentification) -> Vec<(String, f64, f64, f64, f64)> {
     use fpr_core::identification::robot::{BodySelection, RobotRegressor};
-    let p = tmp("whole").join("whole.mcap");
-    fly("two_drones_prototype_identification", None, None, true, &p);
-    let mut o = IdentifyOptions::new(&p, "two_drones_prototype");
-    o.whole = true;
-    let id = fpr_sim::identify_whole::identify_whole(&o).unwrap();
-    print!("{}", id.tables());
     let (model, _) = fpr_core::parse::load(fpr_testkit::repo_path("robots/two_drones_prototype.toml")).unwrap();
     let rr = RobotRegressor::new(&model, BodySelection::Massive);
     let chi = rr.model_parameters(&model);
@@ -567,37 +579,82 @@ fn whole_robot_base_parameters_from_an_exciting_flight() {
     let truth = id.base.base_values(&chi_u).unwrap();
     let kt = [1.42e-5 * 1.03, 5e-7, 1.37e-5 * 1.03, 5e-7];
     let nb = truth.len();
-    let (mut strong, mut weak) = (0, 0);
-    println!(
-        "{:>3} {:>12} {:>12} {:>8} {:>7}  name",
-        "#", "identified", "truth", "error%", "sigma%"
-    );
-    for (i, r) in id.rows.iter().enumerate().filter(|(_, r)| !r.known) {
-        let tv = if i < nb { truth[i] } else { kt[i - nb] };
-        let Some((v, sg, sp)) = r.estimate else { continue };
-        let err = 100.0 * (v - tv) / tv.abs();
-        println!("{i:>3} {v:>12.4e} {tv:>12.4e} {err:>8.2} {sp:>7.2}  {}", r.name);
-        if sp <= 1.5 {
-            strong += 1;
-            assert!(err.abs() < 5.0, "{}: {v:e} vs truth {tv:e} ({err:.2} %)", r.name);
-        } else {
-            weak += 1;
-            assert!(
-                (v - tv).abs() < 3.0 * sg,
-                "{}: {v:e} vs truth {tv:e} (σ {sg:e})",
-                r.name
-            );
+    id.rows
+        .iter()
+        .enumerate()
+        .filter(|(_, r)| !r.known)
+        .filter_map(|(i, r)| {
+            let tv = if i < nb { truth[i] } else { kt[i - nb] };
+            r.estimate.map(|(v, sg, sp)| (r.name.clone(), v, tv, sg, sp))
+        })
+        .collect()
+}
+
+/// Issue 12 §3–4, whole robot: `two_drones_prototype_identification` (60 s, experiment
+/// sensing) → `fpr identify --whole`. The truth base parameters are computed here from
+/// the true robot file (the plant's) through the same base map, and the true k_t are
+/// the file's × the scenario's kt_scale 1.03 (typed here). The acceptance as the issue
+/// writes it: every base parameter the flight identifies is within 5 % of its truth —
+/// with the true file as the prior of the parameters not identified, and again with a
+/// file whose first moments and inertias are all 20 % off (the masses weighed). Both
+/// drones' k_t within 0.5 %.
+///
+/// Measured over seeds 43–48 (prior = the true file): the worst identified parameter is
+/// B1.MX, −1.0 … −4.8 %; with the thesis's rule (`--unidentified zero`: the 22
+/// non-identified base parameters set to zero, among them `B1.XX + D1.YY + B2.YY` =
+/// 0.204 kg·m²) B1.MX was −4.0 … −7.6 % and B2.ZZ +4.5 … +9.6 %.
+#[test]
+fn whole_robot_base_parameters_from_an_exciting_flight() {
+    let p = tmp("whole").join("whole.mcap");
+    fly("two_drones_prototype_identification", None, None, true, &p);
+    let mut o = IdentifyOptions::new(&p, "two_drones_prototype");
+    o.whole = true;
+    let id = fpr_sim::identify_whole::identify_whole(&o).unwrap();
+    print!("{}", id.tables());
+    let off = tmp("whole").join("prototype_20pct_off.toml");
+    std::fs::write(
+        &off,
+        scaled_inertias(&fpr_testkit::repo_path("robots/two_drones_prototype.toml"), 1.2),
+    )
+    .unwrap();
+    let mut o_off = o.clone();
+    o_off.robot = off.display().to_string();
+    let id_off = fpr_sim::identify_whole::identify_whole(&o_off).unwrap();
+    let mut o_zero = o.clone();
+    o_zero.unidentified = fpr_sim::identify::Unidentified::Zero;
+    let id_zero = fpr_sim::identify_whole::identify_whole(&o_zero).unwrap();
+    let mut within_3_sigma = 0;
+    for (label, run) in [
+        ("prior: the true file", &id),
+        ("prior: inertias 20 % off", &id_off),
+        ("--unidentified zero (printed only)", &id_zero),
+    ] {
+        println!(
+            "{label}\n{:>12} {:>12} {:>8} {:>7}  name",
+            "identified", "truth", "error%", "sigma%"
+        );
+        let errors = whole_errors(run);
+        for (name, v, tv, sg, sp) in &errors {
+            let err = 100.0 * (v - tv) / tv.abs();
+            println!("{v:>12.4e} {tv:>12.4e} {err:>8.2} {sp:>7.2}  {name}");
+            if run.options.unidentified == fpr_sim::identify::Unidentified::File {
+                assert!(err.abs() < 5.0, "{label}: {name}: {v:e} vs truth {tv:e} ({err:.2} %)");
+                within_3_sigma += usize::from((v - tv).abs() < 3.0 * sg);
+            }
         }
+        assert!(errors.len() >= 9, "{label}: {} parameters identified", errors.len());
     }
-    println!("{strong} identified with %σ ≤ 1.5, {weak} weaker");
+    println!("truth within 3σ: {within_3_sigma} of the parameters identified in the two runs");
+    let kt = [1.42e-5 * 1.03, 1.37e-5 * 1.03];
+    let (nb, nk) = (id.base.n_base(), 4);
+    assert_eq!(id.rows.len(), nb + nk + 4);
     // Both drones' k_t, within 0.5 % (the one-drone acceptance).
-    for i in [nb, nb + 2] {
+    for (j, i) in [nb, nb + 2].into_iter().enumerate() {
         let (v, _, _) = id.rows[i]
             .estimate
             .unwrap_or_else(|| panic!("{} not identified", id.rows[i].name));
-        assert!((v / kt[i - nb] - 1.0).abs() < 5e-3, "{}: {v:e}", id.rows[i].name);
+        assert!((v / kt[j] - 1.0).abs() < 5e-3, "{}: {v:e}", id.rows[i].name);
     }
-    assert!(strong >= 6, "{strong} strongly identified");
     // The per-row series (the figure of measured vs predicted generalized forces): their
     // RMS difference per coordinate is the table's residual, the measured side its effort.
     let n = id.time.len();
@@ -628,6 +685,9 @@ fn whole_robot_base_parameters_from_an_exciting_flight() {
     let log = p.to_str().unwrap();
     let args = ["fpr", "identify", log, "--robot", "two_drones_prototype", "--whole"];
     assert_eq!(fpr_sim::cli::run(args), 0);
+    let mut zero: Vec<&str> = args.to_vec();
+    zero.extend(["--unidentified", "zero"]);
+    assert_eq!(fpr_sim::cli::run(zero), 0);
     let out = tmp("whole").join("whole.toml");
     let mut args: Vec<&str> = args.to_vec();
     args.extend(["--out", out.to_str().unwrap()]);

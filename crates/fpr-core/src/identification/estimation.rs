@@ -35,9 +35,10 @@ use nalgebra::{DMatrix, DVector};
 /// Why an estimate could not be computed.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum EstimationError {
-    /// `a` and `b` (or the block labels) have inconsistent sizes.
+    /// `a` and `b` (or the block labels) have inconsistent sizes; for the held values of
+    /// [`essential_parameters_held`], `rows` is the number of columns of `a`.
     Dimension {
-        /// Rows of `a`.
+        /// Rows of `a` (columns, for the held values).
         rows: usize,
         /// Length of `b` (or of the labels).
         got: usize,
@@ -60,6 +61,11 @@ pub enum EstimationError {
         row: usize,
         /// Column (`None`: `b`).
         col: Option<usize>,
+    },
+    /// The held value of column `col` ([`essential_parameters_held`]) is not finite.
+    HeldValue {
+        /// Column.
+        col: usize,
     },
     /// No unknown (zero columns).
     NoUnknown,
@@ -102,6 +108,7 @@ impl core::fmt::Display for EstimationError {
             Self::TooFewRows { rows, unknowns } => write!(f, "{rows} rows are too few for {unknowns} unknowns"),
             Self::NonFinite { row, col: Some(c) } => write!(f, "regressor entry ({row}, {c}) is not finite"),
             Self::NonFinite { row, col: None } => write!(f, "known side entry {row} is not finite"),
+            Self::HeldValue { col } => write!(f, "the value column {col} is held at is not finite"),
             Self::NoUnknown => f.write_str("no unknown parameter"),
             Self::ZeroColumn { col } => write!(f, "column {col} is zero: its parameter is not excited by the data"),
             Self::RankDeficient => f.write_str("the regressor is rank-deficient (an unexcited or dependent parameter)"),
@@ -415,11 +422,43 @@ pub fn essential_parameters(
     r_sigma: f64,
     method: Method,
 ) -> Result<Essential, EstimationError> {
+    essential_parameters_held(a, b, r_sigma, method, None)
+}
+
+/// [`essential_parameters`] with the removed parameters *held at prior values* instead
+/// of set to zero: when column `c` is removed its contribution `a[:, c]·held[c]` moves to
+/// the known side (`b ← b − a[:, c] held[c]`) before the next estimate. `held = None` is
+/// the thesis's rule (§4.2.4: a non-essential parameter is dropped, i.e. zero).
+///
+/// Ours, for the whole robot (`fpr identify --whole`): there the robot file gives every
+/// standard parameter (from CAD or weighing), and a poorly determined parameter is not
+/// negligible — on `two_drones_prototype_identification` the 22 dropped base parameters
+/// include `B1.XX + D1.YY + B2.YY` = 0.204 kg·m² and `D1.MY` = 3.4e-3 kg·m; set to zero
+/// they bias the parameters kept (`B1.MX` −4…−8 % over 6 seeds). Zero columns (not
+/// excited) are held as well; their value does not change `b`.
+///
+/// `held` must have one finite value per column of `a`.
+pub fn essential_parameters_held(
+    a: &DMatrix<f64>,
+    b: &DVector<f64>,
+    r_sigma: f64,
+    method: Method,
+    held: Option<&DVector<f64>>,
+) -> Result<Essential, EstimationError> {
     if !(r_sigma.is_finite() && r_sigma > 1.0) {
         return Err(EstimationError::Ratio(r_sigma));
     }
     check_values(a, b)?;
     let (r, n) = a.shape();
+    if let Some(h) = held {
+        if h.len() != n {
+            return Err(EstimationError::Dimension { rows: n, got: h.len() });
+        }
+        if let Some(c) = h.iter().position(|v| !v.is_finite()) {
+            return Err(EstimationError::HeldValue { col: c });
+        }
+    }
+    let mut b = b.clone();
     let max_norm = (0..n).fold(0.0f64, |m, c| m.max(a.column(c).norm()));
     let mut kept: Vec<usize> = Vec::new();
     let mut removed = Vec::new();
@@ -439,8 +478,8 @@ pub fn essential_parameters(
             sub.set_column(i, &a.column(c));
         }
         let est = match method {
-            Method::Tls => tls(&sub, b)?,
-            Method::Ols => ols(&sub, b)?,
+            Method::Tls => tls(&sub, &b)?,
+            Method::Ols => ols(&sub, &b)?,
         };
         let (mut imax, mut pmax, mut pmin) = (0, f64::NEG_INFINITY, f64::INFINITY);
         for (i, p) in est.sigma_pct.iter().enumerate() {
@@ -457,7 +496,11 @@ pub fn essential_parameters(
                 estimate: est,
             });
         }
-        removed.push((kept.remove(imax), pmax));
+        let c = kept.remove(imax);
+        if let Some(h) = held {
+            b.axpy(-h[c], &a.column(c), 1.0);
+        }
+        removed.push((c, pmax));
     }
 }
 
@@ -486,7 +529,7 @@ pub fn split_known(m: &DMatrix<f64>, known: &[(usize, f64)]) -> Result<KnownSpli
             return Err(EstimationError::KnownColumn { col: c });
         }
         if !v.is_finite() {
-            return Err(EstimationError::NonFinite { row: c, col: None });
+            return Err(EstimationError::HeldValue { col: c });
         }
     }
     let unknown: Vec<usize> = (0..n).filter(|c| !known.iter().any(|(k, _)| k == c)).collect();

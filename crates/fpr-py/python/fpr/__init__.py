@@ -55,8 +55,10 @@ from ._fpr import (
     ScenarioError,
     Singularity,
     Status,
+    WholeIdentification,
     __version__,
     identify,
+    identify_whole,
     read_mcap,
     simulate,
 )
@@ -88,8 +90,10 @@ __all__ = [
     "ScenarioError",
     "Singularity",
     "Status",
+    "WholeIdentification",
     "__version__",
     "identify",
+    "identify_whole",
     "read_mcap",
     "simulate",
 ]

@@ -671,3 +671,50 @@ def identify(
     accel_bias: Literal["estimate", "none"] | Sequence[float] | None = None,
 ) -> Identification:
     """A drone's dynamic parameters from an MCAP flight log (``fpr identify``)."""
+
+class WholeIdentification:
+    """A two-drone robot's base parameters (combinations of its massive bodies' standard
+    parameters, Khalil, DHKK frames), every drone's ``k_t``, ``k_d`` and the known masses,
+    identified from one log (``fpr identify --whole``)."""
+
+    names: list[str]
+    """Base-parameter expressions, ``<drone>.k_t``, ``<drone>.k_d``, then ``<body>.M``."""
+    status: list[str]
+    """``identified``, ``not identifiable``, ``not excited``, ``dependent on this flight``, ``known``."""
+    coordinates: list[str]
+    rows_used: list[bool]
+    condition: float
+    samples: tuple[int, int]
+    unidentified: Literal["file", "zero"]
+    @property
+    def file_values(self) -> _FloatArray: ...
+    @property
+    def values(self) -> _FloatArray:
+        """SI, NaN where not identified."""
+    @property
+    def sigma(self) -> _FloatArray: ...
+    @property
+    def sigma_percent(self) -> _FloatArray: ...
+    @property
+    def truth_kt(self) -> _FloatArray | None:
+        """The log's true ``k_t`` per drone (simulated flights), N.s^2."""
+    @property
+    def residuals(self) -> dict[str, _FloatArray]:
+        """``rms``, ``effort_rms``, ``relative_pct``, ``rows`` per coordinate (N or N.m)."""
+    @property
+    def file_residuals(self) -> dict[str, _FloatArray]: ...
+    @property
+    def series(self) -> dict[str, _FloatArray]:
+        """``time`` ``(n,)`` s, ``measured`` (rotors' generalized force) and ``predicted``, ``(n, nq)``."""
+    def table(self) -> str: ...
+
+def identify_whole(
+    log: str | os.PathLike[str],
+    robot: str | os.PathLike[str],
+    *,
+    assembly: Literal["low", "high"] = "low",
+    unidentified: Literal["file", "zero"] = "file",
+    rotors: Literal["measured", "command"] = "measured",
+    r_sigma: float = 100.0,
+) -> WholeIdentification:
+    """A two-drone robot's base parameters from an MCAP flight log (``fpr identify --whole``)."""
