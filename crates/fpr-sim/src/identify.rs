@@ -39,9 +39,10 @@
 //!    `b_z / g` low) and `MZ b_y` in the roll moment read as `MY g`; with the true `b`
 //!    subtracted +0.09, +0.64, −0.19, −0.04, +0.02 % (MX +2.83 %); with `b` estimated
 //!    (`[−0.135, 0.075, −0.627] ± [0.004, 0.004, 0.020]`) +0.20, +0.68, −0.18, −0.01,
-//!    +0.09 % (MX +1.86 %). The σ of the parameters that follow do not include the
-//!    bias's uncertainty (`b_z` is separated from `k_t` by the variation of the total
-//!    thrust only: σ(b_z) / g ≈ 0.2 % on `k_t`).
+//!    +0.09 % (MX +1.86 %). The σ of the parameters (step 7) include the estimated
+//!    bias's uncertainty, propagated to first order: `b_z` is separated from `k_t` by
+//!    the variation of the total thrust only, σ(b_z) / g ≈ 0.2 % on `k_t` (k_t's σ
+//!    0.06 % → 0.18 %; the error +0.20 % was 3.3 σ, now 1.1 σ).
 //! 4. **Parallel decimation** of every column, direction block by block
 //!    ([`flight_data::decimate_system`]): zero-phase 4th-order low-pass at 4 Hz,
 //!    decimated to 10 Hz (the settings of the identification tests of fpr-core: rows
@@ -1470,6 +1471,40 @@ pub fn estimate(
             (c.x, t.sigma.clone(), pct)
         }
     };
+    // The estimated accelerometer bias's uncertainty, propagated to first order (ours):
+    // the bias was subtracted from the specific force, so the σ of the fit above does
+    // not contain it (measured before: on the IMU route k_t came out +0.20 % at σ 0.06 %).
+    // The system is affine in the bias: for each axis, the kept columns' TLS on the
+    // samples with the bias moved by one σ gives the change of the estimate, added in
+    // quadrature (the three axes taken as independent).
+    let (sigma, sigma_pct) = match fl.accel_bias.and_then(|ab| ab.sigma) {
+        None => (sigma, sigma_pct),
+        Some(sb) => {
+            let (filt, factor) = decimation(fl.dt, &file)?;
+            let mut var = sigma.map(|s| s * s);
+            for axis in 0..3 {
+                let mut moved = fl.samples.clone();
+                for smp in &mut moved {
+                    smp.specific_force[axis] -= sb[axis];
+                }
+                let sys = drone_system(&rotors, mass, &moved).map_err(|e| est_err(&e))?;
+                let dec = decimate_system(&sys, &filt, factor).map_err(|error| IdentifyError::Data {
+                    file: file.clone(),
+                    error,
+                })?;
+                let x_moved = tls(&columns(&dec.a, &kept), &with_fixed(&dec.a, &dec.b)).map_err(|e| est_err(&e))?;
+                for k in 0..var.len() {
+                    var[k] += (x_moved.x[k] - t.x[k]).powi(2);
+                }
+            }
+            let sigma = var.map(f64::sqrt);
+            let pct = DVector::from_iterator(
+                sigma.len(),
+                sigma.iter().zip(x.iter()).map(|(s, v)| 100.0 * s / v.abs()),
+            );
+            (sigma, pct)
+        }
+    };
     // Physical consistency (λ_min of the pseudo-inertia, parameters not kept at the
     // file's values) of the TLS set and of this estimate.
     let margin_of = |xk: &DVector<f64>| -> f64 {
@@ -1697,7 +1732,7 @@ impl Identification {
             let v = b.value;
             match b.sigma {
                 Some(sg) => s.push_str(&format!(
-                    "accelerometer bias (estimated, subtracted): [{:.4}, {:.4}, {:.4}] m/s^2, sigma [{:.1e}, {:.1e}, {:.1e}]\n\n",
+                    "accelerometer bias (estimated, subtracted): [{:.4}, {:.4}, {:.4}] m/s^2, sigma [{:.1e}, {:.1e}, {:.1e}] (in the parameters' sigma)\n\n",
                     v[0], v[1], v[2], sg[0], sg[1], sg[2]
                 )),
                 None => s.push_str(&format!(

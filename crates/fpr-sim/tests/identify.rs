@@ -148,7 +148,8 @@ fn error_line(id: &fpr_sim::identify::Identification) -> String {
 
 /// The IMU route's acceptance: k_t within 1 %, MX, MY, MZ, XX, YY within 5 %, and, when
 /// estimated, the bias within 0.02 m/s² + 3σ of the simulator's `truth` (a few σ, and the
-/// random walk, not in this truth).
+/// random walk, not in this truth) and k_t within 3 of its σ (which then includes the
+/// bias's).
 fn assert_imu_acceptance(id: &fpr_sim::identify::Identification, truth: &nalgebra::Vector3<f64>, what: &str) {
     let kt = value(id, "k_t").unwrap_or_else(|| panic!("{what}: k_t not identified"));
     assert!((kt / K_T - 1.0).abs() < 0.01, "{what}: k_t {kt:e} vs {K_T:e}");
@@ -159,6 +160,22 @@ fn assert_imu_acceptance(id: &fpr_sim::identify::Identification, truth: &nalgebr
     if let Some(b) = id.accel_bias.as_ref()
         && let Some(sg) = b.sigma
     {
+        // σ honest with the bias estimated: k_t's includes the bias's uncertainty
+        // (propagated; without it, seed 41 gave k_t +0.20 % at σ 0.06 %, 3.3σ).
+        let p = id.parameters.iter().find(|p| p.name == "k_t").unwrap();
+        let (v, s, _) = p.estimate.unwrap();
+        assert!((v - K_T).abs() < 3.0 * s, "{what}: k_t {v:e} ± {s:e} vs {K_T:e}");
+        let inside = [("MX", MX), ("MY", MY), ("MZ", MZ), ("XX", XX), ("YY", YY)]
+            .iter()
+            .filter(|(n, t)| {
+                let e = id.parameters.iter().find(|p| p.name == *n).unwrap().estimate.unwrap();
+                (e.0 - t).abs() < 3.0 * e.1
+            })
+            .count();
+        println!(
+            "{what}: k_t within 3σ ({:.2}σ), {inside} of MX..YY within 3σ",
+            (v - K_T) / s
+        );
         for k in 0..3 {
             assert!(
                 (b.value[k] - truth[k]).abs() < 0.02 + 3.0 * sg[k],
