@@ -48,6 +48,14 @@ impl Case {
             q
         };
         let (q_ref, q, eta) = match c.reference_space() {
+            ReferenceSpace::Passive if model.n_drones() == 1 => {
+                // One free drone (x y z ψ θ φ, then pelican_single's marker joint): level
+                // at 1.2 m (not the two-drone hover truncated, which reads as a 60° roll).
+                let mut q = vec![0.0; model.nq()];
+                q[2] = 1.2;
+                let q_ref = model.passive_coordinates.iter().map(|&k| q[k]).collect();
+                (q_ref, q, Vec::new())
+            }
             ReferenceSpace::Passive if model.n_spherical() == 0 => {
                 let q = two_drone_hover(&model);
                 let q_ref = model.passive_coordinates.iter().map(|&k| q[k]).collect();
@@ -254,6 +262,44 @@ fn reset_restores_the_initial_state(k: &Case) {
     assert_eq!(Case::omegas(&*a), Case::omegas(&*b));
 }
 
+/// Every law reports `thrust_desired_` (what `fpr fly` prints the peak of), one value per
+/// drone; at the hover reference, with no limit binding, each equals the thrust its own
+/// rotor commands produce, `Σ k_t ω_j²` (computed here from the commands).
+fn reports_its_demanded_thrust(k: &Case) {
+    use fpr_core::control::Signal;
+    let mut c = k.controller();
+    let nq = k.model.nq();
+    let mut f = k.tick(&mut *c, &vec![0.0; nq], 0.0, 1e-3);
+    for _ in 0..5 {
+        f = k.tick(&mut *c, &vec![0.0; nq], 0.0, 1e-3);
+    }
+    assert!(
+        !f.rotor_saturated,
+        "{}: saturated at hover: {:?} {:?}",
+        k.model.name,
+        Case::omegas(&*c),
+        f
+    );
+    let mut got: Option<Vec<f64>> = None;
+    c.signals(&mut |s| {
+        if let Signal::Vector("thrust_desired_", v) = s {
+            got = Some(v.to_vec());
+        }
+    });
+    let v = got.unwrap_or_else(|| panic!("{}: {} reports no thrust_desired_", k.model.name, c.name()));
+    assert_eq!(v.len(), k.model.n_drones(), "{}", k.model.name);
+    for ((d, r), t) in k.model.drones.iter().zip(c.rotors()).zip(&v) {
+        let produced: f64 = r.omega.iter().map(|w| d.rotors.params.k_t * w * w).sum();
+        assert!(
+            (t - produced).abs() <= 1e-6 * produced,
+            "{} / {}: demanded {t} N, the rotors produce {produced} N",
+            k.model.name,
+            c.name()
+        );
+        assert!(*t > 1.0, "{}: {t} N at hover", k.model.name);
+    }
+}
+
 /// The suite for one law on one robot.
 macro_rules! conformance {
     ($law:ident, $robot:literal, $name:literal) => {
@@ -280,6 +326,10 @@ macro_rules! conformance {
             #[test]
             fn respects_rotor_limits() {
                 super::respects_rotor_limits(&case());
+            }
+            #[test]
+            fn reports_its_demanded_thrust() {
+                super::reports_its_demanded_thrust(&case());
             }
             #[test]
             fn reset_restores_the_initial_state() {

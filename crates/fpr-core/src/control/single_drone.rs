@@ -131,8 +131,11 @@ impl core::fmt::Display for SingleDroneError {
 pub struct SingleDroneStatus {
     /// Desired attitude `[φ^d, θ^d, ψ^d]` (Z-Y-X angles of `R^d`), rad.
     pub attitude_desired: [f64; 3],
-    /// Thrust requested, N.
+    /// Thrust requested, N (after the 80 % cap of the module documentation).
     pub thrust: f64,
+    /// Thrust the law demanded before that cap, N (one drone; the `thrust_desired_`
+    /// signal every law reports, whose peak `fpr fly` prints).
+    pub thrust_desired: [f64; 1],
     /// Moments requested at `D` in `F_d`, N·m.
     pub moment: [f64; 3],
     /// Position error `p^d − p`, m.
@@ -316,7 +319,8 @@ impl Controller for SingleDrone {
         // (the allocation keeps the thrust first, then scales the moments down).
         let rp = &model.drones[0].rotors.params;
         let t_max = 0.8 * 4.0 * rp.k_t * rp.speed_max * rp.speed_max;
-        let thrust = f.dot(&rot.column(2).into_owned()).min(t_max);
+        let demanded = f.dot(&rot.column(2).into_owned());
+        let thrust = demanded.min(t_max);
         let m_err = r_des.transpose() * rot - rot.transpose() * r_des;
         let e_r = Vector3::new(m_err[(2, 1)], m_err[(0, 2)], m_err[(1, 0)]) * 0.5;
         // Body rates from the Z-Y-X rates.
@@ -334,6 +338,7 @@ impl Controller for SingleDrone {
         let st = &mut self.status;
         st.attitude_desired = [ang[2], ang[1], ang[0]];
         st.thrust = thrust;
+        st.thrust_desired = [demanded];
         st.moment = [moment[0], moment[1], moment[2]];
         st.flags = Flags {
             rotor_saturated: cmd.saturated(),
@@ -358,6 +363,7 @@ impl Controller for SingleDrone {
     fn signals(&self, visit: &mut dyn FnMut(Signal<'_>)) {
         let st = &self.status;
         visit(Signal::Scalar("thrust", st.thrust));
+        visit(Signal::Vector("thrust_desired_", &st.thrust_desired));
         visit(Signal::Vector("moment_", &st.moment));
         visit(Signal::Vector("attitude_desired_", &st.attitude_desired));
         visit(Signal::Vector("position_error_", &st.position_error));
