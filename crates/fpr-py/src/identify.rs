@@ -543,6 +543,27 @@ impl WholeIdentification {
         self.inner.tables()
     }
 
+    /// The robot file with the identified values (``fpr identify --whole --out``): each
+    /// identified base parameter on its leading standard parameter (the others of its group
+    /// kept), written in Khalil's form with its σ in a comment, the identified ``k_t``;
+    /// a value that would make its body physically inconsistent is moved only as far as
+    /// consistency allows (said in the comment). Checked to load.
+    fn to_toml(&self) -> PyResult<String> {
+        let robot = &self.inner.options.robot;
+        let err = |message: String| {
+            convert(IdentifyError::Write {
+                file: robot.clone(),
+                message,
+            })
+        };
+        let src = fpr_sim::scenario::robot_source(robot).map_err(|e| err(e.to_string()))?;
+        let (model, _) = fpr_core::parse::load_str(&src.text, &src.name).map_err(|e| err(e.to_string()))?;
+        let (text, _) = self.inner.robot_file(&src.text, &model).map_err(err)?;
+        fpr_core::parse::load_str(&text, &src.name)
+            .map_err(|e| err(format!("the identified robot does not load: {e}")))?;
+        Ok(text)
+    }
+
     fn __repr__(&self) -> String {
         let n = self.status.iter().filter(|s| *s == "identified").count();
         format!(

@@ -264,6 +264,11 @@ def test_identify_whole_robot(whole_flight):
     used = dict(zip(w.coordinates, w.rows_used))
     assert used["z"] and used["q2"] and not used["psi"]
     assert "held at the robot file's values" in w.table()
+    # The identified robot file loads, with the identified k_t.
+    text = w.to_toml()
+    assert "identified by `fpr identify --whole`" in text
+    ident = fpr.Robot.loads(text, "identified.toml")
+    assert ident.drones[0].k_t == pytest.approx(v[names["D1.k_t"]], rel=1e-12)
     assert "WholeIdentification(robot='two_drones_prototype'" in repr(w)
     # Bad input.
     with pytest.raises(fpr.ParameterError) as e:

@@ -1853,11 +1853,40 @@ impl Identification {
             i_o[(0, 2)],
             i_o[(1, 2)]
         );
+        let edits = FileEdits {
+            inertia: vec![(body_name.clone(), inertia_lines)],
+            rotors: vec![(
+                self.drone.clone(),
+                Some(format!("k_t = {:e}  # {}\n", c[0], note(0))),
+                Some(format!("k_d = {:e}  # {}\n", c[1], note(1))),
+            )],
+        };
+        let out = edits.apply(robot_text)?;
+        Ok(out)
+    }
+}
+
+/// Edits of a robot file's text (`--out`), line-based so that every comment and key the
+/// edits do not touch stays as written (a TOML serializer would drop the comments, which
+/// carry the sources of the numbers: convention 9).
+pub(crate) struct FileEdits {
+    /// Per body name: the lines that replace its `[body.inertia]` keys `first_moment`,
+    /// `inertia`, `com`, `inertia_com` (the `mass` line stays).
+    pub inertia: Vec<(String, String)>,
+    /// Per drone name: the lines that replace its `[drone.rotors]` `k_t` and `k_d` (None:
+    /// kept).
+    pub rotors: Vec<(String, Option<String>, Option<String>)>,
+}
+
+impl FileEdits {
+    /// The edited text; an error naming what was not found.
+    pub(crate) fn apply(&self, robot_text: &str) -> Result<String, String> {
         let mut out = String::with_capacity(robot_text.len() + 1024);
-        // Line-based: track the current [[body]]/[[drone]] block's name and sub-table.
+        // Track the current [[body]]/[[drone]] block's name and sub-table.
         let mut section = String::new();
         let mut block_name = String::new();
-        let (mut done_inertia, mut done_kt, mut done_kd) = (false, false, false);
+        let mut done_inertia = vec![false; self.inertia.len()];
+        let mut done_rotor = vec![[false; 2]; self.rotors.len()];
         for line in robot_text.lines() {
             let tl = line.trim();
             if tl.starts_with('[') {
@@ -1872,34 +1901,47 @@ impl Identification {
                 }
             }
             let key = tl.split('=').next().unwrap_or("").trim();
-            if section == "[body.inertia]" && block_name == body_name {
-                if ["first_moment", "inertia", "com", "inertia_com"].contains(&key) {
-                    if !done_inertia {
-                        out.push_str(&inertia_lines);
-                        done_inertia = true;
-                    }
-                    continue;
+            if section == "[body.inertia]"
+                && ["first_moment", "inertia", "com", "inertia_com"].contains(&key)
+                && let Some(i) = self.inertia.iter().position(|(b, _)| *b == block_name)
+            {
+                if !done_inertia[i] {
+                    out.push_str(&self.inertia[i].1);
+                    done_inertia[i] = true;
                 }
-            } else if section == "[drone.rotors]" && block_name == self.drone {
-                if key == "k_t" {
-                    out.push_str(&format!("k_t = {:e}  # {}\n", c[0], note(0)));
-                    done_kt = true;
-                    continue;
-                }
-                if key == "k_d" {
-                    out.push_str(&format!("k_d = {:e}  # {}\n", c[1], note(1)));
-                    done_kd = true;
+                continue;
+            }
+            if section == "[drone.rotors]"
+                && let Some(i) = self.rotors.iter().position(|(d, _, _)| *d == block_name)
+            {
+                let (_, kt, kd) = &self.rotors[i];
+                let slot = match key {
+                    "k_t" => Some((0, kt)),
+                    "k_d" => Some((1, kd)),
+                    _ => None,
+                };
+                if let Some((j, Some(text))) = slot {
+                    out.push_str(text);
+                    done_rotor[i][j] = true;
                     continue;
                 }
             }
             out.push_str(line);
             out.push('\n');
         }
-        if !(done_inertia && done_kt && done_kd) {
-            return Err(format!(
-                "--out: could not find the inertia of body {body_name} or the rotors of drone {} in the robot file",
-                self.drone
-            ));
+        for (i, (b, _)) in self.inertia.iter().enumerate() {
+            if !done_inertia[i] {
+                return Err(format!(
+                    "--out: could not find the inertia of body {b} in the robot file"
+                ));
+            }
+        }
+        for (i, (d, kt, kd)) in self.rotors.iter().enumerate() {
+            if (kt.is_some() && !done_rotor[i][0]) || (kd.is_some() && !done_rotor[i][1]) {
+                return Err(format!(
+                    "--out: could not find the rotors (k_t, k_d) of drone {d} in the robot file"
+                ));
+            }
         }
         Ok(out)
     }

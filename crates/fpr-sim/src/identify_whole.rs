@@ -269,19 +269,34 @@ fn coordinates_from_mocap(
     Ok((times, q))
 }
 
-/// `fpr identify --whole`: runs [`identify_whole`] and prints the tables (`--out` is
-/// not written for the whole robot yet: refused).
+/// `fpr identify --whole`: runs [`identify_whole`], prints the tables and writes `--out`
+/// ([`WholeIdentification::robot_file`], checked to load).
 pub fn run_whole(opts: &IdentifyOptions, out: Option<&std::path::Path>) -> Result<WholeIdentification, IdentifyError> {
-    if let Some(p) = out {
-        return Err(IdentifyError::Write {
-            file: p.display().to_string(),
-            message: "--out with --whole: writing the identified base parameters back into a robot file is not supported (a base parameter groups several bodies' values)".into(),
-        });
-    }
     let start = std::time::Instant::now();
     let id = identify_whole(opts)?;
     print!("{}", id.tables());
     println!("\nidentify: {:.2} s", start.elapsed().as_secs_f64());
+    if let Some(path) = out {
+        let file = path.display().to_string();
+        let werr = |message: String| IdentifyError::Write {
+            file: file.clone(),
+            message,
+        };
+        let src = crate::scenario::robot_source(&opts.robot).map_err(|e| robot_error(&opts.robot, e.to_string()))?;
+        let (model, _) =
+            fpr_core::parse::load_str(&src.text, &src.name).map_err(|e| robot_error(&opts.robot, e.to_string()))?;
+        let (text, limited) = id.robot_file(&src.text, &model).map_err(werr)?;
+        for (name, a) in &limited {
+            println!(
+                "{name}: its identified value is not physically consistent with the rest of its body; written {:.1} % of the way from the input file's (see the comment)",
+                100.0 * a
+            );
+        }
+        fpr_core::parse::load_str(&text, &file)
+            .map_err(|e| werr(format!("the identified robot does not load: {e}")))?;
+        std::fs::write(path, text).map_err(|e| werr(format!("cannot write: {e}")))?;
+        println!("identified robot written to {file}");
+    }
     Ok(id)
 }
 
@@ -561,6 +576,151 @@ pub fn identify_whole(opts: &IdentifyOptions) -> Result<WholeIdentification, Ide
 }
 
 impl WholeIdentification {
+    /// The robot file (`robot_text`, the one `model` was loaded from) with the identified
+    /// values (`--out`), commented. A base parameter is a combination
+    /// `χ_b = χ_i + Σ β_j χ_j` of standard parameters; its identified value goes to its
+    /// leading standard parameter `χ_i`, `χ_i = χ_b − Σ β_j χ_j` with the others at the
+    /// file's values — every standard set with the same base values has the same
+    /// dynamics, so the file flies the identified model exactly. The bodies touched are
+    /// written in Khalil's form (`first_moment`, `inertia` at the frame origin); the
+    /// identified `k_t`, `k_d` go to the drones' rotors. The parameters not identified keep
+    /// the file's values.
+    ///
+    /// A body whose identified set is not physically consistent (the pseudo-inertia of
+    /// Wensing et al. not positive definite: a rod's `ZZ` identified below `YY − XX`, say)
+    /// cannot be written as identified: its parameters are applied best-determined first,
+    /// each moved from the file's value towards the identified one by the largest
+    /// fraction that keeps the body consistent (bisection), said in the file's comment and
+    /// returned with the standard parameter's name (`(name, fraction)`).
+    pub fn robot_file(&self, robot_text: &str, model: &Model) -> Result<(String, Vec<(String, f64)>), String> {
+        use fpr_core::identification::rigid_body::{N_STANDARD, consistency_margin};
+        use fpr_core::identification::robot::ParameterOwner;
+        let rr = RobotRegressor::new(model, BodySelection::Massive);
+        let chi_file = rr.model_parameters(model);
+        let mut chi = chi_file.clone();
+        if self.standard_columns.len() != self.base.n_standard
+            || self.standard_columns.iter().any(|&c| c >= chi.len())
+            || self.rows.len() < self.base.n_base() + rr.input_names.len()
+            || rr.input_names.len() != 2 * model.n_drones()
+        {
+            return Err(format!(
+                "--out: the robot file {} is not the one identified",
+                model.name
+            ));
+        }
+        let std = &self.standard_columns;
+        let nb = self.base.n_base();
+        // Per body: (%σ, standard column, note) of each identified lead parameter.
+        let mut notes: Vec<Vec<(f64, usize, String)>> = vec![Vec::new(); model.bodies.len()];
+        for (c, row) in self.rows.iter().enumerate().take(nb) {
+            let Some((v, sg, sp)) = row.estimate else { continue };
+            let lead = std[self.base.independent[c]];
+            let rest: f64 = (0..self.base.dependent.len())
+                .map(|j| self.base.beta[(c, j)] * chi[std[self.base.dependent[j]]])
+                .sum();
+            chi[lead] = v - rest;
+            let p = &rr.parameters[lead];
+            let ParameterOwner::Body(k) = p.owner else {
+                return Err(format!("--out: {} belongs to a spherical drone (not written)", p.name));
+            };
+            let how = if rest == 0.0 && (0..self.base.dependent.len()).all(|j| self.base.beta[(c, j)] == 0.0) {
+                format!("{} identified, sigma {sg:.2e} ({sp:.2} %)", p.name)
+            } else {
+                format!(
+                    "{} from the identified {} = {v:e} (sigma {sg:.2e}, {sp:.2} %), the others of the group kept",
+                    p.name, row.name
+                )
+            };
+            notes[k].push((sp, lead, how));
+        }
+        let mut inertia = Vec::new();
+        let mut limited = Vec::new();
+        for (k, body_notes) in notes.iter_mut().enumerate() {
+            if body_notes.is_empty() {
+                continue;
+            }
+            let Some(c0) = rr.body_column[k] else { continue };
+            let mut p: [f64; N_STANDARD] = core::array::from_fn(|j| chi_file[c0 + j]);
+            let scale = p[..6].iter().map(|x| x.abs()).sum::<f64>() + p[9];
+            let physical = |p: &[f64; N_STANDARD]| consistency_margin(p) > 1e-9 * scale;
+            if !physical(&p) {
+                return Err(format!(
+                    "--out: body {} of the input file is not physically consistent",
+                    model.bodies[k].name
+                ));
+            }
+            // The best-determined first; each moved as far towards its identified value
+            // as the body stays consistent (bisection on the fraction).
+            body_notes.sort_by(|a, b| a.0.total_cmp(&b.0));
+            for (_, lead, note) in body_notes.iter_mut() {
+                let j = *lead - c0;
+                let (from, to) = (p[j], chi[*lead]);
+                let with = |a: f64, p: &[f64; N_STANDARD]| {
+                    let mut q = *p;
+                    q[j] = from + a * (to - from);
+                    q
+                };
+                if physical(&with(1.0, &p)) {
+                    p[j] = to;
+                    continue;
+                }
+                let (mut lo, mut hi) = (0.0, 1.0);
+                for _ in 0..50 {
+                    let mid = 0.5 * (lo + hi);
+                    if physical(&with(mid, &p)) {
+                        lo = mid;
+                    } else {
+                        hi = mid;
+                    }
+                }
+                p[j] = from + lo * (to - from);
+                note.push_str(&format!(
+                    "; NOT PHYSICAL as identified (pseudo-inertia not positive definite): written {:e}, {:.1} % of the way from the input file's {from:e}, the farthest consistent",
+                    p[j],
+                    100.0 * lo
+                ));
+                limited.push((rr.parameters[*lead].name.clone(), lo));
+            }
+            let v = |kind: usize| p[kind];
+            let header = format!(
+                "# Identified by `fpr identify --whole` from {} (Khalil, at the frame origin; the rest kept from the input file):\n{}",
+                self.options.log.display(),
+                body_notes.iter().map(|n| format!("#   {}\n", n.2)).collect::<String>()
+            );
+            inertia.push((
+                model.bodies[k].name.clone(),
+                format!(
+                    "{header}first_moment = [{:e}, {:e}, {:e}]\ninertia = [{:e}, {:e}, {:e}, {:e}, {:e}, {:e}]\n",
+                    v(6),
+                    v(7),
+                    v(8),
+                    v(0),
+                    v(3),
+                    v(5),
+                    v(1),
+                    v(2),
+                    v(4)
+                ),
+            ));
+        }
+        let rotors = model
+            .drones
+            .iter()
+            .enumerate()
+            .map(|(i, d)| {
+                let line = |j: usize, key: &str| {
+                    let r = &self.rows[nb + 2 * i + j];
+                    r.estimate.map(|(v, sg, sp)| {
+                        format!("{key} = {v:e}  # identified by `fpr identify --whole`, sigma {sg:.2e} ({sp:.2} %)\n")
+                    })
+                };
+                (d.name.clone(), line(0, "k_t"), line(1, "k_d"))
+            })
+            .collect();
+        let text = crate::identify::FileEdits { inertia, rotors }.apply(robot_text)?;
+        Ok((text, limited))
+    }
+
     /// The tables: the base-parameter structure of the robot file, then the estimates
     /// and the residuals per coordinate.
     pub fn tables(&self) -> String {

@@ -622,6 +622,7 @@ fn whole_errors(id: &fpr_sim::identify_whole::WholeIdentification) -> Vec<(Strin
 /// 0.204 kg·m²) B1.MX was −4.0 … −7.6 % and B2.ZZ +4.5 … +9.6 %.
 #[test]
 fn whole_robot_base_parameters_from_an_exciting_flight() {
+    use fpr_core::identification::robot::{BodySelection, RobotRegressor};
     let p = tmp("whole").join("whole.mcap");
     fly("two_drones_prototype_identification", None, None, true, &p);
     let mut o = IdentifyOptions::new(&p, "two_drones_prototype");
@@ -698,18 +699,69 @@ fn whole_robot_base_parameters_from_an_exciting_flight() {
     let used = |c: &str| id.rows_used[id.coordinates.iter().position(|n| n == c).unwrap()];
     assert!(["y", "z", "phi", "q2", "q3", "phi1"].iter().all(|c| used(c)));
     assert!(!used("psi"));
-    // The command line: the tables, exit 0; `--out` with `--whole` is refused (exit 1).
+    // The command line: the tables, exit 0.
     let log = p.to_str().unwrap();
     let args = ["fpr", "identify", log, "--robot", "two_drones_prototype", "--whole"];
-    assert_eq!(fpr_sim::cli::run(args), 0);
     let mut zero: Vec<&str> = args.to_vec();
     zero.extend(["--unidentified", "zero"]);
     assert_eq!(fpr_sim::cli::run(zero), 0);
+    // `--out`: the identified robot file. Loaded again, its standard parameters map (by
+    // the base map, computed here) to the identified base values where identified and
+    // to the input file's elsewhere — but for a body whose identified set is not
+    // physical, written between the file's and the identified; its k_t are the identified
+    // ones; the masses stay.
     let out = tmp("whole").join("whole.toml");
     let mut args: Vec<&str> = args.to_vec();
     args.extend(["--out", out.to_str().unwrap()]);
-    assert_eq!(fpr_sim::cli::run(args), 1);
-    assert!(!out.exists());
+    assert_eq!(fpr_sim::cli::run(args), 0);
+    let (m1, _) = fpr_core::parse::load(fpr_testkit::repo_path("robots/two_drones_prototype.toml")).unwrap();
+    let m1_text = std::fs::read_to_string(fpr_testkit::repo_path("robots/two_drones_prototype.toml")).unwrap();
+    let (_, limited) = id.robot_file(&m1_text, &m1).unwrap();
+    println!("bodies limited to the physical set: {limited:?}");
+    let (m2, _) = fpr_core::parse::load(&out).unwrap();
+    let rr2 = RobotRegressor::new(&m2, BodySelection::Massive);
+    let chi2 = rr2.model_parameters(&m2);
+    let chi2_u =
+        nalgebra::DVector::from_iterator(id.standard_columns.len(), id.standard_columns.iter().map(|&c| chi2[c]));
+    let base2 = id.base.base_values(&chi2_u).unwrap();
+    for (c, r) in id.rows.iter().enumerate().take(nb) {
+        let want = r.estimate.map_or(r.file_value, |e| e.0);
+        let lead = r.name.split(' ').next().unwrap();
+        if r.estimate.is_some() && limited.iter().any(|(n, _)| n == lead) {
+            let (lo, hi) = (want.min(r.file_value), want.max(r.file_value));
+            assert!(
+                base2[c] >= lo - 1e-12 && base2[c] <= hi + 1e-12,
+                "{}: written {:e} outside [{lo:e}, {hi:e}]",
+                r.name,
+                base2[c]
+            );
+            continue;
+        }
+        assert!(
+            (base2[c] - want).abs() <= 1e-9 * want.abs().max(1e-9),
+            "{}: written {:e}, want {want:e}",
+            r.name,
+            base2[c]
+        );
+    }
+    for (i, d) in m2.drones.iter().enumerate() {
+        let (v, _, _) = id.rows[nb + 2 * i].estimate.unwrap();
+        assert_eq!(d.rotors.params.k_t, v, "{}", d.name);
+        assert_eq!(
+            d.rotors.params.k_d, m1.drones[i].rotors.params.k_d,
+            "k_d not identified: kept"
+        );
+    }
+    for (a, b) in m1.bodies.iter().zip(&m2.bodies) {
+        assert_eq!(a.inertia.mass, b.inertia.mass, "{}", a.name);
+    }
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert!(text.contains("B1.MX identified, sigma") && text.contains("identified by `fpr identify --whole`"));
+    assert_eq!(text.matches("NOT PHYSICAL as identified").count(), limited.len());
+    for (n, a) in &limited {
+        // The largest consistent fraction: the identified value itself is not consistent.
+        assert!((0.0..1.0).contains(a), "{n}: {a}");
+    }
 }
 
 /// Issue 12 §4: the identified file flown. `--out` from the 60 s identification flight,

@@ -707,6 +707,8 @@ class WholeIdentification:
     def series(self) -> dict[str, _FloatArray]:
         """``time`` ``(n,)`` s, ``measured`` (rotors' generalized force) and ``predicted``, ``(n, nq)``."""
     def table(self) -> str: ...
+    def to_toml(self) -> str:
+        """The robot file with the identified values (``--whole --out``)."""
 
 def identify_whole(
     log: str | os.PathLike[str],
