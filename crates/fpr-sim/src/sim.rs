@@ -442,6 +442,58 @@ fn wrap(a: f64) -> f64 {
     a.sin().atan2(a.cos())
 }
 
+/// Scratch buffers of [`fill_reference`].
+struct ReferenceScratch<'a> {
+    traj_buf: &'a mut [[f64; 6]],
+    q_work: &'a mut [f64],
+    qd_work: &'a mut [f64],
+    data: &'a mut Data,
+}
+
+/// The controller's reference at time `t` into `out`: the trajectory's coordinates at
+/// `t` on their positions `traj_map`, or, for a two-drone law flying a `q_p` trajectory
+/// (`qp_to_qx`), its joint points `q_x` (E5.14–E5.15). The one computation of the tick
+/// ([`Simulation::step`]) and of [`Simulation::reference_at`].
+fn fill_reference(
+    model: &Model,
+    trajectory: &Trajectory,
+    traj_map: &[usize],
+    qp_to_qx: bool,
+    t: f64,
+    w: ReferenceScratch<'_>,
+    out: &mut Reference,
+) {
+    trajectory.eval(t, w.traj_buf);
+    for (i, &k) in traj_map.iter().enumerate() {
+        out.q[k] = w.traj_buf[i][0];
+        out.qd[k] = w.traj_buf[i][1];
+        out.qdd[k] = w.traj_buf[i][2];
+    }
+    if qp_to_qx {
+        // q_x^d = x(q_p^d), q̇_x^d = J_p q̇_p^d, q̈_x^d = J_p q̈_p^d + J̇_p q̇_p^d (E5.14–E5.15).
+        w.q_work.fill(0.0);
+        w.qd_work.fill(0.0);
+        for (k, &c) in model.passive_coordinates.iter().enumerate() {
+            w.q_work[c] = w.traj_buf[k][0];
+            w.qd_work[c] = w.traj_buf[k][1];
+        }
+        if fpr_core::decoupled::evaluate(model, w.data, w.q_work, w.qd_work, &[], &[]).is_ok() {
+            let d = &*w.data;
+            for k in 0..4 {
+                let (i, a) = (k / 2, 1 + k % 2);
+                let (mut v, mut acc) = (0.0, d.joint_jdot_qdot[i][a]);
+                for c in 0..4 {
+                    v += d.j_p[(k, c)] * w.traj_buf[c][1];
+                    acc += d.j_p[(k, c)] * w.traj_buf[c][2];
+                }
+                out.q[k] = d.joint_points[i][a];
+                out.qd[k] = v;
+                out.qdd[k] = acc;
+            }
+        }
+    }
+}
+
 impl Simulation {
     /// Sets up the simulation of `scenario` (robot, trajectory, initial state, controller).
     pub fn new(scenario: Scenario) -> Result<Self, SetupError> {
@@ -814,42 +866,51 @@ impl Simulation {
         self.tick as f64 * self.dt
     }
 
+    /// The reference the controller is given at a tick at time `t`, s (the trajectory
+    /// on the controller's reference coordinates, as [`Simulation::reference`] holds it
+    /// after that tick), computed on scratch copies: the simulation is not changed.
+    /// Allocates.
+    pub fn reference_at(&self, t: f64) -> Reference {
+        let mut out = self.reference.clone();
+        let (mut tb, mut q, mut qd) = (self.traj_buf.clone(), self.q_work.clone(), self.qd_work.clone());
+        let mut data = Data::new(&self.model);
+        fill_reference(
+            &self.model,
+            &self.trajectory,
+            &self.traj_map,
+            self.qp_to_qx,
+            t,
+            ReferenceScratch {
+                traj_buf: &mut tb,
+                q_work: &mut q,
+                qd_work: &mut qd,
+                data: &mut data,
+            },
+            &mut out,
+        );
+        out
+    }
+
     /// Whether the flight is over.
     pub fn done(&self) -> bool {
         self.tick >= self.ticks()
     }
 
     fn control(&mut self, t: f64) {
-        self.trajectory.eval(t, &mut self.traj_buf);
-        for (i, &k) in self.traj_map.iter().enumerate() {
-            self.reference.q[k] = self.traj_buf[i][0];
-            self.reference.qd[k] = self.traj_buf[i][1];
-            self.reference.qdd[k] = self.traj_buf[i][2];
-        }
-        if self.qp_to_qx {
-            // q_x^d = x(q_p^d), q̇_x^d = J_p q̇_p^d, q̈_x^d = J_p q̈_p^d + J̇_p q̇_p^d (E5.14–E5.15).
-            self.q_work.fill(0.0);
-            self.qd_work.fill(0.0);
-            for (k, &c) in self.model.passive_coordinates.iter().enumerate() {
-                self.q_work[c] = self.traj_buf[k][0];
-                self.qd_work[c] = self.traj_buf[k][1];
-            }
-            let m = &self.model;
-            if fpr_core::decoupled::evaluate(m, &mut self.data, &self.q_work, &self.qd_work, &[], &[]).is_ok() {
-                let d = &self.data;
-                for k in 0..4 {
-                    let (i, a) = (k / 2, 1 + k % 2);
-                    let (mut v, mut acc) = (0.0, d.joint_jdot_qdot[i][a]);
-                    for c in 0..4 {
-                        v += d.j_p[(k, c)] * self.traj_buf[c][1];
-                        acc += d.j_p[(k, c)] * self.traj_buf[c][2];
-                    }
-                    self.reference.q[k] = d.joint_points[i][a];
-                    self.reference.qd[k] = v;
-                    self.reference.qdd[k] = acc;
-                }
-            }
-        }
+        fill_reference(
+            &self.model,
+            &self.trajectory,
+            &self.traj_map,
+            self.qp_to_qx,
+            t,
+            ReferenceScratch {
+                traj_buf: &mut self.traj_buf,
+                q_work: &mut self.q_work,
+                qd_work: &mut self.qd_work,
+                data: &mut self.data,
+            },
+            &mut self.reference,
+        );
         let m = self.sensor.measure_plant(&self.plant);
         let estimate = Estimate {
             q: &m.q,
