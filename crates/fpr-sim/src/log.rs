@@ -9,11 +9,25 @@
 //!   pose of every built body of the robot (`world` → body name), each drone's rotor
 //!   frame (`<drone>_rotors`) and the reference frame `reference` (platform or
 //!   joint ①), for the 3D panel;
-//! * `/scene` — `foxglove.SceneUpdate`: the robot drawn in `world` for the 3D panel —
-//!   the segments of [`fpr_core::geometry::robot_geometry`] (the ones the URDF export
-//!   draws): every body from its joint to its children's joints and to every drone
-//!   attachment point (spherical joint, a rigid drone's centre of mass and rotor frame),
-//!   each drone's rotor arms and rotors, the reference point(s) (green) and the floor;
+//! * `/scene` — `foxglove.SceneUpdate` in `world`, for the 3D panel. Entity `robot`
+//!   (every update) draws the plant's robot ([`Simulation::plant_model`]) from
+//!   [`fpr_core::geometry::robot_geometry`] (the segments the URDF export draws): every
+//!   body from its joint to its children's joints and to every drone attachment point
+//!   (spherical joint, a rigid drone's centre of mass and rotor frame) as one grey line
+//!   list; each drone's rotor arms (a line list in the drone's colour); one disc per
+//!   rotor (`CylinderPrimitive` at the rotor centre, flat faces normal to `z_d`, radius
+//!   [`fpr_core::geometry::ROTOR_DISC_RADIUS_RATIO`] × `d`), cyan
+//!   ([`SPIN_DIRECT_COLOR`]) for a rotor spinning counter-clockwise about `z_d` (spin
+//!   `+1`), orange ([`SPIN_OPPOSITE_COLOR`]) for spin `−1`; each drone's thrust
+//!   ([`drone_thrust`], the step the update shows, i.e. the `/rotors` record one tick
+//!   earlier) as an `ArrowPrimitive` from the rotor-frame origin `D` along `z_d`, of
+//!   length [`THRUST_ARROW_SCALE`] (m/N) × thrust; the reference point(s) of the tick
+//!   as green spheres ([`reference_points`]: the platform or joint ① position, or the
+//!   two-drone joint points); the floor. Entity `reference_path` (the first update,
+//!   then every [`PATH_REPEAT_PERIOD`] of log time): the reference over the whole
+//!   flight as one green `LineStrip` per reference point — the same points as the
+//!   spheres, not the drone centres — sampled every [`PATH_SAMPLE_PERIOD`] from 0 to
+//!   the duration ([`Simulation::reference_at`], the controller's reference);
 //! * JSON channels (JSON schema) for the Plot panel, one named number per field:
 //!   `/reference` (setpoint), `/measurement` (what the controller saw), `/truth` (the
 //!   plant's state), `/error` (true tracking errors, T4.6 names), `/status`
@@ -40,13 +54,15 @@
 
 use crate::sim::Simulation;
 use foxglove::Encode;
+use foxglove::messages::line_primitive::Type;
 use foxglove::messages::{
-    Color, CubePrimitive, FrameTransform, FrameTransforms, LinePrimitive, Point3, Pose, Quaternion, SceneEntity,
-    SceneUpdate, SpherePrimitive, Timestamp, Vector3,
+    ArrowPrimitive, Color, CubePrimitive, CylinderPrimitive, FrameTransform, FrameTransforms, LinePrimitive, Point3,
+    Pose, Quaternion, SceneEntity, SceneUpdate, SpherePrimitive, Timestamp, Vector3,
 };
-use fpr_core::control::{ReferenceSpace, Signal};
+use fpr_core::control::Signal;
 use mcap::records::MessageHeader;
 use std::collections::BTreeMap;
+use std::f64::consts::FRAC_PI_2;
 use std::fmt::Write as _;
 use std::io::{Seek, Write};
 
@@ -99,6 +115,10 @@ pub struct Logger<W: Write + Seek> {
     scene_seq: u32,
     /// What the scene draws, in body and rotor frames (one source with the URDF export).
     geometry: fpr_core::geometry::Geometry,
+    /// The reference path (line strips, world), written when `path_due` is reached.
+    path: Vec<LinePrimitive>,
+    /// Simulated time of the next `/scene` update carrying the path, s.
+    path_due: f64,
     json: Vec<JsonChannel>,
     buf: Vec<u8>,
     text: String,
@@ -227,6 +247,134 @@ fn b(x: bool) -> f64 {
     if x { 1.0 } else { 0.0 }
 }
 
+/// Length of a drone's thrust arrow in `/scene` per newton of thrust, m/N (0.34 m for
+/// the 17 N a 1.7 kg drone hovers with).
+pub const THRUST_ARROW_SCALE: f64 = 0.02;
+/// Time between two samples of the reference path in `/scene`, s (rounded to a whole
+/// number of ticks, at least one).
+pub const PATH_SAMPLE_PERIOD: f64 = 0.02;
+/// The reference path is written in the first `/scene` update and again every this
+/// much log time, s (Foxglove keeps an entity until it is replaced; after a seek the
+/// path is back within this time).
+pub const PATH_REPEAT_PERIOD: f64 = 1.0;
+/// Colour (r, g, b) of a rotor disc spinning in the direct sense about `z_d` (spin `+1`,
+/// counter-clockwise seen from `+z_d`): cyan.
+pub const SPIN_DIRECT_COLOR: (f64, f64, f64) = (0.1, 0.75, 0.9);
+/// Colour (r, g, b) of a rotor disc spinning in the opposite sense (spin `−1`,
+/// clockwise seen from `+z_d`): orange.
+pub const SPIN_OPPOSITE_COLOR: (f64, f64, f64) = (0.95, 0.5, 0.1);
+/// Thickness of a rotor disc along `z_d`, m (a drawing choice).
+pub const ROTOR_DISC_THICKNESS: f64 = 0.01;
+
+/// The points a reference names, world frame, m: `(x, y, z)` from the coordinates named
+/// `x`, `y`, `z` (a missing one is 0: the platform or joint ① of a free root); then, for
+/// `k = 1, 2, …`, the point `(x_k, y_k, z_k)` from coordinates `x<k>`, `y<k>`, `z<k>`
+/// (the two-drone joint points `y1 z1 y2 z2` of [`fpr_core::two_drone::Q_X`], in the
+/// plane `x = 0`). Other coordinates (angles) are not drawn.
+pub fn reference_points(names: &[String], q: &[f64]) -> Vec<nalgebra::Vector3<f64>> {
+    let get = |n: &str| names.iter().position(|m| m == n).map(|k| q[k]);
+    let point = |suffix: &str| {
+        let c: Vec<Option<f64>> = ["x", "y", "z"].iter().map(|a| get(&format!("{a}{suffix}"))).collect();
+        c.iter()
+            .any(Option::is_some)
+            .then(|| nalgebra::Vector3::new(c[0].unwrap_or(0.0), c[1].unwrap_or(0.0), c[2].unwrap_or(0.0)))
+    };
+    let mut v: Vec<_> = point("").into_iter().collect();
+    for k in 1.. {
+        match point(&k.to_string()) {
+            Some(p) => v.push(p),
+            None => break,
+        }
+    }
+    v
+}
+
+/// Thrust of drone `i` on the plant, N: `Σ_j s_i k_t ω_j²` with the plant's `k_t`, the
+/// applied rotor speeds and thrust scale `s_i` (the `/rotors` fields of the tick).
+pub fn drone_thrust(sim: &Simulation, i: usize) -> f64 {
+    let k_t = sim.plant_model.drones[i].rotors.params.k_t;
+    let w2: f64 = sim.actuators.speeds[i].iter().map(|w| w * w).sum();
+    sim.actuators.thrust_scale[i] * k_t * w2
+}
+
+fn point3(v: &nalgebra::Vector3<f64>) -> Point3 {
+    Point3 {
+        x: v[0],
+        y: v[1],
+        z: v[2],
+    }
+}
+
+fn pose(v: &nalgebra::Vector3<f64>, q: &nalgebra::UnitQuaternion<f64>) -> Pose {
+    Pose {
+        position: Some(Vector3 {
+            x: v[0],
+            y: v[1],
+            z: v[2],
+        }),
+        orientation: Some(Quaternion {
+            x: q.i,
+            y: q.j,
+            z: q.k,
+            w: q.w,
+        }),
+    }
+}
+
+/// World position of point `v` of a frame at `pose`.
+fn world(pose: &nalgebra::Isometry3<f64>, v: &nalgebra::Vector3<f64>) -> nalgebra::Vector3<f64> {
+    (pose * nalgebra::Point3::from(*v)).coords
+}
+
+/// A line primitive in world coordinates.
+fn line(kind: Type, thickness: f64, points: Vec<Point3>, color: Option<Color>) -> LinePrimitive {
+    LinePrimitive {
+        r#type: kind as i32,
+        pose: Some(pose(&nalgebra::Vector3::zeros(), &nalgebra::UnitQuaternion::identity())),
+        thickness,
+        scale_invariant: false,
+        points,
+        color,
+        colors: vec![],
+        indices: vec![],
+    }
+}
+
+/// The reference path over the flight: one line strip per [`reference_points`] point,
+/// sampled every [`PATH_SAMPLE_PERIOD`] (whole ticks) from 0 to the duration.
+fn reference_path(sim: &Simulation) -> Vec<LinePrimitive> {
+    let every = ((PATH_SAMPLE_PERIOD / sim.dt).round() as u64).max(1);
+    let ticks = sim.ticks();
+    let mut strips: Vec<Vec<Point3>> = Vec::new();
+    let mut k = 0;
+    while k <= ticks {
+        let r = sim.reference_at(k as f64 * sim.dt);
+        for (j, p) in reference_points(&r.names, &r.q).iter().enumerate() {
+            if strips.len() <= j {
+                strips.push(Vec::new());
+            }
+            strips[j].push(point3(p));
+        }
+        k += every;
+    }
+    strips
+        .into_iter()
+        .map(|pts| {
+            line(
+                Type::LineStrip,
+                0.006,
+                pts,
+                Some(Color {
+                    r: 0.1,
+                    g: 0.8,
+                    b: 0.2,
+                    a: 0.8,
+                }),
+            )
+        })
+        .collect()
+}
+
 impl<W: Write + Seek> Logger<W> {
     /// Starts a log of `sim` on `w` (schemas and channels written now).
     pub fn new(w: W, sim: &Simulation) -> Result<Self, mcap::McapError> {
@@ -302,7 +450,10 @@ impl<W: Write + Seek> Logger<W> {
             .filter(|&k| sim.plant.body_pose(k).is_some())
             .map(|k| (k, sim.model.bodies[k].name.clone()))
             .collect();
-        let geometry = fpr_core::geometry::robot_geometry(&sim.model);
+        // The plant's robot: the scene draws what the plant flies (same structure as the
+        // controller's robot, possibly other numbers: `plant_robot`).
+        let geometry = fpr_core::geometry::robot_geometry(&sim.plant_model);
+        let path = reference_path(sim);
         Ok(Self {
             writer,
             tf,
@@ -310,6 +461,8 @@ impl<W: Write + Seek> Logger<W> {
             scene,
             scene_seq: 0,
             geometry,
+            path,
+            path_due: f64::NEG_INFINITY,
             json,
             buf: Vec::with_capacity(4096),
             text: String::with_capacity(4096),
@@ -509,38 +662,17 @@ impl<W: Write + Seek> Logger<W> {
         Ok(())
     }
 
-    /// The robot as one scene entity in `world` (replaced at every update).
-    fn scene(&self, sim: &Simulation, stamp: Timestamp) -> SceneUpdate {
-        let pt = |v: &nalgebra::Vector3<f64>| Point3 {
-            x: v[0],
-            y: v[1],
-            z: v[2],
-        };
-        let color = |r: f64, g: f64, b: f64| Some(Color { r, g, b, a: 1.0 });
-        let pose = |v: &nalgebra::Vector3<f64>| {
-            Some(Pose {
-                position: Some(Vector3 {
-                    x: v[0],
-                    y: v[1],
-                    z: v[2],
-                }),
-                orientation: Some(Quaternion {
-                    x: 0.0,
-                    y: 0.0,
-                    z: 0.0,
-                    w: 1.0,
-                }),
-            })
-        };
+    /// The scene of the current tick: entity `robot` (replaced at every update) and,
+    /// when due, entity `reference_path` (see the module documentation).
+    fn scene(&mut self, sim: &Simulation, stamp: Timestamp) -> SceneUpdate {
         use fpr_core::geometry::{GeometryFrame, SegmentKind};
+        let color = |r: f64, g: f64, b: f64| Some(Color { r, g, b, a: 1.0 });
         // World pose of the frame a primitive is fixed in (`None`: a body of the virtual
         // chain, which the plant does not build and which has no drawn segment).
         let frame_pose = |f: GeometryFrame| match f {
             GeometryFrame::Body(k) => sim.plant.body_pose(k),
             GeometryFrame::Rotors(i) => Some(sim.plant.rotor_frame(i)),
         };
-        let world =
-            |pose: &nalgebra::Isometry3<f64>, v: &nalgebra::Vector3<f64>| (pose * nalgebra::Point3::from(*v)).coords;
         let mut mechanism = Vec::with_capacity(2 * self.geometry.segments.len());
         for sg in self
             .geometry
@@ -549,68 +681,63 @@ impl<W: Write + Seek> Logger<W> {
             .filter(|s| s.kind != SegmentKind::RotorArm)
         {
             if let Some(pose) = frame_pose(sg.frame) {
-                mechanism.push(pt(&world(&pose, &sg.from)));
-                mechanism.push(pt(&world(&pose, &sg.to)));
+                mechanism.push(point3(&world(&pose, &sg.from)));
+                mechanism.push(point3(&world(&pose, &sg.to)));
             }
         }
-        let mut lines = vec![LinePrimitive {
-            r#type: foxglove::messages::line_primitive::Type::LineList as i32,
-            pose: pose(&nalgebra::Vector3::zeros()),
-            thickness: 0.015,
-            scale_invariant: false,
-            points: mechanism,
-            color: color(0.6, 0.6, 0.6),
-            colors: vec![],
-            indices: vec![],
-        }];
+        let mut lines = vec![line(Type::LineList, 0.015, mechanism, color(0.6, 0.6, 0.6))];
         let palette = [(0.9, 0.2, 0.2), (0.2, 0.4, 0.9), (0.9, 0.6, 0.1), (0.6, 0.2, 0.8)];
-        let mut spheres = Vec::new();
-        for (i, d) in sim.model.drones.iter().enumerate() {
+        let (mut spheres, mut cylinders, mut arrows) = (Vec::new(), Vec::new(), Vec::new());
+        for (i, d) in sim.plant_model.drones.iter().enumerate() {
             let (r, g, b) = palette[i % palette.len()];
             let f = sim.plant.rotor_frame(i);
             let mut arms = Vec::with_capacity(8);
             for sg in self.geometry.segments.iter() {
                 if sg.kind == SegmentKind::RotorArm && sg.frame == GeometryFrame::Rotors(i) {
-                    arms.push(pt(&world(&f, &sg.from)));
-                    arms.push(pt(&world(&f, &sg.to)));
+                    arms.push(point3(&world(&f, &sg.from)));
+                    arms.push(point3(&world(&f, &sg.to)));
                 }
             }
-            for p in &d.rotors.positions {
-                let w = world(&f, p);
-                let size = 0.4 * p.norm();
-                spheres.push(SpherePrimitive {
-                    pose: pose(&w),
+            lines.push(line(Type::LineList, 0.01, arms, color(r, g, b)));
+            for disc in self.geometry.rotors.iter().filter(|c| c.drone == i) {
+                let (cr, cg, cb) = if d.rotors.params.spin[disc.rotor] > 0 {
+                    SPIN_DIRECT_COLOR
+                } else {
+                    SPIN_OPPOSITE_COLOR
+                };
+                cylinders.push(CylinderPrimitive {
+                    pose: Some(pose(&world(&f, &disc.centre), &f.rotation)),
                     size: Some(Vector3 {
-                        x: size,
-                        y: size,
-                        z: 0.2 * size,
+                        x: 2.0 * disc.radius,
+                        y: 2.0 * disc.radius,
+                        z: ROTOR_DISC_THICKNESS,
                     }),
-                    color: color(r, g, b),
+                    bottom_scale: 1.0,
+                    top_scale: 1.0,
+                    color: Some(Color {
+                        r: cr,
+                        g: cg,
+                        b: cb,
+                        a: 0.6,
+                    }),
                 });
             }
-            lines.push(LinePrimitive {
-                r#type: foxglove::messages::line_primitive::Type::LineList as i32,
-                pose: pose(&nalgebra::Vector3::zeros()),
-                thickness: 0.01,
-                scale_invariant: false,
-                points: arms,
+            // Thrust along z_d: the arrow's +x axis is z_d (R_d R_y(−π/2) maps x to z_d).
+            let length = THRUST_ARROW_SCALE * drone_thrust(sim, i);
+            let along_z = nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Vector3::y_axis(), -FRAC_PI_2);
+            arrows.push(ArrowPrimitive {
+                pose: Some(pose(&f.translation.vector, &(f.rotation * along_z))),
+                shaft_length: 0.8 * length,
+                shaft_diameter: 0.012,
+                head_length: 0.2 * length,
+                head_diameter: 0.03,
                 color: color(r, g, b),
-                colors: vec![],
-                indices: vec![],
             });
         }
-        // Reference: platform position (cascade) or the two joints (y, z) in the plane x = 0.
-        let rq = &sim.reference.q;
-        let refs: Vec<nalgebra::Vector3<f64>> = match sim.controller.reference_space() {
-            ReferenceSpace::Passive => vec![nalgebra::Vector3::new(rq[0], rq[1], rq[2])],
-            ReferenceSpace::TwoDroneJoints => vec![
-                nalgebra::Vector3::new(0.0, rq[0], rq[1]),
-                nalgebra::Vector3::new(0.0, rq[2], rq[3]),
-            ],
-        };
-        for v in &refs {
+        let identity = nalgebra::UnitQuaternion::identity();
+        for v in reference_points(&sim.reference.names, &sim.reference.q) {
             spheres.push(SpherePrimitive {
-                pose: pose(v),
+                pose: Some(pose(&v, &identity)),
                 size: Some(Vector3 {
                     x: 0.04,
                     y: 0.04,
@@ -621,7 +748,7 @@ impl<W: Write + Seek> Logger<W> {
         }
         let cubes = match sim.scenario.floor {
             Some(fl) => vec![CubePrimitive {
-                pose: pose(&nalgebra::Vector3::new(0.0, 0.0, fl.height - 0.005)),
+                pose: Some(pose(&nalgebra::Vector3::new(0.0, 0.0, fl.height - 0.005), &identity)),
                 size: Some(Vector3 {
                     x: 4.0,
                     y: 4.0,
@@ -636,24 +763,41 @@ impl<W: Write + Seek> Logger<W> {
             }],
             None => vec![],
         };
+        let entity = |id: &str| SceneEntity {
+            timestamp: Some(stamp),
+            frame_id: "world".into(),
+            id: id.into(),
+            lifetime: None,
+            frame_locked: false,
+            metadata: vec![],
+            arrows: vec![],
+            cubes: vec![],
+            spheres: vec![],
+            cylinders: vec![],
+            lines: vec![],
+            triangles: vec![],
+            texts: vec![],
+            models: vec![],
+        };
+        let mut entities = vec![SceneEntity {
+            arrows,
+            cubes,
+            spheres,
+            cylinders,
+            lines,
+            ..entity("robot")
+        }];
+        let t = sim.time();
+        if t >= self.path_due {
+            self.path_due = t + PATH_REPEAT_PERIOD;
+            entities.push(SceneEntity {
+                lines: self.path.clone(),
+                ..entity("reference_path")
+            });
+        }
         SceneUpdate {
             deletions: vec![],
-            entities: vec![SceneEntity {
-                timestamp: Some(stamp),
-                frame_id: "world".into(),
-                id: "robot".into(),
-                lifetime: None,
-                frame_locked: false,
-                metadata: vec![],
-                arrows: vec![],
-                cubes,
-                spheres,
-                cylinders: vec![],
-                lines,
-                triangles: vec![],
-                texts: vec![],
-                models: vec![],
-            }],
+            entities,
         }
     }
 

@@ -286,9 +286,19 @@ fn logging_does_not_change_the_flight_and_every_channel_has_content() {
             } else if topic == SCENE_TOPIC {
                 assert_eq!(m.channel.schema.as_ref().unwrap().name, "foxglove.SceneUpdate");
                 let sc = <foxglove::messages::SceneUpdate as foxglove::Decode>::decode(&m.data[..]).unwrap();
-                assert_eq!(sc.entities.len(), 1);
+                // The robot at every update; the reference path with the first one and
+                // then every PATH_REPEAT_PERIOD (1 s: once in this 1 s flight).
+                let first = per[&topic] == 1;
+                assert_eq!(sc.entities.len(), 1 + usize::from(first), "{name}: {topic}");
                 let e = &sc.entities[0];
-                assert_eq!(e.frame_id, "world");
+                assert_eq!(e.id, "robot");
+                assert!(sc.entities.iter().all(|e| e.frame_id == "world"));
+                if first {
+                    let path = &sc.entities[1];
+                    assert_eq!(path.id, "reference_path");
+                    let want = if logged.model.n_spherical() > 0 { 1 } else { 2 };
+                    assert_eq!(path.lines.len(), want, "{name}: one strip per reference point");
+                }
                 // The mechanism, then one line list of arms per drone: every arm as long as
                 // the model's rotor position (rigid frame), every point finite.
                 let nd = logged.model.n_drones();
@@ -309,7 +319,9 @@ fn logging_does_not_change_the_flight_and_every_channel_has_content() {
                     assert!(l.points.iter().all(|p| [p.x, p.y, p.z].iter().all(|v| v.is_finite())));
                 }
                 let refs = if logged.model.n_spherical() > 0 { 1 } else { 2 };
-                assert_eq!(e.spheres.len(), 4 * nd + refs);
+                assert_eq!(e.spheres.len(), refs);
+                assert_eq!(e.cylinders.len(), 4 * nd, "one disc per rotor");
+                assert_eq!(e.arrows.len(), nd, "one thrust arrow per drone");
                 assert_eq!(e.cubes.len(), usize::from(logged.scenario.floor.is_some()));
             } else {
                 assert_eq!(m.channel.message_encoding, "json");

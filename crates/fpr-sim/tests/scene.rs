@@ -119,34 +119,38 @@ fn every_drone_is_drawn_joined_to_the_mechanism() {
     }
 }
 
-/// One `/scene` update of a short flight, with the plant's `/truth` and the `/rotors`
-/// record of the same instant (log time, ns), decoded from the MCAP log.
-struct Snapshot {
+/// A decoded MCAP log of a flight: `/scene` updates and the JSON channels `/truth`,
+/// `/rotors`, `/reference` by log time (ns), fields by name (SI units).
+struct FlightLog {
     /// The plant's robot (what the scene must draw).
     model: fpr_core::Model,
-    scene: foxglove::messages::SceneUpdate,
-    /// `/truth` fields by name (SI units).
-    truth: std::collections::BTreeMap<String, f64>,
-    /// Log time of the snapshot, ns.
-    t_ns: u64,
+    /// Tick, s.
+    dt: f64,
+    /// Duration of the flight, s.
+    duration: f64,
+    scenes: Json<foxglove::messages::SceneUpdate>,
+    truth: Json<Fields>,
+    rotors: Json<Fields>,
+    reference: Json<Fields>,
 }
+type Fields = std::collections::BTreeMap<String, f64>;
+type Json<T> = std::collections::BTreeMap<u64, T>;
 
-/// A 50 ms `fpr fly`-style flight of `robots/<file>` (its default scenario, as `fpr fly
-/// ROBOT` picks it), logged at every tick, and the last `/scene` with its `/truth`.
-fn snapshot(file: &std::path::Path) -> Snapshot {
-    use std::collections::BTreeMap;
+/// A `duration` s `fpr fly`-style flight of `robots/<file>` (its default scenario, as
+/// `fpr fly ROBOT` picks it), logged at every tick.
+fn flight_log(file: &std::path::Path, duration: f64) -> FlightLog {
     let src = fpr_sim::scenario::robot_source(file.to_str().unwrap()).unwrap();
     let (m, _) = fpr_core::parse::load_str(&src.text, &src.name).unwrap();
     let name = Scenario::default_for_robot(&m.name).unwrap_or_else(|| panic!("{}: no default scenario", m.name));
     let mut sc = Scenario::load(name).unwrap();
     sc.robot = src;
-    sc.duration = Some(0.05);
+    sc.duration = Some(duration);
     sc.log_every = 1;
     let mut sim = Simulation::new(sc).unwrap();
     let mut buf = Cursor::new(Vec::new());
     fpr_sim::run::fly(&mut sim, Some(&mut buf), false).unwrap();
     let bytes = buf.into_inner();
-    let json = |data: &[u8]| -> BTreeMap<String, f64> {
+    let json = |data: &[u8]| -> Fields {
         let v: serde_json::Value = serde_json::from_slice(data).unwrap();
         v.as_object()
             .unwrap()
@@ -154,30 +158,66 @@ fn snapshot(file: &std::path::Path) -> Snapshot {
             .map(|(k, x)| (k.clone(), x.as_f64().unwrap_or(f64::NAN)))
             .collect()
     };
-    let (mut scenes, mut truths) = (BTreeMap::new(), BTreeMap::new());
+    let mut log = FlightLog {
+        model: sim.plant_model.clone(),
+        dt: sim.dt,
+        duration: sim.duration,
+        scenes: Json::new(),
+        truth: Json::new(),
+        rotors: Json::new(),
+        reference: Json::new(),
+    };
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
         let t = m.log_time;
         match m.channel.topic.as_str() {
             SCENE_TOPIC => {
                 let s = <foxglove::messages::SceneUpdate as foxglove::Decode>::decode(&m.data[..]).unwrap();
-                scenes.insert(t, s);
+                log.scenes.insert(t, s);
             }
             "/truth" => {
-                truths.insert(t, json(&m.data));
+                log.truth.insert(t, json(&m.data));
+            }
+            "/rotors" => {
+                log.rotors.insert(t, json(&m.data));
+            }
+            "/reference" => {
+                log.reference.insert(t, json(&m.data));
             }
             _ => {}
         }
     }
-    let (&t_ns, scene) = scenes
-        .iter()
+    log
+}
+
+/// One `/scene` update with the plant's `/truth` of the same instant.
+struct Snapshot {
+    /// The plant's robot.
+    model: fpr_core::Model,
+    scene: foxglove::messages::SceneUpdate,
+    /// `/truth` fields by name.
+    truth: Fields,
+    /// `/rotors` of the tick whose step the scene shows (log time `t_ns − dt`).
+    rotors: Fields,
+    /// Log time of the snapshot, ns.
+    t_ns: u64,
+}
+
+/// The last `/scene` of a 50 ms flight of `file`, with its `/truth` and `/rotors`.
+fn snapshot(file: &std::path::Path) -> Snapshot {
+    let mut log = flight_log(file, 0.05);
+    let dt_ns = (log.dt * 1e9).round() as u64;
+    let t_ns = *log
+        .scenes
+        .keys()
         .rev()
-        .find(|(t, _)| truths.contains_key(t))
-        .expect("a /scene with a /truth at the same log time");
+        .find(|t| log.truth.contains_key(t) && log.rotors.contains_key(&(*t - dt_ns)))
+        .expect("a /scene with a /truth at the same log time and /rotors one tick before");
     Snapshot {
-        model: sim.plant_model.clone(),
-        scene: scene.clone(),
-        truth: truths.remove(&t_ns).unwrap(),
+        model: log.model,
+        scene: log.scenes.remove(&t_ns).unwrap(),
+        truth: log.truth.remove(&t_ns).unwrap(),
+        rotors: log.rotors.remove(&(t_ns - dt_ns)).unwrap(),
         t_ns,
     }
 }
@@ -431,4 +471,240 @@ fn every_robot_file_is_drawn_as_one_body_with_the_model_lengths() {
         );
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// Each drone's rotor frame `(R_d, D)` in the world from fpr-core's forward kinematics at
+/// the logged `/truth` (not the plant's poses): a rigid drone's from its tree body, a
+/// spherical drone's at its centre `O_i` with `R_i = R_x(φ)R_y(θ)R_z(ψ)` of the logged
+/// `phi_<drone>`, `theta_<drone>`, `psi_<drone>` (E2.2).
+fn rotor_frames(s: &Snapshot) -> Vec<(nalgebra::Matrix3<f64>, nalgebra::Vector3<f64>)> {
+    use fpr_core::model::Attachment;
+    let m = &s.model;
+    let q: Vec<f64> = m.coordinates.iter().map(|c| s.truth[c.as_str()]).collect();
+    let mut data = fpr_core::Data::new(m);
+    fpr_core::kinematics::forward_kinematics(m, &mut data, &q).unwrap();
+    m.drones
+        .iter()
+        .map(|d| match &d.attachment {
+            Attachment::Rigid {
+                body, rotation, origin, ..
+            } => (
+                data.rotations[*body] * rotation,
+                fpr_core::kinematics::body_point(&data, *body, origin),
+            ),
+            Attachment::Spherical { .. } => {
+                let a = |n: &str| s.truth[format!("{n}_{}", d.name).as_str()];
+                let eta = nalgebra::Vector3::new(a("phi"), a("theta"), a("psi"));
+                (
+                    fpr_core::rotation::bryant_xyz(&eta),
+                    fpr_core::kinematics::body_point(&data, d.joint_body, &d.joint_point),
+                )
+            }
+        })
+        .collect()
+}
+
+fn vec3(v: &foxglove::messages::Vector3) -> nalgebra::Vector3<f64> {
+    nalgebra::Vector3::new(v.x, v.y, v.z)
+}
+
+/// A pose's position and rotation matrix.
+fn pose_of(p: &foxglove::messages::Pose) -> (nalgebra::Vector3<f64>, nalgebra::Matrix3<f64>) {
+    let o = p.orientation.as_ref().unwrap();
+    let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(o.w, o.x, o.y, o.z));
+    (vec3(p.position.as_ref().unwrap()), q.to_rotation_matrix().into_inner())
+}
+
+fn robot_entity(s: &Snapshot) -> &foxglove::messages::SceneEntity {
+    s.scene.entities.iter().find(|e| e.id == "robot").expect("entity robot")
+}
+
+/// Issue 19 §1: one disc per rotor, centred on the model's rotor position `D + R_d D_j`,
+/// flat face normal to `z_d`, diameter `2 · 0.4 d`, coloured by spin sign.
+#[test]
+fn rotor_discs_sit_on_the_model_rotors_coloured_by_spin() {
+    for file in robot_files() {
+        let s = snapshot(&file);
+        let robot = &s.model.name;
+        let frames = rotor_frames(&s);
+        let discs = &robot_entity(&s).cylinders;
+        assert_eq!(discs.len(), 4 * s.model.drones.len(), "{robot}: one disc per rotor");
+        for (i, d) in s.model.drones.iter().enumerate() {
+            let (r, o) = &frames[i];
+            for j in 0..4 {
+                let c = &discs[4 * i + j];
+                let (p, rc) = pose_of(c.pose.as_ref().unwrap());
+                let want = o + r * d.rotors.positions[j];
+                // The model's rotor: d/√2 from D, in the rotor plane.
+                let local = d.rotors.positions[j];
+                assert!((local.norm() - d.rotors.params.d / 2f64.sqrt()).abs() < 1e-12 && local[2] == 0.0);
+                assert!(
+                    (p - want).norm() < 1e-6,
+                    "{robot} drone {} rotor {}: disc at {p:?}, model rotor at {want:?}",
+                    d.name,
+                    j + 1
+                );
+                let axis = rc.column(2).into_owned();
+                assert!(
+                    (axis - r.column(2)).norm() < 1e-6,
+                    "{robot} drone {} rotor {}: disc axis {axis:?}, z_d {:?}",
+                    d.name,
+                    j + 1,
+                    r.column(2)
+                );
+                let size = vec3(c.size.as_ref().unwrap());
+                let dia = 2.0 * 0.4 * d.rotors.params.d;
+                assert!((size[0] - dia).abs() < 1e-12 && (size[1] - dia).abs() < 1e-12 && size[2] < 0.1 * dia);
+                let col = c.color.as_ref().unwrap();
+                let want_col = if d.rotors.params.spin[j] > 0 {
+                    fpr_sim::log::SPIN_DIRECT_COLOR
+                } else {
+                    fpr_sim::log::SPIN_OPPOSITE_COLOR
+                };
+                assert_eq!(
+                    (col.r, col.g, col.b),
+                    want_col,
+                    "{robot} drone {} rotor {}",
+                    d.name,
+                    j + 1
+                );
+            }
+        }
+        // Both spin senses are shown (each quadrotor has two of each).
+        let senses: std::collections::BTreeSet<_> = discs
+            .iter()
+            .map(|c| (c.color.as_ref().unwrap().r * 1e3) as i64)
+            .collect();
+        assert_eq!(senses.len(), 2, "{robot}: two disc colours");
+    }
+}
+
+/// Issue 19 §1: each drone's thrust as an arrow from `D` along `z_d`, of length
+/// `THRUST_ARROW_SCALE` × the thrust the log's `/rotors` gives for the step the scene
+/// shows (`s_i k_t Σ ω_j²`, the plant's `k_t`); near hover the thrusts' vertical
+/// components carry the robot's weight.
+#[test]
+fn thrust_arrows_are_the_logged_thrusts_along_z_d() {
+    use fpr_core::model::Attachment;
+    use fpr_sim::log::THRUST_ARROW_SCALE;
+    for file in robot_files() {
+        let s = snapshot(&file);
+        let robot = &s.model.name;
+        let frames = rotor_frames(&s);
+        let arrows = &robot_entity(&s).arrows;
+        assert_eq!(arrows.len(), s.model.drones.len(), "{robot}: one arrow per drone");
+        let mut lift = 0.0;
+        for (i, d) in s.model.drones.iter().enumerate() {
+            let (r, o) = &frames[i];
+            let a = &arrows[i];
+            let (p, ra) = pose_of(a.pose.as_ref().unwrap());
+            let w2: f64 = (1..=4)
+                .map(|j| s.rotors[&format!("{}_omega_{j}", d.name)].powi(2))
+                .sum();
+            let thrust = s.rotors[&format!("{}_kt_scale", d.name)] * d.rotors.params.k_t * w2;
+            let length = a.shaft_length + a.head_length;
+            assert!((p - o).norm() < 1e-6, "{robot} {}: arrow tail {p:?}, D {o:?}", d.name);
+            let dir = ra.column(0).into_owned();
+            assert!(
+                (dir - r.column(2)).norm() < 1e-6,
+                "{robot} {}: arrow along {dir:?}, z_d {:?}",
+                d.name,
+                r.column(2)
+            );
+            assert!(
+                (length - THRUST_ARROW_SCALE * thrust).abs() < 1e-9,
+                "{robot} {}: arrow {length} m, {THRUST_ARROW_SCALE} m/N × {thrust} N",
+                d.name
+            );
+            assert!(a.head_length > 0.0 && a.shaft_length > a.head_length);
+            lift += thrust * r[(2, 2)];
+        }
+        let mass: f64 = s.model.bodies.iter().map(|b| b.inertia.mass).sum::<f64>()
+            + s.model
+                .drones
+                .iter()
+                .filter(|d| matches!(d.attachment, Attachment::Spherical { .. }))
+                .map(|d| d.mass)
+                .sum::<f64>();
+        let weight = mass * s.model.gravity.norm();
+        assert!(
+            (lift / weight - 1.0).abs() < 0.25,
+            "{robot}: vertical thrust {lift} N against a weight of {weight} N at t = {} s",
+            s.t_ns as f64 * 1e-9
+        );
+    }
+}
+
+/// Issue 19 §1: the reference path is one line strip per reference point (the platform
+/// or joint ① position `x y z`, or the two-drone joint points `y1 z1`, `y2 z2` in the
+/// plane x = 0), sampled every `PATH_SAMPLE_PERIOD` over the flight: its points equal
+/// the `/reference` the controller was given at those ticks, and it is written again
+/// `PATH_REPEAT_PERIOD` later.
+#[test]
+fn reference_path_is_the_reference_at_its_samples() {
+    use fpr_sim::log::{PATH_REPEAT_PERIOD, PATH_SAMPLE_PERIOD};
+    for file in robot_files() {
+        let log = flight_log(&file, 1.1);
+        let robot = &log.model.name;
+        let with_path: Vec<(u64, &foxglove::messages::SceneEntity)> = log
+            .scenes
+            .iter()
+            .filter_map(|(t, s)| s.entities.iter().find(|e| e.id == "reference_path").map(|e| (*t, e)))
+            .collect();
+        let first = log.scenes.keys().next().unwrap();
+        assert_eq!(with_path[0].0, *first, "{robot}: the path comes with the first update");
+        assert_eq!(
+            with_path.len(),
+            2,
+            "{robot}: path written at {:?}",
+            with_path.iter().map(|p| p.0).collect::<Vec<_>>()
+        );
+        let gap = (with_path[1].0 - with_path[0].0) as f64 * 1e-9;
+        assert!(
+            (gap - PATH_REPEAT_PERIOD).abs() < 1.5 * log.dt,
+            "{robot}: path repeated after {gap} s"
+        );
+        let path = with_path[0].1;
+        let every = (PATH_SAMPLE_PERIOD / log.dt).round() as u64;
+        let ticks = (log.duration / log.dt).round() as u64;
+        let n = (ticks / every + 1) as usize;
+        let dt_ns = (log.dt * 1e9).round() as u64;
+        // The reference's points by name, as the module documentation says.
+        let r0 = log.reference.values().next().unwrap();
+        let points = |r: &Fields| -> Vec<[f64; 3]> {
+            let g = |n: &str| r.get(n).copied();
+            if g("x").is_some() || g("y").is_some() || g("z").is_some() {
+                vec![[g("x").unwrap_or(0.0), g("y").unwrap_or(0.0), g("z").unwrap_or(0.0)]]
+            } else {
+                vec![[0.0, r["y1"], r["z1"]], [0.0, r["y2"], r["z2"]]]
+            }
+        };
+        let k = points(r0).len();
+        assert_eq!(path.lines.len(), k, "{robot}: one strip per reference point");
+        let mut compared = 0;
+        for (j, strip) in path.lines.iter().enumerate() {
+            assert_eq!(strip.r#type, foxglove::messages::line_primitive::Type::LineStrip as i32);
+            assert_eq!(strip.points.len(), n, "{robot}: {n} samples");
+            for (s, p) in strip.points.iter().enumerate() {
+                let t_ns = s as u64 * every * dt_ns;
+                if let Some(r) = log.reference.get(&t_ns) {
+                    let want = points(r)[j];
+                    let got = [p.x, p.y, p.z];
+                    assert!(
+                        dist(&got, &want) < 3e-9,
+                        "{robot}: path point {s} of strip {j}: {got:?}, /reference at {} s: {want:?}",
+                        t_ns as f64 * 1e-9
+                    );
+                    compared += 1;
+                }
+            }
+        }
+        // Every sample but the one at the end of the flight (no tick there) is checked.
+        assert_eq!(compared, k * (n - 1), "{robot}");
+        // The path moves or the reference is a hover: either way not all one point
+        // unless /reference is constant too.
+        let moving = log.reference.values().any(|r| points(r) != points(r0));
+        let drawn_moving = path.lines[0].points.windows(2).any(|w| w[0] != w[1]);
+        assert_eq!(moving, drawn_moving, "{robot}");
+    }
 }
