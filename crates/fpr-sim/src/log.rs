@@ -27,7 +27,10 @@
 //!   then every [`PATH_REPEAT_PERIOD`] of log time): the reference over the whole
 //!   flight as one green `LineStrip` per reference point — the same points as the
 //!   spheres, not the drone centres — sampled every [`PATH_SAMPLE_PERIOD`] from 0 to
-//!   the duration ([`Simulation::reference_at`], the controller's reference);
+//!   the duration ([`Simulation::reference_at`], the controller's reference). Entity
+//!   `reference_pose` (every update, when it has a configuration): the reference pose
+//!   as a translucent green ghost ([`GHOST_COLOR`]) — every segment of the robot
+//!   (mechanism and rotor arms) at the configuration of [`ghost_configuration`];
 //! * JSON channels (JSON schema) for the Plot panel, one named number per field:
 //!   `/reference` (setpoint), `/measurement` (what the controller saw), `/truth` (the
 //!   plant's state), `/error` (true tracking errors, T4.6 names), `/status`
@@ -119,6 +122,8 @@ pub struct Logger<W: Write + Seek> {
     path: Vec<LinePrimitive>,
     /// Simulated time of the next `/scene` update carrying the path, s.
     path_due: f64,
+    /// Forward kinematics of the reference-pose ghost.
+    ghost: fpr_core::Data,
     json: Vec<JsonChannel>,
     buf: Vec<u8>,
     text: String,
@@ -375,6 +380,57 @@ fn reference_path(sim: &Simulation) -> Vec<LinePrimitive> {
         .collect()
 }
 
+/// The reference pose drawn as a ghost: the plant's current configuration with the
+/// reference put on it — coordinates named by the reference (`q_p`: the platform pose
+/// and legs, a drone's position) take their reference values; for a two-drone
+/// reference on the joint points `q_x` ([`fpr_core::two_drone::Q_X`]) the geometric
+/// model (E3.18–E3.22) places joints ① and ③ at the reference points (x and the drone
+/// attitudes as flown, the current assembly mode). Spherical drones keep their current
+/// attitudes. Returns `q` (`None` when the geometric model has no solution).
+pub fn ghost_configuration(sim: &Simulation) -> Option<Vec<f64>> {
+    use fpr_core::two_drone::{AssemblyMode, Layout, Q_X, geometric_model};
+    let m = &sim.plant_model;
+    let r = &sim.reference;
+    let mut q = sim.plant.state().q.clone();
+    if r.names.iter().map(String::as_str).eq(Q_X) {
+        let layout = Layout::from_model(m)?;
+        let f = [sim.plant.rotor_frame(0), sim.plant.rotor_frame(1)];
+        let rot = |k: usize| f[k].rotation.to_rotation_matrix().into_inner();
+        let mut poses =
+            layout.poses_from_rotor_frames(&rot(0), &f[0].translation.vector, &rot(1), &f[1].translation.vector);
+        poses.r1[1] = r.q[0];
+        poses.r1[2] = r.q[1];
+        poses.r2[1] = r.q[2];
+        poses.r2[2] = r.q[3];
+        let mode = match m.coordinate_index("q2").map(|c| q[c]) {
+            Some(q2) if q2 < 0.0 => AssemblyMode::Negative,
+            _ => AssemblyMode::Positive,
+        };
+        let sol = geometric_model(&layout.geometry, &poses, mode).ok()?;
+        let names = ["y", "x", "z", "psi", "theta", "phi", "q2", "q3", "phi1"];
+        for (n, v) in names.iter().zip(sol.q).chain([(&"q4", sol.pivot)]) {
+            if let Some(c) = m.coordinate_index(n) {
+                q[c] = v;
+            }
+        }
+    } else {
+        for (n, v) in r.names.iter().zip(&r.q) {
+            if let Some(c) = m.coordinate_index(n) {
+                q[c] = *v;
+            }
+        }
+    }
+    Some(q)
+}
+
+/// Colour of the reference-pose ghost (translucent green).
+pub const GHOST_COLOR: Color = Color {
+    r: 0.1,
+    g: 0.8,
+    b: 0.2,
+    a: 0.35,
+};
+
 impl<W: Write + Seek> Logger<W> {
     /// Starts a log of `sim` on `w` (schemas and channels written now).
     pub fn new(w: W, sim: &Simulation) -> Result<Self, mcap::McapError> {
@@ -463,6 +519,7 @@ impl<W: Write + Seek> Logger<W> {
             geometry,
             path,
             path_due: f64::NEG_INFINITY,
+            ghost: fpr_core::Data::new(&sim.plant_model),
             json,
             buf: Vec::with_capacity(4096),
             text: String::with_capacity(4096),
@@ -787,6 +844,58 @@ impl<W: Write + Seek> Logger<W> {
             lines,
             ..entity("robot")
         }];
+        if let Some(q) = ghost_configuration(sim)
+            && fpr_core::kinematics::forward_kinematics(&sim.plant_model, &mut self.ghost, &q).is_ok()
+        {
+            let d = &self.ghost;
+            let eta = &sim.plant.state().eta;
+            let mut spherical = 0;
+            let rotor_frames: Vec<nalgebra::Isometry3<f64>> = sim
+                .plant_model
+                .drones
+                .iter()
+                .map(|dr| {
+                    let (r, o) = match &dr.attachment {
+                        fpr_core::model::Attachment::Rigid {
+                            body, rotation, origin, ..
+                        } => (
+                            d.rotations[*body] * rotation,
+                            d.positions[*body] + d.rotations[*body] * origin,
+                        ),
+                        fpr_core::model::Attachment::Spherical { .. } => {
+                            let e = nalgebra::Vector3::new(
+                                eta[3 * spherical],
+                                eta[3 * spherical + 1],
+                                eta[3 * spherical + 2],
+                            );
+                            spherical += 1;
+                            (
+                                fpr_core::rotation::bryant_xyz(&e),
+                                d.positions[dr.joint_body] + d.rotations[dr.joint_body] * dr.joint_point,
+                            )
+                        }
+                    };
+                    let rot = nalgebra::UnitQuaternion::from_matrix(&r);
+                    nalgebra::Isometry3::from_parts(o.into(), rot)
+                })
+                .collect();
+            let mut points = Vec::with_capacity(2 * self.geometry.segments.len());
+            for sg in &self.geometry.segments {
+                let f = match sg.frame {
+                    GeometryFrame::Body(k) => nalgebra::Isometry3::from_parts(
+                        d.positions[k].into(),
+                        nalgebra::UnitQuaternion::from_matrix(&d.rotations[k]),
+                    ),
+                    GeometryFrame::Rotors(i) => rotor_frames[i],
+                };
+                points.push(point3(&world(&f, &sg.from)));
+                points.push(point3(&world(&f, &sg.to)));
+            }
+            entities.push(SceneEntity {
+                lines: vec![line(Type::LineList, 0.012, points, Some(GHOST_COLOR))],
+                ..entity("reference_pose")
+            });
+        }
         let t = sim.time();
         if t >= self.path_due {
             self.path_due = t + PATH_REPEAT_PERIOD;

@@ -286,18 +286,32 @@ fn logging_does_not_change_the_flight_and_every_channel_has_content() {
             } else if topic == SCENE_TOPIC {
                 assert_eq!(m.channel.schema.as_ref().unwrap().name, "foxglove.SceneUpdate");
                 let sc = <foxglove::messages::SceneUpdate as foxglove::Decode>::decode(&m.data[..]).unwrap();
-                // The robot at every update; the reference path with the first one and
-                // then every PATH_REPEAT_PERIOD (1 s: once in this 1 s flight).
+                // The robot and the reference-pose ghost at every update; the reference
+                // path with the first one and then every PATH_REPEAT_PERIOD (1 s: once in
+                // this 1 s flight).
                 let first = per[&topic] == 1;
-                assert_eq!(sc.entities.len(), 1 + usize::from(first), "{name}: {topic}");
+                let ids: Vec<&str> = sc.entities.iter().map(|e| e.id.as_str()).collect();
+                let want: &[&str] = if first {
+                    &["robot", "reference_pose", "reference_path"]
+                } else {
+                    &["robot", "reference_pose"]
+                };
+                assert_eq!(ids, want, "{name}: {topic}");
                 let e = &sc.entities[0];
-                assert_eq!(e.id, "robot");
                 assert!(sc.entities.iter().all(|e| e.frame_id == "world"));
+                let ghost = &sc.entities[1].lines;
+                assert_eq!(ghost.len(), 1);
+                assert_eq!(
+                    ghost[0].points.len(),
+                    2 * fpr_core::geometry::robot_geometry(&logged.model).segments.len()
+                );
                 if first {
-                    let path = &sc.entities[1];
-                    assert_eq!(path.id, "reference_path");
                     let want = if logged.model.n_spherical() > 0 { 1 } else { 2 };
-                    assert_eq!(path.lines.len(), want, "{name}: one strip per reference point");
+                    assert_eq!(
+                        sc.entities[2].lines.len(),
+                        want,
+                        "{name}: one strip per reference point"
+                    );
                 }
                 // The mechanism, then one line list of arms per drone: every arm as long as
                 // the model's rotor position (rigid frame), every point finite.

@@ -397,6 +397,72 @@ fn graph(segs: &[(P, P)]) -> (Vec<P>, Vec<usize>) {
     (nodes, comp)
 }
 
+/// Checks drawn segments `segs` against what the model says must be drawn (`e`): every
+/// drone centre joined to the root through drawn segments, every model segment drawn
+/// between the model's points. Returns the failures and a summary line.
+fn check_drawing(label: &str, segs: &[(P, P)], e: &Expected) -> (Vec<String>, String) {
+    let mut failures = Vec::new();
+    let (nodes, comp) = graph(segs);
+    let node_of = |p: &P| {
+        nodes
+            .iter()
+            .enumerate()
+            .map(|(i, q)| (dist(p, q), i))
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .filter(|(d, _)| *d < MATCH)
+            .map(|(_, i)| i)
+    };
+    let nearest = |p: &P| nodes.iter().map(|q| dist(p, q)).fold(f64::INFINITY, f64::min);
+    let root = node_of(&e.root);
+    if root.is_none() {
+        failures.push(format!(
+            "{label}: no drawn segment reaches the root {:?} (nearest drawn point {:.3e} m away)",
+            e.root,
+            nearest(&e.root)
+        ));
+    }
+    let mut joined = 0;
+    for (name, c) in &e.centres {
+        match (node_of(c), root) {
+            (None, _) => failures.push(format!(
+                "{label}: no drawn segment reaches the centre of drone {name} at {c:?} (nearest drawn point {:.3e} m away)",
+                nearest(c)
+            )),
+            (Some(n), Some(r)) if comp[n] != comp[r] => failures.push(format!(
+                "{label}: drone {name}'s centre {c:?} is drawn but not joined to the root {:?}",
+                e.root
+            )),
+            (Some(_), Some(_)) => joined += 1,
+            (Some(_), None) => {}
+        }
+    }
+    let mut found = 0;
+    for (what, a, b, len) in &e.segments {
+        let hit = segs
+            .iter()
+            .find(|(p, q)| (dist(p, a) < MATCH && dist(q, b) < MATCH) || (dist(p, b) < MATCH && dist(q, a) < MATCH));
+        match hit {
+            None => failures.push(format!("{label}: segment {what} ({len} m) not drawn")),
+            Some((p, q)) if (dist(p, q) - len).abs() > 2.0 * MATCH => {
+                failures.push(format!("{label}: {what}: drawn {} m, model {len} m", dist(p, q)))
+            }
+            Some(_) => found += 1,
+        }
+    }
+    let mut c = comp.clone();
+    c.sort();
+    c.dedup();
+    let summary = format!(
+        "{label}: {} drawn segments ({} nodes, {} components); {found}/{} model segments drawn; {joined}/{} drone centres joined to the root",
+        segs.len(),
+        nodes.len(),
+        c.len(),
+        e.segments.len(),
+        e.centres.len()
+    );
+    (failures, summary)
+}
+
 /// Issue 19 §1: for every robot file, every drone centre (fpr-core's forward kinematics
 /// at the logged `/truth`, not the plant's poses) is joined to the root through drawn
 /// segments, and every segment the model implies is drawn between the model's points.
@@ -405,70 +471,95 @@ fn every_robot_file_is_drawn_as_one_body_with_the_model_lengths() {
     let mut failures = Vec::new();
     for file in robot_files() {
         let s = snapshot(&file);
-        let robot = s.model.name.clone();
-        let t = s.t_ns as f64 * 1e-9;
-        let segs = drawn_segments(&s.scene, "robot");
-        let e = expected(&s);
-        let (nodes, comp) = graph(&segs);
-        let node_of = |p: &P| {
-            nodes
-                .iter()
-                .enumerate()
-                .map(|(i, q)| (dist(p, q), i))
-                .min_by(|a, b| a.0.total_cmp(&b.0))
-                .filter(|(d, _)| *d < MATCH)
-                .map(|(_, i)| i)
+        let label = format!("{} at t = {} s", s.model.name, s.t_ns as f64 * 1e-9);
+        let (f, summary) = check_drawing(&label, &drawn_segments(&s.scene, "robot"), &expected(&s));
+        eprintln!("{summary}");
+        failures.extend(f);
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// Issue 19 §1: the reference pose as a ghost. Where the reference names the model's
+/// coordinates (`q_p`: three drones, the single Pelican) the ghost is the robot at those
+/// coordinates (the others as flown): checked like the robot, against fpr-core's
+/// forward kinematics at `/truth` overlaid with the `/reference` the scene shows (one
+/// tick earlier). For the two-drone joint references `q_x` the ghost's joints ① and ③
+/// are at the reference's `(y, z)` points and every model segment length is drawn.
+#[test]
+fn reference_pose_ghost_is_the_robot_at_the_reference() {
+    let mut failures = Vec::new();
+    for file in robot_files() {
+        let mut log = flight_log(&file, 0.3);
+        let dt_ns = (log.dt * 1e9).round() as u64;
+        let t_ns = *log.scenes.keys().next_back().unwrap();
+        let reference = log.reference.remove(&(t_ns - dt_ns)).unwrap();
+        let mut s = Snapshot {
+            model: log.model,
+            scene: log.scenes.remove(&t_ns).unwrap(),
+            truth: log.truth.remove(&t_ns).unwrap(),
+            rotors: Fields::new(),
+            t_ns,
         };
-        let nearest = |p: &P| nodes.iter().map(|q| dist(p, q)).fold(f64::INFINITY, f64::min);
-        let root = node_of(&e.root);
-        if root.is_none() {
-            failures.push(format!(
-                "{robot} at t = {t} s: no drawn segment reaches the root {:?} (nearest drawn point {:.3e} m away)",
-                e.root,
-                nearest(&e.root)
-            ));
-        }
-        let mut joined = 0;
-        for (name, c) in &e.centres {
-            match (node_of(c), root) {
-                (None, _) => failures.push(format!(
-                    "{robot} at t = {t} s: no drawn segment reaches the centre of drone {name} at {c:?} (nearest drawn point {:.3e} m away)",
-                    nearest(c)
-                )),
-                (Some(n), Some(r)) if comp[n] != comp[r] => failures.push(format!(
-                    "{robot} at t = {t} s: drone {name}'s centre {c:?} is drawn but not joined to the root {:?}",
-                    e.root
-                )),
-                (Some(_), Some(_)) => joined += 1,
-                (Some(_), None) => {}
+        let robot = s.model.name.clone();
+        let label = format!("{robot} ghost at t = {} s", t_ns as f64 * 1e-9);
+        let ghost = drawn_segments(&s.scene, "reference_pose");
+        assert!(!ghost.is_empty(), "{label}: no ghost");
+        let flown = expected(&s);
+        let joints = reference.contains_key("y1");
+        if !joints {
+            for (k, v) in &reference {
+                assert!(
+                    s.model.coordinate_index(k).is_some(),
+                    "{robot}: reference {k} is no coordinate"
+                );
+                s.truth.insert(k.clone(), *v);
             }
         }
-        let mut found = 0;
-        for (what, a, b, len) in &e.segments {
-            let hit = segs.iter().find(|(p, q)| {
-                (dist(p, a) < MATCH && dist(q, b) < MATCH) || (dist(p, b) < MATCH && dist(q, a) < MATCH)
-            });
-            match hit {
-                None => failures.push(format!("{robot} at t = {t} s: segment {what} ({len} m) not drawn")),
-                Some((p, q)) if (dist(p, q) - len).abs() > 2.0 * MATCH => {
-                    failures.push(format!("{robot}: {what}: drawn {} m, model {len} m", dist(p, q)))
+        let e = expected(&s);
+        if joints {
+            // Joints ① and ③: the drone chain roots' origins, whatever x.
+            let (nodes, comp) = graph(&ghost);
+            let mut c = comp.clone();
+            c.sort();
+            c.dedup();
+            assert_eq!(c.len(), 1, "{label}: ghost in {} pieces", c.len());
+            for (k, (y, z)) in [("y1", "z1"), ("y2", "z2")].iter().enumerate() {
+                let want = [reference[*y], reference[*z]];
+                let hit = nodes
+                    .iter()
+                    .any(|p| (p[1] - want[0]).abs() < 1e-7 && (p[2] - want[1]).abs() < 1e-7);
+                if !hit {
+                    failures.push(format!(
+                        "{label}: no ghost joint at the reference point {} (y, z) = {want:?}",
+                        k + 1
+                    ));
                 }
-                Some(_) => found += 1,
+            }
+            for (what, _, _, len) in &e.segments {
+                if !ghost.iter().any(|(a, b)| (dist(a, b) - len).abs() < 1e-9) {
+                    failures.push(format!("{label}: no ghost segment of {what}'s {len} m"));
+                }
+            }
+        } else {
+            let (f, summary) = check_drawing(&label, &ghost, &e);
+            eprintln!("{summary}");
+            failures.extend(f);
+            // The reference point is the ghost's root (platform or drone position).
+            let r = [reference["x"], reference["y"], reference["z"]];
+            if dist(&r, &e.root) > 1e-9 {
+                failures.push(format!("{label}: reference point {r:?}, ghost root {:?}", e.root));
             }
         }
-        eprintln!(
-            "{robot}: {} drawn segments ({} nodes, {} components); {found}/{} model segments drawn; {joined}/{} drone centres joined to the root",
-            segs.len(),
-            nodes.len(),
-            {
-                let mut c = comp.clone();
-                c.sort();
-                c.dedup();
-                c.len()
-            },
-            e.segments.len(),
-            e.centres.len()
-        );
+        if !joints {
+            // How far the flown robot is from its reference (what the ghost shows).
+            let off = flown
+                .centres
+                .iter()
+                .zip(&e.centres)
+                .map(|(a, b)| dist(&a.1, &b.1))
+                .fold(0.0, f64::max);
+            eprintln!("{label}: flown drone centres up to {off:.2e} m from the ghost's");
+        }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
