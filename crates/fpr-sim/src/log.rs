@@ -124,6 +124,8 @@ pub struct Logger<W: Write + Seek> {
     path_due: f64,
     /// Forward kinematics of the reference-pose ghost.
     ghost: fpr_core::Data,
+    /// The two-drone layout of the plant's robot (`None`: not a two-drone robot).
+    ghost_layout: Option<fpr_core::two_drone::Layout>,
     json: Vec<JsonChannel>,
     buf: Vec<u8>,
     text: String,
@@ -386,14 +388,16 @@ fn reference_path(sim: &Simulation) -> Vec<LinePrimitive> {
 /// reference on the joint points `q_x` ([`fpr_core::two_drone::Q_X`]) the geometric
 /// model (E3.18–E3.22) places joints ① and ③ at the reference points (x and the drone
 /// attitudes as flown, the current assembly mode). Spherical drones keep their current
-/// attitudes. Returns `q` (`None` when the geometric model has no solution).
-pub fn ghost_configuration(sim: &Simulation) -> Option<Vec<f64>> {
-    use fpr_core::two_drone::{AssemblyMode, Layout, Q_X, geometric_model};
+/// attitudes. `layout`: [`fpr_core::two_drone::Layout::from_model`] of the plant's
+/// robot (needed for `q_x` references). Returns `q` (`None` when the geometric model
+/// has no solution or `layout` is missing).
+pub fn ghost_configuration(sim: &Simulation, layout: Option<&fpr_core::two_drone::Layout>) -> Option<Vec<f64>> {
+    use fpr_core::two_drone::{AssemblyMode, Q_X, geometric_model};
     let m = &sim.plant_model;
     let r = &sim.reference;
     let mut q = sim.plant.state().q.clone();
     if r.names.iter().map(String::as_str).eq(Q_X) {
-        let layout = Layout::from_model(m)?;
+        let layout = layout?;
         let f = [sim.plant.rotor_frame(0), sim.plant.rotor_frame(1)];
         let rot = |k: usize| f[k].rotation.to_rotation_matrix().into_inner();
         let mut poses =
@@ -520,6 +524,7 @@ impl<W: Write + Seek> Logger<W> {
             path,
             path_due: f64::NEG_INFINITY,
             ghost: fpr_core::Data::new(&sim.plant_model),
+            ghost_layout: fpr_core::two_drone::Layout::from_model(&sim.plant_model),
             json,
             buf: Vec::with_capacity(4096),
             text: String::with_capacity(4096),
@@ -844,7 +849,7 @@ impl<W: Write + Seek> Logger<W> {
             lines,
             ..entity("robot")
         }];
-        if let Some(q) = ghost_configuration(sim)
+        if let Some(q) = ghost_configuration(sim, self.ghost_layout.as_ref())
             && fpr_core::kinematics::forward_kinematics(&sim.plant_model, &mut self.ghost, &q).is_ok()
         {
             let d = &self.ghost;
