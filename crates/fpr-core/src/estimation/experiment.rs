@@ -15,6 +15,7 @@
 //!
 //! Nothing here allocates or panics after [`ExperimentEstimator::new`].
 
+use super::assembly::ModeTracking;
 use super::ekf::{Ekf, EkfParams, EkfParamsError, ImuSample, PoseMeasurement};
 use super::two_drone::{DroneEstimate, TwoDroneEstimateError, TwoDroneEstimator};
 use crate::model::Model;
@@ -30,6 +31,8 @@ pub enum ExperimentEstimatorError {
     Robot(TwoDroneEstimateError),
     /// A health threshold is not positive and finite (names which).
     BadThreshold(&'static str),
+    /// The [`ModeTracking::Continuity`] zone (rad) is not in `(0, π/2)`.
+    BadTrackingZone(f64),
 }
 
 impl core::fmt::Display for ExperimentEstimatorError {
@@ -38,6 +41,7 @@ impl core::fmt::Display for ExperimentEstimatorError {
             Self::Params(e) => write!(f, "EKF parameters: {e}"),
             Self::Robot(e) => write!(f, "robot: {e}"),
             Self::BadThreshold(n) => write!(f, "health threshold `{n}` must be positive and finite"),
+            Self::BadTrackingZone(z) => write!(f, "assembly-mode tracking: zone = {z} rad, expected in (0, π/2)"),
         }
     }
 }
@@ -84,6 +88,8 @@ pub struct EstimatorHealth {
     pub rates_singular: bool,
     /// Number of [`ExperimentEstimator::update`] calls that failed to give `q`.
     pub geometry_failures: u64,
+    /// Assembly-mode changes made by the tracking ([`ExperimentEstimator::set_tracking`]).
+    pub mode_switches: u64,
 }
 
 impl EstimatorHealth {
@@ -141,6 +147,29 @@ impl ExperimentEstimator {
         Ok(())
     }
 
+    /// How the assembly mode is chosen at each [`ExperimentEstimator::update`]
+    /// ([`ModeTracking::Fixed`] unless set; see [`super::assembly`]). Refuses
+    /// a continuity zone outside `(0, π/2)` rad.
+    pub fn set_tracking(&mut self, tracking: ModeTracking) -> Result<(), ExperimentEstimatorError> {
+        if let ModeTracking::Continuity(p) = tracking
+            && !p.is_valid()
+        {
+            return Err(ExperimentEstimatorError::BadTrackingZone(p.zone));
+        }
+        self.robot.set_tracking(tracking);
+        Ok(())
+    }
+
+    /// How the assembly mode is chosen.
+    pub fn tracking(&self) -> ModeTracking {
+        self.robot.tracking()
+    }
+
+    /// The assembly mode in use.
+    pub fn mode(&self) -> AssemblyMode {
+        self.robot.mode()
+    }
+
     /// Health thresholds.
     pub fn limits(&self) -> &HealthLimits {
         &self.limits
@@ -152,8 +181,10 @@ impl ExperimentEstimator {
             e.reset(time);
         }
         self.last_pose_time = [f64::NEG_INFINITY; 2];
+        self.robot.reset_tracking();
         self.health = EstimatorHealth {
             mocap_age: [f64::INFINITY; 2],
+            mode_switches: self.robot.switches(),
             ..Default::default()
         };
     }
@@ -200,7 +231,8 @@ impl ExperimentEstimator {
     }
 
     /// The robot's coordinates from the current drone estimates: `(q, q̇)` in the model's
-    /// order (m, rad; m/s, rad/s), and the [`ExperimentEstimator::health`] updated. On a
+    /// order (m, rad; m/s, rad/s), in the assembly mode the tracking selects
+    /// ([`ExperimentEstimator::set_tracking`]), and the [`ExperimentEstimator::health`] updated. On a
     /// geometric failure the error is returned and the last `q`, `q̇` stay available
     /// through [`ExperimentEstimator::q`] and [`ExperimentEstimator::qd`]. A singular `q̇`
     /// (parallel singularity) is not an error: `q` is new, `q̇` the last one, and
@@ -223,8 +255,11 @@ impl ExperimentEstimator {
         let d2 = DroneEstimate::from_ekf(&self.ekf[1]);
         h.geometry_failed = false;
         h.rates_singular = false;
-        match self.robot.update(model, &d1, &d2) {
-            Ok(_) => {}
+        let time = self.ekf[0].time();
+        let r = self.robot.update_at(model, time, &d1, &d2).map(|_| ());
+        h.mode_switches = self.robot.switches();
+        match r {
+            Ok(()) => {}
             Err(TwoDroneEstimateError::Singular) => h.rates_singular = true,
             Err(e) => {
                 h.geometry_failed = true;

@@ -9,11 +9,14 @@
 //! turns the two drones' estimates into `q` and `q̇` of the Biglide-like robot through the
 //! closed-form geometric model ([`crate::two_drone::geometric_model`]);
 //! [`experiment::ExperimentEstimator`] runs the whole pipeline (two filters, `q`, `q̇`,
-//! health for failsafes), as the simulator's experiment sensing and the daemon use it.
+//! health for failsafes), as the simulator's experiment sensing and the daemon use it;
+//! [`assembly`] chooses the assembly mode when the robot crosses the singularity.
 
+pub mod assembly;
 pub mod ekf;
 pub mod experiment;
 pub mod two_drone;
 
+pub use assembly::{ContinuityParams, ModeTracker, ModeTracking};
 pub use ekf::{Ekf, EkfParams, EkfParamsError, EkfStatus, ImuSample, PoseMeasurement};
 pub use experiment::{EstimatorHealth, ExperimentEstimator, ExperimentEstimatorError, HealthLimits};

@@ -9,6 +9,7 @@
 //! followed by the pivot `q_4` for robots with the extra pivot (`n_q = 10`). Angles:
 //! ZYX, `R = R_z(ψ)R_y(θ)R_x(φ)` (E3.16).
 
+use super::assembly::{ModeTracker, ModeTracking, fold_measure};
 use crate::data::Data;
 use crate::full_model::{FullModelError, rotor_jacobians};
 use crate::linalg::{cholesky, cholesky_solve_vec};
@@ -75,6 +76,8 @@ impl core::error::Error for TwoDroneEstimateError {}
 pub struct TwoDroneEstimator {
     layout: Layout,
     mode: AssemblyMode,
+    tracker: Option<ModeTracker>,
+    switches: u64,
     data: Data,
     jtj: DMatrix<f64>,
     chol: DMatrix<f64>,
@@ -96,6 +99,8 @@ impl TwoDroneEstimator {
         Ok(Self {
             layout,
             mode,
+            tracker: None,
+            switches: 0,
             data: Data::new(model),
             jtj: DMatrix::zeros(nq, nq),
             chol: DMatrix::zeros(nq, nq),
@@ -111,9 +116,42 @@ impl TwoDroneEstimator {
     pub fn mode(&self) -> AssemblyMode {
         self.mode
     }
-    /// Changes the assembly mode (e.g. after a planned singularity crossing).
+    /// Changes the assembly mode (e.g. after a planned singularity crossing). A
+    /// [`ModeTracking::Continuity`] tracker restarts from it.
     pub fn set_mode(&mut self, mode: AssemblyMode) {
         self.mode = mode;
+        if let Some(t) = &mut self.tracker {
+            t.reset();
+        }
+    }
+    /// Chooses how [`TwoDroneEstimator::update_at`] selects the mode (the tracker starts
+    /// from the current mode). [`ModeTracking::Fixed`] by default.
+    pub fn set_tracking(&mut self, tracking: ModeTracking) {
+        self.tracker = match tracking {
+            ModeTracking::Fixed => None,
+            ModeTracking::Continuity(p) => Some(ModeTracker::new(p)),
+        };
+    }
+    /// How the mode is selected.
+    pub fn tracking(&self) -> ModeTracking {
+        self.tracker
+            .as_ref()
+            .map_or(ModeTracking::Fixed, |t| ModeTracking::Continuity(*t.params()))
+    }
+    /// The continuity tracker, if any.
+    pub fn tracker(&self) -> Option<&ModeTracker> {
+        self.tracker.as_ref()
+    }
+    /// Mode changes made by the tracker since construction (not those of
+    /// [`TwoDroneEstimator::set_mode`]).
+    pub fn switches(&self) -> u64 {
+        self.switches
+    }
+    /// Forgets the tracker's motion (after a filter reset); the counter is kept.
+    pub fn reset_tracking(&mut self) {
+        if let Some(t) = &mut self.tracker {
+            t.reset();
+        }
     }
     /// Layout read from the model.
     pub fn layout(&self) -> &Layout {
@@ -139,6 +177,32 @@ impl TwoDroneEstimator {
             self.q[9] = sol.pivot;
         }
         Ok(&self.q)
+    }
+
+    /// [`TwoDroneEstimator::update`] at estimator time `time` (s) with the mode selected
+    /// by the tracking ([`TwoDroneEstimator::set_tracking`]; with
+    /// [`ModeTracking::Fixed`] exactly [`TwoDroneEstimator::update`]). With
+    /// [`ModeTracking::Continuity`] the tracker reads the fold measure of the poses
+    /// ([`fold_measure`]), chooses the mode, and the update runs in that mode. No allocation.
+    pub fn update_at(
+        &mut self,
+        model: &Model,
+        time: f64,
+        d1: &DroneEstimate,
+        d2: &DroneEstimate,
+    ) -> Result<(&[f64], &[f64]), TwoDroneEstimateError> {
+        if let Some(t) = &mut self.tracker {
+            let poses = self
+                .layout
+                .poses_from_rotor_frames(&d1.rotation, &d1.position, &d2.rotation, &d2.position);
+            let y = fold_measure(&self.layout.geometry, &poses);
+            let mode = t.select(time, y, self.mode);
+            if mode != self.mode {
+                self.mode = mode;
+                self.switches += 1;
+            }
+        }
+        self.update(model, d1, d2)
     }
 
     /// Computes `q` (geometric model) then `q̇` (least squares on the rotor-frame twists

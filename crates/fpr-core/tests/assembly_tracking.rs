@@ -1,0 +1,355 @@
+//! Assembly-mode tracking of the two-drone estimator through the singularity `q_2 = 0`
+//! (issue 13; `fpr_core::estimation::assembly`): the drone estimates come from the
+//! model's forward kinematics along an analytic motion of `q` (poses of the rotor frames,
+//! their velocities by central differences in time — not the Jacobian the estimator
+//! inverts), with or without noise at the motion-capture level of the experiment
+//! (1 mm, 5 mrad per sample, `MocapParams::default`; ours for the rates, 0.01 m/s and
+//! 0.01 rad/s, an EKF-level figure). The truth is the analytic `q`.
+
+mod common;
+
+use common::{Rng, allocations, data, robot};
+use fpr_core::estimation::assembly::HYSTERESIS;
+use fpr_core::estimation::two_drone::{DroneEstimate, TwoDroneEstimator};
+use fpr_core::estimation::{ContinuityParams, ModeTracking};
+use fpr_core::full_model::rotor_frame;
+use fpr_core::kinematics::forward_kinematics;
+use fpr_core::two_drone::AssemblyMode;
+use fpr_core::{Data, Model};
+use nalgebra::{Matrix3, Rotation3, Vector3};
+
+/// Standard normal samples (Box–Muller on the shared xorshift).
+struct Gauss(Rng);
+impl Gauss {
+    fn n(&mut self) -> f64 {
+        let u1 = (0.5 * (self.0.next() + 1.0)).max(1e-300);
+        let u2 = 0.5 * (self.0.next() + 1.0);
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+    fn v(&mut self, s: f64) -> Vector3<f64> {
+        Vector3::new(self.n(), self.n(), self.n()) * s
+    }
+}
+
+const DT: f64 = 1e-3;
+const SIGMA_P: f64 = 1e-3;
+const SIGMA_A: f64 = 5e-3;
+const SIGMA_V: f64 = 0.01;
+const SIGMA_W: f64 = 0.01;
+
+/// `q(t)` of the robot (model order `[y x z ψ θ φ q2 q3 φ1 (q4)]`) with the given `q_2(t)`:
+/// the other coordinates move slowly around an arbitrary configuration.
+fn q_at(m: &Model, t: f64, q2: f64) -> Vec<f64> {
+    let mut q = vec![
+        0.2,
+        0.1 + 0.05 * t.sin(),
+        1.5,
+        0.05,
+        0.03,
+        1.2 + 0.1 * (0.7 * t).sin(),
+        q2,
+        0.3 + 0.05 * t.sin(),
+        0.1 * t.cos(),
+    ];
+    if m.nq() == 10 {
+        q.push(0.02);
+    }
+    q
+}
+
+/// The two drones' estimates at `t` on the motion `q2(t)`, with noise if `g` is given.
+fn drones(m: &Model, d: &mut Data, t: f64, q2: &dyn Fn(f64) -> f64, g: Option<&mut Gauss>) -> [DroneEstimate; 2] {
+    let h = 1e-6;
+    let mut pose = |tt: f64, i: usize| {
+        forward_kinematics(m, d, &q_at(m, tt, q2(tt))).unwrap();
+        rotor_frame(m, d, i).unwrap()
+    };
+    let mut out = [DroneEstimate {
+        position: Vector3::zeros(),
+        rotation: Matrix3::identity(),
+        velocity: Vector3::zeros(),
+        angular_velocity: Vector3::zeros(),
+    }; 2];
+    for (i, o) in out.iter_mut().enumerate() {
+        let (rp, pp) = pose(t + h, i);
+        let (rm, pm) = pose(t - h, i);
+        let (r, p) = pose(t, i);
+        let w = r.transpose() * (rp - rm) / (2.0 * h);
+        *o = DroneEstimate {
+            position: p,
+            rotation: r,
+            velocity: (pp - pm) / (2.0 * h),
+            angular_velocity: Vector3::new(
+                0.5 * (w[(2, 1)] - w[(1, 2)]),
+                0.5 * (w[(0, 2)] - w[(2, 0)]),
+                0.5 * (w[(1, 0)] - w[(0, 1)]),
+            ),
+        };
+    }
+    if let Some(g) = g {
+        for o in &mut out {
+            o.position += g.v(SIGMA_P);
+            o.rotation *= Rotation3::from_scaled_axis(g.v(SIGMA_A)).into_inner();
+            o.velocity += g.v(SIGMA_V);
+            o.angular_velocity += g.v(SIGMA_W);
+        }
+    }
+    out
+}
+
+/// One tick: `(t, q_true, q_continuity, q_fixed_positive, q_fixed_negative)`.
+type Tick = (f64, Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>);
+
+/// One run of three estimators on the same samples: continuity tracking from `start`,
+/// and both fixed modes.
+struct Run {
+    /// Truth and estimates per tick.
+    ticks: Vec<Tick>,
+    switches: u64,
+    switch_ticks: Vec<usize>,
+    zone: f64,
+    allocs: u64,
+}
+
+fn run(name: &str, q2: &dyn Fn(f64) -> f64, duration: f64, noise: Option<u64>, zone: Option<f64>) -> Run {
+    let m = robot(name);
+    let mut d = data(&m);
+    let start = if q2(0.0) >= 0.0 {
+        AssemblyMode::Positive
+    } else {
+        AssemblyMode::Negative
+    };
+    let mut cont = TwoDroneEstimator::new(&m, start).unwrap();
+    let mut params = ContinuityParams::for_layout(cont.layout(), SIGMA_P, SIGMA_A);
+    if let Some(z) = zone {
+        params.zone = z;
+    }
+    cont.set_tracking(ModeTracking::Continuity(params));
+    let mut pos = TwoDroneEstimator::new(&m, AssemblyMode::Positive).unwrap();
+    let mut neg = TwoDroneEstimator::new(&m, AssemblyMode::Negative).unwrap();
+    let mut g = noise.map(|s| Gauss(Rng(s)));
+    let n = (duration / DT).round() as usize;
+    let mut ticks = Vec::with_capacity(n + 1);
+    let mut switch_ticks = Vec::new();
+    let mut allocs = 0;
+    for k in 0..=n {
+        let t = k as f64 * DT;
+        let [d1, d2] = drones(&m, &mut d, t, q2, g.as_mut());
+        let before = cont.switches();
+        allocs += allocations(|| {
+            let _ = cont.update_at(&m, t, &d1, &d2);
+        });
+        if cont.switches() != before {
+            switch_ticks.push(k);
+        }
+        let _ = pos.update(&m, &d1, &d2);
+        let _ = neg.update(&m, &d1, &d2);
+        ticks.push((
+            t,
+            q_at(&m, t, q2(t)),
+            cont.q().to_vec(),
+            pos.q().to_vec(),
+            neg.q().to_vec(),
+        ));
+    }
+    Run {
+        ticks,
+        switches: cont.switches(),
+        switch_ticks,
+        zone: params.zone,
+        allocs,
+    }
+}
+
+const PHI: usize = 5;
+const Q2: usize = 6;
+const Q3: usize = 7;
+
+/// Crossing from −0.5 to +0.5 rad (T5.2's ends), `q_2 = −0.5 cos(ωt)`, rate `0.5ω` at the crossing
+/// (`t = π/(2ω)`): checks and figures.
+fn crossing(name: &str, omega: f64, noise: Option<u64>) {
+    let q2 = move |t: f64| -0.5 * (omega * t).cos();
+    let duration = std::f64::consts::PI / omega;
+    let r = run(name, &q2, duration, noise, None);
+    let tc = 0.5 * duration;
+    let out = HYSTERESIS * r.zone;
+    // After the crossing, once the truth is out of the zone: the continuity estimate has
+    // the true sign and follows q; the fixed (start) mode gives the mirrored q_2.
+    let mut worst_after = 0.0f64;
+    let mut wrong_sign = 0;
+    let mut fixed_err_end = 0.0;
+    for (t, qt, qc, _, qn) in &r.ticks {
+        if *t > tc && qt[Q2] > out {
+            if qc[Q2].signum() != qt[Q2].signum() {
+                wrong_sign += 1;
+            }
+            worst_after = worst_after.max((qc[Q2] - qt[Q2]).abs());
+            fixed_err_end = (qn[Q2] - qt[Q2]).abs();
+        }
+    }
+    // The jump at the switch: |q(k) − q(k−1)| on φ, q_2, q_3, against the branch gap
+    // (2|q_2| on each, module documentation) plus the tick's own change in the new mode.
+    let k = *r.switch_ticks.first().expect("a switch");
+    let (_, qt, qc, qp, _) = &r.ticks[k];
+    let (_, _, qc0, _, _) = &r.ticks[k - 1];
+    let (_, _, _, qp0, _) = &r.ticks[k - 1];
+    let gap_half = qp[Q2].abs();
+    let jump: Vec<f64> = [PHI, Q2, Q3].iter().map(|&i| (qc[i] - qc0[i]).abs()).collect();
+    let own: Vec<f64> = [PHI, Q2, Q3].iter().map(|&i| (qp[i] - qp0[i]).abs()).collect();
+    eprintln!(
+        "{name}, {:.2} rad/s at the crossing, noise {}: zone {:.4} rad, {} switch(es) at {:.4} s \
+         (truth crosses at {tc:.4} s, q2 {:+.4} then), jump |Δφ, Δq2, Δq3| = {:.4?} rad (branch half-gap {:.4}); \
+         after: max |q̂2 − q2| {worst_after:.4} rad, wrong signs {wrong_sign}; fixed mode's error at the end {fixed_err_end:.3} rad",
+        0.5 * omega,
+        noise.is_some(),
+        r.zone,
+        r.switches,
+        r.ticks[k].0,
+        qt[Q2],
+        jump,
+        gap_half
+    );
+    assert_eq!(r.allocs, 0, "update_at allocated");
+    assert_eq!(r.switches, 1, "one crossing, one switch");
+    assert_eq!(wrong_sign, 0);
+    assert!(gap_half <= out + 1e-12, "switched inside the zone: {gap_half} vs {out}");
+    for (j, o) in jump.iter().zip(&own) {
+        assert!(*j <= 2.0 * gap_half + o + 1e-9, "jump {j} > 2·{gap_half} + {o}");
+        assert!(*j <= 2.0 * out + o + 1e-9, "jump beyond the derived bound 2·{out}");
+    }
+    // With noise: 4σ of |q2| at the zone's edge, σ_|q2| = σ_y/(2|q2|) with σ_y = 4 sin²(zone/2)/4
+    // (the zone is 4σ of the fold measure y ≈ q2² wide): zone²/(2·1.5·zone)·… ≈ zone/3.
+    let tol = if noise.is_some() { r.zone / 3.0 } else { 1e-9 };
+    assert!(worst_after < tol, "q̂2 follows q2 after the crossing: {worst_after}");
+    assert!(
+        fixed_err_end > 0.95,
+        "the fixed mode is the mirror image: {fixed_err_end}"
+    );
+}
+
+#[test]
+fn continuity_follows_a_slow_crossing_without_noise() {
+    // The thesis's crossing rate (T5.1/T5.2: 0.26–0.43 rad/s).
+    crossing("two_drones_sim", 0.6, None);
+}
+
+#[test]
+fn continuity_follows_a_slow_crossing_with_mocap_noise() {
+    for seed in [1, 2, 3] {
+        crossing("two_drones_sim", 0.6, Some(seed));
+    }
+}
+
+#[test]
+fn continuity_follows_a_fast_crossing_with_mocap_noise() {
+    // The crossing law's early snap (tests/crossing.rs of fpr-sim: 0.97–1.67 rad/s).
+    for seed in [4, 5] {
+        crossing("two_drones_sim", 3.0, Some(seed));
+    }
+    crossing("two_drones_nopivot", 3.0, Some(6));
+    crossing("two_drones_prototype", 2.0, Some(7));
+}
+
+/// One-step continuity without the zone — at every tick the branch whose `q_2` is nearer
+/// the prediction `q̂_2 + q̇_2 Δt` (`q̇_2 Δt` by the last difference) — sees the crossing
+/// without noise but chatters with it: the measured `|q_2|` has a floor, both branches are
+/// within the noise of the prediction there. This is why the zone and its fit exist.
+#[test]
+fn one_step_continuity_is_lost_in_the_noise_floor() {
+    let q2 = |t: f64| -0.5 * (0.6 * t).cos();
+    let duration = std::f64::consts::PI / 0.6;
+    let naive = |r: &Run| {
+        let (mut prev, mut last, mut switches) = (r.ticks[0].4[Q2], r.ticks[0].4[Q2], 0);
+        for (_, _, _, qp, qn) in &r.ticks[1..] {
+            let pred = 2.0 * last - prev;
+            let pick = if (qp[Q2] - pred).abs() < (qn[Q2] - pred).abs() {
+                qp[Q2]
+            } else {
+                qn[Q2]
+            };
+            if pick.signum() != last.signum() && pick != 0.0 && last != 0.0 {
+                switches += 1;
+            }
+            (prev, last) = (last, pick);
+        }
+        (switches, last)
+    };
+    let clean = run("two_drones_sim", &q2, duration, None, None);
+    let noisy = run("two_drones_sim", &q2, duration, Some(1), None);
+    let floor = noisy
+        .ticks
+        .iter()
+        .filter(|(_, qt, ..)| qt[Q2].abs() < 1e-3)
+        .map(|(.., qp, _)| qp[Q2].abs())
+        .fold(f64::INFINITY, f64::min);
+    let (c, n) = (naive(&clean), naive(&noisy));
+    eprintln!(
+        "one-step continuity: clean {} switch(es), q̂2 at the end {:+.3}; noisy {} switch(es), q̂2 at the end {:+.3} \
+         (smallest measured |q2| where |q2| < 1 mrad: {floor:.4} rad); the zone rule: {} and {} switch(es)",
+        c.0, c.1, n.0, n.1, clean.switches, noisy.switches
+    );
+    assert_eq!(c.0, 1);
+    assert!(c.1 > 0.49);
+    assert!(n.0 > 10, "one-step continuity chatters in the noise floor: {}", n.0);
+    assert_eq!(noisy.switches, 1);
+    assert!(floor > 0.01, "a floor: {floor}");
+}
+
+/// Near-singular dwell: `q_2` comes to rest at 0 (from −0.3 rad, decelerating over 2 s),
+/// hovers there ±3 mrad (inside the noise) for 3 s, then leaves to +0.3 or back to
+/// −0.3 rad. No chatter: at most one switch in the whole flight (one visit of the zone);
+/// the sign after the dwell is a guess (the poses do not carry it), reported.
+#[test]
+fn a_dwell_at_the_singularity_does_not_chatter() {
+    for (back, seed) in [(false, 11), (true, 12)] {
+        let q2 = move |t: f64| {
+            if t < 2.0 {
+                -0.3 * (1.0 - t / 2.0).powi(2)
+            } else if t < 5.0 {
+                0.003 * (std::f64::consts::TAU * 2.0 * (t - 2.0)).sin()
+            } else {
+                let s = if back { -0.3 } else { 0.3 };
+                s * ((t - 5.0) / 2.0).min(1.0).powi(2)
+            }
+        };
+        for noise in [None, Some(seed)] {
+            let r = run("two_drones_sim", &q2, 7.5, noise, None);
+            let (_, qt, qc, ..) = r.ticks.last().unwrap();
+            eprintln!(
+                "dwell then {}: noise {}, {} switch(es) at {:?} s; at the end q2 {:+.3}, q̂2 {:+.3}",
+                if back { "back" } else { "on" },
+                noise.is_some(),
+                r.switches,
+                r.switch_ticks.iter().map(|&k| r.ticks[k].0).collect::<Vec<_>>(),
+                qt[Q2],
+                qc[Q2]
+            );
+            assert!(r.switches <= 1, "chatter: {} switches", r.switches);
+            assert_eq!(r.allocs, 0);
+        }
+    }
+}
+
+#[test]
+fn the_experiment_estimator_refuses_bad_zones_and_defaults_to_fixed() {
+    use fpr_core::estimation::{EkfParams, ExperimentEstimator, ExperimentEstimatorError};
+    let m = robot("two_drones_sim");
+    let mut e = ExperimentEstimator::new(&m, AssemblyMode::Negative, EkfParams::default(), 0.0).unwrap();
+    assert_eq!(e.tracking(), ModeTracking::Fixed);
+    for z in [0.0, -0.1, f64::NAN, f64::INFINITY, 2.0] {
+        let err = e
+            .set_tracking(ModeTracking::Continuity(ContinuityParams { zone: z }))
+            .unwrap_err();
+        assert!(matches!(err, ExperimentEstimatorError::BadTrackingZone(_)), "{err:?}");
+        assert!(err.to_string().contains("zone"), "{err}");
+    }
+    let p = ContinuityParams::for_layout(e.robot().layout(), SIGMA_P, SIGMA_A);
+    // Independent check of the zone: 4 sin²(zone/2) = 4 σ_y, σ_y = 2(ℓ1+ℓ2)σ_d/(ℓ1ℓ2).
+    let l = e.robot().layout();
+    let sd = (2.0 * SIGMA_P * SIGMA_P + (l.o[0].norm_squared() + l.o[1].norm_squared()) * SIGMA_A * SIGMA_A).sqrt();
+    let sy = 2.0 * (l.geometry.l1 + l.geometry.l2) * sd / (l.geometry.l1 * l.geometry.l2);
+    assert!((4.0 * (p.zone / 2.0).sin().powi(2) - 4.0 * sy).abs() < 1e-12);
+    e.set_tracking(ModeTracking::Continuity(p)).unwrap();
+    assert_eq!(e.tracking(), ModeTracking::Continuity(p));
+    assert_eq!(e.mode(), AssemblyMode::Negative);
+}
