@@ -109,6 +109,11 @@ struct Run {
     switch_ticks: Vec<usize>,
     zone: f64,
     allocs: u64,
+    /// Continuity updates that failed on the geometry, and those solved at the fold.
+    geometry_failures: u64,
+    clamped: u64,
+    /// The same for the fixed positive estimator.
+    fixed_failures: u64,
 }
 
 fn run(name: &str, q2: &dyn Fn(f64) -> f64, duration: f64, noise: Option<u64>, zone: Option<f64>) -> Run {
@@ -132,17 +137,26 @@ fn run(name: &str, q2: &dyn Fn(f64) -> f64, duration: f64, noise: Option<u64>, z
     let mut ticks = Vec::with_capacity(n + 1);
     let mut switch_ticks = Vec::new();
     let mut allocs = 0;
+    let (mut geometry_failures, mut fixed_failures) = (0, 0);
     for k in 0..=n {
         let t = k as f64 * DT;
         let [d1, d2] = drones(&m, &mut d, t, q2, g.as_mut());
         let before = cont.switches();
+        let mut failed = false;
         allocs += allocations(|| {
-            let _ = cont.update_at(&m, t, &d1, &d2);
+            failed = matches!(
+                cont.update_at(&m, t, &d1, &d2),
+                Err(fpr_core::estimation::two_drone::TwoDroneEstimateError::Geometry(_))
+            );
         });
+        geometry_failures += u64::from(failed);
         if cont.switches() != before {
             switch_ticks.push(k);
         }
-        let _ = pos.update(&m, &d1, &d2);
+        fixed_failures += u64::from(matches!(
+            pos.update(&m, &d1, &d2),
+            Err(fpr_core::estimation::two_drone::TwoDroneEstimateError::Geometry(_))
+        ));
         let _ = neg.update(&m, &d1, &d2);
         ticks.push((
             t,
@@ -158,6 +172,9 @@ fn run(name: &str, q2: &dyn Fn(f64) -> f64, duration: f64, noise: Option<u64>, z
         switch_ticks,
         zone: params.zone,
         allocs,
+        geometry_failures,
+        clamped: cont.clamped(),
+        fixed_failures,
     }
 }
 
@@ -199,7 +216,8 @@ fn crossing(name: &str, omega: f64, noise: Option<u64>) {
     eprintln!(
         "{name}, {:.2} rad/s at the crossing, noise {}: zone {:.4} rad, {} switch(es) at {:.4} s \
          (truth crosses at {tc:.4} s, q2 {:+.4} then), jump |Δφ, Δq2, Δq3| = {:.4?} rad (branch half-gap {:.4}); \
-         after: max |q̂2 − q2| {worst_after:.4} rad, wrong signs {wrong_sign}; fixed mode's error at the end {fixed_err_end:.3} rad",
+         after: max |q̂2 − q2| {worst_after:.4} rad, wrong signs {wrong_sign}; fixed mode's error at the end {fixed_err_end:.3} rad; \
+         geometry failures {} (fixed mode {}), solved at the fold {}",
         0.5 * omega,
         noise.is_some(),
         r.zone,
@@ -207,9 +225,16 @@ fn crossing(name: &str, omega: f64, noise: Option<u64>) {
         r.ticks[k].0,
         qt[Q2],
         jump,
-        gap_half
+        gap_half,
+        r.geometry_failures,
+        r.fixed_failures,
+        r.clamped
     );
     assert_eq!(r.allocs, 0, "update_at allocated");
+    assert_eq!(
+        r.geometry_failures, 0,
+        "drones a noise beyond ℓ1 + ℓ2 are at the singularity"
+    );
     assert_eq!(r.switches, 1, "one crossing, one switch");
     assert_eq!(wrong_sign, 0);
     assert!(gap_half <= out + 1e-12, "switched inside the zone: {gap_half} vs {out}");
@@ -253,7 +278,7 @@ fn continuity_follows_a_fast_crossing_with_mocap_noise() {
 /// One-step continuity without the zone — at every tick the branch whose `q_2` is nearer
 /// the prediction `q̂_2 + q̇_2 Δt` (`q̇_2 Δt` by the last difference) — sees the crossing
 /// without noise but chatters with it: the measured `|q_2|` has a floor, both branches are
-/// within the noise of the prediction there. This is why the zone and its fit exist.
+/// within the noise of the prediction there. This is why the zone and its rise test exist.
 #[test]
 fn one_step_continuity_is_lost_in_the_noise_floor() {
     let q2 = |t: f64| -0.5 * (0.6 * t).cos();
@@ -352,4 +377,28 @@ fn the_experiment_estimator_refuses_bad_zones_and_defaults_to_fixed() {
     e.set_tracking(ModeTracking::Continuity(p)).unwrap();
     assert_eq!(e.tracking(), ModeTracking::Continuity(p));
     assert_eq!(e.mode(), AssemblyMode::Negative);
+}
+
+/// A robot that slows down into the zone and turns back short of the singularity
+/// (`q_2`: −0.5 → −0.15 → −0.5 rad, stopping at −0.15 = 0.7 zone, `y_min ≈ 2 σ_y`) keeps its
+/// mode: the fold did not reach the noise level. (A parabola fitted to `y` over the visit
+/// switched here: its vertex fell inside the decelerating approach.)
+#[test]
+fn a_robot_turning_back_before_the_singularity_keeps_its_mode() {
+    let q2 = |t: f64| -0.15 - 0.35 * (std::f64::consts::PI * t / 4.0).cos().powi(2);
+    for noise in [None, Some(21), Some(22)] {
+        let r = run("two_drones_sim", &q2, 4.0, noise, None);
+        let (_, qt, qc, ..) = r.ticks.last().unwrap();
+        eprintln!(
+            "turn back at −0.15 rad (zone {:.3}): noise {}, {} switch(es); at the end q2 {:+.3}, q̂2 {:+.3}",
+            r.zone,
+            noise.is_some(),
+            r.switches,
+            qt[Q2],
+            qc[Q2]
+        );
+        assert!(0.15 > 0.5 * r.zone, "outside the noise level √σ_y = zone/2");
+        assert_eq!(r.switches, 0);
+        assert!(qc[Q2] < 0.0);
+    }
 }

@@ -24,25 +24,29 @@
 //! * Outside the *zone* `y > 4 sin²(zone/2)` ([`ContinuityParams::zone`], a few noise
 //!   floors) the branch gap `2|q_2|` is far larger than the motion of one tick and the
 //!   noise: the branch nearer the prediction is the current one, the mode does not change.
-//! * Inside it (entered below `zone`, left above [`HYSTERESIS`]` · zone`), `y(t)` is fitted
-//!   by least squares with a parabola `a_0 + a_1τ + a_2τ²` over the visit (`τ` the time
-//!   since entry). A crossing at rate `w` gives `y ≈ w²(τ − τ*)²`, a minimum `≈ 0` at the
-//!   crossing time `τ*`; a robot that turns back at `|q_2| = c` gives a minimum `≈ c²`. The
-//!   mode switches, once per visit, when the fitted vertex is passed (`a_2 > 0`,
-//!   `τ > τ* = −a_1/(2a_2)`), the fitted minimum is below the noise (`μ = a_0 − a_1²/(4a_2)
-//!   < σ_y`) and the fitted rise since the vertex exceeds a quarter of the noise
-//!   (`a_2(τ − τ*)² > σ_y/4`, so a parabola fitted on noise alone does not trigger). The
-//!   noise is taken from the zone: `σ_y = 4 sin²(zone/2)/K` with `K` = [`ZONE_SIGMAS`], the
-//!   zone being `K` standard deviations of `y` wide ([`ContinuityParams::from_noise`]).
+//! * Inside it (entered below `zone`, left above [`HYSTERESIS`]` · zone`), `y` is low-passed
+//!   (`ȳ`, time constant [`Y_TIME_CONSTANT`]) and its running minimum `ȳ_min` over the visit
+//!   kept. A crossing at rate `w` makes `y ≈ w²(t − t*)²` fall to ≈ 0 and rise again; a
+//!   robot that turns back at `|q_2| = c` makes it fall to `c²` only. The mode switches, once
+//!   per visit, when `ȳ_min < σ_y` (the fold reached the noise level: `|q_2| ≲ √σ_y`) and
+//!   `ȳ − ȳ_min > RISE · σ_y` ([`RISE`]: `y` has risen again, beyond what the low-passed
+//!   noise's extremes give). `σ_y = 4 sin²(zone/2)/K`, `K` = [`ZONE_SIGMAS`] (the zone is
+//!   `K` standard deviations of `y` wide, [`ContinuityParams::from_noise`]). A robot that
+//!   slows down towards the singularity does not switch (no rise); a parabola fitted over
+//!   the visit did (its vertex falls inside a decelerating approach), which is why the rule
+//!   reads the rise itself.
+//! * The switch comes after the crossing, when `w²(t − t*)² ≈ RISE · σ_y`: `|q_2| ≈ √(RISE σ_y)`
+//!   plus the low-pass lag `w T`, which is the jump below.
 //!
 //! The jump of `q` at a switch is the branch gap at that tick: at most `2|q_2|` on every
-//! angle, with `|q_2| < HYSTERESIS · zone` (inside the zone); at the vertex the measured
-//! `|q_2|` is at the noise floor, so in practice the jump is about twice the floor.
+//! angle, with `|q_2| < HYSTERESIS · zone` (inside the zone) — in practice
+//! `2√(RISE σ_y + (wT)²)`-ish, the `|q_2|` at which the rise is seen. Between the crossing
+//! and the switch (`≈ √(RISE σ_y)/w + T`) the estimate is the mirror image, off by `2|q_2|`.
 //!
-//! Limits (the sign is not observable from the poses): a robot that touches `q_2 = 0`
-//! and turns back is indistinguishable from one that crosses (it switches); a robot that
-//! turns back at `|q_2| < √σ_y` inside the noise likewise; a dwell at the singularity may
-//! switch once (one visit, one switch: no chatter), and its sign after the dwell is a guess.
+//! Limits (the sign is not observable from the poses): a robot that reaches
+//! `|q_2| ≲ √σ_y` and turns back is indistinguishable from one that crosses (it switches);
+//! a dwell at the singularity switches once when the robot leaves it, whichever side
+//! it leaves to (one visit, one switch: no chatter; the sign after a dwell is a guess).
 //!
 //! Nothing here allocates or panics.
 
@@ -52,6 +56,15 @@ use crate::two_drone::{AssemblyMode, DronePoses, Geometry, Layout};
 /// [`ContinuityParams::zone`] (hysteresis: the noise at the zone's edge does not make the
 /// tracker enter and leave it at every tick). 1.5 in `|q_2|` is 2.25 in `y`.
 pub const HYSTERESIS: f64 = 1.5;
+
+/// Time constant of the low-pass on `y` inside the zone, s (ours: 20 ms averages 20 ticks
+/// at 1 kHz, 5 motion-capture samples at 250 Hz, and lags a 1 rad/s crossing by 0.02 rad).
+pub const Y_TIME_CONSTANT: f64 = 0.02;
+
+/// Rise of `ȳ` above its minimum, in `σ_y`, that makes a crossing (ours): the low-passed
+/// noise has `σ ≈ σ_y √(Δt/(2T))` (0.16 σ_y for white noise at 1 kHz), its range over a
+/// few seconds of dwell 5–6 of those (≈ 0.9 σ_y); 1.5 σ_y leaves a margin.
+pub const RISE: f64 = 1.5;
 
 /// Width of the zone in standard deviations of `y` ([`ContinuityParams::from_noise`]):
 /// outside it, `y` is more than 4σ from 0 (a sign error there needs a 4σ distance
@@ -125,20 +138,16 @@ impl ContinuityParams {
     }
 }
 
-/// The state of [`ModeTracking::Continuity`] (the least-squares sums of a zone visit).
+/// The state of [`ModeTracking::Continuity`] (the low-passed fold measure of a zone visit).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ModeTracker {
     params: ContinuityParams,
     inside: bool,
     switched: bool,
-    entered: f64,
-    /// `Σ τ^k`, k = 0..4.
-    st: [f64; 5],
-    /// `Σ τ^k y`, k = 0..2.
-    sy: [f64; 3],
-    /// Last fit `[a0, a1, a2]` (zeros before a fit).
-    fit: [f64; 3],
-    started: bool,
+    time: f64,
+    /// Low-passed `y` and its minimum over the visit.
+    y: f64,
+    y_min: f64,
 }
 
 impl ModeTracker {
@@ -148,11 +157,9 @@ impl ModeTracker {
             params,
             inside: false,
             switched: false,
-            entered: 0.0,
-            st: [0.0; 5],
-            sy: [0.0; 3],
-            fit: [0.0; 3],
-            started: false,
+            time: 0.0,
+            y: 0.0,
+            y_min: 0.0,
         }
     }
 
@@ -167,15 +174,19 @@ impl ModeTracker {
         *self = Self::new(self.params);
     }
 
+    /// The zone's edge on the fold measure, `4 sin²(zone/2)`.
+    pub fn zone_edge(&self) -> f64 {
+        self.params.y_edge(1.0)
+    }
+
     /// Whether the last update was inside the ambiguous zone.
     pub fn inside(&self) -> bool {
         self.inside
     }
 
-    /// The parabola `[a_0, a_1, a_2]` fitted to `y(τ)` in the current (or last) zone visit
-    /// (`τ` in s since the entry), zeros before the first fit.
-    pub fn fit(&self) -> [f64; 3] {
-        self.fit
+    /// Low-passed fold measure `ȳ` and its minimum over the current (or last) zone visit.
+    pub fn fold(&self) -> (f64, f64) {
+        (self.y, self.y_min)
     }
 
     /// The mode for fold measure `y` ([`fold_measure`]; `None` if unavailable: the tick
@@ -186,50 +197,27 @@ impl ModeTracker {
         };
         let enter = self.params.y_edge(1.0);
         let leave = self.params.y_edge(HYSTERESIS);
-        if !self.started {
-            self.started = true;
-            self.inside = false;
-        }
         if self.inside {
             if y > leave {
                 self.inside = false;
                 return current;
             }
+            let dt = time - self.time;
+            let a = if dt > 0.0 { (dt / Y_TIME_CONSTANT).min(1.0) } else { 0.0 };
+            self.y += a * (y - self.y);
         } else if y < enter {
             self.inside = true;
             self.switched = false;
-            self.entered = time;
-            self.st = [0.0; 5];
-            self.sy = [0.0; 3];
-            self.fit = [0.0; 3];
+            self.y = y;
+            self.y_min = y;
         } else {
             // Outside: the branch nearer the prediction is the current one.
             return current;
         }
-        let tau = time - self.entered;
-        let mut p = 1.0;
-        for k in 0..5 {
-            self.st[k] += p;
-            if k < 3 {
-                self.sy[k] += p * y;
-            }
-            p *= tau;
-        }
-        if self.switched || self.st[0] < 10.0 {
-            return current;
-        }
-        let Some(a) = solve3(&self.st, &self.sy) else {
-            return current;
-        };
-        self.fit = a;
+        self.time = time;
+        self.y_min = self.y_min.min(self.y);
         let sigma_y = enter / ZONE_SIGMAS;
-        if !(a[2] > 0.0) {
-            return current;
-        }
-        let vertex = -a[1] / (2.0 * a[2]);
-        let minimum = a[0] - a[1] * a[1] / (4.0 * a[2]);
-        let rise = a[2] * (tau - vertex) * (tau - vertex);
-        if tau > vertex && minimum < sigma_y && rise > 0.25 * sigma_y {
+        if !self.switched && self.y_min < sigma_y && self.y - self.y_min > RISE * sigma_y {
             self.switched = true;
             return match current {
                 AssemblyMode::Positive => AssemblyMode::Negative,
@@ -238,25 +226,4 @@ impl ModeTracker {
         }
         current
     }
-}
-
-/// Least squares of `y ≈ a_0 + a_1τ + a_2τ²` from the sums: the normal equations
-/// `[[S0 S1 S2] [S1 S2 S3] [S2 S3 S4]] a = [Y0 Y1 Y2]` by Cramer's rule; `None` if
-/// (nearly) singular.
-fn solve3(st: &[f64; 5], sy: &[f64; 3]) -> Option<[f64; 3]> {
-    let m = nalgebra::Matrix3::new(st[0], st[1], st[2], st[1], st[2], st[3], st[2], st[3], st[4]);
-    let det = m.determinant();
-    let scale = st[0] * st[2] * st[4];
-    if !(det.abs() > 1e-12 * scale.abs()) || !det.is_finite() {
-        return None;
-    }
-    let mut a = [0.0; 3];
-    for (c, out) in a.iter_mut().enumerate() {
-        let mut mc = m;
-        for r in 0..3 {
-            mc[(r, c)] = sy[r];
-        }
-        *out = mc.determinant() / det;
-    }
-    a.iter().all(|v| v.is_finite()).then_some(a)
 }

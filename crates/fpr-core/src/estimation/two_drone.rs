@@ -78,6 +78,7 @@ pub struct TwoDroneEstimator {
     mode: AssemblyMode,
     tracker: Option<ModeTracker>,
     switches: u64,
+    clamped: u64,
     data: Data,
     jtj: DMatrix<f64>,
     chol: DMatrix<f64>,
@@ -101,6 +102,7 @@ impl TwoDroneEstimator {
             mode,
             tracker: None,
             switches: 0,
+            clamped: 0,
             data: Data::new(model),
             jtj: DMatrix::zeros(nq, nq),
             chol: DMatrix::zeros(nq, nq),
@@ -147,6 +149,11 @@ impl TwoDroneEstimator {
     pub fn switches(&self) -> u64 {
         self.switches
     }
+    /// Updates whose drones were a noise farther apart than `ℓ_1 + ℓ_2` and were solved
+    /// at the singularity (continuity tracking only; see [`TwoDroneEstimator::coordinates`]).
+    pub fn clamped(&self) -> u64 {
+        self.clamped
+    }
     /// Forgets the tracker's motion (after a filter reset); the counter is kept.
     pub fn reset_tracking(&mut self) {
         if let Some(t) = &mut self.tracker {
@@ -166,12 +173,35 @@ impl TwoDroneEstimator {
         &self.qd
     }
 
-    /// Computes `q` only (geometric model). No allocation.
+    /// Computes `q` only (geometric model). No allocation. With
+    /// [`ModeTracking::Continuity`], drones farther apart than `ℓ_1 + ℓ_2` by no more than
+    /// the tracking zone's noise (fold measure `y ≥ −4 sin²(zone/2)`) are solved at the
+    /// singularity (`q_2 = 0`, their in-plane separation scaled to `ℓ_1 + ℓ_2`) instead of
+    /// failing: that is where a crossing puts them, and the noise does the rest.
     pub fn coordinates(&mut self, d1: &DroneEstimate, d2: &DroneEstimate) -> Result<&[f64], TwoDroneEstimateError> {
         let poses = self
             .layout
             .poses_from_rotor_frames(&d1.rotation, &d1.position, &d2.rotation, &d2.position);
-        let sol = geometric_model(&self.layout.geometry, &poses, self.mode).map_err(TwoDroneEstimateError::Geometry)?;
+        let g = &self.layout.geometry;
+        let sol = match geometric_model(g, &poses, self.mode) {
+            // With continuity tracking: drones a noise farther apart than ℓ1 + ℓ2 (the fold
+            // measure y ≥ −(the zone's edge), i.e. within K σ_y of the singularity) are at the
+            // singularity, not an error — the in-plane separation is brought back to ℓ1 + ℓ2
+            // (q_2 = 0). Without it a crossing in flight fails the geometry on the noise.
+            Err(GeometryError::Unreachable(d))
+                if d > g.l1 + g.l2
+                    && self
+                        .tracker
+                        .as_ref()
+                        .zip(fold_measure(g, &poses))
+                        .is_some_and(|(t, y)| y >= -t.zone_edge()) =>
+            {
+                self.clamped += 1;
+                geometric_model(g, &onto_fold(g, &poses, d), self.mode)
+            }
+            r => r,
+        }
+        .map_err(TwoDroneEstimateError::Geometry)?;
         self.q[..9].copy_from_slice(&sol.q);
         if self.q.len() == 10 {
             self.q[9] = sol.pivot;
@@ -234,4 +264,23 @@ impl TwoDroneEstimator {
         self.qd.copy_from_slice(self.rhs.as_slice());
         Ok((&self.q, &self.qd))
     }
+}
+
+/// `poses` with drone 2's joint point moved along `O_1O_3` in the robot plane so that the
+/// in-plane distance `d` (> `ℓ_1 + ℓ_2`) becomes `ℓ_1 + ℓ_2`: the singular configuration
+/// nearest the measurement (the out-of-plane offset is kept).
+fn onto_fold(
+    g: &crate::two_drone::Geometry,
+    poses: &crate::two_drone::DronePoses,
+    d: f64,
+) -> crate::two_drone::DronePoses {
+    let a = crate::rotation::zyx_angles(&poses.rotation1);
+    let rp = crate::rotation::zyx(a[0], a[1], 0.0);
+    let mut p = rp.transpose() * (poses.r2 - poses.r1);
+    let f = (g.l1 + g.l2) / d;
+    p[1] *= f;
+    p[2] *= f;
+    let mut out = *poses;
+    out.r2 = poses.r1 + rp * p;
+    out
 }
