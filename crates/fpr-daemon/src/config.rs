@@ -20,7 +20,9 @@
 //! max_speed = 20.0        # m/s: an estimated speed above is a divergence
 //!
 //! [flight]
-//! assembly = "low"        # "low" (q2 > 0) or "high"
+//! assembly = "low"        # "low" (q2 > 0) or "high": the assembly mode at start
+//! assembly_tracking = "continuity"  # the mode follows the robot through q2 = 0 by
+//!                         # continuity (fpr_core::estimation::assembly), or "fixed"
 //! takeoff_speed = 0.3     # m/s, peak climb rate of the take-off ramp
 //! takeoff_min_time = 1.0  # s
 //! landing_speed = 0.3     # m/s, peak descent rate
@@ -250,8 +252,16 @@ impl Default for FailsafeConfig {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FlightConfig {
-    /// `"low"` or `"high"` assembly mode.
+    /// `"low"` or `"high"` assembly mode (at start).
     pub assembly: String,
+    /// How the estimator's assembly mode follows the robot: `"continuity"` (default;
+    /// [`fpr_core::estimation::ModeTracking::Continuity`], its zone from the EKF's
+    /// motion-capture figures) or `"fixed"` (the declared mode for the whole flight).
+    /// Continuity is the default because it is the fixed mode wherever the robot stays
+    /// away from the singularity (outside the zone, `|q_2|` ≳ 0.2–0.3 rad for the robot
+    /// files, the mode cannot change), while a fixed mode after a crossing is the
+    /// mirrored `q` — a controller acting on it pushes the robot the wrong way.
+    pub assembly_tracking: String,
     /// Take-off peak climb rate, m/s.
     pub takeoff_speed: f64,
     /// Shortest take-off, s.
@@ -272,6 +282,7 @@ impl Default for FlightConfig {
     fn default() -> Self {
         Self {
             assembly: "low".into(),
+            assembly_tracking: "continuity".into(),
             takeoff_speed: 0.3,
             takeoff_min_time: 1.0,
             landing_speed: 0.3,
@@ -487,6 +498,13 @@ impl DaemonConfig {
                 "\"low\" or \"high\"".into(),
             ));
         }
+        if !["continuity", "fixed"].contains(&fl.assembly_tracking.as_str()) {
+            return Err(bad(
+                "flight.assembly_tracking",
+                format!("{:?}", fl.assembly_tracking),
+                "\"continuity\" or \"fixed\"".into(),
+            ));
+        }
         if self.log.queue == 0 {
             return Err(bad("log.queue", "0".into(), "at least 1".into()));
         }
@@ -527,7 +545,7 @@ mod tests {
     #[test]
     fn fields_are_read_and_paths_resolved() {
         let c = DaemonConfig::parse(
-            "[loop]\nlockstep = true\n[failsafe]\nmocap_timeout = 0.3\n[flight]\ntrajectory = \"t.toml\"\nassembly = \"high\"\n",
+            "[loop]\nlockstep = true\n[failsafe]\nmocap_timeout = 0.3\n[flight]\ntrajectory = \"t.toml\"\nassembly = \"high\"\nassembly_tracking = \"fixed\"\n",
             "c.toml",
             Some(Path::new("/etc/fpr")),
         )
@@ -536,6 +554,8 @@ mod tests {
         assert_eq!(c.failsafe.mocap_timeout, 0.3);
         assert_eq!(c.flight.trajectory.as_deref(), Some(Path::new("/etc/fpr/t.toml")));
         assert_eq!(c.flight.assembly, "high");
+        assert_eq!(c.flight.assembly_tracking, "fixed");
+        assert_eq!(DaemonConfig::default().flight.assembly_tracking, "continuity");
     }
 
     /// `e`'s message names `parts` (file, field, value…).
@@ -662,6 +682,20 @@ mod tests {
         let (e, field, value, _) = value_error("[flight]\nassembly = \"middle\"\n");
         assert_eq!((field.as_str(), value.as_str()), ("flight.assembly", "\"middle\""));
         names(&e, &["c.toml", "flight.assembly", "middle", "\"low\" or \"high\""]);
+        let (e, field, value, _) = value_error("[flight]\nassembly_tracking = \"sign_sensor\"\n");
+        assert_eq!(
+            (field.as_str(), value.as_str()),
+            ("flight.assembly_tracking", "\"sign_sensor\"")
+        );
+        names(
+            &e,
+            &[
+                "c.toml",
+                "flight.assembly_tracking",
+                "sign_sensor",
+                "\"continuity\" or \"fixed\"",
+            ],
+        );
         let (e, field, value, _) = value_error("[log]\nqueue = 0\n");
         assert_eq!((field.as_str(), value.as_str()), ("log.queue", "0"));
         names(&e, &["c.toml", "log.queue", "= 0"]);

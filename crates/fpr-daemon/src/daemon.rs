@@ -666,6 +666,11 @@ impl Daemon {
                 n: q.len(),
                 q_x: self.flight.q_x(),
                 reference_q_x: self.flight.reference().q,
+                assembly: match self.flight.estimator().mode() {
+                    fpr_core::two_drone::AssemblyMode::Positive => 1,
+                    fpr_core::two_drone::AssemblyMode::Negative => -1,
+                },
+                mode_switches: self.flight.estimator().health().mode_switches,
                 ..Default::default()
             };
             e.q[..q.len()].copy_from_slice(q);

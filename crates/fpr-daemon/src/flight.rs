@@ -5,7 +5,8 @@
 //! Per accepted IMU sample, the drone's EKF predicts over the time since its previous
 //! sample; per accepted motion-capture pose, it corrects (latency compensated by the
 //! filter's history). A [`Flight::tick`] then updates the robot coordinates `(q, q̇)`
-//! ([`ExperimentEstimator`]), runs the mode machine, builds the reference of the mode
+//! ([`ExperimentEstimator`], its assembly mode following the robot through `q_2 = 0` by
+//! continuity unless `flight.assembly_tracking = "fixed"`), runs the mode machine, builds the reference of the mode
 //! and runs the two-drone controller of `fpr-core` (no control law here), clamping
 //! every command to the rotor limits. Nothing allocates after [`Flight::new`].
 //!
@@ -25,7 +26,7 @@ use fpr_core::control::trajectory::Trajectory;
 use fpr_core::control::two_drone::{TwoDrone, TwoDroneParams, TwoDroneParamsError};
 use fpr_core::control::{Controller, Estimate, Reference, ReferenceSpace};
 use fpr_core::estimation::experiment::{ExperimentEstimator, ExperimentEstimatorError, HealthLimits};
-use fpr_core::estimation::{self as est, EkfParams};
+use fpr_core::estimation::{self as est, ContinuityParams, EkfParams, ModeTracking};
 use fpr_core::two_drone::{AssemblyMode, Q_X};
 use fpr_core::{Data, Model, kinematics};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
@@ -229,7 +230,16 @@ impl Flight {
             gravity: model.gravity,
             ..EkfParams::default()
         };
+        let (sigma_p, sigma_a) = (ekf.mocap_position_noise, ekf.mocap_attitude_noise);
         let mut estimator = ExperimentEstimator::new(&model, mode, ekf, 0.0).map_err(FlightError::Estimator)?;
+        if cfg.flight.assembly_tracking == "continuity" {
+            // The zone from the motion-capture figures the filters assume (conservative:
+            // the filtered poses are less noisy than one sample).
+            let zone = ContinuityParams::for_layout(estimator.robot().layout(), sigma_p, sigma_a);
+            estimator
+                .set_tracking(ModeTracking::Continuity(zone))
+                .map_err(FlightError::Estimator)?;
+        }
         estimator
             .set_limits(HealthLimits {
                 mocap_timeout: cfg.failsafe.mocap_timeout,

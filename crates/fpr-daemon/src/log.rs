@@ -45,6 +45,12 @@ pub struct Estimate {
     pub q_x: [f64; 4],
     /// Reference `q_x`, m.
     pub reference_q_x: [f64; 4],
+    /// Assembly mode of the estimator: +1 (`q_2 > 0`, "low") or −1 (`q_2 < 0`, "high";
+    /// 0 in a default record). Logged here rather than in `DaemonStatus.v1`, whose layout
+    /// is the message contract (a new field is a new version).
+    pub assembly: i8,
+    /// Assembly-mode switches made by the estimator's tracking since start.
+    pub mode_switches: u64,
 }
 
 /// A mode change.
@@ -181,7 +187,7 @@ pub fn to_json(r: &Record, s: &mut String) {
             arr(s, "qd", &e.qd[..n]);
             arr(s, "q_x", &e.q_x);
             arr(s, "reference_q_x", &e.reference_q_x);
-            s.pop();
+            let _ = write!(s, "\"assembly\":{},\"mode_switches\":{}", e.assembly, e.mode_switches);
         }
         Record::Status(m) => {
             let _ = write!(
@@ -464,11 +470,21 @@ mod tests {
                 failsafe: 0,
             }),
         );
+        log.log(
+            31,
+            Record::Estimate(Estimate {
+                time_s: 1.6,
+                n: 2,
+                assembly: -1,
+                mode_switches: 3,
+                ..Default::default()
+            }),
+        );
         let s = log.finish().unwrap();
         assert_eq!(
             s,
             LogSummary {
-                written: 21,
+                written: 22,
                 dropped: 0
             }
         );
@@ -484,6 +500,11 @@ mod tests {
         assert!(m["/imu"][3].1.contains("\"accepted\":false"));
         assert_eq!(m["/mode"][0].0, 30);
         assert!(m["/mode"][0].1.contains("\"to\":\"takeoff\""));
+        let e = &m["/estimate"][0].1;
+        assert!(
+            e.contains("\"reference_q_x\":[0,0,0,0],\"assembly\":-1,\"mode_switches\":3}"),
+            "{e}"
+        );
         assert!(
             mcap::Summary::read(&bytes).unwrap().is_some(),
             "a clean close writes the summary"

@@ -137,35 +137,7 @@ impl Rig {
     /// (sensor clock: 1 s + k ms).
     pub fn sample(&mut self) -> Samples {
         self.sensors.sample(&self.plant, if self.k == 0 { 0.0 } else { PERIOD });
-        let ts = 1_000_000_000 + self.k * 1_000_000;
-        let mut imu = [ImuSample::default(); N];
-        for (i, s) in self.sensors.imu().iter().enumerate().take(N) {
-            imu[i] = ImuSample {
-                timestamp_ns: ts,
-                seq: self.k + 1,
-                drone: i as u32,
-                reserved: 0,
-                gyro_rad_s: s.gyro.into(),
-                accel_m_s2: s.accel.into(),
-            };
-        }
-        let mocap = self
-            .sensors
-            .mocap()
-            .iter()
-            .map(|m| {
-                let q = UnitQuaternion::from_matrix(&m.pose.rotation);
-                MocapPose {
-                    timestamp_ns: 1_000_000_000 + (m.pose.time * 1e9).round() as u64,
-                    seq: self.k + 1,
-                    body: m.drone as u32,
-                    reserved: 0,
-                    position_m: m.pose.position.into(),
-                    orientation_xyzw: [q.i, q.j, q.k, q.w],
-                }
-            })
-            .collect();
-        Samples { imu, mocap }
+        messages(&self.sensors, self.k)
     }
 
     /// Applies the flight core's commands and steps the plant 1 ms.
@@ -184,4 +156,39 @@ impl Rig {
             ..Default::default()
         })
     }
+}
+
+/// The messages a driver publishes at tick `k` for the last readings of `sensors`: one
+/// IMU sample per drone stamped `1 s + k ms`, the poses delivered at this tick stamped
+/// with the time each was true (+1 s) — [`Rig::sample`]'s, for a plant flown by someone
+/// else (e.g. a [`Simulation`] whose sensors the daemon's estimator reads along).
+pub fn messages(sensors: &Sensors, k: u64) -> Samples {
+    let ts = 1_000_000_000 + k * 1_000_000;
+    let mut imu = [ImuSample::default(); N];
+    for (i, s) in sensors.imu().iter().enumerate().take(N) {
+        imu[i] = ImuSample {
+            timestamp_ns: ts,
+            seq: k + 1,
+            drone: i as u32,
+            reserved: 0,
+            gyro_rad_s: s.gyro.into(),
+            accel_m_s2: s.accel.into(),
+        };
+    }
+    let mocap = sensors
+        .mocap()
+        .iter()
+        .map(|m| {
+            let q = UnitQuaternion::from_matrix(&m.pose.rotation);
+            MocapPose {
+                timestamp_ns: 1_000_000_000 + (m.pose.time * 1e9).round() as u64,
+                seq: k + 1,
+                body: m.drone as u32,
+                reserved: 0,
+                position_m: m.pose.position.into(),
+                orientation_xyzw: [q.i, q.j, q.k, q.w],
+            }
+        })
+        .collect();
+    Samples { imu, mocap }
 }

@@ -20,6 +20,8 @@
 //! # mocap_attitude_noise = 5e-3 (rad)  mocap_dropout = 0.0  gyro_noise = 3e-3 (rad/s/√Hz)
 //! # accel_noise = 3e-2 (m/s²/√Hz)  gyro_bias = 0.02 (rad/s)  accel_bias = 0.2 (m/s²)
 //! # preroll = 2.0 (s on the ground before take-off, filters running)
+//! # assembly_tracking = "continuity" (the estimator follows the sign of q2 by continuity,
+//! #   as the daemon can) | "plant_sign" (the plant's exact sign, a sensor the robot lacks)
 //! [initial]
 //! assembly = "low"                             # two-drone robots: "low" (q2 > 0) | "high"
 //! q_offset = { q1 = 0.1 }                      # added to the start configuration
@@ -51,7 +53,7 @@
 
 use crate::actuator::ActuatorOptions;
 use crate::plant::Floor;
-use crate::sensing::{ExperimentSensing, Sensing};
+use crate::sensing::{AssemblySign, ExperimentSensing, Sensing};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::fmt;
@@ -295,6 +297,7 @@ struct SensingFile {
     gyro_bias: Option<f64>,
     accel_bias: Option<f64>,
     preroll: Option<f64>,
+    assembly_tracking: Option<String>,
 }
 
 #[derive(Debug, Deserialize, Default)]
@@ -544,6 +547,12 @@ impl Scenario {
         ];
         let sensing = match sf.mode.as_deref() {
             None | Some("thesis") | Some("perfect") => {
+                if sf.assembly_tracking.is_some() {
+                    return Err(err(format!(
+                        "field `sensing.assembly_tracking` applies to mode = \"experiment\" only (mode is \"{}\")",
+                        sf.mode.as_deref().unwrap_or("thesis")
+                    )));
+                }
                 if let Some((k, _)) = experiment_only.iter().find(|(_, v)| v.is_some()) {
                     return Err(err(format!(
                         "field `sensing.{k}` applies to mode = \"experiment\" only (mode is \"{}\")",
@@ -590,6 +599,15 @@ impl Scenario {
                 x.imu.gyro_bias_std = get("gyro_bias", sf.gyro_bias, x.imu.gyro_bias_std)?;
                 x.imu.accel_bias_std = get("accel_bias", sf.accel_bias, x.imu.accel_bias_std)?;
                 x.preroll = get("preroll", sf.preroll, x.preroll)?;
+                x.assembly = match sf.assembly_tracking.as_deref() {
+                    None | Some("continuity") => AssemblySign::Continuity,
+                    Some("plant_sign") => AssemblySign::PlantSign,
+                    Some(v) => {
+                        return Err(err(format!(
+                            "field `sensing.assembly_tracking` = \"{v}\": expected \"continuity\" or \"plant_sign\""
+                        )));
+                    }
+                };
                 Sensing::Experiment(x)
             }
             Some(m) => {

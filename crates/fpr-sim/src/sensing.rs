@@ -11,7 +11,8 @@
 //!   robots only: per drone an IMU at 1 kHz and motion capture at 250 Hz with noise,
 //!   latency and biases ([`Sensors`]), fused by one EKF per drone, then `q`, `q̇` from the
 //!   two drone estimates through the geometric model
-//!   ([`fpr_core::estimation::ExperimentEstimator`], the pipeline the daemon runs).
+//!   ([`fpr_core::estimation::ExperimentEstimator`], the pipeline the daemon runs), its
+//!   assembly mode followed by continuity ([`AssemblySign`]).
 //!
 //! # Experiment mode: the ground phase
 //! The real drones rest on the floor with motion capture and IMUs running before
@@ -24,7 +25,7 @@ use crate::rng::Rng;
 use crate::sensors::{ImuParams, MocapParams, SensorError, SensorParams, Sensors};
 use crate::{Plant, PlantState};
 use fpr_core::Model;
-use fpr_core::estimation::{EkfParams, ExperimentEstimator};
+use fpr_core::estimation::{ContinuityParams, EkfParams, ExperimentEstimator, ModeTracking};
 use fpr_core::two_drone::AssemblyMode;
 
 /// Sensing mode of a scenario.
@@ -50,16 +51,35 @@ pub struct ExperimentSensing {
     pub mocap: MocapParams,
     /// Duration of the ground phase before `t = 0` (see the module documentation), s.
     pub preroll: f64,
+    /// How the estimator's assembly mode follows the robot through `q_2 = 0`.
+    pub assembly: AssemblySign,
+}
+
+/// How the experiment pipeline chooses the assembly mode (the sign of `q_2`) of its
+/// geometric model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum AssemblySign {
+    /// By continuity of the estimated motion
+    /// ([`fpr_core::estimation::ModeTracking::Continuity`], the daemon's), its zone from the
+    /// motion-capture figures ([`fpr_core::estimation::ContinuityParams::for_layout`]):
+    /// what a real robot can do. The default.
+    #[default]
+    Continuity,
+    /// The plant's exact sign of `q_2`, read every tick: a sensor the experiment does not
+    /// have (the thesis says the sign is measured, §3.2.7, not how). Kept for the tests that
+    /// pin figures measured with it.
+    PlantSign,
 }
 
 impl Default for ExperimentSensing {
     /// [`ImuParams::default`], [`MocapParams::default`] (250 Hz, 8 ms, 1 mm, 5 mrad), 2 s
-    /// on the ground.
+    /// on the ground, the assembly mode by continuity.
     fn default() -> Self {
         Self {
             imu: ImuParams::default(),
             mocap: MocapParams::default(),
             preroll: 2.0,
+            assembly: AssemblySign::Continuity,
         }
     }
 }
@@ -75,12 +95,14 @@ pub struct ExperimentPipeline {
     pub refused_poses: u64,
     /// Ticks at which `q` could not be computed (the last estimate was kept).
     pub geometry_failures: u64,
-    /// Index of `q_2` in the plant's coordinates: the sign of `q_2` is measured (§3.2.7)
-    /// and sets the estimator's assembly mode every tick, so the mode follows the robot
-    /// through a singularity crossing (`q_2 = 0`, where both modes give the same `q`).
+    /// [`AssemblySign::PlantSign`] only: index of `q_2` in the plant's coordinates, whose
+    /// exact sign sets the estimator's assembly mode every tick. `None` with
+    /// [`AssemblySign::Continuity`] (the estimator's own tracking).
     pub q2_index: Option<usize>,
-    /// Assembly-mode changes made on the measured sign of `q_2`.
+    /// Assembly-mode changes of the flight (after the ground phase), by either rule.
     pub mode_switches: u64,
+    /// The estimator's tracking switches at the end of the ground phase.
+    switches_at_start: u64,
 }
 
 /// Why the experiment sensing could not be built.
@@ -175,14 +197,29 @@ impl Sensor {
             seed,
         };
         let sensors = Sensors::new(model.n_drones(), params, t0).map_err(ExperimentSetupError::Sensors)?;
-        let estimator = ExperimentEstimator::new(model, mode, ekf, t0).map_err(ExperimentSetupError::Estimator)?;
+        let mut estimator = ExperimentEstimator::new(model, mode, ekf, t0).map_err(ExperimentSetupError::Estimator)?;
+        let q2_index = match figures.assembly {
+            AssemblySign::PlantSign => model.coordinate_index("q2"),
+            AssemblySign::Continuity => {
+                let zone = ContinuityParams::for_layout(
+                    estimator.robot().layout(),
+                    figures.mocap.position_noise,
+                    figures.mocap.attitude_noise,
+                );
+                estimator
+                    .set_tracking(ModeTracking::Continuity(zone))
+                    .map_err(ExperimentSetupError::Estimator)?;
+                None
+            }
+        };
         let mut p = ExperimentPipeline {
             sensors,
             estimator,
             refused_poses: 0,
             geometry_failures: 0,
-            q2_index: model.coordinate_index("q2"),
+            q2_index,
             mode_switches: 0,
+            switches_at_start: 0,
         };
         p.sensors.sample_at(plant, 0.0, t0);
         p.fuse(model, 0.0);
@@ -193,6 +230,7 @@ impl Sensor {
         // Count the flight's refusals only (the first pose arrives after the latency).
         p.refused_poses = 0;
         p.geometry_failures = 0;
+        p.switches_at_start = p.estimator.health().mode_switches;
         let mut s = Self::new(Sensing::Experiment(figures), seed);
         s.experiment = Some(Box::new(p));
         Ok(s)
@@ -220,6 +258,9 @@ impl Sensor {
                 }
             }
             p.fuse(model, dt);
+            if p.q2_index.is_none() {
+                p.mode_switches = p.estimator.health().mode_switches.saturating_sub(p.switches_at_start);
+            }
         }
     }
 

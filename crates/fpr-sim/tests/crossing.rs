@@ -182,15 +182,21 @@ fn the_damped_attitude_inverse_removes_the_saturation_with_the_arms_near_vertica
     assert!(psi_damped < psi_exact);
 }
 
-/// Experiment sensing (IMU + motion capture + EKF, the daemon's estimator): the assembly
-/// mode of the geometric model follows the measured sign of `q_2` through the crossing,
-/// so `q̂_2` follows `q_2` from −0.3 to +0.3 rad. With the mode declared at start the
-/// estimate would be the mirror image after 22 s (`q̂_2 = −|q_2|`, an error of 0.6 rad
-/// at 24 s).
+/// Experiment sensing (IMU + motion capture + EKF, the daemon's estimator) with the
+/// daemon's assembly-mode tracking by continuity (no sign sensor,
+/// `fpr_core::estimation::assembly`): the mode of the geometric model follows the robot
+/// through the crossing, judged on the plant's truth — `q̂_2` has the plant's sign wherever
+/// the plant is out of the tracking zone after the crossing, and follows `q_2` from −0.3 to
+/// +0.3 rad. With the mode declared at start the estimate would be the mirror image after
+/// 22 s (`q̂_2 = −|q_2|`, an error of 0.6 rad at 24 s) and the flight, controlled on it,
+/// would not cross. 20–24 s of the flight would do, but the crossing law needs the
+/// trajectory from its start (the robot's state at 20 s), so the flight is 0–24 s.
 #[test]
 fn the_estimator_mode_follows_the_robot_through_the_crossing() {
     let mut sc = Scenario::load("singularity_two_drones").unwrap();
-    sc.sensing = fpr_sim::sensing::Sensing::Experiment(fpr_sim::sensing::ExperimentSensing::default());
+    let figures = fpr_sim::sensing::ExperimentSensing::default();
+    assert_eq!(figures.assembly, fpr_sim::sensing::AssemblySign::Continuity);
+    sc.sensing = fpr_sim::sensing::Sensing::Experiment(figures);
     sc.duration = Some(24.0);
     // Open (measured again 2026-12-17, cross4): with the scenario's moment_damping this
     // flight saturates less (2 381–2 478 ticks against 11 712–12 048 in 24 s) but the
@@ -202,37 +208,63 @@ fn the_estimator_mode_follows_the_robot_through_the_crossing() {
     sc.controller.remove("moment_damping");
     let mut sim = Simulation::new(sc).unwrap();
     let k = sim.model.coordinate_index("q2").unwrap();
+    let zone = match sim.sensor.experiment.as_ref().unwrap().estimator.tracking() {
+        fpr_core::estimation::ModeTracking::Continuity(p) => p.zone,
+        other => panic!("{other:?}"),
+    };
+    let out = fpr_core::estimation::assembly::HYSTERESIS * zone;
     let mut worst = 0.0f64;
     let mut worst_near = 0.0f64;
+    let (mut crossed_at, mut switched_at) = (None, None);
+    let (mut wrong_sign, mut judged, mut wrong_near) = (0u64, 0u64, 0u64);
+    let mut switches_seen = 0;
     while !sim.done() {
         sim.step();
         let t = sim.time();
+        let p = sim.sensor.experiment.as_ref().unwrap();
+        let (est, truth) = (p.estimator.q()[k], sim.plant.state().q[k]);
+        if crossed_at.is_none() && truth > 0.0 {
+            crossed_at = Some(t);
+        }
+        if p.mode_switches != switches_seen {
+            switches_seen = p.mode_switches;
+            switched_at.get_or_insert(t);
+        }
         if t > 20.0 {
-            let p = sim.sensor.experiment.as_ref().unwrap();
-            let (est, truth) = (p.estimator.q()[k], sim.plant.state().q[k]);
             let e = (est - truth).abs();
-            if truth.abs() > 0.1 {
+            if truth.abs() > out {
                 worst = worst.max(e);
             } else {
                 worst_near = worst_near.max(e);
+            }
+            if truth.abs() > out {
+                judged += 1;
+                wrong_sign += u64::from(est.signum() != truth.signum());
+            } else {
+                wrong_near += u64::from(est.signum() != truth.signum());
             }
         }
     }
     let p = sim.sensor.experiment.as_ref().unwrap();
     eprintln!(
-        "mode switches {}, final q2 {:.3} (estimate {:.3}); max |q̂2 − q2| after 20 s: {worst:.4} rad where |q2| > 0.1, {worst_near:.4} rad where |q2| ≤ 0.1",
+        "continuity tracking (zone {zone:.3} rad, left above {out:.3}): {} mode switch(es), the first at {switched_at:?} s \
+         (plant crosses at {crossed_at:?} s); after 20 s q̂2 has the wrong sign at {wrong_sign} of {judged} ticks with |q2| > {out:.3} \
+         and {wrong_near} ticks inside; final q2 {:.3} (estimate {:.3}); max |q̂2 − q2| after 20 s: {worst:.4} rad where \
+         |q2| > {out:.3}, {worst_near:.4} rad inside; geometry failures {}",
         p.mode_switches,
         sim.plant.state().q[k],
-        p.estimator.q()[k]
+        p.estimator.q()[k],
+        p.geometry_failures
     );
+    assert!(sim.healthy(), "the flight did not diverge");
     assert!(sim.plant.state().q[k] > 0.25, "the robot crossed");
     assert!(p.mode_switches >= 1 && p.mode_switches % 2 == 1, "{}", p.mode_switches);
-    assert_eq!(p.estimator.robot().mode(), fpr_core::two_drone::AssemblyMode::Positive);
+    assert_eq!(p.estimator.mode(), fpr_core::two_drone::AssemblyMode::Positive);
+    assert!(judged > 1000 && wrong_sign == 0, "{wrong_sign} of {judged}");
     assert!(worst < 0.05, "q̂2 follows q2 away from the singularity: {worst}");
-    assert!(
-        worst_near < 0.15,
-        "and near it (geometric model ill-conditioned there): {worst_near}"
-    );
+    // Inside the zone, between the plant's crossing and the switch, the estimate is the
+    // mirror image: off by 2|q2| < 2·out (module documentation of fpr_core::estimation::assembly).
+    assert!(worst_near < 2.0 * out, "and near it: {worst_near}");
 }
 
 /// One flight of `reconfiguration_three_drones` with the law `kind`; prints and returns
@@ -611,7 +643,17 @@ fn the_crossing_law_snaps_through_ahead_of_the_reference() {
         perfect.q2_landed
     );
     assert!(perfect.back_at.is_none() && perfect.q2_end > 0.25, "{perfect:?}");
-    let exp = fly_to_24s(Some(fpr_sim::sensing::ExperimentSensing::default()), 2, true);
+    // Figures measured with the plant's exact sign of q2 (the estimator's mode then cannot
+    // be the cause); the continuity tracking is checked by
+    // the_estimator_mode_follows_the_robot_through_the_crossing.
+    let exp = fly_to_24s(
+        Some(fpr_sim::sensing::ExperimentSensing {
+            assembly: fpr_sim::sensing::AssemblySign::PlantSign,
+            ..Default::default()
+        }),
+        2,
+        true,
+    );
     let t = exp.crossed_at.expect("the robot crossed once");
     assert!(t < 21.8 && exp.qd2_peak > 3.0 * 0.267, "{exp:?}");
     assert!(

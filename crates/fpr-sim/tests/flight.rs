@@ -614,3 +614,125 @@ fn a_half_second_imu_gap_in_real_time_is_bridged_on_motion_capture_and_the_robot
     assert!(tilt < 0.1, "a drone tilted {tilt:.3} rad");
     assert!(low > -0.003, "a drone went {low:.3} m below its take-off height");
 }
+
+/// The daemon's estimator through the singularity crossing (issue 13): the flight core
+/// reads, from 15 s on, the sensors (IMU 1 kHz, motion capture 250 Hz, default figures) of
+/// the plant of `singularity_two_drones` flown by the simulator's crossing law (the
+/// scenario as written, thesis sensing: the daemon cannot fly that law — it is not a
+/// `q_x` tracker — so it stays disarmed and only estimates). With the default
+/// `flight.assembly_tracking = "continuity"` its `q̂_2` has the plant's sign after the
+/// crossing (wherever the plant is out of the tracking zone) and follows `q_2`; with
+/// `"fixed"` it is the mirror image (`q̂_2 = −|q_2|`). Judged on the plant's truth. The
+/// crossing is at about 21.5 s; 0–24 s is flown (the law needs its trajectory from the
+/// start), the daemon's filters run for the last 9 s.
+#[test]
+fn the_daemons_estimator_follows_the_assembly_mode_through_the_crossing() {
+    use fpr_core::estimation::ModeTracking;
+    use fpr_sim::scenario::Scenario;
+    use fpr_sim::sensors::{SensorParams, Sensors};
+    use fpr_sim::sim::Simulation;
+    let mut sc = Scenario::load("singularity_two_drones").unwrap();
+    sc.duration = Some(24.0);
+    let mut sim = Simulation::new(sc).unwrap();
+    let robot = fpr_testkit::repo_path("robots/two_drones_sim.toml");
+    let flight = |tracking: &str| {
+        let (model, file) = fpr_core::parse::load(&robot).unwrap();
+        let ctrl = fpr_core::parse::controller(&file, &model, flight_rig::PERIOD, "two_drones_sim").unwrap();
+        let mut cfg = DaemonConfig::default();
+        cfg.flight.assembly = "high".into();
+        cfg.flight.assembly_tracking = tracking.into();
+        Flight::with_controller(model, ctrl, None, cfg).unwrap()
+    };
+    let (mut cont, mut fixed) = (flight("continuity"), flight("fixed"));
+    assert_eq!(fixed.estimator().tracking(), ModeTracking::Fixed);
+    let ModeTracking::Continuity(p) = cont.estimator().tracking() else {
+        panic!("continuity by default")
+    };
+    // Judged where the plant is beyond the zone's entry edge after the crossing (the robot
+    // reaches 0.27 rad at 24 s, short of the exit edge 1.5 · zone; the switch comes at
+    // 0.13–0.16 rad, inside the zone).
+    let out = p.zone;
+    let k2 = sim.model.coordinate_index("q2").unwrap();
+    let mut sensors = Sensors::new(
+        2,
+        SensorParams {
+            seed: 9,
+            ..Default::default()
+        },
+        0.0,
+    )
+    .unwrap();
+    let (mut k, mut crossed_at, mut switched_at) = (0u64, None, None);
+    let (mut judged, mut wrong, mut worst, mut fixed_end) = (0u64, 0u64, 0.0f64, 0.0f64);
+    let mut allocs_in_flight = 0;
+    while !sim.done() {
+        sim.step();
+        let t = sim.time();
+        if t < 15.0 {
+            continue;
+        }
+        sensors.sample_at(
+            &sim.plant,
+            if k == 0 { 0.0 } else { flight_rig::PERIOD },
+            k as f64 * flight_rig::PERIOD,
+        );
+        let s = flight_rig::messages(&sensors, k);
+        k += 1;
+        for f in [&mut cont, &mut fixed] {
+            let a0 = allocs();
+            for m in &s.imu {
+                assert!(f.on_imu(m));
+            }
+            for m in &s.mocap {
+                assert!(f.on_mocap(m));
+            }
+            f.tick(false, false);
+            allocs_in_flight += allocs() - a0;
+        }
+        let truth = sim.plant.state().q[k2];
+        if crossed_at.is_none() && truth > 0.0 {
+            crossed_at = Some(t);
+        }
+        if switched_at.is_none() && cont.estimator().health().mode_switches > 0 {
+            switched_at = Some(t);
+        }
+        if t < 16.0 {
+            continue; // the filters converge
+        }
+        let est = cont.q().0[k2];
+        if crossed_at.is_some() && truth.abs() > out {
+            judged += 1;
+            wrong += u64::from(est.signum() != truth.signum());
+            fixed_end = (fixed.q().0[k2] - truth).abs();
+        }
+        if truth.abs() > out {
+            worst = worst.max((est - truth).abs());
+        }
+    }
+    let h = cont.estimator().health();
+    eprintln!(
+        "daemon estimator, continuity (zone {:.3} rad): {} switch(es), first at {switched_at:?} s (plant crosses at \
+         {crossed_at:?} s); after the crossing, wrong sign at {wrong} of {judged} ticks with |q2| > {out:.3}; max |q̂2 − q2| \
+         where |q2| > {out:.3} (16–24 s): {worst:.4} rad; final q2 {:.3}, continuity {:.3}, fixed {:.3} (error {fixed_end:.3}); \
+         geometry failures {}, failsafe bits {:#x}",
+        p.zone,
+        h.mode_switches,
+        sim.plant.state().q[k2],
+        cont.q().0[k2],
+        fixed.q().0[k2],
+        h.geometry_failures,
+        cont.status.failsafe
+    );
+    assert!(sim.healthy(), "the scenario's flight");
+    assert!(sim.plant.state().q[k2] > 0.25, "the plant crossed");
+    assert!(h.mode_switches % 2 == 1, "{}", h.mode_switches);
+    assert_eq!(cont.estimator().mode(), fpr_core::two_drone::AssemblyMode::Positive);
+    assert!(judged > 1000 && wrong == 0, "{wrong} of {judged}");
+    assert!(worst < 0.05, "{worst}");
+    assert!(
+        fixed_end > 0.45,
+        "the fixed mode mirrors q2 after the crossing: {fixed_end}"
+    );
+    assert_eq!(fixed.estimator().health().mode_switches, 0);
+    assert_eq!(allocs_in_flight, 0, "the flight core allocated in a tick");
+}

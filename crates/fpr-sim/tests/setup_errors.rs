@@ -54,3 +54,46 @@ fn experiment_sensing_on_three_drones_is_refused_by_name() {
     assert!(matches!(e, SetupError::SensingNeedsTwoDrones { .. }), "{e:?}");
     assert_eq!(e.file(), Some("experiment_54s_low"));
 }
+
+#[test]
+fn the_assembly_tracking_option_is_read_and_a_bad_value_is_named() {
+    use fpr_sim::sensing::{AssemblySign, Sensing};
+    let dir = fpr_testkit::repo_path("scenarios");
+    let text = std::fs::read_to_string(dir.join("experiment_54s_low.toml")).unwrap();
+    let with = |v: &str| {
+        let t = text.replace("[sensing]\n", &format!("[sensing]\nassembly_tracking = {v}\n"));
+        assert_ne!(t, text);
+        Scenario::parse(&t, "x.toml", Some(&dir))
+    };
+    let sign = |sc: &Scenario| match sc.sensing {
+        Sensing::Experiment(x) => x.assembly,
+        _ => panic!("experiment sensing"),
+    };
+    assert_eq!(
+        sign(&Scenario::load("experiment_54s_low").unwrap()),
+        AssemblySign::Continuity
+    );
+    assert_eq!(sign(&with("\"continuity\"").unwrap()), AssemblySign::Continuity);
+    assert_eq!(sign(&with("\"plant_sign\"").unwrap()), AssemblySign::PlantSign);
+    let e = with("\"oracle\"").unwrap_err().to_string();
+    for s in [
+        "x.toml",
+        "sensing.assembly_tracking",
+        "oracle",
+        "\"continuity\" or \"plant_sign\"",
+    ] {
+        assert!(e.contains(s), "{e} lacks {s}");
+    }
+    let thesis = text.replace("mode = \"experiment\"", "mode = \"thesis\"");
+    let e = Scenario::parse(
+        &thesis.replace("[sensing]\n", "[sensing]\nassembly_tracking = \"continuity\"\n"),
+        "y.toml",
+        Some(&dir),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("sensing.assembly_tracking") && e.contains("experiment"),
+        "{e}"
+    );
+}
