@@ -244,8 +244,8 @@ impl Sensor {
             if let Some(k) = p.q2_index
                 && let Some(&q2) = plant.state().q.get(k)
             {
-                // The sign sensor of §3.2.7 (exact here; the thesis does not say how it is
-                // measured). At the switch |q_2| ≤ |q̇_2| dt: the two branches of the
+                // AssemblySign::PlantSign: the sign sensor of §3.2.7 (exact here; the thesis
+                // does not say how it is measured; the robot has none). At the switch |q_2| ≤ |q̇_2| dt: the two branches of the
                 // geometric model differ by 2|q_2| there, so q does not jump.
                 let mode = if q2 >= 0.0 {
                     AssemblyMode::Positive
@@ -259,6 +259,7 @@ impl Sensor {
             }
             p.fuse(model, dt);
             if p.q2_index.is_none() {
+                // AssemblySign::Continuity: the estimator's own switches.
                 p.mode_switches = p.estimator.health().mode_switches.saturating_sub(p.switches_at_start);
             }
         }
