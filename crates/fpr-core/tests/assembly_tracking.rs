@@ -114,6 +114,8 @@ struct Run {
     clamped: u64,
     /// The same for the fixed positive estimator.
     fixed_failures: u64,
+    /// `q̂̇_2` of the continuity estimator per tick.
+    qd2: Vec<f64>,
 }
 
 fn run(name: &str, q2: &dyn Fn(f64) -> f64, duration: f64, noise: Option<u64>, zone: Option<f64>) -> Run {
@@ -138,6 +140,7 @@ fn run(name: &str, q2: &dyn Fn(f64) -> f64, duration: f64, noise: Option<u64>, z
     let mut switch_ticks = Vec::new();
     let mut allocs = 0;
     let (mut geometry_failures, mut fixed_failures) = (0, 0);
+    let mut qd2 = Vec::with_capacity(n + 1);
     for k in 0..=n {
         let t = k as f64 * DT;
         let [d1, d2] = drones(&m, &mut d, t, q2, g.as_mut());
@@ -150,6 +153,7 @@ fn run(name: &str, q2: &dyn Fn(f64) -> f64, duration: f64, noise: Option<u64>, z
             );
         });
         geometry_failures += u64::from(failed);
+        qd2.push(cont.qd()[Q2]);
         if cont.switches() != before {
             switch_ticks.push(k);
         }
@@ -175,6 +179,7 @@ fn run(name: &str, q2: &dyn Fn(f64) -> f64, duration: f64, noise: Option<u64>, z
         geometry_failures,
         clamped: cont.clamped(),
         fixed_failures,
+        qd2,
     }
 }
 
@@ -217,7 +222,8 @@ fn crossing(name: &str, omega: f64, noise: Option<u64>) {
         "{name}, {:.2} rad/s at the crossing, noise {}: zone {:.4} rad, {} switch(es) at {:.4} s \
          (truth crosses at {tc:.4} s, q2 {:+.4} then), jump |Δφ, Δq2, Δq3| = {:.4?} rad (branch half-gap {:.4}); \
          after: max |q̂2 − q2| {worst_after:.4} rad, wrong signs {wrong_sign}; fixed mode's error at the end {fixed_err_end:.3} rad; \
-         geometry failures {} (fixed mode {}), solved at the fold {}",
+         geometry failures {} (fixed mode {}), solved at the fold {}; |Δq̇2| at the switch {:.3} rad/s \
+         (largest tick-to-tick |Δq̇2| in the 50 ms before it: {:.3})",
         0.5 * omega,
         noise.is_some(),
         r.zone,
@@ -228,7 +234,11 @@ fn crossing(name: &str, omega: f64, noise: Option<u64>) {
         gap_half,
         r.geometry_failures,
         r.fixed_failures,
-        r.clamped
+        r.clamped,
+        (r.qd2[k] - r.qd2[k - 1]).abs(),
+        (k.saturating_sub(50)..k)
+            .map(|i| (r.qd2[i] - r.qd2[i.max(1) - 1]).abs())
+            .fold(0.0, f64::max)
     );
     assert_eq!(r.allocs, 0, "update_at allocated");
     assert_eq!(

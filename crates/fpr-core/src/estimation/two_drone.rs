@@ -79,6 +79,7 @@ pub struct TwoDroneEstimator {
     tracker: Option<ModeTracker>,
     switches: u64,
     clamped: u64,
+    at_fold: bool,
     data: Data,
     jtj: DMatrix<f64>,
     chol: DMatrix<f64>,
@@ -103,6 +104,7 @@ impl TwoDroneEstimator {
             tracker: None,
             switches: 0,
             clamped: 0,
+            at_fold: false,
             data: Data::new(model),
             jtj: DMatrix::zeros(nq, nq),
             chol: DMatrix::zeros(nq, nq),
@@ -183,6 +185,7 @@ impl TwoDroneEstimator {
             .layout
             .poses_from_rotor_frames(&d1.rotation, &d1.position, &d2.rotation, &d2.position);
         let g = &self.layout.geometry;
+        self.at_fold = false;
         let sol = match geometric_model(g, &poses, self.mode) {
             // With continuity tracking: drones a noise farther apart than ℓ1 + ℓ2 (the fold
             // measure y ≥ −(the zone's edge), i.e. within K σ_y of the singularity) are at the
@@ -197,6 +200,7 @@ impl TwoDroneEstimator {
                         .is_some_and(|(t, y)| y >= -t.zone_edge()) =>
             {
                 self.clamped += 1;
+                self.at_fold = true;
                 geometric_model(g, &onto_fold(g, &poses, d), self.mode)
             }
             r => r,
@@ -237,7 +241,8 @@ impl TwoDroneEstimator {
 
     /// Computes `q` (geometric model) then `q̇` (least squares on the rotor-frame twists
     /// `[ᵈv(D); ᵈω]` of both drones, in `F_d`). No allocation. On
-    /// [`TwoDroneEstimateError::Singular`] `q` is updated and `q̇` is left unchanged.
+    /// [`TwoDroneEstimateError::Singular`] `q` is updated and `q̇` is left unchanged (also
+    /// when the poses were solved at the singularity, see [`TwoDroneEstimator::coordinates`]).
     pub fn update(
         &mut self,
         model: &Model,
@@ -245,6 +250,11 @@ impl TwoDroneEstimator {
         d2: &DroneEstimate,
     ) -> Result<(&[f64], &[f64]), TwoDroneEstimateError> {
         self.coordinates(d1, d2)?;
+        if self.at_fold {
+            // Exactly singular: q̇ is undefined there (JᵀJ is singular to rounding and its
+            // Cholesky factor gave q̇ of 1e5–1e6 rad/s): the last q̇ is kept.
+            return Err(TwoDroneEstimateError::Singular);
+        }
         rotor_jacobians(model, &mut self.data, &self.q, &self.zeros).map_err(TwoDroneEstimateError::Model)?;
         for (i, d) in [d1, d2].iter().enumerate() {
             let v = d.rotation.transpose() * d.velocity;
