@@ -8,7 +8,7 @@
 
 mod common;
 
-use common::{Rng, allocations, data, robot};
+use common::{Gauss, Rng, allocations, data, robot};
 use fpr_core::estimation::assembly::HYSTERESIS;
 use fpr_core::estimation::two_drone::{DroneEstimate, TwoDroneEstimator};
 use fpr_core::estimation::{ContinuityParams, ModeTracking};
@@ -17,19 +17,6 @@ use fpr_core::kinematics::forward_kinematics;
 use fpr_core::two_drone::AssemblyMode;
 use fpr_core::{Data, Model};
 use nalgebra::{Matrix3, Rotation3, Vector3};
-
-/// Standard normal samples (Box–Muller on the shared xorshift).
-struct Gauss(Rng);
-impl Gauss {
-    fn n(&mut self) -> f64 {
-        let u1 = (0.5 * (self.0.next() + 1.0)).max(1e-300);
-        let u2 = 0.5 * (self.0.next() + 1.0);
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-    }
-    fn v(&mut self, s: f64) -> Vector3<f64> {
-        Vector3::new(self.n(), self.n(), self.n()) * s
-    }
-}
 
 const DT: f64 = 1e-3;
 const SIGMA_P: f64 = 1e-3;

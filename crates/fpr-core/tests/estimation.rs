@@ -4,7 +4,7 @@
 //! estimates (round trips through forward kinematics).
 
 mod common;
-use common::{Rng, allocations, data, random_state, robot};
+use common::{Gauss, Rng, allocations, data, random_state, robot};
 use fpr_core::Data;
 use fpr_core::estimation::two_drone::{DroneEstimate, TwoDroneEstimator};
 use fpr_core::estimation::{Ekf, EkfParams, ImuSample, PoseMeasurement};
@@ -15,19 +15,6 @@ use fpr_core::two_drone::AssemblyMode;
 use fpr_testkit::angle_error;
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use std::collections::VecDeque;
-
-/// Standard normal samples (Box–Muller on the shared xorshift).
-struct Gauss(Rng);
-impl Gauss {
-    fn n(&mut self) -> f64 {
-        let u1 = (0.5 * (self.0.next() + 1.0)).max(1e-300);
-        let u2 = 0.5 * (self.0.next() + 1.0);
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-    }
-    fn v(&mut self, s: f64) -> Vector3<f64> {
-        Vector3::new(self.n(), self.n(), self.n()) * s
-    }
-}
 
 const G: Vector3<f64> = Vector3::new(0.0, 0.0, -9.81);
 

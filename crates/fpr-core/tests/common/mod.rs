@@ -14,6 +14,21 @@ pub fn robot(name: &str) -> Model {
 
 pub use fpr_testkit::Rng;
 
+/// Standard normal samples (Box–Muller on the shared xorshift).
+pub struct Gauss(pub Rng);
+impl Gauss {
+    /// One sample of N(0, 1).
+    pub fn n(&mut self) -> f64 {
+        let u1 = (0.5 * (self.0.next() + 1.0)).max(1e-300);
+        let u2 = 0.5 * (self.0.next() + 1.0);
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+    /// A vector of three N(0, s²) samples.
+    pub fn v(&mut self, s: f64) -> nalgebra::Vector3<f64> {
+        nalgebra::Vector3::new(self.n(), self.n(), self.n()) * s
+    }
+}
+
 /// A random configuration away from representation singularities:
 /// angles within ±`scale` rad, positions within ±1 m.
 pub fn random_state(model: &Model, rng: &mut Rng, scale: f64) -> (Vec<f64>, Vec<f64>) {
