@@ -6,8 +6,9 @@
 //!   tick). The prototype showed about 50 ms between command and effect (§4.3):
 //!   e.g. `delay = 0.02`, `tau = 0.03`.
 //! * **thrust-coefficient drift** (battery): the true `k_t` of drone `i` is
-//!   `k_t,i (1 + drift_i t / duration)` — a linear change over the flight (thesis §4.3:
-//!   `k_t` decreases with the battery; drone 1 carries the computer).
+//!   `k_t,i (1 + r_i t)`, `r_i` a rate per second of flight (thesis §4.3: `k_t`
+//!   decreases with the battery, drone 1 faster — it carries the computer; the rates
+//!   are ours), `t` held at the flight's end after it.
 //! * **aerodynamic drag** `f_a = −A v` in each drone frame (E3.15): `A = diag(A_x, A_y,
 //!   A_z)` in `F_i`, `v` the velocity of the drone's centre of mass.
 
@@ -21,9 +22,10 @@ pub struct ActuatorOptions {
     pub tau: f64,
     /// Transport delay between command and rotor, s (0: none).
     pub delay: f64,
-    /// Relative change of each drone's thrust coefficient over the flight (e.g. −0.1);
-    /// empty: none; one value: all drones.
-    pub kt_drift: Vec<f64>,
+    /// Rate of change of each drone's thrust coefficient, relative, per second of flight
+    /// (e.g. −1.5e-3: −8 % in 54 s, as a battery drains); empty: none; one value: all
+    /// drones.
+    pub kt_drift_rate: Vec<f64>,
     /// Initial true thrust coefficient over the model's, per drone (empty: 1).
     pub kt_scale: Vec<f64>,
     /// Drag coefficients `[A_x, A_y, A_z]` in the drone frame, kg/s (zeros: none).
@@ -56,7 +58,7 @@ pub struct Actuators {
 
 impl Actuators {
     /// Actuators of `plant`'s robot at tick `dt`, rotors initially at `speeds`, for a
-    /// flight of `duration` seconds (scales the drift).
+    /// flight of `duration` seconds (the drift stops at its end).
     pub fn new(plant: &Plant, options: ActuatorOptions, dt: f64, duration: f64, speeds: &[[f64; 4]]) -> Self {
         let model = plant.model();
         let n = model.n_drones();
@@ -121,8 +123,8 @@ impl Actuators {
             }
             plant.set_rotor_speeds(i, self.speeds[i]);
             let s0 = Self::per_drone(&self.options.kt_scale, i, 1.0);
-            let drift = Self::per_drone(&self.options.kt_drift, i, 0.0);
-            let s = s0 * (1.0 + drift * (t / self.duration).clamp(0.0, 1.0));
+            let rate = Self::per_drone(&self.options.kt_drift_rate, i, 0.0);
+            let s = s0 * (1.0 + rate * t.clamp(0.0, self.duration));
             self.thrust_scale[i] = s;
             plant.set_thrust_scale(i, s);
             let a = self.options.drag;

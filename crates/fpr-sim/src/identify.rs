@@ -595,15 +595,16 @@ pub struct ParameterRow {
 pub struct Truth {
     /// `[k_t, k_d, MX, …, YZ]`, with `k_t` the true value averaged over the samples used.
     pub chi: [f64; 11],
-    /// True `k_t` at time `t` (s): `k_t s₀ (1 + drift t / T)`.
+    /// `(k_t, s₀, r, T)`: the true `k_t` at time `t` (s) is `k_t s₀ (1 + r t)`, `t` held in
+    /// `[0, T]` (`r` per second; [`crate::actuator::ActuatorOptions::kt_drift_rate`]).
     pub kt_at: (f64, f64, f64, f64),
 }
 
 impl Truth {
     /// True `k_t` at time `t`, N·s².
     pub fn k_t(&self, t: f64) -> f64 {
-        let (k, s0, drift, dur) = self.kt_at;
-        k * s0 * (1.0 + drift * (t / dur).clamp(0.0, 1.0))
+        let (k, s0, rate, dur) = self.kt_at;
+        k * s0 * (1.0 + rate * t.clamp(0.0, dur))
     }
 }
 
@@ -666,7 +667,7 @@ pub(crate) struct Rows {
     pub(crate) v: Vec<Vec<f64>>,
 }
 
-/// The truth of one drone: the unknowns and `(k_t, kt_scale, kt_drift, duration)`.
+/// The truth of one drone: the unknowns and `(k_t, kt_scale, kt_drift_rate, duration)`.
 type DroneTruth = ([f64; 11], (f64, f64, f64, f64));
 
 /// A read log ([`read_log`]): the raw JSON records of the topics identification needs
@@ -972,7 +973,9 @@ impl LogData {
             chi[k] = get(n)?;
         }
         let dur = md.get("duration").and_then(|s| s.parse::<f64>().ok())?;
-        Some((chi, (chi[0], get("kt_scale")?, get("kt_drift")?, dur)))
+        // Logs written before the rate: `kt_drift`, the change over the whole flight.
+        let rate = get("kt_drift_rate").or_else(|| get("kt_drift").map(|d| d / dur.max(1e-9)))?;
+        Some((chi, (chi[0], get("kt_scale")?, rate, dur)))
     }
 }
 

@@ -49,7 +49,8 @@
 //!   record [`TRUTH_METADATA`]: the plant's true parameters per drone (`<drone>.mass`
 //!   (kg), `.MX .MY .MZ` (kg·m) and `.XX .YY .ZZ .XY .XZ .YZ` (kg·m²) of the drone body
 //!   at `D` in `F_d` (Khalil), `.k_t` (the model's, N·s²), `.kt_scale` (true over the
-//!   model's at `t = 0`), `.kt_drift` (relative change over `duration`, linear), `.k_d`
+//!   model's at `t = 0`), `.kt_drift_rate` (relative change per second, linear up to
+//!   `duration`), `.k_d`
 //!   (N·m·s²), `.motor_tau`, `.motor_delay` (s)) and `duration` (s).
 //!
 //! JSON numbers are written as `<integer>e-9` (absolute resolution 1e-9 in SI units).
@@ -233,7 +234,7 @@ fn truth_metadata(sim: &Simulation) -> BTreeMap<String, String> {
         put("k_t", d.rotors.params.k_t);
         put("k_d", d.rotors.params.k_d);
         put("kt_scale", per(&a.kt_scale, i, 1.0));
-        put("kt_drift", per(&a.kt_drift, i, 0.0));
+        put("kt_drift_rate", per(&a.kt_drift_rate, i, 0.0));
         put("motor_tau", a.tau);
         put("motor_delay", a.delay);
         let p = crate::identify::drone_parameters(&sim.plant_model, i);

@@ -30,7 +30,7 @@
 //! [actuators]
 //! motor_tau = 0.03                             # s
 //! motor_delay = 0.02                           # s
-//! kt_drift = [-0.08, -0.04]                    # relative k_t change over the flight
+//! kt_drift_rate = [-1.5e-3, -0.9e-3]          # relative k_t change per second of flight
 //! kt_scale = [1.0, 1.0]                        # true k_t over the model's at start
 //! drag = 1.0                                   # A (kg/s), or [A_x, A_y, A_z] in F_i
 //! [floor]                                      # optional: a floor with contact
@@ -327,7 +327,9 @@ struct ActuatorFile {
     #[serde(default)]
     motor_delay: f64,
     #[serde(default)]
-    kt_drift: Vec<f64>,
+    kt_drift_rate: Vec<f64>,
+    /// The former key (a fraction of the flight's length): refused with a message.
+    kt_drift: Option<toml::Value>,
     #[serde(default)]
     kt_scale: Vec<f64>,
     drag: Option<Drag>,
@@ -654,10 +656,15 @@ impl Scenario {
         // Upper bounds (ours) on the actuator figures: far above any real drone (the
         // thesis's replicas use k_t scales of 1.03, drifts of a few %, A = 1 kg/s) and
         // far below what overflows the plant's forces (found by the input fuzzer).
-        for v in &a.kt_drift {
-            if !(v.is_finite() && *v > -1.0 && *v <= 10.0) {
+        if let Some(v) = &a.kt_drift {
+            return Err(err(format!(
+                "field `actuators.kt_drift` = {v}: replaced by `kt_drift_rate`, a relative change per second of flight (e.g. -0.08 over a 54 s flight is -1.48e-3)"
+            )));
+        }
+        for v in &a.kt_drift_rate {
+            if !(v.is_finite() && v.abs() <= 0.1) {
                 return Err(err(format!(
-                    "field `actuators.kt_drift` = {v}: expected a number in (-1, 10]"
+                    "field `actuators.kt_drift_rate` = {v}: expected a relative rate in [-0.1, 0.1] per second"
                 )));
             }
         }
@@ -726,7 +733,7 @@ impl Scenario {
             actuators: ActuatorOptions {
                 tau: a.motor_tau,
                 delay: a.motor_delay,
-                kt_drift: a.kt_drift.clone(),
+                kt_drift_rate: a.kt_drift_rate.clone(),
                 kt_scale: a.kt_scale.clone(),
                 drag,
             },

@@ -104,6 +104,18 @@ pub enum SetupError {
         /// How deep the lowest contact point is below the floor, m (> 0).
         depth: f64,
     },
+    /// `actuators.kt_drift_rate` makes a drone's thrust coefficient reach zero within the
+    /// flight (`1 + rate · duration ≤ 0`).
+    KtDrift {
+        /// The scenario.
+        scenario: String,
+        /// The drone's index.
+        drone: usize,
+        /// Its rate, 1/s.
+        rate: f64,
+        /// The flight's duration, s.
+        duration: f64,
+    },
     /// No hover trim for the start.
     Trim(TrimError),
     /// The plant refused the robot or the initial state.
@@ -162,6 +174,15 @@ impl fmt::Display for SetupError {
                 "{scenario}: field `floor`: robot {robot} starts {:.0} mm inside the floor at the trajectory's first point (does the trajectory fit this robot?)",
                 depth * 1e3
             ),
+            Self::KtDrift {
+                scenario,
+                drone,
+                rate,
+                duration,
+            } => write!(
+                f,
+                "{scenario}: field `actuators.kt_drift_rate` = {rate} (drone {drone}): the thrust coefficient would reach zero within the {duration} s flight (1 + rate x duration <= 0)"
+            ),
             Self::Trim(e) => e.fmt(f),
             Self::Plant(e) => e.fmt(f),
             Self::Sensing { scenario, error } => write!(f, "{scenario}: {error}"),
@@ -194,6 +215,7 @@ impl SetupError {
             Self::Offset { scenario, .. }
             | Self::SensingNeedsTwoDrones { scenario, .. }
             | Self::StartsInFloor { scenario, .. }
+            | Self::KtDrift { scenario, .. }
             | Self::PlantRobot { scenario, .. }
             | Self::Sensing { scenario, .. } => Some(scenario),
             Self::NotTwoDrone { .. } | Self::Trim(_) | Self::Plant(_) => None,
@@ -504,6 +526,16 @@ impl Simulation {
         let traj: TrajectoryFile = parse::parse_trajectory(&scenario.trajectory.text, &scenario.trajectory.name)?;
         let dt = scenario.dt;
         let duration = scenario.duration.unwrap_or(traj.trajectory.span().1);
+        for (drone, &rate) in scenario.actuators.kt_drift_rate.iter().enumerate() {
+            if 1.0 + rate * duration <= 0.0 {
+                return Err(SetupError::KtDrift {
+                    scenario: scenario.name.clone(),
+                    drone,
+                    rate,
+                    duration,
+                });
+            }
+        }
         let mut data = Data::new(&model);
         let nq = model.nq();
         let mut traj_buf = vec![[0.0; 6]; traj.coordinates.len()];

@@ -48,7 +48,7 @@ fn delay_then_first_order_lag_then_limits() {
 fn thrust_drift_and_drag() {
     let mut p = plant("three_drones");
     let opts = ActuatorOptions {
-        kt_drift: vec![-0.1, -0.05, 0.0],
+        kt_drift_rate: vec![-0.01, -0.005, 0.0],
         kt_scale: vec![1.1],
         drag: [1.0, 1.0, 1.0],
         ..Default::default()
@@ -69,4 +69,9 @@ fn thrust_drift_and_drag() {
     a.apply(&mut p, 5.0, &[[500.0; 4]; 3]);
     let (v, _) = p.drone_twist(1);
     assert!((a.drag_force[1] + v).norm() < 1e-12 && (v - Vector3::new(2.0, 0.0, 0.0)).norm() < 1e-9);
+    // The drift is a rate per second (−1 %/s: 0.95 at 5 s, above), and stops at the
+    // flight's end (10 s): 0.90 at 20 s.
+    a.apply(&mut p, 20.0, &[[500.0; 4]; 3]);
+    assert!((a.thrust_scale[0] - 1.1 * 0.90).abs() < 1e-12);
+    assert!((a.thrust_scale[1] - 1.1 * 0.95).abs() < 1e-12);
 }

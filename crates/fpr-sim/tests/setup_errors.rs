@@ -97,3 +97,33 @@ fn the_assembly_tracking_option_is_read_and_a_bad_value_is_named() {
         "{e}"
     );
 }
+
+/// The k_t drift is a rate per second of flight (issue 14): the former key, a fraction of
+/// the flight's length, is refused with the conversion; a rate out of range is named; a
+/// rate that would make a k_t vanish within the flight is refused by `Simulation::new`.
+#[test]
+fn the_kt_drift_is_a_rate_per_second() {
+    let dir = fpr_testkit::repo_path("scenarios");
+    let text = std::fs::read_to_string(dir.join("experiment_54s_low.toml")).unwrap();
+    assert!(text.contains("kt_drift_rate = [-1.05e-3, -0.66e-3]\n"));
+    let with = |line: &str| {
+        let t = text.replace("kt_drift_rate = [-1.05e-3, -0.66e-3]\n", &format!("{line}\n"));
+        Scenario::parse(&t, "x.toml", Some(&dir))
+    };
+    let e = with("kt_drift = [-0.08, -0.05]").unwrap_err().to_string();
+    for s in ["x.toml", "actuators.kt_drift", "kt_drift_rate", "per second"] {
+        assert!(e.contains(s), "{e} lacks {s}");
+    }
+    let e = with("kt_drift_rate = [0.5]").unwrap_err().to_string();
+    assert!(e.contains("actuators.kt_drift_rate") && e.contains("0.5"), "{e}");
+    // −0.05/s over the 76 s flight: k_t would reach zero at 20 s.
+    let e = refused(with("kt_drift_rate = [-0.05]").unwrap());
+    let SetupError::KtDrift {
+        drone, rate, duration, ..
+    } = e
+    else {
+        panic!("{e:?}")
+    };
+    assert_eq!((drone, rate, duration), (0, -0.05, 76.0));
+    assert!(e.to_string().contains("actuators.kt_drift_rate"), "{e}");
+}
