@@ -119,7 +119,9 @@ def test_damaged_logs_name_the_offset_or_give_the_readable_prefix(tmp_path):
     import random
 
     path = tmp_path / "whole.mcap"
-    fpr.simulate("two_drones_sim", duration=0.5, out=path, log_every=5)
+    # 2 s: a log of several MCAP chunks (the /scene updates make 0.5 s nearly one chunk,
+    # and a cut inside the first chunk has no readable prefix).
+    fpr.simulate("two_drones_sim", duration=2.0, out=path, log_every=5)
     data = path.read_bytes()
     whole = fpr.read_mcap(path)
     assert whole.damage is None
@@ -144,7 +146,7 @@ def test_damaged_logs_name_the_offset_or_give_the_readable_prefix(tmp_path):
             # The prefix is the intact log's first messages, unchanged.
             np.testing.assert_array_equal(t, t_all[: len(t)])
             prefixes += len(t) > 0
-    assert prefixes >= 5, prefixes  # 7 of the 60 random cuts today (the log is a few chunks)
+    assert prefixes >= 5, prefixes  # most of the 60 random cuts (those past the first chunk)
     # Byte flips: 300 random positions; every outcome an LogError or a log whose /error
     # channel equals the intact one where the flip hit a field no reader checks.
     located = 0
