@@ -623,7 +623,7 @@ impl WholeIdentification {
             let ParameterOwner::Body(k) = p.owner else {
                 return Err(format!("--out: {} belongs to a spherical drone (not written)", p.name));
             };
-            let how = if rest == 0.0 && (0..self.base.dependent.len()).all(|j| self.base.beta[(c, j)] == 0.0) {
+            let how = if (0..self.base.dependent.len()).all(|j| self.base.beta[(c, j)] == 0.0) {
                 format!("{} identified, sigma {sg:.2e} ({sp:.2} %)", p.name)
             } else {
                 format!(
