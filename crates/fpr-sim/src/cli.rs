@@ -259,6 +259,7 @@ pub fn scenarios_table() -> String {
                 let sensing = match &sc.sensing {
                     crate::sensing::Sensing::Perfect => "perfect".to_owned(),
                     crate::sensing::Sensing::Thesis { noise } => format!("thesis ±{noise}"),
+                    crate::sensing::Sensing::DronePoses { noise } => format!("drone poses ±{noise}"),
                     crate::sensing::Sensing::Experiment(_) => "experiment (IMU + mocap + EKF)".to_owned(),
                 };
                 let duration = sc.duration.map_or("traj.".to_owned(), |d| format!("{d:.1} s"));
@@ -471,6 +472,13 @@ pub fn fly(a: FlyArgs) -> Result<(), String> {
         println!(
             "estimation errors q̂ − q (IMU + motion capture + EKF; {} poses refused, {} geometry failures):",
             p.refused_poses, p.geometry_failures
+        );
+        print!("{}", em.table());
+    }
+    if let (Some(em), Some(p)) = (&sim.estimation_metrics, &sim.sensor.drone_poses) {
+        println!(
+            "estimation errors q̂ − q (drone poses and twists ±{} through the geometric and kinematic models; {} geometry failures, {} ticks with q̇ undefined, {} assembly-mode switches):",
+            p.noise, p.geometry_failures, p.singular, p.mode_switches
         );
         print!("{}", em.table());
     }

@@ -548,7 +548,7 @@ impl Scenario {
             ("preroll", sf.preroll),
         ];
         let sensing = match sf.mode.as_deref() {
-            None | Some("thesis") | Some("perfect") => {
+            None | Some("thesis") | Some("perfect") | Some("drone_poses") => {
                 if sf.assembly_tracking.is_some() {
                     return Err(err(format!(
                         "field `sensing.assembly_tracking` applies to mode = \"experiment\" only (mode is \"{}\")",
@@ -562,7 +562,16 @@ impl Scenario {
                     )));
                 }
                 if sf.mode.as_deref() == Some("perfect") {
+                    if let Some(v) = sf.noise {
+                        return Err(err(format!(
+                            "field `sensing.noise` = {v} does not apply to mode = \"perfect\" (the true state)"
+                        )));
+                    }
                     Sensing::Perfect
+                } else if sf.mode.as_deref() == Some("drone_poses") {
+                    Sensing::DronePoses {
+                        noise: positive("sensing.noise", sf.noise.unwrap_or(0.01))?,
+                    }
                 } else {
                     Sensing::Thesis {
                         noise: positive("sensing.noise", sf.noise.unwrap_or(0.01))?,
@@ -572,7 +581,7 @@ impl Scenario {
             Some("experiment") => {
                 if let Some(v) = sf.noise {
                     return Err(err(format!(
-                        "field `sensing.noise` = {v} applies to mode = \"thesis\" only (experiment mode: mocap_*/gyro_*/accel_* fields)"
+                        "field `sensing.noise` = {v} applies to modes \"thesis\" and \"drone_poses\" only (experiment mode: mocap_*/gyro_*/accel_* fields)"
                     )));
                 }
                 let mut x = ExperimentSensing::default();
@@ -614,7 +623,7 @@ impl Scenario {
             }
             Some(m) => {
                 return Err(err(format!(
-                    "field `sensing.mode` = \"{m}\": expected \"perfect\", \"thesis\" or \"experiment\""
+                    "field `sensing.mode` = \"{m}\": expected \"perfect\", \"thesis\", \"drone_poses\" or \"experiment\""
                 )));
             }
         };

@@ -4,9 +4,14 @@
 //! [`Measurement`] in fpr-core's coordinates (the controllers' input) once per tick:
 //!
 //! * [`Sensing::Perfect`] — the true state;
-//! * [`Sensing::Thesis`] — the thesis's simulation mode (§3.1.3): the full state measured
-//!   at 1 kHz with independent uniform noise `±noise` on every coordinate (m, rad, m/s,
-//!   rad/s; thesis `1e-2`);
+//! * [`Sensing::Thesis`] — the thesis's simulation mode of the three-drone robot
+//!   (§3.1.3): the full state measured at 1 kHz with independent uniform noise `±noise` on
+//!   every coordinate (m, rad, m/s, rad/s; thesis `1e-2`);
+//! * [`Sensing::DronePoses`] — the thesis's simulation mode of the two-drone robot
+//!   (§3.2.7): each drone's pose and twist measured at 1 kHz with the same uniform noise,
+//!   plus the sign of `q_2`; `q`, `q̇` computed from them by the geometric and kinematic
+//!   models (E3.18–E3.25, [`fpr_core::estimation::two_drone::TwoDroneEstimator`]), as the
+//!   controller of the real robot does ([`DronePosePipeline`]);
 //! * [`Sensing::Experiment`] — the experiment's set-up (§4.1.2, annex B.2), two-drone
 //!   robots only: per drone an IMU at 1 kHz and motion capture at 250 Hz with noise,
 //!   latency and biases ([`Sensors`]), fused by one EKF per drone, then `q`, `q̇` from the
@@ -38,8 +43,45 @@ pub enum Sensing {
         /// Half-width of the uniform noise (thesis: 1e-2).
         noise: f64,
     },
+    /// Each drone's pose and twist with uniform noise `±noise`, and the sign of `q_2`;
+    /// `q`, `q̇` from the geometric and kinematic models (§3.2.7; two-drone robots).
+    DronePoses {
+        /// Half-width of the uniform noise on each component: position m, ZYX angles rad,
+        /// velocity m/s, angular velocity rad/s (thesis: 1e-2 on each, §3.2.7 via §3.1.3).
+        noise: f64,
+    },
     /// IMUs and motion capture fused by the EKFs (two-drone robots).
     Experiment(ExperimentSensing),
+}
+
+/// The [`Sensing::DronePoses`] pipeline of one [`Sensor`] (§3.2.7).
+///
+/// Per tick and drone, from the plant: the rotor frame's origin `D` (m, `F_o`), its
+/// orientation `ᵒR_d` as ZYX angles `[ψ, θ, φ]` (`R = R_z(ψ)R_y(θ)R_x(φ)`, rad), the
+/// velocity of `D` (m/s, `F_o`) and the angular velocity (rad/s, `F_d`), each of the 12
+/// components with independent uniform noise `±noise`. Which point and which angles the
+/// thesis's ADAMS model measures it does not say: the rotor frame and ZYX angles are ours
+/// (the frame the drones' poses are given in everywhere else in fpr). The sign of `q_2` is
+/// the plant's, exact: the thesis's "mesure supplémentaire de q_2 … pour indiquer le mode
+/// d'assemblage" (§3.2.7). `q` and `q̇` then come from
+/// [`TwoDroneEstimator::update`](fpr_core::estimation::two_drone::TwoDroneEstimator::update):
+/// the geometric model and the least squares of E3.24–E3.25.
+#[derive(Debug, Clone)]
+pub struct DronePosePipeline {
+    /// Geometric and kinematic models (in the assembly mode of the plant's sign of `q_2`).
+    pub estimator: fpr_core::estimation::two_drone::TwoDroneEstimator,
+    /// Index of `q_2` in the plant's coordinates (its sign sets the assembly mode).
+    pub q2_index: usize,
+    /// Ticks at which the geometric model had no solution for the noisy poses (the last
+    /// `q`, `q̇` were kept).
+    pub geometry_failures: u64,
+    /// Ticks at which `q̇` was undefined (`JᵀJ` singular, near `q_2 = 0`; the last `q̇` was
+    /// kept, `q` updated).
+    pub singular: u64,
+    /// Assembly-mode changes (sign changes of the plant's `q_2`).
+    pub mode_switches: u64,
+    /// The noise's half-width.
+    pub noise: f64,
 }
 
 /// Figures of the experiment mode.
@@ -114,6 +156,10 @@ pub enum ExperimentSetupError {
     Estimator(fpr_core::estimation::ExperimentEstimatorError),
     /// The ground phase must last a non-negative, finite time.
     BadPreroll(f64),
+    /// Drone-pose sensing: the robot is not a two-drone robot of §3.2 (no geometric model).
+    DronePoses(fpr_core::estimation::two_drone::TwoDroneEstimateError),
+    /// Drone-pose sensing: the noise's half-width must be finite and non-negative.
+    BadNoise(f64),
 }
 
 impl std::fmt::Display for ExperimentSetupError {
@@ -122,6 +168,11 @@ impl std::fmt::Display for ExperimentSetupError {
             Self::Sensors(e) => write!(f, "experiment sensing: {e}"),
             Self::Estimator(e) => write!(f, "experiment sensing: {e}"),
             Self::BadPreroll(v) => write!(f, "experiment sensing: preroll = {v}: expected a non-negative time, s"),
+            Self::DronePoses(e) => write!(
+                f,
+                "drone-pose sensing (mode = \"drone_poses\") needs a two-drone robot of §3.2 with a coordinate q2: {e}"
+            ),
+            Self::BadNoise(v) => write!(f, "drone-pose sensing: noise = {v}: expected a finite half-width >= 0"),
         }
     }
 }
@@ -152,6 +203,8 @@ pub struct Sensor {
     pub measurement: Measurement,
     /// Experiment mode: sensors and estimator.
     pub experiment: Option<Box<ExperimentPipeline>>,
+    /// Drone-pose mode: the geometric and kinematic models.
+    pub drone_poses: Option<Box<DronePosePipeline>>,
 }
 
 impl Sensor {
@@ -162,7 +215,40 @@ impl Sensor {
             rng: Rng::new(seed),
             measurement: Measurement::default(),
             experiment: None,
+            drone_poses: None,
         }
+    }
+
+    /// A [`Sensing::DronePoses`] sensor for the two-drone `model` (the controller's: its
+    /// geometric model turns the poses into `q`), noise `±noise` seeded by `seed`.
+    pub fn drone_poses(noise: f64, seed: u64, model: &Model) -> Result<Self, ExperimentSetupError> {
+        use fpr_core::estimation::two_drone::{TwoDroneEstimateError, TwoDroneEstimator};
+        if !(noise.is_finite() && noise >= 0.0) {
+            return Err(ExperimentSetupError::BadNoise(noise));
+        }
+        let mut estimator =
+            TwoDroneEstimator::new(model, AssemblyMode::Positive).map_err(ExperimentSetupError::DronePoses)?;
+        // The mode comes from the sign sensor; the tracker is there for its zone only: noisy
+        // drones a noise's worth beyond ℓ1 + ℓ2 are solved at the singularity instead of
+        // failing (TwoDroneEstimator::coordinates). Uniform ±a has σ = a/√3.
+        let sigma = noise / 3f64.sqrt();
+        let zone = ContinuityParams::for_layout(estimator.layout(), sigma, sigma);
+        if zone.is_valid() {
+            estimator.set_tracking(ModeTracking::Continuity(zone));
+        }
+        let q2_index = model
+            .coordinate_index("q2")
+            .ok_or(ExperimentSetupError::DronePoses(TwoDroneEstimateError::NotTwoDrone))?;
+        let mut s = Self::new(Sensing::DronePoses { noise }, seed);
+        s.drone_poses = Some(Box::new(DronePosePipeline {
+            estimator,
+            q2_index,
+            geometry_failures: 0,
+            singular: 0,
+            mode_switches: 0,
+            noise,
+        }));
+        Ok(s)
     }
 
     /// An experiment-mode sensor for the two-drone `model` in assembly `mode`, whose
@@ -266,14 +352,89 @@ impl Sensor {
     }
 
     /// The controller's view of the plant now: [`Sensor::measure`] of the plant state, or
-    /// in experiment mode the estimator's `q`, `q̇` (no `η`: two-drone robots).
-    pub fn measure_plant(&mut self, plant: &Plant) -> &Measurement {
+    /// in experiment mode the estimator's `q`, `q̇` (no `η`: two-drone robots), or in
+    /// drone-pose mode `q`, `q̇` from the noisy drone poses through `model` (the
+    /// controller's model: its geometric model is the one the robot's software has).
+    pub fn measure_plant(&mut self, plant: &Plant, model: &Model) -> &Measurement {
+        if self.drone_poses.is_some() {
+            return self.measure_drone_poses(plant, model);
+        }
         let Some(p) = &self.experiment else {
             return self.measure(plant.state());
         };
         let m = &mut self.measurement;
         m.time = plant.time();
         copy(&mut m.q, p.estimator.q());
+        copy(&mut m.qd, p.estimator.qd());
+        m.eta.clear();
+        m.eta_dot.clear();
+        &self.measurement
+    }
+
+    /// [`Sensing::DronePoses`]: the noisy drone poses and twists of `plant` through the
+    /// geometric and kinematic models ([`DronePosePipeline`]).
+    fn measure_drone_poses(&mut self, plant: &Plant, model: &Model) -> &Measurement {
+        use fpr_core::estimation::two_drone::{DroneEstimate, TwoDroneEstimateError};
+        let Some(p) = self.drone_poses.as_deref_mut() else {
+            return &self.measurement;
+        };
+        let rng = &mut self.rng;
+        let a = p.noise;
+        let mut drones = [None, None];
+        for (i, slot) in drones.iter_mut().enumerate() {
+            let frame = plant.rotor_frame(i);
+            let r = frame.rotation.to_rotation_matrix().into_inner();
+            let d = frame.translation.vector;
+            let (v_g, w) = plant.drone_twist(i);
+            let v_d = v_g + w.cross(&(d - plant.drone_center_of_mass(i)));
+            let e = fpr_core::rotation::zyx_angles(&r);
+            let mut n = || rng.uniform(a);
+            let angles = [e[0] + n(), e[1] + n(), e[2] + n()];
+            let position = d + nalgebra::Vector3::new(n(), n(), n());
+            let velocity = v_d + nalgebra::Vector3::new(n(), n(), n());
+            let angular_velocity = r.transpose() * w + nalgebra::Vector3::new(n(), n(), n());
+            *slot = Some(DroneEstimate {
+                position,
+                rotation: fpr_core::rotation::zyx(angles[0], angles[1], angles[2]),
+                velocity,
+                angular_velocity,
+            });
+        }
+        let [Some(d1), Some(d2)] = drones else {
+            return &self.measurement;
+        };
+        // The sign sensor of §3.2.7 (exact): the branch of the geometric model.
+        let mode = if plant.state().q.get(p.q2_index).is_some_and(|&q2| q2 < 0.0) {
+            AssemblyMode::Negative
+        } else {
+            AssemblyMode::Positive
+        };
+        if mode != p.estimator.mode() {
+            p.estimator.set_mode(mode);
+            p.mode_switches += 1;
+        }
+        let m = &mut self.measurement;
+        m.time = plant.time();
+        // `update`, not `update_at`: the tracker does not choose the mode here.
+        match p.estimator.update(model, &d1, &d2) {
+            Ok(_) => {}
+            Err(TwoDroneEstimateError::Singular) => p.singular += 1,
+            Err(_) => p.geometry_failures += 1,
+        }
+        // The geometric model gives angles in (−π, π]: a coordinate near ±π (φ_1 of the
+        // §3.2.7 robot hovers at π) would jump by 2π with the noise. Each angle is kept
+        // within π of its previous value (y, x, z are the first three coordinates).
+        let first = m.q.len() != p.estimator.q().len();
+        for (k, &v) in p.estimator.q().iter().enumerate() {
+            if first {
+                m.q.push(v);
+            } else if k < 3 {
+                m.q[k] = v;
+            } else {
+                let prev = m.q[k];
+                m.q[k] = v + core::f64::consts::TAU * ((prev - v) / core::f64::consts::TAU).round();
+            }
+        }
         copy(&mut m.qd, p.estimator.qd());
         m.eta.clear();
         m.eta_dot.clear();

@@ -424,11 +424,13 @@ pub struct Simulation {
     pub errors: Vec<f64>,
     /// Error statistics from `scenario.metrics_from`.
     pub metrics: Metrics,
-    /// Experiment sensing: statistics of the estimation error `q̂ − q`, `q̂̇ − q̇` (names
-    /// `q…` then `d_q…`) against the plant's truth, after each step from
-    /// `scenario.metrics_from`.
+    /// Experiment and drone-pose sensing: statistics of the estimation error `q̂ − q`,
+    /// `q̂̇ − q̇` (names `q…` then `d_q…`) against the plant's truth, from
+    /// `scenario.metrics_from` (experiment: after each step; drone poses: the state each
+    /// measurement was taken of).
     pub estimation_metrics: Option<Metrics>,
-    /// Estimation errors of the last step (experiment sensing; see `estimation_metrics`).
+    /// Estimation errors of the last step (experiment and drone-pose sensing; see
+    /// `estimation_metrics`).
     pub estimation_errors: Vec<f64>,
     /// Error statistics inside and outside `scenario.metrics_window` (from `metrics_from`).
     pub window_metrics: Option<WindowMetrics>,
@@ -774,25 +776,26 @@ impl Simulation {
         }
         let n_err = names.len();
         let n = model.n_drones();
-        let estimation_metrics = matches!(scenario.sensing, Sensing::Experiment(_)).then(|| {
-            let mut en: Vec<String> = model.coordinates.clone();
-            let mut eu: Vec<&'static str> = model
-                .coordinates
-                .iter()
-                .map(|c| {
-                    if ["x", "y", "z"].contains(&c.as_str()) {
-                        "m"
-                    } else {
-                        "rad"
-                    }
-                })
-                .collect();
-            for k in 0..nq {
-                en.push(format!("d_{}", model.coordinates[k]));
-                eu.push(if eu[k] == "m" { "m/s" } else { "rad/s" });
-            }
-            Metrics::new(en, eu)
-        });
+        let estimation_metrics =
+            matches!(scenario.sensing, Sensing::Experiment(_) | Sensing::DronePoses { .. }).then(|| {
+                let mut en: Vec<String> = model.coordinates.clone();
+                let mut eu: Vec<&'static str> = model
+                    .coordinates
+                    .iter()
+                    .map(|c| {
+                        if ["x", "y", "z"].contains(&c.as_str()) {
+                            "m"
+                        } else {
+                            "rad"
+                        }
+                    })
+                    .collect();
+                for k in 0..nq {
+                    en.push(format!("d_{}", model.coordinates[k]));
+                    eu.push(if eu[k] == "m" { "m/s" } else { "rad/s" });
+                }
+                Metrics::new(en, eu)
+            });
         if matches!(scenario.sensing, Sensing::Experiment(_)) && spherical {
             return Err(SetupError::SensingNeedsTwoDrones {
                 scenario: scenario.name.clone(),
@@ -883,6 +886,12 @@ impl Simulation {
                     }
                 })?
             }
+            Sensing::DronePoses { noise } => {
+                Sensor::drone_poses(noise, self.scenario.seed, &self.model).map_err(|error| SetupError::Sensing {
+                    scenario: self.scenario.name.clone(),
+                    error,
+                })?
+            }
             m => Sensor::new(m, self.scenario.seed),
         };
         Ok(())
@@ -943,7 +952,25 @@ impl Simulation {
             },
             &mut self.reference,
         );
-        let m = self.sensor.measure_plant(&self.plant);
+        let pose_sensing = self.sensor.drone_poses.is_some();
+        let m = self.sensor.measure_plant(&self.plant, &self.model);
+        if pose_sensing
+            && let Some(em) = &mut self.estimation_metrics
+            && self.plant.time() >= self.scenario.metrics_from - 1e-12
+        {
+            // Drone-pose sensing: the measurement of this tick against the state it measured.
+            let st = self.plant.state();
+            let nq = st.q.len();
+            for (k, e) in self.estimation_errors.iter_mut().enumerate() {
+                *e = if k < nq {
+                    let d = m.q[k] - st.q[k];
+                    if em.units[k] == "rad" { wrap(d) } else { d }
+                } else {
+                    m.qd[k - nq] - st.qd[k - nq]
+                };
+            }
+            em.add(&self.estimation_errors);
+        }
         let estimate = Estimate {
             q: &m.q,
             qd: &m.qd,

@@ -77,12 +77,13 @@ const REPLICA: TwoDroneBounds = TwoDroneBounds {
     angles: (0.0062, 0.049), // 4.15 mrad (34 s high φ2), 32.4 mrad (26 s low φ1)
 };
 
-/// two_drones_thesis (§3.2.7 sensing: ±1e-2 on q, q̇); its values today in the comments.
+/// two_drones_thesis (§3.2.7 sensing: ±1e-2 on the drone poses and twists, `q`, `q̇` from
+/// the geometric and kinematic models); its values (seed 2, 2026-12-18) in the comments.
 const THESIS_TWO: TwoDroneBounds = TwoDroneBounds {
-    q_x: (0.0014, 0.0155),    // 0.92 mm (y2), 10.3 mm (y1)
-    x_g: (0.0016, 0.0056),    // 1.09 mm, 3.73 mm
-    psi: (0.00044, 0.0017),   // 0.29 mrad, 1.16 mrad
-    angles: (0.00087, 0.052), // 0.58 mrad (φ2), 34.5 mrad (φ2)
+    q_x: (0.0014, 0.016),     // 0.89 mm (y1), 10.6 mm (y2)
+    x_g: (0.0011, 0.0037),    // 0.70 mm, 2.44 mm
+    psi: (0.00068, 0.002),    // 0.45 mrad, 1.30 mrad
+    angles: (0.00066, 0.061), // 0.44 mrad (φ2), 40.8 mrad (φ2)
 };
 
 fn check_two_drone(name: &str) -> Simulation {
@@ -116,7 +117,28 @@ fn check_two_drone(name: &str) -> Simulation {
     for c in ["theta1", "phi1", "phi2", "theta2"] {
         check(&sim, c, b.angles.0, b.angles.1);
     }
-    if let Some(em) = &sim.estimation_metrics {
+    if let (Some(em), Some(p)) = (&sim.estimation_metrics, &sim.sensor.drone_poses) {
+        // Drone-pose sensing (§3.2.7): ±1e-2 on the poses and twists through the models.
+        // Today (60 s, seed 2, 2026-12-18): mean |e| 3.6–5.1 mm and mm/s, 2.7–10.9 mrad and
+        // mrad/s (q3 the largest); max 12.7 mm, 12.7 mm/s, 47.2 mrad (q3), 47.8 mrad/s (the
+        // uniform noise alone: mean |e| 5 mm). The bounds are about 1.5× today's.
+        eprintln!("estimation errors:\n{}", em.table());
+        let mean = em.mean();
+        for (k, n) in em.names.iter().enumerate() {
+            let (mb, xb) = if em.units[k].starts_with('m') {
+                (0.0077, 0.019)
+            } else {
+                (0.017, 0.07)
+            };
+            assert!(
+                mean[k] < mb && em.max[k] < xb,
+                "{name}: estimate of {n}: mean {:.5} (bound {mb}), max {:.5} (bound {xb})",
+                mean[k],
+                em.max[k]
+            );
+        }
+        assert_eq!((p.geometry_failures, p.singular, p.mode_switches), (0, 0, 0), "{name}");
+    } else if let Some(em) = &sim.estimation_metrics {
         let p = sim.sensor.experiment.as_ref().unwrap();
         eprintln!("estimation errors:\n{}", em.table());
         let mean = em.mean();
@@ -492,16 +514,17 @@ fn the_robot_without_pivot_flies_its_scenario_and_is_refused_where_it_does_not_f
     eprintln!("two_drones_nopivot on two_drones_thesis:\n{}", sim.metrics.table());
     assert!(r.healthy, "two_drones_nopivot diverged");
     assert_eq!(sim.model.name, "two_drones_nopivot");
-    // Measured (seed 2): y, z means 0.3–0.9 mm, maxima 6–11 mm; x_G 1.0 / 2.9 mm;
-    // ψ 0.18 / 0.54 mrad; θ 0.28 / 1.3 mrad; φ1, φ2 0.4–0.5 / 30–38 mrad.
+    // Measured (seed 2, drone-pose sensing, 2026-12-18): y, z means 0.28–0.88 mm, maxima
+    // 6.1–10.6 mm; x_G 1.04 / 3.52 mm; ψ 0.09 / 0.34 mrad; θ 0.27 / 1.11 mrad; φ1, φ2
+    // 0.39–0.43 / 34–41 mrad.
     for c in ["y1", "z1", "y2", "z2"] {
-        check(&sim, c, 0.0015, 0.016);
+        check(&sim, c, 0.0014, 0.016);
     }
-    check(&sim, "x_G", 0.0015, 0.0045);
-    check(&sim, "psi", 3e-4, 8e-4);
-    check(&sim, "theta", 4.5e-4, 2e-3);
+    check(&sim, "x_G", 0.0016, 0.0053);
+    check(&sim, "psi", 1.5e-4, 5e-4);
+    check(&sim, "theta", 4e-4, 1.7e-3);
     for c in ["phi1", "phi2"] {
-        check(&sim, c, 8e-4, 0.06);
+        check(&sim, c, 6.5e-4, 0.062);
     }
     let mut replica = Scenario::load("experiment_54s_low").unwrap();
     replica.robot = robot;
@@ -531,6 +554,7 @@ fn perfect_sensing_hands_the_controller_the_true_state() {
         let text = std::fs::read_to_string(dir.join(format!("{name}.toml"))).unwrap();
         let perfect_text = text
             .replace("mode = \"thesis\"", "mode = \"perfect\"")
+            .replace("mode = \"drone_poses\"", "mode = \"perfect\"")
             .lines()
             .filter(|l| !l.starts_with("noise ="))
             .collect::<Vec<_>>()

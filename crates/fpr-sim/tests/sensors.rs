@@ -304,3 +304,108 @@ fn full_state_sensor_adds_bounded_uniform_noise() {
     assert!(mean.abs() < 2e-4 && (rms - 1e-2 / 3f64.sqrt()).abs() < 1e-4);
     assert!(FullStateSensor::new(-1.0, 0).is_err());
 }
+
+/// Measured minus true `q` (angles wrapped) and `q̇` of one tick.
+type TickErrors = (Vec<f64>, Vec<f64>);
+
+/// `two_drones_thesis` flown in its sensing mode with the noise replaced by `noise`, on
+/// `robot` (a robot file of `robots/`), for `duration` s: per tick, the measurement the
+/// controller was given and the plant state it measured.
+fn drone_pose_flight(robot: &str, noise: f64, duration: f64) -> (Vec<String>, Vec<TickErrors>) {
+    use fpr_sim::scenario::Scenario;
+    use fpr_sim::sim::Simulation;
+    let dir = fpr_testkit::repo_path("scenarios");
+    let text = std::fs::read_to_string(dir.join("two_drones_thesis.toml")).unwrap();
+    assert!(
+        text.contains("mode = \"drone_poses\"") && text.contains("noise = 0.01"),
+        "two_drones_thesis: its header says §3.2.7 measures drone poses with ±1e-2"
+    );
+    let text = text.replace("noise = 0.01", &format!("noise = {noise}"));
+    let mut sc = Scenario::parse(&text, "two_drones_thesis", Some(&dir)).unwrap();
+    let path = fpr_testkit::repo_path(&format!("robots/{robot}.toml"));
+    sc.robot = fpr_sim::scenario::robot_source(path.to_str().unwrap()).unwrap();
+    sc.duration = Some(duration);
+    let mut sim = Simulation::new(sc).unwrap();
+    let names = sim.model.coordinates.clone();
+    let mut out = Vec::new();
+    let mut prev: Option<Vec<f64>> = None;
+    while !sim.done() {
+        let truth = sim.plant.state().clone();
+        sim.step();
+        let m = &sim.sensor.measurement;
+        // Continuous: no 2π jump of an angle near ±π (φ_1 hovers at π), a tick's change
+        // at most the noise's 2 × 4e-2 (q_3's spread, below) plus the motion.
+        if let Some(p) = &prev {
+            for (k, (a, b)) in m.q.iter().zip(p).enumerate() {
+                assert!(
+                    (a - b).abs() < 0.1,
+                    "{robot}: {} jumps from {b} to {a} at t = {} s",
+                    sim.model.coordinates[k],
+                    truth.time
+                );
+            }
+        }
+        prev = Some(m.q.clone());
+        let e_q: Vec<f64> = m.q.iter().zip(&truth.q).map(|(a, b)| wrap(a - b)).collect();
+        let e_qd: Vec<f64> = m.qd.iter().zip(&truth.qd).map(|(a, b)| a - b).collect();
+        out.push((e_q, e_qd));
+    }
+    (names, out)
+}
+
+/// Difference of angles (or lengths: unchanged for |d| < π) wrapped to (−π, π].
+fn wrap(d: f64) -> f64 {
+    let w = d.rem_euclid(std::f64::consts::TAU);
+    if w > std::f64::consts::PI {
+        w - std::f64::consts::TAU
+    } else {
+        w
+    }
+}
+
+/// Issue 14 §1: `two_drones_thesis` measures what §3.2.7 measures — each drone's pose and
+/// twist, plus the sign of `q_2` — and computes `q`, `q̇` through the geometric and
+/// kinematic models.
+/// * Without noise the measurement is the rapier plant's own state (to 1e-9 rad/m and
+///   1e-7 per s): the geometric model (E3.18–E3.23) and the least squares of E3.24–E3.25
+///   recover the plant's coordinates from its drones alone, in the right assembly mode.
+/// * With the thesis's ±1e-2 the coordinates read from drone 1's frame (ψ, θ of E3.17 and
+///   φ_1) carry at most the noise, while the joint angles solved by the geometric model
+///   (q_2, q_3) carry more — the noise propagated through the models. Noise added to `q`
+///   directly (`mode = "thesis"`) would bound every coordinate by 1e-2 and fails this.
+#[test]
+fn two_drones_thesis_measures_drone_poses_and_solves_the_models() {
+    for robot in ["two_drones_sim", "two_drones_nopivot"] {
+        let (names, exact) = drone_pose_flight(robot, 0.0, 0.5);
+        let (mut eq, mut eqd) = (0.0f64, 0.0f64);
+        for (a, b) in &exact {
+            eq = a.iter().fold(eq, |m, e| m.max(e.abs()));
+            eqd = b.iter().fold(eqd, |m, e| m.max(e.abs()));
+        }
+        eprintln!("{robot}: noiseless drone poses → q error {eq:.2e}, q̇ error {eqd:.2e}");
+        assert!(eq < 1e-9 && eqd < 1e-7, "{robot}: q error {eq:e}, q̇ error {eqd:e}");
+
+        let (_, noisy) = drone_pose_flight(robot, 1e-2, 2.0);
+        let max_of = |name: &str| {
+            let k = names.iter().position(|n| n == name).unwrap();
+            noisy.iter().fold(0.0f64, |m, (a, _)| m.max(a[k].abs()))
+        };
+        let line: Vec<String> = names.iter().map(|n| format!("{n} {:.4}", max_of(n))).collect();
+        eprintln!(
+            "{robot}: largest |q̂ − q| with ±1e-2 on the drone poses: {}",
+            line.join(", ")
+        );
+        for n in ["psi", "theta", "phi1"] {
+            let e = max_of(n);
+            assert!(
+                e <= 1e-2 + 1e-9 && e > 0.9e-2,
+                "{robot}: {n} error {e} (drone 1's angle: ±1e-2)"
+            );
+        }
+        let solved = max_of("q2").max(max_of("q3"));
+        assert!(
+            solved > 1.5e-2,
+            "{robot}: q2, q3 errors at most {solved}: noise not through the geometric model"
+        );
+    }
+}
