@@ -383,3 +383,93 @@ fn moment_damping_damps_the_weak_directions_of_the_attitude_inverse() {
         assert!(p.validate(&m).is_err(), "{bad}");
     }
 }
+
+/// §3.2.5, robot without the pivot: ψ is a row of `q_a`, flown through E3.57 either by the
+/// sliding mode of E2.41 (`yaw_sliding`, the thesis's) or by our PD. E3.57 inverts the
+/// full model's attitude rows, so the robot's yaw acceleration under the wrench it asks of
+/// the drones — the full model's forward dynamics `M q̈ + c = Jᵀ w`, thrusts along `z_d`
+/// and the moments of E3.57 — must be the law's `ν_ψ`, written out here from E2.41 (first
+/// tick: `∫e = e dt`) and from the PD.
+#[test]
+fn robot_without_pivot_flies_psi_by_the_sliding_mode_of_e2_41() {
+    let m = robot("two_drones_nopivot");
+    let n = m.nq();
+    let mut q = hover_q();
+    q.truncate(n);
+    q[3] = 0.004; // ψ
+    let mut qd = vec![0.0; n];
+    qd[3] = 0.003;
+    let mut d = data(&m);
+    fpr_core::kinematics::forward_kinematics(&m, &mut d, &q).unwrap();
+    let mut sp = TwoDroneSetpoint {
+        psi: -0.002,
+        psi_d: 0.001,
+        psi_dd: 0.02,
+        ..Default::default()
+    };
+    for i in 0..2 {
+        let dr = &m.drones[i];
+        let o = fpr_core::kinematics::body_point(&d, dr.joint_body, &dr.joint_point);
+        sp.q[2 * i] = o[1];
+        sp.q[2 * i + 1] = o[2];
+    }
+    let dt = 1e-3;
+    let (lambda, lambda_i, ks, eps) = (10.0, 2.0, 20.0, 1.33);
+    let e = q[3] - sp.psi;
+    let ed = qd[3] - sp.psi_d;
+    let sigma = ed + lambda * e + lambda_i * e * dt;
+    let smc = sp.psi_dd - lambda * ed - lambda_i * e - ks * (sigma / eps).clamp(-1.0, 1.0);
+    let base = TwoDroneParams::thesis(&m, dt).unwrap();
+    let pd = sp.psi_dd - base.lateral.kp_psi * e - base.lateral.kd_psi * ed;
+    for (yaw, want) in [
+        (
+            Some(fpr_core::control::sliding_mode::SlidingModeParams::uniform(
+                1, lambda, lambda_i, ks, eps,
+            )),
+            smc,
+        ),
+        (None, pd),
+    ] {
+        let mut p = base.clone();
+        p.yaw_sliding = yaw.clone();
+        p.validate(&m).unwrap();
+        let mut s = TwoDroneState::new(&m);
+        let f = two_drone::step(&p, &m, &mut s, &sp, &q, &qd, dt);
+        assert!(!f.invalid_input, "{f:?}");
+        // The wrench E3.57 asks of each drone (thrust along z_d, moments at D in F_d),
+        // before the rotors' limits: the full model's q̈ under it.
+        full_model::evaluate(&m, &mut d, &q, &qd).unwrap();
+        let mut w = DVector::zeros(12);
+        for i in 0..2 {
+            w[6 * i + 2] = s.status.thrust_desired[i];
+            for k in 0..3 {
+                w[6 * i + 3 + k] = s.status.moment[i][k];
+            }
+        }
+        let qdd = d.m.clone().cholesky().unwrap().solve(&(d.j.transpose() * w - &d.c));
+        eprintln!(
+            "yaw law {}: ν_ψ {:.6} (E2.41 {smc:.6}, PD {pd:.6}), full-model ψ̈ {:.6}",
+            if yaw.is_some() { "sliding mode" } else { "PD" },
+            s.status.nu_psi,
+            qdd[3]
+        );
+        assert!(
+            (s.status.nu_psi - want).abs() < 1e-12,
+            "ν_ψ {} vs {want}",
+            s.status.nu_psi
+        );
+        assert!(
+            (qdd[3] - want).abs() < 1e-6 * (1.0 + want.abs()),
+            "ψ̈ {} vs ν_ψ {want}",
+            qdd[3]
+        );
+    }
+    assert!((smc - pd).abs() > 0.05, "the two laws must differ here: {smc} vs {pd}");
+    // With the pivot, ψ is flown by lateral forces: the sliding row is refused.
+    let pivot = robot("two_drones_sim");
+    let mut p = TwoDroneParams::thesis(&pivot, dt).unwrap();
+    p.yaw_sliding = Some(fpr_core::control::sliding_mode::SlidingModeParams::uniform(
+        1, 10.0, 2.0, 20.0, 1.33,
+    ));
+    assert!(p.validate(&pivot).is_err());
+}

@@ -514,18 +514,29 @@ fn the_robot_without_pivot_flies_its_scenario_and_is_refused_where_it_does_not_f
     eprintln!("two_drones_nopivot on two_drones_thesis:\n{}", sim.metrics.table());
     assert!(r.healthy, "two_drones_nopivot diverged");
     assert_eq!(sim.model.name, "two_drones_nopivot");
-    // Measured (seed 2, drone-pose sensing, 2026-12-18): y, z means 0.28–0.88 mm, maxima
-    // 6.1–10.6 mm; x_G 1.04 / 3.52 mm; ψ 0.09 / 0.34 mrad; θ 0.27 / 1.11 mrad; φ1, φ2
-    // 0.39–0.43 / 34–41 mrad.
+    // Measured (seed 2, drone-pose sensing, ψ by the sliding mode of §3.2.5, 2026-12-18):
+    // y, z means 0.28–0.88 mm, maxima 6.1–10.6 mm; x_G 1.16 / 3.70 mm; ψ 0.43 / 1.53 mrad;
+    // θ 0.36 / 2.68 mrad; φ1, φ2 0.39–0.43 / 34–41 mrad.
     for c in ["y1", "z1", "y2", "z2"] {
         check(&sim, c, 0.0014, 0.016);
     }
-    check(&sim, "x_G", 0.0016, 0.0053);
-    check(&sim, "psi", 1.5e-4, 5e-4);
-    check(&sim, "theta", 4e-4, 1.7e-3);
+    check(&sim, "x_G", 0.0017, 0.0056);
+    check(&sim, "psi", 6.5e-4, 2.3e-3);
+    check(&sim, "theta", 5.5e-4, 4e-3);
     for c in ["phi1", "phi2"] {
         check(&sim, c, 6.5e-4, 0.062);
     }
+    // §3.2.6's finding: flying ψ by the drag moments saturates them (the robot's yaw
+    // inertia, ~1 kg·m², against ~0.8 N·m per drone here). Today on 42 951 of 60 000
+    // ticks, driven by the sensing noise through the sliding mode's K_s·sat(σ/ε): 0 ticks
+    // with perfect sensing, and 0 with the PD on ψ instead (ψ 0.09 / 0.34 mrad then).
+    let ticks = sim.ticks();
+    eprintln!("yaw moments limited on {} of {ticks} ticks", sim.peaks.yaw_scaled_ticks);
+    assert!(
+        sim.peaks.yaw_scaled_ticks * 2 > ticks,
+        "yaw moments limited on {} of {ticks} ticks",
+        sim.peaks.yaw_scaled_ticks
+    );
     let mut replica = Scenario::load("experiment_54s_low").unwrap();
     replica.robot = robot;
     match Simulation::new(replica) {

@@ -111,6 +111,12 @@ pub struct TwoDroneParams {
     /// Sliding-mode gains, one per angle row of the model other than `ψ`, in the
     /// model's order (`θ_1, φ_1, φ_2, θ_2` with the pivot; `θ, φ_1, φ_2` without).
     pub inner: SlidingModeParams,
+    /// Without the pivot only: the law of the `ψ` row of E3.57. `Some(gains)`: the sliding
+    /// mode of E2.41 on `e_ψ = ψ − ψ^d` with these gains (one row) — §3.2.5, which puts `ψ`
+    /// among `q_a = [ψ θ φ_1 φ_2]`; `None`: the PD `ν_ψ = ψ̈^d − k_p,ψ e_ψ − k_d,ψ ė_ψ` with
+    /// [`LateralParams`]' yaw gains (ours: the gains §3.2.6 gives the pivot robot's
+    /// lateral ψ law). Refused with the pivot (its ψ is flown by lateral forces, E3.62–E3.68).
+    pub yaw_sliding: Option<SlidingModeParams>,
     /// Filter on `θ_1^d, θ_2^d`.
     pub filter_theta: Butterworth,
     /// Filter on `φ_1^d, φ_2^d`.
@@ -144,6 +150,7 @@ impl TwoDroneParams {
             outer: OuterLaw::Adaptive(super::adaptive::AdaptiveParams::thesis()),
             lateral: LateralParams::thesis(),
             inner: SlidingModeParams::uniform(n_angles, 10.0, 2.0, 20.0, 1.33),
+            yaw_sliding: None,
             filter_theta: Butterworth::new(4, 1.0, dt).map_err(|_| TwoDroneParamsError::Invalid("filter design"))?,
             filter_phi: Butterworth::new(3, 3.0, dt).map_err(|_| TwoDroneParamsError::Invalid("filter design"))?,
             min_vertical_thrust: 1.0,
@@ -171,6 +178,17 @@ impl TwoDroneParams {
             return Err(TwoDroneParamsError::Length("inner gains", n_angles, self.inner.len()));
         }
         self.inner.validate().map_err(TwoDroneParamsError::Invalid)?;
+        if let Some(y) = &self.yaw_sliding {
+            if Layout::of(model)?.pivot {
+                return Err(TwoDroneParamsError::Invalid(
+                    "yaw_sliding applies to the robot without the pivot (with it, ψ is flown by the drones' lateral forces)",
+                ));
+            }
+            if y.len() != 1 {
+                return Err(TwoDroneParamsError::Length("yaw_sliding gains", 1, y.len()));
+            }
+            y.validate().map_err(TwoDroneParamsError::Invalid)?;
+        }
         let l = &self.lateral;
         let ok = |x: f64| x.is_finite() && x > 0.0;
         if !(ok(l.kp_x) && ok(l.kd_x) && ok(l.kp_psi) && ok(l.kd_psi)) {
@@ -337,6 +355,9 @@ pub struct TwoDroneStatus {
     pub e_psi: f64,
     /// `ν_ψ`, rad/s².
     pub nu_psi: f64,
+    /// Sliding variable of the `ψ` row ([`TwoDroneParams::yaw_sliding`]; 0 with the PD),
+    /// rad/s.
+    pub sigma_psi: f64,
     /// Desired thrusts along the rotor axes, N.
     pub thrust_desired: [f64; 2],
     /// Thrusts after saturation, N.
@@ -374,6 +395,7 @@ pub struct TwoDroneState {
     pid: PidState,
     adaptive: AdaptiveState,
     smc: SlidingModeState,
+    smc_psi: SlidingModeState,
     filters: [FilterState; 4],
     prev_raw: [f64; 4],
     started: bool,
@@ -407,6 +429,7 @@ impl TwoDroneState {
             pid: PidState::new(4),
             adaptive: AdaptiveState::new(4, 2),
             smc: SlidingModeState::new(4),
+            smc_psi: SlidingModeState::new(1),
             filters: [FilterState::default(); 4],
             prev_raw: [0.0; 4],
             started: false,
@@ -443,6 +466,7 @@ impl TwoDroneState {
         self.pid.reset();
         self.adaptive.reset();
         self.smc.reset();
+        self.smc_psi.reset();
         for f in &mut self.filters {
             f.reset();
         }
@@ -563,6 +587,9 @@ impl Controller for TwoDrone {
         visit(Signal::Scalar("handover", st.handover));
         visit(Signal::Scalar("x_G", st.x_g[0]));
         visit(Signal::Scalar("e_psi", st.e_psi));
+        if self.params.yaw_sliding.is_some() {
+            visit(Signal::Scalar("sigma_psi", st.sigma_psi));
+        }
         visit(Signal::Vector("qa_desired_", &st.qa_desired));
         visit(Signal::Vector("sigma_a_", &st.sigma_a));
         visit(Signal::Vector("sigma_x_", &st.sigma_x));
@@ -772,7 +799,30 @@ fn finish(
     st.x_g = [g_pos[0], g_vel[0]];
     let nu_xg = -p.lateral.kp_x * (g_pos[0] - sp.x_g) - p.lateral.kd_x * g_vel[0];
     st.e_psi = wrap_angle(q[lay.psi] - sp.psi);
-    st.nu_psi = sp.psi_dd - p.lateral.kp_psi * st.e_psi - p.lateral.kd_psi * (qd[lay.psi] - sp.psi_d);
+    let ed_psi = qd[lay.psi] - sp.psi_d;
+    match &p.yaw_sliding {
+        // §3.2.5: ψ is a row of q_a, flown by the sliding mode of E2.41 through E3.57.
+        Some(y) if !lay.pivot => {
+            let (mut sigma, mut nu) = ([0.0], [0.0]);
+            sliding_mode::step(
+                y,
+                &mut s.smc_psi,
+                0,
+                &[st.e_psi],
+                &[ed_psi],
+                &[sp.psi_dd],
+                dt,
+                &mut sigma,
+                &mut nu,
+            );
+            st.sigma_psi = sigma[0];
+            st.nu_psi = nu[0];
+        }
+        _ => {
+            st.sigma_psi = 0.0;
+            st.nu_psi = sp.psi_dd - p.lateral.kp_psi * st.e_psi - p.lateral.kd_psi * ed_psi;
+        }
+    }
     if lay.pivot {
         let y1 = full_model::drone_center_of_mass(model, d, 0)[1];
         let y2 = full_model::drone_center_of_mass(model, d, 1)[1];

@@ -164,7 +164,9 @@ pub fn cascade_params(file: &RobotFile, model: &Model, dt: f64, file_name: &str)
 /// θ, φ1, φ2 without the pivot),
 /// `filter_theta`, `filter_phi = { order, cutoff_hz }`, `min_vertical_thrust`,
 /// `moment_damping` (relative damping of the attitude inverse, in (0, 1); absent: the
-/// default pseudo-inverse), `workspace = { q_min, q_max }` (on `q_x`).
+/// default pseudo-inverse), `workspace = { q_min, q_max }` (on `q_x`), `yaw_sliding =
+/// { lambda, lambda_i, ks, epsilon }` (robot without the pivot: the ψ row's sliding mode
+/// of §3.2.5; absent: the PD on ψ with `lateral`'s `kp_psi`, `kd_psi`).
 pub fn two_drone_params(
     file: &RobotFile,
     model: &Model,
@@ -190,6 +192,7 @@ pub fn two_drone_params(
             "min_vertical_thrust",
             "moment_damping",
             "workspace",
+            "yaw_sliding",
         ])?;
         if let Some(l) = c.table("lateral")? {
             l.keys(&["kp_x", "kd_x", "kp_psi", "kd_psi", "handover_close", "handover_far"])?;
@@ -215,6 +218,10 @@ pub fn two_drone_params(
         if let Some(i) = c.table("inner")? {
             // One gain per controlled angle row: 4 with the pivot (θ1 φ1 φ2 θ2), 3 without (θ φ1 φ2).
             p.inner = inner_from(&i, p.inner.len())?;
+        }
+        if let Some(y) = c.table("yaw_sliding")? {
+            // The ψ row's sliding mode (robot without the pivot, §3.2.5): one row.
+            p.yaw_sliding = Some(inner_from(&y, 1)?);
         }
         if let Some(f) = c.table("filter_theta")? {
             p.filter_theta = filter_from(&f, dt)?;
