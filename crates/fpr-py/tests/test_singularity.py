@@ -61,3 +61,47 @@ def test_parallel_singularity_of_two_drones(two):
     s = two.singularity(q)
     assert s.jp_singular_values[-1] < 1e-9 * s.jp_singular_values[0]
     assert s.jp_condition > 1e9
+
+
+def test_singularity_map_is_fig_3_5(three, two):
+    """Fig. 3.5 (§3.1.2): ``det D`` on slices of the leg angles. Checked against the numpy
+    ``det D`` above at sampled cells; then the thesis's reading of the figure: inside the
+    square ``[−π/2, 0]²`` of the negative ``q_1`` slices ``|det D|`` stays above the
+    figure's threshold 5e-4 (away from ``q_i = 0``, where the legs lie in the platform plane
+    and every ``det D`` vanishes), and reaching the all-positive legs from it crosses
+    ``det D = 0`` (§3.1.2: "un changement de configuration … nécessite de traverser une
+    singularité")."""
+    from fpr.plot import FIG_3_5_Q1, singularity_map
+
+    m = singularity_map(three, n=61)
+    assert m["det_d"].shape == (7, 61, 61) and np.allclose(m["q1"], FIG_3_5_Q1)
+    names = list(three.coordinates)
+    rng = np.random.default_rng(5)
+    for _ in range(12):
+        s, i, j = rng.integers(7), rng.integers(61), rng.integers(61)
+        q = np.zeros(len(names))
+        q[names.index("q1")], q[names.index("q2")], q[names.index("q3")] = m["q1"][s], m["q2"][i], m["q3"][j]
+        assert m["det_d"][s, i, j] == pytest.approx(det_d_numpy(three, q), rel=1e-9, abs=1e-12)
+    g = m["q2"]
+    inner = (g >= -np.pi / 2) & (g <= -0.25)
+    for s, v in enumerate(m["q1"]):
+        if -np.pi / 2 <= v <= -0.25:
+            block = np.abs(m["det_d"][s][np.ix_(inner, inner)])
+            assert block.min() > 5e-4, f"q1 = {v}: min |det D| {block.min():.2e} inside the square"
+    neg = singularity_map(three, [-np.pi / 4], n=3, span=np.pi / 4)["det_d"][0, 0, 0]
+    pos = singularity_map(three, [np.pi / 4], n=3, span=np.pi / 4)["det_d"][0, -1, -1]
+    assert neg * pos < 0, f"det D {neg} at q = -π/4 (all legs), {pos} at +π/4"
+    with pytest.raises(ValueError):
+        singularity_map(two)
+
+
+def test_plot_singularities(three):
+    pytest.importorskip("matplotlib")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from fpr.plot import plot_singularities
+
+    fig = plot_singularities(three, n=41)
+    shown = [ax for ax in fig.axes if ax.get_visible()]
+    assert len(shown) == 7 and all(len(ax.images) == 2 and len(ax.patches) == 1 for ax in shown)

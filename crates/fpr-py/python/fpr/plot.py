@@ -269,3 +269,92 @@ def plot_identification(
     which = "cross-validation" if validation else "identification"
     fig.suptitle(f"{ident.drone}: measured vs predicted wrench ({which})")
     return fig
+
+
+#: The slices of Fig. 3.5: ``q_1 = π/2, π/3, π/6, 0, −π/6, −π/3, −π/2``.
+FIG_3_5_Q1 = tuple(k * np.pi / 6 for k in (3, 2, 1, 0, -1, -2, -3))
+
+
+def singularity_map(
+    robot: Robot,
+    q1: Any = FIG_3_5_Q1,
+    *,
+    n: int = 121,
+    span: float = np.pi / 2,
+) -> dict[str, Any]:
+    """``det D`` (E3.8–E3.9, :attr:`fpr.Singularity.det_d`) of the three-legged platform on
+    slices of its leg angles, as in Fig. 3.5: for each ``q_1`` of ``q1`` (rad), an
+    ``n × n`` grid of ``q_2, q_3`` in ``[−span, span]`` (rad), the platform at the origin
+    and level (``det D`` does not depend on its pose, §3.1.2). The legs are the coordinates
+    named ``q1``, ``q2``, ``q3``.
+
+    Returns ``{"q1": (k,), "q2": (n,), "q3": (n,), "det_d": (k, n, n)}`` (``det_d[s, i, j]``
+    at ``q_2 = q2[i]``, ``q_3 = q3[j]``; m, unit plane normals). Raises ``ValueError`` for a
+    robot without ``det D`` (not three spherical drones on revolute legs).
+    """
+    names = list(robot.coordinates)
+    try:
+        legs = [names.index(f"q{i}") for i in (1, 2, 3)]
+    except ValueError:
+        raise ValueError(f"{robot.name}: singularity_map needs leg coordinates q1, q2, q3 (has {names})") from None
+    q1v = np.atleast_1d(np.asarray(q1, dtype=float))
+    g = np.linspace(-span, span, int(n))
+    a, b = np.meshgrid(g, g, indexing="ij")
+    out = np.empty((q1v.size, g.size, g.size))
+    for s, v in enumerate(q1v):
+        qs = np.zeros((a.size, len(names)))
+        qs[:, legs[0]] = v
+        qs[:, legs[1]] = a.ravel()
+        qs[:, legs[2]] = b.ravel()
+        det = robot.singularity_batch(qs).det_d
+        if det is None:
+            raise ValueError(f"{robot.name}: det D is defined for three spherical drones on revolute legs only")
+        out[s] = np.asarray(det).reshape(a.shape)
+    return {"q1": q1v, "q2": g, "q3": g, "det_d": out}
+
+
+def plot_singularities(
+    robot: Robot,
+    q1: Any = FIG_3_5_Q1,
+    *,
+    threshold: float = 5e-4,
+    n: int = 121,
+    figsize: tuple[float, float] | None = None,
+) -> Any:
+    """Fig. 3.5: the singularity locus ``|det D| < threshold`` (thesis: 5e-4) of the
+    three-legged platform in the ``(q_2, q_3)`` plane, one panel per ``q_1`` of ``q1``
+    (rad), over ``[−π/2, π/2]²``, with the thesis's proposed singularity-free square
+    ``[−π/2, 0]²`` in red and the sign of ``det D`` shaded. Data from
+    :func:`singularity_map`; the scale of ``det D`` (unit plane normals, m) is ours, the
+    thesis does not give its scaling. Returns the ``matplotlib.figure.Figure``.
+    """
+    try:
+        import matplotlib.pyplot as plt
+        from matplotlib.patches import Rectangle
+    except ImportError as e:
+        raise ImportError('plot_singularities needs matplotlib: pip install "fpr[plot]" (or matplotlib)') from e
+
+    m = singularity_map(robot, q1, n=n)
+    k = m["q1"].size
+    cols = min(k, 4)
+    rows = -(-k // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=figsize, squeeze=False, sharex=True, sharey=True)
+    ext = (m["q3"][0], m["q3"][-1], m["q2"][0], m["q2"][-1])
+    for s in range(rows * cols):
+        ax = axes[s // cols, s % cols]
+        if s >= k:
+            ax.set_visible(False)
+            continue
+        det = m["det_d"][s]
+        ax.imshow(np.sign(det), origin="lower", extent=ext, cmap="coolwarm", alpha=0.25, vmin=-1, vmax=1)
+        ax.imshow(
+            np.where(np.abs(det) < threshold, 1.0, np.nan), origin="lower", extent=ext, cmap="Greys", vmin=0, vmax=1
+        )
+        ax.add_patch(Rectangle((-np.pi / 2, -np.pi / 2), np.pi / 2, np.pi / 2, fill=False, ec="tab:red", lw=1.5))
+        ax.set_title(f"q1 = {m['q1'][s]:+.3f} rad", fontsize="small")
+        if s % cols == 0:
+            ax.set_ylabel("q2 (rad)")
+        if s // cols == rows - 1:
+            ax.set_xlabel("q3 (rad)")
+    fig.suptitle(f"{robot.name}: |det D| < {threshold:g} (black), sign of det D (shade); red: [-π/2, 0]²")
+    return fig
