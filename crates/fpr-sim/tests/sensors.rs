@@ -409,3 +409,77 @@ fn two_drones_thesis_measures_drone_poses_and_solves_the_models() {
         );
     }
 }
+
+/// Issue 14: every shipped scenario's sensing measures what its header says it does.
+/// The header must name the mode's quantities (full state ±noise, drone poses through the
+/// geometric model, IMUs with motion capture, or the true state), and a short flight must
+/// show that measurement: within ±noise of the truth on every coordinate for the full
+/// state (and near its edge somewhere), the truth for perfect sensing, noise beyond ±noise
+/// on the joint angles solved from the drone poses, an EKF pipeline for the experiment.
+#[test]
+fn every_scenario_measures_what_its_header_says() {
+    use fpr_sim::scenario::{Scenario, embedded, shipped_scenarios};
+    use fpr_sim::sensing::Sensing;
+    use fpr_sim::sim::Simulation;
+    let mut seen = std::collections::BTreeMap::new();
+    for name in shipped_scenarios() {
+        let text = embedded("scenarios", name).unwrap();
+        let header: String = text
+            .lines()
+            .take_while(|l| l.starts_with('#') || l.trim().is_empty())
+            .flat_map(|l| l.trim_start_matches('#').split_whitespace())
+            .collect::<Vec<_>>()
+            .join(" ");
+        let sc = Scenario::load(name).unwrap();
+        let says = |words: &[&str]| words.iter().all(|w| header.contains(w));
+        let (mode, claim) = match sc.sensing {
+            Sensing::Perfect => ("perfect", says(&["true state"])),
+            Sensing::Thesis { noise } => {
+                let n = if noise == 0.01 {
+                    ["±1e-2", "±0.01"]
+                } else {
+                    ["?", "?"]
+                };
+                let on_q = says(&["every coordinate"]) || says(&["generalized coordinates"]);
+                ("thesis", (header.contains(n[0]) || header.contains(n[1])) && on_q)
+            }
+            Sensing::DronePoses { .. } => ("drone_poses", says(&["pose", "geometric"])),
+            Sensing::Experiment(_) => ("experiment", says(&["IMU", "motion capture"])),
+        };
+        assert!(
+            claim,
+            "{name}: sensing mode {mode}, its header does not say so:\n{header}"
+        );
+        *seen.entry(mode).or_insert(0) += 1;
+        // What the controller is handed over 50 ticks, against the state it measured.
+        let mut sim = Simulation::new(sc.clone()).unwrap();
+        let (mut largest, mut smallest_max) = (0.0f64, f64::INFINITY);
+        for _ in 0..50 {
+            let truth = sim.plant.state().clone();
+            sim.step();
+            let m = &sim.sensor.measurement;
+            let mut tick_max = 0.0f64;
+            for (a, b) in m.q.iter().zip(&truth.q).chain(m.qd.iter().zip(&truth.qd)) {
+                tick_max = tick_max.max(wrap(a - b).abs());
+            }
+            largest = largest.max(tick_max);
+            smallest_max = smallest_max.min(tick_max);
+        }
+        match sc.sensing {
+            Sensing::Perfect => assert_eq!(largest, 0.0, "{name}"),
+            Sensing::Thesis { noise } => assert!(
+                largest <= noise * (1.0 + 1e-12) && smallest_max > 0.5 * noise,
+                "{name}: full-state errors up to {largest} (noise ±{noise})"
+            ),
+            Sensing::DronePoses { noise } => {
+                assert!(
+                    sim.sensor.drone_poses.is_some() && largest > 1.5 * noise,
+                    "{name}: {largest}"
+                )
+            }
+            Sensing::Experiment(_) => assert!(sim.sensor.experiment.is_some(), "{name}"),
+        }
+    }
+    eprintln!("sensing modes of the shipped scenarios: {seen:?}");
+    assert!(seen.len() >= 3, "{seen:?}");
+}
