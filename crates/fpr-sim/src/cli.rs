@@ -42,6 +42,20 @@ pub enum Command {
     /// Identify one drone's dynamic parameters from a flight log (thesis §4.2): prints
     /// the parameters with σ (T4.1–T4.3) and the residuals per direction (T4.1, T4.4).
     Identify(IdentifyArgs),
+    /// Write one flight's page: its error table (thesis T4.6 format) and its figures
+    /// (tracking errors, rotor speeds, thrusts, α̂) as a self-contained HTML file.
+    Report(ReportArgs),
+}
+
+/// Options of `fpr report` (see `fpr_sim::report`).
+#[derive(Debug, Clone, PartialEq, Args)]
+pub struct ReportArgs {
+    /// MCAP log of `fpr fly`.
+    #[arg(value_name = "RUN.mcap")]
+    pub log: std::path::PathBuf,
+    /// The HTML file to write. [default: the log's name with `.html`]
+    #[arg(short, long, value_name = "FILE.html")]
+    pub out: Option<std::path::PathBuf>,
 }
 
 /// Options of `fpr identify` (see `fpr_sim::identify`).
@@ -180,6 +194,25 @@ fn time_from_zero(v: &str) -> Result<f64, String> {
     }
 }
 
+/// `fpr report`: reads the log, writes the page.
+fn report(a: &ReportArgs) -> Result<(), String> {
+    let log = crate::log_read::read(&a.log, false, "").map_err(|e| e.to_string())?;
+    let r = crate::report::report(&log).map_err(|e| format!("{}: {e}", a.log.display()))?;
+    let out = a.out.clone().unwrap_or_else(|| a.log.with_extension("html"));
+    let name = a
+        .log
+        .file_name()
+        .map_or_else(|| a.log.display().to_string(), |n| n.to_string_lossy().into_owned());
+    std::fs::write(&out, r.html(&name)).map_err(|e| format!("cannot write {}: {e}", out.display()))?;
+    println!(
+        "report: {} ({} coordinates, {} figures)",
+        out.display(),
+        r.errors.len(),
+        r.figures.len()
+    );
+    Ok(())
+}
+
 /// Runs the command line `args` (the program name first, as in `std::env::args()`: it
 /// names the program in the usage lines). Prints to stdout/stderr; returns the process's
 /// exit code: 0 success, 1 failure (bad file, diverged flight), 2 bad usage.
@@ -205,6 +238,7 @@ where
         }
         Command::Export(Export::Urdf { robot, out }) => export_urdf(&robot, out.as_deref()),
         Command::Identify(a) => identify(a),
+        Command::Report(a) => report(&a),
     };
     match res {
         Ok(()) => 0,

@@ -26,8 +26,10 @@ mod convert;
 pub mod identify;
 pub mod identify_whole;
 pub mod log;
+pub mod log_read;
 pub mod log_scan;
 pub mod plant;
+pub mod report;
 #[cfg(feature = "sitl")]
 pub mod rig;
 pub mod rng;

@@ -53,6 +53,10 @@
 //!   `duration`), `.k_d`
 //!   (N·m·s²), `.motor_tau`, `.motor_delay` (s)) and `duration` (s).
 //!
+//! Every log has the metadata record `fpr`: `scenario`, `robot`, `seed`, `error_units`
+//! (the `/error` fields' units, `m` or `rad`, comma-separated in field order),
+//! `metrics_from` (s, the start of the flight's error statistics) and `drones` (names).
+//!
 //! JSON numbers are written as `<integer>e-9` (absolute resolution 1e-9 in SI units).
 //! Logging only reads the simulation: results are bitwise identical with and without it.
 
@@ -497,6 +501,18 @@ impl<W: Write + Seek> Logger<W> {
         meta.insert("scenario".to_owned(), sim.scenario.name.clone());
         meta.insert("robot".to_owned(), sim.model.name.clone());
         meta.insert("seed".to_owned(), sim.scenario.seed.to_string());
+        // What `fpr report` needs to redo the flight's error table from `/error`.
+        meta.insert("error_units".to_owned(), sim.metrics.units.join(","));
+        meta.insert("metrics_from".to_owned(), sim.scenario.metrics_from.to_string());
+        meta.insert(
+            "drones".to_owned(),
+            sim.model
+                .drones
+                .iter()
+                .map(|d| d.name.as_str())
+                .collect::<Vec<_>>()
+                .join(","),
+        );
         writer.write_metadata(&mcap::records::Metadata {
             name: "fpr".into(),
             metadata: meta,
