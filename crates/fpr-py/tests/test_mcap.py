@@ -27,7 +27,15 @@ def test_channels(logged):
     assert len(log["/scene"]["data"]) == 100 and all(len(b) > 100 for b in log["/scene"]["data"])
     assert log.encodings["/tf"] == "protobuf" and log.schemas["/tf"] == "foxglove.FrameTransforms"
     assert log.encodings["/error"] == "json"
-    assert log.metadata["fpr"] == {"scenario": "three_drones_thesis", "robot": "three_drones", "seed": "1"}
+    meta = log.metadata["fpr"]
+    assert {k: meta[k] for k in ("scenario", "robot", "seed")} == {
+        "scenario": "three_drones_thesis",
+        "robot": "three_drones",
+        "seed": "1",
+    }
+    # What `fpr report` needs: the /error fields' units in order, the statistics' start.
+    assert meta["error_units"].split(",") == run.error_units and float(meta["metrics_from"]) == run.metrics_from
+    assert meta["drones"] == "D1,D2,D3"
     assert "/error" in log and len(log) == 8 and list(log.keys()) == log.topics
     n = 100  # every 10 ticks of 1 s
     assert run.log_messages == 8 * n and run.log_path is not None

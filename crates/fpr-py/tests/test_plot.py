@@ -59,6 +59,9 @@ def test_plot_trajectory(runs):
         assert len(fig.axes) == len(run.reference_names)
         for k, ax in enumerate(fig.axes):
             ref, flown = ax.lines
+            name = run.reference_names[k]
+            unit = run.error_units[run.error_names.index(name)]
+            assert ax.get_ylabel() == f"{name} ({unit})" and unit in ("m", "rad")
             np.testing.assert_array_equal(ref.get_ydata(), run.reference[:, k])
             name = run.reference_names[k]
             if name in run.coordinates:
@@ -122,3 +125,29 @@ def test_plot_crossing():
     assert len(ax_s.collections) >= 1  # the shading
     with pytest.raises(fpr.ParameterError, match="crossing"):
         fpr.simulate("two_drones_sim", "two_drones_thesis", duration=0.2).plot("crossing")
+
+
+def test_every_robot_files_error_figure_is_written_as_png(tmp_path):
+    """Issue 19 §3: the error figure of each robot file's default flight, written as PNG
+    (what a person opens): a PNG file, with the axes labelled with their units, time in s,
+    and one line per coordinate of that unit named after it."""
+    pytest.importorskip("matplotlib")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import fpr
+    from conftest import robot_path
+
+    for name in ["three_drones", "two_drones_sim", "two_drones_prototype", "two_drones_nopivot", "pelican_single"]:
+        run = fpr.simulate(fpr.Robot.load(robot_path(name)), duration=0.3, every=5)
+        fig = run.plot("errors")
+        out = tmp_path / f"{name}_errors.png"
+        fig.savefig(out, dpi=60)
+        head = out.read_bytes()[:8]
+        assert head == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 5000, name
+        units = [u for u in ("m", "rad") if u in run.error_units]
+        assert [ax.get_ylabel() for ax in fig.axes] == [f"error ({u})" for u in units], name
+        assert fig.axes[-1].get_xlabel() == "t (s)"
+        for ax, u in zip(fig.axes, units):
+            want = [n for n, uu in zip(run.error_names, run.error_units) if uu == u]
+            assert [ln.get_label() for ln in ax.lines] == want, name

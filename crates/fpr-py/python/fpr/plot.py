@@ -128,7 +128,8 @@ def plot_run(run: Any, kind: str = "errors", *, figsize: tuple[float, float] | N
                 flown = run.reference[:, k] + run.errors[:, run.error_names.index(name)]
             ax.plot(t, run.reference[:, k], "--", color="0.4", lw=1.0, label=f"{name} reference")
             ax.plot(t, flown, color="tab:blue", lw=1.2, label=name)
-            ax.set_ylabel(name)
+            unit = run.error_units[run.error_names.index(name)] if name in run.error_names else "?"
+            ax.set_ylabel(f"{name} ({unit})")
             ax.grid(True, alpha=0.3)
         axes[0, 0].legend(loc="upper right", fontsize="x-small")
         title = "trajectory"
