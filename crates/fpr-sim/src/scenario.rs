@@ -38,6 +38,8 @@
 //! gear = 0.45                                  # m, rotor plane to bottom of the gear
 //! radius = 0.01                                # m, contact spheres
 //! friction = 0.8
+//! ground_effect_radius = 0.127                 # m, rotor radius: Cheeseman–Bennett ground
+//!                                              # effect on the rotors (default: none)
 //! [log]
 //! every = 10                                   # log every N ticks (1 kHz / N)
 //! [controller]                                 # optional: keys replacing the robot
@@ -276,6 +278,7 @@ struct FloorFile {
     gear: Option<f64>,
     radius: Option<f64>,
     friction: Option<f64>,
+    ground_effect_radius: Option<f64>,
 }
 
 fn one() -> u64 {
@@ -716,6 +719,15 @@ impl Scenario {
                     gear: positive("floor.gear", fl.gear.unwrap_or(d.gear))?,
                     radius,
                     friction: positive("floor.friction", fl.friction.unwrap_or(d.friction))?,
+                    ground_effect_radius: match fl.ground_effect_radius {
+                        None => None,
+                        Some(r) if r.is_finite() && r > 0.0 && r < 1.0 => Some(r),
+                        Some(r) => {
+                            return Err(err(format!(
+                                "field `floor.ground_effect_radius` = {r}: expected a rotor radius in (0, 1) m"
+                            )));
+                        }
+                    },
                 })
             }
         };

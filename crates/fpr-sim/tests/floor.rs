@@ -122,3 +122,86 @@ fn robots_hover_above_land_on_and_take_off_from_the_floor() {
         assert!(lowest(&p, &f) - f.height > 0.05, "{name}: did not leave the floor");
     }
 }
+
+/// Ground effect (issue 14 §2): a Pelican hovering level at the trim speeds (out of ground
+/// effect: thrust = weight) above a floor with `ground_effect_radius = R` feels its
+/// thrust scaled by Cheeseman and Bennett's `1 / (1 − (R/4h)²)`, written out here, `h`
+/// the rotors' height (all four at the rotor-frame origin's height when level). Checked
+/// on the rotor force and on the motion: over 20 ms the robot rises `(k − 1) g` times the
+/// integrator's displacement at unit acceleration.
+#[test]
+fn ground_effect_scales_the_thrust_as_cheeseman_and_bennett() {
+    let m = robot("pelican_single");
+    let h = trim::hover(&m, &reference_q(&m)).unwrap();
+    let (nq, ns) = (m.nq(), h.eta.len());
+    let mut free = Plant::new(&m, &h.q, &vec![0.0; nq], &h.eta, &vec![0.0; ns]).unwrap();
+    for (i, s) in h.speeds.iter().enumerate() {
+        free.set_rotor_speeds(i, *s);
+    }
+    let rotor_z = free.rotor_frame(0).translation.vector[2];
+    let radius: f64 = 0.127;
+    let g = 9.81;
+    let dt = 1e-3;
+    for k in [0.3, 0.75, 1.0, 2.0, 4.0] {
+        let height = k * radius;
+        let f = Floor {
+            height: rotor_z - height,
+            // A gear shorter than the gap: the robot does not touch the floor.
+            gear: 0.5 * height.min(0.05),
+            ground_effect_radius: Some(radius),
+            ..Floor::default()
+        };
+        let opts = PlantOptions {
+            floor: Some(f),
+            ..PlantOptions::default()
+        };
+        let mut p = Plant::with_options(&m, &h.q, &vec![0.0; nq], &h.eta, &vec![0.0; ns], opts).unwrap();
+        for (i, s) in h.speeds.iter().enumerate() {
+            p.set_rotor_speeds(i, *s);
+        }
+        let h_eff = height.max(0.5 * radius);
+        let want = 1.0 / (1.0 - (radius / (4.0 * h_eff)).powi(2));
+        let weight = free.rotor_wrench(0).0[2];
+        let got = p.rotor_wrench(0).0[2] / weight;
+        let z0 = p.center_of_mass().z;
+        for _ in 0..20 {
+            p.step(dt);
+        }
+        let n = 20.0;
+        let rise = p.center_of_mass().z - z0;
+        // Semi-implicit Euler (rapier): after n steps at constant acceleration a the
+        // position moved a dt² n(n+1)/2 (½ a t² (1 + 1/n)).
+        let rise_want = (want - 1.0) * g * dt * dt * n * (n + 1.0) / 2.0;
+        eprintln!(
+            "h = {height:.4} m ({k} R): thrust × {got:.5} (Cheeseman–Bennett {want:.5}), rise in 20 ms {:.3} mm (closed form {:.3} mm)",
+            rise * 1e3,
+            rise_want * 1e3
+        );
+        assert!((got - want).abs() < 1e-12, "h = {height}: factor {got} vs {want}");
+        // The thrust is evaluated at each step's start pose: the rise changes h by < 0.1 mm.
+        assert!(
+            (rise - rise_want).abs() < 0.02 * rise_want + 2e-6,
+            "h = {height}: rise {rise} vs {rise_want}"
+        );
+    }
+    // Without the option (the default) the floor does not change the thrust.
+    let f = Floor {
+        height: rotor_z - 0.1,
+        gear: 0.05,
+        ..Floor::default()
+    };
+    let opts = PlantOptions {
+        floor: Some(f),
+        ..PlantOptions::default()
+    };
+    let p = Plant::with_options(&m, &h.q, &vec![0.0; nq], &h.eta, &vec![0.0; ns], opts).unwrap();
+    let mut q = p;
+    for (i, s) in h.speeds.iter().enumerate() {
+        q.set_rotor_speeds(i, *s);
+    }
+    let mut r = Plant::new(&m, &h.q, &vec![0.0; nq], &h.eta, &vec![0.0; ns]).unwrap();
+    for (i, s) in h.speeds.iter().enumerate() {
+        r.set_rotor_speeds(i, *s);
+    }
+    assert_eq!(q.rotor_wrench(0).0, r.rotor_wrench(0).0);
+}

@@ -45,6 +45,13 @@
 //! from the pose at the start of each step and held during it. Speeds are applied as
 //! given (no saturation: limits belong to the actuator model or the controller).
 //!
+//! With a floor and [`Floor::ground_effect_radius`] `R`, each rotor's thrust is scaled by
+//! Cheeseman and Bennett's ground-effect factor (1955, the classical hover model, from
+//! the image of the rotor in the ground): `T/T_∞ = 1 / (1 − (R / 4h)²)`, with `h` the
+//! height of the rotor's centre above the floor (the vertical distance, tilt ignored). The
+//! model diverges at `h = R/4` and is not meant below about `h = R/2`, where it gives
+//! 4/3: `h` is held at `R/2` below that. At `h = 2R` it gives +1.6 %, at `4R` +0.4 %.
+//!
 //! # Integration
 //! rapier's multibody integrator is semi-implicit Euler with a semi-implicit Coriolis
 //! term in its mass matrix (rapier 0.36 `Multibody`; measured against Pinocchio's ABA
@@ -93,6 +100,9 @@ pub struct Floor {
     pub radius: f64,
     /// Coulomb friction coefficient.
     pub friction: f64,
+    /// Ground effect on the rotors (module documentation, "Forces"): the rotor radius
+    /// `R`, m; `None`: none (the default).
+    pub ground_effect_radius: Option<f64>,
 }
 
 impl Default for Floor {
@@ -103,6 +113,7 @@ impl Default for Floor {
             gear: 0.05,
             radius: 0.01,
             friction: 0.8,
+            ground_effect_radius: None,
         }
     }
 }
@@ -272,13 +283,22 @@ fn unwrap_near(x: f64, reference: f64) -> f64 {
     x + TAU * ((reference - x) / TAU).round()
 }
 
-/// Rotor force (world) and moment about `com` (world) of one quadrotor.
+/// Cheeseman and Bennett's ground-effect factor `1 / (1 − (R / 4h)²)` at height `h` (m)
+/// above the ground for a rotor of radius `radius` (m), `h` held at `R/2` below it.
+pub fn ground_effect_factor(radius: f64, h: f64) -> f64 {
+    let r = radius / (4.0 * h.max(0.5 * radius));
+    1.0 / (1.0 - r * r)
+}
+
+/// Rotor force (world) and moment about `com` (world) of one quadrotor; `ground`: the
+/// floor's height and the rotor radius (m) of the ground effect.
 fn rotor_wrench(
     rotors: &Rotors,
     thrust_scale: f64,
     speeds: &[f64; 4],
     frame: &Isometry3<f64>,
     com: &Vector3<f64>,
+    ground: Option<(f64, f64)>,
 ) -> (Vector3<f64>, Vector3<f64>) {
     let r = rot(frame);
     let z = r.column(2).into_owned();
@@ -286,8 +306,9 @@ fn rotor_wrench(
     let (mut force, mut torque) = (Vector3::zeros(), Vector3::zeros());
     for j in 0..4 {
         let w2 = speeds[j] * speeds[j];
-        let f = z * (rotors.params.k_t * thrust_scale * w2);
         let at = d + r * rotors.positions[j];
+        let ge = ground.map_or(1.0, |(floor, radius)| ground_effect_factor(radius, at[2] - floor));
+        let f = z * (rotors.params.k_t * thrust_scale * w2 * ge);
         force += f;
         torque += (at - com).cross(&f) - z * (rotors.params.spin[j] as f64 * rotors.params.k_d * w2);
     }
@@ -544,12 +565,17 @@ impl Plant {
         let d = &self.drones[i];
         let pose = self.link_pose(d.link);
         let com = pose * nalgebra::Point3::from(self.links[d.link].com);
+        let ground = self
+            .options
+            .floor
+            .and_then(|f| f.ground_effect_radius.map(|r| (f.height, r)));
         rotor_wrench(
             &d.rotors,
             d.thrust_scale,
             &d.speeds,
             &(pose * d.rotor_frame),
             &com.coords,
+            ground,
         )
     }
 
