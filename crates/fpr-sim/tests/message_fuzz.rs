@@ -49,7 +49,7 @@ use fpr_daemon::config::DaemonConfig;
 use fpr_daemon::messages::{DaemonStatus, ImuSample, MocapPose, ModeRequest, Request, Setpoint, SetpointKind, reject};
 use fpr_daemon::mode::Mode;
 use fpr_daemon::services::{self, Pub, Sub, recv, send};
-use fpr_daemon::validate::Limits;
+use fpr_daemon::validate::{JUMP_CONFIRMATIONS, Limits};
 use fpr_sim::scenario::Scenario;
 use fpr_sim::sensors::{SensorParams, Sensors};
 use fpr_sim::sim::Simulation;
@@ -798,7 +798,7 @@ fn inject_imu(r: &mut Rng, p: &Ports, book: &mut Book<ImuSample>, last: &[Option
     };
     let mut s = g;
     s.timestamp_ns += 1;
-    match bits(r) % 12 {
+    match bits(r) % 13 {
         0 => book.inject(&p.imu, &random_bytes(r, n), "random bytes", e),
         1 => {
             let mut b = random_bytes(r, n);
@@ -844,6 +844,14 @@ fn inject_imu(r: &mut Rng, p: &Ports, book: &mut Book<ImuSample>, last: &[Option
         10 => {
             s.reserved = 1 + (bits(r) as u32 >> 1);
             book.inject(&p.imu, &bytes_of(&s), "reserved not 0", e)
+        }
+        11 => {
+            // A chain that would confirm a time jump (rule 2 of `fpr_daemon::validate`)
+            // but for the daemon clock (rule 1).
+            for i in 0..=JUMP_CONFIRMATIONS as u64 {
+                s.timestamp_ns = g.timestamp_ns + 3600 * S + i * MS;
+                book.inject(&p.imu, &bytes_of(&s), "chain of stamps 1 h ahead", e)
+            }
         }
         _ => {
             s.timestamp_ns = g.timestamp_ns + bits(r) % (2 * MS);
