@@ -34,6 +34,16 @@
 //! `MaybeUninit<T>` and then `assume_init` is sound, and so is the daemon's reading
 //! them.
 //!
+//! # Deliberate bugs it catches (each tried on 2026-12-18, then reverted)
+//! * IMU finiteness check removed (`validate.rs`, `check_imu`): a NaN sample accepted;
+//! * IMU index check removed (`Validator::imu`): the daemon panics (index out of bounds)
+//!   and exits 101;
+//! * rule 1 off (`ahead = false`): the chain of stamps 1 h ahead confirms a jump, the
+//!   genuine stream is locked out;
+//! * mocap quaternion-norm check loosened: a zero quaternion accepted;
+//! * unknown requests read as `Arm` (`Flight::on_request`): the daemon arms;
+//! * the setpoint speed bound removed (`Flight::on_setpoint`): a 4.9 km/s rate accepted.
+//!
 //! # Headers
 //! The services carry no iceoryx2 user header (`()`): the "header" of a message is its
 //! leading `timestamp_ns`, `seq`, index and `reserved` fields, fuzzed with the rest. The
@@ -464,8 +474,14 @@ fn fuzzed_message_bytes_on_every_service_are_counted_and_never_command_the_motor
         "a publisher of another layout opened the service"
     );
 
+    // The default configuration with a log queue deep enough that no record is dropped
+    // on a loaded machine (the test reads every sample back from the log).
+    let config = dir.join("daemon.toml");
+    std::fs::write(&config, "[log]\nqueue = 65536\n").unwrap();
     let mut daemon = Daemon(Some(
         Command::new(daemon_exe())
+            .arg("--config")
+            .arg(&config)
             .arg("--robot")
             .arg(workspace().join("robots/two_drones_prototype.toml"))
             .arg("--trajectory")
