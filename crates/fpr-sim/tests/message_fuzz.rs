@@ -1,12 +1,13 @@
 //! Raw-byte fuzzing of the daemon's shared-memory inputs (issue 18, "Fuzzing every input",
-//! message bytes): the real `fpr-daemon` binary, in real time and disarmed, receives on
+//! message bytes): the real `fpr-daemon` binary, disarmed, in real time (and in lock-step,
+//! where the sensor clock is the simulated time and the daemon's own clock is not used), receives on
 //! every service it subscribes to (`fpr/imu`, `fpr/mocap`, `fpr/mode_request`,
 //! `fpr/setpoint`, [`services`]) payloads of random bytes written over the loaned
 //! sample's memory and mutations of valid messages (bit flips, stamps far ahead and
 //! behind, NaN and infinities, huge values, unknown drone indices, reserved fields),
 //! interleaved with a genuine sensor stream of the robot at rest (the simulator's sensor
 //! models on the experiment replica's plant, not stepped, stamped with
-//! `CLOCK_MONOTONIC` as a hardware driver does). Deterministic seed, about 12 s.
+//! `CLOCK_MONOTONIC` as a hardware driver does). Deterministic seed, about 8 s per mode.
 //!
 //! # What it judges
 //! * the daemon never panics nor exits (it is alive at the end and exits 0 on SIGTERM);
@@ -387,20 +388,22 @@ fn outcomes(log: &BTreeMap<String, Vec<(u64, String)>>, topic: &str, index: &str
 /// Per kind of sample: (sent, accepted, rejected).
 type Tally = BTreeMap<&'static str, (u64, u64, u64)>;
 
-/// Checks one service: the log holds exactly what was sent, in order; every verdict
-/// the contract decides is the daemon's. Returns the tally per kind, the rejections
-/// per certain reason of the injected samples, and the number accepted in total.
+/// Checks one service: the log holds what was sent, in order — every sample up to
+/// `mark` at least (after it, genuine samples the daemon may not have read before
+/// exiting); every verdict the contract decides is the daemon's. Returns the tally per
+/// kind, the rejections per certain reason of the injected samples, the number
+/// accepted and the number read.
 fn judge<T: Debug>(
     service: &str,
     book: &Book<T>,
+    mark: usize,
     got: &Outcomes,
     key: impl Fn(&T) -> (u64, u64, u64),
     reattached: bool,
-) -> (Tally, [u64; reject::COUNT], u64) {
-    assert_eq!(
-        got.len(),
-        book.0.len(),
-        "{service}: the daemon logged {} samples, {} were sent (lost or duplicated)",
+) -> (Tally, [u64; reject::COUNT], u64, u64) {
+    assert!(
+        got.len() >= mark && got.len() <= book.0.len(),
+        "{service}: the daemon logged {} samples, {} were sent ({mark} before its last ticks): lost or duplicated",
         got.len(),
         book.0.len()
     );
@@ -431,7 +434,7 @@ fn judge<T: Debug>(
             _ => {}
         }
     }
-    (tally, reasons, accepted)
+    (tally, reasons, accepted, got.len() as u64)
 }
 
 fn print_tally(service: &str, t: &Tally) {
@@ -441,11 +444,29 @@ fn print_tally(service: &str, t: &Tally) {
     }
 }
 
+/// One test at a time (each runs a daemon and a 1 kHz stream on the 2-core machine).
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 #[test]
-fn fuzzed_message_bytes_on_every_service_are_counted_and_never_command_the_motors() {
-    let root = Root(format!("t{}_fuzz", std::process::id()));
+fn real_time_fuzzed_message_bytes_are_counted_and_never_command_the_motors() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    fuzz(false);
+}
+
+/// Lock-step (SITL): no daemon clock, so rule 1 of `fpr_daemon::validate` is off; the
+/// chain of stamps ahead is not sent (without the daemon clock a forger publishing ahead
+/// of the stream cannot be told from it — the documented limit of lock-step).
+#[test]
+fn lockstep_fuzzed_message_bytes_are_counted_and_never_command_the_motors() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    fuzz(true);
+}
+
+fn fuzz(lockstep: bool) {
+    let tag = if lockstep { "ls" } else { "rt" };
+    let root = Root(format!("t{}_fuzz{tag}", std::process::id()));
     services::cleanup(&root.0);
-    let dir = std::env::temp_dir().join(format!("fpr-fuzz-{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("fpr-fuzz-{}-{tag}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let log_path = dir.join("daemon.mcap");
     let cfg = DaemonConfig::default();
@@ -486,6 +507,7 @@ fn fuzzed_message_bytes_on_every_service_are_counted_and_never_command_the_motor
             .arg(workspace().join("robots/two_drones_prototype.toml"))
             .arg("--trajectory")
             .arg(workspace().join("trajectories/experiment_54s.toml"))
+            .args(lockstep.then_some("--lockstep"))
             .args(["--root", &root.0, "--quiet", "--log"])
             .arg(&log_path)
             .stdout(Stdio::null())
@@ -526,11 +548,18 @@ fn fuzzed_message_bytes_on_every_service_are_counted_and_never_command_the_motor
         Disarming,
         Fuzz,
         After,
+        Drain,
+        Exit,
     }
     let mut phase = Phase::WarmUp;
     let mut phase_at = 0u64;
     let mut fuzz_ticks = (0u64, 0u64);
     let mut seen_nonzero_armed = false;
+    // Book lengths once every injected sample is in: everything up to them is judged (the
+    // genuine samples sent after may or may not be read before the daemon exits).
+    let mut mark = [0usize; 4];
+    let mut mark_seq = 0;
+    let exit;
     let t0 = monotonic_ns();
     let mut k = 0u64;
     loop {
@@ -552,21 +581,32 @@ fn fuzzed_message_bytes_on_every_service_are_counted_and_never_command_the_motor
         let mode = Mode::from_u32(last_status.mode);
         // Flow control: if the daemon has not ticked for 20 ms, send nothing (its queues
         // hold 256 samples; a sample lost to an overflow would be a test failure).
-        let go = now - last_advance < 20 * MS || last_status.seq == 0;
+        let go = now - last_advance < 20 * MS || last_status.seq == 0 || phase == Phase::Exit;
         if !go {
             paused += 1;
         }
         // Genuine samples of this millisecond.
         sensors.sample_at(&sim.plant, if k == 0 { 0.0 } else { 0.001 }, k as f64 * 0.001);
         let m = fpr_sim::rig::messages(&sensors, k);
-        let restamp = |ts: u64| ts - S + t0;
+        // Real time: `CLOCK_MONOTONIC`, as a hardware driver stamps; lock-step: the
+        // simulated time (1 s + k ms).
+        let restamp = |ts: u64| if lockstep { ts } else { ts - S + t0 };
+        // The sensor clock now.
+        let clock = if lockstep { S + k * MS } else { now };
         if go {
             for mut s in m.imu {
                 s.timestamp_ns = restamp(s.timestamp_ns);
                 imu.genuine(&p.imu, s);
                 last_imu[s.drone as usize] = Some(s);
             }
-            for mut s in m.mocap {
+            // Motion capture stops once every injected sample is in: the daemon reads it
+            // after the tick whose status it counts in, so the last status counts every
+            // pose only if the last ticks had none.
+            for mut s in m
+                .mocap
+                .into_iter()
+                .filter(|_| !matches!(phase, Phase::Drain | Phase::Exit))
+            {
                 s.timestamp_ns = restamp(s.timestamp_ns);
                 mocap.genuine(&p.mocap, s);
                 last_pose[s.body as usize] = Some(s);
@@ -625,8 +665,8 @@ fn fuzzed_message_bytes_on_every_service_are_counted_and_never_command_the_motor
             Phase::Fuzz => {
                 assert_eq!(mode, Some(Mode::Disarmed), "the fuzz moved the daemon: {last_status:?}");
                 if go {
-                    inject_imu(&mut rng, &p, &mut imu, &last_imu, now, &limits);
-                    inject_mocap(&mut rng, &p, &mut mocap, &last_pose, now, &limits);
+                    inject_imu(&mut rng, &p, &mut imu, &last_imu, clock, &limits, lockstep);
+                    inject_mocap(&mut rng, &p, &mut mocap, &last_pose, clock, &limits);
                     skipped_arms += inject_request(&mut rng, &p, &mut requests);
                     inject_setpoint(&mut rng, &p, &mut setpoints, &mut sp_seq, &cfg, now);
                 }
@@ -636,36 +676,34 @@ fn fuzzed_message_bytes_on_every_service_are_counted_and_never_command_the_motor
             }
             Phase::After => {
                 if mode == Some(Mode::Armed) {
-                    break;
+                    daemon.assert_alive("after the fuzz");
+                    mark = [imu.0.len(), mocap.0.len(), requests.0.len(), setpoints.0.len()];
+                    mark_seq = last_status.seq;
+                    (phase, phase_at) = (Phase::Drain, k);
                 }
                 assert!(ms < 2_000, "a valid arming after the fuzz was refused: {last_status:?}");
+            }
+            Phase::Drain => {
+                // Once the daemon has ticked on (its queues drained), SIGTERM: it
+                // disarms, closes the log and exits; the stream goes on meanwhile.
+                if last_status.seq >= mark_seq + 5 {
+                    let pid = daemon.0.as_ref().unwrap().id().to_string();
+                    let _ = Command::new("kill").args(["-TERM", &pid]).status();
+                    (phase, phase_at) = (Phase::Exit, k);
+                }
+                assert!(ms < 2_000, "the daemon stopped ticking: {last_status:?}");
+            }
+            Phase::Exit => {
+                if let Some(st) = daemon.0.as_mut().unwrap().try_wait().unwrap() {
+                    daemon.0 = None;
+                    exit = st;
+                    break;
+                }
+                assert!(ms < 10_000, "fpr-daemon did not exit on SIGTERM");
             }
         }
         k += 1;
     }
-    daemon.assert_alive("after the fuzz");
-    // The stream stops; once the daemon has ticked on (its queues drained), SIGTERM: it
-    // disarms, closes the log and exits (nothing is sent that it would not read).
-    let seq = last_status.seq;
-    while last_status.seq < seq + 5 {
-        std::thread::sleep(std::time::Duration::from_millis(1));
-        while let Some(s) = recv(&p.status) {
-            last_status = s;
-        }
-    }
-    let t_exit = std::time::Instant::now();
-    let _ = Command::new("kill")
-        .args(["-TERM", &daemon.0.as_ref().unwrap().id().to_string()])
-        .status();
-    let mut child = daemon.0.take().unwrap();
-    let exit = loop {
-        if let Some(st) = child.try_wait().unwrap() {
-            break st;
-        }
-        assert!(t_exit.elapsed().as_secs() < 10, "fpr-daemon did not exit on SIGTERM");
-        std::thread::sleep(std::time::Duration::from_millis(5));
-    };
-    eprintln!("exit took {:?}", t_exit.elapsed());
     assert!(exit.success(), "fpr-daemon exit status after SIGTERM: {exit}");
     eprintln!(
         "stream: {:.1} s, fuzz over daemon ticks {}..{}, {paused} ms paused (flow control), {skipped_arms} generated arm requests not sent",
@@ -697,30 +735,34 @@ fn fuzzed_message_bytes_on_every_service_are_counted_and_never_command_the_motor
         );
     }
 
-    let (ti, ri, ai) = judge(
+    let (ti, ri, ai, ni) = judge(
         "imu",
         &imu,
+        mark[0],
         &outcomes(&log, "/imu", "drone"),
         |s| (s.timestamp_ns, s.seq, s.drone as u64),
         reattached,
     );
-    let (tm, rm, am) = judge(
+    let (tm, rm, am, nm) = judge(
         "mocap",
         &mocap,
+        mark[1],
         &outcomes(&log, "/mocap", "body"),
         |s| (s.timestamp_ns, s.seq, s.body as u64),
         reattached,
     );
-    let (tr, _, ar) = judge(
+    let (tr, _, ar, nr) = judge(
         "mode_request",
         &requests,
+        mark[2],
         &outcomes(&log, "/request", "request"),
         |s| (s.timestamp_ns, s.seq, s.request as u64),
         reattached,
     );
-    let (ts, _, as_) = judge(
+    let (ts, _, as_, ns) = judge(
         "setpoint",
         &setpoints,
+        mark[3],
         &outcomes(&log, "/setpoint", "kind"),
         |s| (s.timestamp_ns, s.seq, s.kind as u64),
         reattached,
@@ -739,15 +781,14 @@ fn fuzzed_message_bytes_on_every_service_are_counted_and_never_command_the_motor
         su("estimator_rejections")
     );
 
-    // The counters close the arithmetic: sent = accepted + rejected, per service.
-    let n = |b: usize| b as u64;
+    // The counters close the arithmetic: read = accepted + rejected, per service.
     assert_eq!(su("accepted_imu"), ai);
-    assert_eq!(su("accepted_imu") + rej_imu.iter().sum::<u64>(), n(imu.0.len()));
+    assert_eq!(su("accepted_imu") + rej_imu.iter().sum::<u64>(), ni);
     assert_eq!(su("accepted_mocap"), am);
-    assert_eq!(su("accepted_mocap") + rej_mocap.iter().sum::<u64>(), n(mocap.0.len()));
+    assert_eq!(su("accepted_mocap") + rej_mocap.iter().sum::<u64>(), nm);
     assert_eq!(
         su("rejected_requests"),
-        n(requests.0.len()) - ar + n(setpoints.0.len()) - as_,
+        nr - ar + ns - as_,
         "requests and setpoints rejected"
     );
     // Reasons: the genuine stream at rest is never non-finite nor out of range.
@@ -800,7 +841,15 @@ fn fuzzed_message_bytes_on_every_service_are_counted_and_never_command_the_motor
     let _ = std::fs::remove_dir_all(dir);
 }
 
-fn inject_imu(r: &mut Rng, p: &Ports, book: &mut Book<ImuSample>, last: &[Option<ImuSample>; 2], now: u64, l: &Limits) {
+fn inject_imu(
+    r: &mut Rng,
+    p: &Ports,
+    book: &mut Book<ImuSample>,
+    last: &[Option<ImuSample>; 2],
+    now: u64,
+    l: &Limits,
+    lockstep: bool,
+) {
     let Some(g) = last[(bits(r) % 2) as usize] else { return };
     let e = |s: &ImuSample| expect_imu(s, now, l);
     let n = size_of::<ImuSample>();
@@ -814,7 +863,11 @@ fn inject_imu(r: &mut Rng, p: &Ports, book: &mut Book<ImuSample>, last: &[Option
     };
     let mut s = g;
     s.timestamp_ns += 1;
-    match bits(r) % 13 {
+    let mut c = bits(r) % 13;
+    if lockstep && c == 11 {
+        c = 12;
+    }
+    match c {
         0 => book.inject(&p.imu, &random_bytes(r, n), "random bytes", e),
         1 => {
             let mut b = random_bytes(r, n);
@@ -853,7 +906,7 @@ fn inject_imu(r: &mut Rng, p: &Ports, book: &mut Book<ImuSample>, last: &[Option
             book.inject(&p.imu, &bytes_of(&s), "stamp far ahead", e)
         }
         8 => {
-            s.timestamp_ns = pick(r, &[g.timestamp_ns - 10 * S, 0, 1, g.timestamp_ns / 2]);
+            s.timestamp_ns = pick(r, &[g.timestamp_ns.saturating_sub(10 * S), 0, 1, g.timestamp_ns / 2]);
             book.inject(&p.imu, &bytes_of(&s), "stamp far behind", e)
         }
         9 => book.inject(&p.imu, &bytes_of(&g), "replay", e),
@@ -934,7 +987,7 @@ fn inject_mocap(
             book.inject(&p.mocap, &bytes_of(&s), "stamp far ahead", e)
         }
         9 => {
-            s.timestamp_ns = pick(r, &[g.timestamp_ns - 10 * S, 0, 1, g.timestamp_ns / 2]);
+            s.timestamp_ns = pick(r, &[g.timestamp_ns.saturating_sub(10 * S), 0, 1, g.timestamp_ns / 2]);
             book.inject(&p.mocap, &bytes_of(&s), "stamp far behind", e)
         }
         10 => book.inject(&p.mocap, &bytes_of(&g), "replay", e),
