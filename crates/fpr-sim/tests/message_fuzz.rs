@@ -1,13 +1,13 @@
 //! Raw-byte fuzzing of the daemon's shared-memory inputs (issue 18, "Fuzzing every input",
-//! message bytes): the real `fpr-daemon` binary, disarmed, in real time (and in lock-step,
-//! where the sensor clock is the simulated time and the daemon's own clock is not used), receives on
-//! every service it subscribes to (`fpr/imu`, `fpr/mocap`, `fpr/mode_request`,
-//! `fpr/setpoint`, [`services`]) payloads of random bytes written over the loaned
-//! sample's memory and mutations of valid messages (bit flips, stamps far ahead and
-//! behind, NaN and infinities, huge values, unknown drone indices, reserved fields),
-//! interleaved with a genuine sensor stream of the robot at rest (the simulator's sensor
-//! models on the experiment replica's plant, not stepped, stamped with
-//! `CLOCK_MONOTONIC` as a hardware driver does). Deterministic seed, about 8 s per mode.
+//! message bytes): the real `fpr-daemon` binary, disarmed, in real time and in lock-step
+//! (sensor clock = simulated time, the daemon's own clock unused), receives on every
+//! service it subscribes to (`fpr/imu`, `fpr/mocap`, `fpr/mode_request`, `fpr/setpoint`,
+//! [`services`]) payloads of random bytes written over the loaned sample's memory and
+//! mutations of valid messages (bit flips, stamps far ahead and behind, NaN and
+//! infinities, huge values, unknown drone indices, reserved fields), interleaved with a
+//! genuine sensor stream of the robot at rest (the simulator's sensor models on the
+//! experiment replica's plant, not stepped; stamped with `CLOCK_MONOTONIC` in real time,
+//! as a hardware driver does). Deterministic seed, about 8 s per mode.
 //!
 //! # What it judges
 //! * the daemon never panics nor exits (it is alive at the end and exits 0 on SIGTERM);
