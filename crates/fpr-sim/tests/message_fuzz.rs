@@ -360,8 +360,8 @@ struct ImuSampleGrown {
     temperature: f64,
 }
 
-/// Outcomes read back from the daemon's log, per topic: `(key, accepted)`.
-type Outcomes = Vec<((u64, u64, u64), bool)>;
+/// Outcomes read back from the daemon's log, per topic: `(key, accepted, log time)`.
+type Outcomes = Vec<((u64, u64, u64), bool, u64)>;
 
 fn outcomes(log: &BTreeMap<String, Vec<(u64, String)>>, topic: &str, index: &str) -> Outcomes {
     log.get(topic)
@@ -372,12 +372,13 @@ fn outcomes(log: &BTreeMap<String, Vec<(u64, String)>>, topic: &str, index: &str
             let mut v: Vec<_> = v.iter().collect();
             v.sort_by_key(|(t, _)| *t);
             v.into_iter()
-                .map(|(_, j)| {
+                .map(|(t, j)| {
                     let j: serde_json::Value = serde_json::from_str(j).expect("log JSON");
                     let u = |k: &str| j[k].as_u64().unwrap_or_else(|| panic!("{topic}: {k} in {j}"));
                     (
                         (u("timestamp_ns"), u("seq"), u(index)),
                         j["accepted"].as_bool().expect("accepted"),
+                        *t,
                     )
                 })
                 .collect()
@@ -390,15 +391,17 @@ type Tally = BTreeMap<&'static str, (u64, u64, u64)>;
 
 /// Checks one service: the log holds what was sent, in order — every sample up to
 /// `mark` at least (after it, genuine samples the daemon may not have read before
-/// exiting); every verdict the contract decides is the daemon's. Returns the tally per
-/// kind, the rejections per certain reason of the injected samples, the number
-/// accepted and the number read.
+/// exiting); every verdict the contract decides is the daemon's, and so is every
+/// rejection `late(sample, log time)` claims (the log time of an IMU sample is just
+/// after its reception). Returns the tally per kind, the rejections per certain reason
+/// of the injected samples, the number accepted and the number read.
 fn judge<T: Debug>(
     service: &str,
     book: &Book<T>,
     mark: usize,
     got: &Outcomes,
     key: impl Fn(&T) -> (u64, u64, u64),
+    late: impl Fn(&T, u64) -> bool,
     reattached: bool,
 ) -> (Tally, [u64; reject::COUNT], u64, u64) {
     assert!(
@@ -410,7 +413,16 @@ fn judge<T: Debug>(
     let mut tally = Tally::new();
     let mut reasons = [0; reject::COUNT];
     let mut accepted = 0;
-    for (k, (s, (kg, ok))) in book.0.iter().zip(got).enumerate() {
+    let mut late_n = 0;
+    for (k, (s, (kg, ok, t_log))) in book.0.iter().zip(got).enumerate() {
+        if late(&s.v, *t_log) {
+            late_n += 1;
+            assert!(
+                !ok,
+                "{service}: sample {k} ({}) stamped after its reception: {:?}",
+                s.kind, s.v
+            );
+        }
         assert_eq!(key(&s.v), *kg, "{service}: sample {k} ({}) logged out of order", s.kind);
         let t = tally.entry(s.kind).or_default();
         t.0 += 1;
@@ -433,6 +445,11 @@ fn judge<T: Debug>(
             }
             _ => {}
         }
+    }
+    if late_n > 0 {
+        eprintln!(
+            "{service}: {late_n} samples stamped ahead of their reception by more than the tolerance, all rejected"
+        );
     }
     (tally, reasons, accepted, got.len() as u64)
 }
@@ -741,6 +758,9 @@ fn fuzz(lockstep: bool) {
         mark[0],
         &outcomes(&log, "/imu", "drone"),
         |s| (s.timestamp_ns, s.seq, s.drone as u64),
+        // Real time, rule 1: stamped more than `imu_max_ahead` after the daemon's clock at
+        // reception (before the log time).
+        |s, t| !lockstep && s.timestamp_ns > t + (limits.imu_max_ahead * 1e9) as u64,
         reattached,
     );
     let (tm, rm, am, nm) = judge(
@@ -749,6 +769,7 @@ fn fuzz(lockstep: bool) {
         mark[1],
         &outcomes(&log, "/mocap", "body"),
         |s| (s.timestamp_ns, s.seq, s.body as u64),
+        |_, _| false,
         reattached,
     );
     let (tr, _, ar, nr) = judge(
@@ -757,6 +778,7 @@ fn fuzz(lockstep: bool) {
         mark[2],
         &outcomes(&log, "/request", "request"),
         |s| (s.timestamp_ns, s.seq, s.request as u64),
+        |_, _| false,
         reattached,
     );
     let (ts, _, as_, ns) = judge(
@@ -765,6 +787,7 @@ fn fuzz(lockstep: bool) {
         mark[3],
         &outcomes(&log, "/setpoint", "kind"),
         |s| (s.timestamp_ns, s.seq, s.kind as u64),
+        |_, _| false,
         reattached,
     );
     eprintln!("log read and judged in {:?}", t_read.elapsed());
