@@ -1,14 +1,20 @@
 //! Closed-loop flights of the shipped scenarios (plant + sensing + controller +
 //! actuators at 1 kHz), determinism, logging neutrality and the MCAP content.
 //!
-//! # Error bounds: regression bounds, 1.5× what the flights do today
-//! Each flight is deterministic (its seed), so the bounds are set at about 1.5× the worst
-//! value measured over the scenarios of a class, and a regression of a third or more
-//! fails. Measured on 2026-12-17 at main `de003e1` with
-//! `cargo test -p fpr-sim --test closed_loop -- --nocapture` (the tables it prints);
-//! the worst value of each group is in the comment beside its bound. When a change
-//! legitimately moves a flight (a new disturbance, issue 14's `realistic` replica),
-//! re-measure and restate the figures here.
+//! # Error bounds: regression bounds, 1.5× what each flight does today
+//! Each flight is deterministic (its seed), so every two-drone scenario has its own
+//! bounds ([`MEASURED`]): [`HEADROOM`] = 1.5× its own mean and max |error| of each
+//! coordinate, tracking and estimation, and a regression of a third or more on any
+//! coordinate of any scenario fails. Bounds shared by a class (1.5× the worst of the six
+//! replicas) let three deliberate changes to `experiment_26s_low` pass (50 % larger motor
+//! lag, λ_p 2 → 1.4, 1.5× motion-capture noise); the per-scenario bounds let them pass
+//! too (each moves its worst figure by 1.34–1.47×: [`MEASURED`]). Measured on 2026-12-18
+//! at `105f713` (main) with `cargo test -p fpr-sim --test closed_loop -- experiment_
+//! two_drones_thesis --nocapture` (the tables it prints, 5 decimals; the replicas' figures
+//! are the same at `02ca295`). When a change legitimately moves a flight (a new
+//! disturbance, issue 14's `realistic` replica), re-measure and restate the figures there.
+//! The three-drone and no-pivot bounds below are still their own (1.5× the worst of a
+//! group).
 //!
 //! They imply the physical scales the tests used to check, which stay true:
 //! * two-drone robots no worse than the thesis's experiment (T4.6: `q_x` means
@@ -56,42 +62,330 @@ fn check(sim: &Simulation, name: &str, mean_max: f64, max_max: f64) {
     );
 }
 
-/// Regression bounds of a two-drone flight, `(mean, max)` of |error|.
-struct TwoDroneBounds {
-    /// y1, z1, y2, z2, m.
-    q_x: (f64, f64),
-    /// x_G, m.
-    x_g: (f64, f64),
-    /// ψ, rad.
-    psi: (f64, f64),
-    /// The drone angles θ1, φ1, φ2, θ2, rad.
-    angles: (f64, f64),
+/// Bound on an error: this many times what the flight does today.
+const HEADROOM: f64 = 1.5;
+
+/// What a two-drone flight does today: `(coordinate, mean, max)` of |error| (m, rad,
+/// m/s, rad/s), as the test prints them (module documentation: date and commit).
+struct Measured {
+    scenario: &'static str,
+    /// Tracking errors (`sim.metrics`: q_x, x_G, ψ, drone angles).
+    tracking: &'static [(&'static str, f64, f64)],
+    /// Estimation errors `q̂ − q` and `q̂̇ − q̇` against the plant (experiment sensing,
+    /// and two_drones_thesis's drone poses through the models).
+    estimation: &'static [(&'static str, f64, f64)],
 }
 
-/// The six experiment replicas (experiment sensing, floor, 26/34/54 s, both modes);
-/// worst of the six today in the comments.
-const REPLICA: TwoDroneBounds = TwoDroneBounds {
-    q_x: (0.0075, 0.038),    // 5.03 mm (26 s low z1), 25.6 mm (54 s high z2)
-    x_g: (0.011, 0.033),     // 7.20 mm, 22.0 mm (26 s high)
-    psi: (0.0034, 0.015),    // 2.25 mrad (54 s high), 9.93 mrad (34 s low)
-    angles: (0.0062, 0.049), // 4.15 mrad (34 s high φ2), 32.4 mrad (26 s low φ1)
-};
+/// Every two-drone scenario flown here, measured on 2026-12-18 at `105f713`.
+///
+/// Deliberate changes to `experiment_26s_low` tried against these bounds on 2026-12-18
+/// (then reverted), with the largest ratio of a figure to its measured value:
+/// * `motor_tau` 0.03 → 0.045 s (50 % more rotor lag): φ1 mean × 1.47 — passes;
+/// * `lambda_p` 2 → 1.4 (outer loop): θ1 max × 1.37 — passes;
+/// * motion-capture noise × 1.5 (1.5 mm, 7.5 mrad): estimate of q2, mean × 1.34 — passes;
+/// * `motor_tau` and `motor_delay` both × 1.5 (75 ms of lag): the flight diverges (y1 max
+///   4.5 m) — fails.
+///
+/// A headroom of 1.5× lets through any change that moves every figure by less than half;
+/// 1.25× would have caught the first three.
+const MEASURED: &[Measured] = &[
+    Measured {
+        scenario: "experiment_26s_low",
+        tracking: &[
+            ("y1", 0.00310, 0.02044),
+            ("z1", 0.00498, 0.02368),
+            ("y2", 0.00346, 0.01384),
+            ("z2", 0.00485, 0.02219),
+            ("x_G", 0.00519, 0.01861),
+            ("psi", 0.00198, 0.00602),
+            ("theta1", 0.00175, 0.00827),
+            ("phi1", 0.00403, 0.03162),
+            ("phi2", 0.00384, 0.02571),
+            ("theta2", 0.00157, 0.01297),
+        ],
+        estimation: &[
+            ("y", 0.00032, 0.00161),
+            ("x", 0.00038, 0.00211),
+            ("z", 0.00039, 0.00184),
+            ("psi", 0.00078, 0.00397),
+            ("theta", 0.00082, 0.00409),
+            ("phi", 0.00136, 0.00665),
+            ("q2", 0.00142, 0.00904),
+            ("q3", 0.00126, 0.00555),
+            ("phi1", 0.00079, 0.00392),
+            ("q4", 0.00117, 0.00542),
+            ("d_y", 0.00666, 0.03019),
+            ("d_x", 0.01679, 0.09096),
+            ("d_z", 0.02163, 0.11639),
+            ("d_psi", 0.03487, 0.18722),
+            ("d_theta", 0.07548, 0.40866),
+            ("d_phi", 0.04189, 0.21618),
+            ("d_q2", 0.03006, 0.21044),
+            ("d_q3", 0.10094, 0.56373),
+            ("d_phi1", 0.07535, 0.40242),
+            ("d_q4", 0.10752, 0.60286),
+        ],
+    },
+    Measured {
+        scenario: "experiment_34s_low",
+        tracking: &[
+            ("y1", 0.00295, 0.01475),
+            ("z1", 0.00450, 0.02190),
+            ("y2", 0.00326, 0.01090),
+            ("z2", 0.00455, 0.02244),
+            ("x_G", 0.00549, 0.01740),
+            ("psi", 0.00158, 0.00945),
+            ("theta1", 0.00172, 0.01000),
+            ("phi1", 0.00365, 0.03056),
+            ("phi2", 0.00375, 0.02742),
+            ("theta2", 0.00146, 0.00915),
+        ],
+        estimation: &[
+            ("y", 0.00031, 0.00171),
+            ("x", 0.00038, 0.00191),
+            ("z", 0.00038, 0.00179),
+            ("psi", 0.00084, 0.00372),
+            ("theta", 0.00084, 0.00420),
+            ("phi", 0.00136, 0.00581),
+            ("q2", 0.00142, 0.00706),
+            ("q3", 0.00119, 0.00613),
+            ("phi1", 0.00078, 0.00409),
+            ("q4", 0.00114, 0.00518),
+            ("d_y", 0.00643, 0.03092),
+            ("d_x", 0.01673, 0.09633),
+            ("d_z", 0.02176, 0.12563),
+            ("d_psi", 0.03486, 0.19218),
+            ("d_theta", 0.07555, 0.46447),
+            ("d_phi", 0.04193, 0.24386),
+            ("d_q2", 0.03033, 0.21360),
+            ("d_q3", 0.10088, 0.55976),
+            ("d_phi1", 0.07600, 0.40217),
+            ("d_q4", 0.10734, 0.62585),
+        ],
+    },
+    Measured {
+        scenario: "experiment_26s_high",
+        tracking: &[
+            ("y1", 0.00292, 0.01223),
+            ("z1", 0.00393, 0.02189),
+            ("y2", 0.00251, 0.01111),
+            ("z2", 0.00445, 0.02236),
+            ("x_G", 0.00706, 0.02093),
+            ("psi", 0.00216, 0.00631),
+            ("theta1", 0.00203, 0.00829),
+            ("phi1", 0.00390, 0.02165),
+            ("phi2", 0.00396, 0.01980),
+            ("theta2", 0.00155, 0.00565),
+        ],
+        estimation: &[
+            ("y", 0.00031, 0.00197),
+            ("x", 0.00039, 0.00176),
+            ("z", 0.00041, 0.00177),
+            ("psi", 0.00083, 0.00421),
+            ("theta", 0.00082, 0.00429),
+            ("phi", 0.00136, 0.00714),
+            ("q2", 0.00145, 0.00862),
+            ("q3", 0.00119, 0.00556),
+            ("phi1", 0.00081, 0.00408),
+            ("q4", 0.00115, 0.00550),
+            ("d_y", 0.00627, 0.03470),
+            ("d_x", 0.01681, 0.10561),
+            ("d_z", 0.02159, 0.11342),
+            ("d_psi", 0.03502, 0.19079),
+            ("d_theta", 0.07578, 0.46795),
+            ("d_phi", 0.04266, 0.28284),
+            ("d_q2", 0.02993, 0.22112),
+            ("d_q3", 0.10151, 0.52975),
+            ("d_phi1", 0.07520, 0.39066),
+            ("d_q4", 0.10683, 0.62446),
+        ],
+    },
+    Measured {
+        scenario: "experiment_34s_high",
+        tracking: &[
+            ("y1", 0.00258, 0.01152),
+            ("z1", 0.00377, 0.02437),
+            ("y2", 0.00232, 0.01026),
+            ("z2", 0.00412, 0.02498),
+            ("x_G", 0.00461, 0.01714),
+            ("psi", 0.00169, 0.00893),
+            ("theta1", 0.00168, 0.00642),
+            ("phi1", 0.00382, 0.02462),
+            ("phi2", 0.00415, 0.02280),
+            ("theta2", 0.00149, 0.00892),
+        ],
+        estimation: &[
+            ("y", 0.00031, 0.00160),
+            ("x", 0.00039, 0.00199),
+            ("z", 0.00037, 0.00181),
+            ("psi", 0.00081, 0.00385),
+            ("theta", 0.00082, 0.00399),
+            ("phi", 0.00136, 0.00724),
+            ("q2", 0.00141, 0.00858),
+            ("q3", 0.00118, 0.00588),
+            ("phi1", 0.00079, 0.00341),
+            ("q4", 0.00118, 0.00547),
+            ("d_y", 0.00648, 0.03203),
+            ("d_x", 0.01683, 0.09635),
+            ("d_z", 0.02175, 0.11565),
+            ("d_psi", 0.03498, 0.17895),
+            ("d_theta", 0.07589, 0.40172),
+            ("d_phi", 0.04336, 0.29491),
+            ("d_q2", 0.03065, 0.20242),
+            ("d_q3", 0.10174, 0.58151),
+            ("d_phi1", 0.07603, 0.41398),
+            ("d_q4", 0.10665, 0.59363),
+        ],
+    },
+    Measured {
+        scenario: "two_drones_thesis",
+        tracking: &[
+            ("y1", 0.00089, 0.01015),
+            ("z1", 0.00028, 0.00606),
+            ("y2", 0.00083, 0.01058),
+            ("z2", 0.00031, 0.00622),
+            ("x_G", 0.00070, 0.00244),
+            ("psi", 0.00045, 0.00130),
+            ("theta1", 0.00026, 0.00104),
+            ("phi1", 0.00039, 0.03426),
+            ("phi2", 0.00044, 0.04078),
+            ("theta2", 0.00027, 0.00112),
+        ],
+        estimation: &[
+            ("y", 0.00501, 0.01015),
+            ("x", 0.00511, 0.01270),
+            ("z", 0.00512, 0.01273),
+            ("psi", 0.00501, 0.01000),
+            ("theta", 0.00502, 0.01000),
+            ("phi", 0.00918, 0.04165),
+            ("q2", 0.00936, 0.03364),
+            ("q3", 0.01088, 0.04723),
+            ("phi1", 0.00497, 0.01000),
+            ("q4", 0.00669, 0.02022),
+            ("d_y", 0.00499, 0.01044),
+            ("d_x", 0.00359, 0.01256),
+            ("d_z", 0.00513, 0.01269),
+            ("d_psi", 0.00267, 0.01064),
+            ("d_theta", 0.00499, 0.01198),
+            ("d_phi", 0.00917, 0.04374),
+            ("d_q2", 0.00927, 0.03567),
+            ("d_q3", 0.01093, 0.04779),
+            ("d_phi1", 0.00499, 0.01006),
+            ("d_q4", 0.00667, 0.02042),
+        ],
+    },
+    Measured {
+        scenario: "experiment_54s_low",
+        tracking: &[
+            ("y1", 0.00239, 0.02206),
+            ("z1", 0.00354, 0.02340),
+            ("y2", 0.00265, 0.01361),
+            ("z2", 0.00352, 0.02213),
+            ("x_G", 0.00565, 0.01382),
+            ("psi", 0.00188, 0.00651),
+            ("theta1", 0.00158, 0.00584),
+            ("phi1", 0.00349, 0.02976),
+            ("phi2", 0.00364, 0.02608),
+            ("theta2", 0.00140, 0.00662),
+        ],
+        estimation: &[
+            ("y", 0.00032, 0.00159),
+            ("x", 0.00040, 0.00186),
+            ("z", 0.00038, 0.00213),
+            ("psi", 0.00082, 0.00417),
+            ("theta", 0.00082, 0.00396),
+            ("phi", 0.00142, 0.00837),
+            ("q2", 0.00150, 0.00976),
+            ("q3", 0.00124, 0.00717),
+            ("phi1", 0.00079, 0.00416),
+            ("q4", 0.00115, 0.00536),
+            ("d_y", 0.00669, 0.03336),
+            ("d_x", 0.01673, 0.10588),
+            ("d_z", 0.02163, 0.12580),
+            ("d_psi", 0.03468, 0.18972),
+            ("d_theta", 0.07543, 0.39537),
+            ("d_phi", 0.04211, 0.23675),
+            ("d_q2", 0.03145, 0.21110),
+            ("d_q3", 0.10045, 0.58582),
+            ("d_phi1", 0.07531, 0.43668),
+            ("d_q4", 0.10722, 0.57902),
+        ],
+    },
+    Measured {
+        scenario: "experiment_54s_high",
+        tracking: &[
+            ("y1", 0.00229, 0.01111),
+            ("z1", 0.00353, 0.02222),
+            ("y2", 0.00219, 0.01101),
+            ("z2", 0.00392, 0.02563),
+            ("x_G", 0.00539, 0.02191),
+            ("psi", 0.00225, 0.00991),
+            ("theta1", 0.00185, 0.01000),
+            ("phi1", 0.00397, 0.03145),
+            ("phi2", 0.00409, 0.02266),
+            ("theta2", 0.00143, 0.00909),
+        ],
+        estimation: &[
+            ("y", 0.00032, 0.00162),
+            ("x", 0.00040, 0.00202),
+            ("z", 0.00040, 0.00204),
+            ("psi", 0.00080, 0.00401),
+            ("theta", 0.00082, 0.00403),
+            ("phi", 0.00138, 0.00689),
+            ("q2", 0.00145, 0.00857),
+            ("q3", 0.00119, 0.00597),
+            ("phi1", 0.00087, 0.00491),
+            ("q4", 0.00115, 0.00560),
+            ("d_y", 0.00653, 0.03237),
+            ("d_x", 0.01687, 0.09830),
+            ("d_z", 0.02176, 0.12057),
+            ("d_psi", 0.03470, 0.20925),
+            ("d_theta", 0.07556, 0.40184),
+            ("d_phi", 0.04288, 0.27761),
+            ("d_q2", 0.03075, 0.23656),
+            ("d_q3", 0.10174, 0.57618),
+            ("d_phi1", 0.07568, 0.42575),
+            ("d_q4", 0.10704, 0.58801),
+        ],
+    },
+];
 
-/// two_drones_thesis (§3.2.7 sensing: ±1e-2 on the drone poses and twists, `q`, `q̇` from
-/// the geometric and kinematic models); its values (seed 2, 2026-12-18) in the comments.
-const THESIS_TWO: TwoDroneBounds = TwoDroneBounds {
-    q_x: (0.0014, 0.016),     // 0.89 mm (y1), 10.6 mm (y2)
-    x_g: (0.0011, 0.0037),    // 0.70 mm, 2.44 mm
-    psi: (0.00068, 0.002),    // 0.45 mrad, 1.30 mrad
-    angles: (0.00066, 0.061), // 0.44 mrad (φ2), 40.8 mrad (φ2)
-};
+/// Checks every coordinate of `errors` (names, means, maxima) against `measured`; every
+/// coordinate must have a measured figure.
+fn check_measured(
+    scenario: &str,
+    what: &str,
+    names: &[String],
+    mean: &[f64],
+    max: &[f64],
+    measured: &[(&str, f64, f64)],
+) {
+    assert_eq!(
+        names.len(),
+        measured.len(),
+        "{scenario}: {what}: {names:?} flown, {} measured",
+        measured.len()
+    );
+    for (k, n) in names.iter().enumerate() {
+        let &(_, m0, x0) = measured
+            .iter()
+            .find(|(c, ..)| c == n)
+            .unwrap_or_else(|| panic!("{scenario}: {what} of {n}: no measured figure"));
+        let (mb, xb) = (HEADROOM * m0, HEADROOM * x0);
+        assert!(
+            mean[k] < mb && max[k] < xb,
+            "{scenario}: {what} of {n}: mean {:.5} (bound {mb:.5} = {HEADROOM} × {m0}), max {:.5} (bound {xb:.5} = {HEADROOM} × {x0})",
+            mean[k],
+            max[k]
+        );
+    }
+}
 
 fn check_two_drone(name: &str) -> Simulation {
-    let b = if name.starts_with("experiment") {
-        &REPLICA
-    } else {
-        &THESIS_TWO
-    };
+    let b = MEASURED
+        .iter()
+        .find(|m| m.scenario == name)
+        .unwrap_or_else(|| panic!("{name}: no measured figures"));
     let start = Simulation::new(Scenario::load(name).unwrap()).unwrap();
     let sim = fly(name, 0.0);
     if let Some(c0) = start.plant.floor_clearance() {
@@ -109,56 +403,18 @@ fn check_two_drone(name: &str) -> Simulation {
             "{name}: clearance {c0} at start, {c1} at the end"
         );
     }
-    for c in ["y1", "z1", "y2", "z2"] {
-        check(&sim, c, b.q_x.0, b.q_x.1);
-    }
-    check(&sim, "x_G", b.x_g.0, b.x_g.1);
-    check(&sim, "psi", b.psi.0, b.psi.1);
-    for c in ["theta1", "phi1", "phi2", "theta2"] {
-        check(&sim, c, b.angles.0, b.angles.1);
-    }
+    let m = &sim.metrics;
+    check_measured(name, "tracking", &m.names, &m.mean(), &m.max, b.tracking);
     if let (Some(em), Some(p)) = (&sim.estimation_metrics, &sim.sensor.drone_poses) {
-        // Drone-pose sensing (§3.2.7): ±1e-2 on the poses and twists through the models.
-        // Today (60 s, seed 2, 2026-12-18): mean |e| 3.6–5.1 mm and mm/s, 2.7–10.9 mrad and
-        // mrad/s (q3 the largest); max 12.7 mm, 12.7 mm/s, 47.2 mrad (q3), 47.8 mrad/s (the
-        // uniform noise alone: mean |e| 5 mm). The bounds are about 1.5× today's.
+        // Drone-pose sensing (§3.2.7): ±1e-2 on the poses and twists through the models
+        // (the uniform noise alone: mean |e| 5 mm, max 10 mm).
         eprintln!("estimation errors:\n{}", em.table());
-        let mean = em.mean();
-        for (k, n) in em.names.iter().enumerate() {
-            let (mb, xb) = if em.units[k].starts_with('m') {
-                (0.0077, 0.019)
-            } else {
-                (0.017, 0.07)
-            };
-            assert!(
-                mean[k] < mb && em.max[k] < xb,
-                "{name}: estimate of {n}: mean {:.5} (bound {mb}), max {:.5} (bound {xb})",
-                mean[k],
-                em.max[k]
-            );
-        }
+        check_measured(name, "estimate", &em.names, &em.mean(), &em.max, b.estimation);
         assert_eq!((p.geometry_failures, p.singular, p.mode_switches), (0, 0, 0), "{name}");
     } else if let Some(em) = &sim.estimation_metrics {
         let p = sim.sensor.experiment.as_ref().unwrap();
         eprintln!("estimation errors:\n{}", em.table());
-        let mean = em.mean();
-        for (k, n) in em.names.iter().enumerate() {
-            // Worst of the six replicas today: 0.41 mm / 2.13 mm, 1.50 / 9.76 mrad,
-            // 21.8 / 126 mm/s, 0.108 / 0.626 rad/s.
-            let (mb, xb) = match em.units[k] {
-                "m" => (6.2e-4, 3.2e-3),
-                "rad" => (2.3e-3, 0.015),
-                "m/s" => (0.033, 0.19),
-                _ => (0.16, 0.94),
-            };
-            assert!(
-                mean[k] < mb && em.max[k] < xb,
-                "{}: estimate of {n}: mean {:.5} (bound {mb}), max {:.5} (bound {xb})",
-                sim.scenario.name,
-                mean[k],
-                em.max[k]
-            );
-        }
+        check_measured(name, "estimate", &em.names, &em.mean(), &em.max, b.estimation);
         let poses = 2 * (sim.time() / 0.004) as u64;
         assert!(
             p.refused_poses * 200 < poses,
