@@ -25,7 +25,7 @@ use crate::messages::{MotorCommand, Request};
 use crate::mode::Mode;
 use crate::realtime::{self, RealtimeError, RealtimeOptions};
 use crate::schedule::{Schedule, Trigger};
-use crate::services::{self, DaemonPorts, IpcError, recv, send};
+use crate::services::{self, DaemonPorts, IpcError, recv, recv_from, send};
 use fpr_core::parse::{self, LoadError};
 use iceoryx2_bb_posix::signal::SignalHandler;
 use std::fmt;
@@ -583,8 +583,8 @@ impl Daemon {
             let ok = self.flight.on_request(&r);
             self.lg(start, Record::Request(r, ok));
         }
-        while let Some(s) = recv(&self.ports.setpoint) {
-            let ok = self.flight.on_setpoint(&s);
+        while let Some((s, source)) = recv_from(&self.ports.setpoint) {
+            let ok = self.flight.on_setpoint_from(&s, source);
             self.lg(start, Record::Setpoint(s, ok));
         }
     }

@@ -143,7 +143,8 @@ pub struct Flight {
     track_t0: f64,
     stream: Option<(RefPoint, f64)>,
     use_stream: bool,
-    stream_seq: Option<u64>,
+    /// The publisher and sequence number of the last accepted setpoint.
+    stream_seq: Option<(u128, u64)>,
     ground_z: [f64; 2],
     reference: RefPoint,
     reference_time: f64,
@@ -482,9 +483,19 @@ impl Flight {
         }
     }
 
-    /// A setpoint or trajectory selection. Returns whether it was accepted.
+    /// A setpoint or trajectory selection from one publisher (source 0). Returns whether
+    /// it was accepted.
     pub fn on_setpoint(&mut self, s: &Setpoint) -> bool {
-        let fresh = self.stream_seq.is_none_or(|q| s.seq > q);
+        self.on_setpoint_from(s, 0)
+    }
+
+    /// A setpoint or trajectory selection from the publisher `source` (an iceoryx2
+    /// publisher id). Its `seq` must exceed that of the last accepted setpoint if that one
+    /// came from the same publisher; a setpoint from another publisher (a restarted pilot)
+    /// starts a new sequence, so one forged `seq = u64::MAX` cannot lock a pilot out.
+    /// Returns whether it was accepted.
+    pub fn on_setpoint_from(&mut self, s: &Setpoint, source: u128) -> bool {
+        let fresh = self.stream_seq.is_none_or(|(src, q)| src != source || s.seq > q);
         let ok = match SetpointKind::from_u32(s.kind) {
             _ if !fresh => false,
             Some(SetpointKind::Stream) => {
@@ -523,7 +534,7 @@ impl Flight {
             None => false,
         };
         if ok {
-            self.stream_seq = Some(s.seq);
+            self.stream_seq = Some((source, s.seq));
         } else {
             self.status.rejected_requests += 1;
         }

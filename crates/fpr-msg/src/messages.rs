@@ -163,7 +163,9 @@ impl SetpointKind {
 pub struct Setpoint {
     /// Sending instant, ns, the sender's `CLOCK_MONOTONIC` (informative).
     pub timestamp_ns: u64,
-    /// Sequence number of the sender; must increase (duplicates are rejected).
+    /// Sequence number of the sender; must increase from one sample of the same
+    /// publisher (iceoryx2 port) to the next (duplicates and older ones are rejected); a
+    /// new publisher — a restarted pilot — starts its own sequence.
     pub seq: u64,
     /// [`SetpointKind`] as `u32`.
     pub kind: u32,

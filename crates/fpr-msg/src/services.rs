@@ -247,6 +247,17 @@ pub fn recv<T: fmt::Debug + ZeroCopySend + Copy + 'static>(s: &Subscriber<ipc::S
     }
 }
 
+/// Receives the next sample with the id of the publisher that sent it
+/// (`UniquePublisherId::value`), if any (errors count as none).
+pub fn recv_from<T: fmt::Debug + ZeroCopySend + Copy + 'static>(
+    s: &Subscriber<ipc::Service, T, ()>,
+) -> Option<(T, u128)> {
+    match s.receive() {
+        Ok(Some(x)) => Some((*x.payload(), x.header().publisher_id().value())),
+        _ => None,
+    }
+}
+
 /// Every port of the daemon.
 pub struct DaemonPorts {
     /// The node.

@@ -157,6 +157,21 @@ fn a_lost_setpoint_stream_holds_position_and_tracking_resumes_with_it() {
         q_x_m: target,
         ..Default::default()
     }));
+    // The sequence is per publisher: one publisher's forged seq = u64::MAX does not lock
+    // out another (a restarted pilot starting again at a low seq); within one publisher
+    // an older seq is still refused.
+    let sp = |seq| Setpoint {
+        seq,
+        kind: SetpointKind::Stream as u32,
+        q_x_m: target,
+        ..Default::default()
+    };
+    assert!(rig.flight.on_setpoint_from(&sp(u64::MAX), 7));
+    assert!(!rig.flight.on_setpoint_from(&sp(5), 7), "same publisher, older seq");
+    assert!(
+        rig.flight.on_setpoint_from(&sp(2), 9),
+        "another publisher: its own sequence"
+    );
     assert!(stream(&mut rig));
     rig.run(0.01);
     assert_eq!(rig.flight.mode(), Mode::Tracking);
