@@ -464,7 +464,7 @@ impl Flight {
 
     /// A pilot's request (applied at once). Returns whether it was accepted.
     pub fn on_request(&mut self, r: &ModeRequest) -> bool {
-        let Some(req) = Request::from_u32(r.request) else {
+        let Some(req) = Request::from_u32(r.request).filter(|_| r.reserved == 0) else {
             self.status.rejected_requests += 1;
             return false;
         };
@@ -497,7 +497,7 @@ impl Flight {
     pub fn on_setpoint_from(&mut self, s: &Setpoint, source: u128) -> bool {
         let fresh = self.stream_seq.is_none_or(|(src, q)| src != source || s.seq > q);
         let ok = match SetpointKind::from_u32(s.kind) {
-            _ if !fresh => false,
+            _ if !fresh || s.reserved != 0 => false,
             Some(SetpointKind::Stream) => {
                 let vals = s.q_x_m.iter().chain(&s.qd_x_m_s).chain(&s.qdd_x_m_s2);
                 // Plausible references only: positions within the divergence distance,

@@ -236,7 +236,12 @@ impl Validator {
         if !s.gyro_rad_s.iter().chain(&s.accel_m_s2).all(|v| v.is_finite()) {
             return Err(reject::NON_FINITE);
         }
-        if s.gyro_rad_s.iter().any(|v| v.abs() > l.gyro_max) || s.accel_m_s2.iter().any(|v| v.abs() > l.accel_max) {
+        // `reserved` must be 0 (the contract): another value is a sample this version
+        // cannot read.
+        if s.gyro_rad_s.iter().any(|v| v.abs() > l.gyro_max)
+            || s.accel_m_s2.iter().any(|v| v.abs() > l.accel_max)
+            || s.reserved != 0
+        {
             return Err(reject::OUT_OF_RANGE);
         }
         self.order(i, s.timestamp_ns)?;
@@ -274,6 +279,7 @@ impl Validator {
         let norm = s.orientation_xyzw.iter().map(|v| v * v).sum::<f64>().sqrt();
         if s.position_m.iter().map(|v| v * v).sum::<f64>().sqrt() > l.position_max
             || (norm - 1.0).abs() > l.quaternion_tolerance
+            || s.reserved != 0
         {
             return Err(reject::OUT_OF_RANGE);
         }

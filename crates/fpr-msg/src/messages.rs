@@ -39,7 +39,7 @@ pub struct MocapPose {
     pub seq: u64,
     /// Tracked body = drone index (0-based, `< MAX_DRONES`).
     pub body: u32,
-    /// Reserved, 0.
+    /// Reserved, 0 (the daemon rejects another value: a message it cannot read).
     pub reserved: u32,
     /// Position of the rotor-frame origin `D`, m, in `F_o`.
     pub position_m: [f64; 3],
@@ -59,7 +59,7 @@ pub struct ImuSample {
     pub seq: u64,
     /// Drone index (0-based, `< MAX_DRONES`).
     pub drone: u32,
-    /// Reserved, 0.
+    /// Reserved, 0 (the daemon rejects another value: a message it cannot read).
     pub reserved: u32,
     /// Angular velocity of `F_d` relative to `F_o`, rad/s, in `F_d` (gyroscope).
     pub gyro_rad_s: [f64; 3],
@@ -129,7 +129,7 @@ pub struct ModeRequest {
     pub seq: u64,
     /// [`Request`] as `u32`.
     pub request: u32,
-    /// Reserved, 0.
+    /// Reserved, 0 (the daemon rejects another value: a message it cannot read).
     pub reserved: u32,
 }
 
@@ -169,7 +169,7 @@ pub struct Setpoint {
     pub seq: u64,
     /// [`SetpointKind`] as `u32`.
     pub kind: u32,
-    /// Reserved, 0.
+    /// Reserved, 0 (the daemon rejects another value: a message it cannot read).
     pub reserved: u32,
     /// Reference `q_x = [y_1 z_1 y_2 z_2]` of the joint points `O_1`, `O_3`, m, in the
     /// vertical plane `x = 0` of `F_o`.

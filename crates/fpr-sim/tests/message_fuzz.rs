@@ -252,7 +252,10 @@ fn expect_imu(s: &ImuSample, now: u64, l: &Limits) -> Expect {
         Expect::Reject(Some(reject::OUT_OF_RANGE))
     } else if !vals.clone().all(|v| v.is_finite()) {
         Expect::Reject(Some(reject::NON_FINITE))
-    } else if s.gyro_rad_s.iter().any(|v| v.abs() > l.gyro_max) || s.accel_m_s2.iter().any(|v| v.abs() > l.accel_max) {
+    } else if s.gyro_rad_s.iter().any(|v| v.abs() > l.gyro_max)
+        || s.accel_m_s2.iter().any(|v| v.abs() > l.accel_max)
+        || s.reserved != 0
+    {
         Expect::Reject(Some(reject::OUT_OF_RANGE))
     } else if s.timestamp_ns > now.saturating_add(FAR) {
         Expect::Reject(Some(reject::STALE))
@@ -273,7 +276,10 @@ fn expect_mocap(s: &MocapPose, now: u64, l: &Limits) -> Expect {
         Expect::Reject(Some(reject::OUT_OF_RANGE))
     } else if !vals.clone().all(|v| v.is_finite()) {
         Expect::Reject(Some(reject::NON_FINITE))
-    } else if norm(&s.position_m) > l.position_max || (norm(&s.orientation_xyzw) - 1.0).abs() > l.quaternion_tolerance {
+    } else if norm(&s.position_m) > l.position_max
+        || (norm(&s.orientation_xyzw) - 1.0).abs() > l.quaternion_tolerance
+        || s.reserved != 0
+    {
         Expect::Reject(Some(reject::OUT_OF_RANGE))
     } else if s.timestamp_ns > now.saturating_add(FAR) {
         Expect::Reject(Some(reject::STALE))
@@ -288,7 +294,7 @@ fn expect_mocap(s: &MocapPose, now: u64, l: &Limits) -> Expect {
 /// the mode machine of the README): a disarm is accepted (nothing to do), the rest refused.
 fn expect_request(r: &ModeRequest) -> Expect {
     match Request::from_u32(r.request) {
-        Some(Request::Disarm) => Expect::Accept,
+        Some(Request::Disarm) if r.reserved == 0 => Expect::Accept,
         _ => Expect::Reject(None),
     }
 }
@@ -301,6 +307,7 @@ fn expect_request(r: &ModeRequest) -> Expect {
 fn expect_setpoint(s: &Setpoint, last_seq: &mut Option<u64>, cfg: &DaemonConfig) -> Expect {
     let fresh = last_seq.is_none_or(|q| s.seq > q);
     let ok = fresh
+        && s.reserved == 0
         && match SetpointKind::from_u32(s.kind) {
             Some(SetpointKind::Stream) => {
                 s.q_x_m
