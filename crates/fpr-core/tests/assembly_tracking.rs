@@ -103,9 +103,29 @@ struct Run {
     fixed_failures: u64,
     /// `q̂̇_2` of the continuity estimator per tick.
     qd2: Vec<f64>,
+    /// `q̂̇_2` of the fixed positive estimator per tick (the plain least squares).
+    qd2_fixed: Vec<f64>,
+}
+
+/// Which tracking rule [`run`] gives the tracking estimator.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Rule {
+    Continuity,
+    Inertia,
 }
 
 fn run(name: &str, q2: &dyn Fn(f64) -> f64, duration: f64, noise: Option<u64>, zone: Option<f64>) -> Run {
+    run_with(Rule::Continuity, name, q2, duration, noise, zone)
+}
+
+fn run_with(
+    rule: Rule,
+    name: &str,
+    q2: &dyn Fn(f64) -> f64,
+    duration: f64,
+    noise: Option<u64>,
+    zone: Option<f64>,
+) -> Run {
     let m = robot(name);
     let mut d = data(&m);
     let start = if q2(0.0) >= 0.0 {
@@ -118,7 +138,10 @@ fn run(name: &str, q2: &dyn Fn(f64) -> f64, duration: f64, noise: Option<u64>, z
     if let Some(z) = zone {
         params.zone = z;
     }
-    cont.set_tracking(ModeTracking::Continuity(params));
+    cont.set_tracking(match rule {
+        Rule::Continuity => ModeTracking::Continuity(params),
+        Rule::Inertia => ModeTracking::Inertia(params),
+    });
     let mut pos = TwoDroneEstimator::new(&m, AssemblyMode::Positive).unwrap();
     let mut neg = TwoDroneEstimator::new(&m, AssemblyMode::Negative).unwrap();
     let mut g = noise.map(|s| Gauss(Rng(s)));
@@ -128,6 +151,7 @@ fn run(name: &str, q2: &dyn Fn(f64) -> f64, duration: f64, noise: Option<u64>, z
     let mut allocs = 0;
     let (mut geometry_failures, mut fixed_failures) = (0, 0);
     let mut qd2 = Vec::with_capacity(n + 1);
+    let mut qd2_fixed = Vec::with_capacity(n + 1);
     for k in 0..=n {
         let t = k as f64 * DT;
         let [d1, d2] = drones(&m, &mut d, t, q2, g.as_mut());
@@ -149,6 +173,7 @@ fn run(name: &str, q2: &dyn Fn(f64) -> f64, duration: f64, noise: Option<u64>, z
             Err(fpr_core::estimation::two_drone::TwoDroneEstimateError::Geometry(_))
         ));
         let _ = neg.update(&m, &d1, &d2);
+        qd2_fixed.push(pos.qd()[Q2]);
         ticks.push((
             t,
             q_at(&m, t, q2(t)),
@@ -167,6 +192,7 @@ fn run(name: &str, q2: &dyn Fn(f64) -> f64, duration: f64, noise: Option<u64>, z
         clamped: cont.clamped(),
         fixed_failures,
         qd2,
+        qd2_fixed,
     }
 }
 
@@ -398,4 +424,159 @@ fn a_robot_turning_back_before_the_singularity_keeps_its_mode() {
         assert_eq!(r.switches, 0);
         assert!(qc[Q2] < 0.0);
     }
+}
+
+/// Figures of a crossing window: ticks where the truth is inside the zone's exit edge
+/// (`|q_2| < HYSTERESIS · zone`), around the crossing at `tc`.
+#[derive(Debug, Clone, Copy, Default)]
+struct Window {
+    /// Largest tick-to-tick |Δq̂2| (rad) and |Δq̂̇2| (rad/s) in the window.
+    jump: f64,
+    jump_rate: f64,
+    /// Largest |q̂2 − q2| (rad) and |q̂̇2 − q̇2| (rad/s) in the window.
+    err: f64,
+    err_rate: f64,
+    /// Largest |q̂2 − q2| after the window (truth beyond the exit edge), rad.
+    err_after: f64,
+    /// Ticks with the wrong sign after the window.
+    wrong_after: u64,
+    /// First switch time, s.
+    switch_at: f64,
+    switches: u64,
+}
+
+fn window(r: &Run, q2: &dyn Fn(f64) -> f64, tc: f64, out: f64) -> Window {
+    let qd_true = |t: f64| (q2(t + 1e-6) - q2(t - 1e-6)) / 2e-6;
+    let mut w = Window {
+        switch_at: r.switch_ticks.first().map_or(f64::NAN, |&k| r.ticks[k].0),
+        switches: r.switches,
+        ..Default::default()
+    };
+    for k in 1..r.ticks.len() {
+        let (t, qt, qc, ..) = &r.ticks[k];
+        let qc0 = &r.ticks[k - 1].2;
+        if qt[Q2].abs() < out {
+            w.jump = w.jump.max((qc[Q2] - qc0[Q2]).abs());
+            w.jump_rate = w.jump_rate.max((r.qd2[k] - r.qd2[k - 1]).abs());
+            w.err = w.err.max((qc[Q2] - qt[Q2]).abs());
+            w.err_rate = w.err_rate.max((r.qd2[k] - qd_true(*t)).abs());
+        } else if *t > tc {
+            w.err_after = w.err_after.max((qc[Q2] - qt[Q2]).abs());
+            w.wrong_after += u64::from(qc[Q2].signum() != qt[Q2].signum());
+        }
+    }
+    w
+}
+
+/// The inertia rule (`ModeTracking::Inertia`) through the crossing `q_2 = −0.5 cos(ωt)`
+/// (rate `0.5ω` at `t* = π/(2ω)`), against the truth, with the continuity rule's figures
+/// printed beside it (before/after). Bounds:
+/// * per-tick jump of `q̂_2` in the window: the motion of one tick, `0.5ω Δt`, plus the
+///   noise. Without noise the noise term is the filter's correction of its constant-rate
+///   prediction, `≤ ½ q̈ Δt²`-sized: 0.1 mrad leaves a margin. With noise, `q̂_2` is the
+///   measured branch at the exit edge (weight 0), whose one-tick noise is
+///   `σ_q = σ_y/(2 sin(1.5 zone))` (`σ_y = 4 sin²(zone/2)/K`); the difference of two ticks
+///   has `√2 σ_q`, and 5 of those bound it over a window of a few hundred ticks.
+/// * per-tick jump of `q̂̇_2`: in the blend band the rate is partly the least squares,
+///   which carries the velocity noise (0.01 m/s over arms of ~0.5 m, more towards the
+///   singularity where `J` loses rank); the bound is the largest jump of the plain least
+///   squares' `q̂̇_2` (a fixed-mode estimator on the same samples) where the truth is in
+///   that band.
+/// * error through the crossing: without noise a fraction of the branch gap the
+///   continuity rule leaves (`2|q_2|` up to `2 · 1.5 zone`): `zone/4`; with noise `zone/2`
+///   (the filter's standard deviation at the crossing plus the rate error over the blind
+///   time `√σ_y/w`).
+fn inertia_crossing(name: &str, omega: f64, noise: Option<u64>) -> Window {
+    let q2 = move |t: f64| -0.5 * (omega * t).cos();
+    let duration = std::f64::consts::PI / omega;
+    let tc = 0.5 * duration;
+    let new = run_with(Rule::Inertia, name, &q2, duration, noise, None);
+    let old = run_with(Rule::Continuity, name, &q2, duration, noise, None);
+    let out = HYSTERESIS * new.zone;
+    let (a, b) = (window(&new, &q2, tc, out), window(&old, &q2, tc, out));
+    // The plain least squares' own rate noise (fixed mode, same samples) where the truth
+    // is in the blend band [zone, 1.5 zone]: the rate there is partly that measurement.
+    let rate_noise = (1..new.ticks.len())
+        .filter(|&k| (new.zone..out).contains(&new.ticks[k].1[Q2].abs()))
+        .map(|k| (new.qd2_fixed[k] - new.qd2_fixed[k - 1]).abs())
+        .fold(0.0, f64::max);
+    let sigma_y = 4.0 * (0.5 * new.zone).sin().powi(2) / fpr_core::estimation::assembly::ZONE_SIGMAS;
+    let sigma_q = sigma_y / (2.0 * out.sin());
+    let motion = 0.5 * omega * DT;
+    let jump_bound = if noise.is_some() {
+        motion + 5.0 * 2f64.sqrt() * sigma_q
+    } else {
+        2.0 * motion
+    };
+    let err_bound = if noise.is_some() {
+        0.5 * new.zone
+    } else {
+        0.25 * new.zone
+    };
+    eprintln!(
+        "{name}, {:.2} rad/s at the crossing (t* = {tc:.4} s), noise {}: zone {:.4} rad; \
+         inertia: {} switch(es) at {:.4} s, in |q2| < {out:.3}: max |Δq̂2| {:.4} rad/tick, max |Δq̂̇2| {:.3} rad/s/tick, \
+         max |q̂2 − q2| {:.4} rad, max |q̂̇2 − q̇2| {:.3} rad/s; after: max |q̂2 − q2| {:.4}, wrong signs {}; \
+         continuity: {} switch(es) at {:.4} s, max |Δq̂2| {:.4}, max |Δq̂̇2| {:.3}, max |q̂2 − q2| {:.4}, max |q̂̇2 − q̇2| {:.3}; \
+         bounds: jump {jump_bound:.4} (motion {motion:.5}), rate jump {rate_noise:.3}, error {err_bound:.4}",
+        0.5 * omega,
+        noise.is_some(),
+        new.zone,
+        a.switches,
+        a.switch_at,
+        a.jump,
+        a.jump_rate,
+        a.err,
+        a.err_rate,
+        a.err_after,
+        a.wrong_after,
+        b.switches,
+        b.switch_at,
+        b.jump,
+        b.jump_rate,
+        b.err,
+        b.err_rate,
+    );
+    assert_eq!(new.allocs, 0, "update_at allocated");
+    assert_eq!(new.geometry_failures, 0);
+    assert_eq!(a.switches, 1, "one crossing, one switch");
+    assert_eq!(a.wrong_after, 0, "the sign right once outside the zone");
+    assert!(
+        a.jump < jump_bound,
+        "q̂2 jumps {} rad in a tick (bound {jump_bound})",
+        a.jump
+    );
+    assert!(
+        a.err < err_bound,
+        "|q̂2 − q2| {} through the crossing (bound {err_bound})",
+        a.err
+    );
+    if noise.is_some() {
+        assert!(
+            a.jump_rate <= rate_noise,
+            "q̂̇2 jumps {} rad/s (bound {rate_noise})",
+            a.jump_rate
+        );
+    } else {
+        // The motion's q̈2 ≤ 0.5ω² in one tick, and the filter's correction.
+        let b = 0.5 * omega * omega * DT + 1e-2;
+        assert!(a.jump_rate < b, "q̂̇2 jumps {} rad/s (bound {b})", a.jump_rate);
+    }
+    a
+}
+
+#[test]
+fn inertia_crosses_without_a_jump_without_noise() {
+    for omega in [0.6, 3.0] {
+        inertia_crossing("two_drones_sim", omega, None);
+    }
+}
+
+#[test]
+fn inertia_crosses_without_a_jump_with_mocap_noise() {
+    for (omega, seed) in [(0.6, 1), (0.6, 2), (0.6, 3), (3.0, 4), (3.0, 5)] {
+        inertia_crossing("two_drones_sim", omega, Some(seed));
+    }
+    inertia_crossing("two_drones_nopivot", 3.0, Some(6));
+    inertia_crossing("two_drones_prototype", 2.0, Some(7));
 }

@@ -91,8 +91,15 @@ pub enum ModeTracking {
     /// The declared mode, never changed except by [`super::ExperimentEstimator::set_mode`]
     /// (a robot that does not cross the singularity, or a planned switch).
     Fixed,
-    /// The mode follows the robot by continuity ([module documentation](self)).
+    /// The mode follows the robot by continuity of the fold measure: one switch per zone
+    /// visit, after the crossing, when the measure has risen again ([module
+    /// documentation](self), [`ModeTracker`]). `q` jumps by the branch gap at the switch.
     Continuity(ContinuityParams),
+    /// The signed `q_2` is carried through the zone by inertia ([`InertiaTracker`]): a
+    /// constant-rate filter on `q_2` observed through the fold measure; the mode switches
+    /// when the filtered `q_2` crosses 0, and `q`, `q̇` blend from the filter to the measured
+    /// branch outside the zone — no jump at the switch. The simulator's and the daemon's default.
+    Inertia(ContinuityParams),
 }
 
 /// Figures of [`ModeTracking::Continuity`].
@@ -225,5 +232,243 @@ impl ModeTracker {
             };
         }
         current
+    }
+}
+
+/// Spectral density of the white angular acceleration that drives the constant-rate
+/// model of [`InertiaTracker`], rad²/s³ (ours). It sets how fast the filter's rate follows
+/// the measured `|q_2|` (its bandwidth, `(S/R_q)^{1/4}` with `R_q` the variance of one
+/// tick's `q_2`) against how far the rate is trusted through the blind part of the zone.
+/// Tuned on the analytic crossings (tests/assembly_tracking.rs, 0.3–1.5 rad/s, q̈_2 up to
+/// 4.5 rad/s²) and the simulated one; see the module documentation for the figures.
+pub const INERTIA_ACCEL_DENSITY: f64 = 0.05;
+
+/// Standard deviation of each component of the drones' estimated twists (m/s, rad/s)
+/// assumed for the variance of the least-squares `q̇_2` (ours: an EKF-level figure, the
+/// one of tests/assembly_tracking.rs).
+pub const INERTIA_TWIST_STD: f64 = 0.01;
+
+/// Initial standard deviation of the rate of [`InertiaTracker`], rad/s (ours: the
+/// crossings of chapter 5 pass `q_2 = 0` at 0.3–1.7 rad/s).
+pub const INERTIA_RATE_STD0: f64 = 1.0;
+
+/// [`ModeTracking::Inertia`]: a two-state filter (`q_2`, `q̇_2`, signed) with a
+/// constant-rate prediction ([`INERTIA_ACCEL_DENSITY`]) corrected by the fold measure
+/// `y = 4 sin²(q_2/2)` (noise `σ_y` from the zone, `4 sin²(zone/2) = K σ_y`).
+///
+/// * The measurement is even in `q_2`: its slope `∂y/∂q_2 = 2 sin q_2` vanishes at the
+///   singularity, so there the filter runs on its prediction alone — the motion through
+///   the singularity is carried by inertia (E5.5: the drones' forces do no work along
+///   the kernel direction there) — and the sign of `q_2` is the sign of the filter's state.
+/// * A correction by `y` may at most halve `|q_2|` (a noisy `y < 0` near the singularity
+///   would otherwise throw the linearised correction across it): the sign changes only
+///   through the prediction, `q_2 + q̇_2 Δt`, continuously. (Clamping `y ≥ 0` instead
+///   biases `|q_2|` up by `≈ √(0.4 σ_y)` near the singularity: the filter saw a turn-back
+///   there and did not cross.)
+/// * The rate is measured too ([`InertiaTracker::correct_rate`]): the estimator's
+///   least-squares `q̇_2`, with its variance `σ_t² [(JᵀJ)⁻¹]_{q_2 q_2}`
+///   ([`INERTIA_TWIST_STD`]), which grows without bound towards the singularity (`J` loses
+///   rank there): away from it the rate follows the drones' velocities, near it the
+///   filter carries the rate it had.
+/// * The mode switches when the filter's `q_2` changes sign inside the zone (entered
+///   below `zone`, left above [`HYSTERESIS`]` · zone` on the measured `|q_2|`), once per
+///   visit. A later sign change in the same visit (a dwell, or a robot that turns back just
+///   after crossing) mirrors the filter back onto the mode's side (`q_2`, `q̇_2` negated):
+///   no chatter, `|q_2|` continuous, `q̇_2` changes sign there.
+/// * A robot that turns back before the singularity: the measured `y` stops falling, the
+///   correction raises `|q_2|` and turns the rate round before the prediction reaches 0 —
+///   no switch when the turn is a few noise levels above it. A turn within the noise
+///   floor (`|q_2| ≲ √σ_y`) cannot be told from a crossing (the poses do not carry the
+///   sign): it may switch, and the estimate then has the wrong sign until the next visit.
+/// * Weight of the filter in the estimate, [`InertiaTracker::weight`]: 1 where the
+///   measured `|q_2|` is below `zone`, 0 above `HYSTERESIS · zone`, linear between; the
+///   estimator blends `q_2`, `q̇_2` (and `φ`, `q_3`, interpolated between the two branches
+///   at the blended `q_2`) with that weight: continuous at the zone's edges as well.
+///
+/// Nothing allocates or panics.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InertiaTracker {
+    params: ContinuityParams,
+    initialized: bool,
+    inside: bool,
+    switched: bool,
+    time: f64,
+    q: f64,
+    qd: f64,
+    /// Covariance `[P_qq, P_qq̇, P_q̇q̇]`.
+    p: [f64; 3],
+    weight: f64,
+}
+
+impl InertiaTracker {
+    /// A tracker with `params` (checked by the caller, [`ContinuityParams::is_valid`]).
+    pub fn new(params: ContinuityParams) -> Self {
+        Self {
+            params,
+            initialized: false,
+            inside: false,
+            switched: false,
+            time: 0.0,
+            q: 0.0,
+            qd: 0.0,
+            p: [0.0; 3],
+            weight: 0.0,
+        }
+    }
+
+    /// Figures.
+    pub fn params(&self) -> &ContinuityParams {
+        &self.params
+    }
+
+    /// Forgets the motion: the next update starts from the measured `|q_2|` with the
+    /// current mode's sign and no rate.
+    pub fn reset(&mut self) {
+        *self = Self::new(self.params);
+    }
+
+    /// The zone's edge on the fold measure, `4 sin²(zone/2)`.
+    pub fn zone_edge(&self) -> f64 {
+        self.params.y_edge(1.0)
+    }
+
+    /// Whether the last update was inside the zone.
+    pub fn inside(&self) -> bool {
+        self.inside
+    }
+
+    /// The filter's signed `q_2` (rad) and `q̇_2` (rad/s).
+    pub fn state(&self) -> (f64, f64) {
+        (self.q, self.qd)
+    }
+
+    /// Standard deviations of the filter's `q_2` (rad) and `q̇_2` (rad/s).
+    pub fn std(&self) -> (f64, f64) {
+        (
+            crate::fmath::sqrt(self.p[0].max(0.0)),
+            crate::fmath::sqrt(self.p[2].max(0.0)),
+        )
+    }
+
+    /// Weight of the filter in the estimate (see the type's documentation), in `[0, 1]`.
+    pub fn weight(&self) -> f64 {
+        self.weight
+    }
+
+    /// Correction of the rate by a measured `q̇_2` (rad/s, of the current mode's branch)
+    /// of variance `var` (rad²/s²); ignored unless both are finite and `var > 0`, or
+    /// before the first [`InertiaTracker::select`].
+    pub fn correct_rate(&mut self, qd2: f64, var: f64) {
+        if !(self.initialized && qd2.is_finite() && var.is_finite() && var > 0.0) {
+            return;
+        }
+        let [p11, p12, p22] = self.p;
+        let s = p22 + var;
+        let (k1, k2) = (p12 / s, p22 / s);
+        let innov = qd2 - self.qd;
+        let q = self.q + k1 * innov;
+        // Same sign rule as the fold measure's correction.
+        if q * self.q >= 0.0 || self.q == 0.0 {
+            self.q = q;
+        }
+        self.qd += k2 * innov;
+        self.p = [p11 - k1 * p12, p12 - k1 * p22, p22 - k2 * p22];
+    }
+
+    /// Measured `|q_2|` from the fold measure: `2 asin(√(y/4))`, `y` clamped to `[0, 4]`.
+    fn magnitude(y: f64) -> f64 {
+        2.0 * crate::fmath::asin(crate::fmath::sqrt(y.clamp(0.0, 4.0) / 4.0))
+    }
+
+    /// The mode for fold measure `y` ([`fold_measure`]; `None` if unavailable: the filter
+    /// only predicts) at estimator time `time` (s), the current mode being `current`.
+    pub fn select(&mut self, time: f64, y: Option<f64>, current: AssemblyMode) -> AssemblyMode {
+        let y = y.filter(|y| y.is_finite());
+        let sign = match current {
+            AssemblyMode::Positive => 1.0,
+            AssemblyMode::Negative => -1.0,
+        };
+        let r = {
+            let s = self.params.y_edge(1.0) / ZONE_SIGMAS;
+            s * s
+        };
+        if !self.initialized {
+            let Some(y) = y else {
+                self.weight = 0.0;
+                return current;
+            };
+            let a = Self::magnitude(y);
+            let h = 2.0 * crate::fmath::sin(a);
+            self.q = sign * a;
+            self.qd = 0.0;
+            // One tick's variance of |q_2| (capped at the zone: at the singularity y says
+            // nothing more precise).
+            let var = (r / (h * h).max(1e-300)).min(self.params.zone * self.params.zone);
+            self.p = [var, 0.0, INERTIA_RATE_STD0 * INERTIA_RATE_STD0];
+            self.time = time;
+            self.initialized = true;
+        } else {
+            let dt = time - self.time;
+            if dt > 0.0 {
+                // Constant-rate prediction, white acceleration of density S.
+                let s = INERTIA_ACCEL_DENSITY;
+                let [p11, p12, p22] = self.p;
+                self.q += self.qd * dt;
+                self.p = [
+                    p11 + 2.0 * dt * p12 + dt * dt * p22 + s * dt * dt * dt / 3.0,
+                    p12 + dt * p22 + s * dt * dt / 2.0,
+                    p22 + s * dt,
+                ];
+                self.time = time;
+            }
+            if let Some(y) = y {
+                let (sq, cq) = crate::fmath::sin_cos(self.q);
+                let h = 2.0 * sq;
+                let innov = y - 2.0 * (1.0 - cq);
+                let [p11, p12, p22] = self.p;
+                let s = h * h * p11 + r;
+                let (k1, k2) = (p11 * h / s, p12 * h / s);
+                // The correction may at most halve |q_2| (type documentation): the sign
+                // changes only through the prediction.
+                let dq = k1 * innov;
+                let f = if dq * self.q < -0.5 * self.q * self.q {
+                    -0.5 * self.q / dq
+                } else {
+                    1.0
+                };
+                self.q += f * dq;
+                self.qd += f * k2 * innov;
+                self.p = [p11 - k1 * h * p11, p12 - k1 * h * p12, p22 - k2 * h * p12];
+            }
+        }
+        let mut mode = current;
+        if let Some(y) = y {
+            if self.inside {
+                if y > self.params.y_edge(HYSTERESIS) {
+                    self.inside = false;
+                }
+            } else if y < self.params.y_edge(1.0) {
+                self.inside = true;
+                self.switched = false;
+            }
+            let a = Self::magnitude(y);
+            let (z0, z1) = (self.params.zone, HYSTERESIS * self.params.zone);
+            self.weight = ((z1 - a) / (z1 - z0)).clamp(0.0, 1.0);
+        }
+        if self.q * sign < 0.0 {
+            if self.inside && !self.switched {
+                self.switched = true;
+                mode = match current {
+                    AssemblyMode::Positive => AssemblyMode::Negative,
+                    AssemblyMode::Negative => AssemblyMode::Positive,
+                };
+            } else {
+                // Second sign change in the visit, or outside the zone: mirrored back.
+                self.q = -self.q;
+                self.qd = -self.qd;
+                self.p[1] = -self.p[1];
+            }
+        }
+        mode
     }
 }

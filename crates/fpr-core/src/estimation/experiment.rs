@@ -31,7 +31,7 @@ pub enum ExperimentEstimatorError {
     Robot(TwoDroneEstimateError),
     /// A health threshold is not positive and finite (names which).
     BadThreshold(&'static str),
-    /// The [`ModeTracking::Continuity`] zone (rad) is not in `(0, π/2)`.
+    /// The [`ModeTracking::Continuity`] or [`ModeTracking::Inertia`] zone (rad) is not in `(0, π/2)`.
     BadTrackingZone(f64),
 }
 
@@ -151,7 +151,7 @@ impl ExperimentEstimator {
     /// ([`ModeTracking::Fixed`] unless set; see [`super::assembly`]). Refuses
     /// a continuity zone outside `(0, π/2)` rad.
     pub fn set_tracking(&mut self, tracking: ModeTracking) -> Result<(), ExperimentEstimatorError> {
-        if let ModeTracking::Continuity(p) = tracking
+        if let ModeTracking::Continuity(p) | ModeTracking::Inertia(p) = tracking
             && !p.is_valid()
         {
             return Err(ExperimentEstimatorError::BadTrackingZone(p.zone));

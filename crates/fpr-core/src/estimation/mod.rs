@@ -17,6 +17,6 @@ pub mod ekf;
 pub mod experiment;
 pub mod two_drone;
 
-pub use assembly::{ContinuityParams, ModeTracker, ModeTracking};
+pub use assembly::{ContinuityParams, InertiaTracker, ModeTracker, ModeTracking};
 pub use ekf::{Ekf, EkfParams, EkfParamsError, EkfStatus, ImuSample, PoseMeasurement};
 pub use experiment::{EstimatorHealth, ExperimentEstimator, ExperimentEstimatorError, HealthLimits};
