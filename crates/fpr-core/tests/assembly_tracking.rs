@@ -580,3 +580,94 @@ fn inertia_crosses_without_a_jump_with_mocap_noise() {
     inertia_crossing("two_drones_nopivot", 3.0, Some(6));
     inertia_crossing("two_drones_prototype", 2.0, Some(7));
 }
+
+/// Inertia rule, robots that turn back inside the zone, judged on the truth at the end
+/// and through the visit (`|q̂_2 − q_2|`, largest per-tick `|Δq̂_2|`):
+/// * before the singularity, decelerating to rest at `q_2 = −c` and back to −0.5 rad in
+///   4 s (`c` = 0.15, 0.10 rad: 0.7 and 0.5 zone, `y_min` = 2σ_y and 0.9σ_y): the measured
+///   `y` stops falling before the filter's prediction reaches 0, its rate turns round — no
+///   switch;
+/// * after crossing: −0.5 → +c → −0.5 rad (`c` = 0.15, 0.10): the filter crosses, turns
+///   round on the other side and crosses back — two switches, the sign right at the end.
+/// Turns closer to the singularity than the noise floor (`c ≲ √σ_y` ≈ zone/2) are a guess
+/// (the poses do not carry the sign), printed: c = 0.05 rad.
+#[test]
+fn inertia_handles_robots_turning_back_inside_the_zone() {
+    for (c, seed) in [(0.15, 31), (0.10, 32), (0.05, 33)] {
+        for before in [true, false] {
+            let q2 = move |t: f64| {
+                let s = (std::f64::consts::PI * t / 4.0).cos().powi(2);
+                if before { -c - (0.5 - c) * s } else { c - (0.5 + c) * s }
+            };
+            for noise in [None, Some(seed)] {
+                let r = run_with(Rule::Inertia, "two_drones_sim", &q2, 4.0, noise, None);
+                let (_, qt, qc, ..) = r.ticks.last().unwrap();
+                let (mut err, mut jump) = (0.0f64, 0.0f64);
+                for k in 1..r.ticks.len() {
+                    err = err.max((r.ticks[k].2[Q2] - r.ticks[k].1[Q2]).abs());
+                    jump = jump.max((r.ticks[k].2[Q2] - r.ticks[k - 1].2[Q2]).abs());
+                }
+                eprintln!(
+                    "inertia, turn back {} at {c:.2} rad (zone {:.3}): noise {}, {} switch(es) at {:?} s; at the end q2 {:+.3}, \
+                     q̂2 {:+.3}; max |q̂2 − q2| {err:.4} rad, max |Δq̂2| {jump:.4} rad/tick",
+                    if before { "before 0" } else { "after crossing" },
+                    r.zone,
+                    noise.is_some(),
+                    r.switches,
+                    r.switch_ticks.iter().map(|&k| r.ticks[k].0).collect::<Vec<_>>(),
+                    qt[Q2],
+                    qc[Q2]
+                );
+                assert_eq!(r.allocs, 0);
+                if c < 0.5 * r.zone {
+                    continue; // within the noise floor: reported only
+                }
+                assert_eq!(r.switches, if before { 0 } else { 2 }, "turn back at {c}");
+                assert!(qc[Q2] < 0.0, "the sign at the end");
+                let tol = if noise.is_some() { 0.5 * r.zone } else { 0.25 * r.zone };
+                assert!(err < tol, "|q̂2 − q2| {err} (bound {tol})");
+            }
+        }
+    }
+}
+
+/// The dwell of `a_dwell_at_the_singularity_does_not_chatter` with the inertia rule: at
+/// most one switch, and `q̂_2` stays continuous (per-tick jump within the measured branch's
+/// noise at the exit edge, as in [`inertia_crossing`]).
+#[test]
+fn inertia_does_not_chatter_in_a_dwell() {
+    for (back, seed) in [(false, 11), (true, 12)] {
+        let q2 = move |t: f64| {
+            if t < 2.0 {
+                -0.3 * (1.0 - t / 2.0).powi(2)
+            } else if t < 5.0 {
+                0.003 * (std::f64::consts::TAU * 2.0 * (t - 2.0)).sin()
+            } else {
+                let s = if back { -0.3 } else { 0.3 };
+                s * ((t - 5.0) / 2.0).min(1.0).powi(2)
+            }
+        };
+        for noise in [None, Some(seed)] {
+            let r = run_with(Rule::Inertia, "two_drones_sim", &q2, 7.5, noise, None);
+            let (_, qt, qc, ..) = r.ticks.last().unwrap();
+            let jump = (1..r.ticks.len())
+                .map(|k| (r.ticks[k].2[Q2] - r.ticks[k - 1].2[Q2]).abs())
+                .fold(0.0, f64::max);
+            let sigma_y = 4.0 * (0.5 * r.zone).sin().powi(2) / fpr_core::estimation::assembly::ZONE_SIGMAS;
+            let bound = 0.3 * DT + 5.0 * 2f64.sqrt() * sigma_y / (2.0 * (HYSTERESIS * r.zone).sin());
+            eprintln!(
+                "inertia, dwell then {}: noise {}, {} switch(es) at {:?} s; at the end q2 {:+.3}, q̂2 {:+.3}; \
+                 max |Δq̂2| {jump:.4} rad/tick (bound {bound:.4})",
+                if back { "back" } else { "on" },
+                noise.is_some(),
+                r.switches,
+                r.switch_ticks.iter().map(|&k| r.ticks[k].0).collect::<Vec<_>>(),
+                qt[Q2],
+                qc[Q2]
+            );
+            assert!(r.switches <= 1, "chatter: {} switches", r.switches);
+            assert!(jump < bound, "{jump}");
+            assert_eq!(r.allocs, 0);
+        }
+    }
+}

@@ -243,6 +243,11 @@ impl ModeTracker {
 /// 4.5 rad/s²) and the simulated one; see the module documentation for the figures.
 pub const INERTIA_ACCEL_DENSITY: f64 = 0.05;
 
+/// A sign change of the filter's `q_2` switches the mode only on a rate beyond this many
+/// of its standard deviations ([`InertiaTracker`]; ours: 3σ, a false switch on a rate
+/// that is noise then needs a 3σ rate error).
+pub const INERTIA_RATE_SIGMAS: f64 = 3.0;
+
 /// Standard deviation of each component of the drones' estimated twists (m/s, rad/s)
 /// assumed for the variance of the least-squares `q̇_2` (ours: an EKF-level figure, the
 /// one of tests/assembly_tracking.rs).
@@ -271,10 +276,13 @@ pub const INERTIA_RATE_STD0: f64 = 1.0;
 ///   rank there): away from it the rate follows the drones' velocities, near it the
 ///   filter carries the rate it had.
 /// * The mode switches when the filter's `q_2` changes sign inside the zone (entered
-///   below `zone`, left above [`HYSTERESIS`]` · zone` on the measured `|q_2|`), once per
-///   visit. A later sign change in the same visit (a dwell, or a robot that turns back just
-///   after crossing) mirrors the filter back onto the mode's side (`q_2`, `q̇_2` negated):
-///   no chatter, `|q_2|` continuous, `q̇_2` changes sign there.
+///   below `zone`, left above [`HYSTERESIS`]` · zone` on the measured `|q_2|`) on a rate it
+///   is sure of, `|q̇_2| > ` [`INERTIA_RATE_SIGMAS`]` σ_q̇2`. A sign change on a rate within
+///   the noise (a dwell at the singularity: the rate's variance grows there, no
+///   measurement bounds it) mirrors the filter back onto the mode's side (`q_2`, `q̇_2`
+///   negated): no chatter, `|q_2|` continuous, `q̇_2` (insignificant) changes sign. A robot
+///   that crosses and comes back within one visit, each time on a significant rate,
+///   switches twice.
 /// * A robot that turns back before the singularity: the measured `y` stops falling, the
 ///   correction raises `|q_2|` and turns the rate round before the prediction reaches 0 —
 ///   no switch when the turn is a few noise levels above it. A turn within the noise
@@ -291,7 +299,6 @@ pub struct InertiaTracker {
     params: ContinuityParams,
     initialized: bool,
     inside: bool,
-    switched: bool,
     time: f64,
     q: f64,
     qd: f64,
@@ -307,7 +314,6 @@ impl InertiaTracker {
             params,
             initialized: false,
             inside: false,
-            switched: false,
             time: 0.0,
             q: 0.0,
             qd: 0.0,
@@ -449,21 +455,20 @@ impl InertiaTracker {
                 }
             } else if y < self.params.y_edge(1.0) {
                 self.inside = true;
-                self.switched = false;
             }
             let a = Self::magnitude(y);
             let (z0, z1) = (self.params.zone, HYSTERESIS * self.params.zone);
             self.weight = ((z1 - a) / (z1 - z0)).clamp(0.0, 1.0);
         }
         if self.q * sign < 0.0 {
-            if self.inside && !self.switched {
-                self.switched = true;
+            if self.inside && self.qd * self.qd > INERTIA_RATE_SIGMAS * INERTIA_RATE_SIGMAS * self.p[2] {
                 mode = match current {
                     AssemblyMode::Positive => AssemblyMode::Negative,
                     AssemblyMode::Negative => AssemblyMode::Positive,
                 };
             } else {
-                // Second sign change in the visit, or outside the zone: mirrored back.
+                // A crossing on a rate the filter is not sure of (a dwell), or outside
+                // the zone: mirrored back.
                 self.q = -self.q;
                 self.qd = -self.qd;
                 self.p[1] = -self.p[1];
