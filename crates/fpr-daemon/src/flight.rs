@@ -6,7 +6,7 @@
 //! sample; per accepted motion-capture pose, it corrects (latency compensated by the
 //! filter's history). A [`Flight::tick`] then updates the robot coordinates `(q, q̇)`
 //! ([`ExperimentEstimator`], its assembly mode following the robot through `q_2 = 0` by
-//! continuity unless `flight.assembly_tracking = "fixed"`), runs the mode machine, builds the reference of the mode
+//! inertia, `"continuity"` or `"fixed"` per `flight.assembly_tracking`), runs the mode machine, builds the reference of the mode
 //! and runs the two-drone controller of `fpr-core` (no control law here), clamping
 //! every command to the rotor limits. Nothing allocates after [`Flight::new`].
 //!
@@ -232,13 +232,16 @@ impl Flight {
         };
         let (sigma_p, sigma_a) = (ekf.mocap_position_noise, ekf.mocap_attitude_noise);
         let mut estimator = ExperimentEstimator::new(&model, mode, ekf, 0.0).map_err(FlightError::Estimator)?;
-        if cfg.flight.assembly_tracking == "continuity" {
+        if cfg.flight.assembly_tracking != "fixed" {
             // The zone from the motion-capture figures the filters assume (conservative:
             // the filtered poses are less noisy than one sample).
             let zone = ContinuityParams::for_layout(estimator.robot().layout(), sigma_p, sigma_a);
-            estimator
-                .set_tracking(ModeTracking::Continuity(zone))
-                .map_err(FlightError::Estimator)?;
+            let tracking = if cfg.flight.assembly_tracking == "continuity" {
+                ModeTracking::Continuity(zone)
+            } else {
+                ModeTracking::Inertia(zone)
+            };
+            estimator.set_tracking(tracking).map_err(FlightError::Estimator)?;
         }
         estimator
             .set_limits(HealthLimits {

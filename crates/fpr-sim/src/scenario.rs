@@ -20,8 +20,10 @@
 //! # mocap_attitude_noise = 5e-3 (rad)  mocap_dropout = 0.0  gyro_noise = 3e-3 (rad/s/√Hz)
 //! # accel_noise = 3e-2 (m/s²/√Hz)  gyro_bias = 0.02 (rad/s)  accel_bias = 0.2 (m/s²)
 //! # preroll = 2.0 (s on the ground before take-off, filters running)
-//! # assembly_tracking = "continuity" (the estimator follows the sign of q2 by continuity,
-//! #   as the daemon can) | "plant_sign" (the plant's exact sign, a sensor the robot lacks)
+//! # assembly_tracking = "inertia" (the estimator carries the sign of q2 through q2 = 0 on
+//! #   its rate, as the daemon does; no jump of q) | "continuity" (switch after the crossing
+//! #   when the fold measure rises again; q jumps there) | "plant_sign" (the plant's exact
+//! #   sign, a sensor the robot lacks)
 //! [initial]
 //! assembly = "low"                             # two-drone robots: "low" (q2 > 0) | "high"
 //! q_offset = { q1 = 0.1 }                      # added to the start configuration
@@ -602,11 +604,12 @@ impl Scenario {
                 x.imu.accel_bias_std = get("accel_bias", sf.accel_bias, x.imu.accel_bias_std)?;
                 x.preroll = get("preroll", sf.preroll, x.preroll)?;
                 x.assembly = match sf.assembly_tracking.as_deref() {
-                    None | Some("continuity") => AssemblySign::Continuity,
+                    None | Some("inertia") => AssemblySign::Inertia,
+                    Some("continuity") => AssemblySign::Continuity,
                     Some("plant_sign") => AssemblySign::PlantSign,
                     Some(v) => {
                         return Err(err(format!(
-                            "field `sensing.assembly_tracking` = \"{v}\": expected \"continuity\" or \"plant_sign\""
+                            "field `sensing.assembly_tracking` = \"{v}\": expected \"inertia\", \"continuity\" or \"plant_sign\""
                         )));
                     }
                 };

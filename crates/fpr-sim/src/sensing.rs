@@ -59,11 +59,15 @@ pub struct ExperimentSensing {
 /// geometric model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum AssemblySign {
-    /// By continuity of the estimated motion
-    /// ([`fpr_core::estimation::ModeTracking::Continuity`], the daemon's), its zone from the
-    /// motion-capture figures ([`fpr_core::estimation::ContinuityParams::for_layout`]):
-    /// what a real robot can do. The default.
+    /// By inertia through the singularity
+    /// ([`fpr_core::estimation::ModeTracking::Inertia`], the daemon's default), its zone
+    /// from the motion-capture figures ([`fpr_core::estimation::ContinuityParams::for_layout`]):
+    /// what a real robot can do, without a jump of `q` at the switch. The default.
     #[default]
+    Inertia,
+    /// By continuity of the fold measure ([`fpr_core::estimation::ModeTracking::Continuity`]):
+    /// the switch comes after the crossing and `q` jumps by the branch gap there (kept
+    /// for comparison).
     Continuity,
     /// The plant's exact sign of `q_2`, read every tick: a sensor the experiment does not
     /// have (the thesis says the sign is measured, §3.2.7, not how). Kept for the tests that
@@ -73,13 +77,13 @@ pub enum AssemblySign {
 
 impl Default for ExperimentSensing {
     /// [`ImuParams::default`], [`MocapParams::default`] (250 Hz, 8 ms, 1 mm, 5 mrad), 2 s
-    /// on the ground, the assembly mode by continuity.
+    /// on the ground, the assembly mode by inertia.
     fn default() -> Self {
         Self {
             imu: ImuParams::default(),
             mocap: MocapParams::default(),
             preroll: 2.0,
-            assembly: AssemblySign::Continuity,
+            assembly: AssemblySign::Inertia,
         }
     }
 }
@@ -97,7 +101,7 @@ pub struct ExperimentPipeline {
     pub geometry_failures: u64,
     /// [`AssemblySign::PlantSign`] only: index of `q_2` in the plant's coordinates, whose
     /// exact sign sets the estimator's assembly mode every tick. `None` with
-    /// [`AssemblySign::Continuity`] (the estimator's own tracking).
+    /// [`AssemblySign::Inertia`] or [`AssemblySign::Continuity`] (the estimator's own tracking).
     pub q2_index: Option<usize>,
     /// Assembly-mode changes of the flight (after the ground phase), by either rule.
     pub mode_switches: u64,
@@ -200,14 +204,19 @@ impl Sensor {
         let mut estimator = ExperimentEstimator::new(model, mode, ekf, t0).map_err(ExperimentSetupError::Estimator)?;
         let q2_index = match figures.assembly {
             AssemblySign::PlantSign => model.coordinate_index("q2"),
-            AssemblySign::Continuity => {
+            AssemblySign::Inertia | AssemblySign::Continuity => {
                 let zone = ContinuityParams::for_layout(
                     estimator.robot().layout(),
                     figures.mocap.position_noise,
                     figures.mocap.attitude_noise,
                 );
+                let tracking = if figures.assembly == AssemblySign::Inertia {
+                    ModeTracking::Inertia(zone)
+                } else {
+                    ModeTracking::Continuity(zone)
+                };
                 estimator
-                    .set_tracking(ModeTracking::Continuity(zone))
+                    .set_tracking(tracking)
                     .map_err(ExperimentSetupError::Estimator)?;
                 None
             }
@@ -259,7 +268,7 @@ impl Sensor {
             }
             p.fuse(model, dt);
             if p.q2_index.is_none() {
-                // AssemblySign::Continuity: the estimator's own switches.
+                // AssemblySign::Inertia / Continuity: the estimator's own switches.
                 p.mode_switches = p.estimator.health().mode_switches.saturating_sub(p.switches_at_start);
             }
         }

@@ -182,21 +182,48 @@ fn the_damped_attitude_inverse_removes_the_saturation_with_the_arms_near_vertica
     assert!(psi_damped < psi_exact);
 }
 
-/// Experiment sensing (IMU + motion capture + EKF, the daemon's estimator) with the
-/// daemon's assembly-mode tracking by continuity (no sign sensor,
-/// `fpr_core::estimation::assembly`): the mode of the geometric model follows the robot
-/// through the crossing, judged on the plant's truth — `q̂_2` has the plant's sign wherever
-/// the plant is out of the tracking zone after the crossing, and follows `q_2` from −0.3 to
-/// +0.3 rad. With the mode declared at start the estimate would be the mirror image after
-/// 22 s (`q̂_2 = −|q_2|`, an error of 0.6 rad at 24 s) and the flight, controlled on it,
-/// would not cross. 20–24 s of the flight would do, but the crossing law needs the
-/// trajectory from its start (the robot's state at 20 s), so the flight is 0–24 s.
-#[test]
-fn the_estimator_mode_follows_the_robot_through_the_crossing() {
+/// Figures of the estimator through the crossing, one flight (judged on the plant's truth).
+#[derive(Debug, Clone, Copy)]
+struct EstimatorCrossing {
+    zone: f64,
+    switches: u64,
+    crossed_at: Option<f64>,
+    switched_at: Option<f64>,
+    /// |Δq̂2| (rad) and |Δq̂̇2| (rad/s) from the tick before the first switch to it.
+    jump_at_switch: f64,
+    rate_jump_at_switch: f64,
+    /// Largest tick-to-tick |Δq̂2| and |Δq̂̇2| after 20 s where the plant is inside the exit
+    /// edge (|q2| < 1.5 zone), and the plant's own largest |Δq2| there.
+    jump_near: f64,
+    rate_jump_near: f64,
+    motion_near: f64,
+    /// Largest |q̂2 − q2| (rad) and |q̂̇2 − q̇2| (rad/s) after 20 s, inside the exit edge / outside.
+    worst_near: f64,
+    worst_rate_near: f64,
+    worst: f64,
+    wrong_sign: u64,
+    judged: u64,
+    wrong_near: u64,
+    final_q2: f64,
+    final_est: f64,
+    final_mode: fpr_core::two_drone::AssemblyMode,
+    geometry_failures: u64,
+    healthy: bool,
+}
+
+/// `singularity_two_drones` with experiment sensing (IMU + motion capture + EKF, the
+/// daemon's estimator) and the assembly-mode rule `assembly`, 0–24 s (the crossing is at
+/// about 21.5 s; the crossing law needs its trajectory from the start).
+fn estimator_through_the_crossing(assembly: fpr_sim::sensing::AssemblySign, seed: Option<u64>) -> EstimatorCrossing {
     let mut sc = Scenario::load("singularity_two_drones").unwrap();
-    let figures = fpr_sim::sensing::ExperimentSensing::default();
-    assert_eq!(figures.assembly, fpr_sim::sensing::AssemblySign::Continuity);
+    let figures = fpr_sim::sensing::ExperimentSensing {
+        assembly,
+        ..Default::default()
+    };
     sc.sensing = fpr_sim::sensing::Sensing::Experiment(figures);
+    if let Some(s) = seed {
+        sc.seed = s;
+    }
     sc.duration = Some(24.0);
     // Open (measured again 2026-12-17, cross4): with the scenario's moment_damping this
     // flight saturates less (2 381–2 478 ticks against 11 712–12 048 in 24 s) but the
@@ -209,62 +236,176 @@ fn the_estimator_mode_follows_the_robot_through_the_crossing() {
     let mut sim = Simulation::new(sc).unwrap();
     let k = sim.model.coordinate_index("q2").unwrap();
     let zone = match sim.sensor.experiment.as_ref().unwrap().estimator.tracking() {
-        fpr_core::estimation::ModeTracking::Continuity(p) => p.zone,
+        fpr_core::estimation::ModeTracking::Continuity(p) | fpr_core::estimation::ModeTracking::Inertia(p) => p.zone,
         other => panic!("{other:?}"),
     };
     let out = fpr_core::estimation::assembly::HYSTERESIS * zone;
-    let mut worst = 0.0f64;
-    let mut worst_near = 0.0f64;
-    let (mut crossed_at, mut switched_at) = (None, None);
-    let (mut wrong_sign, mut judged, mut wrong_near) = (0u64, 0u64, 0u64);
-    let mut switches_seen = 0;
+    let mut f = EstimatorCrossing {
+        zone,
+        switches: 0,
+        crossed_at: None,
+        switched_at: None,
+        jump_at_switch: 0.0,
+        rate_jump_at_switch: 0.0,
+        jump_near: 0.0,
+        rate_jump_near: 0.0,
+        motion_near: 0.0,
+        worst_near: 0.0,
+        worst_rate_near: 0.0,
+        worst: 0.0,
+        wrong_sign: 0,
+        judged: 0,
+        wrong_near: 0,
+        final_q2: 0.0,
+        final_est: 0.0,
+        final_mode: fpr_core::two_drone::AssemblyMode::Negative,
+        geometry_failures: 0,
+        healthy: true,
+    };
+    let (mut prev_est, mut prev_rate, mut prev_truth) = (f64::NAN, f64::NAN, f64::NAN);
     while !sim.done() {
         sim.step();
         let t = sim.time();
         let p = sim.sensor.experiment.as_ref().unwrap();
         let (est, truth) = (p.estimator.q()[k], sim.plant.state().q[k]);
-        if crossed_at.is_none() && truth > 0.0 {
-            crossed_at = Some(t);
+        let (rate, truth_rate) = (p.estimator.qd()[k], sim.plant.state().qd[k]);
+        if f.crossed_at.is_none() && truth > 0.0 {
+            f.crossed_at = Some(t);
         }
-        if p.mode_switches != switches_seen {
-            switches_seen = p.mode_switches;
-            switched_at.get_or_insert(t);
+        if p.mode_switches != f.switches {
+            if f.switches == 0 {
+                f.switched_at = Some(t);
+                f.jump_at_switch = (est - prev_est).abs();
+                f.rate_jump_at_switch = (rate - prev_rate).abs();
+            }
+            f.switches = p.mode_switches;
         }
         if t > 20.0 {
             let e = (est - truth).abs();
             if truth.abs() > out {
-                worst = worst.max(e);
+                f.worst = f.worst.max(e);
+                f.judged += 1;
+                f.wrong_sign += u64::from(est.signum() != truth.signum());
             } else {
-                worst_near = worst_near.max(e);
-            }
-            if truth.abs() > out {
-                judged += 1;
-                wrong_sign += u64::from(est.signum() != truth.signum());
-            } else {
-                wrong_near += u64::from(est.signum() != truth.signum());
+                f.worst_near = f.worst_near.max(e);
+                f.worst_rate_near = f.worst_rate_near.max((rate - truth_rate).abs());
+                f.wrong_near += u64::from(est.signum() != truth.signum());
+                f.jump_near = f.jump_near.max((est - prev_est).abs());
+                f.rate_jump_near = f.rate_jump_near.max((rate - prev_rate).abs());
+                f.motion_near = f.motion_near.max((truth - prev_truth).abs());
             }
         }
+        (prev_est, prev_rate, prev_truth) = (est, rate, truth);
     }
     let p = sim.sensor.experiment.as_ref().unwrap();
+    f.final_q2 = sim.plant.state().q[k];
+    f.final_est = p.estimator.q()[k];
+    f.final_mode = p.estimator.mode();
+    f.geometry_failures = p.geometry_failures;
+    f.healthy = sim.healthy();
     eprintln!(
-        "continuity tracking (zone {zone:.3} rad, left above {out:.3}): {} mode switch(es), the first at {switched_at:?} s \
-         (plant crosses at {crossed_at:?} s); after 20 s q̂2 has the wrong sign at {wrong_sign} of {judged} ticks with |q2| > {out:.3} \
-         and {wrong_near} ticks inside; final q2 {:.3} (estimate {:.3}); max |q̂2 − q2| after 20 s: {worst:.4} rad where \
-         |q2| > {out:.3}, {worst_near:.4} rad inside; geometry failures {}",
-        p.mode_switches,
-        sim.plant.state().q[k],
-        p.estimator.q()[k],
-        p.geometry_failures
+        "{assembly:?} (zone {zone:.3} rad, left above {out:.3}), seed {seed:?}: {} mode switch(es), the first at {:?} s \
+         (plant crosses at {:?} s); jump at the switch |Δq̂2| {:.4} rad, |Δq̂̇2| {:.3} rad/s; where |q2| < {out:.3} after 20 s: \
+         largest |Δq̂2| {:.4} rad/tick (plant {:.4}), |Δq̂̇2| {:.3} rad/s/tick, max |q̂2 − q2| {:.4} rad, max |q̂̇2 − q̇2| {:.3} rad/s, \
+         wrong sign at {} ticks; where |q2| > {out:.3}: max |q̂2 − q2| {:.4} rad, wrong sign at {} of {} ticks; \
+         final q2 {:.3} (estimate {:.3}); geometry failures {}",
+        f.switches,
+        f.switched_at,
+        f.crossed_at,
+        f.jump_at_switch,
+        f.rate_jump_at_switch,
+        f.jump_near,
+        f.motion_near,
+        f.rate_jump_near,
+        f.worst_near,
+        f.worst_rate_near,
+        f.wrong_near,
+        f.worst,
+        f.wrong_sign,
+        f.judged,
+        f.final_q2,
+        f.final_est,
+        f.geometry_failures
     );
-    assert!(sim.healthy(), "the flight did not diverge");
-    assert!(sim.plant.state().q[k] > 0.25, "the robot crossed");
-    assert!(p.mode_switches >= 1 && p.mode_switches % 2 == 1, "{}", p.mode_switches);
-    assert_eq!(p.estimator.mode(), fpr_core::two_drone::AssemblyMode::Positive);
-    assert!(judged > 1000 && wrong_sign == 0, "{wrong_sign} of {judged}");
-    assert!(worst < 0.05, "q̂2 follows q2 away from the singularity: {worst}");
-    // Inside the zone, between the plant's crossing and the switch, the estimate is the
-    // mirror image: off by 2|q2| < 2·out (module documentation of fpr_core::estimation::assembly).
-    assert!(worst_near < 2.0 * out, "and near it: {worst_near}");
+    f
+}
+
+/// Experiment sensing with the daemon's assembly-mode tracking (no sign sensor,
+/// `fpr_core::estimation::assembly`): the mode of the geometric model follows the robot
+/// through the crossing, judged on the plant's truth — `q̂_2` has the plant's sign wherever
+/// the plant is out of the tracking zone after the crossing, and follows `q_2` from −0.3 to
+/// +0.3 rad. With the mode declared at start the estimate would be the mirror image after
+/// 22 s (`q̂_2 = −|q_2|`, an error of 0.6 rad at 24 s) and the flight, controlled on it,
+/// would not cross.
+///
+/// Both rules are flown (the controller acts on the estimate: two flights). The
+/// continuity rule (before issue 13's last bullet) switches after the crossing and `q̂_2`
+/// jumps by the branch gap there; the inertia rule (the default) switches at the crossing
+/// with no jump. Bounds for the inertia rule, inside the zone's exit edge: the largest
+/// per-tick `|Δq̂_2|` within the plant's own largest per-tick motion there plus the
+/// measured branch's one-tick noise (5√2 σ_q at the exit edge, `σ_q = σ_y/(2 sin(1.5 zone))`,
+/// `σ_y = 4 sin²(zone/2)/K` from the raw motion-capture figures — the EKF's poses are
+/// less noisy: conservative); `|q̂_2 − q_2|` within `zone`, half the mirror image's error at
+/// the zone's edge (`2 · zone`; the continuity rule's mirror image was off by up to
+/// `2|q_2|`, bounded by `2 · 1.5 zone`). The analytic crossings of fpr-core's
+/// tests/assembly_tracking.rs hold zone/2; here the crossing law snaps through (`q̇_2`
+/// 0.3 → 1.1 rad/s inside the zone) and the filter's rate lags it: 0.11 rad measured.
+/// Other seeds (figures in the report of this change): the snap can outrun the filter's
+/// prediction, and the fallback then steps `q̂_2` once (0.24 rad, seed 3).
+#[test]
+fn the_estimator_mode_follows_the_robot_through_the_crossing() {
+    use fpr_sim::sensing::AssemblySign;
+    assert_eq!(
+        fpr_sim::sensing::ExperimentSensing::default().assembly,
+        AssemblySign::Inertia
+    );
+    let before = estimator_through_the_crossing(AssemblySign::Continuity, None);
+    let after = estimator_through_the_crossing(AssemblySign::Inertia, None);
+    for (f, name) in [(&before, "continuity"), (&after, "inertia")] {
+        let out = fpr_core::estimation::assembly::HYSTERESIS * f.zone;
+        assert!(f.healthy, "{name}: the flight did not diverge");
+        assert!(f.final_q2 > 0.25, "{name}: the robot crossed");
+        assert!(f.switches >= 1 && f.switches % 2 == 1, "{name}: {}", f.switches);
+        assert_eq!(f.final_mode, fpr_core::two_drone::AssemblyMode::Positive, "{name}");
+        assert!(
+            f.judged > 1000 && f.wrong_sign == 0,
+            "{name}: {} of {}",
+            f.wrong_sign,
+            f.judged
+        );
+        assert!(
+            f.worst < 0.05,
+            "{name}: q̂2 follows q2 away from the singularity: {}",
+            f.worst
+        );
+        assert!(f.worst_near < 2.0 * out, "{name}: and near it: {}", f.worst_near);
+    }
+    let sigma_y = 4.0 * (0.5 * after.zone).sin().powi(2) / fpr_core::estimation::assembly::ZONE_SIGMAS;
+    let out = fpr_core::estimation::assembly::HYSTERESIS * after.zone;
+    let noise = 5.0 * 2f64.sqrt() * sigma_y / (2.0 * out.sin());
+    eprintln!(
+        "before → after: jump at the switch {:.4} → {:.4} rad ({:.3} → {:.3} rad/s); max |q̂2 − q2| near the crossing \
+         {:.4} → {:.4} rad; switch − plant crossing {:+.3} → {:+.3} s; bound on the per-tick jump {:.4} rad",
+        before.jump_at_switch,
+        after.jump_at_switch,
+        before.rate_jump_at_switch,
+        after.rate_jump_at_switch,
+        before.worst_near,
+        after.worst_near,
+        before.switched_at.unwrap() - before.crossed_at.unwrap(),
+        after.switched_at.unwrap() - after.crossed_at.unwrap(),
+        after.motion_near + noise
+    );
+    assert!(
+        after.jump_near < after.motion_near + noise,
+        "inertia: q̂2 jumps {} rad in a tick near the crossing",
+        after.jump_near
+    );
+    assert!(
+        after.worst_near < after.zone,
+        "inertia: |q̂2 − q2| {} near the crossing",
+        after.worst_near
+    );
 }
 
 /// One flight of `reconfiguration_three_drones` with the law `kind`; prints and returns

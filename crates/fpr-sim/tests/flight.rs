@@ -619,12 +619,20 @@ fn a_half_second_imu_gap_in_real_time_is_bridged_on_motion_capture_and_the_robot
 /// reads, from 15 s on, the sensors (IMU 1 kHz, motion capture 250 Hz, default figures) of
 /// the plant of `singularity_two_drones` flown by the simulator's crossing law (the
 /// scenario as written, thesis sensing: the daemon cannot fly that law — it is not a
-/// `q_x` tracker — so it stays disarmed and only estimates). With the default
-/// `flight.assembly_tracking = "continuity"` its `q̂_2` has the plant's sign after the
-/// crossing (wherever the plant is out of the tracking zone) and follows `q_2`; with
-/// `"fixed"` it is the mirror image (`q̂_2 = −|q_2|`). Judged on the plant's truth. The
-/// crossing is at about 21.5 s; 0–24 s is flown (the law needs its trajectory from the
-/// start), the daemon's filters run for the last 9 s.
+/// `q_x` tracker — so it stays disarmed and only estimates: the same plant for every
+/// rule). With the default `flight.assembly_tracking = "inertia"` its `q̂_2` has the
+/// plant's sign after the crossing (wherever the plant is out of the tracking zone),
+/// follows `q_2`, and does not jump at the switch; `"continuity"` (the rule before) has the
+/// sign right too but jumps by the branch gap after the crossing; with `"fixed"` it is the
+/// mirror image (`q̂_2 = −|q_2|`). Judged on the plant's truth. The crossing is at about
+/// 21.5 s; 0–24 s is flown (the law needs its trajectory from the start), the daemon's
+/// filters run for the last 9 s.
+///
+/// Bounds for the inertia rule, where the plant is inside the zone's exit edge: the
+/// largest per-tick `|Δq̂_2|` within the plant's own largest per-tick motion there plus
+/// the measured branch's one-tick noise at the exit edge (5√2 σ_q, `σ_q = σ_y/(2 sin(1.5 zone))`,
+/// `σ_y = 4 sin²(zone/2)/K` from the raw motion-capture figures — the EKF's poses are
+/// less noisy: conservative); `|q̂_2 − q_2|` within zone/2 (the analytic crossings' bound).
 #[test]
 fn the_daemons_estimator_follows_the_assembly_mode_through_the_crossing() {
     use fpr_core::estimation::ModeTracking;
@@ -635,23 +643,27 @@ fn the_daemons_estimator_follows_the_assembly_mode_through_the_crossing() {
     sc.duration = Some(24.0);
     let mut sim = Simulation::new(sc).unwrap();
     let robot = fpr_testkit::repo_path("robots/two_drones_sim.toml");
-    let flight = |tracking: &str| {
+    let flight = |tracking: Option<&str>| {
         let (model, file) = fpr_core::parse::load(&robot).unwrap();
         let ctrl = fpr_core::parse::controller(&file, &model, flight_rig::PERIOD, "two_drones_sim").unwrap();
         let mut cfg = DaemonConfig::default();
         cfg.flight.assembly = "high".into();
-        cfg.flight.assembly_tracking = tracking.into();
+        if let Some(t) = tracking {
+            cfg.flight.assembly_tracking = t.into();
+        }
         Flight::with_controller(model, ctrl, None, cfg).unwrap()
     };
-    let (mut cont, mut fixed) = (flight("continuity"), flight("fixed"));
-    assert_eq!(fixed.estimator().tracking(), ModeTracking::Fixed);
-    let ModeTracking::Continuity(p) = cont.estimator().tracking() else {
-        panic!("continuity by default")
+    let mut cores = [flight(None), flight(Some("continuity")), flight(Some("fixed"))];
+    let names = ["inertia", "continuity", "fixed"];
+    let ModeTracking::Inertia(p) = cores[0].estimator().tracking() else {
+        panic!("inertia by default")
     };
+    assert_eq!(cores[1].estimator().tracking(), ModeTracking::Continuity(p));
+    assert_eq!(cores[2].estimator().tracking(), ModeTracking::Fixed);
     // Judged where the plant is beyond the zone's entry edge after the crossing (the robot
-    // reaches 0.27 rad at 24 s, short of the exit edge 1.5 · zone; the switch comes at
-    // 0.13–0.16 rad, inside the zone).
+    // reaches 0.27 rad at 24 s, short of the exit edge 1.5 · zone).
     let out = p.zone;
+    let edge = fpr_core::estimation::assembly::HYSTERESIS * p.zone;
     let k2 = sim.model.coordinate_index("q2").unwrap();
     let mut sensors = Sensors::new(
         2,
@@ -662,8 +674,21 @@ fn the_daemons_estimator_follows_the_assembly_mode_through_the_crossing() {
         0.0,
     )
     .unwrap();
-    let (mut k, mut crossed_at, mut switched_at) = (0u64, None, None);
-    let (mut judged, mut wrong, mut worst, mut fixed_end) = (0u64, 0u64, 0.0f64, 0.0f64);
+    #[derive(Default, Clone, Copy)]
+    struct Fig {
+        switched_at: Option<f64>,
+        jump_at_switch: f64,
+        rate_jump_at_switch: f64,
+        jump_near: f64,
+        worst_near: f64,
+        judged: u64,
+        wrong: u64,
+        worst: f64,
+        end_error: f64,
+        prev: (f64, f64),
+    }
+    let mut fig = [Fig::default(); 3];
+    let (mut k, mut crossed_at, mut motion_near, mut prev_truth) = (0u64, None, 0.0f64, f64::NAN);
     let mut allocs_in_flight = 0;
     while !sim.done() {
         sim.step();
@@ -678,7 +703,7 @@ fn the_daemons_estimator_follows_the_assembly_mode_through_the_crossing() {
         );
         let s = flight_rig::messages(&sensors, k);
         k += 1;
-        for f in [&mut cont, &mut fixed] {
+        for f in &mut cores {
             let a0 = allocs();
             for m in &s.imu {
                 assert!(f.on_imu(m));
@@ -693,46 +718,110 @@ fn the_daemons_estimator_follows_the_assembly_mode_through_the_crossing() {
         if crossed_at.is_none() && truth > 0.0 {
             crossed_at = Some(t);
         }
-        if switched_at.is_none() && cont.estimator().health().mode_switches > 0 {
-            switched_at = Some(t);
+        let near = t >= 16.0 && truth.abs() < edge;
+        if near {
+            motion_near = motion_near.max((truth - prev_truth).abs());
         }
-        if t < 16.0 {
-            continue; // the filters converge
-        }
-        let est = cont.q().0[k2];
-        if crossed_at.is_some() && truth.abs() > out {
-            judged += 1;
-            wrong += u64::from(est.signum() != truth.signum());
-            fixed_end = (fixed.q().0[k2] - truth).abs();
-        }
-        if truth.abs() > out {
-            worst = worst.max((est - truth).abs());
+        prev_truth = truth;
+        for (f, c) in fig.iter_mut().zip(&cores) {
+            let (est, rate) = (c.q().0[k2], c.q().1[k2]);
+            if f.switched_at.is_none() && c.estimator().health().mode_switches > 0 {
+                f.switched_at = Some(t);
+                f.jump_at_switch = (est - f.prev.0).abs();
+                f.rate_jump_at_switch = (rate - f.prev.1).abs();
+            }
+            if t >= 16.0 {
+                // (the filters converge before)
+                if near {
+                    f.jump_near = f.jump_near.max((est - f.prev.0).abs());
+                    f.worst_near = f.worst_near.max((est - truth).abs());
+                }
+                if crossed_at.is_some() && truth.abs() > out {
+                    f.judged += 1;
+                    f.wrong += u64::from(est.signum() != truth.signum());
+                    f.end_error = (est - truth).abs();
+                }
+                if truth.abs() > out {
+                    f.worst = f.worst.max((est - truth).abs());
+                }
+            }
+            f.prev = (est, rate);
         }
     }
-    let h = cont.estimator().health();
-    eprintln!(
-        "daemon estimator, continuity (zone {:.3} rad): {} switch(es), first at {switched_at:?} s (plant crosses at \
-         {crossed_at:?} s); after the crossing, wrong sign at {wrong} of {judged} ticks with |q2| > {out:.3}; max |q̂2 − q2| \
-         where |q2| > {out:.3} (16–24 s): {worst:.4} rad; final q2 {:.3}, continuity {:.3}, fixed {:.3} (error {fixed_end:.3}); \
-         geometry failures {}, failsafe bits {:#x}",
-        p.zone,
-        h.mode_switches,
-        sim.plant.state().q[k2],
-        cont.q().0[k2],
-        fixed.q().0[k2],
-        h.geometry_failures,
-        cont.status.failsafe
-    );
+    for (i, f) in fig.iter().enumerate() {
+        let h = cores[i].estimator().health();
+        eprintln!(
+            "daemon estimator, {} (zone {:.3} rad): {} switch(es), first at {:?} s (plant crosses at {crossed_at:?} s), \
+             jump there |Δq̂2| {:.4} rad, |Δq̂̇2| {:.3} rad/s; where |q2| < {edge:.3}: largest |Δq̂2| {:.4} rad/tick (plant {motion_near:.4}), \
+             max |q̂2 − q2| {:.4} rad; after the crossing, wrong sign at {} of {} ticks with |q2| > {out:.3}; max |q̂2 − q2| there \
+             {:.4} rad; final q2 {:.3}, estimate {:.3}; geometry failures {}, failsafe bits {:#x}",
+            names[i],
+            p.zone,
+            h.mode_switches,
+            f.switched_at,
+            f.jump_at_switch,
+            f.rate_jump_at_switch,
+            f.jump_near,
+            f.worst_near,
+            f.wrong,
+            f.judged,
+            f.worst,
+            sim.plant.state().q[k2],
+            cores[i].q().0[k2],
+            h.geometry_failures,
+            cores[i].status.failsafe
+        );
+    }
     assert!(sim.healthy(), "the scenario's flight");
     assert!(sim.plant.state().q[k2] > 0.25, "the plant crossed");
-    assert!(h.mode_switches % 2 == 1, "{}", h.mode_switches);
-    assert_eq!(cont.estimator().mode(), fpr_core::two_drone::AssemblyMode::Positive);
-    assert!(judged > 1000 && wrong == 0, "{wrong} of {judged}");
-    assert!(worst < 0.05, "{worst}");
-    assert!(
-        fixed_end > 0.45,
-        "the fixed mode mirrors q2 after the crossing: {fixed_end}"
+    for i in 0..2 {
+        let (f, c) = (&fig[i], &cores[i]);
+        let h = c.estimator().health();
+        assert!(h.mode_switches % 2 == 1, "{}: {}", names[i], h.mode_switches);
+        assert_eq!(
+            c.estimator().mode(),
+            fpr_core::two_drone::AssemblyMode::Positive,
+            "{}",
+            names[i]
+        );
+        assert!(
+            f.judged > 1000 && f.wrong == 0,
+            "{}: {} of {}",
+            names[i],
+            f.wrong,
+            f.judged
+        );
+        assert!(f.worst < 0.05, "{}: {}", names[i], f.worst);
+    }
+    let sigma_y = 4.0 * (0.5 * p.zone).sin().powi(2) / fpr_core::estimation::assembly::ZONE_SIGMAS;
+    let noise = 5.0 * 2f64.sqrt() * sigma_y / (2.0 * edge.sin());
+    let [a, b, _] = fig;
+    eprintln!(
+        "daemon, continuity → inertia: jump at the switch {:.4} → {:.4} rad; max |q̂2 − q2| near the crossing {:.4} → {:.4} rad; \
+         switch − plant crossing {:+.3} → {:+.3} s; per-tick bound {:.4} rad",
+        b.jump_at_switch,
+        a.jump_at_switch,
+        b.worst_near,
+        a.worst_near,
+        b.switched_at.unwrap() - crossed_at.unwrap(),
+        a.switched_at.unwrap() - crossed_at.unwrap(),
+        motion_near + noise
     );
-    assert_eq!(fixed.estimator().health().mode_switches, 0);
+    assert!(
+        a.jump_near < motion_near + noise,
+        "inertia: q̂2 jumps {} rad in a tick",
+        a.jump_near
+    );
+    assert!(
+        a.worst_near < 0.5 * p.zone,
+        "inertia: |q̂2 − q2| {} near the crossing",
+        a.worst_near
+    );
+    assert!(
+        fig[2].end_error > 0.45,
+        "the fixed mode mirrors q2 after the crossing: {}",
+        fig[2].end_error
+    );
+    assert_eq!(cores[2].estimator().health().mode_switches, 0);
     assert_eq!(allocs_in_flight, 0, "the flight core allocated in a tick");
 }

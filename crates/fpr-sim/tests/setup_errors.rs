@@ -71,8 +71,9 @@ fn the_assembly_tracking_option_is_read_and_a_bad_value_is_named() {
     };
     assert_eq!(
         sign(&Scenario::load("experiment_54s_low").unwrap()),
-        AssemblySign::Continuity
+        AssemblySign::Inertia
     );
+    assert_eq!(sign(&with("\"inertia\"").unwrap()), AssemblySign::Inertia);
     assert_eq!(sign(&with("\"continuity\"").unwrap()), AssemblySign::Continuity);
     assert_eq!(sign(&with("\"plant_sign\"").unwrap()), AssemblySign::PlantSign);
     let e = with("\"oracle\"").unwrap_err().to_string();
@@ -80,7 +81,7 @@ fn the_assembly_tracking_option_is_read_and_a_bad_value_is_named() {
         "x.toml",
         "sensing.assembly_tracking",
         "oracle",
-        "\"continuity\" or \"plant_sign\"",
+        "\"inertia\", \"continuity\" or \"plant_sign\"",
     ] {
         assert!(e.contains(s), "{e} lacks {s}");
     }

@@ -239,14 +239,20 @@ impl ModeTracker {
 /// model of [`InertiaTracker`], rad²/s³ (ours). It sets how fast the filter's rate follows
 /// the measured `|q_2|` (its bandwidth, `(S/R_q)^{1/4}` with `R_q` the variance of one
 /// tick's `q_2`) against how far the rate is trusted through the blind part of the zone.
-/// Tuned on the analytic crossings (tests/assembly_tracking.rs, 0.3–1.5 rad/s, q̈_2 up to
-/// 4.5 rad/s²) and the simulated one; see the module documentation for the figures.
-pub const INERTIA_ACCEL_DENSITY: f64 = 0.05;
+/// Tuned on the analytic crossings (tests/assembly_tracking.rs, 0.3–1.5 rad/s, `q̈_2` up to
+/// 4.5 rad/s²) and the simulated one (`singularity_two_drones`, the law's snap: `q̈_2` of
+/// 3–7 rad/s² in the zone); 0.05 followed the analytic crossings as well but lagged the
+/// snap's rate by 0.5–0.7 rad/s at the blind band.
+pub const INERTIA_ACCEL_DENSITY: f64 = 1.0;
 
-/// A sign change of the filter's `q_2` switches the mode only on a rate beyond this many
-/// of its standard deviations ([`InertiaTracker`]; ours: 3σ, a false switch on a rate
-/// that is noise then needs a 3σ rate error).
-pub const INERTIA_RATE_SIGMAS: f64 = 3.0;
+/// Correlation time of the drone estimates' errors, s (ours: one motion-capture period at
+/// 250 Hz): the filter's measurements (the fold measure and the least-squares rate, one
+/// per update) are not independent from tick to tick — a pose is 4 ticks at 1 kHz, and
+/// the EKFs smooth it — so their variances are scaled by `max(1, T_c/Δt)`. Unscaled, in
+/// the simulated crossing the filter's `σ_q` came out at 2–5 mrad and it followed the
+/// fold measure's floor (before the blind band existed); 20 ms made it lag the crossing
+/// law's snap (|q̂_2 − q_2| up to 0.11–0.13 rad against 0.05–0.09 with 4 ms).
+pub const INERTIA_CORRELATION_TIME: f64 = 0.004;
 
 /// Standard deviation of each component of the drones' estimated twists (m/s, rad/s)
 /// assumed for the variance of the least-squares `q̇_2` (ours: an EKF-level figure, the
@@ -259,35 +265,45 @@ pub const INERTIA_RATE_STD0: f64 = 1.0;
 
 /// [`ModeTracking::Inertia`]: a two-state filter (`q_2`, `q̇_2`, signed) with a
 /// constant-rate prediction ([`INERTIA_ACCEL_DENSITY`]) corrected by the fold measure
-/// `y = 4 sin²(q_2/2)` (noise `σ_y` from the zone, `4 sin²(zone/2) = K σ_y`).
+/// `y = 4 sin²(q_2/2)` (noise `σ_y` from the zone, `4 sin²(zone/2) = K σ_y`) and by the
+/// estimator's least-squares `q̇_2` ([`InertiaTracker::correct_rate`]), both variances
+/// scaled by the correlation of the drone estimates ([`INERTIA_CORRELATION_TIME`]).
 ///
 /// * The measurement is even in `q_2`: its slope `∂y/∂q_2 = 2 sin q_2` vanishes at the
-///   singularity, so there the filter runs on its prediction alone — the motion through
-///   the singularity is carried by inertia (E5.5: the drones' forces do no work along
-///   the kernel direction there) — and the sign of `q_2` is the sign of the filter's state.
-/// * A correction by `y` may at most halve `|q_2|` (a noisy `y < 0` near the singularity
-///   would otherwise throw the linearised correction across it): the sign changes only
-///   through the prediction, `q_2 + q̇_2 Δt`, continuously. (Clamping `y ≥ 0` instead
-///   biases `|q_2|` up by `≈ √(0.4 σ_y)` near the singularity: the filter saw a turn-back
-///   there and did not cross.)
-/// * The rate is measured too ([`InertiaTracker::correct_rate`]): the estimator's
-///   least-squares `q̇_2`, with its variance `σ_t² [(JᵀJ)⁻¹]_{q_2 q_2}`
-///   ([`INERTIA_TWIST_STD`]), which grows without bound towards the singularity (`J` loses
-///   rank there): away from it the rate follows the drones' velocities, near it the
-///   filter carries the rate it had.
-/// * The mode switches when the filter's `q_2` changes sign inside the zone (entered
-///   below `zone`, left above [`HYSTERESIS`]` · zone` on the measured `|q_2|`) on a rate it
-///   is sure of, `|q̇_2| > ` [`INERTIA_RATE_SIGMAS`]` σ_q̇2`. A sign change on a rate within
-///   the noise (a dwell at the singularity: the rate's variance grows there, no
-///   measurement bounds it) mirrors the filter back onto the mode's side (`q_2`, `q̇_2`
-///   negated): no chatter, `|q_2|` continuous, `q̇_2` (insignificant) changes sign. A robot
-///   that crosses and comes back within one visit, each time on a significant rate,
-///   switches twice.
-/// * A robot that turns back before the singularity: the measured `y` stops falling, the
-///   correction raises `|q_2|` and turns the rate round before the prediction reaches 0 —
-///   no switch when the turn is a few noise levels above it. A turn within the noise
-///   floor (`|q_2| ≲ √σ_y`) cannot be told from a crossing (the poses do not carry the
-///   sign): it may switch, and the estimate then has the wrong sign until the next visit.
+///   singularity, and below `|q_2| = zone/2` (`y < σ_y`, [`InertiaTracker::blind_edge`])
+///   the fold measure does not tell `q_2` from 0 — worse, the smoothed drone estimates put
+///   a floor under it there (`y` ≈ 0.004–0.008 in the simulated crossing), which a filter
+///   reading it takes for a turn-back. In that *blind band* the filter runs on its
+///   prediction alone: the motion through the singularity is carried by inertia (E5.5:
+///   the drones' forces do no work along the kernel direction there), and the sign of
+///   `q_2` is the sign of the filter's state.
+/// * A correction by `y` may at most halve `|q_2|` (a noisy `y < 0` would otherwise throw
+///   the linearised correction across the singularity): the sign changes only through
+///   the prediction, `q_2 + q̇_2 Δt`, continuously. (Clamping `y ≥ 0` instead biases
+///   `|q_2|` up near the singularity.)
+/// * The rate measurement's variance `σ_t² [(JᵀJ)⁻¹]_{q_2 q_2}` ([`INERTIA_TWIST_STD`])
+///   grows without bound towards the singularity (`J` loses rank there): away from it the
+///   rate follows the drones' velocities, near it the filter keeps the rate it had.
+/// * The mode switches when the filter's `q_2` changes sign inside the zone (entered below
+///   `zone`, left above [`HYSTERESIS`]` · zone` on the measured `|q_2|`), if the filter
+///   entered the blind band heading for the singularity, once per visit — re-armed when the
+///   filter is out of the blind band on the mode's side with the measured `|q_2|` beyond
+///   the zone (a robot that crosses and comes back that far switches twice). Any other sign
+///   change (a dwell, a second crossing deep inside the zone) mirrors the filter back onto
+///   the mode's side (`q_2`, `q̇_2` negated): no chatter, `|q_2|` continuous.
+/// * A robot that turns back before the singularity, above the blind band: the measured
+///   `y` stops falling, the correction turns the rate round before the prediction reaches
+///   0 — no switch.
+/// * Fallback, a prediction too slow ([`InertiaTracker::resyncs`]): the filter still in the
+///   blind band heading for the singularity while the measured `|q_2|` is beyond the zone
+///   (4σ_y): the robot went through faster than the filter's rate said (the crossing law's
+///   snap: 0.3 → 1.1 rad/s within the zone); the filter is put onto the measured `|q_2|` on
+///   the far side and the mode switches (once per visit) — `q̂_2` steps there, by at most
+///   `zone/2 + zone` and the noise: a jump, smaller than the continuity rule's.
+/// * Limits (the sign is not observable from the poses): a robot that stops in the blind
+///   band (a dwell) or turns back within it is not carried — the sign after it is a guess,
+///   and leaving may step `q̂_2` (the fallback); a second crossing within one visit deep in
+///   the zone is not followed.
 /// * Weight of the filter in the estimate, [`InertiaTracker::weight`]: 1 where the
 ///   measured `|q_2|` is below `zone`, 0 above `HYSTERESIS · zone`, linear between; the
 ///   estimator blends `q_2`, `q̇_2` (and `φ`, `q_3`, interpolated between the two branches
@@ -304,6 +320,19 @@ pub struct InertiaTracker {
     qd: f64,
     /// Covariance `[P_qq, P_qq̇, P_q̇q̇]`.
     p: [f64; 3],
+    /// Variance scale of the last update's measurements, `max(1, T_c/Δt)`.
+    corr: f64,
+    /// The last rate measurement and its variance (before the scaling).
+    rate_measurement: (f64, f64),
+    /// The filter's `|q_2|` is below the blind band's edge ([`InertiaTracker::blind`]).
+    blind: bool,
+    /// The filter entered the blind band towards the singularity on a significant rate
+    /// (a crossing may switch the mode).
+    armed: bool,
+    /// The mode was switched in the current zone visit.
+    switched: bool,
+    /// Fallback resynchronisations (see [`InertiaTracker::resyncs`]).
+    resyncs: u64,
     weight: f64,
 }
 
@@ -318,6 +347,12 @@ impl InertiaTracker {
             q: 0.0,
             qd: 0.0,
             p: [0.0; 3],
+            corr: 1.0,
+            rate_measurement: (f64::NAN, f64::NAN),
+            blind: false,
+            armed: false,
+            switched: false,
+            resyncs: 0,
             weight: 0.0,
         }
     }
@@ -325,6 +360,14 @@ impl InertiaTracker {
     /// Figures.
     pub fn params(&self) -> &ContinuityParams {
         &self.params
+    }
+
+    /// Times the measured `|q_2|` left the zone while the filter's prediction was still in
+    /// the blind band heading for the singularity (the robot went through faster than the
+    /// filter's rate said): the filter was put onto the measured `|q_2|` on the far side,
+    /// `q̂_2` stepped there. Counted since construction or the last reset.
+    pub fn resyncs(&self) -> u64 {
+        self.resyncs
     }
 
     /// Forgets the motion: the next update starts from the measured `|q_2|` with the
@@ -356,6 +399,12 @@ impl InertiaTracker {
         )
     }
 
+    /// The last rate measurement given to [`InertiaTracker::correct_rate`] (rad/s) and its
+    /// variance (rad²/s², before the correlation scaling); NaN before the first.
+    pub fn rate_measurement(&self) -> (f64, f64) {
+        self.rate_measurement
+    }
+
     /// Weight of the filter in the estimate (see the type's documentation), in `[0, 1]`.
     pub fn weight(&self) -> f64 {
         self.weight
@@ -365,11 +414,12 @@ impl InertiaTracker {
     /// of variance `var` (rad²/s²); ignored unless both are finite and `var > 0`, or
     /// before the first [`InertiaTracker::select`].
     pub fn correct_rate(&mut self, qd2: f64, var: f64) {
-        if !(self.initialized && qd2.is_finite() && var.is_finite() && var > 0.0) {
+        self.rate_measurement = (qd2, var);
+        if self.blind || !(self.initialized && qd2.is_finite() && var.is_finite() && var > 0.0) {
             return;
         }
         let [p11, p12, p22] = self.p;
-        let s = p22 + var;
+        let s = p22 + var * self.corr;
         let (k1, k2) = (p12 / s, p22 / s);
         let innov = qd2 - self.qd;
         let q = self.q + k1 * innov;
@@ -379,6 +429,31 @@ impl InertiaTracker {
         }
         self.qd += k2 * innov;
         self.p = [p11 - k1 * p12, p12 - k1 * p22, p22 - k2 * p22];
+    }
+
+    /// Half-width of the blind band on the filter's `|q_2|`, rad: `zone/2`, where
+    /// `4 sin²(q_2/2) = σ_y` (the zone is `K` = 4 σ_y wide on `y`): below it the fold
+    /// measure does not tell `q_2` from 0.
+    pub fn blind_edge(&self) -> f64 {
+        0.5 * self.params.zone
+    }
+
+    /// Whether the filter's `|q_2|` is inside the blind band (prediction only).
+    pub fn blind(&self) -> bool {
+        self.blind
+    }
+
+    /// Enters or leaves the blind band after a prediction; arms a switch when it is
+    /// entered towards the singularity. (A rate-significance test, `|q̇_2| > 2–3σ`, refused
+    /// real crossings — 0.29 rad/s analytic, 0.58 rad/s simulated, σ ≈ 0.2 — and does not
+    /// protect a dwell, whose decelerating approach enters the band at 0.36 rad/s: the
+    /// one switch per visit does.)
+    fn update_blind(&mut self) {
+        let blind = self.q.abs() < self.blind_edge();
+        if blind && !self.blind {
+            self.armed = self.q * self.qd < 0.0;
+        }
+        self.blind = blind;
     }
 
     /// Measured `|q_2|` from the fold measure: `2 asin(√(y/4))`, `y` clamped to `[0, 4]`.
@@ -394,9 +469,16 @@ impl InertiaTracker {
             AssemblyMode::Positive => 1.0,
             AssemblyMode::Negative => -1.0,
         };
+        let dt = time - self.time;
+        let corr = if self.initialized && dt > 0.0 {
+            (INERTIA_CORRELATION_TIME / dt).max(1.0)
+        } else {
+            1.0
+        };
+        self.corr = corr;
         let r = {
             let s = self.params.y_edge(1.0) / ZONE_SIGMAS;
-            s * s
+            s * s * corr
         };
         if !self.initialized {
             let Some(y) = y else {
@@ -414,7 +496,6 @@ impl InertiaTracker {
             self.time = time;
             self.initialized = true;
         } else {
-            let dt = time - self.time;
             if dt > 0.0 {
                 // Constant-rate prediction, white acceleration of density S.
                 let s = INERTIA_ACCEL_DENSITY;
@@ -427,7 +508,8 @@ impl InertiaTracker {
                 ];
                 self.time = time;
             }
-            if let Some(y) = y {
+            self.update_blind();
+            if let Some(y) = y.filter(|_| !self.blind) {
                 let (sq, cq) = crate::fmath::sin_cos(self.q);
                 let h = 2.0 * sq;
                 let innov = y - 2.0 * (1.0 - cq);
@@ -455,13 +537,48 @@ impl InertiaTracker {
                 }
             } else if y < self.params.y_edge(1.0) {
                 self.inside = true;
+                self.switched = false;
             }
             let a = Self::magnitude(y);
             let (z0, z1) = (self.params.zone, HYSTERESIS * self.params.zone);
             self.weight = ((z1 - a) / (z1 - z0)).clamp(0.0, 1.0);
+            if self.switched && !self.blind && y > self.params.y_edge(1.0) && self.q * sign > 0.0 {
+                // Out of the blind band on the mode's side and measured beyond the zone
+                // (4σ_y from the singularity): a later crossing in the same visit (the
+                // robot comes back) may switch again. A dwell never gets here (y ≈ 0).
+                self.switched = false;
+            }
+            if self.blind && self.inside && y > self.params.y_edge(1.0) && self.q * self.qd < 0.0 {
+                // The robot is out of the blind band by 4σ_y while the prediction is still
+                // in it, heading for the singularity: it went through faster than predicted
+                // (a fallback: q̂2 steps here). Onto the measured |q2| on the far side, the
+                // rate kept (once per visit; after a switch, onto the mode's side, the rate
+                // turned outwards).
+                self.resyncs += 1;
+                if self.switched {
+                    self.q = sign * a;
+                    self.qd = -self.qd;
+                    self.p[1] = -self.p[1];
+                } else {
+                    self.switched = true;
+                    self.q = -sign * a;
+                    mode = match current {
+                        AssemblyMode::Positive => AssemblyMode::Negative,
+                        AssemblyMode::Negative => AssemblyMode::Positive,
+                    };
+                }
+                let h = 2.0 * crate::fmath::sin(a);
+                self.p[0] = r / (h * h);
+                self.p[1] = 0.0;
+                self.blind = false;
+                self.armed = false;
+                return mode;
+            }
         }
         if self.q * sign < 0.0 {
-            if self.inside && self.qd * self.qd > INERTIA_RATE_SIGMAS * INERTIA_RATE_SIGMAS * self.p[2] {
+            if self.inside && self.armed && !self.switched {
+                self.armed = false;
+                self.switched = true;
                 mode = match current {
                     AssemblyMode::Positive => AssemblyMode::Negative,
                     AssemblyMode::Negative => AssemblyMode::Positive,
