@@ -600,6 +600,7 @@ fn inertia_crosses_without_a_jump_with_mocap_noise() {
 ///   With `c` = 0.15, 0.10 (inside the zone) the second crossing is not followed (one
 ///   switch per visit unless the measured `|q_2|` left the zone in between: a dwell would
 ///   chatter otherwise): the sign is wrong after it — a limit, printed.
+///
 /// Turns before the singularity closer than the noise floor (`c ≲ √σ_y` ≈ zone/2) are a
 /// guess (the poses do not carry the sign), printed: c = 0.05 rad.
 #[test]

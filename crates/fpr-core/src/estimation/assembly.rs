@@ -48,6 +48,23 @@
 //! a dwell at the singularity switches once when the robot leaves it, whichever side
 //! it leaves to (one visit, one switch: no chatter; the sign after a dwell is a guess).
 //!
+//! # The inertia rule ([`ModeTracking::Inertia`], the default of the simulator and the daemon)
+//! The rule above switches after the crossing, and `q` jumps by the branch gap there
+//! (0.18–0.45 rad on `q_2`, analytic crossings; 0.25–0.34 rad in the simulated one).
+//! [`InertiaTracker`] instead carries a signed `q_2` (and `q̇_2`) through the singularity
+//! on its rate — a constant-rate filter observed through `y` and the least-squares `q̇_2`,
+//! prediction only in the blind band `|q_2| < zone/2` — switches the mode when its `q_2`
+//! crosses 0, and the estimator blends `q_2`, `q̇_2`, `φ`, `q_3` from the filter to the
+//! measured branch over `[zone, 1.5 zone]`: no jump at the switch. Figures (judged on the
+//! truth): analytic crossings at 0.3–1.5 rad/s with the mocap noise — switch within
+//! 0.12 s of the truth, largest per-tick `|Δq̂_2|` 0.035–0.054 rad (the measured branch's
+//! own noise; 0.003–0.004 without noise), `|q̂_2 − q_2|` ≤ 0.061 rad through the crossing;
+//! `singularity_two_drones` with experiment sensing: switch 0.001 s before the plant's
+//! crossing, jump at the switch 0.0007 rad (0.335 with the rule above), `|q̂_2 − q_2|`
+//! ≤ 0.05 rad near the crossing (0.33). When the robot outruns the prediction (the
+//! crossing law's snap, other seeds) a fallback steps `q̂_2` once. See [`InertiaTracker`]
+//! for the rules, turn-backs and limits.
+//!
 //! Nothing here allocates or panics.
 
 use crate::two_drone::{AssemblyMode, DronePoses, Geometry, Layout};
