@@ -21,9 +21,9 @@
 //!
 //! [flight]
 //! assembly = "low"        # "low" (q2 > 0) or "high": the assembly mode at start
-//! assembly_tracking = "inertia"  # the mode follows the robot through q2 = 0, carried
-//!                         # on its rate (fpr_core::estimation::assembly; no jump of q),
-//!                         # or "continuity" (switch after the crossing, q jumps), or "fixed"
+//! assembly_tracking = "continuity"  # the mode follows the robot through q2 = 0 by
+//!                         # continuity (fpr_core::estimation::assembly; q jumps at the
+//!                         # switch), or "inertia" (carried on its rate, no jump), or "fixed"
 //! takeoff_speed = 0.3     # m/s, peak climb rate of the take-off ramp
 //! takeoff_min_time = 1.0  # s
 //! landing_speed = 0.3     # m/s, peak descent rate
@@ -255,12 +255,13 @@ impl Default for FailsafeConfig {
 pub struct FlightConfig {
     /// `"low"` or `"high"` assembly mode (at start).
     pub assembly: String,
-    /// How the estimator's assembly mode follows the robot: `"inertia"` (default;
-    /// [`fpr_core::estimation::ModeTracking::Inertia`], its zone from the EKF's
-    /// motion-capture figures: `q`, `q̇` continuous through the switch), `"continuity"`
-    /// ([`fpr_core::estimation::ModeTracking::Continuity`]: the switch after the crossing,
-    /// `q` jumps by the branch gap there) or `"fixed"` (the declared mode for the whole
-    /// flight). Tracking is the default because it is the fixed mode wherever the robot stays
+    /// How the estimator's assembly mode follows the robot: `"continuity"` (default;
+    /// [`fpr_core::estimation::ModeTracking::Continuity`], its zone from the EKF's
+    /// motion-capture figures: the switch after the crossing, `q` jumps by the branch gap
+    /// there), `"inertia"` ([`fpr_core::estimation::ModeTracking::Inertia`]: `q`, `q̇`
+    /// continuous through the switch; not yet the default — with it the real-time SITL
+    /// flight of tests/sitl.rs flipped a drone twice on this machine, open) or `"fixed"`
+    /// (the declared mode for the whole flight). Tracking is the default because it is the fixed mode wherever the robot stays
     /// away from the singularity (outside the zone, `|q_2|` ≳ 0.2–0.3 rad for the robot
     /// files, the mode cannot change), while a fixed mode after a crossing is the
     /// mirrored `q` — a controller acting on it pushes the robot the wrong way.
@@ -285,7 +286,7 @@ impl Default for FlightConfig {
     fn default() -> Self {
         Self {
             assembly: "low".into(),
-            assembly_tracking: "inertia".into(),
+            assembly_tracking: "continuity".into(),
             takeoff_speed: 0.3,
             takeoff_min_time: 1.0,
             landing_speed: 0.3,
@@ -558,7 +559,7 @@ mod tests {
         assert_eq!(c.flight.trajectory.as_deref(), Some(Path::new("/etc/fpr/t.toml")));
         assert_eq!(c.flight.assembly, "high");
         assert_eq!(c.flight.assembly_tracking, "fixed");
-        assert_eq!(DaemonConfig::default().flight.assembly_tracking, "inertia");
+        assert_eq!(DaemonConfig::default().flight.assembly_tracking, "continuity");
     }
 
     /// `e`'s message names `parts` (file, field, value…).

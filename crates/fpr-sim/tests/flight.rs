@@ -620,10 +620,10 @@ fn a_half_second_imu_gap_in_real_time_is_bridged_on_motion_capture_and_the_robot
 /// the plant of `singularity_two_drones` flown by the simulator's crossing law (the
 /// scenario as written, thesis sensing: the daemon cannot fly that law — it is not a
 /// `q_x` tracker — so it stays disarmed and only estimates: the same plant for every
-/// rule). With the default `flight.assembly_tracking = "inertia"` its `q̂_2` has the
-/// plant's sign after the crossing (wherever the plant is out of the tracking zone),
-/// follows `q_2`, and does not jump at the switch; `"continuity"` (the rule before) has the
-/// sign right too but jumps by the branch gap after the crossing; with `"fixed"` it is the
+/// rule). With `flight.assembly_tracking = "inertia"` its `q̂_2` has the plant's sign
+/// after the crossing (wherever the plant is out of the tracking zone), follows `q_2`, and
+/// does not jump at the switch; the default `"continuity"` has the sign right too but
+/// jumps by the branch gap after the crossing; with `"fixed"` it is the
 /// mirror image (`q̂_2 = −|q_2|`). Judged on the plant's truth. The crossing is at about
 /// 21.5 s; 0–24 s is flown (the law needs its trajectory from the start), the daemon's
 /// filters run for the last 9 s.
@@ -653,10 +653,10 @@ fn the_daemons_estimator_follows_the_assembly_mode_through_the_crossing() {
         }
         Flight::with_controller(model, ctrl, None, cfg).unwrap()
     };
-    let mut cores = [flight(None), flight(Some("continuity")), flight(Some("fixed"))];
+    let mut cores = [flight(Some("inertia")), flight(None), flight(Some("fixed"))];
     let names = ["inertia", "continuity", "fixed"];
     let ModeTracking::Inertia(p) = cores[0].estimator().tracking() else {
-        panic!("inertia by default")
+        panic!("inertia")
     };
     assert_eq!(cores[1].estimator().tracking(), ModeTracking::Continuity(p));
     assert_eq!(cores[2].estimator().tracking(), ModeTracking::Fixed);
