@@ -22,7 +22,8 @@
 //! [flight]
 //! assembly = "low"        # "low" (q2 > 0) or "high": the assembly mode at start
 //! assembly_tracking = "continuity"  # the mode follows the robot through q2 = 0 by
-//!                         # continuity (fpr_core::estimation::assembly), or "fixed"
+//!                         # continuity (fpr_core::estimation::assembly; q jumps at the
+//!                         # switch), or "inertia" (carried on its rate, no jump), or "fixed"
 //! takeoff_speed = 0.3     # m/s, peak climb rate of the take-off ramp
 //! takeoff_min_time = 1.0  # s
 //! landing_speed = 0.3     # m/s, peak descent rate
@@ -256,8 +257,11 @@ pub struct FlightConfig {
     pub assembly: String,
     /// How the estimator's assembly mode follows the robot: `"continuity"` (default;
     /// [`fpr_core::estimation::ModeTracking::Continuity`], its zone from the EKF's
-    /// motion-capture figures) or `"fixed"` (the declared mode for the whole flight).
-    /// Continuity is the default because it is the fixed mode wherever the robot stays
+    /// motion-capture figures: the switch after the crossing, `q` jumps by the branch gap
+    /// there), `"inertia"` ([`fpr_core::estimation::ModeTracking::Inertia`]: `q`, `q̇`
+    /// continuous through the switch; not yet the default — with it the real-time SITL
+    /// flight of tests/sitl.rs flipped a drone twice on this machine, open) or `"fixed"`
+    /// (the declared mode for the whole flight). Tracking is the default because it is the fixed mode wherever the robot stays
     /// away from the singularity (outside the zone, `|q_2|` ≳ 0.2–0.3 rad for the robot
     /// files, the mode cannot change), while a fixed mode after a crossing is the
     /// mirrored `q` — a controller acting on it pushes the robot the wrong way.
@@ -498,11 +502,11 @@ impl DaemonConfig {
                 "\"low\" or \"high\"".into(),
             ));
         }
-        if !["continuity", "fixed"].contains(&fl.assembly_tracking.as_str()) {
+        if !["inertia", "continuity", "fixed"].contains(&fl.assembly_tracking.as_str()) {
             return Err(bad(
                 "flight.assembly_tracking",
                 format!("{:?}", fl.assembly_tracking),
-                "\"continuity\" or \"fixed\"".into(),
+                "\"inertia\", \"continuity\" or \"fixed\"".into(),
             ));
         }
         if self.log.queue == 0 {
@@ -693,7 +697,7 @@ mod tests {
                 "c.toml",
                 "flight.assembly_tracking",
                 "sign_sensor",
-                "\"continuity\" or \"fixed\"",
+                "\"inertia\", \"continuity\" or \"fixed\"",
             ],
         );
         let (e, field, value, _) = value_error("[log]\nqueue = 0\n");

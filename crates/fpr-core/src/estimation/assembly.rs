@@ -48,6 +48,23 @@
 //! a dwell at the singularity switches once when the robot leaves it, whichever side
 //! it leaves to (one visit, one switch: no chatter; the sign after a dwell is a guess).
 //!
+//! # The inertia rule ([`ModeTracking::Inertia`], the default of the simulator and the daemon)
+//! The rule above switches after the crossing, and `q` jumps by the branch gap there
+//! (0.18–0.45 rad on `q_2`, analytic crossings; 0.25–0.34 rad in the simulated one).
+//! [`InertiaTracker`] instead carries a signed `q_2` (and `q̇_2`) through the singularity
+//! on its rate — a constant-rate filter observed through `y` and the least-squares `q̇_2`,
+//! prediction only in the blind band `|q_2| < zone/2` — switches the mode when its `q_2`
+//! crosses 0, and the estimator blends `q_2`, `q̇_2`, `φ`, `q_3` from the filter to the
+//! measured branch over `[zone, 1.5 zone]`: no jump at the switch. Figures (judged on the
+//! truth): analytic crossings at 0.3–1.5 rad/s with the mocap noise — switch within
+//! 0.12 s of the truth, largest per-tick `|Δq̂_2|` 0.035–0.054 rad (the measured branch's
+//! own noise; 0.003–0.004 without noise), `|q̂_2 − q_2|` ≤ 0.061 rad through the crossing;
+//! `singularity_two_drones` with experiment sensing: switch 0.001 s before the plant's
+//! crossing, jump at the switch 0.0007 rad (0.335 with the rule above), `|q̂_2 − q_2|`
+//! ≤ 0.05 rad near the crossing (0.33). When the robot outruns the prediction (the
+//! crossing law's snap, other seeds) a fallback steps `q̂_2` once. See [`InertiaTracker`]
+//! for the rules, turn-backs and limits.
+//!
 //! Nothing here allocates or panics.
 
 use crate::two_drone::{AssemblyMode, DronePoses, Geometry, Layout};
@@ -91,8 +108,15 @@ pub enum ModeTracking {
     /// The declared mode, never changed except by [`super::ExperimentEstimator::set_mode`]
     /// (a robot that does not cross the singularity, or a planned switch).
     Fixed,
-    /// The mode follows the robot by continuity ([module documentation](self)).
+    /// The mode follows the robot by continuity of the fold measure: one switch per zone
+    /// visit, after the crossing, when the measure has risen again ([module
+    /// documentation](self), [`ModeTracker`]). `q` jumps by the branch gap at the switch.
     Continuity(ContinuityParams),
+    /// The signed `q_2` is carried through the zone by inertia ([`InertiaTracker`]): a
+    /// constant-rate filter on `q_2` observed through the fold measure; the mode switches
+    /// when the filtered `q_2` crosses 0, and `q`, `q̇` blend from the filter to the measured
+    /// branch outside the zone — no jump at the switch. The simulator's and the daemon's default.
+    Inertia(ContinuityParams),
 }
 
 /// Figures of [`ModeTracking::Continuity`].
@@ -225,5 +249,365 @@ impl ModeTracker {
             };
         }
         current
+    }
+}
+
+/// Spectral density of the white angular acceleration that drives the constant-rate
+/// model of [`InertiaTracker`], rad²/s³ (ours). It sets how fast the filter's rate follows
+/// the measured `|q_2|` (its bandwidth, `(S/R_q)^{1/4}` with `R_q` the variance of one
+/// tick's `q_2`) against how far the rate is trusted through the blind part of the zone.
+/// Tuned on the analytic crossings (tests/assembly_tracking.rs, 0.3–1.5 rad/s, `q̈_2` up to
+/// 4.5 rad/s²) and the simulated one (`singularity_two_drones`, the law's snap: `q̈_2` of
+/// 3–7 rad/s² in the zone); 0.05 followed the analytic crossings as well but lagged the
+/// snap's rate by 0.5–0.7 rad/s at the blind band.
+pub const INERTIA_ACCEL_DENSITY: f64 = 1.0;
+
+/// Correlation time of the drone estimates' errors, s (ours: one motion-capture period at
+/// 250 Hz): the filter's measurements (the fold measure and the least-squares rate, one
+/// per update) are not independent from tick to tick — a pose is 4 ticks at 1 kHz, and
+/// the EKFs smooth it — so their variances are scaled by `max(1, T_c/Δt)`. Unscaled, in
+/// the simulated crossing the filter's `σ_q` came out at 2–5 mrad and it followed the
+/// fold measure's floor (before the blind band existed); 20 ms made it lag the crossing
+/// law's snap (|q̂_2 − q_2| up to 0.11–0.13 rad against 0.05–0.09 with 4 ms).
+pub const INERTIA_CORRELATION_TIME: f64 = 0.004;
+
+/// Standard deviation of each component of the drones' estimated twists (m/s, rad/s)
+/// assumed for the variance of the least-squares `q̇_2` (ours: an EKF-level figure, the
+/// one of tests/assembly_tracking.rs).
+pub const INERTIA_TWIST_STD: f64 = 0.01;
+
+/// Initial standard deviation of the rate of [`InertiaTracker`], rad/s (ours: the
+/// crossings of chapter 5 pass `q_2 = 0` at 0.3–1.7 rad/s).
+pub const INERTIA_RATE_STD0: f64 = 1.0;
+
+/// [`ModeTracking::Inertia`]: a two-state filter (`q_2`, `q̇_2`, signed) with a
+/// constant-rate prediction ([`INERTIA_ACCEL_DENSITY`]) corrected by the fold measure
+/// `y = 4 sin²(q_2/2)` (noise `σ_y` from the zone, `4 sin²(zone/2) = K σ_y`) and by the
+/// estimator's least-squares `q̇_2` ([`InertiaTracker::correct_rate`]), both variances
+/// scaled by the correlation of the drone estimates ([`INERTIA_CORRELATION_TIME`]).
+///
+/// * The measurement is even in `q_2`: its slope `∂y/∂q_2 = 2 sin q_2` vanishes at the
+///   singularity, and below `|q_2| = zone/2` (`y < σ_y`, [`InertiaTracker::blind_edge`])
+///   the fold measure does not tell `q_2` from 0 — worse, the smoothed drone estimates put
+///   a floor under it there (`y` ≈ 0.004–0.008 in the simulated crossing), which a filter
+///   reading it takes for a turn-back. In that *blind band* the filter runs on its
+///   prediction alone: the motion through the singularity is carried by inertia (E5.5:
+///   the drones' forces do no work along the kernel direction there), and the sign of
+///   `q_2` is the sign of the filter's state.
+/// * A correction by `y` may at most halve `|q_2|` (a noisy `y < 0` would otherwise throw
+///   the linearised correction across the singularity): the sign changes only through
+///   the prediction, `q_2 + q̇_2 Δt`, continuously. (Clamping `y ≥ 0` instead biases
+///   `|q_2|` up near the singularity.)
+/// * The rate measurement's variance `σ_t² [(JᵀJ)⁻¹]_{q_2 q_2}` ([`INERTIA_TWIST_STD`])
+///   grows without bound towards the singularity (`J` loses rank there): away from it the
+///   rate follows the drones' velocities, near it the filter keeps the rate it had.
+/// * The mode switches when the filter's `q_2` changes sign inside the zone (entered below
+///   `zone`, left above [`HYSTERESIS`]` · zone` on the measured `|q_2|`), if the filter
+///   entered the blind band heading for the singularity, once per visit — re-armed when the
+///   filter is out of the blind band on the mode's side with the measured `|q_2|` beyond
+///   the zone (a robot that crosses and comes back that far switches twice). Any other sign
+///   change (a dwell, a second crossing deep inside the zone) mirrors the filter back onto
+///   the mode's side (`q_2`, `q̇_2` negated): no chatter, `|q_2|` continuous.
+/// * A robot that turns back before the singularity, above the blind band: the measured
+///   `y` stops falling, the correction turns the rate round before the prediction reaches
+///   0 — no switch.
+/// * Fallback, a prediction too slow ([`InertiaTracker::resyncs`]): the filter still in the
+///   blind band heading for the singularity while the measured `|q_2|` is beyond the zone
+///   (4σ_y): the robot went through faster than the filter's rate said (the crossing law's
+///   snap: 0.3 → 1.1 rad/s within the zone); the filter is put onto the measured `|q_2|` on
+///   the far side and the mode switches (once per visit) — `q̂_2` steps there, by at most
+///   `zone/2 + zone` and the noise: a jump, smaller than the continuity rule's.
+/// * Limits (the sign is not observable from the poses): a robot that stops in the blind
+///   band (a dwell) or turns back within it is not carried — the sign after it is a guess,
+///   and leaving may step `q̂_2` (the fallback); a second crossing within one visit deep in
+///   the zone is not followed.
+/// * Weight of the filter in the estimate, [`InertiaTracker::weight`]: 1 where the
+///   measured `|q_2|` is below `zone`, 0 above `HYSTERESIS · zone`, linear between; the
+///   estimator blends `q_2`, `q̇_2` (and `φ`, `q_3`, interpolated between the two branches
+///   at the blended `q_2`) with that weight: continuous at the zone's edges as well.
+///
+/// Nothing allocates or panics.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InertiaTracker {
+    params: ContinuityParams,
+    initialized: bool,
+    inside: bool,
+    time: f64,
+    q: f64,
+    qd: f64,
+    /// Covariance `[P_qq, P_qq̇, P_q̇q̇]`.
+    p: [f64; 3],
+    /// Variance scale of the last update's measurements, `max(1, T_c/Δt)`.
+    corr: f64,
+    /// The last rate measurement and its variance (before the scaling).
+    rate_measurement: (f64, f64),
+    /// The filter's `|q_2|` is below the blind band's edge ([`InertiaTracker::blind`]).
+    blind: bool,
+    /// The filter entered the blind band towards the singularity on a significant rate
+    /// (a crossing may switch the mode).
+    armed: bool,
+    /// The mode was switched in the current zone visit.
+    switched: bool,
+    /// Fallback resynchronisations (see [`InertiaTracker::resyncs`]).
+    resyncs: u64,
+    weight: f64,
+}
+
+impl InertiaTracker {
+    /// A tracker with `params` (checked by the caller, [`ContinuityParams::is_valid`]).
+    pub fn new(params: ContinuityParams) -> Self {
+        Self {
+            params,
+            initialized: false,
+            inside: false,
+            time: 0.0,
+            q: 0.0,
+            qd: 0.0,
+            p: [0.0; 3],
+            corr: 1.0,
+            rate_measurement: (f64::NAN, f64::NAN),
+            blind: false,
+            armed: false,
+            switched: false,
+            resyncs: 0,
+            weight: 0.0,
+        }
+    }
+
+    /// Figures.
+    pub fn params(&self) -> &ContinuityParams {
+        &self.params
+    }
+
+    /// Times the measured `|q_2|` left the zone while the filter's prediction was still in
+    /// the blind band heading for the singularity (the robot went through faster than the
+    /// filter's rate said): the filter was put onto the measured `|q_2|` on the far side,
+    /// `q̂_2` stepped there. Counted since construction or the last reset.
+    pub fn resyncs(&self) -> u64 {
+        self.resyncs
+    }
+
+    /// Forgets the motion: the next update starts from the measured `|q_2|` with the
+    /// current mode's sign and no rate.
+    pub fn reset(&mut self) {
+        *self = Self::new(self.params);
+    }
+
+    /// The zone's edge on the fold measure, `4 sin²(zone/2)`.
+    pub fn zone_edge(&self) -> f64 {
+        self.params.y_edge(1.0)
+    }
+
+    /// Whether the last update was inside the zone.
+    pub fn inside(&self) -> bool {
+        self.inside
+    }
+
+    /// The filter's signed `q_2` (rad) and `q̇_2` (rad/s).
+    pub fn state(&self) -> (f64, f64) {
+        (self.q, self.qd)
+    }
+
+    /// Standard deviations of the filter's `q_2` (rad) and `q̇_2` (rad/s).
+    pub fn std(&self) -> (f64, f64) {
+        (
+            crate::fmath::sqrt(self.p[0].max(0.0)),
+            crate::fmath::sqrt(self.p[2].max(0.0)),
+        )
+    }
+
+    /// The last rate measurement given to [`InertiaTracker::correct_rate`] (rad/s) and its
+    /// variance (rad²/s², before the correlation scaling); NaN before the first.
+    pub fn rate_measurement(&self) -> (f64, f64) {
+        self.rate_measurement
+    }
+
+    /// Weight of the filter in the estimate (see the type's documentation), in `[0, 1]`.
+    pub fn weight(&self) -> f64 {
+        self.weight
+    }
+
+    /// Correction of the rate by a measured `q̇_2` (rad/s, of the current mode's branch)
+    /// of variance `var` (rad²/s²); ignored unless both are finite and `var > 0`, or
+    /// before the first [`InertiaTracker::select`].
+    pub fn correct_rate(&mut self, qd2: f64, var: f64) {
+        self.rate_measurement = (qd2, var);
+        if self.blind || !(self.initialized && qd2.is_finite() && var.is_finite() && var > 0.0) {
+            return;
+        }
+        let [p11, p12, p22] = self.p;
+        let s = p22 + var * self.corr;
+        let (k1, k2) = (p12 / s, p22 / s);
+        let innov = qd2 - self.qd;
+        let q = self.q + k1 * innov;
+        // Same sign rule as the fold measure's correction.
+        if q * self.q >= 0.0 || self.q == 0.0 {
+            self.q = q;
+        }
+        self.qd += k2 * innov;
+        self.p = [p11 - k1 * p12, p12 - k1 * p22, p22 - k2 * p22];
+    }
+
+    /// Half-width of the blind band on the filter's `|q_2|`, rad: `zone/2`, where
+    /// `4 sin²(q_2/2) = σ_y` (the zone is `K` = 4 σ_y wide on `y`): below it the fold
+    /// measure does not tell `q_2` from 0.
+    pub fn blind_edge(&self) -> f64 {
+        0.5 * self.params.zone
+    }
+
+    /// Whether the filter's `|q_2|` is inside the blind band (prediction only).
+    pub fn blind(&self) -> bool {
+        self.blind
+    }
+
+    /// Enters or leaves the blind band after a prediction; arms a switch when it is
+    /// entered towards the singularity. (A rate-significance test, `|q̇_2| > 2–3σ`, refused
+    /// real crossings — 0.29 rad/s analytic, 0.58 rad/s simulated, σ ≈ 0.2 — and does not
+    /// protect a dwell, whose decelerating approach enters the band at 0.36 rad/s: the
+    /// one switch per visit does.)
+    fn update_blind(&mut self) {
+        let blind = self.q.abs() < self.blind_edge();
+        if blind && !self.blind {
+            self.armed = self.q * self.qd < 0.0;
+        }
+        self.blind = blind;
+    }
+
+    /// Measured `|q_2|` from the fold measure: `2 asin(√(y/4))`, `y` clamped to `[0, 4]`.
+    fn magnitude(y: f64) -> f64 {
+        2.0 * crate::fmath::asin(crate::fmath::sqrt(y.clamp(0.0, 4.0) / 4.0))
+    }
+
+    /// The mode for fold measure `y` ([`fold_measure`]; `None` if unavailable: the filter
+    /// only predicts) at estimator time `time` (s), the current mode being `current`.
+    pub fn select(&mut self, time: f64, y: Option<f64>, current: AssemblyMode) -> AssemblyMode {
+        let y = y.filter(|y| y.is_finite());
+        let sign = match current {
+            AssemblyMode::Positive => 1.0,
+            AssemblyMode::Negative => -1.0,
+        };
+        let dt = time - self.time;
+        let corr = if self.initialized && dt > 0.0 {
+            (INERTIA_CORRELATION_TIME / dt).max(1.0)
+        } else {
+            1.0
+        };
+        self.corr = corr;
+        let r = {
+            let s = self.params.y_edge(1.0) / ZONE_SIGMAS;
+            s * s * corr
+        };
+        if !self.initialized {
+            let Some(y) = y else {
+                self.weight = 0.0;
+                return current;
+            };
+            let a = Self::magnitude(y);
+            let h = 2.0 * crate::fmath::sin(a);
+            self.q = sign * a;
+            self.qd = 0.0;
+            // One tick's variance of |q_2| (capped at the zone: at the singularity y says
+            // nothing more precise).
+            let var = (r / (h * h).max(1e-300)).min(self.params.zone * self.params.zone);
+            self.p = [var, 0.0, INERTIA_RATE_STD0 * INERTIA_RATE_STD0];
+            self.time = time;
+            self.initialized = true;
+        } else {
+            if dt > 0.0 {
+                // Constant-rate prediction, white acceleration of density S.
+                let s = INERTIA_ACCEL_DENSITY;
+                let [p11, p12, p22] = self.p;
+                self.q += self.qd * dt;
+                self.p = [
+                    p11 + 2.0 * dt * p12 + dt * dt * p22 + s * dt * dt * dt / 3.0,
+                    p12 + dt * p22 + s * dt * dt / 2.0,
+                    p22 + s * dt,
+                ];
+                self.time = time;
+            }
+            self.update_blind();
+            if let Some(y) = y.filter(|_| !self.blind) {
+                let (sq, cq) = crate::fmath::sin_cos(self.q);
+                let h = 2.0 * sq;
+                let innov = y - 2.0 * (1.0 - cq);
+                let [p11, p12, p22] = self.p;
+                let s = h * h * p11 + r;
+                let (k1, k2) = (p11 * h / s, p12 * h / s);
+                // The correction may at most halve |q_2| (type documentation): the sign
+                // changes only through the prediction.
+                let dq = k1 * innov;
+                let f = if dq * self.q < -0.5 * self.q * self.q {
+                    -0.5 * self.q / dq
+                } else {
+                    1.0
+                };
+                self.q += f * dq;
+                self.qd += f * k2 * innov;
+                self.p = [p11 - k1 * h * p11, p12 - k1 * h * p12, p22 - k2 * h * p12];
+            }
+        }
+        let mut mode = current;
+        if let Some(y) = y {
+            if self.inside {
+                if y > self.params.y_edge(HYSTERESIS) {
+                    self.inside = false;
+                }
+            } else if y < self.params.y_edge(1.0) {
+                self.inside = true;
+                self.switched = false;
+            }
+            let a = Self::magnitude(y);
+            let (z0, z1) = (self.params.zone, HYSTERESIS * self.params.zone);
+            self.weight = ((z1 - a) / (z1 - z0)).clamp(0.0, 1.0);
+            if self.switched && !self.blind && y > self.params.y_edge(1.0) && self.q * sign > 0.0 {
+                // Out of the blind band on the mode's side and measured beyond the zone
+                // (4σ_y from the singularity): a later crossing in the same visit (the
+                // robot comes back) may switch again. A dwell never gets here (y ≈ 0).
+                self.switched = false;
+            }
+            if self.blind && self.inside && y > self.params.y_edge(1.0) && self.q * self.qd < 0.0 {
+                // The robot is out of the blind band by 4σ_y while the prediction is still
+                // in it, heading for the singularity: it went through faster than predicted
+                // (a fallback: q̂2 steps here). Onto the measured |q2| on the far side, the
+                // rate kept (once per visit; after a switch, onto the mode's side, the rate
+                // turned outwards).
+                self.resyncs += 1;
+                if self.switched {
+                    self.q = sign * a;
+                    self.qd = -self.qd;
+                    self.p[1] = -self.p[1];
+                } else {
+                    self.switched = true;
+                    self.q = -sign * a;
+                    mode = match current {
+                        AssemblyMode::Positive => AssemblyMode::Negative,
+                        AssemblyMode::Negative => AssemblyMode::Positive,
+                    };
+                }
+                let h = 2.0 * crate::fmath::sin(a);
+                self.p[0] = r / (h * h);
+                self.p[1] = 0.0;
+                self.blind = false;
+                self.armed = false;
+                return mode;
+            }
+        }
+        if self.q * sign < 0.0 {
+            if self.inside && self.armed && !self.switched {
+                self.armed = false;
+                self.switched = true;
+                mode = match current {
+                    AssemblyMode::Positive => AssemblyMode::Negative,
+                    AssemblyMode::Negative => AssemblyMode::Positive,
+                };
+            } else {
+                // A crossing on a rate the filter is not sure of (a dwell), or outside
+                // the zone: mirrored back.
+                self.q = -self.q;
+                self.qd = -self.qd;
+                self.p[1] = -self.p[1];
+            }
+        }
+        mode
     }
 }
