@@ -343,13 +343,21 @@ impl TwoDroneEstimator {
         }
         self.rhs[Q2] = qd2;
         self.jtj[(Q2, Q2)] = 1.0;
+        self.solve_normal_equations()?;
+        Ok((&self.q, &self.qd))
+    }
+
+    /// `q̇` from the normal equations in the workspaces (`JᵀJ q̇ = Jᵀt`, by Cholesky);
+    /// [`TwoDroneEstimateError::Singular`] (and `q̇` unchanged) when `JᵀJ` is not positive
+    /// definite or the solution is not finite.
+    fn solve_normal_equations(&mut self) -> Result<(), TwoDroneEstimateError> {
         cholesky(&self.jtj, &mut self.chol).map_err(|_| TwoDroneEstimateError::Singular)?;
         cholesky_solve_vec(&self.chol, &mut self.rhs);
         if !self.rhs.iter().all(|x| x.is_finite()) {
             return Err(TwoDroneEstimateError::Singular);
         }
         self.qd.copy_from_slice(self.rhs.as_slice());
-        Ok((&self.q, &self.qd))
+        Ok(())
     }
 
     /// `J` at the current `q`, the twists `t`, `JᵀJ` and `Jᵀt` into the workspaces.
@@ -390,12 +398,7 @@ impl TwoDroneEstimator {
             return Err(TwoDroneEstimateError::Singular);
         }
         self.normal_equations(model, d1, d2)?;
-        cholesky(&self.jtj, &mut self.chol).map_err(|_| TwoDroneEstimateError::Singular)?;
-        cholesky_solve_vec(&self.chol, &mut self.rhs);
-        if !self.rhs.iter().all(|x| x.is_finite()) {
-            return Err(TwoDroneEstimateError::Singular);
-        }
-        self.qd.copy_from_slice(self.rhs.as_slice());
+        self.solve_normal_equations()?;
         Ok((&self.q, &self.qd))
     }
 }
