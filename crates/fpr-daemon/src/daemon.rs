@@ -506,12 +506,17 @@ impl Daemon {
                     self.last_imu_wall = Some(t);
                     self.lost_by_monitor = false;
                 }
-                if n_imu < self.imu_rec.len() {
-                    self.imu_rec[n_imu] = (t, s, ok);
-                    n_imu += 1;
-                } else {
-                    self.lg(t, Record::Imu(s, ok));
+                if n_imu == self.imu_rec.len() {
+                    // A late tick with more samples than the buffer: the buffered ones are
+                    // written first, so the log keeps the order of reception.
+                    for k in 0..n_imu {
+                        let (t0, s0, ok0) = self.imu_rec[k];
+                        self.lg(t0, Record::Imu(s0, ok0));
+                    }
+                    n_imu = 0;
                 }
+                self.imu_rec[n_imu] = (t, s, ok);
+                n_imu += 1;
             }
             if self.flight.imu_complete() {
                 return (Trigger::Sensor { early: first }, n_imu);

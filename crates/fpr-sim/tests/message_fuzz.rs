@@ -375,12 +375,14 @@ type Outcomes = Vec<((u64, u64, u64), bool, u64)>;
 fn outcomes(log: &BTreeMap<String, Vec<(u64, String)>>, topic: &str, index: &str) -> Outcomes {
     log.get(topic)
         .map(|v| {
-            // In the order received: the log time of a sample is its reception instant
-            // (the daemon writes a tick's first IMU samples after its commands, and any
-            // beyond them at once, so the file's order can differ on a late tick).
-            let mut v: Vec<_> = v.iter().collect();
-            v.sort_by_key(|(t, _)| *t);
-            v.into_iter()
+            // In the order received: the log time of a sample is its reception instant, and
+            // the daemon writes each topic in that order (also on a late tick, when more
+            // IMU samples arrive than it buffers).
+            assert!(
+                v.windows(2).all(|w| w[0].0 <= w[1].0),
+                "{topic}: the daemon's log is not in the order of reception"
+            );
+            v.iter()
                 .map(|(t, j)| {
                     let j: serde_json::Value = serde_json::from_str(j).expect("log JSON");
                     let u = |k: &str| j[k].as_u64().unwrap_or_else(|| panic!("{topic}: {k} in {j}"));
