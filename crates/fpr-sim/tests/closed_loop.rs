@@ -1,14 +1,15 @@
 //! Closed-loop flights of the shipped scenarios (plant + sensing + controller +
 //! actuators at 1 kHz), determinism, logging neutrality and the MCAP content.
 //!
-//! # Error bounds: regression bounds, 1.5× what each flight does today
+//! # Error bounds: regression bounds, 1.25× (means) and 1.5× (maxima) of today's flights
 //! Each flight is deterministic (its seed), so every two-drone scenario has its own
-//! bounds ([`MEASURED`]): [`HEADROOM`] = 1.5× its own mean and max |error| of each
-//! coordinate, tracking and estimation, and a regression of a third or more on any
-//! coordinate of any scenario fails. Bounds shared by a class (1.5× the worst of the six
-//! replicas) let three deliberate changes to `experiment_26s_low` pass (50 % larger motor
-//! lag, λ_p 2 → 1.4, 1.5× motion-capture noise); the per-scenario bounds let them pass
-//! too (each moves its worst figure by 1.34–1.47×: [`MEASURED`]). Measured on 2026-12-18
+//! bounds ([`MEASURED`]): [`MEAN_HEADROOM`] = 1.25× its own mean |error| of each
+//! coordinate, tracking and estimation, and [`MAX_HEADROOM`] = 1.5× its largest; a
+//! regression of a quarter on any coordinate's mean fails. Bounds shared by a class (1.5× the
+//! worst of the six replicas) let three deliberate changes to `experiment_26s_low` pass
+//! (50 % larger motor lag, λ_p 2 → 1.4, 1.5× motion-capture noise), and so did 1.5×
+//! per-scenario bounds (each moves its worst figure by 1.26–1.47×); the 1.25× mean bounds
+//! catch all three ([`MEASURED`]). Measured on 2026-12-18
 //! at `105f713` (main) with `cargo test -p fpr-sim --test closed_loop -- experiment_
 //! two_drones_thesis --nocapture` (the tables it prints, 5 decimals; the replicas' figures
 //! are the same at `02ca295`). When a change legitimately moves a flight (a new
@@ -62,8 +63,12 @@ fn check(sim: &Simulation, name: &str, mean_max: f64, max_max: f64) {
     );
 }
 
-/// Bound on an error: this many times what the flight does today.
-const HEADROOM: f64 = 1.5;
+/// Bound on a mean |error|: this many times what the flight does today.
+const MEAN_HEADROOM: f64 = 1.25;
+/// Bound on a largest |error|: this many times what the flight does today (a maximum is
+/// one instant's figure, more sensitive than a mean to a change that moves the flight
+/// legitimately).
+const MAX_HEADROOM: f64 = 1.5;
 
 /// What a two-drone flight does today: `(coordinate, mean, max)` of |error| (m, rad,
 /// m/s, rad/s), as the test prints them (module documentation: date and commit).
@@ -78,16 +83,19 @@ struct Measured {
 
 /// Every two-drone scenario flown here, measured on 2026-12-18 at `105f713`.
 ///
-/// Deliberate changes to `experiment_26s_low` tried against these bounds on 2026-12-18
-/// (then reverted), with the largest ratio of a figure to its measured value:
-/// * `motor_tau` 0.03 → 0.045 s (50 % more rotor lag): φ1 mean × 1.47 — passes;
-/// * `lambda_p` 2 → 1.4 (outer loop): θ1 max × 1.37 — passes;
-/// * motion-capture noise × 1.5 (1.5 mm, 7.5 mrad): estimate of q2, mean × 1.34 — passes;
+/// Deliberate changes to `experiment_26s_low` tried against these bounds (then reverted;
+/// the test prints each flight's largest ratio to its measured figures):
+/// * `motor_tau` 0.03 → 0.045 s (50 % more rotor lag): φ1 mean × 1.47 — fails (it passed
+///   the former 1.5× on means);
+/// * `lambda_p` 2 → 1.4 (outer loop): y2 mean × 1.257, θ1 max × 1.37 — fails (passed);
+/// * motion-capture noise × 1.5 (1.5 mm, 7.5 mrad): estimate of y, mean × 1.31 — fails
+///   (passed);
 /// * `motor_tau` and `motor_delay` both × 1.5 (75 ms of lag): the flight diverges (y1 max
 ///   4.5 m) — fails.
 ///
-/// A headroom of 1.5× lets through any change that moves every figure by less than half;
-/// 1.25× would have caught the first three.
+/// Measured 2026-12-18 (the first three at `5405dbb`, with [`MEAN_HEADROOM`] = 1.25 and
+/// [`MAX_HEADROOM`] = 1.5). Unchanged flights sit at × 1.000–1.014 of these figures (the
+/// 5-decimal rounding), so a mean bound at 1.25× leaves a quarter for legitimate change.
 const MEASURED: &[Measured] = &[
     Measured {
         scenario: "experiment_26s_low",
@@ -366,19 +374,32 @@ fn check_measured(
         "{scenario}: {what}: {names:?} flown, {} measured",
         measured.len()
     );
+    // The largest ratio of a figure to its measured value, printed: how close the flight
+    // comes to its bounds (and, for a deliberate change, whether it would be caught).
+    let mut worst = [(0.0f64, ""), (0.0f64, "")];
     for (k, n) in names.iter().enumerate() {
         let &(_, m0, x0) = measured
             .iter()
             .find(|(c, ..)| c == n)
             .unwrap_or_else(|| panic!("{scenario}: {what} of {n}: no measured figure"));
-        let (mb, xb) = (HEADROOM * m0, HEADROOM * x0);
+        if mean[k] / m0 > worst[0].0 {
+            worst[0] = (mean[k] / m0, n);
+        }
+        if max[k] / x0 > worst[1].0 {
+            worst[1] = (max[k] / x0, n);
+        }
+        let (mb, xb) = (MEAN_HEADROOM * m0, MAX_HEADROOM * x0);
         assert!(
             mean[k] < mb && max[k] < xb,
-            "{scenario}: {what} of {n}: mean {:.5} (bound {mb:.5} = {HEADROOM} × {m0}), max {:.5} (bound {xb:.5} = {HEADROOM} × {x0})",
+            "{scenario}: {what} of {n}: mean {:.5} (bound {mb:.5} = {MEAN_HEADROOM} × {m0}), max {:.5} (bound {xb:.5} = {MAX_HEADROOM} × {x0})",
             mean[k],
             max[k]
         );
     }
+    eprintln!(
+        "{scenario}: {what}: largest ratio to the measured figure: mean × {:.3} ({}), max × {:.3} ({})",
+        worst[0].0, worst[0].1, worst[1].0, worst[1].1
+    );
 }
 
 fn check_two_drone(name: &str) -> Simulation {
