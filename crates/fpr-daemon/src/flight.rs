@@ -809,6 +809,11 @@ impl Flight {
         s.accepted_mocap = self.mocap_check.counters.accepted;
         s.rejected_imu = self.imu_check.counters.rejected;
         s.rejected_mocap = self.mocap_check.counters.rejected;
+        s.assembly = match self.est.mode() {
+            AssemblyMode::Positive => 1,
+            AssemblyMode::Negative => -1,
+        };
+        s.mode_switches = self.est.health().mode_switches;
     }
 }
 

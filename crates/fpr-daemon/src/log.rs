@@ -46,8 +46,8 @@ pub struct Estimate {
     /// Reference `q_x`, m.
     pub reference_q_x: [f64; 4],
     /// Assembly mode of the estimator: +1 (`q_2 > 0`, "low") or −1 (`q_2 < 0`, "high";
-    /// 0 in a default record). Logged here rather than in `DaemonStatus.v1`, whose layout
-    /// is the message contract (a new field is a new version).
+    /// 0 in a default record), at every tick (`DaemonStatus.v2` carries it too, in the
+    /// status records written every 10 ticks).
     pub assembly: i8,
     /// Assembly-mode switches made by the estimator's tracking since start.
     pub mode_switches: u64,
@@ -216,8 +216,13 @@ pub fn to_json(r: &Record, s: &mut String) {
             uarr(s, "rejected_mocap", &m.rejected_mocap);
             let _ = write!(
                 s,
-                "\"rejected_requests\":{},\"log_dropped\":{},\"driver_reattached\":{},\"estimator_rejections\":{}",
-                m.rejected_requests, m.log_dropped, m.driver_reattached, m.estimator_rejections
+                "\"rejected_requests\":{},\"log_dropped\":{},\"driver_reattached\":{},\"estimator_rejections\":{},\"assembly\":{},\"mode_switches\":{}",
+                m.rejected_requests,
+                m.log_dropped,
+                m.driver_reattached,
+                m.estimator_rejections,
+                m.assembly,
+                m.mode_switches
             );
         }
         Record::Mode(m) => {

@@ -215,7 +215,7 @@ pub mod reject {
 /// Daemon status / heartbeat, published every tick.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[repr(C)]
-#[type_name("fpr::DaemonStatus.v1")]
+#[type_name("fpr::DaemonStatus.v2")]
 pub struct DaemonStatus {
     /// Publication instant, ns, the daemon's `CLOCK_MONOTONIC`.
     pub timestamp_ns: u64,
@@ -272,6 +272,14 @@ pub struct DaemonStatus {
     pub driver_reattached: u64,
     /// Motion-capture corrections rejected by the estimator's gate.
     pub estimator_rejections: u64,
+    /// Assembly mode of the estimator's geometric model: +1 the branch `q_2 > 0`
+    /// ("low"), −1 the branch `q_2 < 0` ("high"); 0 before the first tick. (v2)
+    pub assembly: i32,
+    /// Reserved, 0 (explicit padding to 8 bytes). (v2)
+    pub reserved: u32,
+    /// Assembly-mode switches the estimator's tracking made since start (each crossing of
+    /// `q_2 = 0` it followed; `flight.assembly_tracking`). (v2)
+    pub mode_switches: u64,
 }
 
 #[cfg(test)]
@@ -296,6 +304,11 @@ mod tests {
         assert_eq!(offset_of!(MocapPose, position_m), 24);
         assert_eq!(offset_of!(ImuSample, gyro_rad_s), 24);
         assert_eq!(offset_of!(MotorCommand, rotor_rad_s), 40);
+        // v1's 296 bytes, then v2's assembly (i32), reserved (u32), mode_switches (u64).
+        assert_eq!(size_of::<DaemonStatus>(), 296 + 4 + 4 + 8);
+        assert_eq!(offset_of!(DaemonStatus, estimator_rejections), 288);
+        assert_eq!(offset_of!(DaemonStatus, assembly), 296);
+        assert_eq!(offset_of!(DaemonStatus, mode_switches), 304);
     }
 
     #[test]

@@ -73,6 +73,7 @@ macro_rules! scalar {
     };
 }
 
+scalar!(i32, "i4", "expected an integer in [-2^31, 2^31)");
 scalar!(u32, "u4", "expected an integer in [0, 2^32)");
 scalar!(u64, "u8", "expected an integer in [0, 2^64)");
 scalar!(f64, "f8", "expected a float");
@@ -298,7 +299,10 @@ message!(DaemonStatus {
     rejected_requests,
     log_dropped,
     driver_reattached,
-    estimator_rejections
+    estimator_rejections,
+    assembly,
+    reserved,
+    mode_switches
 });
 
 /// Every message type name (Rust), in the order of `fpr_msg::messages`.

@@ -698,6 +698,11 @@ fn the_daemons_estimator_follows_the_assembly_mode_through_the_crossing() {
         worst_near: f64,
         judged: u64,
         wrong: u64,
+        // `DaemonStatus.v2`'s assembly against the plant's sign of q2 (|q2| > zone, after
+        // the crossing and before it), and the switches it reports at each tick.
+        status_judged: u64,
+        status_wrong: u64,
+        status_switches: u64,
         worst: f64,
         end_error: f64,
         prev: (f64, f64),
@@ -758,8 +763,11 @@ fn the_daemons_estimator_follows_the_assembly_mode_through_the_crossing() {
                 }
                 if truth.abs() > out {
                     f.worst = f.worst.max((est - truth).abs());
+                    f.status_judged += 1;
+                    f.status_wrong += u64::from(f64::from(c.status.assembly) != truth.signum());
                 }
             }
+            f.status_switches = c.status.mode_switches;
             f.prev = (est, rate);
         }
     }
@@ -807,7 +815,23 @@ fn the_daemons_estimator_follows_the_assembly_mode_through_the_crossing() {
             f.judged
         );
         assert!(f.worst < 0.05, "{}: {}", names[i], f.worst);
+        // The status the pilot reads says the same, tick by tick (DaemonStatus.v2).
+        assert!(
+            f.status_judged > f.judged && f.status_wrong == 0,
+            "{}: status assembly wrong at {} of {} ticks",
+            names[i],
+            f.status_wrong,
+            f.status_judged
+        );
+        assert!(
+            f.status_switches % 2 == 1,
+            "{}: status switches {}",
+            names[i],
+            f.status_switches
+        );
     }
+    // The fixed mode's status stays in the high mode through the crossing: wrong after it.
+    assert!(fig[2].status_wrong == fig[2].judged && fig[2].status_switches == 0);
     let sigma_y = 4.0 * (0.5 * p.zone).sin().powi(2) / fpr_core::estimation::assembly::ZONE_SIGMAS;
     let noise = 5.0 * 2f64.sqrt() * sigma_y / (2.0 * edge.sin());
     let [a, b, _] = fig;

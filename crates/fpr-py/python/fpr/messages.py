@@ -84,7 +84,7 @@ def _dtype(fields: list[tuple[str, Any, int]], itemsize: int) -> np.dtype:
     return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": itemsize})
 
 
-_U4, _U8, _F8 = "=u4", "=u8", "=f8"
+_I4, _U4, _U8, _F8 = "=i4", "=u4", "=u8", "=f8"
 
 #: ``fpr::MocapPose.v1`` — pose of one tracked body (a drone's rotor frame) from motion
 #: capture (250 Hz on the prototype), 80 bytes.
@@ -185,7 +185,7 @@ Setpoint = _dtype(
     120,
 )
 
-#: ``fpr::DaemonStatus.v1`` — daemon status / heartbeat, published every tick, 296 bytes.
+#: ``fpr::DaemonStatus.v2`` — daemon status / heartbeat, published every tick, 312 bytes.
 #:
 #: * ``timestamp_ns`` u64: publication instant, ns, the daemon's ``CLOCK_MONOTONIC``;
 #: * ``seq`` u64: tick number;
@@ -204,7 +204,10 @@ Setpoint = _dtype(
 #: * ``rejected_requests`` u64: setpoints and mode requests rejected (malformed, duplicate,
 #:   not allowed now);
 #: * ``log_dropped`` u64: log records dropped; ``driver_reattached`` u64: driver comebacks;
-#: * ``estimator_rejections`` u64: motion-capture corrections rejected by the estimator's gate.
+#: * ``estimator_rejections`` u64: motion-capture corrections rejected by the estimator's gate;
+#: * ``assembly`` i32: the estimator's assembly mode, +1 the branch ``q_2 > 0`` ("low"), -1
+#:   ``q_2 < 0`` ("high"), 0 before the first tick; ``reserved`` u32: 0 (v2);
+#: * ``mode_switches`` u64: assembly-mode switches of the estimator's tracking since start (v2).
 DaemonStatus = _dtype(
     [
         ("timestamp_ns", _U8, 0),
@@ -232,8 +235,11 @@ DaemonStatus = _dtype(
         ("log_dropped", _U8, 272),
         ("driver_reattached", _U8, 280),
         ("estimator_rejections", _U8, 288),
+        ("assembly", _I4, 296),
+        ("reserved", _U4, 300),
+        ("mode_switches", _U8, 304),
     ],
-    296,
+    312,
 )
 
 #: Every message dtype by (Rust) type name.
@@ -254,7 +260,7 @@ TYPE_NAMES: dict[str, str] = {
     "MotorCommand": "fpr::MotorCommand.v1",
     "ModeRequest": "fpr::ModeRequest.v1",
     "Setpoint": "fpr::Setpoint.v1",
-    "DaemonStatus": "fpr::DaemonStatus.v1",
+    "DaemonStatus": "fpr::DaemonStatus.v2",
 }
 
 #: The iceoryx2 services and their payload type (publisher → subscribers).
