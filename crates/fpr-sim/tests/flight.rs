@@ -466,6 +466,193 @@ fn fuzzed_sensor_messages_are_rejected_and_counted_and_the_flight_holds() {
     }
 }
 
+/// A refused message leaves no trace (issue 18, fuzzing in flight): two flights of the
+/// experiment replica side by side, the same seed, the same genuine samples and setpoints,
+/// one of them also fed, every tick, messages the contract refuses — random IMU samples
+/// and poses (every field random bits), mutants of the tick's genuine samples made
+/// implausible (a NaN, an infinity or a value beyond the configured limits in one field, or
+/// an unknown drone index), mode requests with unknown codes or `reserved ≠ 0` (a `Land`
+/// among them), setpoints with `reserved ≠ 0`, an unknown kind, a NaN or a position beyond
+/// `failsafe.max_distance` (each with the *next* sequence number, so a refusal that
+/// consumed it would lose the following genuine setpoint). Every one of them must be
+/// refused, and the two flights must stay identical bit for bit — the motor commands, the
+/// estimate `q`, `q̇`, the mode, failsafe, estimator and controller flags — through
+/// take-off and streamed tracking: a refusal that touched the estimator, a watchdog, the
+/// sequence or the mode machine would make them differ. The refusals are counted
+/// (the fuzzed flight's counters exceed the clean one's by exactly their number).
+///
+/// Deliberate bugs it caught (2026-12-18, then reverted): a refused setpoint recording its
+/// sequence number (`Flight::on_setpoint_from`: the next genuine setpoint refused at
+/// 1.5 s); a refused IMU sample moving its drone's filter clock (`Flight::on_imu_at`:
+/// the estimates differ from tick 8).
+#[test]
+fn refused_messages_leave_no_trace_in_the_flight() {
+    use fpr_daemon::messages::{ImuSample, MocapPose, ModeRequest};
+    let (mut clean, mut fuzzed) = (Rig::new(), Rig::new());
+    let lim = DaemonConfig::default().limits;
+    let max_distance = DaemonConfig::default().failsafe.max_distance;
+    let mut bits = Bits(0x5eed_f1e5);
+    // An implausible value for a field bounded by `max`.
+    let bad = |b: &mut Bits, max: f64| match b.next() % 4 {
+        0 => f64::NAN,
+        1 => f64::INFINITY * if b.next().is_multiple_of(2) { 1.0 } else { -1.0 },
+        _ => max * (1.01 + (b.next() % 1000) as f64) * if b.next().is_multiple_of(2) { 1.0 } else { -1.0 },
+    };
+    let mut seq = 0u64;
+    let (mut injected, mut refused) = (0u64, 0u64);
+    let mut target = [0.0; 4];
+    let ticks = 8000u64;
+    for k in 0..ticks {
+        // The pilot: arm at 1 s, take off at 1.5 s, stream a point 0.3 m up from 1.5 s.
+        if k == 1000 {
+            assert!(clean.request(Request::Arm) && fuzzed.request(Request::Arm));
+        }
+        if k >= 1500 && k % 10 == 0 {
+            if k == 1500 {
+                let q = clean.true_q_x();
+                target = [q[0], q[1] + 0.3, q[2], q[3] + 0.3];
+            }
+            seq += 1;
+            let sp = Setpoint {
+                seq,
+                kind: SetpointKind::Stream as u32,
+                q_x_m: target,
+                ..Default::default()
+            };
+            assert!(
+                clean.flight.on_setpoint(&sp) && fuzzed.flight.on_setpoint(&sp),
+                "tick {k}"
+            );
+            if k == 1500 {
+                assert!(clean.request(Request::TakeOff) && fuzzed.request(Request::TakeOff));
+            }
+        }
+        let (a, b) = (clean.rig.sample(), fuzzed.rig.sample());
+        assert_eq!(a.imu, b.imu, "tick {k}: the two plants were fed the same commands");
+        assert_eq!(a.mocap, b.mocap, "tick {k}");
+        // The fuzz, into one flight only, before the genuine samples.
+        let mut refuse = |ok: bool, what: &dyn std::fmt::Debug| {
+            injected += 1;
+            refused += u64::from(!ok);
+            assert!(!ok, "tick {k}: accepted {what:?}");
+        };
+        let g = ImuSample {
+            timestamp_ns: bits.next(),
+            seq: bits.next(),
+            drone: bits.next() as u32,
+            reserved: bits.next() as u32,
+            gyro_rad_s: [bits.f64(), bits.f64(), bits.f64()],
+            accel_m_s2: [bits.f64(), bits.f64(), bits.f64()],
+        };
+        refuse(fuzzed.flight.on_imu(&g), &g);
+        let mut m = b.imu[(k % 2) as usize];
+        match bits.next() % 3 {
+            0 => m.gyro_rad_s[(bits.next() % 3) as usize] = bad(&mut bits, lim.gyro_max),
+            1 => m.accel_m_s2[(bits.next() % 3) as usize] = bad(&mut bits, lim.accel_max),
+            _ => m.drone = 2 + (bits.next() % 1000) as u32,
+        }
+        refuse(fuzzed.flight.on_imu(&m), &m);
+        let g = MocapPose {
+            timestamp_ns: bits.next(),
+            seq: bits.next(),
+            body: bits.next() as u32,
+            reserved: bits.next() as u32,
+            position_m: [bits.f64(), bits.f64(), bits.f64()],
+            orientation_xyzw: [bits.f64(), bits.f64(), bits.f64(), bits.f64()],
+        };
+        refuse(fuzzed.flight.on_mocap(&g), &g);
+        if let Some(p) = b.mocap.first() {
+            let mut p = *p;
+            match bits.next() % 3 {
+                0 => p.position_m[(bits.next() % 3) as usize] = bad(&mut bits, lim.position_max),
+                1 => p.orientation_xyzw[(bits.next() % 4) as usize] = bad(&mut bits, 2.0),
+                _ => p.body = 2 + (bits.next() % 1000) as u32,
+            }
+            refuse(fuzzed.flight.on_mocap(&p), &p);
+        }
+        if k % 7 == 0 {
+            let r = if bits.next().is_multiple_of(2) {
+                ModeRequest {
+                    request: 5 + (bits.next() % 1000) as u32,
+                    ..Default::default()
+                }
+            } else {
+                ModeRequest {
+                    request: Request::Land as u32,
+                    reserved: 1 + (bits.next() % 1000) as u32,
+                    ..Default::default()
+                }
+            };
+            refuse(fuzzed.flight.on_request(&r), &r);
+        }
+        if k % 5 == 0 {
+            let mut sp = Setpoint {
+                seq: seq + 1,
+                kind: SetpointKind::Stream as u32,
+                q_x_m: target,
+                ..Default::default()
+            };
+            match bits.next() % 4 {
+                0 => sp.reserved = 1 + (bits.next() % 1000) as u32,
+                1 => sp.kind = 3 + (bits.next() % 1000) as u32,
+                2 => sp.qd_x_m_s[(bits.next() % 4) as usize] = f64::NAN,
+                _ => sp.q_x_m[(bits.next() % 4) as usize] = max_distance * 1.5,
+            }
+            refuse(fuzzed.flight.on_setpoint(&sp), &sp);
+        }
+        for (r, s) in [(&mut clean, &a), (&mut fuzzed, &b)] {
+            for m in &s.imu {
+                assert!(r.rig.flight.on_imu(m), "tick {k}: genuine IMU sample refused");
+            }
+            for m in &s.mocap {
+                assert!(r.rig.flight.on_mocap(m), "tick {k}: genuine pose refused");
+            }
+            r.rig.flight.tick(false, false);
+        }
+        let (fa, fb) = (&clean.flight, &fuzzed.flight);
+        let same = |x: &[f64], y: &[f64]| x.iter().zip(y).all(|(u, v)| u.to_bits() == v.to_bits());
+        assert!(
+            fa.commands().iter().zip(fb.commands()).all(|(x, y)| same(x, y)),
+            "tick {k}: commands differ: {:?} vs {:?}",
+            fa.commands(),
+            fb.commands()
+        );
+        assert!(
+            same(fa.q().0, fb.q().0) && same(fa.q().1, fb.q().1),
+            "tick {k}: estimates differ"
+        );
+        let (sa, sb) = (&fa.status, &fb.status);
+        assert_eq!(
+            (sa.mode, sa.failsafe, sa.estimator, sa.controller, sa.assembly),
+            (sb.mode, sb.failsafe, sb.estimator, sb.controller, sb.assembly),
+            "tick {k}"
+        );
+        let counted = |s: &fpr_daemon::messages::DaemonStatus| {
+            s.rejected_imu.iter().chain(&s.rejected_mocap).sum::<u64>() + s.rejected_requests
+        };
+        assert_eq!(
+            counted(sb),
+            counted(sa) + refused,
+            "tick {k}: every refusal counted once"
+        );
+        clean.rig.advance();
+        fuzzed.rig.advance();
+    }
+    let q = fuzzed.true_q_x();
+    eprintln!(
+        "{injected} refusable messages over {ticks} ticks: {refused} refused, the two flights identical bit for bit; \
+         mode {:?}, true q_x {q:?} vs target {target:?}",
+        fuzzed.flight.mode()
+    );
+    assert_eq!(fuzzed.flight.mode(), Mode::Tracking);
+    for k in 0..4 {
+        assert!(
+            (q[k] - target[k]).abs() < 0.03,
+            "holding (plant truth): {q:?} vs {target:?}"
+        );
+    }
+}
+
 /// Pilot messages fuzzed on the ground: random request codes are refused and counted;
 /// random setpoints are accepted only when plausible — finite, within
 /// `failsafe.max_distance`, velocities within `failsafe.max_speed` and accelerations
