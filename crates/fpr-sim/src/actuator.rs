@@ -1,7 +1,13 @@
 //! Rotor actuators and aerodynamics applied around the [`Plant`](crate::Plant):
 //!
 //! * **motor model** per rotor: the command is clamped to the rotor's speed limits
-//!   (robot file), held in a transport delay of `delay` seconds (whole ticks), then
+//!   (robot file), optionally quantised to the motor controller's command levels
+//!   (`command_levels` equally spaced speeds from `speed_min` to `speed_max`, rounded
+//!   to the nearest: the AscTec Pelican's low-level processor takes one byte per motor,
+//!   0..200, `rpm = 1075 + 37.625 · cmd`, i.e. 201 levels from 112.6 to 900.6 rad/s,
+//!   3.94 rad/s apart — AscTec HL SDK `sdk.h`, `WO_DIRECT_INDIVIDUAL_MOTOR_CONTROL`,
+//!   "range: 0..200 = 0..100 %", and AscTec's list of predefined variables), held in a
+//!   transport delay of `delay` seconds (whole ticks), then
 //!   passed through a first-order lag `τ ω̇ = ω_c − ω` (exact discretisation at each
 //!   tick). The prototype showed about 50 ms between command and effect (§4.3):
 //!   e.g. `delay = 0.02`, `tau = 0.03`.
@@ -30,6 +36,9 @@ pub struct ActuatorOptions {
     pub kt_scale: Vec<f64>,
     /// Drag coefficients `[A_x, A_y, A_z]` in the drone frame, kg/s (zeros: none).
     pub drag: [f64; 3],
+    /// Number of command levels of the motor controllers, equally spaced over each
+    /// rotor's `[speed_min, speed_max]` (0: continuous commands; the Pelican: 201).
+    pub command_levels: u32,
 }
 
 #[derive(Debug, Clone)]
@@ -109,7 +118,11 @@ impl Actuators {
             let (lo, hi) = self.limits[i];
             for j in 0..4 {
                 let m = &mut self.motors[i][j];
-                let c = commands[i][j].clamp(lo, hi);
+                let mut c = commands[i][j].clamp(lo, hi);
+                if self.options.command_levels >= 2 {
+                    let step = (hi - lo) / f64::from(self.options.command_levels - 1);
+                    c = lo + ((c - lo) / step).round() * step;
+                }
                 let delayed = if m.queue.is_empty() {
                     c
                 } else {

@@ -35,6 +35,8 @@
 //! kt_drift_rate = [-1.5e-3, -0.9e-3]          # relative k_t change per second of flight
 //! kt_scale = [1.0, 1.0]                        # true k_t over the model's at start
 //! drag = 1.0                                   # A (kg/s), or [A_x, A_y, A_z] in F_i
+//! command_levels = 201                         # motor-command quantisation over
+//!                                              # [speed_min, speed_max] (Pelican: 201)
 //! [floor]                                      # optional: a floor with contact
 //! height = 0.0                                 # m (surface)
 //! gear = 0.45                                  # m, rotor plane to bottom of the gear
@@ -338,6 +340,8 @@ struct ActuatorFile {
     #[serde(default)]
     kt_scale: Vec<f64>,
     drag: Option<Drag>,
+    #[serde(default)]
+    command_levels: u32,
 }
 
 #[derive(Debug, Deserialize, Default)]
@@ -701,6 +705,12 @@ impl Scenario {
                 return Err(err(format!("field `actuators.drag` = {v}: expected at most 100 kg/s")));
             }
         }
+        if a.command_levels == 1 || a.command_levels > 1 << 20 {
+            return Err(err(format!(
+                "field `actuators.command_levels` = {}: expected 0 (continuous) or 2 to 1048576 levels",
+                a.command_levels
+            )));
+        }
         let floor = match &f.floor {
             None => None,
             Some(fl) => {
@@ -760,6 +770,7 @@ impl Scenario {
                 kt_drift_rate: a.kt_drift_rate.clone(),
                 kt_scale: a.kt_scale.clone(),
                 drag,
+                command_levels: a.command_levels,
             },
             log_every,
             log_sensors: f.log.sensors,

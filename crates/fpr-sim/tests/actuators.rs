@@ -75,3 +75,42 @@ fn thrust_drift_and_drag() {
     assert!((a.thrust_scale[0] - 1.1 * 0.90).abs() < 1e-12);
     assert!((a.thrust_scale[1] - 1.1 * 0.95).abs() < 1e-12);
 }
+
+/// Motor-command quantisation (`command_levels`): with the Pelican's 201 levels over the
+/// robot file's 100..1000 rad/s, the applied speed is the nearest of
+/// `100 + k · 4.5 rad/s`, `k = 0..200` (closed form), never more than half a step from
+/// the command; 0 levels leaves the command continuous.
+#[test]
+fn command_levels_quantise_to_the_nearest_level() {
+    let mut p = plant("three_drones");
+    let (lo, hi) = (100.0, 1000.0);
+    let step = (hi - lo) / 200.0;
+    assert!((step - 4.5f64).abs() < 1e-12);
+    let mut a = Actuators::new(
+        &p,
+        ActuatorOptions {
+            command_levels: 201,
+            ..Default::default()
+        },
+        1e-3,
+        10.0,
+        &[[500.0; 4]; 3],
+    );
+    let mut continuous = Actuators::new(&p, ActuatorOptions::default(), 1e-3, 10.0, &[[500.0; 4]; 3]);
+    let mut worst = 0.0f64;
+    for k in 0..2000 {
+        let c = 90.0 + 0.4627 * f64::from(k);
+        a.apply(&mut p, 0.0, &[[c; 4]; 3]);
+        continuous.apply(&mut p, 0.0, &[[c; 4]; 3]);
+        let w = a.speeds[0][0];
+        let level = (w - lo) / step;
+        assert!((level - level.round()).abs() < 1e-9, "{w} is not a level");
+        assert!((0.0..=200.0 + 1e-9).contains(&level), "{w} outside the levels");
+        let clamped = c.clamp(lo, hi);
+        assert!((w - clamped).abs() <= 0.5 * step + 1e-9, "command {c}: applied {w}");
+        worst = worst.max((w - clamped).abs());
+        assert_eq!(continuous.speeds[0][0], clamped);
+    }
+    // The commands sweep the whole range finely: the error reaches the half step.
+    assert!(worst > 0.45 * step, "{worst}");
+}
