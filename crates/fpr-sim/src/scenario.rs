@@ -18,6 +18,8 @@
 //! # experiment (two-drone robots; IMU + motion capture + EKF, defaults shown):
 //! # mocap_rate = 250.0  mocap_latency = 0.008  mocap_position_noise = 1e-3 (m)
 //! # mocap_attitude_noise = 5e-3 (rad)  mocap_dropout = 0.0  gyro_noise = 3e-3 (rad/s/√Hz)
+//! # mocap_frame_error = [[0.0, 0.0175, 0.0], [0.0, -0.0175, 0.0]] (rad, per drone: the
+//! #   rotation vector in F_d from each drone's frame to its mocap rigid body; none)
 //! # accel_noise = 3e-2 (m/s²/√Hz)  gyro_bias = 0.02 (rad/s)  accel_bias = 0.2 (m/s²)
 //! # preroll = 2.0 (s on the ground before take-off, filters running)
 //! # assembly_tracking = "inertia" (the estimator carries the sign of q2 through q2 = 0 on
@@ -299,6 +301,7 @@ struct SensingFile {
     mocap_position_noise: Option<f64>,
     mocap_attitude_noise: Option<f64>,
     mocap_dropout: Option<f64>,
+    mocap_frame_error: Option<Vec<[f64; 3]>>,
     gyro_noise: Option<f64>,
     accel_noise: Option<f64>,
     gyro_bias: Option<f64>,
@@ -550,6 +553,10 @@ impl Scenario {
             ("mocap_position_noise", sf.mocap_position_noise),
             ("mocap_attitude_noise", sf.mocap_attitude_noise),
             ("mocap_dropout", sf.mocap_dropout),
+            (
+                "mocap_frame_error",
+                sf.mocap_frame_error.as_ref().map(|v| v.len() as f64),
+            ),
             ("gyro_noise", sf.gyro_noise),
             ("accel_noise", sf.accel_noise),
             ("gyro_bias", sf.gyro_bias),
@@ -613,6 +620,23 @@ impl Scenario {
                         "field `sensing.mocap_dropout` = {}: expected a probability in [0, 1)",
                         x.mocap.dropout
                     )));
+                }
+                if let Some(rows) = &sf.mocap_frame_error {
+                    use crate::sensors::MAX_FRAME_ERRORS;
+                    if rows.len() > MAX_FRAME_ERRORS {
+                        return Err(err(format!(
+                            "field `sensing.mocap_frame_error`: {} rows, expected one per drone (at most {MAX_FRAME_ERRORS})",
+                            rows.len()
+                        )));
+                    }
+                    for (i, r) in rows.iter().enumerate() {
+                        if let Some(v) = r.iter().find(|v| !(v.is_finite() && v.abs() <= 0.2)) {
+                            return Err(err(format!(
+                                "field `sensing.mocap_frame_error` row {i} = {r:?}: component {v} rad, expected a finite rotation vector within ±0.2 rad"
+                            )));
+                        }
+                        x.mocap.frame_error[i] = *r;
+                    }
                 }
                 x.imu.gyro_noise = get("gyro_noise", sf.gyro_noise, x.imu.gyro_noise)?;
                 x.imu.accel_noise = get("accel_noise", sf.accel_noise, x.imu.accel_noise)?;

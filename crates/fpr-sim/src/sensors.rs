@@ -83,10 +83,20 @@ pub struct MocapParams {
     pub attitude_noise: f64,
     /// Probability that a sample is lost, in `[0, 1)`.
     pub dropout: f64,
+    /// Misregistration of each drone's motion-capture rigid body (drone `i` in row `i`,
+    /// up to [`MAX_FRAME_ERRORS`] drones): the rotation vector `e_i` (rad, `F_d`) from the
+    /// drone's rotor frame to the frame the motion capture tracks, fixed for the flight —
+    /// each pose reports `ᵒR_d Exp(e_i)` (times the noise). The rigid body is defined
+    /// from markers placed by hand (§4.2.5 measures a 1.4 cm offset between the mocap and
+    /// IMU frames along `z_d`); zeros: none.
+    pub frame_error: [[f64; 3]; MAX_FRAME_ERRORS],
 }
 
+/// Drones whose motion-capture frame misregistration [`MocapParams::frame_error`] can set.
+pub const MAX_FRAME_ERRORS: usize = 4;
+
 impl Default for MocapParams {
-    /// 250 Hz, 8 ms latency, 1 mm, 5 mrad, no dropouts.
+    /// 250 Hz, 8 ms latency, 1 mm, 5 mrad, no dropouts, no frame misregistration.
     fn default() -> Self {
         Self {
             period: 0.004,
@@ -94,6 +104,7 @@ impl Default for MocapParams {
             position_noise: 1e-3,
             attitude_noise: 5e-3,
             dropout: 0.0,
+            frame_error: [[0.0; 3]; MAX_FRAME_ERRORS],
         }
     }
 }
@@ -118,6 +129,8 @@ pub enum SensorError {
     BadTiming,
     /// The dropout probability must be in `[0, 1)`.
     BadDropout,
+    /// A motion-capture frame misregistration component is not finite or exceeds 0.2 rad.
+    BadFrameError,
 }
 
 impl fmt::Display for SensorError {
@@ -126,6 +139,9 @@ impl fmt::Display for SensorError {
             Self::BadNoise(w) => write!(f, "sensor parameter {w} must be finite and non-negative"),
             Self::BadTiming => f.write_str("motion-capture period must be positive and latency non-negative"),
             Self::BadDropout => f.write_str("motion-capture dropout probability must be in [0, 1)"),
+            Self::BadFrameError => {
+                f.write_str("motion-capture frame misregistration components must be finite and within ±0.2 rad")
+            }
         }
     }
 }
@@ -156,6 +172,13 @@ impl SensorParams {
         }
         if !(0.0..1.0).contains(&m.dropout) {
             return Err(SensorError::BadDropout);
+        }
+        if m.frame_error
+            .iter()
+            .flatten()
+            .any(|v| !(v.is_finite() && v.abs() <= 0.2))
+        {
+            return Err(SensorError::BadFrameError);
         }
         Ok(())
     }
@@ -376,13 +399,19 @@ impl Sensors {
                 }
                 let tr = self.truth[i];
                 let noise = UnitQuaternion::from_scaled_axis(self.rng.vec(mp.attitude_noise));
+                let mut rotation = tr.rotation;
+                if let Some(e) = mp.frame_error.get(i).filter(|e| **e != [0.0; 3]) {
+                    rotation *= UnitQuaternion::from_scaled_axis(Vector3::from(*e))
+                        .to_rotation_matrix()
+                        .into_inner();
+                }
                 self.pending.push_back(MocapReading {
                     drone: i,
                     arrival: t + mp.latency,
                     pose: PoseMeasurement {
                         time: t,
                         position: tr.position + self.rng.vec(mp.position_noise),
-                        rotation: tr.rotation * noise.to_rotation_matrix().into_inner(),
+                        rotation: rotation * noise.to_rotation_matrix().into_inner(),
                     },
                 });
             }

@@ -483,3 +483,53 @@ fn every_scenario_measures_what_its_header_says() {
     eprintln!("sensing modes of the shipped scenarios: {seen:?}");
     assert!(seen.len() >= 3, "{seen:?}");
 }
+
+/// The motion capture's frame misregistration (`MocapParams::frame_error`): with no noise
+/// and no latency, drone 0's pose reports its rotor frame (the plant's) times
+/// `Exp(e)` — built here from Rodrigues' formula, not the sensor's quaternion — and
+/// drone 1's (no error given) the rotor frame itself; positions untouched. A component
+/// beyond 0.2 rad or not finite is refused.
+#[test]
+fn the_motion_capture_frame_misregistration_rotates_each_reported_pose() {
+    let (m, p) = hover_plant("two_drones_prototype");
+    let e = Vector3::new(0.01, -0.0175, 0.03);
+    let mut mocap = MocapParams {
+        latency: 0.0,
+        position_noise: 0.0,
+        attitude_noise: 0.0,
+        ..MocapParams::default()
+    };
+    mocap.frame_error[0] = [e.x, e.y, e.z];
+    let params = SensorParams {
+        mocap,
+        seed: 3,
+        ..SensorParams::default()
+    };
+    let mut s = Sensors::new(m.n_drones(), params, p.time()).unwrap();
+    s.sample(&p, 0.0);
+    assert_eq!(s.mocap().len(), 2);
+    // Rodrigues: Exp(e) = I + sin θ K + (1 − cos θ) K², K the unit axis's cross matrix.
+    let th = e.norm();
+    let k = (e / th).cross_matrix();
+    let exp = nalgebra::Matrix3::identity() + k * th.sin() + k * k * (1.0 - th.cos());
+    for r in s.mocap() {
+        let frame = p.rotor_frame(r.drone);
+        let truth = frame.rotation.to_rotation_matrix().into_inner();
+        let expect = if r.drone == 0 { truth * exp } else { truth };
+        assert!(
+            (r.pose.rotation - expect).abs().max() < 1e-12,
+            "drone {}: {} vs {expect}",
+            r.drone,
+            r.pose.rotation
+        );
+        assert!((r.pose.position - frame.translation.vector).norm() < 1e-12);
+    }
+    for bad in [0.21, f64::NAN] {
+        let mut m2 = mocap;
+        m2.frame_error[1][2] = bad;
+        assert!(
+            Sensors::new(2, SensorParams { mocap: m2, ..params }, 0.0).is_err(),
+            "{bad}"
+        );
+    }
+}
