@@ -477,7 +477,7 @@ pub fn fly(a: FlyArgs) -> Result<(), String> {
         flight.real_time_factor()
     );
     println!(
-        "tracking errors from t = {:.1} s (mean and max |error|, thesis T4.6 format):",
+        "tracking errors of the plant's true state from t = {:.1} s (mean and max |error|, thesis T4.6 format):",
         sim.scenario.metrics_from
     );
     print!("{}", sim.metrics.table());
@@ -502,6 +502,13 @@ pub fn fly(a: FlyArgs) -> Result<(), String> {
             .first_saturation
             .map_or(String::new(), |t| format!(" (first at t = {t:.3} s)"))
     );
+    if let (Some(mm), Some(_)) = (&sim.measured_metrics, &sim.sensor.experiment) {
+        println!(
+            "tracking errors as the experiment measures them (reference − estimate, T4.6's definition; from t = {:.1} s):",
+            sim.scenario.metrics_from
+        );
+        print!("{}", mm.table());
+    }
     if let (Some(em), Some(p)) = (&sim.estimation_metrics, &sim.sensor.experiment) {
         println!(
             "estimation errors q̂ − q (IMU + motion capture + EKF; {} poses refused, {} geometry failures):",

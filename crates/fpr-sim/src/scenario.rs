@@ -20,6 +20,8 @@
 //! # mocap_attitude_noise = 5e-3 (rad)  mocap_dropout = 0.0  gyro_noise = 3e-3 (rad/s/√Hz)
 //! # mocap_frame_error = [[0.0, 0.0175, 0.0], [0.0, -0.0175, 0.0]] (rad, per drone: the
 //! #   rotation vector in F_d from each drone's frame to its mocap rigid body; none)
+//! # mocap_frame_offset = [[0.0, 0.0, 0.014], [0.0, 0.0, 0.014]] (m, per drone, F_d: the
+//! #   mocap rigid body's origin from the rotor-frame origin; none)
 //! # accel_noise = 3e-2 (m/s²/√Hz)  gyro_bias = 0.02 (rad/s)  accel_bias = 0.2 (m/s²)
 //! # preroll = 2.0 (s on the ground before take-off, filters running)
 //! # assembly_tracking = "inertia" (the estimator carries the sign of q2 through q2 = 0 on
@@ -302,6 +304,7 @@ struct SensingFile {
     mocap_attitude_noise: Option<f64>,
     mocap_dropout: Option<f64>,
     mocap_frame_error: Option<Vec<[f64; 3]>>,
+    mocap_frame_offset: Option<Vec<[f64; 3]>>,
     gyro_noise: Option<f64>,
     accel_noise: Option<f64>,
     gyro_bias: Option<f64>,
@@ -557,6 +560,10 @@ impl Scenario {
                 "mocap_frame_error",
                 sf.mocap_frame_error.as_ref().map(|v| v.len() as f64),
             ),
+            (
+                "mocap_frame_offset",
+                sf.mocap_frame_offset.as_ref().map(|v| v.len() as f64),
+            ),
             ("gyro_noise", sf.gyro_noise),
             ("accel_noise", sf.accel_noise),
             ("gyro_bias", sf.gyro_bias),
@@ -621,21 +628,35 @@ impl Scenario {
                         x.mocap.dropout
                     )));
                 }
-                if let Some(rows) = &sf.mocap_frame_error {
+                for (key, rows, out, unit) in [
+                    (
+                        "mocap_frame_error",
+                        &sf.mocap_frame_error,
+                        &mut x.mocap.frame_error,
+                        "rad",
+                    ),
+                    (
+                        "mocap_frame_offset",
+                        &sf.mocap_frame_offset,
+                        &mut x.mocap.frame_offset,
+                        "m",
+                    ),
+                ] {
+                    let Some(rows) = rows else { continue };
                     use crate::sensors::MAX_FRAME_ERRORS;
                     if rows.len() > MAX_FRAME_ERRORS {
                         return Err(err(format!(
-                            "field `sensing.mocap_frame_error`: {} rows, expected one per drone (at most {MAX_FRAME_ERRORS})",
+                            "field `sensing.{key}`: {} rows, expected one per drone (at most {MAX_FRAME_ERRORS})",
                             rows.len()
                         )));
                     }
                     for (i, r) in rows.iter().enumerate() {
                         if let Some(v) = r.iter().find(|v| !(v.is_finite() && v.abs() <= 0.2)) {
                             return Err(err(format!(
-                                "field `sensing.mocap_frame_error` row {i} = {r:?}: component {v} rad, expected a finite rotation vector within ±0.2 rad"
+                                "field `sensing.{key}` row {i} = {r:?}: component {v} {unit}, expected finite and within ±0.2 {unit}"
                             )));
                         }
-                        x.mocap.frame_error[i] = *r;
+                        out[i] = *r;
                     }
                 }
                 x.imu.gyro_noise = get("gyro_noise", sf.gyro_noise, x.imu.gyro_noise)?;

@@ -90,10 +90,17 @@ pub struct MocapParams {
     /// from markers placed by hand (§4.2.5 measures a 1.4 cm offset between the mocap and
     /// IMU frames along `z_d`); zeros: none.
     pub frame_error: [[f64; 3]; MAX_FRAME_ERRORS],
+    /// Offset of each drone's motion-capture rigid-body origin from its rotor-frame origin
+    /// `D` (m, `F_d`, drone `i` in row `i`), fixed for the flight: each pose reports the
+    /// position `D + ᵒR_d o_i` (plus the noise). §4.2.5 finds the mocap frame's origin
+    /// about 1.4 cm from the IMU's along `z_d` ("peuvent ainsi permettre un recalage");
+    /// zeros: none.
+    pub frame_offset: [[f64; 3]; MAX_FRAME_ERRORS],
 }
 
-/// Drones whose motion-capture frame misregistration [`MocapParams::frame_error`] can set.
-pub const MAX_FRAME_ERRORS: usize = 4;
+/// Drones whose motion-capture frame misregistration [`MocapParams::frame_error`] can set
+/// (the experiment sensing is for two-drone robots).
+pub const MAX_FRAME_ERRORS: usize = 2;
 
 impl Default for MocapParams {
     /// 250 Hz, 8 ms latency, 1 mm, 5 mrad, no dropouts, no frame misregistration.
@@ -105,6 +112,7 @@ impl Default for MocapParams {
             attitude_noise: 5e-3,
             dropout: 0.0,
             frame_error: [[0.0; 3]; MAX_FRAME_ERRORS],
+            frame_offset: [[0.0; 3]; MAX_FRAME_ERRORS],
         }
     }
 }
@@ -129,7 +137,8 @@ pub enum SensorError {
     BadTiming,
     /// The dropout probability must be in `[0, 1)`.
     BadDropout,
-    /// A motion-capture frame misregistration component is not finite or exceeds 0.2 rad.
+    /// A motion-capture frame misregistration component (rotation, rad, or offset, m) is not
+    /// finite or exceeds 0.2.
     BadFrameError,
 }
 
@@ -140,7 +149,7 @@ impl fmt::Display for SensorError {
             Self::BadTiming => f.write_str("motion-capture period must be positive and latency non-negative"),
             Self::BadDropout => f.write_str("motion-capture dropout probability must be in [0, 1)"),
             Self::BadFrameError => {
-                f.write_str("motion-capture frame misregistration components must be finite and within ±0.2 rad")
+                f.write_str("motion-capture frame misregistration components must be finite and within ±0.2 (rad, m)")
             }
         }
     }
@@ -410,7 +419,12 @@ impl Sensors {
                     arrival: t + mp.latency,
                     pose: PoseMeasurement {
                         time: t,
-                        position: tr.position + self.rng.vec(mp.position_noise),
+                        position: tr.position
+                            + mp.frame_offset
+                                .get(i)
+                                .filter(|o| **o != [0.0; 3])
+                                .map_or(Vector3::zeros(), |o| tr.rotation * Vector3::from(*o))
+                            + self.rng.vec(mp.position_noise),
                         rotation: rotation * noise.to_rotation_matrix().into_inner(),
                     },
                 });

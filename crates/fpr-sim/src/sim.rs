@@ -432,6 +432,13 @@ pub struct Simulation {
     /// Estimation errors of the last step (experiment and drone-pose sensing; see
     /// `estimation_metrics`).
     pub estimation_errors: Vec<f64>,
+    /// Tracking errors as an experiment measures them — the reference against the
+    /// estimate the controller flies on (`q̂`, its `x_G` from the model at `q̂`), as T4.6
+    /// was computed from the motion capture and EKFs —, from `scenario.metrics_from`;
+    /// every sensing mode but `thesis` (with `perfect` they equal `metrics`).
+    pub measured_metrics: Option<Metrics>,
+    /// Measured tracking errors of the last tick (see `measured_metrics`).
+    pub measured_errors: Vec<f64>,
     /// Error statistics inside and outside `scenario.metrics_window` (from `metrics_from`).
     pub window_metrics: Option<WindowMetrics>,
     /// Peaks of the demanded thrusts and rotor saturation from `scenario.metrics_from`.
@@ -441,6 +448,8 @@ pub struct Simulation {
     /// A two-drone law on `q_x` flying a `q_p` trajectory (converted each tick).
     qp_to_qx: bool,
     q_work: Vec<f64>,
+    q_err: Vec<f64>,
+    eta_err: Vec<f64>,
     qd_work: Vec<f64>,
     /// The experiment's sensors read for the log only (`[log] sensors = true`; the
     /// controller does not see them): IMU and motion capture of every drone, sampled
@@ -776,6 +785,8 @@ impl Simulation {
         }
         let n_err = names.len();
         let n = model.n_drones();
+        let measured_metrics =
+            (!matches!(scenario.sensing, Sensing::Thesis { .. })).then(|| Metrics::new(names.clone(), units.clone()));
         let estimation_metrics =
             matches!(scenario.sensing, Sensing::Experiment(_) | Sensing::DronePoses { .. }).then(|| {
                 let mut en: Vec<String> = model.coordinates.clone();
@@ -833,6 +844,10 @@ impl Simulation {
             metrics: Metrics::new(names, units),
             estimation_errors: vec![0.0; 2 * nq],
             estimation_metrics,
+            measured_metrics,
+            measured_errors: vec![0.0; n_err],
+            q_err: Vec::with_capacity(nq),
+            eta_err: Vec::with_capacity(nq),
             window_metrics,
             peaks: Peaks::default(),
             two_drone_passive,
@@ -984,20 +999,64 @@ impl Simulation {
         }
     }
 
-    /// True tracking errors at the current state (into `self.errors`).
+    /// True tracking errors at the current state (into `self.errors`) and, with
+    /// `measured_metrics`, the errors as the experiment measures them (into
+    /// `self.measured_errors`): the same formulas on the estimate the controller flies on.
     fn compute_errors(&mut self) {
+        // The state is copied into buffers kept between ticks (no allocation per tick).
+        let (mut q, mut eta) = (std::mem::take(&mut self.q_err), std::mem::take(&mut self.eta_err));
         let st = self.plant.state();
-        let e = &mut self.errors;
+        copy(&mut q, &st.q);
+        copy(&mut eta, &st.eta);
+        let com_x = self.plant.center_of_mass()[0];
+        let mut e = std::mem::take(&mut self.errors);
+        self.errors_at(&q, &eta, com_x, &mut e);
+        self.errors = e;
+        if self.measured_metrics.is_some() {
+            let m = &self.sensor.measurement;
+            copy(&mut q, &m.q);
+            copy(&mut eta, &m.eta);
+            let com_x = self.model_com_x(&q);
+            let mut e = std::mem::take(&mut self.measured_errors);
+            self.errors_at(&q, &eta, com_x, &mut e);
+            self.measured_errors = e;
+        }
+        (self.q_err, self.eta_err) = (q, eta);
+    }
+
+    /// `x` of the model's centre of mass at `q` (m, `F_o`; every body, drones included:
+    /// the plant's [`crate::Plant::center_of_mass`] at the same configuration).
+    fn model_com_x(&mut self, q: &[f64]) -> f64 {
+        let _ = kinematics::forward_kinematics(&self.model, &mut self.data, q);
+        let (mut m, mut x) = (0.0, 0.0);
+        for (k, bi) in self
+            .model
+            .inertias(fpr_core::model::InertiaSet::Full)
+            .iter()
+            .enumerate()
+        {
+            if bi.mass > 0.0 {
+                let r = self.data.rotations[k] * (bi.ms / bi.mass);
+                m += bi.mass;
+                x += (self.data.positions[k][0] + r[0]) * bi.mass;
+            }
+        }
+        x / m
+    }
+
+    /// Tracking errors (into `e`, names in `metrics.names`) of the robot at `q`, `eta`
+    /// whose centre of mass is at `x = com_x`.
+    fn errors_at(&mut self, q: &[f64], eta: &[f64], com_x: f64, e: &mut [f64]) {
         let qa_desired = self.controller.attitude_setpoint();
         match self.controller.reference_space() {
             ReferenceSpace::Passive if self.two_drone_passive => {
                 let np = self.model.np();
                 for (k, &c) in self.model.passive_coordinates.iter().enumerate() {
-                    e[k] = st.q[c] - self.reference.q[k];
+                    e[k] = q[c] - self.reference.q[k];
                 }
                 // q_x and its reference (joint points at the reference q_p, the other
                 // coordinates at the plant's).
-                let _ = kinematics::forward_kinematics(&self.model, &mut self.data, &st.q);
+                let _ = kinematics::forward_kinematics(&self.model, &mut self.data, q);
                 let mut o = [0.0; 4];
                 for i in 0..2 {
                     let d = &self.model.drones[i];
@@ -1005,7 +1064,7 @@ impl Simulation {
                     o[2 * i] = p[1];
                     o[2 * i + 1] = p[2];
                 }
-                self.q_work.copy_from_slice(&st.q);
+                self.q_work.copy_from_slice(q);
                 for (k, &c) in self.model.passive_coordinates.iter().enumerate() {
                     self.q_work[c] = self.reference.q[k];
                 }
@@ -1017,14 +1076,14 @@ impl Simulation {
                     e[np + 2 * i + 1] = o[2 * i + 1] - p[2];
                 }
                 let b = np + 4;
-                e[b] = self.plant.center_of_mass()[0];
-                e[b + 1] = wrap(st.q[self.psi_index]);
+                e[b] = com_x;
+                e[b + 1] = wrap(q[self.psi_index]);
                 let mut k = 0;
                 for (row, a) in self.model.attitude_names.iter().enumerate() {
                     if a == "psi" {
                         continue;
                     }
-                    let v: f64 = (0..self.model.nq()).map(|c| self.model.psi[(row, c)] * st.q[c]).sum();
+                    let v: f64 = (0..self.model.nq()).map(|c| self.model.psi[(row, c)] * q[c]).sum();
                     e[b + 2 + k] = wrap(v - qa_desired[k]);
                     k += 1;
                 }
@@ -1032,29 +1091,29 @@ impl Simulation {
             ReferenceSpace::Passive => {
                 let np = self.model.np();
                 for (k, &c) in self.model.passive_coordinates.iter().enumerate() {
-                    e[k] = st.q[c] - self.reference.q[k];
+                    e[k] = q[c] - self.reference.q[k];
                 }
-                for j in 0..st.eta.len() {
-                    let d = st.eta[j] - qa_desired[j];
+                for j in 0..eta.len() {
+                    let d = eta[j] - qa_desired[j];
                     e[np + j] = if j % 3 == 2 { wrap(d) } else { d };
                 }
             }
             ReferenceSpace::TwoDroneJoints => {
-                let _ = kinematics::forward_kinematics(&self.model, &mut self.data, &st.q);
+                let _ = kinematics::forward_kinematics(&self.model, &mut self.data, q);
                 for i in 0..2 {
                     let d = &self.model.drones[i];
                     let o = kinematics::body_point(&self.data, d.joint_body, &d.joint_point);
                     e[2 * i] = o[1] - self.reference.q[2 * i];
                     e[2 * i + 1] = o[2] - self.reference.q[2 * i + 1];
                 }
-                e[4] = self.plant.center_of_mass()[0];
-                e[5] = wrap(st.q[self.psi_index]);
+                e[4] = com_x;
+                e[5] = wrap(q[self.psi_index]);
                 let mut k = 0;
                 for (row, a) in self.model.attitude_names.iter().enumerate() {
                     if a == "psi" {
                         continue;
                     }
-                    let v: f64 = (0..self.model.nq()).map(|c| self.model.psi[(row, c)] * st.q[c]).sum();
+                    let v: f64 = (0..self.model.nq()).map(|c| self.model.psi[(row, c)] * q[c]).sum();
                     e[6 + k] = wrap(v - qa_desired[k]);
                     k += 1;
                 }
@@ -1070,6 +1129,9 @@ impl Simulation {
         self.compute_errors();
         if t >= self.scenario.metrics_from - 1e-12 {
             self.metrics.add(&self.errors);
+            if let Some(mm) = &mut self.measured_metrics {
+                mm.add(&self.measured_errors);
+            }
             if let Some(w) = &mut self.window_metrics {
                 if t >= w.from - 1e-12 && t < w.to - 1e-12 {
                     w.inside.add(&self.errors);
@@ -1107,4 +1169,10 @@ impl Simulation {
         let s = self.plant.state();
         s.q.iter().chain(&s.qd).all(|v| v.is_finite()) && s.q.iter().take(3).all(|v| v.abs() < 100.0)
     }
+}
+
+/// `dst` ← `src` (no allocation once `dst` has the capacity).
+fn copy(dst: &mut Vec<f64>, src: &[f64]) {
+    dst.clear();
+    dst.extend_from_slice(src);
 }

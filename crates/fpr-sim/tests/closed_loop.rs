@@ -854,9 +854,18 @@ fn perfect_sensing_hands_the_controller_the_true_state() {
             sc.duration = Some(3.0);
             let mut sim = Simulation::new(sc).unwrap();
             let mut max_dev: f64 = 0.0;
+            let mut max_err_dev: f64 = 0.0;
             while !sim.done() {
                 let truth = sim.plant.state().clone();
                 sim.step();
+                // The errors "as measured" (on the estimate; the model's centre of mass for
+                // x_G) against the true ones (the plant's centre of mass): equal when the
+                // estimate is the truth.
+                if mode == "perfect" {
+                    for (a, b) in sim.measured_errors.iter().zip(&sim.errors) {
+                        max_err_dev = max_err_dev.max((a - b).abs());
+                    }
+                }
                 let m = &sim.sensor.measurement;
                 let pairs = [
                     (&m.q, &truth.q),
@@ -871,7 +880,24 @@ fn perfect_sensing_hands_the_controller_the_true_state() {
                     }
                 }
             }
-            eprintln!("{name}, {mode} sensing: max |measured − true| = {max_dev:.3e}");
+            eprintln!(
+                "{name}, {mode} sensing: max |measured − true| = {max_dev:.3e}; tracking errors as measured − true: {max_err_dev:.3e}"
+            );
+            match mode {
+                "perfect" => {
+                    let mm = sim
+                        .measured_metrics
+                        .as_ref()
+                        .expect("measured errors with perfect sensing");
+                    assert_eq!(mm.count, sim.metrics.count);
+                    assert!(max_err_dev < 1e-12, "{name}: {max_err_dev}");
+                }
+                _ => assert_eq!(
+                    sim.measured_metrics.is_none(),
+                    matches!(sim.scenario.sensing, fpr_sim::sensing::Sensing::Thesis { .. }),
+                    "{name}: errors as measured for every mode but thesis (whose measurement is q itself plus noise)"
+                ),
+            }
             runs.push((max_dev, sim.metrics.clone()));
         }
         assert_eq!(

@@ -484,11 +484,13 @@ fn every_scenario_measures_what_its_header_says() {
     assert!(seen.len() >= 3, "{seen:?}");
 }
 
-/// The motion capture's frame misregistration (`MocapParams::frame_error`): with no noise
+/// The motion capture's frame misregistration (`MocapParams::frame_error`,
+/// `frame_offset`): with no noise
 /// and no latency, drone 0's pose reports its rotor frame (the plant's) times
 /// `Exp(e)` — built here from Rodrigues' formula, not the sensor's quaternion — and
-/// drone 1's (no error given) the rotor frame itself; positions untouched. A component
-/// beyond 0.2 rad or not finite is refused.
+/// drone 1's (no error given) the rotor frame itself; drone 1's position is offset by
+/// `ᵒR_d o` (`mocap_frame_offset`), drone 0's is `D`. A component beyond 0.2 or not
+/// finite is refused.
 #[test]
 fn the_motion_capture_frame_misregistration_rotates_each_reported_pose() {
     let (m, p) = hover_plant("two_drones_prototype");
@@ -500,6 +502,8 @@ fn the_motion_capture_frame_misregistration_rotates_each_reported_pose() {
         ..MocapParams::default()
     };
     mocap.frame_error[0] = [e.x, e.y, e.z];
+    let o = Vector3::new(0.003, -0.002, 0.014);
+    mocap.frame_offset[1] = [o.x, o.y, o.z];
     let params = SensorParams {
         mocap,
         seed: 3,
@@ -522,7 +526,9 @@ fn the_motion_capture_frame_misregistration_rotates_each_reported_pose() {
             r.drone,
             r.pose.rotation
         );
-        assert!((r.pose.position - frame.translation.vector).norm() < 1e-12);
+        // Drone 1's rigid-body origin `o` (in F_d) from D; drone 0's is D.
+        let offset = if r.drone == 1 { truth * o } else { Vector3::zeros() };
+        assert!((r.pose.position - frame.translation.vector - offset).norm() < 1e-12);
     }
     for bad in [0.21, f64::NAN] {
         let mut m2 = mocap;
