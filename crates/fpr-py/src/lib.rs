@@ -10,6 +10,7 @@
 //! * [`params`] — keyword overrides of a robot file's `[controller]` table;
 //! * [`record`] — named signals recorded per sample (controller status, runs);
 //! * [`controller`] — `fpr.Controller` (chapter-2 cascade, two-drone controller);
+//! * [`plant`] — `fpr.Plant`, `fpr.PlantBatch` (fpr-sim's plant stepped from Python);
 //! * [`sim`] — `fpr.simulate` and `fpr.Run` (fpr-sim's closed loop, GIL released);
 //! * [`cli`] — `python -m fpr`: the `fpr` command line of fpr-sim, the same code;
 //! * [`mcap_read`] — `fpr.read_mcap` and `fpr.McapLog`;
@@ -31,6 +32,7 @@ pub mod identify;
 pub mod mcap_read;
 pub mod messages;
 pub mod params;
+pub mod plant;
 pub mod record;
 pub mod results;
 pub mod robot;
@@ -51,6 +53,8 @@ fn _fpr(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<controller::Controller>()?;
     m.add_class::<controller::Status>()?;
     m.add_class::<sim::Run>()?;
+    m.add_class::<plant::Plant>()?;
+    m.add_class::<plant::PlantBatch>()?;
     m.add_class::<mcap_read::McapLog>()?;
     m.add_class::<identify::Identification>()?;
     m.add_function(wrap_pyfunction!(identify::identify, m)?)?;

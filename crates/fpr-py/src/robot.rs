@@ -42,7 +42,7 @@ pub struct Robot {
 }
 
 impl Robot {
-    fn from_text(text: String, file: String, path: Option<PathBuf>) -> Result<Self> {
+    pub(crate) fn from_text(text: String, file: String, path: Option<PathBuf>) -> Result<Self> {
         let (model, _file) = parse::load_str(&text, &file)?;
         let layout = Layout::from_model(&model);
         Ok(Self {

@@ -16,7 +16,7 @@ use pyo3::types::{PyDict, PyString};
 use std::path::PathBuf;
 use std::time::Instant;
 
-fn scenario_err(e: scenario::ScenarioError) -> Error {
+pub(crate) fn scenario_err(e: scenario::ScenarioError) -> Error {
     Error::Scenario {
         message: e.to_string(),
         file: Some(e.file),
@@ -24,7 +24,7 @@ fn scenario_err(e: scenario::ScenarioError) -> Error {
 }
 
 /// The robot argument: a `Robot`, a path or an embedded robot name.
-fn robot_source(robot: &Bound<'_, PyAny>) -> Result<Source> {
+pub(crate) fn robot_source(robot: &Bound<'_, PyAny>) -> Result<Source> {
     if let Ok(r) = robot.cast::<Robot>() {
         let r = r.get();
         return Ok(Source {

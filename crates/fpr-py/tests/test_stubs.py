@@ -74,7 +74,7 @@ def test_result_fields_match_stub():
         assert list(cls.fields) == classes[cls.__name__][0]
 
 
-@pytest.mark.parametrize("name", ["Robot", "Controller", "Status", "Run", "McapLog", "DaemonClient"])
+@pytest.mark.parametrize("name", ["Robot", "Controller", "Status", "Run", "McapLog", "DaemonClient", "Plant", "PlantBatch"])
 def test_runtime_properties_are_in_stub(name):
     attrs, methods = stub_classes()[name]
     public = {n for n in dir(getattr(fpr, name)) if not n.startswith("_")}

@@ -18,7 +18,9 @@ leading axis of length ``N`` to every input and output.
 Controllers, simulation, logs: :class:`Controller` (the thesis's cascade and
 two-drone controllers, gains from the robot file), :func:`simulate` (a closed-loop
 flight of the simulator, returning a :class:`Run` of numpy arrays with its T4.6
-error table and plots), :func:`read_mcap` (an MCAP log back as numpy arrays).
+error table and plots), :func:`read_mcap` (an MCAP log back as numpy arrays),
+:class:`Plant` / :class:`PlantBatch` (fpr-sim's rapier3d plant stepped from Python, one
+or ``N`` at a time, the GIL released; :mod:`fpr.gym`: Gymnasium environments on it).
 
 Flying through shared memory: :mod:`fpr.messages` (numpy dtypes of every message of
 ``fpr_daemon::messages``, the enums of modes, requests, failsafes) and :mod:`fpr.daemon`
@@ -50,6 +52,8 @@ from ._fpr import (
     McapLog,
     ModelError,
     ParameterError,
+    Plant,
+    PlantBatch,
     Robot,
     Run,
     ScenarioError,
@@ -85,6 +89,8 @@ __all__ = [
     "McapLog",
     "ModelError",
     "ParameterError",
+    "Plant",
+    "PlantBatch",
     "Robot",
     "Run",
     "ScenarioError",

@@ -36,6 +36,8 @@ __all__ = [
     "McapLog",
     "ModelError",
     "ParameterError",
+    "Plant",
+    "PlantBatch",
     "Robot",
     "Run",
     "ScenarioError",
@@ -415,6 +417,184 @@ class Controller:
         """``N`` consecutive ticks (leading axis ``N`` on every input and output); releases the GIL."""
     def reset(self) -> None:
         """Clears integrators, filters and estimates."""
+
+_Floor = bool | Mapping[str, float | None] | None
+_Actuators = Mapping[str, float | Sequence[float]] | None
+
+@final
+class Plant:
+    """fpr-sim's rapier3d plant of a robot (the one :func:`simulate` flies), stepped from Python.
+
+    ``Plant(robot, *, floor=None, substeps=1, actuators=None, gravity=True, dt=0.001)``:
+    ``floor`` None / True / a dict of a scenario's ``[floor]`` keys (``height``, ``gear``,
+    ``radius``, ``friction``, ``ground_effect_radius``); ``actuators`` None (rotor speeds
+    applied as given) or a dict of a scenario's ``[actuators]`` keys (``motor_tau``,
+    ``motor_delay``, ``kt_scale``, ``kt_drift_rate``, ``drag``) discretised for ``dt``.
+    State: ``q``, ``qd`` ``(n_q,)``, Bryant angles ``eta`` and ``eta_dot`` ``(3 n_s,)``, ``t``.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        *,
+        floor: _Floor = None,
+        substeps: int = 1,
+        actuators: _Actuators = None,
+        gravity: bool = True,
+        dt: float = 0.001,
+    ) -> None: ...
+    @staticmethod
+    def from_scenario(scenario: str | os.PathLike[str], robot: Robot | str | os.PathLike[str] | None = None) -> Plant:
+        """The scenario's plant, floor, actuators, ``dt``, start and reference, as :func:`simulate` sets them up."""
+    @staticmethod
+    def _restore(
+        robot: Robot,
+        floor: _Floor,
+        substeps: int,
+        actuators: _Actuators,
+        gravity: bool,
+        dt: float,
+        scenario: str | None,
+        scenario_robot: Robot | None,
+        state: tuple[_ArrayLike, _ArrayLike, _ArrayLike, _ArrayLike, _ArrayLike, float],
+    ) -> Plant: ...
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]: ...
+    @property
+    def robot(self) -> Robot: ...
+    @property
+    def scenario(self) -> str | None: ...
+    @property
+    def n_drones(self) -> int: ...
+    @property
+    def dt(self) -> float:
+        """Tick of the actuator models and default of :meth:`step`, s."""
+    @property
+    def substeps(self) -> int: ...
+    @property
+    def floor(self) -> dict[str, float | None] | None: ...
+    @property
+    def actuators(self) -> dict[str, Any] | None: ...
+    @property
+    def duration(self) -> float | None:
+        """The scenario's duration, s (None for a robot's plant)."""
+    def reset(
+        self,
+        q: _ArrayLike | None = None,
+        qd: _ArrayLike | None = None,
+        eta: _ArrayLike | None = None,
+        eta_dot: _ArrayLike | None = None,
+        *,
+        omega: _ArrayLike | None = None,
+        t: float = 0.0,
+    ) -> None:
+        """Puts the plant at a state (rotors at ``omega`` ``(n, 4)``); without ``q``, at the scenario's start."""
+    def step(self, omega: _ArrayLike, dt: float | None = None, steps: int = 1) -> None:
+        """Advances by ``dt`` with rotor speed commands ``omega`` ``(n, 4)`` rad/s; releases the GIL."""
+    @property
+    def state(self) -> dict[str, Any]:
+        """``{"t", "q", "qd", "eta", "eta_dot"}``."""
+    @property
+    def t(self) -> float: ...
+    @property
+    def q(self) -> _FloatArray: ...
+    @property
+    def qd(self) -> _FloatArray: ...
+    @property
+    def eta(self) -> _FloatArray: ...
+    @property
+    def eta_dot(self) -> _FloatArray: ...
+    @property
+    def rotor_speeds(self) -> _FloatArray:
+        """Rotor speeds applied during the last step, ``(n, 4)`` rad/s."""
+    @property
+    def rotor_wrench(self) -> _FloatArray:
+        """Rotor force and moment about each drone body's centre of mass, world frame, ``(n, 6)``."""
+    @property
+    def kinetic_energy(self) -> float: ...
+    @property
+    def potential_energy(self) -> float: ...
+    @property
+    def linear_momentum(self) -> _FloatArray: ...
+    @property
+    def angular_momentum(self) -> _FloatArray: ...
+    @property
+    def center_of_mass(self) -> _FloatArray: ...
+    @property
+    def total_mass(self) -> float: ...
+    @property
+    def floor_clearance(self) -> float | None: ...
+    @property
+    def lowest_rotor(self) -> float:
+        """World height of the lowest rotor centre, m."""
+    @property
+    def healthy(self) -> bool: ...
+    @property
+    def rotor_positions(self) -> _FloatArray:
+        """Rotor centres, ``(n, 4, 3)``, m."""
+    def hover(self, q: _ArrayLike) -> dict[str, Any]:
+        """fpr-sim's hover trim at ``q``: ``{"q", "eta", "omega", "residual"}``."""
+    def reference(self, t: float | None = None) -> dict[str, Any]:
+        """The scenario's reference at ``t``: ``{"names", "q", "qd", "qdd"}``."""
+
+@final
+class PlantBatch:
+    """``N`` plants stepped together in one call, the GIL released."""
+
+    def __init__(
+        self,
+        robot: Robot,
+        n: int,
+        *,
+        floor: _Floor = None,
+        substeps: int = 1,
+        actuators: _Actuators = None,
+        gravity: bool = True,
+        dt: float = 0.001,
+        threads: int = 1,
+    ) -> None: ...
+    @staticmethod
+    def from_scenario(
+        scenario: str | os.PathLike[str], n: int, robot: Robot | str | os.PathLike[str] | None = None, threads: int = 1
+    ) -> PlantBatch: ...
+    def __len__(self) -> int: ...
+    @property
+    def robot(self) -> Robot: ...
+    @property
+    def scenario(self) -> str | None: ...
+    @property
+    def n_drones(self) -> int: ...
+    @property
+    def dt(self) -> float: ...
+    def reset(
+        self,
+        index: int | None = None,
+        q: _ArrayLike | None = None,
+        qd: _ArrayLike | None = None,
+        eta: _ArrayLike | None = None,
+        eta_dot: _ArrayLike | None = None,
+        *,
+        omega: _ArrayLike | None = None,
+        t: float = 0.0,
+    ) -> None: ...
+    def step(self, omega: _ArrayLike, dt: float | None = None) -> None:
+        """One step of every plant, ``omega`` ``(N, n, 4)`` rad/s."""
+    @property
+    def t(self) -> _FloatArray: ...
+    @property
+    def q(self) -> _FloatArray: ...
+    @property
+    def qd(self) -> _FloatArray: ...
+    @property
+    def eta(self) -> _FloatArray: ...
+    @property
+    def eta_dot(self) -> _FloatArray: ...
+    @property
+    def floor_clearance(self) -> _FloatArray: ...
+    @property
+    def lowest_rotor(self) -> _FloatArray: ...
+    @property
+    def healthy(self) -> list[bool]: ...
+    def reference(self, t: float) -> dict[str, Any]: ...
 
 @final
 class Run:
