@@ -357,8 +357,13 @@ impl Core {
     }
 
     /// Puts the plant at a state; rotors at `omega` (motors spun up, delay lines full).
+    /// A fresh plant (not `set_state` on the old one: rapier keeps contact and solver
+    /// caches across steps, and a reset must not depend on the past — Gymnasium's
+    /// determinism rule for a seeded reset).
     fn reset(&mut self, q: &[f64], qd: &[f64], eta: &[f64], eta_dot: &[f64], omega: &[[f64; 4]], t: f64) -> Result<()> {
-        self.plant_mut().set_state(q, qd, eta, eta_dot).map_err(plant_err)?;
+        let fresh =
+            fpr_sim::Plant::with_options(&self.plant_model, q, qd, eta, eta_dot, self.options).map_err(plant_err)?;
+        *self.plant_mut() = fresh;
         self.t = t;
         self.reset_actuators(omega);
         self.set_speeds(omega);
@@ -1285,6 +1290,36 @@ impl PlantBatch {
     /// The scenario's reference at ``t`` (s): as :meth:`Plant.reference`.
     fn reference<'py>(&self, py: Python<'py>, t: f64) -> PyResult<Bound<'py, PyDict>> {
         reference_dict(py, &self.cores[0], t)
+    }
+
+    /// The scenario's reference at each plant's own time: ``{"names": [...], "q", "qd",
+    /// "qdd": (N, n_r)}`` (:meth:`Plant.reference` for every plant, in one call).
+    fn references<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let mut refs = Vec::with_capacity(self.cores.len());
+        for c in &self.cores {
+            let Origin::Scenario(sim) = &c.source else {
+                return Err(Error::Model("no reference: these plants were not made by from_scenario".into()).into());
+            };
+            refs.push(sim.reference_at(c.t));
+        }
+        let nr = refs[0].q.len();
+        let d = PyDict::new(py);
+        d.set_item("names", refs[0].names.clone())?;
+        for (key, f) in [
+            (
+                "q",
+                (|r: &fpr_sim::sim::Reference| &r.q) as fn(&fpr_sim::sim::Reference) -> &Vec<f64>,
+            ),
+            ("qd", |r| &r.qd),
+            ("qdd", |r| &r.qdd),
+        ] {
+            let mut b = Buf::new(Some(refs.len()), &[nr]);
+            for r in &refs {
+                b.extend(f(r));
+            }
+            d.set_item(key, b.into_py(py)?)?;
+        }
+        Ok(d)
     }
 
     fn __repr__(&self, py: Python<'_>) -> String {

@@ -595,6 +595,8 @@ class PlantBatch:
     @property
     def healthy(self) -> list[bool]: ...
     def reference(self, t: float) -> dict[str, Any]: ...
+    def references(self) -> dict[str, Any]:
+        """The reference at each plant's own time: ``{"names", "q", "qd", "qdd": (N, n_r)}``."""
 
 @final
 class Run:

@@ -1,0 +1,398 @@
+"""Gymnasium environments on fpr's plant (``pip install "fpr[gym]"``).
+
+Importing this module registers three environments with Gymnasium::
+
+    import gymnasium, fpr.gym
+    env = gymnasium.make("fpr/ThreeDrones-v0")            # or "fpr.gym:fpr/ThreeDrones-v0"
+    envs = gymnasium.make_vec("fpr/ThreeDrones-v0", 8, vectorization_mode="vector_entry_point")
+
+=======================  ===========================  ================================
+id                       scenario                     robot
+=======================  ===========================  ================================
+``fpr/ThreeDrones-v0``   ``three_drones_thesis``      three drones on spherical joints
+``fpr/TwoDrones-v0``     ``two_drones_thesis``        two rigid drones (simulation)
+``fpr/Experiment-v0``    ``experiment_26s_low``       the prototype, floor and stands
+=======================  ===========================  ================================
+
+Each episode is the scenario's flight: the plant (:meth:`fpr.Plant.from_scenario`: the
+scenario's plant robot, floor, actuator models — motor lag and delay, thrust drift, drag
+— and start), its reference trajectory for the reward, its duration for truncation. The
+agent sees the **true** state (the scenario's sensing, noise and estimator, is not
+simulated here). One env step is ``frame_skip`` plant ticks of ``dt`` (default 10 x 1 ms:
+100 Hz) with the action held.
+
+Observation (``Box`` of float64, unbounded), in this order: ``q`` ``(n_q,)``, ``qd``
+``(n_q,)``, ``eta``, ``eta_dot`` ``(3 n_s,)`` (Bryant angles of spherical drones, rad),
+the tracking error ``e = y - y_ref`` and its rate ``ė`` ``(n_r,)`` on the controller's
+reference coordinates ``y`` (``q_p`` for the cascade; ``q_x = [y1, z1, y2, z2]``, the
+joint points in the robot plane, m, for two drones), and the time left ``T - t`` (s).
+:attr:`FprEnv.observation_names` names every entry.
+
+Action (``Box`` of float32 in ``[-1, 1]``), ``action=``:
+
+* ``"rotor_speeds"`` (default), ``(4 n,)``: rotor speed commands drone by drone, mapped
+  linearly onto ``[speed_min, speed_max]`` of each drone's rotors (rad/s), then through
+  the scenario's actuator models.
+* ``"acceleration"``, ``(n_r,)``: an acceleration command ``a · accel_scale`` (m/s² or
+  rad/s², default 5) on the reference coordinates ``y``, executed by the thesis's
+  controller (:class:`fpr.Controller`, the robot file's gains): its outer loop is given the
+  setpoint ``(y, ẏ, a)`` at the current state, so its computed-torque law (E2.36) asks for
+  ``ÿ = a``, and its inner loop (attitude, rotor allocation) produces the rotor speeds. The
+  controller runs at every plant tick (1 kHz) with the command held over the env step.
+* Thrust + attitude setpoints for the inner loop alone are **not offered**:
+  :class:`fpr.Controller` exposes the whole cascade only (reference in, rotor speeds out),
+  not its inner loop.
+
+Reward: ``reward(info) -> float``, replaceable; default :func:`tracking_reward`,
+``-(|e|² + 0.1 |ė|²)`` (a perfect tracker gets 0). ``info`` (also returned by ``step``):
+``t``, ``error``, ``error_rate``, ``reference``, ``omega`` (rotor commands ``(n, 4)``),
+``floor_clearance``, ``failure`` (None or ``"diverged"`` / ``"hit_floor"`` /
+``"lost_track"``).
+
+Termination on the failure flags: ``diverged`` (non-finite state or more than 100 m from
+the origin, fpr-sim's test), ``hit_floor`` (a rotor centre below the floor — ``z = 0``
+without one; a drone standing on its gear is not a failure, one tipped over is),
+``lost_track`` (``|e| > max_error``, default 1). Truncation at the scenario's duration.
+
+Seeding per Gymnasium: ``reset(seed=s)`` seeds :attr:`np_random`, which draws the
+initial perturbation (``qd`` uniform in ``±init_noise`` on every coordinate, default
+0.05 m/s or rad/s); the same seed gives the same episode (the plant is deterministic).
+
+:class:`FprVectorEnv` steps ``N`` plants in one Rust call (:class:`fpr.PlantBatch`, the
+GIL released), Gymnasium's vector API with next-step autoreset; rotor-speed actions.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+
+from . import Controller, Plant, PlantBatch
+
+__all__ = ["FprEnv", "FprVectorEnv", "tracking_reward", "ENVIRONMENTS"]
+
+#: Registered ids and their scenarios.
+ENVIRONMENTS = {
+    "fpr/ThreeDrones-v0": "three_drones_thesis",
+    "fpr/TwoDrones-v0": "two_drones_thesis",
+    "fpr/Experiment-v0": "experiment_26s_low",
+}
+
+ACTIONS = ("rotor_speeds", "acceleration")
+
+
+def tracking_reward(info: dict[str, Any]) -> float:
+    """``-(|e|² + 0.1 |ė|²)`` on the reference coordinates (m, rad; m/s, rad/s)."""
+    e, ed = info["error"], info["error_rate"]
+    return -float(e @ e + 0.1 * (ed @ ed))
+
+
+class _Tracking:
+    """Reference coordinates ``y`` of a robot, their rates, errors against a reference."""
+
+    def __init__(self, robot, names: list[str]):
+        self.robot = robot
+        self.two_drone = names[:4] == ["y1", "z1", "y2", "z2"]
+        self.passive = np.array(robot.passive_indices)
+
+    def y(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``y``, ``ẏ`` at one state, or ``(N, n_r)`` for a batch."""
+        if not self.two_drone:
+            return q[..., self.passive], qd[..., self.passive]
+        if q.ndim == 1:
+            k = self.robot.kinematics(q)
+            p, j = k.joint_points, k.joint_jacobians
+        else:
+            k = self.robot.kinematics_batch(q)
+            p, j = k.joint_points, k.joint_jacobians
+        v = np.einsum("...iak,...k->...ia", j[..., :3, :], qd)
+        y = p[..., :2, 1:3].reshape(*q.shape[:-1], 4)
+        yd = v[..., :2, 1:3].reshape(*q.shape[:-1], 4)
+        return y, yd
+
+
+def _rotor_limits(robot) -> tuple[np.ndarray, np.ndarray]:
+    lo = np.repeat([d.speed_min for d in robot.drones], 4)
+    hi = np.repeat([d.speed_max for d in robot.drones], 4)
+    return lo, hi
+
+
+def _observation_names(robot, ref_names: list[str]) -> list[str]:
+    eta = [f"{a}_{d}" for d in robot.drone_names for a in ("phi", "theta", "psi")][: 3 * robot.n_spherical]
+    return [
+        *robot.coordinates,
+        *(f"d_{c}" for c in robot.coordinates),
+        *eta,
+        *(f"d_{c}" for c in eta),
+        *(f"e_{c}" for c in ref_names),
+        *(f"de_{c}" for c in ref_names),
+        "time_left",
+    ]
+
+
+class FprEnv(gymnasium.Env):
+    """One fpr scenario as a Gymnasium environment (see the module documentation).
+
+    ``FprEnv(scenario="three_drones_thesis", *, action="rotor_speeds", frame_skip=10,
+    reward=None, max_error=1.0, init_noise=0.05, accel_scale=5.0, robot=None)``.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self,
+        scenario: str = "three_drones_thesis",
+        *,
+        action: str = "rotor_speeds",
+        frame_skip: int = 10,
+        reward: Callable[[dict[str, Any]], float] | None = None,
+        max_error: float = 1.0,
+        init_noise: float = 0.05,
+        accel_scale: float = 5.0,
+        robot=None,
+        render_mode: str | None = None,
+    ):
+        if action not in ACTIONS:
+            raise ValueError(
+                f"action={action!r}: expected one of {ACTIONS} (thrust + attitude setpoints are not offered: "
+                "fpr.Controller exposes the whole cascade, not its inner loop)"
+            )
+        if frame_skip < 1:
+            raise ValueError(f"frame_skip={frame_skip}: expected at least 1 plant tick per step")
+        self.plant = Plant.from_scenario(scenario, robot)
+        self.robot = self.plant.robot
+        self.scenario = scenario
+        self.action_level = action
+        self.frame_skip = int(frame_skip)
+        self.reward_fn = reward or tracking_reward
+        self.max_error = float(max_error)
+        self.init_noise = float(init_noise)
+        self.accel_scale = float(accel_scale)
+        self.render_mode = render_mode
+        self.dt = self.plant.dt * self.frame_skip
+        self.duration = float(self.plant.duration)
+        ref = self.plant.reference(0.0)
+        self.reference_names = list(ref["names"])
+        self._track = _Tracking(self.robot, self.reference_names)
+        self.observation_names = _observation_names(self.robot, self.reference_names)
+        self.observation_space = spaces.Box(-np.inf, np.inf, (len(self.observation_names),), np.float64)
+        n = self.robot.n_drones
+        if action == "rotor_speeds":
+            self.action_space = spaces.Box(-1.0, 1.0, (4 * n,), np.float32)
+        else:
+            self.action_space = spaces.Box(-1.0, 1.0, (len(self.reference_names),), np.float32)
+            self.controller = Controller(self.robot, dt=self.plant.dt)
+        self._lo, self._hi = _rotor_limits(self.robot)
+        self._floor = (self.plant.floor or {}).get("height", 0.0)
+
+    # -- helpers shared with the vector env --------------------------------------------
+    def _omega(self, action: np.ndarray) -> np.ndarray:
+        a = np.clip(np.asarray(action, dtype=np.float64).reshape(-1), -1.0, 1.0)
+        w = self._lo + 0.5 * (a + 1.0) * (self._hi - self._lo)
+        return w.reshape(self.robot.n_drones, 4)
+
+    def _controller_omega(self, action: np.ndarray) -> np.ndarray:
+        p = self.plant
+        q, qd = p.q, p.qd
+        y, yd = self._track.y(q, qd)
+        acc = np.clip(np.asarray(action, dtype=np.float64).reshape(-1), -1.0, 1.0) * self.accel_scale
+        if self._track.two_drone:
+            est = {"q": q, "qd": qd}
+        else:
+            est = {"q": q, "qd": qd, "eta": p.eta, "eta_dot": p.eta_dot}
+        omega, _ = self.controller.step(est, {"q": y, "qd": yd, "qdd": acc})
+        return omega
+
+    def _observe(self) -> tuple[np.ndarray, dict[str, Any]]:
+        p = self.plant
+        q, qd = p.q, p.qd
+        ref = p.reference()
+        y, yd = self._track.y(q, qd)
+        e = y - ref["q"]
+        ed = yd - ref["qd"]
+        obs = np.concatenate([q, qd, p.eta, p.eta_dot, e, ed, [self.duration - p.t]])
+        info = {
+            "t": p.t,
+            "error": e,
+            "error_rate": ed,
+            "reference": ref["q"],
+            "floor_clearance": p.floor_clearance,
+            "failure": self._failure(e),
+        }
+        return obs, info
+
+    def _failure(self, e: np.ndarray) -> str | None:
+        p = self.plant
+        if not p.healthy or not np.all(np.isfinite(e)):
+            return "diverged"
+        if p.lowest_rotor < self._floor:
+            return "hit_floor"
+        if np.linalg.norm(e) > self.max_error:
+            return "lost_track"
+        return None
+
+    # -- Gymnasium API -------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        self.plant.reset()
+        st = self.plant.state
+        if self.init_noise > 0:
+            qd = st["qd"] + self.np_random.uniform(-self.init_noise, self.init_noise, st["qd"].shape)
+            self.plant.reset(st["q"], qd, st["eta"], st["eta_dot"], omega=self.plant.rotor_speeds)
+        if self.action_level == "acceleration":
+            self.controller.reset()
+        obs, info = self._observe()
+        return obs, info
+
+    def step(self, action):
+        if self.action_level == "rotor_speeds":
+            omega = self._omega(action)
+            self.plant.step(omega, steps=self.frame_skip)
+        else:
+            # The controller runs at every plant tick (its inner loop needs the 1 kHz of
+            # the thesis), the acceleration command held over the env step.
+            for _ in range(self.frame_skip):
+                omega = self._controller_omega(action)
+                self.plant.step(omega)
+        obs, info = self._observe()
+        info["omega"] = omega
+        reward = float(self.reward_fn(info))
+        terminated = info["failure"] is not None
+        truncated = not terminated and self.plant.t >= self.duration - 1e-9
+        if not np.all(np.isfinite(obs)):
+            obs = np.nan_to_num(obs, nan=0.0, posinf=1e6, neginf=-1e6)
+        return obs, reward, terminated, truncated, info
+
+
+class FprVectorEnv(VectorEnv):
+    """``num_envs`` copies of :class:`FprEnv` (rotor-speed actions) stepped in one Rust
+    call (:class:`fpr.PlantBatch`, GIL released), next-step autoreset.
+
+    ``FprVectorEnv(scenario, num_envs, *, frame_skip=10, reward=None, max_error=1.0,
+    init_noise=0.05, threads=1)``; ``reward`` is called once per env with its ``info``.
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        scenario: str = "three_drones_thesis",
+        num_envs: int = 1,
+        *,
+        frame_skip: int = 10,
+        reward: Callable[[dict[str, Any]], float] | None = None,
+        max_error: float = 1.0,
+        init_noise: float = 0.05,
+        threads: int = 1,
+        robot=None,
+        action: str = "rotor_speeds",
+        render_mode: str | None = None,
+    ):
+        if action != "rotor_speeds":
+            raise ValueError(f"action={action!r}: the vectorised environment takes rotor speeds only")
+        self.batch = PlantBatch.from_scenario(scenario, num_envs, robot, threads)
+        self._single = FprEnv(scenario, frame_skip=frame_skip, robot=robot, init_noise=init_noise)
+        self.num_envs = num_envs
+        self.robot = self.batch.robot
+        self.frame_skip = int(frame_skip)
+        self.reward_fn = reward or tracking_reward
+        self.max_error = float(max_error)
+        self.init_noise = float(init_noise)
+        self.single_observation_space = self._single.observation_space
+        self.single_action_space = self._single.action_space
+        self.observation_space = gymnasium.vector.utils.batch_space(self.single_observation_space, num_envs)
+        self.action_space = gymnasium.vector.utils.batch_space(self.single_action_space, num_envs)
+        self.render_mode = render_mode
+        self.duration = self._single.duration
+        self._track = self._single._track
+        self._lo, self._hi = self._single._lo, self._single._hi
+        self._floor = self._single._floor
+        self._autoreset = np.zeros(num_envs, dtype=bool)
+        # Rotors at the scenario's first command (a fresh scenario plant's speeds).
+        self._omega0 = self._single.plant.rotor_speeds
+
+    def _reset_one(self, i: int) -> None:
+        b = self.batch
+        b.reset(i)
+        if self.init_noise > 0:
+            qd = b.qd[i] + self.np_random.uniform(-self.init_noise, self.init_noise, b.qd.shape[1])
+            b.reset(i, b.q[i], qd, b.eta[i], b.eta_dot[i], omega=self._omega0)
+
+    def _observe(self):
+        b = self.batch
+        q, qd, t = b.q, b.qd, b.t
+        y, yd = self._track.y(q, qd)
+        refs = b.references()
+        r, rd = refs["q"], refs["qd"]
+        e, ed = y - r, yd - rd
+        obs = np.concatenate([q, qd, b.eta, b.eta_dot, e, ed, (self.duration - t)[:, None]], axis=1)
+        return obs, e, ed, r
+
+    def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
+        if isinstance(seed, list):
+            seed = seed[0]
+        super().reset(seed=seed)
+        for i in range(self.num_envs):
+            self._reset_one(i)
+        self._autoreset[:] = False
+        obs, _, _, _ = self._observe()
+        return obs, {}
+
+    def step(self, actions):
+        a = np.clip(np.asarray(actions, dtype=np.float64).reshape(self.num_envs, -1), -1.0, 1.0)
+        omega = (self._lo + 0.5 * (a + 1.0) * (self._hi - self._lo)).reshape(self.num_envs, -1, 4)
+        resetting = self._autoreset.copy()
+        for _ in range(self.frame_skip):
+            self.batch.step(omega)
+        # Next-step autoreset: the envs done at the last step are reset now (after the
+        # batch step, which moved them too: one Rust call for all) and report their start.
+        for i in np.flatnonzero(resetting):
+            self._reset_one(int(i))
+        obs, e, ed, r = self._observe()
+        healthy = np.array(self.batch.healthy)
+        low = self.batch.lowest_rotor
+        t = self.batch.t
+        terminated = np.zeros(self.num_envs, dtype=bool)
+        truncated = np.zeros(self.num_envs, dtype=bool)
+        reward = np.zeros(self.num_envs)
+        failures = np.full(self.num_envs, None, dtype=object)
+        for i in range(self.num_envs):
+            if resetting[i]:
+                continue  # next-step autoreset: this step only reset the env
+            if not healthy[i] or not np.all(np.isfinite(e[i])):
+                f = "diverged"
+            elif low[i] < self._floor:
+                f = "hit_floor"
+            elif np.linalg.norm(e[i]) > self.max_error:
+                f = "lost_track"
+            else:
+                f = None
+            failures[i] = f
+            info_i = {"t": float(t[i]), "error": e[i], "error_rate": ed[i], "reference": r[i],
+                      "omega": omega[i], "failure": f}
+            reward[i] = self.reward_fn(info_i)
+            terminated[i] = f is not None
+            truncated[i] = not terminated[i] and t[i] >= self.duration - 1e-9
+        self._autoreset = terminated | truncated
+        obs = np.nan_to_num(obs, nan=0.0, posinf=1e6, neginf=-1e6)
+        return obs, reward, terminated, truncated, {"failure": failures}
+
+
+def _register() -> None:
+    for env_id, scenario in ENVIRONMENTS.items():
+        if env_id in gymnasium.registry:
+            continue
+        gymnasium.register(
+            id=env_id,
+            entry_point="fpr.gym:FprEnv",
+            vector_entry_point="fpr.gym:FprVectorEnv",
+            kwargs={"scenario": scenario},
+        )
+
+
+_register()

@@ -1,0 +1,187 @@
+"""fpr.gym: the Gymnasium environments (checker, spaces, seeding, reward, failure flags,
+the vectorised environment against the single one)."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+gymnasium = pytest.importorskip("gymnasium")
+
+import fpr  # noqa: E402
+import fpr.gym as fg  # noqa: E402
+from gymnasium.utils.env_checker import check_env  # noqa: E402
+
+IDS = list(fg.ENVIRONMENTS)
+
+
+@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("action", ["rotor_speeds", "acceleration"])
+def test_check_env_passes_strictly(env_id, action):
+    env = gymnasium.make(env_id, action=action)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env.unwrapped, skip_render_check=True)
+    # Only the unbounded observation box is reported; a seeded reset and step are
+    # reproduced exactly (not "although similar").
+    msgs = [str(w.message) for w in caught]
+    assert not [m for m in msgs if "not equal" in m or "not equivalent" in m], msgs
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_spaces_match_the_documentation(env_id):
+    env = gymnasium.make(env_id).unwrapped
+    r = env.robot
+    nr = len(env.reference_names)
+    n_obs = 2 * r.n_q + 6 * r.n_spherical + 2 * nr + 1
+    assert env.observation_space.shape == (n_obs,) == (len(env.observation_names),)
+    assert env.action_space.shape == (4 * r.n_drones,)
+    assert env.action_space.dtype == np.float32
+    assert np.all(env.action_space.low == -1) and np.all(env.action_space.high == 1)
+    obs, info = env.reset(seed=0)
+    q = env.plant.q
+    np.testing.assert_array_equal(obs[: r.n_q], q)
+    np.testing.assert_array_equal(obs[-1 - 2 * nr : -1 - nr], info["error"])
+    assert obs[-1] == pytest.approx(env.duration)
+    # Action -1 / +1 are each rotor's speed limits.
+    ones = np.ones(env.action_space.shape, np.float32)
+    np.testing.assert_allclose(env._omega(ones), [[d.speed_max] * 4 for d in r.drones])
+    np.testing.assert_allclose(env._omega(-ones), [[d.speed_min] * 4 for d in r.drones])
+    acc = gymnasium.make(env_id, action="acceleration").unwrapped
+    assert acc.action_space.shape == (nr,)
+    with pytest.raises(ValueError, match="inner loop"):
+        gymnasium.make(env_id, action="thrust_attitude")
+
+
+def test_seeding_reproduces_episodes():
+    env = gymnasium.make("fpr/TwoDrones-v0").unwrapped
+    a = env.action_space
+    a.seed(5)
+    actions = [a.sample() for _ in range(20)]
+
+    def episode(seed):
+        obs, _ = env.reset(seed=seed)
+        out = [obs]
+        for u in actions:
+            out.append(env.step(u)[0])
+        return np.array(out)
+
+    e1, e2, e3 = episode(1), episode(1), episode(2)
+    np.testing.assert_array_equal(e1, e2)
+    assert not np.array_equal(e1[0], e3[0])  # the perturbation is drawn from np_random
+    # The perturbation is on qd only, within ±init_noise, around the scenario's start.
+    start = fpr.Plant.from_scenario("two_drones_thesis")
+    nq = env.robot.n_q
+    np.testing.assert_allclose(e1[0][:nq], start.q, atol=1e-12)
+    dq = e1[0][nq : 2 * nq] - start.qd
+    assert 0 < np.abs(dq).max() <= env.init_noise
+
+
+def test_default_and_custom_reward():
+    env = fg.FprEnv("three_drones_thesis", init_noise=0.0)
+    env.reset(seed=0)
+    obs, r, *_ , info = env.step(env.action_space.sample())
+    nr = len(env.reference_names)
+    e, ed = obs[-1 - 2 * nr : -1 - nr], obs[-1 - nr : -1]
+    # The error is the passive coordinates' against the scenario's reference at t.
+    ref = env.plant.reference(env.plant.t)["q"]
+    np.testing.assert_allclose(e, env.plant.q[env.robot.passive_indices] - ref, atol=1e-12)
+    assert r == pytest.approx(-(e @ e + 0.1 * ed @ ed))
+    env2 = fg.FprEnv("three_drones_thesis", init_noise=0.0, reward=lambda info: float(info["t"]))
+    env2.reset(seed=0)
+    assert env2.step(env2.action_space.sample())[1] == pytest.approx(0.01)
+
+
+def test_rotors_at_minimum_hit_the_ground_after_the_free_fall_time():
+    """No floor: the ground is z = 0. With every rotor at its minimum speed the robot falls
+    (thrust ≪ weight) and the episode terminates with hit_floor about when the lowest
+    rotor, falling freely, would reach z = 0."""
+    env = fg.FprEnv("three_drones_thesis", init_noise=0.0)
+    env.reset(seed=0)
+    h = env.plant.lowest_rotor
+    g = -env.robot.gravity[2]
+    t_fall = np.sqrt(2 * h / g)
+    low = np.full(env.action_space.shape, -1.0, np.float32)
+    for _ in range(1000):
+        _, _, terminated, truncated, info = env.step(low)
+        if terminated or truncated:
+            break
+    assert terminated and info["failure"] == "hit_floor"
+    assert t_fall - 0.01 <= info["t"] <= 1.3 * t_fall
+
+
+def test_lost_track_and_truncation():
+    env = fg.FprEnv("two_drones_thesis", init_noise=0.0, max_error=0.05)
+    env.reset(seed=0)
+    for _ in range(1000):
+        _, _, terminated, truncated, info = env.step(np.ones(env.action_space.shape, np.float32))
+        if terminated or truncated:
+            break
+    assert terminated and info["failure"] == "lost_track"
+    assert np.linalg.norm(info["error"]) > 0.05
+
+
+def test_acceleration_level_tracks_the_scenario_with_a_pd_policy():
+    """Through the controller, a PD law on the observed error (plus the reference's
+    acceleration, from finite differences) flies the whole three-drone scenario: the
+    episode ends truncated at the scenario's duration, never terminated."""
+    env = fg.FprEnv("three_drones_thesis", action="acceleration", init_noise=0.0, frame_skip=10)
+    obs, info = env.reset(seed=0)
+    nr = len(env.reference_names)
+    total, steps = 0.0, 0
+    while True:
+        e, ed = obs[-1 - 2 * nr : -1 - nr], obs[-1 - nr : -1]
+        t = env.plant.t
+        qdd = env.plant.reference(t)["qdd"]
+        a = (qdd - 25.0 * e - 10.0 * ed) / env.accel_scale
+        obs, r, terminated, truncated, info = env.step(a.astype(np.float32))
+        total += r
+        steps += 1
+        if terminated or truncated:
+            break
+    assert truncated and not terminated
+    assert env.plant.t == pytest.approx(env.duration)
+    assert np.abs(info["error"]).max() < 0.05
+
+
+def test_vector_env_matches_single_envs():
+    n = 4
+    ve = gymnasium.make_vec("fpr/ThreeDrones-v0", n, vectorization_mode="vector_entry_point", init_noise=0.0)
+    assert isinstance(ve.unwrapped, fg.FprVectorEnv)
+    obs, _ = ve.reset(seed=0)
+    assert obs.shape == (n, 55)
+    rng = np.random.default_rng(0)
+    acts = rng.uniform(-0.2, 0.6, (30, n, 12)).astype(np.float32)
+    singles = [fg.FprEnv("three_drones_thesis", init_noise=0.0) for _ in range(n)]
+    s_obs = [s.reset(seed=0)[0] for s in singles]
+    np.testing.assert_array_equal(obs, np.array(s_obs))
+    done = np.zeros(n, bool)
+    for k in range(30):
+        obs, rew, term, trunc, info = ve.step(acts[k])
+        for i, s in enumerate(singles):
+            if done[i]:
+                continue
+            o, r, te, tr, inf = s.step(acts[k, i])
+            np.testing.assert_allclose(obs[i], o, atol=1e-12)
+            assert rew[i] == pytest.approx(r)
+            assert term[i] == te and trunc[i] == tr
+            if te or tr:
+                done[i] = True
+    ve.close()
+
+
+def test_vector_env_autoresets_next_step():
+    ve = fg.FprVectorEnv("three_drones_thesis", 2, init_noise=0.0)
+    ve.reset(seed=0)
+    low = np.full((2, 12), -1.0, np.float32)
+    low[1] = 0.3  # env 1 keeps flying a while longer
+    for _ in range(200):
+        obs, rew, term, trunc, info = ve.step(low)
+        if term[0]:
+            break
+    assert term[0] and info["failure"][0] == "hit_floor"
+    # Next step: env 0 is reset to the start (time left = duration), reward 0, not done.
+    obs, rew, term, trunc, info = ve.step(low)
+    assert obs[0, -1] == pytest.approx(ve.duration)
+    assert rew[0] == 0.0 and not term[0] and not trunc[0]
