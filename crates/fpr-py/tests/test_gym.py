@@ -185,3 +185,10 @@ def test_vector_env_autoresets_next_step():
     obs, rew, term, trunc, info = ve.step(low)
     assert obs[0, -1] == pytest.approx(ve.duration)
     assert rew[0] == 0.0 and not term[0] and not trunc[0]
+
+
+def test_vector_env_custom_reward_per_env():
+    ve = fg.FprVectorEnv("two_drones_thesis", 3, init_noise=0.0, frame_skip=5, reward=lambda info: info["t"])
+    ve.reset(seed=0)
+    _, rew, *_ = ve.step(np.zeros((3, 8), np.float32))
+    np.testing.assert_allclose(rew, 0.005)

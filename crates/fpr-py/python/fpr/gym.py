@@ -354,30 +354,28 @@ class FprVectorEnv(VectorEnv):
         for i in np.flatnonzero(resetting):
             self._reset_one(int(i))
         obs, e, ed, r = self._observe()
-        healthy = np.array(self.batch.healthy)
-        low = self.batch.lowest_rotor
         t = self.batch.t
-        terminated = np.zeros(self.num_envs, dtype=bool)
-        truncated = np.zeros(self.num_envs, dtype=bool)
-        reward = np.zeros(self.num_envs)
+        finite = np.all(np.isfinite(e), axis=1)
+        diverged = ~np.array(self.batch.healthy) | ~finite
+        hit = ~diverged & (self.batch.lowest_rotor < self._floor)
+        lost = ~diverged & ~hit & (np.linalg.norm(np.where(finite[:, None], e, 0.0), axis=1) > self.max_error)
         failures = np.full(self.num_envs, None, dtype=object)
-        for i in range(self.num_envs):
-            if resetting[i]:
-                continue  # next-step autoreset: this step only reset the env
-            if not healthy[i] or not np.all(np.isfinite(e[i])):
-                f = "diverged"
-            elif low[i] < self._floor:
-                f = "hit_floor"
-            elif np.linalg.norm(e[i]) > self.max_error:
-                f = "lost_track"
-            else:
-                f = None
-            failures[i] = f
-            info_i = {"t": float(t[i]), "error": e[i], "error_rate": ed[i], "reference": r[i],
-                      "omega": omega[i], "failure": f}
-            reward[i] = self.reward_fn(info_i)
-            terminated[i] = f is not None
-            truncated[i] = not terminated[i] and t[i] >= self.duration - 1e-9
+        failures[diverged], failures[hit], failures[lost] = "diverged", "hit_floor", "lost_track"
+        terminated = diverged | hit | lost
+        truncated = ~terminated & (t >= self.duration - 1e-9)
+        if self.reward_fn is tracking_reward:
+            reward = -(np.einsum("ij,ij->i", e, e) + 0.1 * np.einsum("ij,ij->i", ed, ed))
+        else:
+            reward = np.array([
+                self.reward_fn({"t": float(t[i]), "error": e[i], "error_rate": ed[i], "reference": r[i],
+                                "omega": omega[i], "failure": failures[i]})
+                for i in range(self.num_envs)
+            ])
+        # Next-step autoreset: the envs reset at this step report their start, reward 0.
+        failures[resetting] = None
+        reward[resetting] = 0.0
+        terminated &= ~resetting
+        truncated &= ~resetting
         self._autoreset = terminated | truncated
         obs = np.nan_to_num(obs, nan=0.0, posinf=1e6, neginf=-1e6)
         return obs, reward, terminated, truncated, {"failure": failures}
