@@ -192,3 +192,24 @@ def test_vector_env_custom_reward_per_env():
     ve.reset(seed=0)
     _, rew, *_ = ve.step(np.zeros((3, 8), np.float32))
     np.testing.assert_allclose(rew, 0.005)
+
+
+def test_vector_env_under_gymnasium_vector_wrappers():
+    """Gymnasium's own vector machinery drives it: episode statistics over autoresets."""
+    from gymnasium.wrappers.vector import RecordEpisodeStatistics
+
+    ve = RecordEpisodeStatistics(fg.FprVectorEnv("three_drones_thesis", 3, init_noise=0.0))
+    assert ve.metadata["autoreset_mode"] == gymnasium.vector.AutoresetMode.NEXT_STEP
+    ve.reset(seed=0)
+    low = np.full((3, 12), -1.0, np.float32)
+    episodes = []
+    for _ in range(120):
+        _, _, term, trunc, info = ve.step(low)
+        if "episode" in info:
+            episodes.append(info["episode"]["l"][info["_episode"]])
+    # All three fall (hit_floor) after the same number of steps, then fall again.
+    assert len(episodes) >= 2 and all(np.all(e == episodes[0][0]) for e in episodes)
+    sync = gymnasium.make_vec("fpr/TwoDrones-v0", 2, vectorization_mode="sync")
+    obs, _ = sync.reset(seed=0)
+    assert obs.shape == (2, 29)
+    sync.close()
