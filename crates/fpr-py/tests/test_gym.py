@@ -213,3 +213,20 @@ def test_vector_env_under_gymnasium_vector_wrappers():
     obs, _ = sync.reset(seed=0)
     assert obs.shape == (2, 29)
     sync.close()
+
+
+def test_acceleration_action_is_the_reference_acceleration():
+    """Two drones: after 1 s at zero command, a constant command a = +1 m/s² on z1 and z2
+    for 0.5 s changes the joint points' vertical velocities by a·t = 0.5 m/s (the outer
+    loop's computed torque asks for ÿ = a; the inner loop and rotors deliver it)."""
+    env = fg.FprEnv("two_drones_thesis", action="acceleration", init_noise=0.0)
+    env.reset(seed=0)
+    for _ in range(100):
+        env.step(np.zeros(4, np.float32))
+    _, yd0 = env._track.y(env.plant.q, env.plant.qd)
+    a = np.array([0, 1.0, 0, 1.0]) / env.accel_scale
+    for _ in range(50):
+        *_, info = env.step(a.astype(np.float32))
+    _, yd1 = env._track.y(env.plant.q, env.plant.qd)
+    np.testing.assert_allclose(yd1 - yd0, [0, 0.5, 0, 0.5], atol=0.02)
+    assert info["failure"] is None

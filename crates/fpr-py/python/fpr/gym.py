@@ -39,6 +39,10 @@ Action (``Box`` of float32 in ``[-1, 1]``), ``action=``:
   setpoint ``(y, ẏ, a)`` at the current state, so its computed-torque law (E2.36) asks for
   ``ÿ = a``, and its inner loop (attitude, rotor allocation) produces the rotor speeds. The
   controller runs at every plant tick (1 kHz) with the command held over the env step.
+  The controller's workspace limits (``q_min``, ``q_max`` of the robot file) still clamp
+  that setpoint: outside them the command is no longer a pure acceleration. Velocities
+  are not corrected (``a = 0`` holds them): from the three-drone scenario's tilted start
+  the robot drifts away unless the agent acts.
 * Thrust + attitude setpoints for the inner loop alone are **not offered**:
   :class:`fpr.Controller` exposes the whole cascade only (reference in, rotor speeds out),
   not its inner loop.
