@@ -10,6 +10,7 @@ steps per second (one env step = frame_skip plant ticks; reported for frame_skip
 """
 
 import argparse
+import os
 import time
 
 import numpy as np
@@ -33,6 +34,7 @@ def main():
     ap.add_argument("--scenarios", nargs="*", default=list(fg.ENVIRONMENTS.values()))
     args = ap.parse_args()
     k = 0.2 if args.quick else 1.0
+    print(f"load average at start: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     for sc in args.scenarios:
         print(f"== {sc}")
         d = 2.0 * k
@@ -76,6 +78,9 @@ def main():
                     dt = best(go, 2)
                     print(f"FprVectorEnv N={nenv:2d} frame_skip={fs:2d} threads={threads}: "
                           f"{nenv * m / dt:9.0f} env steps/s ({nenv * m * fs / dt:9.0f} ticks/s)")
+
+
+    print(f"load average at end: {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":

@@ -1066,10 +1066,14 @@ pub struct PlantBatch {
     scenario: Option<String>,
 }
 
-fn step_all(cores: &mut [Core], omega: &[[f64; 4]], n: usize, dt: f64, threads: usize) {
+/// `steps` steps of every plant (independent: each thread runs its share of the plants
+/// through all the steps, one spawn per call).
+fn step_all(cores: &mut [Core], omega: &[[f64; 4]], n: usize, dt: f64, threads: usize, steps: usize) {
     let per = |cs: &mut [Core], w: &[[f64; 4]]| {
-        for (c, w) in cs.iter_mut().zip(w.chunks_exact(n)) {
-            c.step(w, dt);
+        for _ in 0..steps {
+            for (c, w) in cs.iter_mut().zip(w.chunks_exact(n)) {
+                c.step(w, dt);
+            }
         }
     };
     if threads <= 1 || cores.len() < 2 {
@@ -1219,16 +1223,16 @@ impl PlantBatch {
     }
 
     /// One step of every plant, commands ``omega`` ``(N, n, 4)`` rad/s, ``dt`` s (default
-    /// :attr:`dt`), the GIL released.
-    #[pyo3(signature = (omega, dt = None))]
-    fn step(&mut self, py: Python<'_>, omega: ArrayArg<'_>, dt: Option<f64>) -> PyResult<()> {
+    /// :attr:`dt`), the GIL released; ``steps`` repeats it with the same commands.
+    #[pyo3(signature = (omega, dt = None, steps = 1))]
+    fn step(&mut self, py: Python<'_>, omega: ArrayArg<'_>, dt: Option<f64>, steps: usize) -> PyResult<()> {
         let dt = dt.unwrap_or(self.cores[0].dt);
         self.cores[0].check_dt(dt)?;
         let n = self.cores[0].n();
         let w = read_omega(&omega, n, Some(self.cores.len()))?;
         let threads = self.threads;
         let cores = &mut self.cores;
-        py.detach(|| step_all(cores, &w, n, dt, threads));
+        py.detach(|| step_all(cores, &w, n, dt, threads, steps));
         Ok(())
     }
 
@@ -1295,13 +1299,25 @@ impl PlantBatch {
     /// The scenario's reference at each plant's own time: ``{"names": [...], "q", "qd",
     /// "qdd": (N, n_r)}`` (:meth:`Plant.reference` for every plant, in one call).
     fn references<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        // Plants at the same time share one evaluation (a batch in lock-step: one).
+        let mut at: Vec<(f64, usize)> = Vec::new();
+        let mut distinct: Vec<fpr_sim::sim::Reference> = Vec::new();
         let mut refs = Vec::with_capacity(self.cores.len());
         for c in &self.cores {
             let Origin::Scenario(sim) = &c.source else {
                 return Err(Error::Model("no reference: these plants were not made by from_scenario".into()).into());
             };
-            refs.push(sim.reference_at(c.t));
+            let k = match at.iter().find(|(t, _)| t.to_bits() == c.t.to_bits()) {
+                Some(&(_, k)) => k,
+                None => {
+                    distinct.push(sim.reference_at(c.t));
+                    at.push((c.t, distinct.len() - 1));
+                    distinct.len() - 1
+                }
+            };
+            refs.push(k);
         }
+        let refs: Vec<&fpr_sim::sim::Reference> = refs.iter().map(|&k| &distinct[k]).collect();
         let nr = refs[0].q.len();
         let d = PyDict::new(py);
         d.set_item("names", refs[0].names.clone())?;

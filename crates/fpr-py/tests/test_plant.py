@@ -310,9 +310,28 @@ def test_batch_matches_single_plants(three):
     assert b.healthy == [True] * 5
     with pytest.raises(fpr.DimensionError):
         b.step(np.zeros((4, 3, 4)))
+    # steps=k in one call (threads spawned once) = k calls.
+    for threads in (1, 2):
+        b1 = fpr.PlantBatch(three, 3, threads=threads)
+        b2 = fpr.PlantBatch(three, 3)
+        for b in (b1, b2):
+            b.reset(None, Q_HOVER, eta=eta, omega=omega)
+        b1.step(cmds[0, :3], steps=25)
+        for _ in range(25):
+            b2.step(cmds[0, :3])
+        np.testing.assert_array_equal(b1.q, b2.q)
+        np.testing.assert_array_equal(b1.t, b2.t)
     sb = fpr.PlantBatch.from_scenario("experiment_26s_low", 3)
     sp = fpr.Plant.from_scenario("experiment_26s_low")
     np.testing.assert_array_equal(sb.q[2], sp.q)
+    # References at each plant's own time (shared evaluation for equal times).
+    sb.step(np.repeat(sp.rotor_speeds[None], 3, axis=0), steps=7)
+    sb.reset(1)
+    refs = sb.references()
+    assert refs["q"].shape == (3, 4)
+    for i, t in enumerate(sb.t):
+        np.testing.assert_array_equal(refs["q"][i], sp.reference(t)["q"])
+        np.testing.assert_array_equal(refs["qd"][i], sp.reference(t)["qd"])
     assert np.all(np.abs(sb.floor_clearance) < 0.01)
 
 

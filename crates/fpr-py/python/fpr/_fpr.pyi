@@ -576,8 +576,8 @@ class PlantBatch:
         omega: _ArrayLike | None = None,
         t: float = 0.0,
     ) -> None: ...
-    def step(self, omega: _ArrayLike, dt: float | None = None) -> None:
-        """One step of every plant, ``omega`` ``(N, n, 4)`` rad/s."""
+    def step(self, omega: _ArrayLike, dt: float | None = None, steps: int = 1) -> None:
+        """``steps`` steps of every plant, ``omega`` ``(N, n, 4)`` rad/s held; releases the GIL."""
     @property
     def t(self) -> _FloatArray: ...
     @property

@@ -351,8 +351,7 @@ class FprVectorEnv(VectorEnv):
         a = np.clip(np.asarray(actions, dtype=np.float64).reshape(self.num_envs, -1), -1.0, 1.0)
         omega = (self._lo + 0.5 * (a + 1.0) * (self._hi - self._lo)).reshape(self.num_envs, -1, 4)
         resetting = self._autoreset.copy()
-        for _ in range(self.frame_skip):
-            self.batch.step(omega)
+        self.batch.step(omega, steps=self.frame_skip)
         # Next-step autoreset: the envs done at the last step are reset now (after the
         # batch step, which moved them too: one Rust call for all) and report their start.
         for i in np.flatnonzero(resetting):
