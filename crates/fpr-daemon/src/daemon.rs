@@ -641,6 +641,8 @@ impl Daemon {
             s.overruns = overruns;
             s.log_dropped = self.log.as_ref().map_or(0, |l| l.dropped());
         }
+        // The poses received after the tick (deferred input) counted too.
+        self.flight.sync_counters();
         let status = self.flight.status;
         let _ = send(&self.ports.status, status);
         for c in self.flight.changes().iter() {

@@ -805,15 +805,24 @@ impl Flight {
         s.reference_time_s = self.reference_time;
         s.q_x_m = self.q_x;
         s.reference_q_x_m = self.reference.q;
-        s.accepted_imu = self.imu_check.counters.accepted;
-        s.accepted_mocap = self.mocap_check.counters.accepted;
-        s.rejected_imu = self.imu_check.counters.rejected;
-        s.rejected_mocap = self.mocap_check.counters.rejected;
         s.assembly = match self.est.mode() {
             AssemblyMode::Positive => 1,
             AssemblyMode::Negative => -1,
         };
         s.mode_switches = self.est.health().mode_switches;
+        self.sync_counters();
+    }
+
+    /// Copies the validators' sample counters into [`Flight::status`] (`accepted_*`,
+    /// `rejected_*`). [`Flight::tick`] does it; the daemon calls it again just before it
+    /// publishes the status, after the tick's deferred input (motion capture, requests,
+    /// setpoints), so the published status counts every sample received up to then.
+    pub fn sync_counters(&mut self) {
+        let s = &mut self.status;
+        s.accepted_imu = self.imu_check.counters.accepted;
+        s.accepted_mocap = self.mocap_check.counters.accepted;
+        s.rejected_imu = self.imu_check.counters.rejected;
+        s.rejected_mocap = self.mocap_check.counters.rejected;
     }
 }
 

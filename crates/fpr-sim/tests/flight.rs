@@ -653,6 +653,39 @@ fn refused_messages_leave_no_trace_in_the_flight() {
     }
 }
 
+/// The daemon publishes its status after the tick's deferred input (motion capture,
+/// requests, setpoints, read after the motor commands are out): a pose refused there must
+/// be in the status it publishes next, not one tick later. [`Flight::sync_counters`] is
+/// what the daemon calls before publishing (`Daemon::publish_status`); without it the
+/// counters are those of the tick's start.
+#[test]
+fn poses_received_after_the_tick_are_counted_in_the_status_published_after_them() {
+    use fpr_daemon::messages::MocapPose;
+    let mut rig = Rig::new();
+    rig.run(0.5);
+    let before = (rig.flight.status.accepted_mocap, rig.flight.status.rejected_mocap);
+    let s = rig.rig.sample();
+    let good = *s.mocap.first().expect("a pose this tick");
+    let bad = MocapPose {
+        position_m: [f64::NAN; 3],
+        ..good
+    };
+    assert!(!rig.flight.on_mocap(&bad));
+    for m in &s.mocap {
+        assert!(rig.flight.on_mocap(m));
+    }
+    // Not yet in the status (it was filled at the last tick) …
+    assert_eq!(
+        (rig.flight.status.accepted_mocap, rig.flight.status.rejected_mocap),
+        before
+    );
+    rig.flight.sync_counters();
+    // … and counted once synchronised, as the daemon publishes it.
+    let s2 = &rig.flight.status;
+    assert_eq!(s2.accepted_mocap, before.0 + s.mocap.len() as u64);
+    assert_eq!(s2.rejected_mocap.iter().sum::<u64>(), before.1.iter().sum::<u64>() + 1);
+}
+
 /// Pilot messages fuzzed on the ground: random request codes are refused and counted;
 /// random setpoints are accepted only when plausible — finite, within
 /// `failsafe.max_distance`, velocities within `failsafe.max_speed` and accelerations

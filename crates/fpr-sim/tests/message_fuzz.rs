@@ -658,9 +658,10 @@ fn fuzz(lockstep: bool) {
                 imu.genuine(&p.imu, s);
                 last_imu[s.drone as usize] = Some(s);
             }
-            // Motion capture stops once every injected sample is in: the daemon reads it
-            // after the tick whose status it counts in, so the last status counts every
-            // pose only if the last ticks had none.
+            // Motion capture stops once every injected sample is in, so that the last
+            // status read here is sure to follow every pose's reception (the daemon counts
+            // a pose in the status it publishes after reading it, `Flight::sync_counters`;
+            // the stream's last poses may still be in flight when this loop stops).
             for mut s in m
                 .mocap
                 .into_iter()
