@@ -283,6 +283,30 @@ fn the_flight_core_refuses_other_robots_and_trajectories() {
 struct Bits(u64);
 
 impl Bits {
+    /// An IMU sample with every field random bits.
+    fn imu(&mut self) -> fpr_daemon::messages::ImuSample {
+        fpr_daemon::messages::ImuSample {
+            timestamp_ns: self.next(),
+            seq: self.next(),
+            drone: self.next() as u32,
+            reserved: self.next() as u32,
+            gyro_rad_s: [self.f64(), self.f64(), self.f64()],
+            accel_m_s2: [self.f64(), self.f64(), self.f64()],
+        }
+    }
+
+    /// A pose with every field random bits (`reserved` too, unless `reserved_zero`).
+    fn pose(&mut self, reserved_zero: bool) -> fpr_daemon::messages::MocapPose {
+        fpr_daemon::messages::MocapPose {
+            timestamp_ns: self.next(),
+            seq: self.next(),
+            body: self.next() as u32,
+            reserved: if reserved_zero { 0 } else { self.next() as u32 },
+            position_m: [self.f64(), self.f64(), self.f64()],
+            orientation_xyzw: [self.f64(), self.f64(), self.f64(), self.f64()],
+        }
+    }
+
     fn next(&mut self) -> u64 {
         self.0 ^= self.0 << 13;
         self.0 ^= self.0 >> 7;
@@ -321,7 +345,6 @@ impl Bits {
 /// within the rotor limits.
 #[test]
 fn fuzzed_sensor_messages_are_rejected_and_counted_and_the_flight_holds() {
-    use fpr_daemon::messages::{ImuSample, MocapPose};
     let mut rig = Rig::new();
     rig.run(1.0);
     assert!(rig.request(Request::Arm));
@@ -351,14 +374,7 @@ fn fuzzed_sensor_messages_are_rejected_and_counted_and_the_flight_holds() {
         }
         let s = rig.rig.sample();
         // Garbage first: random messages and mutants of this tick's genuine ones.
-        let mut garbage_imu = vec![ImuSample {
-            timestamp_ns: bits.next(),
-            seq: bits.next(),
-            drone: bits.next() as u32,
-            reserved: bits.next() as u32,
-            gyro_rad_s: [bits.f64(), bits.f64(), bits.f64()],
-            accel_m_s2: [bits.f64(), bits.f64(), bits.f64()],
-        }];
+        let mut garbage_imu = vec![bits.imu()];
         let mut m = s.imu[(k % 2) as usize];
         match bits.next() % 4 {
             0 => m.gyro_rad_s[(bits.next() % 3) as usize] = bits.f64(),
@@ -367,14 +383,7 @@ fn fuzzed_sensor_messages_are_rejected_and_counted_and_the_flight_holds() {
             _ => m.drone = 2 + (bits.next() % 1000) as u32,
         }
         garbage_imu.push(m);
-        let mut garbage_pose = vec![MocapPose {
-            timestamp_ns: bits.next(),
-            seq: bits.next(),
-            body: bits.next() as u32,
-            reserved: 0,
-            position_m: [bits.f64(), bits.f64(), bits.f64()],
-            orientation_xyzw: [bits.f64(), bits.f64(), bits.f64(), bits.f64()],
-        }];
+        let mut garbage_pose = vec![bits.pose(true)];
         if let Some(p) = s.mocap.first() {
             let mut p = *p;
             match bits.next() % 3 {
@@ -487,7 +496,7 @@ fn fuzzed_sensor_messages_are_rejected_and_counted_and_the_flight_holds() {
 /// the estimates differ from tick 8).
 #[test]
 fn refused_messages_leave_no_trace_in_the_flight() {
-    use fpr_daemon::messages::{ImuSample, MocapPose, ModeRequest};
+    use fpr_daemon::messages::ModeRequest;
     let (mut clean, mut fuzzed) = (Rig::new(), Rig::new());
     let lim = DaemonConfig::default().limits;
     let max_distance = DaemonConfig::default().failsafe.max_distance;
@@ -536,14 +545,7 @@ fn refused_messages_leave_no_trace_in_the_flight() {
             refused += u64::from(!ok);
             assert!(!ok, "tick {k}: accepted {what:?}");
         };
-        let g = ImuSample {
-            timestamp_ns: bits.next(),
-            seq: bits.next(),
-            drone: bits.next() as u32,
-            reserved: bits.next() as u32,
-            gyro_rad_s: [bits.f64(), bits.f64(), bits.f64()],
-            accel_m_s2: [bits.f64(), bits.f64(), bits.f64()],
-        };
+        let g = bits.imu();
         refuse(fuzzed.flight.on_imu(&g), &g);
         let mut m = b.imu[(k % 2) as usize];
         match bits.next() % 3 {
@@ -552,14 +554,7 @@ fn refused_messages_leave_no_trace_in_the_flight() {
             _ => m.drone = 2 + (bits.next() % 1000) as u32,
         }
         refuse(fuzzed.flight.on_imu(&m), &m);
-        let g = MocapPose {
-            timestamp_ns: bits.next(),
-            seq: bits.next(),
-            body: bits.next() as u32,
-            reserved: bits.next() as u32,
-            position_m: [bits.f64(), bits.f64(), bits.f64()],
-            orientation_xyzw: [bits.f64(), bits.f64(), bits.f64(), bits.f64()],
-        };
+        let g = bits.pose(false);
         refuse(fuzzed.flight.on_mocap(&g), &g);
         if let Some(p) = b.mocap.first() {
             let mut p = *p;
