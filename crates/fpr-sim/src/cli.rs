@@ -143,6 +143,20 @@ pub enum Export {
         #[arg(short, long, value_name = "FILE.urdf")]
         out: Option<std::path::PathBuf>,
     },
+    /// Rust source for a target without a file system (the firmware, crates/fpr-firmware):
+    /// `description()` (the parsed robot description) and, for the two-drone law,
+    /// `two_drone_params()` at the period --dt (see fpr_sim::export_rust).
+    Rust {
+        /// Robot file, or the name of an embedded robot (`fpr robots`).
+        #[arg(value_name = "ROBOT")]
+        robot: String,
+        /// Control period the controller's filters are designed for, s.
+        #[arg(long, default_value_t = 0.001)]
+        dt: f64,
+        /// Output file. [default: standard output]
+        #[arg(short, long, value_name = "FILE.rs")]
+        out: Option<std::path::PathBuf>,
+    },
 }
 
 /// Options of `fpr fly`.
@@ -237,6 +251,7 @@ where
             Ok(())
         }
         Command::Export(Export::Urdf { robot, out }) => export_urdf(&robot, out.as_deref()),
+        Command::Export(Export::Rust { robot, dt, out }) => export_rust(&robot, dt, out.as_deref()),
         Command::Identify(a) => identify(a),
         Command::Report(a) => report(&a),
     };
@@ -407,6 +422,20 @@ pub fn export_urdf(robot: &str, out: Option<&std::path::Path>) -> Result<(), Str
             print!("{xml}");
             eprintln!("fpr export urdf: {note}");
         }
+    }
+    Ok(())
+}
+
+/// `fpr export rust`: the robot file as Rust source ([`crate::export_rust`]).
+pub fn export_rust(robot: &str, dt: f64, out: Option<&std::path::Path>) -> Result<(), String> {
+    let src = scenario::robot_source(robot).map_err(|e| e.to_string())?;
+    let code = crate::export_rust::generate(&src.text, robot, dt)?;
+    match out {
+        Some(p) => {
+            std::fs::write(p, &code).map_err(|e| format!("{}: cannot write: {e}", p.display()))?;
+            eprintln!("wrote {}", p.display());
+        }
+        None => print!("{code}"),
     }
     Ok(())
 }
