@@ -157,6 +157,23 @@ pub enum Export {
         #[arg(short, long, value_name = "FILE.rs")]
         out: Option<std::path::PathBuf>,
     },
+    /// The flight core's inputs (IMU, motion capture, references) and the rotor speeds of
+    /// a host flight of an experiment-sensing scenario, for the firmware's replay; replays
+    /// it on the host and prints the figures (see fpr_sim::export_replay).
+    Replay {
+        /// Scenario file, or the name of a shipped scenario (`fpr scenarios`).
+        #[arg(value_name = "SCENARIO")]
+        scenario: String,
+        /// Ground phase before take-off (filters running), s.
+        #[arg(long, default_value_t = 1.0)]
+        preroll: f64,
+        /// Flight ticks after the ground phase (1 kHz).
+        #[arg(long, default_value_t = 1000)]
+        ticks: u32,
+        /// Output file.
+        #[arg(short, long, value_name = "FILE.bin")]
+        out: std::path::PathBuf,
+    },
 }
 
 /// Options of `fpr fly`.
@@ -252,6 +269,12 @@ where
         }
         Command::Export(Export::Urdf { robot, out }) => export_urdf(&robot, out.as_deref()),
         Command::Export(Export::Rust { robot, dt, out }) => export_rust(&robot, dt, out.as_deref()),
+        Command::Export(Export::Replay {
+            scenario,
+            preroll,
+            ticks,
+            out,
+        }) => export_replay(&scenario, preroll, ticks, &out),
         Command::Identify(a) => identify(a),
         Command::Report(a) => report(&a),
     };
@@ -436,6 +459,32 @@ pub fn export_rust(robot: &str, dt: f64, out: Option<&std::path::Path>) -> Resul
             eprintln!("wrote {}", p.display());
         }
         None => print!("{code}"),
+    }
+    Ok(())
+}
+
+/// `fpr export replay`: a host flight recorded for the firmware ([`crate::export_replay`]),
+/// replayed on the host.
+pub fn export_replay(name: &str, preroll: f64, ticks: u32, out: &std::path::Path) -> Result<(), String> {
+    let sc = Scenario::load(name).map_err(|e| e.to_string())?;
+    let robot = sc.robot.clone();
+    let bytes = crate::export_replay::record(sc, preroll, ticks)?;
+    std::fs::write(out, &bytes).map_err(|e| format!("{}: cannot write: {e}", out.display()))?;
+    let s = crate::export_replay::verify(&bytes, &robot.text, &robot.name)?;
+    eprintln!(
+        "wrote {} ({} bytes, {} ticks, {} with control; robot {}): host replay checksum {:.9e} (flight {:.9e}), \
+         largest relative difference to the flight {:.3e}",
+        out.display(),
+        bytes.len(),
+        s.ticks,
+        s.control_ticks,
+        robot.name,
+        s.checksum,
+        s.expected_checksum,
+        s.max_relative_difference
+    );
+    if s.max_relative_difference > 0.0 || s.non_finite > 0 {
+        return Err("the host replay does not reproduce the flight".into());
     }
     Ok(())
 }

@@ -23,6 +23,7 @@ pub use fpr_core as core;
 pub mod actuator;
 pub mod cli;
 mod convert;
+pub mod export_replay;
 pub mod export_rust;
 pub mod identify;
 pub mod identify_whole;

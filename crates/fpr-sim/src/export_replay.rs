@@ -1,0 +1,253 @@
+//! `fpr export replay SCENARIO`: the flight core's inputs recorded from a host flight of
+//! an experiment-sensing scenario, for the firmware of `crates/fpr-firmware` (issue 16).
+//!
+//! The recording is the simulator's experiment pipeline, tick by tick
+//! ([`crate::sensing`]): the ground phase (the IMU and motion-capture readings of the
+//! plant held at its initial state, reproduced here with the same seeded [`Sensors`]),
+//! then each flight tick's readings after the plant step, with the reference the
+//! controller tracked and the rotor speeds it commanded. The format and the loop that
+//! replays it are in [`replay`] (the firmware's `src/replay.rs`, compiled here too), so
+//! [`verify`] runs on the host exactly what the firmware runs on the target.
+
+use crate::scenario::Scenario;
+use crate::sensing::{AssemblySign, Sensing};
+use crate::sensors::{SensorParams, Sensors};
+use crate::sim::Simulation;
+use fpr_core::estimation::{ImuSample, ModeTracking};
+use fpr_core::two_drone::AssemblyMode;
+
+/// The replay format and loop, shared with the firmware (`crates/fpr-firmware/src/replay.rs`).
+#[path = "../../fpr-firmware/src/replay.rs"]
+pub mod replay;
+
+fn put(out: &mut Vec<u8>, v: &[f64]) {
+    for x in v {
+        out.extend_from_slice(&x.to_le_bytes());
+    }
+}
+
+/// One tick being recorded.
+struct Rec {
+    dt: f64,
+    imu: Option<[ImuSample; 2]>,
+    poses: Vec<(usize, fpr_core::estimation::PoseMeasurement)>,
+    control: Option<([[f64; 4]; 3], [[f64; 4]; 2])>,
+}
+
+impl Rec {
+    fn from_sensors(s: &Sensors, dt: f64) -> Self {
+        let imu = (dt > 0.0).then(|| [s.imu()[0], s.imu()[1]]);
+        Self {
+            dt,
+            imu,
+            poses: s.mocap().iter().map(|r| (r.drone, r.pose)).collect(),
+            control: None,
+        }
+    }
+
+    fn write(&self, out: &mut Vec<u8>) -> Result<(), String> {
+        let flags = u8::from(self.imu.is_some()) | (u8::from(self.control.is_some()) << 1);
+        out.push(flags);
+        put(out, &[self.dt]);
+        if let Some(imu) = &self.imu {
+            for s in imu {
+                put(out, s.gyro.as_slice());
+                put(out, s.accel.as_slice());
+            }
+        }
+        if self.poses.len() > replay::MAX_POSES {
+            return Err(format!(
+                "{} poses in one tick (at most {})",
+                self.poses.len(),
+                replay::MAX_POSES
+            ));
+        }
+        out.push(self.poses.len() as u8);
+        for (d, p) in &self.poses {
+            out.push(*d as u8);
+            put(out, &[p.time]);
+            put(out, p.position.as_slice());
+            put(out, p.rotation.as_slice());
+        }
+        if let Some((r, e)) = &self.control {
+            for v in r.iter().chain(e) {
+                put(out, v);
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Flies `scenario` (experiment sensing, two-drone controller from the robot file, no
+/// `[controller]` override) with a ground phase of `preroll` s (instead of the scenario's)
+/// for `flight_ticks` ticks and returns the replay's bytes.
+pub fn record(mut scenario: Scenario, preroll: f64, flight_ticks: u32) -> Result<Vec<u8>, String> {
+    let name = scenario.name.clone();
+    let Sensing::Experiment(mut figures) = scenario.sensing else {
+        return Err(format!(
+            "scenario {name}: a replay needs `[sensing] mode = \"experiment\"`"
+        ));
+    };
+    if figures.assembly == AssemblySign::PlantSign {
+        return Err(format!(
+            "scenario {name}: assembly_tracking = plant_sign reads the plant: not replayable"
+        ));
+    }
+    if !scenario.controller.is_empty() {
+        return Err(format!(
+            "scenario {name}: its [controller] overrides the robot file's (the firmware flies the robot file's)"
+        ));
+    }
+    figures.preroll = preroll;
+    scenario.sensing = Sensing::Experiment(figures);
+    let seed = scenario.seed;
+    let mut sim = Simulation::new(scenario).map_err(|e| e.to_string())?;
+    if sim.controller.name() != "two_drone" {
+        return Err(format!(
+            "scenario {name}: the robot's controller is `{}`, not two_drone",
+            sim.controller.name()
+        ));
+    }
+    let dt = sim.dt;
+    let steps = (preroll / dt).round() as i64;
+    let t0 = -(steps as f64) * dt;
+    let est = &sim
+        .sensor
+        .experiment
+        .as_ref()
+        .ok_or("no experiment pipeline")?
+        .estimator;
+    let ekf = est.ekf(0).params().clone();
+    let mode = match sim.scenario.assembly {
+        crate::scenario::Assembly::Low => AssemblyMode::Positive,
+        crate::scenario::Assembly::High => AssemblyMode::Negative,
+    };
+    let (kind, zone) = match est.tracking() {
+        ModeTracking::Fixed => (0u8, 0.0),
+        ModeTracking::Continuity(p) => (1, p.zone),
+        ModeTracking::Inertia(p) => (2, p.zone),
+    };
+    // The ground phase, as `Sensor::experiment` ran it in `Simulation::new`.
+    let params = SensorParams {
+        imu: figures.imu,
+        mocap: figures.mocap,
+        seed,
+    };
+    let mut sensors = Sensors::new(sim.model.n_drones(), params, t0).map_err(|e| e.to_string())?;
+    let mut ticks = Vec::new();
+    sensors.sample_at(&sim.plant, 0.0, t0);
+    ticks.push(Rec::from_sensors(&sensors, 0.0));
+    for k in 1..=steps {
+        sensors.sample_at(&sim.plant, dt, t0 + k as f64 * dt);
+        ticks.push(Rec::from_sensors(&sensors, dt));
+    }
+    for _ in 0..flight_ticks {
+        sim.step();
+        let r = &sim.reference;
+        let (q, qd, qdd) = (r.q.as_slice(), r.qd.as_slice(), r.qdd.as_slice());
+        let reference = [
+            q.try_into().map_err(|_| "reference not over q_x")?,
+            qd.try_into().map_err(|_| "reference not over q_x")?,
+            qdd.try_into().map_err(|_| "reference not over q_x")?,
+        ];
+        let expected = [sim.commands[0], sim.commands[1]];
+        if let Some(last) = ticks.last_mut() {
+            last.control = Some((reference, expected));
+        }
+        let s = &sim.sensor.experiment.as_ref().ok_or("no experiment pipeline")?.sensors;
+        ticks.push(Rec::from_sensors(s, dt));
+    }
+    let mut out = Vec::new();
+    out.extend_from_slice(replay::MAGIC);
+    out.extend_from_slice(&replay::VERSION.to_le_bytes());
+    out.extend_from_slice(&(ticks.len() as u32).to_le_bytes());
+    put(&mut out, &[dt, t0]);
+    out.push(match mode {
+        AssemblyMode::Positive => 0,
+        AssemblyMode::Negative => 1,
+    });
+    out.push(kind);
+    put(&mut out, &[zone]);
+    put(&mut out, ekf.gravity.as_slice());
+    put(
+        &mut out,
+        &[
+            ekf.gyro_noise,
+            ekf.accel_noise,
+            ekf.gyro_bias_walk,
+            ekf.accel_bias_walk,
+            ekf.mocap_position_noise,
+            ekf.mocap_attitude_noise,
+        ],
+    );
+    put(&mut out, &ekf.initial_std);
+    put(&mut out, &[ekf.gate]);
+    out.extend_from_slice(&ekf.reinit_after_rejections.to_le_bytes());
+    out.extend_from_slice(&(ekf.history_len as u32).to_le_bytes());
+    put(&mut out, &[ekf.held_gyro_walk, ekf.held_accel_walk]);
+    for t in &ticks {
+        t.write(&mut out)?;
+    }
+    Ok(out)
+}
+
+/// Runs the replay `bytes` on the host (std's math) with the robot file `robot` (its
+/// text and name): the model and two-drone parameters as the firmware builds them.
+pub fn verify(bytes: &[u8], robot_text: &str, robot_name: &str) -> Result<replay::Summary, String> {
+    let (model, file) = fpr_core::parse::load_str(robot_text, robot_name).map_err(|e| e.to_string())?;
+    let mut c = replay::Cursor::new(bytes);
+    let header = replay::read_header(&mut c).map_err(|e| e.to_string())?;
+    let params = fpr_core::parse::two_drone_params(&file, &model, header.dt, robot_name).map_err(|e| e.to_string())?;
+    replay::run(&model, params, bytes, |_| {}, |_, _| {}).map_err(|e| e.to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A short recording (0.2 s on the ground, 0.3 s of flight) replayed on the host
+    /// through fpr-core alone gives the rotor speeds the simulator's flight commanded,
+    /// bit for bit: the recording holds every input of the estimator and the controller
+    /// (a missing pose, a shifted tick or other filter parameters would change them).
+    #[test]
+    fn the_host_replay_reproduces_the_flight() {
+        let sc = Scenario::load("experiment_26s_low").unwrap();
+        let robot = sc.robot.clone();
+        let bytes = record(sc, 0.2, 300).unwrap();
+        let s = verify(&bytes, &robot.text, &robot.name).unwrap();
+        assert_eq!(s.ticks, 501);
+        assert_eq!(s.control_ticks, 300);
+        assert!(s.poses_applied > 200, "{s:?}");
+        assert_eq!(s.max_relative_difference, 0.0, "{s:?}");
+        assert!(s.checksum > 1e5, "{s:?}");
+        // One gyro reading 1 mrad/s off in flight (tick 250, drone 1, x) changes the
+        // commands: the comparison can fail.
+        let mut c = replay::Cursor::new(&bytes);
+        replay::read_header(&mut c).unwrap();
+        for k in 0..250 {
+            replay::read_tick(&mut c, k).unwrap();
+        }
+        let at = c.position() + 1 + 8;
+        let mut bad = bytes.clone();
+        let g = f64::from_le_bytes(bad[at..at + 8].try_into().unwrap()) + 1e-3;
+        bad[at..at + 8].copy_from_slice(&g.to_le_bytes());
+        let s2 = verify(&bad, &robot.text, &robot.name).unwrap();
+        assert!(s2.max_relative_difference > 1e-9, "{s2:?}");
+    }
+
+    /// The replay compiled into the firmware replays on the host to the rotor speeds it
+    /// recorded (the firmware is held to the same figures within 1e-9, on the target).
+    #[test]
+    fn the_committed_firmware_replay_replays_on_the_host() {
+        let robot = "robots/two_drones_prototype.toml";
+        let text = std::fs::read_to_string(fpr_testkit::repo_path(robot)).unwrap();
+        let bytes = std::fs::read(fpr_testkit::repo_path(
+            "crates/fpr-firmware/replay/experiment_26s_low.bin",
+        ))
+        .unwrap();
+        let s = verify(&bytes, &text, robot).unwrap();
+        eprintln!("committed replay on the host: {s:?}");
+        assert_eq!((s.ticks, s.control_ticks, s.non_finite), (2001, 1000, 0));
+        assert!(s.max_relative_difference <= 1e-9, "{s:?}");
+    }
+}
