@@ -89,14 +89,15 @@ rm -rf "$SCRATCH"
 # -rs: every skipped test is listed in the summary with its reason.
 "$PYENV/bin/python" -m pytest -q -rs crates/fpr-py/tests
 
-step "no_std cross build of fpr-core (thumbv7em-none-eabihf)"
-if rustup target add thumbv7em-none-eabihf >/dev/null 2>&1 || rustup target list --installed | grep -q thumbv7em-none-eabihf; then
-    cargo build -p fpr-core --no-default-features --target thumbv7em-none-eabihf
-else
-    echo "!!!!!!!! WARNING: could not install the thumbv7em-none-eabihf target: the no_std build was NOT checked !!!!!!!!"
-    # CI can install it: there, a skipped check is a failure.
-    [ "${CI:-}" != "true" ] || { echo "CI=true: the no_std build must run"; exit 1; }
-    SKIPPED="$SKIPPED no_std-build"
+step "firmware: fpr-core on an emulated Cortex-M7 (thumbv7em-none-eabihf, QEMU mps2-an500)"
+# Replaces the former no_std cross build of fpr-core: the firmware (crates/fpr-firmware,
+# its own workspace) builds fpr-core without std for thumbv7em-none-eabihf, then runs
+# the estimator and the two-drone controller over a recorded host flight in QEMU and
+# fails on any difference above 1e-9 relative (issue 16). The script installs
+# qemu-system-arm and the target when it can, warns loudly otherwise (CI=true: fails).
+scripts/firmware-qemu.sh
+if ! command -v qemu-system-arm >/dev/null 2>&1 || ! rustup target list --installed 2>/dev/null | grep -q thumbv7em-none-eabihf; then
+    SKIPPED="$SKIPPED firmware-qemu"
 fi
 
 step "benchmarks compile (test profile: the artefacts of the tests above)"

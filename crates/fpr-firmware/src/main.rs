@@ -90,6 +90,39 @@ fn fail(what: &str) -> ! {
     }
 }
 
+unsafe extern "C" {
+    /// Start of the RAM left after `.data`/`.bss` (cortex-m-rt's link.x).
+    static __sheap: u32;
+    /// Initial stack pointer, top of RAM (cortex-m-rt's link.x).
+    static _stack_start: u32;
+}
+
+const PAINT: u32 = 0x5A5A_A5A5;
+
+/// Fills the free RAM below the stack pointer with [`PAINT`] (stack high-water mark).
+fn paint_stack() {
+    let bottom = core::ptr::addr_of!(__sheap) as usize;
+    let sp = cortex_m::register::msp::read() as usize;
+    let mut a = bottom;
+    while a + 256 < sp {
+        // SAFETY: free RAM between the end of .bss and (below) the live stack.
+        unsafe { core::ptr::write_volatile(a as *mut u32, PAINT) };
+        a += 4;
+    }
+}
+
+/// The deepest stack use since [`paint_stack`], bytes.
+fn stack_used() -> usize {
+    let bottom = core::ptr::addr_of!(__sheap) as usize;
+    let top = core::ptr::addr_of!(_stack_start) as usize;
+    let mut a = bottom;
+    // SAFETY: reads of RAM between the end of .bss and the top of the stack.
+    while a < top && unsafe { core::ptr::read_volatile(a as *const u32) } == PAINT {
+        a += 4;
+    }
+    top - a
+}
+
 /// SysTick counts elapsed from `from` to `to` (24-bit down-counter).
 fn elapsed(from: u32, to: u32) -> u64 {
     u64::from(from.wrapping_sub(to) & 0x00FF_FFFF)
@@ -116,6 +149,7 @@ fn main() -> ! {
         // SAFETY: called once, before any allocation; the region is ours alone.
         unsafe { HEAP.heap.init(core::ptr::addr_of_mut!(HEAP_MEM) as usize, HEAP_SIZE) }
     }
+    paint_stack();
     let Some(mut cp) = cortex_m::Peripherals::take() else {
         fail("peripherals taken");
     };
@@ -263,10 +297,11 @@ fn main() -> ! {
         counts.tick_max_at
     );
     hprintln!(
-        "heap: high-water {} B, in use {} B, allocations during the ticks {}",
+        "RAM: heap high-water {} B (in use {} B, allocations during the ticks {}), stack high-water {} B",
         HEAP.peak.load(Ordering::Relaxed),
         HEAP.used.load(Ordering::Relaxed),
-        tick_allocs
+        tick_allocs,
+        stack_used()
     );
     hprintln!(
         "checksum: firmware {:.12e}, host {:.12e} rad/s; largest difference to the host: relative {:.3e} (tick {}, drone {}, rotor {}), absolute {:.3e} rad/s",

@@ -111,6 +111,7 @@ impl<'a> Cursor<'a> {
         Some(a)
     }
     /// Bytes read so far.
+    #[cfg_attr(target_os = "none", allow(dead_code))]
     pub fn position(&self) -> usize {
         self.pos
     }
