@@ -2,7 +2,7 @@
 # fpr-core on an emulated Cortex-M7 (issue 16): builds crates/fpr-firmware (release,
 # thumbv7em-none-eabihf, -C target-cpu=cortex-m7) and runs it in QEMU's mps2-an500 board.
 # The firmware builds the two-drone robot from the robot file compiled in
-# (crates/fpr-firmware/src/robot.rs, `fpr export rust`), runs ExperimentEstimator and the
+# (crates/fpr-firmware/src/robots/, `fpr export rust`), runs ExperimentEstimator and the
 # two-drone controller over the replay compiled in (crates/fpr-firmware/replay/*.bin,
 # `fpr export replay`), compares every rotor command with the host flight's (1e-9
 # relative) and exits through semihosting: 0 only if everything agreed.

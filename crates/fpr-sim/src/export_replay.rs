@@ -31,7 +31,7 @@ struct Rec {
     dt: f64,
     imu: Option<[ImuSample; 2]>,
     poses: Vec<(usize, fpr_core::estimation::PoseMeasurement)>,
-    control: Option<([[f64; 4]; 3], [[f64; 4]; 2])>,
+    control: Option<replay::Control>,
 }
 
 impl Rec {
@@ -69,8 +69,8 @@ impl Rec {
             put(out, p.position.as_slice());
             put(out, p.rotation.as_slice());
         }
-        if let Some((r, e)) = &self.control {
-            for v in r.iter().chain(e) {
+        if let Some(c) = &self.control {
+            for v in c.reference.iter().chain(&c.expected) {
                 put(out, v);
             }
         }
@@ -152,7 +152,7 @@ pub fn record(mut scenario: Scenario, preroll: f64, flight_ticks: u32) -> Result
         ];
         let expected = [sim.commands[0], sim.commands[1]];
         if let Some(last) = ticks.last_mut() {
-            last.control = Some((reference, expected));
+            last.control = Some(replay::Control { reference, expected });
         }
         let s = &sim.sensor.experiment.as_ref().ok_or("no experiment pipeline")?.sensors;
         ticks.push(Rec::from_sensors(s, dt));

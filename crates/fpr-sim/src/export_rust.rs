@@ -304,21 +304,37 @@ mod tests {
     #[allow(dead_code, clippy::all)]
     mod firmware_robot {
         extern crate alloc;
-        include!(concat!(env!("CARGO_MANIFEST_DIR"), "/../fpr-firmware/src/robot.rs"));
+        include!(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../fpr-firmware/src/robots/two_drones_prototype.rs"
+        ));
     }
 
     const ROBOT: &str = "robots/two_drones_prototype.toml";
 
+    /// Every robot file has its module in the firmware, and each is the generator's
+    /// output for the file as it is now (a changed file without a regenerated module fails).
     #[test]
-    fn committed_firmware_module_is_the_generator_output_for_its_file() {
-        let text = std::fs::read_to_string(repo_path(ROBOT)).unwrap();
-        let code = generate(&text, ROBOT, 0.001).unwrap();
-        let committed = std::fs::read_to_string(repo_path("crates/fpr-firmware/src/robot.rs")).unwrap();
+    fn committed_firmware_modules_are_the_generator_output_for_their_files() {
         assert_eq!(firmware_robot::SOURCE, ROBOT);
-        assert!(
-            code == committed,
-            "crates/fpr-firmware/src/robot.rs is stale: run `fpr export rust {ROBOT} -o crates/fpr-firmware/src/robot.rs`"
-        );
+        let mut n = 0;
+        for entry in std::fs::read_dir(repo_path("robots")).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_none_or(|e| e != "toml") {
+                continue;
+            }
+            let stem = path.file_stem().unwrap().to_str().unwrap();
+            let name = format!("robots/{stem}.toml");
+            let code = generate(&std::fs::read_to_string(&path).unwrap(), &name, 0.001).unwrap();
+            let module = format!("crates/fpr-firmware/src/robots/{stem}.rs");
+            let committed = std::fs::read_to_string(repo_path(&module)).unwrap_or_default();
+            assert!(
+                code == committed,
+                "{module} is stale or missing: run `fpr export rust {name} -o {module}` (and list it in robots/mod.rs)"
+            );
+            n += 1;
+        }
+        assert!(n >= 5, "{n} robot files");
     }
 
     /// The generated constructors give the parser's description and controller
@@ -336,7 +352,7 @@ mod tests {
         assert_eq!(built.nq(), parsed.nq());
         assert_eq!(built.coordinates, parsed.coordinates);
         let (mut da, mut db) = (Data::new(&parsed), Data::new(&built));
-        let mut rng = Rng(0x16_16_16);
+        let mut rng = Rng(0x1616_1616);
         for _ in 0..20 {
             let q = rng.vec(parsed.nq(), 1.5);
             kinematics::forward_kinematics(&parsed, &mut da, &q).unwrap();
