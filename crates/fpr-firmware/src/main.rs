@@ -221,6 +221,17 @@ fn main() -> ! {
     if header.dt != robot::DT {
         fail("the replay's period is not the controller's");
     }
+    // The estimator's share of the heap, on its own (built, measured, dropped).
+    let before = HEAP.used.load(Ordering::Relaxed);
+    let estimator_bytes =
+        match fpr_core::estimation::ExperimentEstimator::new(&model, header.mode, header.ekf.clone(), header.t0) {
+            Ok(e) => {
+                let b = HEAP.used.load(Ordering::Relaxed) - before;
+                drop(e);
+                b
+            }
+            Err(_) => fail("estimator refused"),
+        };
     let mut runner = match Runner::new(&model, params, &header) {
         Ok(r) => r,
         Err(_) => fail("estimator or controller refused"),
@@ -229,13 +240,15 @@ fn main() -> ! {
     let heap_boot = HEAP.used.load(Ordering::Relaxed);
     let allocs_boot = HEAP.count.load(Ordering::Relaxed);
     hprintln!(
-        "boot: {} (nq = {}, {} drones); heap in use {} B (model {} B, estimator + controller {} B; high-water {} B, {} allocations); {:.0} instructions",
+        "boot: {} (nq = {}, {} drones); heap in use {} B (model {} B, estimator {} B with EKF histories of {} snapshots, controller {} B; high-water {} B, {} allocations); {:.0} instructions",
         robot::SOURCE,
         model.nq(),
         model.n_drones(),
         heap_boot,
         heap_model,
-        heap_boot - heap_model,
+        estimator_bytes,
+        header.ekf.history_len,
+        heap_boot - heap_model - estimator_bytes,
         HEAP.peak.load(Ordering::Relaxed),
         allocs_boot,
         boot_insns
