@@ -15,6 +15,8 @@
 //! * [`run`] — a whole flight (progress, logging), as the `fpr fly` command runs it.
 //! * [`sitl`] — the simulator as the hardware driver of `fpr-daemon` (`fpr-sitl`).
 //! * [`rig`] — the daemon's flight core in process against the plant (no IPC).
+//! * [`export_rust`], [`export_replay`] — a robot file as Rust and a recorded flight, for
+//!   the firmware of `crates/fpr-firmware` (`fpr export rust`, `fpr export replay`).
 //!
 //! The core model is re-exported as [`core`].
 
