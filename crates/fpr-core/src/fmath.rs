@@ -29,6 +29,11 @@ pub fn tan(x: f64) -> f64 {
 pub fn sqrt(x: f64) -> f64 {
     <f64 as ComplexField>::sqrt(x)
 }
+/// Exponential `e^x`.
+#[inline]
+pub fn exp(x: f64) -> f64 {
+    <f64 as ComplexField>::exp(x)
+}
 /// Four-quadrant arctangent of `y/x`, radians in `(−π, π]`.
 #[inline]
 pub fn atan2(y: f64, x: f64) -> f64 {

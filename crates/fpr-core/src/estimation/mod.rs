@@ -10,13 +10,16 @@
 //! closed-form geometric model ([`crate::two_drone::geometric_model`]);
 //! [`experiment::ExperimentEstimator`] runs the whole pipeline (two filters, `q`, `q̇`,
 //! health for failsafes), as the simulator's experiment sensing and the daemon use it;
-//! [`assembly`] chooses the assembly mode when the robot crosses the singularity.
+//! [`assembly`] chooses the assembly mode when the robot crosses the singularity;
+//! [`wrench_observer`] estimates the external forces on `q_p` (generalized momentum).
 
 pub mod assembly;
 pub mod ekf;
 pub mod experiment;
 pub mod two_drone;
+pub mod wrench_observer;
 
 pub use assembly::{ContinuityParams, InertiaTracker, ModeTracker, ModeTracking};
 pub use ekf::{Ekf, EkfParams, EkfParamsError, EkfStatus, ImuSample, PoseMeasurement};
 pub use experiment::{EstimatorHealth, ExperimentEstimator, ExperimentEstimatorError, HealthLimits};
+pub use wrench_observer::{PointWrench, WrenchObserverError, WrenchObserverParams, WrenchObserverState};
