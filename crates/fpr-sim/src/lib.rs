@@ -42,4 +42,4 @@ pub mod sim;
 pub mod sitl;
 pub mod trim;
 
-pub use plant::{Floor, Plant, PlantError, PlantOptions, PlantState};
+pub use plant::{Floor, Plant, PlantError, PlantOptions, PlantState, PushError};

@@ -155,6 +155,23 @@ impl fmt::Display for PlantError {
 
 impl std::error::Error for PlantError {}
 
+/// Why [`Plant::set_body_push`] refused a push.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PushError {
+    /// The model body index given.
+    pub body: usize,
+    /// What is wrong.
+    pub why: &'static str,
+}
+
+impl fmt::Display for PushError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "push on body {}: {}", self.body, self.why)
+    }
+}
+
+impl std::error::Error for PushError {}
+
 fn check(what: &'static str, expected: usize, got: usize) -> Result<(), PlantError> {
     if expected == got {
         Ok(())
@@ -238,6 +255,8 @@ pub struct Plant {
     /// Pose error left by the last root-coordinate Newton solve.
     readout_error: f64,
     mb_handle: MultibodyJointHandle,
+    /// External push: (model body, point in its DHKK frame, world force), see [`Plant::set_body_push`].
+    push: Option<(usize, Vector3<f64>, Vector3<f64>)>,
     bodies: RigidBodySet,
     colliders: ColliderSet,
     /// Centres of the floor-contact spheres: (link, point in the link's rapier frame).
@@ -418,6 +437,7 @@ impl Plant {
             state: PlantState::default(),
             readout_error: 0.0,
             mb_handle,
+            push: None,
             bodies,
             colliders,
             contacts,
@@ -559,6 +579,45 @@ impl Plant {
         self.drones[i].extra = (force, torque);
     }
 
+    /// Pushes model body `body` with world force `force` (N) applied at `point` (m, in the
+    /// body's DHKK frame), held until changed or cleared by [`Plant::clear_body_push`] —
+    /// an external push on any body of the robot, passive or drone (issue 17 §1). One
+    /// push at a time. Refused for an unknown body, a body the plant does not build (the
+    /// massless virtual chain) or a non-finite input.
+    pub fn set_body_push(&mut self, body: usize, point: Vector3<f64>, force: Vector3<f64>) -> Result<(), PushError> {
+        if body >= self.body_map.len() {
+            return Err(PushError {
+                body,
+                why: "no such body in the model",
+            });
+        }
+        if self.body_map[body].is_none() {
+            return Err(PushError {
+                body,
+                why: "the plant does not build this body (virtual chain)",
+            });
+        }
+        if !point.iter().chain(force.iter()).all(|x| x.is_finite()) {
+            return Err(PushError {
+                body,
+                why: "the point or the force holds NaN or an infinity",
+            });
+        }
+        self.push = Some((body, point, force));
+        Ok(())
+    }
+
+    /// Removes the push of [`Plant::set_body_push`].
+    pub fn clear_body_push(&mut self) {
+        self.push = None;
+    }
+
+    /// The push of [`Plant::set_body_push`] as (model body, point in its DHKK frame, m,
+    /// world force, N), if any.
+    pub fn body_push(&self) -> Option<(usize, Vector3<f64>, Vector3<f64>)> {
+        self.push
+    }
+
     /// Rotor force (world) and moment about the drone body's centre of mass (world) that
     /// the current rotor speeds of drone `i` produce at the current pose.
     pub fn rotor_wrench(&self, i: usize) -> (Vector3<f64>, Vector3<f64>) {
@@ -590,6 +649,25 @@ impl Plant {
                 rb.reset_torques(false);
                 rb.add_force(to_glam(&f), true);
                 rb.add_torque(to_glam(&t), true);
+            }
+        }
+        // User forces persist in rapier: clear the links without a drone, then add the push.
+        for li in 0..self.links.len() {
+            if self.drones.iter().all(|d| d.link != li)
+                && let Some(rb) = self.bodies.get_mut(self.links[li].handle)
+            {
+                rb.reset_forces(false);
+                rb.reset_torques(false);
+            }
+        }
+        if let Some((body, point, force)) = self.push
+            && let Some((li, o)) = self.body_map[body]
+        {
+            let at = (self.link_pose(li) * o * nalgebra::Point3::from(point)).coords;
+            let com = self.link_com(li);
+            if let Some(rb) = self.bodies.get_mut(self.links[li].handle) {
+                rb.add_force(to_glam(&force), true);
+                rb.add_torque(to_glam(&(at - com).cross(&force)), true);
             }
         }
         self.params.dt = dt;
