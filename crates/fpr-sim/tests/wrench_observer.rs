@@ -11,85 +11,168 @@ use fpr_sim::scenario::Scenario;
 use fpr_sim::sim::Simulation;
 use nalgebra::Vector3;
 
-/// `scenarios/<name>.toml` with the given sensing mode line replaced and no drag (the
-/// drag is an external force too; without it the push is the only one).
+/// `scenarios/<name>.toml` without drag (an external force too: without it the push is
+/// the only one), with perfect sensing if asked.
 fn simulation(name: &str, duration: f64, perfect: bool) -> Simulation {
     let dir = fpr_testkit::repo_path("scenarios");
-    let mut text = std::fs::read_to_string(dir.join(format!("{name}.toml"))).unwrap();
-    assert!(text.contains("drag = 1.0"), "{name}: drag line not found");
-    text = text.replace("drag = 1.0", "drag = 0.0");
-    if perfect {
-        text = text
-            .replace("mode = \"thesis\"", "mode = \"perfect\"")
-            .lines()
-            .filter(|l| !l.starts_with("noise ="))
-            .collect::<Vec<_>>()
-            .join("\n");
-    }
+    let text = std::fs::read_to_string(dir.join(format!("{name}.toml"))).unwrap();
+    let mut found = false;
+    let text = text
+        .lines()
+        .filter(|l| !(perfect && l.starts_with("noise =")))
+        .map(|l| {
+            if l.starts_with("drag =") {
+                found = true;
+                "drag = 0.0".to_string()
+            } else if perfect && l.starts_with("mode =") {
+                "mode = \"perfect\"".to_string()
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    assert!(found, "{name}: no drag line");
     let mut sc = Scenario::parse(&text, name, Some(&dir)).unwrap();
     sc.duration = Some(duration);
     Simulation::new(sc).unwrap()
 }
 
-#[test]
-fn three_drones_push_on_the_platform_is_estimated() {
-    let mut sim = simulation("three_drones_thesis", 7.5, true);
+/// What a flight with a push measured.
+#[derive(Debug)]
+struct Figures {
+    /// Largest |f̂| at the point in the free-flight window, N.
+    free_max: f64,
+    /// Time after the push from which |f̂ − F| stays within 5 % of |F|, s.
+    settle: f64,
+    /// |f̂ − F| 0.3 s after the push, N.
+    at_03: f64,
+    /// |f̂ − F| at the end, N.
+    end: f64,
+}
+
+/// Flies `name` to `t_end` with a push `force` at `point` of `body` from `t_push` on; the
+/// free-flight window is `[t_free, t_push)`. The observer takes the plant's rotor forces
+/// and either the plant's `q`, `q̇` (`sensed = false`) or the controller's estimate.
+#[allow(clippy::too_many_arguments)]
+fn fly_push(
+    name: &str,
+    perfect: bool,
+    sensed: bool,
+    body: &str,
+    point: Vector3<f64>,
+    force: Vector3<f64>,
+    (t_free, t_push, t_end): (f64, f64, f64),
+    p: WrenchObserverParams,
+) -> Figures {
+    let mut sim = simulation(name, t_end, perfect);
     let m = sim.model.clone();
-    let body = m.body_index("P").expect("platform `P`");
-    let point = Vector3::new(0.0, 0.1, 0.0);
-    let push = Vector3::new(5.0, 0.0, 0.0);
-    let (t_push, t_free) = (6.0, 5.0);
-    let p = WrenchObserverParams::DEFAULT;
+    let body = m.body_index(body).expect("body");
     let mut s = WrenchObserverState::new(&m);
     let mut forces = vec![0.0; 3 * m.n_drones()];
-    let (mut free_max, mut free_tau_max) = (0.0f64, 0.0f64);
-    let mut last_bad = t_push; // last instant with |f̂ − F| > 5 % |F| after the push
-    let mut at_03 = f64::NAN;
-    let mut dt_last = 0.0;
+    let mut f = Figures {
+        free_max: 0.0,
+        settle: 0.0,
+        at_03: f64::NAN,
+        end: f64::NAN,
+    };
+    let mut last_bad = t_push;
     while !sim.done() {
-        let t = sim.time();
-        if (t - t_push).abs() < 1e-9 {
-            sim.plant.set_body_push(body, point, push).unwrap();
+        if (sim.time() - t_push).abs() < 1e-9 {
+            sim.plant.set_body_push(body, point, force).unwrap();
         }
         sim.step();
         let now = sim.time();
-        for i in 0..m.n_drones() {
-            let (f, _) = sim.plant.rotor_wrench(i);
-            forces[3 * i..3 * i + 3].copy_from_slice(f.as_slice());
+        if let Some(c) = sim.plant.floor_clearance()
+            && now > t_free
+        {
+            assert!(c > 0.05, "{name}: on the floor at {now} s ({c} m)");
         }
-        let st = sim.plant.state().clone();
-        wrench_observer::step(&p, &m, &mut s, &st.q, &st.qd, &forces, sim.dt).unwrap();
+        for i in 0..m.n_drones() {
+            let (fi, _) = sim.plant.rotor_wrench(i);
+            forces[3 * i..3 * i + 3].copy_from_slice(fi.as_slice());
+        }
+        let (q, qd) = if sensed {
+            (sim.sensor.measurement.q.clone(), sim.sensor.measurement.qd.clone())
+        } else {
+            let st = sim.plant.state();
+            (st.q.clone(), st.qd.clone())
+        };
+        wrench_observer::step(&p, &m, &mut s, &q, &qd, &forces, sim.dt).unwrap();
         let w = wrench_observer::wrench_at(&m, &mut s, body, &point).unwrap();
         if now > t_free && now <= t_push {
-            free_max = free_max.max(w.force.norm());
-            free_tau_max = free_tau_max.max(s.external().iter().fold(0.0, |a, x| a.max(x.abs())));
+            f.free_max = f.free_max.max(w.force.norm());
         }
         if now > t_push + 1e-9 {
-            let err = (w.force - push).norm();
-            if err > 0.05 * push.norm() {
+            let err = (w.force - force).norm();
+            if err > 0.05 * force.norm() {
                 last_bad = now;
             }
             if (now - t_push - 0.3).abs() < 0.5 * sim.dt {
-                at_03 = err;
+                f.at_03 = err;
                 eprintln!(
-                    "0.3 s after the push: force {:?} N, moment about the point {:?} N·m (true {:?}, 0), rank {}, residual {:.3}",
+                    "{name}: 0.3 s after the push: force {:?} N (true {:?}), moment about the point {:?} N·m (true 0), rank {}, residual {:.3}",
                     w.force.as_slice(),
+                    force.as_slice(),
                     w.moment.as_slice(),
-                    push.as_slice(),
                     w.rank,
                     w.residual
                 );
             }
-            dt_last = err;
+            f.end = err;
         }
     }
-    let settle = last_bad - t_push;
+    f.settle = last_bad - t_push;
     eprintln!(
-        "three_drones, K_o {}: free flight max |f̂| {free_max:.3} N (max |τ̂_e| component {free_tau_max:.3}); push 5 N: \
-         within 5 % after {settle:.3} s, error 0.3 s after {at_03:.3} N, at the end {dt_last:.3} N",
-        p.gain
+        "{name} (sensing {}, observer on {}), K_o {}: free flight max |f̂| {:.3} N; push {:.1} N: within 5 % after {:.3} s, \
+         error 0.3 s after {:.3} N, at the end {:.3} N",
+        if perfect { "perfect" } else { "scenario's" },
+        if sensed { "the estimate" } else { "the true state" },
+        p.gain,
+        f.free_max,
+        force.norm(),
+        f.settle,
+        f.at_03,
+        f.end
     );
-    assert!(free_max < 0.2, "free flight {free_max} N");
-    assert!(settle <= 0.3, "settled after {settle} s");
-    assert!(at_03 < 0.25, "{at_03}");
+    f
+}
+
+#[test]
+fn three_drones_push_on_the_platform_is_estimated() {
+    let f = fly_push(
+        "three_drones_thesis",
+        true,
+        false,
+        "P",
+        Vector3::new(0.0, 0.1, 0.0),
+        Vector3::new(5.0, 0.0, 0.0),
+        (5.0, 6.0, 7.5),
+        WrenchObserverParams::DEFAULT,
+    );
+    assert!(f.free_max < 0.2, "{f:?}");
+    assert!(f.settle <= 0.3, "{f:?}");
+    assert!(f.at_03 < 0.25, "{f:?}");
+}
+
+#[test]
+fn bad_pushes_are_refused() {
+    let m = common::robot("three_drones");
+    let h = fpr_sim::trim::hover(&m, &common::reference_q(&m)).unwrap();
+    let mut p = fpr_sim::Plant::new(&m, &h.q, &vec![0.0; m.nq()], &h.eta, &vec![0.0; h.eta.len()]).unwrap();
+    let nb = m.bodies.len();
+    let e = p.set_body_push(nb, Vector3::zeros(), Vector3::x()).unwrap_err();
+    assert!(e.to_string().contains("no such body"), "{e}");
+    let e = p.set_body_push(0, Vector3::zeros(), Vector3::x()).unwrap_err();
+    assert!(e.to_string().contains("virtual"), "{e}");
+    let plat = m.body_index("P").unwrap();
+    let e = p
+        .set_body_push(plat, Vector3::zeros(), Vector3::new(f64::NAN, 0.0, 0.0))
+        .unwrap_err();
+    assert!(e.to_string().contains("NaN"), "{e}");
+    assert_eq!(p.body_push(), None);
+    p.set_body_push(plat, Vector3::zeros(), Vector3::x()).unwrap();
+    assert!(p.body_push().is_some());
+    p.clear_body_push();
+    assert_eq!(p.body_push(), None);
 }
