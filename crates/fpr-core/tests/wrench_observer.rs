@@ -6,7 +6,9 @@
 mod common;
 use common::{allocations, robot};
 use fpr_core::decoupled::{lumped_dynamics, passive_jacobian};
-use fpr_core::estimation::wrench_observer::{self, WrenchObserverError, WrenchObserverParams, WrenchObserverState};
+use fpr_core::estimation::wrench_observer::{
+    self, ObserverModel, WrenchObserverError, WrenchObserverParams, WrenchObserverState,
+};
 use fpr_core::kinematics::{joint_jacobians, update};
 use fpr_core::{Data, Model};
 use nalgebra::{DMatrix, DVector, Vector3};
@@ -103,9 +105,12 @@ fn fly(m: &Model, gain: f64, t_end: f64, dt: f64, tau_e: &dyn Fn(f64) -> DVector
     let mut d = Data::new(m);
     let (mut q, mut qd) = start(m);
     let (f, world) = hover_forces(m, &mut d, &q);
-    let p = WrenchObserverParams { gain };
+    let p = WrenchObserverParams {
+        gain,
+        ..WrenchObserverParams::DEFAULT
+    };
     let mut s = WrenchObserverState::new(m);
-    wrench_observer::step(&p, m, &mut s, &q, &qd, &world, dt).unwrap();
+    wrench_observer::step(&p, m, &mut s, &q, &qd, &world, &[], dt).unwrap();
     let mut samples = vec![(0.0, s.external().to_vec())];
     let n = (t_end / dt).round() as usize;
     for k in 0..n {
@@ -113,7 +118,7 @@ fn fly(m: &Model, gain: f64, t_end: f64, dt: f64, tau_e: &dyn Fn(f64) -> DVector
         for _ in 0..4 {
             rk4(m, &mut d, &mut q, &mut qd, &f, &te, dt / 4.0);
         }
-        let est = wrench_observer::step(&p, m, &mut s, &q, &qd, &world, dt).unwrap();
+        let est = wrench_observer::step(&p, m, &mut s, &q, &qd, &world, &[], dt).unwrap();
         samples.push(((k + 1) as f64 * dt, est.to_vec()));
     }
     Run { samples }
@@ -232,18 +237,21 @@ fn wrench_at_a_point_recovers_a_push_on_the_platform() {
     let tau = point_force(&m, &mut d, &q, body, &point, &w);
     let (fh, wh) = hold_forces(&m, &mut d, &q, &tau);
     let q0 = q.clone();
-    let p = WrenchObserverParams { gain };
+    let p = WrenchObserverParams {
+        gain,
+        ..WrenchObserverParams::DEFAULT
+    };
     let mut s = WrenchObserverState::new(&m);
     assert_eq!(
         wrench_observer::wrench_at(&m, &mut s, body, &point),
         Err(WrenchObserverError::NotStarted)
     );
-    wrench_observer::step(&p, &m, &mut s, &q, &qd, &wh, dt).unwrap();
+    wrench_observer::step(&p, &m, &mut s, &q, &qd, &wh, &[], dt).unwrap();
     for _ in 0..(t_end / dt).round() as usize {
         for _ in 0..4 {
             rk4(&m, &mut d, &mut q, &mut qd, &fh, &tau, dt / 4.0);
         }
-        wrench_observer::step(&p, &m, &mut s, &q, &qd, &wh, dt).unwrap();
+        wrench_observer::step(&p, &m, &mut s, &q, &qd, &wh, &[], dt).unwrap();
     }
     let moved = q.iter().zip(&q0).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
     assert!(moved < 1e-9, "the held robot moved by {moved}");
@@ -282,35 +290,168 @@ fn ticks_do_not_allocate_and_bad_input_is_refused() {
         let mut s = WrenchObserverState::new(&m);
         let n = allocations(|| {
             for _ in 0..10 {
-                wrench_observer::step(&p, &m, &mut s, &q, &qd, &world, 1e-3).unwrap();
+                wrench_observer::step(&p, &m, &mut s, &q, &qd, &world, &[], 1e-3).unwrap();
             }
             std::hint::black_box(wrench_observer::wrench_at(&m, &mut s, 1, &Vector3::zeros()).unwrap());
         });
         assert_eq!(n, 0, "{name}: {n} allocations");
         let before = s.external().to_vec();
         let bad = |r: Result<&[f64], WrenchObserverError>| r.map(|x| x.to_vec()).unwrap_err();
-        let e = bad(wrench_observer::step(&p, &m, &mut s, &q[1..], &qd, &world, 1e-3));
+        let e = bad(wrench_observer::step(&p, &m, &mut s, &q[1..], &qd, &world, &[], 1e-3));
         assert!(e.to_string().contains("`q` has length"), "{e}");
-        let e = bad(wrench_observer::step(&p, &m, &mut s, &q, &qd, &world[1..], 1e-3));
+        let e = bad(wrench_observer::step(&p, &m, &mut s, &q, &qd, &world[1..], &[], 1e-3));
         assert!(e.to_string().contains("`forces`"), "{e}");
-        let e = bad(wrench_observer::step(&p, &m, &mut s, &q, &qd, &world, 0.0));
+        let e = bad(wrench_observer::step(&p, &m, &mut s, &q, &qd, &world, &[], 0.0));
         assert_eq!(e, WrenchObserverError::TimeStep(0.0));
         let mut nan = qd.clone();
         nan[0] = f64::NAN;
-        let e = bad(wrench_observer::step(&p, &m, &mut s, &q, &nan, &world, 1e-3));
+        let e = bad(wrench_observer::step(&p, &m, &mut s, &q, &nan, &world, &[], 1e-3));
         assert_eq!(e, WrenchObserverError::NonFinite("qd"));
         let e = bad(wrench_observer::step(
-            &WrenchObserverParams { gain: -1.0 },
+            &WrenchObserverParams {
+                gain: -1.0,
+                ..WrenchObserverParams::DEFAULT
+            },
             &m,
             &mut s,
             &q,
             &qd,
             &world,
+            &[],
             1e-3,
         ));
         assert!(e.to_string().contains("K_o = -1"), "{e}");
         assert_eq!(s.external(), &before[..], "a refused tick changed the state");
+        let full = WrenchObserverParams {
+            model: ObserverModel::Full,
+            ..WrenchObserverParams::DEFAULT
+        };
+        let moments = vec![0.0; world.len()];
+        let e = wrench_observer::step(&full, &m, &mut s, &q, &qd, &world, &moments, 1e-3).map(|x| x.to_vec());
+        if m.n_spherical() > 0 {
+            assert_eq!(e, Err(WrenchObserverError::FullModelSphericalDrone));
+        } else {
+            let e = bad(wrench_observer::step(&full, &m, &mut s, &q, &qd, &world, &[], 1e-3));
+            assert!(e.to_string().contains("`moments`"), "{e}");
+            let n = allocations(|| {
+                for _ in 0..10 {
+                    wrench_observer::step(&full, &m, &mut s, &q, &qd, &world, &moments, 1e-3).unwrap();
+                }
+                std::hint::black_box(wrench_observer::wrench_at(&m, &mut s, 1, &Vector3::zeros()).unwrap());
+            });
+            assert_eq!(n, 0, "{name}, full model: {n} allocations");
+            assert_eq!(s.external().len(), m.nq());
+        }
         s.reset();
         assert!(!s.started() && s.external().iter().all(|x| *x == 0.0));
     }
+}
+
+/// The full tree (E3.40) of the two-drone robot integrated by RK4 on all of `q`, rotor
+/// forces and moments at each rotor frame `D` held per tick, a step `τ_e` on every
+/// coordinate: the full-model observer follows the lag (the decoupled one could not:
+/// the drones' centres of mass are 25 cm from their pivots).
+#[test]
+fn full_model_observer_follows_a_step_on_the_whole_tree() {
+    use fpr_core::full_model;
+    let m = robot("two_drones_sim");
+    let (nq, nd) = (m.nq(), m.n_drones());
+    let (mut q, _) = start(&m);
+    let mut qd: Vec<f64> = (0..nq)
+        .map(|k| [0.3, -0.2, 0.25, 0.4, -0.3, 0.5, 0.7, -0.4, 0.6, -0.5][k % 10])
+        .collect();
+    let mut d = Data::new(&m);
+    // Constant rotor wrenches: each drone's weight share along z_d, a small moment.
+    let fz = [14.0, 13.0];
+    let mz = [Vector3::new(0.05, -0.02, 0.01), Vector3::new(-0.03, 0.04, 0.0)];
+    let (gain, dt, ts, t_end) = (15.0, 1e-3, 0.1, 0.5);
+    let tau: DVector<f64> = DVector::from_iterator(
+        nq,
+        (0..nq).map(|k| [2.0, -1.0, 3.0, 0.4, -0.3, 0.2, 0.5, -0.6, 0.3, 0.2][k % 10]),
+    );
+    let wrench_world = |d: &mut Data, q: &[f64]| {
+        fpr_core::kinematics::forward_kinematics(&m, d, q).unwrap();
+        let mut f = vec![0.0; 3 * nd];
+        let mut mo = vec![0.0; 3 * nd];
+        for i in 0..nd {
+            let (r, _) = full_model::rotor_frame(&m, d, i).unwrap();
+            let z = r.column(2) * fz[i];
+            let mw = r * mz[i];
+            f[3 * i..3 * i + 3].copy_from_slice(z.as_slice());
+            mo[3 * i..3 * i + 3].copy_from_slice(mw.as_slice());
+        }
+        (f, mo)
+    };
+    let accel = |d: &mut Data, q: &[f64], qd: &[f64], f: &[f64], mo: &[f64], te: &DVector<f64>| {
+        full_model::evaluate(&m, d, q, qd).unwrap();
+        let mut rhs = te - &d.c;
+        let mut jac = DMatrix::zeros(6, nq);
+        for i in 0..nd {
+            let (_, dw) = full_model::rotor_frame(&m, d, i).unwrap();
+            let fpr_core::model::Attachment::Rigid { body, .. } = m.drones[i].attachment else {
+                unreachable!()
+            };
+            fpr_core::kinematics::point_jacobian(&m, d, body, &dw, &mut jac);
+            let w = DVector::from_column_slice(&[
+                f[3 * i],
+                f[3 * i + 1],
+                f[3 * i + 2],
+                mo[3 * i],
+                mo[3 * i + 1],
+                mo[3 * i + 2],
+            ]);
+            rhs += jac.transpose() * w;
+        }
+        d.m.clone().lu().solve(&rhs).unwrap()
+    };
+    let p = WrenchObserverParams {
+        gain,
+        model: ObserverModel::Full,
+    };
+    let mut s = WrenchObserverState::new(&m);
+    let (mut f, mut mo) = wrench_world(&mut d, &q);
+    wrench_observer::step(&p, &m, &mut s, &q, &qd, &f, &mo, dt).unwrap();
+    let mut worst: f64 = 0.0;
+    for k in 0..(t_end / dt).round() as usize {
+        let te = if k as f64 * dt >= ts - 1e-9 {
+            tau.clone()
+        } else {
+            DVector::zeros(nq)
+        };
+        // The wrenches held over the tick are those at its start (drone attitudes then).
+        let (fk, mk) = (f.clone(), mo.clone());
+        let h = dt / 4.0;
+        for _ in 0..4 {
+            let add = |a: &[f64], b: &DVector<f64>, c: f64| {
+                a.iter().zip(b.iter()).map(|(x, y)| x + c * y).collect::<Vec<_>>()
+            };
+            let v0 = DVector::from_column_slice(&qd);
+            let a1 = accel(&mut d, &q, &qd, &fk, &mk, &te);
+            let (q2, v2) = (add(&q, &v0, h / 2.0), add(&qd, &a1, h / 2.0));
+            let a2 = accel(&mut d, &q2, &v2, &fk, &mk, &te);
+            let v2v = DVector::from_column_slice(&v2);
+            let (q3, v3) = (add(&q, &v2v, h / 2.0), add(&qd, &a2, h / 2.0));
+            let a3 = accel(&mut d, &q3, &v3, &fk, &mk, &te);
+            let v3v = DVector::from_column_slice(&v3);
+            let (q4, v4) = (add(&q, &v3v, h), add(&qd, &a3, h));
+            let a4 = accel(&mut d, &q4, &v4, &fk, &mk, &te);
+            let v4v = DVector::from_column_slice(&v4);
+            for c in 0..nq {
+                q[c] += h / 6.0 * (v0[c] + 2.0 * v2v[c] + 2.0 * v3v[c] + v4v[c]);
+                qd[c] += h / 6.0 * (a1[c] + 2.0 * a2[c] + 2.0 * a3[c] + a4[c]);
+            }
+        }
+        // The observer is told the wrench of the tick at its end's pose for the Jacobian
+        // and at the start's for the direction: give it the start's (what was applied).
+        let est = wrench_observer::step(&p, &m, &mut s, &q, &qd, &fk, &mk, dt)
+            .unwrap()
+            .to_vec();
+        let t = (k + 1) as f64 * dt;
+        let lag = if t > ts { 1.0 - (-gain * (t - ts)).exp() } else { 0.0 };
+        let err: Vec<f64> = est.iter().zip(tau.iter()).map(|(a, b)| a - b * lag).collect();
+        worst = worst.max(norm(&err) / tau.norm());
+        (f, mo) = wrench_world(&mut d, &q);
+    }
+    eprintln!("two_drones_sim, full model, K_o {gain}: step at {ts} s, max rel. deviation from the lag {worst:.2e}");
+    assert!(worst < 5e-3, "{worst}");
 }

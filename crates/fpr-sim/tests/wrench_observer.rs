@@ -6,7 +6,7 @@
 //! 0.3 s of the push, within 0.2 N in free flight.
 
 mod common;
-use fpr_core::estimation::wrench_observer::{self, WrenchObserverParams, WrenchObserverState};
+use fpr_core::estimation::wrench_observer::{self, ObserverModel, WrenchObserverParams, WrenchObserverState};
 use fpr_sim::scenario::Scenario;
 use fpr_sim::sim::Simulation;
 use nalgebra::Vector3;
@@ -70,6 +70,8 @@ fn fly_push(
     let body = m.body_index(body).expect("body");
     let mut s = WrenchObserverState::new(&m);
     let mut forces = vec![0.0; 3 * m.n_drones()];
+    let mut moments = vec![0.0; 3 * m.n_drones()];
+    let mut start_rot = vec![nalgebra::Matrix3::identity(); m.n_drones()];
     let mut f = Figures {
         free_max: 0.0,
         settle: 0.0,
@@ -81,6 +83,11 @@ fn fly_push(
         if (sim.time() - t_push).abs() < 1e-9 {
             sim.plant.set_body_push(body, point, force).unwrap();
         }
+        // Rapier holds each force vector fixed over the step: the rotor wrench of a tick
+        // points where the rotor frame pointed at its start.
+        for (i, r) in start_rot.iter_mut().enumerate() {
+            *r = sim.plant.rotor_frame(i).rotation.to_rotation_matrix().into_inner();
+        }
         sim.step();
         let now = sim.time();
         if let Some(c) = sim.plant.floor_clearance()
@@ -89,8 +96,23 @@ fn fly_push(
             assert!(c > 0.05, "{name}: on the floor at {now} s ({c} m)");
         }
         for i in 0..m.n_drones() {
-            let (fi, _) = sim.plant.rotor_wrench(i);
+            // The plant gives the moment about the drone's centre of mass; the observer
+            // takes it about the rotor frame's origin D.
+            let (fi, mi) = sim.plant.rotor_wrench(i);
+            let d = sim.plant.rotor_frame(i).translation.vector;
+            let md = mi + (sim.plant.drone_center_of_mass(i) - d).cross(&fi);
+            // The same wrench (fixed in the rotor frame) turned back to the tick's start.
+            let back = start_rot[i]
+                * sim
+                    .plant
+                    .rotor_frame(i)
+                    .rotation
+                    .to_rotation_matrix()
+                    .into_inner()
+                    .transpose();
+            let (fi, md) = (back * fi, back * md);
             forces[3 * i..3 * i + 3].copy_from_slice(fi.as_slice());
+            moments[3 * i..3 * i + 3].copy_from_slice(md.as_slice());
         }
         let (q, qd) = if sensed {
             (sim.sensor.measurement.q.clone(), sim.sensor.measurement.qd.clone())
@@ -98,7 +120,7 @@ fn fly_push(
             let st = sim.plant.state();
             (st.q.clone(), st.qd.clone())
         };
-        wrench_observer::step(&p, &m, &mut s, &q, &qd, &forces, sim.dt).unwrap();
+        wrench_observer::step(&p, &m, &mut s, &q, &qd, &forces, &moments, sim.dt).unwrap();
         let w = wrench_observer::wrench_at(&m, &mut s, body, &point).unwrap();
         if now > t_free && now <= t_push {
             f.free_max = f.free_max.max(w.force.norm());
@@ -124,10 +146,11 @@ fn fly_push(
     }
     f.settle = last_bad - t_push;
     eprintln!(
-        "{name} (sensing {}, observer on {}), K_o {}: free flight max |f̂| {:.3} N; push {:.1} N: within 5 % after {:.3} s, \
+        "{name} (sensing {}, observer on {}, {:?} model), K_o {}: free flight max |f̂| {:.3} N; push {:.1} N: within 5 % after {:.3} s, \
          error 0.3 s after {:.3} N, at the end {:.3} N",
         if perfect { "perfect" } else { "scenario's" },
         if sensed { "the estimate" } else { "the true state" },
+        p.model,
         p.gain,
         f.free_max,
         force.norm(),
@@ -153,6 +176,36 @@ fn three_drones_push_on_the_platform_is_estimated() {
     assert!(f.free_max < 0.2, "{f:?}");
     assert!(f.settle <= 0.3, "{f:?}");
     assert!(f.at_03 < 0.25, "{f:?}");
+}
+
+#[test]
+fn two_drones_push_on_the_mechanism_with_the_experiment_sensing() {
+    let mut figures = vec![];
+    for (model, sensed) in [
+        (ObserverModel::Decoupled, false),
+        (ObserverModel::Full, false),
+        (ObserverModel::Full, true),
+    ] {
+        let p = WrenchObserverParams {
+            model,
+            ..WrenchObserverParams::DEFAULT
+        };
+        figures.push(fly_push(
+            "experiment_26s_low",
+            false,
+            sensed,
+            "B1",
+            Vector3::zeros(),
+            Vector3::new(0.0, 5.0, 0.0),
+            (8.0, 10.0, 11.5),
+            p,
+        ));
+    }
+    // The full tree on the true state meets issue 17's acceptance; the decoupled model
+    // cannot (the drones' centres of mass are off their pivots) and is not asserted.
+    let f = &figures[1];
+    assert!(f.free_max < 0.2, "{f:?}");
+    assert!(f.settle <= 0.3, "{f:?}");
 }
 
 #[test]

@@ -22,4 +22,4 @@ pub mod wrench_observer;
 pub use assembly::{ContinuityParams, InertiaTracker, ModeTracker, ModeTracking};
 pub use ekf::{Ekf, EkfParams, EkfParamsError, EkfStatus, ImuSample, PoseMeasurement};
 pub use experiment::{EstimatorHealth, ExperimentEstimator, ExperimentEstimatorError, HealthLimits};
-pub use wrench_observer::{PointWrench, WrenchObserverError, WrenchObserverParams, WrenchObserverState};
+pub use wrench_observer::{ObserverModel, PointWrench, WrenchObserverError, WrenchObserverParams, WrenchObserverState};

@@ -40,13 +40,26 @@
 //! Coordinates outside `q_p` (the drones' pivots of the two-drone robot) are taken as
 //! the model takes them: their velocities enter `c_t` and `Ṁ_t`, their accelerations
 //! do not enter the `q_p` rows (the lumped drones have no inertia about them).
+//!
+//! # Which model ([`ObserverModel`])
+//! The decoupled model is exact when each drone hangs at its centre of mass by a
+//! spherical joint (chapter 2, `three_drones`): the drone's attitude dynamics pass no
+//! force to `q_p`. A rigid drone whose centre of mass is away from its joint point (the
+//! two-drone robots: 25 cm) pushes on `q_p` with `m_i(α × r + ω × (ω × r))`, which the
+//! lumped model does not have — the observer would report it as an external force.
+//! [`ObserverModel::Full`] runs the same residual on the whole tree instead (E3.40:
+//! `M q̈ + c = J_vᵀ f + J_ωᵀ m` on all of `q`, the drones as bodies, `J` at each rotor
+//! frame `D`): `p = M q̇`, `β = c − Ṁ q̇`, `τ = Σ J_{D,i}ᵀ [f_i; m_i]`, for robots whose
+//! drones are all rigid.
 
 use crate::data::Data;
 use crate::decoupled::{lumped_bias, lumped_mass_matrix, passive_jacobian};
+use crate::dynamics::{bias_forces, mass_matrix};
 use crate::error::DimensionError;
 use crate::fmath::exp;
+use crate::full_model::rotor_frame;
 use crate::kinematics::{body_point, forward_kinematics, joint_jacobians, point_jacobian, velocities};
-use crate::model::{Model, Rotors};
+use crate::model::{Attachment, InertiaSet, Model, Rotors};
 use alloc::vec;
 use alloc::vec::Vec;
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix6, Vector3, Vector6};
@@ -66,6 +79,8 @@ pub enum WrenchObserverError {
     UnknownBody(usize, usize),
     /// No estimate yet: the observer has not run a tick since its last reset.
     NotStarted,
+    /// [`ObserverModel::Full`] on a robot with a spherical drone (not a body of the tree).
+    FullModelSphericalDrone,
 }
 
 impl core::fmt::Display for WrenchObserverError {
@@ -77,6 +92,9 @@ impl core::fmt::Display for WrenchObserverError {
             Self::NonFinite(what) => write!(f, "wrench observer: `{what}` holds NaN or an infinity"),
             Self::UnknownBody(b, n) => write!(f, "wrench observer: body index {b}, the model has {n} bodies"),
             Self::NotStarted => f.write_str("wrench observer: no tick since the last reset"),
+            Self::FullModelSphericalDrone => f.write_str(
+                "wrench observer: the full model needs every drone to be a body of the tree (this robot has a spherical drone)",
+            ),
         }
     }
 }
@@ -101,6 +119,16 @@ fn check(argument: &'static str, expected: usize, got: usize) -> Result<(), Wren
     }
 }
 
+/// The dynamic model the residual runs on (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ObserverModel {
+    /// `M_t`, `c_t` on `q_p` (E2.17): the estimate has `n_p` entries. Drone moments are ignored.
+    #[default]
+    Decoupled,
+    /// `M`, `c` of the whole tree (E3.40), rigid drones only: the estimate has `n_q` entries.
+    Full,
+}
+
 /// Observer constants.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct WrenchObserverParams {
@@ -108,18 +136,34 @@ pub struct WrenchObserverParams {
     /// `1 − e^{−K_o t}` (time constant `1/K_o`). Higher: faster, noisier (the velocity
     /// noise reaches the estimate amplified by about `√(K_o/dt)·M_t`).
     pub gain: f64,
+    /// The model the residual runs on.
+    pub model: ObserverModel,
 }
 
 impl WrenchObserverParams {
-    /// `K_o = 15 /s`: 95 % of a step within 0.2 s (issue 17 asks for 5 % within 0.3 s).
-    pub const DEFAULT: Self = Self { gain: 15.0 };
+    /// `K_o = 15 /s`: 95 % of a step within 0.2 s (issue 17 asks for 5 % within 0.3 s),
+    /// the decoupled model.
+    pub const DEFAULT: Self = Self {
+        gain: 15.0,
+        model: ObserverModel::Decoupled,
+    };
 
-    /// Checks the gain.
-    pub fn validate(&self) -> Result<(), WrenchObserverError> {
-        if self.gain.is_finite() && self.gain > 0.0 {
-            Ok(())
-        } else {
-            Err(WrenchObserverError::Gain(self.gain))
+    /// Checks the gain and that the model applies to `model`.
+    pub fn validate(&self, model: &Model) -> Result<(), WrenchObserverError> {
+        if !(self.gain.is_finite() && self.gain > 0.0) {
+            return Err(WrenchObserverError::Gain(self.gain));
+        }
+        if self.model == ObserverModel::Full && model.n_spherical() > 0 {
+            return Err(WrenchObserverError::FullModelSphericalDrone);
+        }
+        Ok(())
+    }
+
+    /// Number of generalized coordinates the estimate covers (`n_p` or `n_q`).
+    pub fn coordinates(&self, model: &Model) -> usize {
+        match self.model {
+            ObserverModel::Decoupled => model.np(),
+            ObserverModel::Full => model.nq(),
         }
     }
 }
@@ -130,63 +174,86 @@ impl Default for WrenchObserverParams {
     }
 }
 
-/// Observer state and preallocated workspace, sized for one model.
+/// Observer state and preallocated workspace, sized for one model (either
+/// [`ObserverModel`]).
 #[derive(Debug, Clone)]
 pub struct WrenchObserverState {
     /// Model workspace, evaluated at the last tick's `(q, q̇)`.
     pub data: Data,
-    started: bool,
-    p_hat: DVector<f64>,
-    residual: DVector<f64>,
-    beta_prev: DVector<f64>,
-    beta: DVector<f64>,
-    j_p_prev: DMatrix<f64>,
-    m_plus: DMatrix<f64>,
+    /// The model of the running estimate (`None`: no tick since the last reset).
+    started: Option<ObserverModel>,
+    /// Number of coordinates of the running estimate.
+    n: usize,
+    p_hat: Vec<f64>,
+    residual: Vec<f64>,
+    beta_prev: Vec<f64>,
+    beta: Vec<f64>,
+    tau_prev_jac: Vec<f64>,
+    m_cur: DMatrix<f64>,
+    m_dot: DMatrix<f64>,
+    bias: Vec<f64>,
     q_shift: Vec<f64>,
     force: DVector<f64>,
+    j_p_prev: DMatrix<f64>,
+    /// Previous tick's rotor-frame Jacobians (full model), one `6 × n_q` per drone.
+    j_d_prev: Vec<DMatrix<f64>>,
     jac: DMatrix<f64>,
-    /// `p = M_t q̇_p` of the last tick (kg·m/s, kg·m²/s by the units of `q_p`).
-    pub momentum: DVector<f64>,
-    /// `τ = J_pᵀ F` of the thrusts over the last tick (N, N·m).
-    pub thrust_force: DVector<f64>,
+    momentum: Vec<f64>,
+    thrust_force: Vec<f64>,
 }
 
 impl WrenchObserverState {
     /// State sized for `model`; [`WrenchObserverState::reset`] state.
     pub fn new(model: &Model) -> Self {
-        let (np, nf, nq) = (model.np(), model.n_force_rows(), model.nq());
+        let (nf, nq) = (model.n_force_rows(), model.nq());
         Self {
             data: Data::new(model),
-            started: false,
-            p_hat: DVector::zeros(np),
-            residual: DVector::zeros(np),
-            beta_prev: DVector::zeros(np),
-            beta: DVector::zeros(np),
-            j_p_prev: DMatrix::zeros(nf, np),
-            m_plus: DMatrix::zeros(np, np),
+            started: None,
+            n: model.np(),
+            p_hat: vec![0.0; nq],
+            residual: vec![0.0; nq],
+            beta_prev: vec![0.0; nq],
+            beta: vec![0.0; nq],
+            tau_prev_jac: vec![0.0; nq],
+            m_cur: DMatrix::zeros(nq, nq),
+            m_dot: DMatrix::zeros(nq, nq),
+            bias: vec![0.0; nq],
             q_shift: vec![0.0; nq],
             force: DVector::zeros(nf),
+            j_p_prev: DMatrix::zeros(nf, model.np()),
+            j_d_prev: vec![DMatrix::zeros(6, nq); model.n_drones()],
             jac: DMatrix::zeros(6, nq),
-            momentum: DVector::zeros(np),
-            thrust_force: DVector::zeros(np),
+            momentum: vec![0.0; nq],
+            thrust_force: vec![0.0; nq],
         }
     }
 
     /// Forgets the history: the next tick restarts the residual at zero.
     pub fn reset(&mut self) {
-        self.started = false;
+        self.started = None;
         self.residual.fill(0.0);
     }
 
-    /// Estimated external generalized force on `q_p` (N for prismatic, N·m for revolute
-    /// coordinates, in the order of `model.passive_coordinates`); zeros before any tick.
+    /// Estimated external generalized force (N for prismatic, N·m for revolute
+    /// coordinates): on `q_p` in the order of `model.passive_coordinates` (decoupled
+    /// model) or on all of `q` (full model); zeros before any tick.
     pub fn external(&self) -> &[f64] {
-        self.residual.as_slice()
+        &self.residual[..self.n]
+    }
+
+    /// `p = M q̇` of the last tick, same coordinates as [`Self::external`].
+    pub fn momentum(&self) -> &[f64] {
+        &self.momentum[..self.n]
+    }
+
+    /// `τ` of the drones over the last tick, same coordinates as [`Self::external`].
+    pub fn thrust_force(&self) -> &[f64] {
+        &self.thrust_force[..self.n]
     }
 
     /// Whether a tick has run since the last reset.
     pub fn started(&self) -> bool {
-        self.started
+        self.started.is_some()
     }
 }
 
@@ -198,42 +265,81 @@ pub fn rotor_force(rotors: &Rotors, rotation: &Matrix3<f64>, speeds: &[f64; 4]) 
     rotation.column(2).into_owned() * (rotors.params.k_t * s)
 }
 
-/// `c_t − Ṁ_t q̇_p` at `(q, q̇)` into `out`; leaves `data` at `(q, q̇)` with `M_t`, `c_t`,
-/// `J_p` evaluated. Sizes are checked by the caller.
-fn beta_and_model(model: &Model, s: &mut WrenchObserverState, q: &[f64], qd: &[f64]) -> Result<(), DimensionError> {
+/// Mass matrix of the chosen model at the configuration of the last forward kinematics
+/// into `out` (`n × n` top-left block).
+fn mass_of(model: &Model, data: &mut Data, which: ObserverModel, out: &mut DMatrix<f64>) {
+    match which {
+        ObserverModel::Decoupled => {
+            lumped_mass_matrix(model, data);
+            let n = model.np();
+            for j in 0..n {
+                for i in 0..n {
+                    out[(i, j)] = data.m_t[(i, j)];
+                }
+            }
+        }
+        ObserverModel::Full => {
+            mass_matrix(model, data, InertiaSet::Full);
+            out.copy_from(&data.mass_matrix);
+        }
+    }
+}
+
+/// `M`, `Ṁ` (central difference along `q̇`), `c` of the chosen model at `(q, q̇)`; leaves
+/// `data` at `(q, q̇)` with the Jacobians the forces need. Sizes are checked by the caller.
+fn evaluate(
+    model: &Model,
+    s: &mut WrenchObserverState,
+    which: ObserverModel,
+    q: &[f64],
+    qd: &[f64],
+) -> Result<(), DimensionError> {
     let big = qd.iter().fold(1.0f64, |a, v| a.max(v.abs()));
     let h = 1e-4 / big;
-    for (i, x) in s.q_shift.iter_mut().enumerate() {
-        *x = q[i] + h * qd[i];
+    for sign in [1.0, -1.0] {
+        for (i, x) in s.q_shift.iter_mut().enumerate() {
+            *x = q[i] + sign * h * qd[i];
+        }
+        forward_kinematics(model, &mut s.data, &s.q_shift)?;
+        if sign > 0.0 {
+            mass_of(model, &mut s.data, which, &mut s.m_dot);
+        } else {
+            mass_of(model, &mut s.data, which, &mut s.m_cur);
+        }
     }
-    forward_kinematics(model, &mut s.data, &s.q_shift)?;
-    lumped_mass_matrix(model, &mut s.data);
-    s.m_plus.copy_from(&s.data.m_t);
-    for (i, x) in s.q_shift.iter_mut().enumerate() {
-        *x = q[i] - h * qd[i];
-    }
-    forward_kinematics(model, &mut s.data, &s.q_shift)?;
-    lumped_mass_matrix(model, &mut s.data);
-    // m_plus ← Ṁ_t = (M₊ − M₋)/2h.
+    // Ṁ = (M₊ − M₋)/2h.
     let inv = 0.5 / h;
-    for (a, b) in s.m_plus.iter_mut().zip(s.data.m_t.iter()) {
+    for (a, b) in s.m_dot.iter_mut().zip(s.m_cur.iter()) {
         *a = (*a - b) * inv;
     }
     forward_kinematics(model, &mut s.data, q)?;
     velocities(model, &mut s.data, qd)?;
-    joint_jacobians(model, &mut s.data);
-    lumped_mass_matrix(model, &mut s.data);
-    lumped_bias(model, &mut s.data, qd);
-    passive_jacobian(model, &mut s.data);
+    mass_of(model, &mut s.data, which, &mut s.m_cur);
+    match which {
+        ObserverModel::Decoupled => {
+            joint_jacobians(model, &mut s.data);
+            lumped_bias(model, &mut s.data, qd);
+            passive_jacobian(model, &mut s.data);
+            s.bias[..model.np()].copy_from_slice(s.data.c_t.as_slice());
+        }
+        ObserverModel::Full => {
+            bias_forces(model, &mut s.data, InertiaSet::Full, qd);
+            s.bias.copy_from_slice(s.data.tau.as_slice());
+        }
+    }
     Ok(())
 }
 
 /// One observer tick: `q`, `q̇` (length `n_q`) at the tick's end, `forces` (length `3n`,
 /// world frame, N) the thrust vector of each drone held over the last `dt` seconds
-/// (e.g. [`rotor_force`] of the rotor speeds commanded at the previous tick). The first
-/// tick after a reset only initialises (`p̂ = p`, estimate zero) and ignores `forces`
-/// and `dt`. Returns the estimate ([`WrenchObserverState::external`]). No allocation,
-/// no panic; a refused tick leaves the state unchanged.
+/// (e.g. [`rotor_force`] of the rotor speeds commanded at the previous tick), `moments`
+/// (length `3n`, world frame, N·m, about each rotor frame's origin `D`; used by the full
+/// model only, may be empty for the decoupled one). The first tick after a reset (or
+/// after a change of [`ObserverModel`]) only initialises (`p̂ = p`, estimate zero) and
+/// ignores `forces`, `moments` and `dt`. Returns the estimate
+/// ([`WrenchObserverState::external`]). No allocation, no panic; a refused tick leaves
+/// the state unchanged.
+#[allow(clippy::too_many_arguments)]
 pub fn step<'a>(
     p: &WrenchObserverParams,
     model: &Model,
@@ -241,73 +347,118 @@ pub fn step<'a>(
     q: &[f64],
     qd: &[f64],
     forces: &[f64],
+    moments: &[f64],
     dt: f64,
 ) -> Result<&'a [f64], WrenchObserverError> {
-    let (np, nq, n) = (model.np(), model.nq(), model.n_drones());
-    p.validate()?;
+    let (nq, nd) = (model.nq(), model.n_drones());
+    p.validate(model)?;
+    let full = p.model == ObserverModel::Full;
     check("q", nq, q.len())?;
     check("qd", nq, qd.len())?;
-    check("forces", 3 * n, forces.len())?;
-    check("state", np, s.residual.len())?;
+    check("forces", 3 * nd, forces.len())?;
+    if full || !moments.is_empty() {
+        check("moments", 3 * nd, moments.len())?;
+    }
+    check("state", nq, s.residual.len())?;
     check("state.data", nq, s.data.nq)?;
+    check("state.drones", nd, s.j_d_prev.len())?;
     if !q.iter().all(|x| x.is_finite()) {
         return Err(WrenchObserverError::NonFinite("q"));
     }
     if !qd.iter().all(|x| x.is_finite()) {
         return Err(WrenchObserverError::NonFinite("qd"));
     }
-    if s.started {
+    let running = s.started == Some(p.model);
+    if running {
         if !(dt.is_finite() && dt > 0.0) {
             return Err(WrenchObserverError::TimeStep(dt));
         }
         if !forces.iter().all(|x| x.is_finite()) {
             return Err(WrenchObserverError::NonFinite("forces"));
         }
+        if !moments.iter().all(|x| x.is_finite()) {
+            return Err(WrenchObserverError::NonFinite("moments"));
+        }
     }
-    beta_and_model(model, s, q, qd)?;
-    let d = &s.data;
-    let pc = &model.passive_coordinates;
-    // p = M_t q̇_p, β = c_t − Ṁ_t q̇_p.
-    for i in 0..np {
+    evaluate(model, s, p.model, q, qd)?;
+    let n = p.coordinates(model);
+    s.n = n;
+    // p = M q̇, β = c − Ṁ q̇ (on the observed coordinates).
+    for i in 0..n {
         let (mut m, mut md) = (0.0, 0.0);
-        for (j, &c) in pc.iter().enumerate() {
-            m += d.m_t[(i, j)] * qd[c];
-            md += s.m_plus[(i, j)] * qd[c];
+        for j in 0..n {
+            let c = if full { j } else { model.passive_coordinates[j] };
+            m += s.m_cur[(i, j)] * qd[c];
+            md += s.m_dot[(i, j)] * qd[c];
         }
         s.momentum[i] = m;
-        s.beta[i] = d.c_t[i] - md;
+        s.beta[i] = s.bias[i] - md;
     }
-    if !s.started {
-        s.p_hat.copy_from(&s.momentum);
+    // τ at this tick's configuration with the forces of the last tick, and the previous
+    // Jacobians' share (trapezoid over the tick): into thrust_force and tau_prev_jac.
+    if full {
+        s.thrust_force[..n].fill(0.0);
+        s.tau_prev_jac[..n].fill(0.0);
+        for i in 0..nd {
+            let Some((_, d_world)) = rotor_frame(model, &s.data, i) else {
+                return Err(WrenchObserverError::FullModelSphericalDrone);
+            };
+            let Attachment::Rigid { body, .. } = model.drones[i].attachment else {
+                return Err(WrenchObserverError::FullModelSphericalDrone);
+            };
+            point_jacobian(model, &s.data, body, &d_world, &mut s.jac);
+            if running {
+                for c in 0..nq {
+                    let (mut now, mut before) = (0.0, 0.0);
+                    for r in 0..3 {
+                        now += s.jac[(r, c)] * forces[3 * i + r] + s.jac[(r + 3, c)] * moments[3 * i + r];
+                        before +=
+                            s.j_d_prev[i][(r, c)] * forces[3 * i + r] + s.j_d_prev[i][(r + 3, c)] * moments[3 * i + r];
+                    }
+                    s.thrust_force[c] += now;
+                    s.tau_prev_jac[c] += before;
+                }
+            }
+            s.j_d_prev[i].copy_from(&s.jac);
+        }
+    } else {
+        let na = model.force_axes.len();
+        for i in 0..nd {
+            for (ai, &axis) in model.force_axes.iter().enumerate() {
+                s.force[i * na + ai] = forces[3 * i + axis];
+            }
+        }
+        let d = &s.data;
+        for i in 0..n {
+            let (mut now, mut before) = (0.0, 0.0);
+            for r in 0..s.force.len() {
+                now += d.j_p[(r, i)] * s.force[r];
+                before += s.j_p_prev[(r, i)] * s.force[r];
+            }
+            s.thrust_force[i] = now;
+            s.tau_prev_jac[i] = before;
+        }
+        s.j_p_prev.copy_from(&d.j_p);
+    }
+    if !running {
+        s.p_hat[..n].copy_from_slice(&s.momentum[..n]);
         s.residual.fill(0.0);
         s.thrust_force.fill(0.0);
-        s.beta_prev.copy_from(&s.beta);
-        s.j_p_prev.copy_from(&d.j_p);
-        s.started = true;
-        return Ok(s.residual.as_slice());
-    }
-    let na = model.force_axes.len();
-    for i in 0..n {
-        for (ai, &axis) in model.force_axes.iter().enumerate() {
-            s.force[i * na + ai] = forces[3 * i + axis];
-        }
+        s.beta_prev[..n].copy_from_slice(&s.beta[..n]);
+        s.started = Some(p.model);
+        return Ok(&s.residual[..n]);
     }
     let k_d = (1.0 - exp(-p.gain * dt)) / dt;
-    for i in 0..np {
-        let mut tau = 0.0;
-        for r in 0..s.force.len() {
-            tau += 0.5 * (s.j_p_prev[(r, i)] + d.j_p[(r, i)]) * s.force[r];
-        }
+    for i in 0..n {
+        let tau = 0.5 * (s.thrust_force[i] + s.tau_prev_jac[i]);
         s.thrust_force[i] = tau;
-        let beta = s.beta[i];
-        s.p_hat[i] += dt * (tau - 0.5 * (s.beta_prev[i] + beta) + s.residual[i]);
-        s.beta_prev[i] = beta;
+        s.p_hat[i] += dt * (tau - 0.5 * (s.beta_prev[i] + s.beta[i]) + s.residual[i]);
+        s.beta_prev[i] = s.beta[i];
     }
-    for i in 0..np {
+    for i in 0..n {
         s.residual[i] = k_d * (s.momentum[i] - s.p_hat[i]);
     }
-    s.j_p_prev.copy_from(&d.j_p);
-    Ok(s.residual.as_slice())
+    Ok(&s.residual[..n])
 }
 
 /// The external estimate seen as one wrench at a point of the robot.
@@ -327,7 +478,7 @@ pub struct PointWrench {
 }
 
 /// The wrench `w = [f; m]` at `point` (body frame of body `body`, m) whose generalized
-/// force `J_bᵀ w` (`J_b` the point's `[v; ω]` Jacobian on the `q_p` columns, annex A.1)
+/// force `J_bᵀ w` (`J_b` the point's `[v; ω]` Jacobian on the observed columns, annex A.1)
 /// best matches the estimate, in the least-squares sense with the minimum norm
 /// (`w = (J_b J_bᵀ)⁺ J_b τ̂_e`, eigenvalues below `10⁻⁹·max` dropped). Uses the
 /// configuration of the last tick. No allocation.
@@ -340,7 +491,7 @@ pub fn wrench_at(
     if body >= model.bodies.len() {
         return Err(WrenchObserverError::UnknownBody(body, model.bodies.len()));
     }
-    if !s.started {
+    if s.started.is_none() {
         return Err(WrenchObserverError::NotStarted);
     }
     if !point.iter().all(|x| x.is_finite()) {
@@ -349,16 +500,19 @@ pub fn wrench_at(
     let world = body_point(&s.data, body, point);
     point_jacobian(model, &s.data, body, &world, &mut s.jac);
     let pc = &model.passive_coordinates;
+    let full = s.started == Some(ObserverModel::Full);
+    let col = |k: usize| if full { k } else { pc[k] };
+    let n = s.n;
     let mut g = Matrix6::zeros();
     let mut b = Vector6::zeros();
     for r in 0..6 {
-        for (k, &c) in pc.iter().enumerate() {
-            b[r] += s.jac[(r, c)] * s.residual[k];
+        for k in 0..n {
+            b[r] += s.jac[(r, col(k))] * s.residual[k];
         }
         for c2 in 0..6 {
             let mut acc = 0.0;
-            for &c in pc {
-                acc += s.jac[(r, c)] * s.jac[(c2, c)];
+            for k in 0..n {
+                acc += s.jac[(r, col(k))] * s.jac[(c2, col(k))];
             }
             g[(r, c2)] = acc;
         }
@@ -376,10 +530,10 @@ pub fn wrench_at(
         }
     }
     let mut res2 = 0.0;
-    for (k, &c) in pc.iter().enumerate() {
+    for k in 0..n {
         let mut acc = -s.residual[k];
         for r in 0..6 {
-            acc += s.jac[(r, c)] * w[r];
+            acc += s.jac[(r, col(k))] * w[r];
         }
         res2 += acc * acc;
     }
