@@ -63,6 +63,7 @@ struct Recording {
     reference_rate: Buf,
     reference_accel: Buf,
     errors: Buf,
+    measured_errors: Buf,
     commands: Buf,
     rotor_speeds: Buf,
     thrust_scale: Buf,
@@ -94,6 +95,7 @@ fn fly(sim: &mut Simulation, opt: &Options) -> Result<Recording> {
         reference_rate: Buf::new(s, &[nr]),
         reference_accel: Buf::new(s, &[nr]),
         errors: Buf::new(s, &[nerr]),
+        measured_errors: Buf::new(s, &[nerr]),
         commands: Buf::new(s, &[n, 4]),
         rotor_speeds: Buf::new(s, &[n, 4]),
         thrust_scale: Buf::new(s, &[n]),
@@ -138,6 +140,7 @@ fn fly(sim: &mut Simulation, opt: &Options) -> Result<Recording> {
             r.reference_rate.extend(&sim.reference.qd);
             r.reference_accel.extend(&sim.reference.qdd);
             r.errors.extend(&sim.errors);
+            r.measured_errors.extend(&sim.measured_errors);
             for i in 0..n {
                 r.commands.extend(&sim.commands[i]);
                 r.rotor_speeds.extend(&sim.actuators.speeds[i]);
@@ -186,6 +189,7 @@ fn fly(sim: &mut Simulation, opt: &Options) -> Result<Recording> {
             &mut r.reference_rate,
             &mut r.reference_accel,
             &mut r.errors,
+            &mut r.measured_errors,
             &mut r.commands,
             &mut r.rotor_speeds,
             &mut r.thrust_scale,
@@ -438,6 +442,13 @@ pub struct Run {
     /// Number of ticks in the error statistics.
     #[pyo3(get)]
     metrics_count: u64,
+    /// Tracking errors as an experiment measures them — the reference against the
+    /// estimate the controller flew on (:attr:`q_measured`; ``x_G`` from the model's centre
+    /// of mass there), as thesis T4.6 was computed —, ``(N, n_e)``; None with ``thesis``
+    /// sensing (its measurement is ``q`` plus noise).
+    #[pyo3(get)]
+    measured_errors: Option<Py<PyAny>>,
+    measured: Option<(Vec<f64>, Vec<f64>, u64, String)>,
     table: String,
 }
 
@@ -474,6 +485,14 @@ impl Run {
             reference_rate: r.reference_rate.into_py(py)?,
             reference_accel: r.reference_accel.into_py(py)?,
             errors: r.errors.into_py(py)?,
+            measured_errors: match &sim.measured_metrics {
+                Some(_) => Some(r.measured_errors.into_py(py)?),
+                None => None,
+            },
+            measured: sim
+                .measured_metrics
+                .as_ref()
+                .map(|mm| (mm.sum.clone(), mm.max.clone(), mm.count, mm.table())),
             commands: r.commands.into_py(py)?,
             rotor_speeds: r.rotor_speeds.into_py(py)?,
             thrust_scale: r.thrust_scale.into_py(py)?,
@@ -486,27 +505,53 @@ impl Run {
     }
 }
 
+impl Run {
+    fn measured_table(&self) -> PyResult<&(Vec<f64>, Vec<f64>, u64, String)> {
+        self.measured.as_ref().ok_or_else(|| {
+            pyo3::exceptions::PyValueError::new_err(format!(
+                "scenario '{}': no errors as measured with thesis sensing (its measurement is q itself plus noise)",
+                self.scenario
+            ))
+        })
+    }
+}
+
 #[pymethods]
 impl Run {
     /// The tracking-error table of thesis T4.6: ``{name: {"unit": str, "mean": float,
     /// "max": float}}`` (mean and max of ``|e|`` over every tick from
-    /// :attr:`metrics_from`, computed by the simulator).
-    fn summary<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+    /// :attr:`metrics_from`, computed by the simulator): the true errors, or with
+    /// ``measured=True`` the errors as an experiment measures them
+    /// (:attr:`measured_errors`; ``ValueError`` with ``thesis`` sensing).
+    #[pyo3(signature = (measured = false))]
+    fn summary<'py>(&self, py: Python<'py>, measured: bool) -> PyResult<Bound<'py, PyDict>> {
+        let (sum, max, count) = if measured {
+            let (s, m, c, _) = self.measured_table()?;
+            (s, m, *c)
+        } else {
+            (&self.metrics_sum, &self.metrics_max, self.metrics_count)
+        };
         let d = PyDict::new(py);
-        let count = self.metrics_count.max(1) as f64;
+        let count = count.max(1) as f64;
         for k in 0..self.error_names.len() {
             let row = PyDict::new(py);
             row.set_item("unit", self.error_units[k])?;
-            row.set_item("mean", self.metrics_sum[k] / count)?;
-            row.set_item("max", self.metrics_max[k])?;
+            row.set_item("mean", sum[k] / count)?;
+            row.set_item("max", max[k])?;
             d.set_item(&self.error_names[k], row)?;
         }
         Ok(d)
     }
 
-    /// The T4.6 table as printable text (as ``fpr fly`` prints it).
-    fn summary_table(&self) -> String {
-        self.table.clone()
+    /// The T4.6 table as printable text (as ``fpr fly`` prints it), true or
+    /// ``measured`` (see :meth:`summary`).
+    #[pyo3(signature = (measured = false))]
+    fn summary_table(&self, measured: bool) -> PyResult<String> {
+        if measured {
+            Ok(self.measured_table()?.3.clone())
+        } else {
+            Ok(self.table.clone())
+        }
     }
 
     /// Plots the run with matplotlib (``pip install "fpr[plot]"``): ``kind`` is

@@ -80,6 +80,30 @@ def test_summary_equals_recorded_arrays(run3):
     assert "T4.6" in str(run3) and table in str(run3)
 
 
+def test_measured_errors_are_estimate_minus_reference():
+    """The errors as an experiment measures them (T4.6): the joint points of the estimate
+    the controller flew on (independent kinematics here) against the reference, and their
+    statistics; the true errors differ by the estimation error; thesis sensing has none."""
+    robot = fpr.Robot.load(ROBOTS / "two_drones_prototype.toml")
+    run = fpr.simulate(scenario="experiment_26s_low", duration=3.0)
+    assert run.measured_errors is not None and run.measured_errors.shape == run.errors.shape
+    k = robot.kinematics_batch(run.q_measured[::25])
+    q_x = k.joint_points[:, :, 1:].reshape(-1, 4)
+    np.testing.assert_allclose(run.measured_errors[::25, :4], q_x - run.reference[::25], atol=1e-12)
+    gap = np.abs(run.measured_errors[:, :4] - run.errors[:, :4]).max()
+    assert 1e-5 < gap < 0.05, gap  # the estimation error of q_x, a few mm
+    s = run.summary(measured=True)
+    mean = np.abs(run.measured_errors).mean(axis=0)
+    for j, name in enumerate(run.error_names):
+        assert s[name]["mean"] == pytest.approx(mean[j], rel=1e-12)
+        assert s[name]["max"] == np.abs(run.measured_errors[:, j]).max()
+    assert run.summary_table(measured=True) != run.summary_table()
+    thesis = fpr.simulate(scenario="three_drones_thesis", duration=0.2)
+    assert thesis.measured_errors is None
+    with pytest.raises(ValueError, match="thesis sensing"):
+        thesis.summary(measured=True)
+
+
 def test_metrics_from(three):
     run = fpr.simulate(three, duration=1.0, metrics_from=0.5)
     late = np.abs(run.errors[run.t >= 0.5 - 1e-12])

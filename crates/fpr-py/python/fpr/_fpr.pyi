@@ -636,6 +636,9 @@ class Run:
     reference_accel: _FloatArray
     errors: _FloatArray
     """True tracking errors, ``(N, n_e)`` (columns :attr:`error_names`)."""
+    measured_errors: _FloatArray | None
+    """Tracking errors as an experiment measures them (reference − estimate, T4.6's
+    definition), ``(N, n_e)``; None with ``thesis`` sensing."""
     commands: _FloatArray
     """Commanded rotor speeds, ``(N, n, 4)``, rad/s."""
     rotor_speeds: _FloatArray
@@ -647,10 +650,11 @@ class Run:
     metrics_sum: list[float]
     metrics_max: list[float]
     metrics_count: int
-    def summary(self) -> dict[str, dict[str, Any]]:
-        """T4.6 table: ``{name: {"unit", "mean", "max"}}`` of ``|e|`` from ``metrics_from``."""
-    def summary_table(self) -> str:
-        """The T4.6 table as text."""
+    def summary(self, measured: bool = False) -> dict[str, dict[str, Any]]:
+        """T4.6 table: ``{name: {"unit", "mean", "max"}}`` of ``|e|`` from ``metrics_from``
+        (true errors, or ``measured`` ones: ValueError with ``thesis`` sensing)."""
+    def summary_table(self, measured: bool = False) -> str:
+        """The T4.6 table as text (true or ``measured``)."""
     def plot(self, kind: Literal["errors", "trajectory", "rotors", "attitude", "thrust", "crossing"] = "errors", **kwargs: Any) -> Any:
         """A matplotlib ``Figure`` (see :func:`fpr.plot.plot_run`)."""
 
