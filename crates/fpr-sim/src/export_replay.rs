@@ -248,6 +248,12 @@ mod tests {
         let s = verify(&bytes, &text, robot).unwrap();
         eprintln!("committed replay on the host: {s:?}");
         assert_eq!((s.ticks, s.control_ticks, s.non_finite), (2001, 1000, 0));
-        assert!(s.max_relative_difference <= 1e-9, "{s:?}");
+        assert!(
+            s.max_relative_difference <= 1e-9,
+            "{s:?}: the estimator or the two-drone controller now computes other rotor \
+             speeds from the recorded inputs. If that change is intended, regenerate the \
+             replay: cargo run --release --bin fpr -- export replay experiment_26s_low \
+             --preroll 1 --ticks 1000 -o crates/fpr-firmware/replay/experiment_26s_low.bin"
+        );
     }
 }
