@@ -330,59 +330,147 @@ fn log(q: &UnitQuaternion<f64>) -> Vector3<f64> {
     q.scaled_axis()
 }
 
-/// A 3 × 3 block of the transition matrix (most of `Φ` is zero or identity).
+/// The error-state transition `Φ` of one IMU period `T` (see the module's error
+/// dynamics), by its non-trivial 3 × 3 blocks (order `[δξ, δv, δϑ, δb_ω, δb_a]`):
+///
+/// ```text
+/// Φ = [ I  T·I  −T²/2·R̂[f̂]×    0    −T²/2·R̂ ]
+///     [ 0   I    −T·R̂[f̂]×     0     −T·R̂   ]
+///     [ 0   0    Exp(−ω̂T)   −T·I      0     ]
+///     [ 0   0       0          I       0     ]
+///     [ 0   0       0          0       I     ]
+/// ```
 #[derive(Debug, Clone, Copy)]
-enum Block {
-    Zero,
-    Identity,
-    Full(Matrix3<f64>),
+struct Transition {
+    /// The period `T`, s.
+    dt: f64,
+    /// `R̂[f̂]×` (`f̂ = a_m − b̂_a`, m/s²), at the period's start.
+    rf: Matrix3<f64>,
+    /// `R̂` (`ᵒR_d`) at the period's start.
+    r: Matrix3<f64>,
+    /// `Exp(−ω̂T)` as a rotation matrix (`ω̂ = ω_m − b̂_ω`, rad/s).
+    d: Matrix3<f64>,
 }
 
-/// `Φ P Φᵀ` for a block-sparse `Φ` (5 × 5 blocks of 3) and a symmetric `P`, block by
-/// block: about 4× fewer operations than the dense 15 × 15 products. Only the upper
-/// block triangle is computed (diagonal blocks symmetrised): the result is exactly
-/// symmetric.
-fn congruence(phi: &[[Block; 5]; 5], p: &Covariance) -> Covariance {
-    // A = Φ P (15 × 15, by block rows).
-    let mut a = Covariance::zeros();
-    for r in 0..5 {
-        for (k, b) in phi[r].iter().enumerate() {
-            match b {
-                Block::Zero => {}
-                Block::Identity => {
-                    let mut dst = a.fixed_view_mut::<3, 15>(3 * r, 0);
-                    dst += p.fixed_view::<3, 15>(3 * k, 0);
-                }
-                Block::Full(m) => {
-                    let mut dst = a.fixed_view_mut::<3, 15>(3 * r, 0);
-                    dst.gemm(1.0, m, &p.fixed_view::<3, 15>(3 * k, 0), 1.0);
-                }
-            }
+impl Transition {
+    /// The dense 15 × 15 `Φ` (the reference of the tests).
+    #[cfg(test)]
+    fn dense(&self) -> Covariance {
+        let mut phi = Covariance::identity();
+        let t = self.dt;
+        let mut put = |i: usize, j: usize, m: Matrix3<f64>| phi.fixed_view_mut::<3, 3>(3 * i, 3 * j).copy_from(&m);
+        put(0, 1, Matrix3::identity() * t);
+        put(0, 2, self.rf * (-0.5 * t * t));
+        put(0, 4, self.r * (-0.5 * t * t));
+        put(1, 2, self.rf * (-t));
+        put(1, 4, self.r * (-t));
+        put(2, 2, self.d);
+        put(2, 3, Matrix3::identity() * (-t));
+        phi
+    }
+}
+
+/// `Φ P Φᵀ` for the [`Transition`] `Φ` and a symmetric `P`, by 3 × 3 blocks with `Φ`'s
+/// zero, identity and `T·I` blocks written out and its shared factors (`R̂[f̂]×`, `R̂` in
+/// the position and velocity rows) multiplied once: ~700 multiply-adds instead of the
+/// dense ~6 750. `A = Φ P` is formed by block rows (only the column blocks the upper
+/// triangle needs), then the upper block triangle of `A Φᵀ`, mirrored, with the diagonal
+/// blocks symmetrised: the result is exactly symmetric. Same mathematics as the dense
+/// product; only rounding differs. Every entry of `out` is written (no zeroing, no copy
+/// of the 1.8 kB result).
+fn congruence(t: &Transition, p: &Covariance, out: &mut Covariance) {
+    let pb = |i: usize, j: usize| -> Matrix3<f64> { p.fixed_view::<3, 3>(3 * i, 3 * j).into_owned() };
+    let (dt, c0, c1) = (t.dt, -0.5 * t.dt * t.dt, -t.dt);
+    // Block rows of A = Φ P: A_0k for every k, A_1k for k ≥ 1, A_2k for k ≥ 2
+    // (A_3 = P_3, A_4 = P_4). M_k = R̂[f̂]× P_2k + R̂ P_4k is shared by rows 0 and 1.
+    let z = Matrix3::<f64>::zeros();
+    let (mut a0, mut a1, mut a2) = ([z; 5], [z; 5], [z; 5]);
+    for k in 0..5 {
+        let m = t.rf * pb(2, k) + t.r * pb(4, k);
+        a0[k] = pb(0, k) + pb(1, k) * dt + m * c0;
+        if k >= 1 {
+            a1[k] = pb(1, k) + m * c1;
+        }
+        if k >= 2 {
+            a2[k] = t.d * pb(2, k) - pb(3, k) * dt;
         }
     }
-    // B = A Φᵀ: B_rc = Σ_k A_rk Φ_ckᵀ, for c ≥ r, mirrored.
-    let mut out = Covariance::zeros();
-    for r in 0..5 {
-        for c in r..5 {
-            let mut acc = Matrix3::<f64>::zeros();
-            for (k, b) in phi[c].iter().enumerate() {
-                let ark = a.fixed_view::<3, 3>(3 * r, 3 * k);
-                match b {
-                    Block::Zero => {}
-                    Block::Identity => acc += ark,
-                    Block::Full(m) => acc += ark * m.transpose(),
-                }
-            }
-            if c == r {
-                acc = (acc + acc.transpose()) * 0.5;
-            }
-            out.fixed_view_mut::<3, 3>(3 * r, 3 * c).copy_from(&acc);
-            if c != r {
-                out.fixed_view_mut::<3, 3>(3 * c, 3 * r).copy_from(&acc.transpose());
-            }
+    // Upper blocks of A Φᵀ. N_r = A_r2 (R̂[f̂]×)ᵀ + A_r4 R̂ᵀ (rows 0, 1).
+    let (rft, rt, dtr) = (t.rf.transpose(), t.r.transpose(), t.d.transpose());
+    let n0 = a0[2] * rft + a0[4] * rt;
+    let n1 = a1[2] * rft + a1[4] * rt;
+    let sym = |m: Matrix3<f64>| (m + m.transpose()) * 0.5;
+    let mut put = |i: usize, j: usize, m: &Matrix3<f64>| {
+        out.fixed_view_mut::<3, 3>(3 * i, 3 * j).copy_from(m);
+        if i != j {
+            out.fixed_view_mut::<3, 3>(3 * j, 3 * i).copy_from(&m.transpose());
+        }
+    };
+    put(0, 0, &sym(a0[0] + a0[1] * dt + n0 * c0));
+    put(0, 1, &(a0[1] + n0 * c1));
+    put(1, 1, &sym(a1[1] + n1 * c1));
+    put(0, 2, &(a0[2] * dtr - a0[3] * dt));
+    put(1, 2, &(a1[2] * dtr - a1[3] * dt));
+    put(2, 2, &sym(a2[2] * dtr - a2[3] * dt));
+    put(0, 3, &a0[3]);
+    put(1, 3, &a1[3]);
+    put(2, 3, &a2[3]);
+    put(3, 3, &pb(3, 3));
+    put(0, 4, &a0[4]);
+    put(1, 4, &a1[4]);
+    put(2, 4, &a2[4]);
+    put(3, 4, &pb(3, 4));
+    put(4, 4, &pb(4, 4));
+}
+
+/// Propagates `x` over `dt` (s) with one IMU sample (held constant over the period), and
+/// the covariance `p` into `out`: `Φ p Φᵀ + Q_d`, `Q_d` from the noise densities `q_std`
+/// (`[accel m/s²/√Hz, gyro rad/s/√Hz, gyro walk rad/s²/√Hz, accel walk m/s³/√Hz]`);
+/// `gravity` m/s², `F_o`.
+fn propagate(
+    gravity: &Vector3<f64>,
+    q_std: &[f64; 4],
+    x: &mut Nominal,
+    p: &Covariance,
+    out: &mut Covariance,
+    imu: &ImuSample,
+    dt: f64,
+) {
+    let w = imu.gyro - x.bg;
+    let f = imu.accel - x.ba;
+    let r0 = x.q.to_rotation_matrix().into_inner();
+    let dq = exp(&(w * dt));
+    let q_mid = x.q * exp(&(w * (0.5 * dt)));
+    let a = q_mid * f + gravity;
+    x.p += x.v * dt + a * (0.5 * dt * dt);
+    x.v += a * dt;
+    x.q *= dq;
+    x.q.renormalize_fast();
+    // Φ = I + F dt (exact attitude block), blocks of 3: 0 ξ, 1 v, 2 ϑ, 3 b_ω, 4 b_a.
+    let phi = Transition {
+        dt,
+        rf: r0 * skew(&f),
+        r: r0,
+        d: dq.inverse().to_rotation_matrix().into_inner(),
+    };
+    congruence(&phi, p, out);
+    for (b, s) in q_std.iter().enumerate() {
+        let var = s * s * dt;
+        for k in 0..3 {
+            out[(3 * (b + 1) + k, 3 * (b + 1) + k)] += var;
         }
     }
-    out
+}
+
+/// Snapshot `a` to read and snapshot `b` to write (`a != b`, both `< h.len()`).
+fn pair(h: &mut [Snapshot], a: usize, b: usize) -> (&Snapshot, &mut Snapshot) {
+    if a < b {
+        let (lo, hi) = h.split_at_mut(b);
+        (&lo[a], &mut hi[0])
+    } else {
+        let (lo, hi) = h.split_at_mut(a);
+        (&hi[0], &mut lo[b])
+    }
 }
 
 impl Ekf {
@@ -542,61 +630,34 @@ impl Ekf {
         (self.head + i) % self.history.len()
     }
 
-    fn push_snapshot(&mut self, imu: ImuSample, dt: f64, held: bool) {
+    /// The history slot the next snapshot goes to (the oldest is dropped when full).
+    fn next_slot(&mut self) -> usize {
         let n = self.history.len();
-        let slot = if self.len < n {
+        if self.len < n {
             self.len += 1;
             self.idx(self.len - 1)
         } else {
             let s = self.head;
             self.head = (self.head + 1) % n;
             s
-        };
-        self.history[slot] = Snapshot {
-            time: self.time,
-            x: self.x,
-            p: self.p,
-            imu,
-            held,
-            dt,
-        };
+        }
     }
 
-    /// Propagates `(x, p)` over `dt` with one IMU sample (held constant over the period).
-    fn propagate(&self, x: &mut Nominal, p: &mut Covariance, imu: &ImuSample, dt: f64, held: bool) {
-        let w = imu.gyro - x.bg;
-        let f = imu.accel - x.ba;
-        let r0 = x.q.to_rotation_matrix().into_inner();
-        let dq = exp(&(w * dt));
-        let q_mid = x.q * exp(&(w * (0.5 * dt)));
-        let a = q_mid * f + self.params.gravity;
-        x.p += x.v * dt + a * (0.5 * dt * dt);
-        x.v += a * dt;
-        x.q *= dq;
-        x.q.renormalize_fast();
-        // Φ = I + F dt (exact attitude block), blocks of 3: 0 ξ, 1 v, 2 ϑ, 3 b_ω, 4 b_a.
-        let rf = r0 * skew(&f);
-        let i3 = Matrix3::<f64>::identity();
-        let mut phi = [[Block::Zero; 5]; 5];
-        for (b, row) in phi.iter_mut().enumerate() {
-            row[b] = Block::Identity;
-        }
-        phi[0][1] = Block::Full(i3 * dt);
-        phi[0][2] = Block::Full(rf * (-0.5 * dt * dt));
-        phi[0][4] = Block::Full(r0 * (-0.5 * dt * dt));
-        phi[1][2] = Block::Full(rf * (-dt));
-        phi[1][4] = Block::Full(r0 * (-dt));
-        phi[2][2] = Block::Full(dq.inverse().to_rotation_matrix().into_inner());
-        phi[2][3] = Block::Full(i3 * (-dt));
-        let mut np = congruence(&phi, p);
-        let q_std = if held { &self.q_held } else { &self.q_std };
-        for (b, s) in q_std.iter().enumerate() {
-            let var = s * s * dt;
-            for k in 0..3 {
-                np[(3 * (b + 1) + k, 3 * (b + 1) + k)] += var;
-            }
-        }
-        *p = np;
+    /// Fills snapshot `slot` but its covariance with the filter's time, nominal state and
+    /// the sample that led to it.
+    fn time_snapshot(&mut self, slot: usize, imu: ImuSample, dt: f64, held: bool) {
+        let s = &mut self.history[slot];
+        s.time = self.time;
+        s.x = self.x;
+        s.imu = imu;
+        s.dt = dt;
+        s.held = held;
+    }
+
+    fn push_snapshot(&mut self, imu: ImuSample, dt: f64, held: bool) {
+        let slot = self.next_slot();
+        self.history[slot].p.copy_from(&self.p);
+        self.time_snapshot(slot, imu, dt, held);
     }
 
     /// Prediction over `dt` seconds (the IMU period, 1e-3 at 1 kHz) with one sample.
@@ -669,11 +730,16 @@ impl Ekf {
     /// One propagation of the state over `dt` with `sample` (`held`: with the held walks),
     /// stored as a snapshot for late measurements.
     fn advance(&mut self, sample: ImuSample, dt: f64, held: bool) {
-        let (mut x, mut p) = (self.x, self.p);
-        self.propagate(&mut x, &mut p, &sample, dt, held);
+        // The new covariance is written into its snapshot, then copied to the filter's
+        // (one 1.8 kB copy per prediction).
+        let slot = self.next_slot();
+        let mut x = self.x;
+        let q_std = if held { &self.q_held } else { &self.q_std };
+        let snap = &mut self.history[slot];
+        propagate(&self.params.gravity, q_std, &mut x, &self.p, &mut snap.p, &sample, dt);
         self.x = x;
-        self.p = p;
-        self.push_snapshot(sample, dt, held);
+        self.p.copy_from(&snap.p);
+        self.time_snapshot(slot, sample, dt, held);
     }
 
     /// Back from an IMU gap: the biases and their covariance of before it.
@@ -719,10 +785,11 @@ impl Ekf {
             self.status.rejected_too_old += 1;
             return false;
         };
-        let snap = self.history[self.idx(j)];
+        let snap = &self.history[self.idx(j)];
+        let (snap_time, snap_dt) = (snap.time, snap.dt);
         // A gap larger than one IMU period means the measurement is outside the history
         // (too old) or in the future.
-        let period = if snap.dt > 0.0 { snap.dt } else { self.last_dt() };
+        let period = if snap_dt > 0.0 { snap_dt } else { self.last_dt() };
         if best_gap > 0.5 * period + 1e-9 && !(j + 1 == self.len && best_gap < 1.5 * period) {
             self.status.rejected_too_old += 1;
             return false;
@@ -741,20 +808,22 @@ impl Ekf {
         } else if !self.update(&mut x, &mut p, &m.position, &q_m) {
             return false;
         }
-        self.status.last_delay = self.time - snap.time;
+        self.status.last_delay = self.time - snap_time;
         // Store the corrected snapshot and re-integrate the later IMU samples.
-        let sj = self.idx(j);
-        self.history[sj].x = x;
-        self.history[sj].p = p;
+        // Each covariance is propagated from the previous snapshot's straight into its own.
+        let mut prev = self.idx(j);
+        self.history[prev].x = x;
+        self.history[prev].p.copy_from(&p);
         for i in j + 1..self.len {
             let s = self.idx(i);
-            let (imu, dt, held) = (self.history[s].imu, self.history[s].dt, self.history[s].held);
-            self.propagate(&mut x, &mut p, &imu, dt, held);
-            self.history[s].x = x;
-            self.history[s].p = p;
+            let (from, to) = pair(&mut self.history, prev, s);
+            let q_std = if to.held { &self.q_held } else { &self.q_std };
+            propagate(&self.params.gravity, q_std, &mut x, &from.p, &mut to.p, &to.imu, to.dt);
+            to.x = x;
+            prev = s;
         }
         self.x = x;
-        self.p = p;
+        self.p.copy_from(&self.history[prev].p);
         self.status.corrections += 1;
         true
     }
@@ -772,7 +841,7 @@ impl Ekf {
         let ra = log(&(x.q.inverse() * q_m));
         let r6 = SVector::<f64, 6>::new(rp[0], rp[1], rp[2], ra[0], ra[1], ra[2]);
         // H selects rows/columns 0..3 and 6..9.
-        let sel = [0usize, 1, 2, 6, 7, 8];
+        let sel = SEL;
         let (sp, sa) = (
             self.params.mocap_position_noise * self.params.mocap_position_noise,
             self.params.mocap_attitude_noise * self.params.mocap_attitude_noise,
@@ -806,32 +875,8 @@ impl Ekf {
         // K = P Hᵀ S⁻¹  (Kᵀ = S⁻¹ H P).
         let k: SMatrix<f64, 15, 6> = chol.solve(&pht.transpose()).transpose();
         let dx = k * r6;
-        // Joseph form (I − KH) P (I − KH)ᵀ + K R Kᵀ, with H selecting `sel`:
-        // A = P − K (H P), then A − (A Hᵀ) Kᵀ (no dense 15 × 15 product).
-        let mut hp = SMatrix::<f64, 6, 15>::zeros();
-        for (r, &row) in sel.iter().enumerate() {
-            for c in 0..15 {
-                hp[(r, c)] = p[(row, c)];
-            }
-        }
-        let mut a = *p;
-        a.gemm(-1.0, &k, &hp, 1.0);
-        let mut aht = SMatrix::<f64, 15, 6>::zeros();
-        for (c, &col) in sel.iter().enumerate() {
-            for r in 0..15 {
-                aht[(r, c)] = a[(r, col)];
-            }
-        }
-        let mut krk = SMatrix::<f64, 15, 6>::zeros();
-        for c in 0..6 {
-            let v = if c < 3 { sp } else { sa };
-            for r in 0..15 {
-                krk[(r, c)] = k[(r, c)] * v - aht[(r, c)];
-            }
-        }
-        // np = A − A Hᵀ Kᵀ + K R Kᵀ = A + (K R − A Hᵀ) Kᵀ.
-        let mut np = a;
-        np.gemm(1.0, &krk, &k.transpose(), 1.0);
+        let rv = [sp, sp, sp, sa, sa, sa];
+        joseph(p, &k, &SEL, &rv);
         // Inject.
         let dth = Vector3::new(dx[6], dx[7], dx[8]);
         for i in 0..3 {
@@ -843,14 +888,74 @@ impl Ekf {
         x.q *= exp(&dth);
         x.q.renormalize_fast();
         // Reset Jacobian on the attitude block: G = I − [δϑ/2]×.
-        // G P Gᵀ with G the identity but for its attitude block: rows, then columns 6..9.
-        let g = Matrix3::identity() - skew(&(dth * 0.5));
-        let rows = g * np.fixed_view::<3, 15>(6, 0);
-        np.fixed_view_mut::<3, 15>(6, 0).copy_from(&rows);
-        let cols = np.fixed_view::<15, 3>(0, 6) * g.transpose();
-        np.fixed_view_mut::<15, 3>(0, 6).copy_from(&cols);
-        *p = (np + np.transpose()) * 0.5;
+        reset_attitude(p, &(Matrix3::identity() - skew(&(dth * 0.5))));
         true
+    }
+}
+
+/// The error states a motion-capture pose measures (`H` selects them): position and
+/// attitude.
+const SEL: [usize; 6] = [0, 1, 2, 6, 7, 8];
+
+/// Joseph-form covariance update in place, `P ← (I − KH) P (I − KH)ᵀ + K R Kᵀ`, for the
+/// selection `H` of the states `sel` (`H_c = e_{sel_c}ᵀ`), a diagonal `R = diag(rv)`
+/// (the measurement variances, m² and rad²) and a symmetric `P`. Written with the
+/// selections as row/column picks: `A = P − K (HP)`, `A Hᵀ = PHᵀ − K (HPHᵀ)`, then
+/// `P⁺ = A + (K R − A Hᵀ) Kᵀ` on the upper triangle only (~2 000 multiply-adds instead of
+/// the ~2 700 of the two 15 × 6 × 15 products and the 15 × 15 of the full `A`), mirrored:
+/// exactly symmetric. Same mathematics as the dense form; only rounding differs.
+fn joseph(p: &mut Covariance, k: &SMatrix<f64, 15, 6>, sel: &[usize; 6], rv: &[f64; 6]) {
+    // A Hᵀ = P Hᵀ − K (H P Hᵀ), then K R − A Hᵀ.
+    let mut krk = SMatrix::<f64, 15, 6>::zeros();
+    for c in 0..6 {
+        for r in 0..15 {
+            let mut aht = p[(r, sel[c])];
+            for (d, &sd) in sel.iter().enumerate() {
+                aht -= k[(r, d)] * p[(sd, sel[c])];
+            }
+            krk[(r, c)] = k[(r, c)] * rv[c] - aht;
+        }
+    }
+    // Upper triangle of P − K (HP) + (K R − A Hᵀ) Kᵀ, column by column; (HP)_cj =
+    // P_{sel_c, j} is read from column j before it is overwritten (earlier columns never
+    // write it).
+    for j in 0..15 {
+        let mut hp = [0.0; 6];
+        for (c, &sc) in sel.iter().enumerate() {
+            hp[c] = p[(sc, j)];
+        }
+        for i in 0..=j {
+            let mut v = p[(i, j)];
+            for c in 0..6 {
+                v += krk[(i, c)] * k[(j, c)] - k[(i, c)] * hp[c];
+            }
+            p[(i, j)] = v;
+        }
+    }
+    for j in 0..15 {
+        for i in 0..j {
+            p[(j, i)] = p[(i, j)];
+        }
+    }
+}
+
+/// The attitude reset in place, `P ← G P Gᵀ` with `G` the identity but for its attitude
+/// block `g` (`I − [δϑ/2]×`), then symmetrised (`(P + Pᵀ)/2`; only the attitude rows and
+/// columns can differ from their mirror): 270 multiply-adds instead of two dense
+/// 15 × 15 × 15 products.
+fn reset_attitude(p: &mut Covariance, g: &Matrix3<f64>) {
+    let rows = g * p.fixed_view::<3, 15>(6, 0);
+    p.fixed_view_mut::<3, 15>(6, 0).copy_from(&rows);
+    let cols = p.fixed_view::<15, 3>(0, 6) * g.transpose();
+    p.fixed_view_mut::<15, 3>(0, 6).copy_from(&cols);
+    for c in 6..9 {
+        for r in 0..15 {
+            if !(6..9).contains(&r) || r < c {
+                let m = (p[(r, c)] + p[(c, r)]) * 0.5;
+                p[(r, c)] = m;
+                p[(c, r)] = m;
+            }
+        }
     }
 }
 
@@ -866,40 +971,82 @@ fn quat_of(r: &Matrix3<f64>) -> UnitQuaternion<f64> {
 mod tests {
     use super::*;
 
-    /// The block-sparse congruence equals the dense `Φ P Φᵀ` (Φ and P from a pseudo-random
-    /// generator, every block kind present).
-    #[test]
-    fn block_congruence_matches_the_dense_product() {
-        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
-        let mut r = || {
+    /// xorshift pseudo-random numbers in [−0.5, 0.5).
+    fn rng(mut seed: u64) -> impl FnMut() -> f64 {
+        move || {
             seed ^= seed << 13;
             seed ^= seed >> 7;
             seed ^= seed << 17;
             (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
-        let g = Covariance::from_fn(|_, _| r());
-        let p = g * g.transpose();
-        let mut phi = [[Block::Zero; 5]; 5];
-        let mut dense = Covariance::zeros();
-        for i in 0..5 {
-            for j in 0..5 {
-                let kind = (i * 7 + j * 3) % 3;
-                phi[i][j] = match kind {
-                    0 if i != j => Block::Zero,
-                    1 | 0 => Block::Identity,
-                    _ => Block::Full(Matrix3::from_fn(|_, _| r())),
-                };
-                let m = match phi[i][j] {
-                    Block::Zero => Matrix3::zeros(),
-                    Block::Identity => Matrix3::identity(),
-                    Block::Full(m) => m,
-                };
-                dense.fixed_view_mut::<3, 3>(3 * i, 3 * j).copy_from(&m);
-            }
         }
-        let want = dense * p * dense.transpose();
-        let got = congruence(&phi, &p);
-        assert!((got - want).norm() < 1e-12 * want.norm(), "{}", (got - want).norm());
-        assert_eq!(got, got.transpose());
+    }
+
+    /// The structured congruence equals the dense `Φ P Φᵀ` of the same transition
+    /// (random blocks and a random symmetric positive `P`; a period of 0.37 so that the
+    /// `T`, `T²/2` terms weigh as much as the others and a wrong block shows), and is
+    /// exactly symmetric.
+    #[test]
+    fn structured_congruence_matches_the_dense_product() {
+        for seed in [0x2545_f491_4f6c_dd1d_u64, 0x9e37_79b9_7f4a_7c15, 7] {
+            let mut r = rng(seed);
+            let g = Covariance::from_fn(|_, _| r());
+            let p = g * g.transpose();
+            let t = Transition {
+                dt: 0.37,
+                rf: Matrix3::from_fn(|_, _| r()),
+                r: Matrix3::from_fn(|_, _| r()),
+                d: Matrix3::from_fn(|_, _| r()),
+            };
+            let phi = t.dense();
+            let want = phi * p * phi.transpose();
+            let mut got = Covariance::from_element(f64::NAN);
+            congruence(&t, &p, &mut got);
+            assert!((got - want).norm() < 1e-12 * want.norm(), "{}", (got - want).norm());
+            assert_eq!(got, got.transpose());
+        }
+    }
+    /// The in-place Joseph update equals the dense `(I − KH) P (I − KH)ᵀ + K R Kᵀ` with
+    /// the dense 6 × 15 selection `H` (random `K`, random symmetric `P`, distinct
+    /// variances), and is exactly symmetric.
+    #[test]
+    fn joseph_update_matches_the_dense_product() {
+        for seed in [0x2545_f491_4f6c_dd1d_u64, 0x9e37_79b9_7f4a_7c15, 7] {
+            let mut r = rng(seed);
+            let g = Covariance::from_fn(|_, _| r());
+            let p = g * g.transpose();
+            let k = SMatrix::<f64, 15, 6>::from_fn(|_, _| r());
+            let rv = [0.3, 0.5, 0.7, 1.1, 1.3, 1.7];
+            let mut h = SMatrix::<f64, 6, 15>::zeros();
+            for (c, &sc) in SEL.iter().enumerate() {
+                h[(c, sc)] = 1.0;
+            }
+            let rm = SMatrix::<f64, 6, 6>::from_diagonal(&SVector::<f64, 6>::from_column_slice(&rv));
+            let ikh = Covariance::identity() - k * h;
+            let want = ikh * p * ikh.transpose() + k * rm * k.transpose();
+            let mut got = p;
+            joseph(&mut got, &k, &SEL, &rv);
+            assert!((got - want).norm() < 1e-12 * want.norm(), "{}", (got - want).norm());
+            assert_eq!(got, got.transpose());
+        }
+    }
+
+    /// The in-place attitude reset equals the dense `(G P Gᵀ + (G P Gᵀ)ᵀ)/2` with `G` the
+    /// 15 × 15 identity but for a random attitude block, and is exactly symmetric.
+    #[test]
+    fn attitude_reset_matches_the_dense_product() {
+        for seed in [0x2545_f491_4f6c_dd1d_u64, 0x9e37_79b9_7f4a_7c15, 7] {
+            let mut r = rng(seed);
+            let a = Covariance::from_fn(|_, _| r());
+            let p = a * a.transpose();
+            let gb = Matrix3::from_fn(|_, _| r());
+            let mut g = Covariance::identity();
+            g.fixed_view_mut::<3, 3>(6, 6).copy_from(&gb);
+            let gpg = g * p * g.transpose();
+            let want = (gpg + gpg.transpose()) * 0.5;
+            let mut got = p;
+            reset_attitude(&mut got, &gb);
+            assert!((got - want).norm() < 1e-12 * want.norm(), "{}", (got - want).norm());
+            assert_eq!(got, got.transpose());
+        }
     }
 }
