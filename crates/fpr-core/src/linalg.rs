@@ -24,6 +24,30 @@ impl core::fmt::Display for LinalgError {
 
 impl core::error::Error for LinalgError {}
 
+/// The Gram matrix `AᵀA` of `a` (`m × n`) into `out` (`n × n`): the upper triangle as
+/// dot products of the contiguous columns, mirrored (exactly symmetric; half the
+/// multiply-adds of the dense product). Same units as `a` squared.
+pub fn gram(a: &DMatrix<f64>, out: &mut DMatrix<f64>) -> Result<(), LinalgError> {
+    let (m, n) = a.shape();
+    if out.shape() != (n, n) {
+        return Err(LinalgError::Dimension);
+    }
+    let av = a.as_slice();
+    for j in 0..n {
+        let cj = &av[j * m..(j + 1) * m];
+        for i in 0..=j {
+            let ci = &av[i * m..(i + 1) * m];
+            let mut acc = 0.0;
+            for (x, y) in ci.iter().zip(cj) {
+                acc += x * y;
+            }
+            out[(i, j)] = acc;
+            out[(j, i)] = acc;
+        }
+    }
+    Ok(())
+}
+
 /// Cholesky factorisation `A = L Lᵀ` of the symmetric positive-definite `a` into the
 /// lower triangle of `l` (same size; upper triangle zeroed).
 pub fn cholesky(a: &DMatrix<f64>, l: &mut DMatrix<f64>) -> Result<(), LinalgError> {
@@ -284,7 +308,8 @@ impl PseudoInverse {
         debug_assert_eq!(self.u.shape(), (m, n));
         debug_assert_eq!(b.len(), n);
         debug_assert_eq!(out.len(), m);
-        self.gram.gemm_tr(1.0, a, a, 0.0);
+        let sized = gram(a, &mut self.gram).is_ok();
+        debug_assert!(sized);
         let mut max_diag: f64 = 0.0;
         for j in 0..n {
             max_diag = max_diag.max(self.gram[(j, j)]);
@@ -351,6 +376,30 @@ impl PseudoInverse {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `gram` equals the dense `AᵀA` (pseudo-random 12 × 10 and 6 × 4, as in the
+    /// estimator's normal equations and the controller's pseudo-inverses); a wrong size
+    /// is refused.
+    #[test]
+    fn gram_matches_the_dense_product() {
+        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
+        let mut r = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for (m, n) in [(12, 10), (6, 4), (3, 5)] {
+            let a = DMatrix::from_fn(m, n, |_, _| r());
+            let want = a.transpose() * &a;
+            let mut got = DMatrix::from_element(n, n, f64::NAN);
+            gram(&a, &mut got).unwrap();
+            assert!((&got - &want).norm() < 1e-12 * want.norm(), "{}", (&got - &want).norm());
+            assert_eq!(got, got.transpose());
+        }
+        let mut wrong = DMatrix::zeros(3, 3);
+        assert_eq!(gram(&DMatrix::zeros(2, 4), &mut wrong), Err(LinalgError::Dimension));
+    }
 
     #[test]
     fn svd_reconstructs_and_orders() {

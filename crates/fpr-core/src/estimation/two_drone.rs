@@ -13,7 +13,7 @@ use super::assembly::{INERTIA_TWIST_STD, InertiaTracker, ModeTracker, ModeTracki
 use crate::data::Data;
 use crate::fmath::wrap_angle;
 use crate::full_model::{FullModelError, rotor_jacobians};
-use crate::linalg::{cholesky, cholesky_solve_vec};
+use crate::linalg::{cholesky, cholesky_solve_vec, gram};
 use crate::model::Model;
 use crate::two_drone::{AssemblyMode, DronePoses, Geometry, GeometryError, Layout, Solution, geometric_model};
 use alloc::vec;
@@ -313,7 +313,10 @@ impl TwoDroneEstimator {
                     self.qd.copy_from_slice(self.rhs.as_slice());
                 }
             }
-            self.rhs.gemv_tr(1.0, &self.data.j, &self.twist, 0.0);
+            if w > 0.0 {
+                // The right-hand side again, for the solve with q̇2 given below.
+                self.rhs.gemv_tr(1.0, &self.data.j, &self.twist, 0.0);
+            }
         }
         let mut qd2f = 0.0;
         if let Some(Tracker::Inertia(t)) = &mut self.tracker {
@@ -376,7 +379,8 @@ impl TwoDroneEstimator {
             }
         }
         let j = &self.data.j;
-        self.jtj.gemm_tr(1.0, j, j, 0.0);
+        let sized = gram(j, &mut self.jtj).is_ok();
+        debug_assert!(sized);
         self.rhs.gemv_tr(1.0, j, &self.twist, 0.0);
         Ok(())
     }
