@@ -14,7 +14,7 @@
 use crate::data::Data;
 use crate::dynamics::{bias_forces, mass_matrix};
 use crate::error::{DimensionError, check_len};
-use crate::kinematics::{body_point, point_jacobian, update};
+use crate::kinematics::{body_point, forward_kinematics, point_jacobian, update};
 use crate::linalg::{LinalgError, cholesky, cholesky_solve_mat, cholesky_solve_vec};
 use crate::model::{Attachment, InertiaSet, Model};
 use nalgebra::{DMatrix, Matrix3, Vector3};
@@ -131,6 +131,19 @@ pub fn rotor_jacobians(model: &Model, data: &mut Data, q: &[f64], qd: &[f64]) ->
     Ok(())
 }
 
+/// [`rotor_jacobians`] at `q` alone (`J`, `J_v`, `J_ω` depend on `q` only): forward
+/// kinematics without the velocity pass, for a caller that does not need the body
+/// velocities in `data` (they are left as they were). The Jacobians are the same, bit
+/// for bit. No allocation.
+pub(crate) fn rotor_jacobians_at(model: &Model, data: &mut Data, q: &[f64]) -> Result<(), FullModelError> {
+    if model.n_spherical() > 0 {
+        return Err(FullModelError::SphericalDrone);
+    }
+    forward_kinematics(model, data, q)?;
+    fill_rotor_jacobians(model, data);
+    Ok(())
+}
+
 /// `J`, `J_v`, `J_ω` from the kinematics of the last [`update`].
 fn fill_rotor_jacobians(model: &Model, data: &mut Data) {
     let nq = model.nq();
@@ -228,5 +241,38 @@ pub fn drone_center_of_mass(model: &Model, data: &Data, i: usize) -> Vector3<f64
             body_point(data, body, &(bi.ms / bi.mass))
         }
         Attachment::Spherical { .. } => body_point(data, d.joint_body, &d.joint_point),
+    }
+}
+
+#[cfg(all(test, feature = "std"))]
+mod tests {
+    use super::*;
+
+    /// The rotor Jacobians without the velocity pass are those of [`rotor_jacobians`],
+    /// bit for bit, at pseudo-random `(q, q̇)` of the two-drone prototype (the velocity
+    /// pass does not enter `J`).
+    #[test]
+    fn rotor_jacobians_at_q_alone_are_the_full_ones() {
+        let text = include_str!("../../../robots/two_drones_prototype.toml");
+        let (model, _) = crate::parse::load_str(text, "two_drones_prototype.toml").unwrap();
+        let nq = model.nq();
+        let (mut a, mut b) = (Data::new(&model), Data::new(&model));
+        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
+        let mut r = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for _ in 0..5 {
+            let q: alloc::vec::Vec<f64> = (0..nq).map(|_| r()).collect();
+            let qd: alloc::vec::Vec<f64> = (0..nq).map(|_| 3.0 * r()).collect();
+            rotor_jacobians(&model, &mut a, &q, &qd).unwrap();
+            rotor_jacobians_at(&model, &mut b, &q).unwrap();
+            assert_eq!(a.j, b.j);
+            assert_eq!(a.j_v, b.j_v);
+            assert_eq!(a.j_w, b.j_w);
+            assert!(a.j.norm() > 1.0);
+        }
     }
 }

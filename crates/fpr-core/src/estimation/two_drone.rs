@@ -12,7 +12,7 @@
 use super::assembly::{INERTIA_TWIST_STD, InertiaTracker, ModeTracker, ModeTracking, fold_measure};
 use crate::data::Data;
 use crate::fmath::wrap_angle;
-use crate::full_model::{FullModelError, rotor_jacobians};
+use crate::full_model::{FullModelError, rotor_jacobians_at};
 use crate::linalg::{cholesky, cholesky_solve_vec, gram};
 use crate::model::Model;
 use crate::two_drone::{AssemblyMode, DronePoses, Geometry, GeometryError, Layout, Solution, geometric_model};
@@ -118,7 +118,6 @@ pub struct TwoDroneEstimator {
     twist: DVector<f64>,
     rhs: DVector<f64>,
     unit: DVector<f64>,
-    zeros: Vec<f64>,
     q: Vec<f64>,
     qd: Vec<f64>,
 }
@@ -144,7 +143,6 @@ impl TwoDroneEstimator {
             twist: DVector::zeros(12),
             rhs: DVector::zeros(nq),
             unit: DVector::zeros(nq),
-            zeros: vec![0.0; nq],
             q: vec![0.0; nq],
             qd: vec![0.0; nq],
         })
@@ -370,7 +368,7 @@ impl TwoDroneEstimator {
         d1: &DroneEstimate,
         d2: &DroneEstimate,
     ) -> Result<(), TwoDroneEstimateError> {
-        rotor_jacobians(model, &mut self.data, &self.q, &self.zeros).map_err(TwoDroneEstimateError::Model)?;
+        rotor_jacobians_at(model, &mut self.data, &self.q).map_err(TwoDroneEstimateError::Model)?;
         for (i, d) in [d1, d2].iter().enumerate() {
             let v = d.rotation.transpose() * d.velocity;
             for k in 0..3 {
