@@ -319,6 +319,25 @@ fn exp(v: &Vector3<f64>) -> UnitQuaternion<f64> {
     UnitQuaternion::from_scaled_axis(*v)
 }
 
+/// `(Exp(v), Exp(v/2))` of a rotation vector `v` (rad) with one square root and one
+/// sine/cosine pair: with `n = |v|/4`, `Exp(v/2) = (cos n, sin n · v/|v|)` and, by the
+/// double-angle formulas, `Exp(v) = (cos²n − sin²n, 2 sin n cos n · v/|v|)` — what two
+/// calls of [`exp`] give up to rounding (nalgebra's `from_scaled_axis` also evaluates
+/// `e⁰` each time), for half their cost. Below nalgebra's threshold (`|v/4| ≤ ε`) the
+/// half rotation is the identity, as there, and `Exp(v)` is [`exp`]'s.
+fn exp_and_half(v: &Vector3<f64>) -> (UnitQuaternion<f64>, UnitQuaternion<f64>) {
+    let h = v * 0.25;
+    let nn = h.norm_squared();
+    if nn <= f64::EPSILON * f64::EPSILON {
+        return (exp(v), UnitQuaternion::identity());
+    }
+    let n = crate::fmath::sqrt(nn);
+    let (sn, cn) = (crate::fmath::sin(n), crate::fmath::cos(n));
+    let half = Quaternion::from_parts(cn, h * (sn / n));
+    let full = Quaternion::from_parts(cn * cn - sn * sn, h * (2.0 * sn * cn / n));
+    (UnitQuaternion::new_unchecked(full), UnitQuaternion::new_unchecked(half))
+}
+
 /// `Log(q)`: rotation vector with angle in `[0, π]`.
 fn log(q: &UnitQuaternion<f64>) -> Vector3<f64> {
     // Take the short way round (w ≥ 0).
@@ -439,8 +458,8 @@ fn propagate(
     let w = imu.gyro - x.bg;
     let f = imu.accel - x.ba;
     let r0 = x.q.to_rotation_matrix().into_inner();
-    let dq = exp(&(w * dt));
-    let q_mid = x.q * exp(&(w * (0.5 * dt)));
+    let (dq, half) = exp_and_half(&(w * dt));
+    let q_mid = x.q * half;
     let a = q_mid * f + gravity;
     x.p += x.v * dt + a * (0.5 * dt * dt);
     x.v += a * dt;
@@ -1048,5 +1067,23 @@ mod tests {
             assert!((got - want).norm() < 1e-12 * want.norm(), "{}", (got - want).norm());
             assert_eq!(got, got.transpose());
         }
+    }
+    /// `exp_and_half` gives nalgebra's `Exp(v)` and `Exp(v/2)` to rounding (1e-15 per
+    /// component) from 1e-12 rad to 3 rad and along every axis; at zero both are the
+    /// identity.
+    #[test]
+    fn exp_and_half_matches_two_exponentials() {
+        let mut r = rng(0x9e37_79b9_7f4a_7c15);
+        for k in 0..200 {
+            let scale = 10f64.powf(-12.0 + 12.5 * (k as f64) / 200.0);
+            let v = Vector3::new(r(), r(), r()) * (2.0 * scale);
+            let (full, half) = exp_and_half(&v);
+            for (got, want) in [(full, exp(&v)), (half, exp(&(v * 0.5)))] {
+                let d = (got.into_inner().coords - want.into_inner().coords).amax();
+                assert!(d < 1e-15, "|v| = {}: {d}", v.norm());
+            }
+        }
+        let (full, half) = exp_and_half(&Vector3::zeros());
+        assert_eq!((full, half), (UnitQuaternion::identity(), UnitQuaternion::identity()));
     }
 }
