@@ -12,8 +12,8 @@
 use super::assembly::{INERTIA_TWIST_STD, InertiaTracker, ModeTracker, ModeTracking, fold_measure};
 use crate::data::Data;
 use crate::fmath::wrap_angle;
-use crate::full_model::{FullModelError, rotor_jacobians};
-use crate::linalg::{cholesky, cholesky_solve_vec};
+use crate::full_model::{FullModelError, rotor_jacobians_at};
+use crate::linalg::{cholesky, cholesky_solve_vec, gram};
 use crate::model::Model;
 use crate::two_drone::{AssemblyMode, DronePoses, Geometry, GeometryError, Layout, Solution, geometric_model};
 use alloc::vec;
@@ -118,7 +118,6 @@ pub struct TwoDroneEstimator {
     twist: DVector<f64>,
     rhs: DVector<f64>,
     unit: DVector<f64>,
-    zeros: Vec<f64>,
     q: Vec<f64>,
     qd: Vec<f64>,
 }
@@ -144,7 +143,6 @@ impl TwoDroneEstimator {
             twist: DVector::zeros(12),
             rhs: DVector::zeros(nq),
             unit: DVector::zeros(nq),
-            zeros: vec![0.0; nq],
             q: vec![0.0; nq],
             qd: vec![0.0; nq],
         })
@@ -313,7 +311,10 @@ impl TwoDroneEstimator {
                     self.qd.copy_from_slice(self.rhs.as_slice());
                 }
             }
-            self.rhs.gemv_tr(1.0, &self.data.j, &self.twist, 0.0);
+            if w > 0.0 {
+                // The right-hand side again, for the solve with q̇2 given below.
+                self.rhs.gemv_tr(1.0, &self.data.j, &self.twist, 0.0);
+            }
         }
         let mut qd2f = 0.0;
         if let Some(Tracker::Inertia(t)) = &mut self.tracker {
@@ -367,7 +368,7 @@ impl TwoDroneEstimator {
         d1: &DroneEstimate,
         d2: &DroneEstimate,
     ) -> Result<(), TwoDroneEstimateError> {
-        rotor_jacobians(model, &mut self.data, &self.q, &self.zeros).map_err(TwoDroneEstimateError::Model)?;
+        rotor_jacobians_at(model, &mut self.data, &self.q).map_err(TwoDroneEstimateError::Model)?;
         for (i, d) in [d1, d2].iter().enumerate() {
             let v = d.rotation.transpose() * d.velocity;
             for k in 0..3 {
@@ -376,7 +377,8 @@ impl TwoDroneEstimator {
             }
         }
         let j = &self.data.j;
-        self.jtj.gemm_tr(1.0, j, j, 0.0);
+        let sized = gram(j, &mut self.jtj).is_ok();
+        debug_assert!(sized);
         self.rhs.gemv_tr(1.0, j, &self.twist, 0.0);
         Ok(())
     }
