@@ -45,5 +45,6 @@ pub mod sim;
 #[cfg(feature = "sitl")]
 pub mod sitl;
 pub mod trim;
+pub mod wrench;
 
 pub use plant::{Floor, Plant, PlantError, PlantOptions, PlantState, PushError};

@@ -38,6 +38,16 @@
 //!   applied rotor speeds, thrust scales); with experiment sensing also `/estimator`
 //!   ([`ESTIMATOR_TOPIC`]: each drone's EKF state, biases, position σ, motion-capture
 //!   age and NIS, the refusal counters and the health flag).
+//! * with a scenario `[observer]` or `[[push]]` ([`crate::wrench`]):
+//!   [`EXTERNAL_WRENCH_TOPIC`], stamped at the tick: the observer's estimate τ̂_e
+//!   (`tau_<coordinate>`, N or N·m, on `q_p` for the decoupled model, on `q` for the full
+//!   one), with `[observer] point` the wrench at the point (`force_x..z`, N, and
+//!   `moment_x..z` about the point, N·m, world frame; `rank` and `residual` of
+//!   [`fpr_core::estimation::wrench_observer::PointWrench`]; NaN before the first tick) and
+//!   `refused` (ticks the observer refused); then the plant's truth, the push applied
+//!   over the step that ended at the tick: `true_force_x..z` (N, world),
+//!   `true_moment_x..z` (about the observer's point, N·m, world; with a point) and
+//!   `true_tau_<coordinate>` (`J_vᵀ F` at the true `q`, on the estimate's coordinates).
 //! * with `[log] sensors = true` (identification logs, [`Logger::record_sensors`] at
 //!   every tick): [`IMU_TOPIC`] (each drone's IMU sample `<drone>_gyro_x..z` (rad/s) and
 //!   `<drone>_accel_x..z` (specific force, m/s²), `F_d`, stamped at the end of the step
@@ -78,6 +88,8 @@ use std::io::{Seek, Write};
 pub const JSON_TOPICS: [&str; 6] = ["/reference", "/measurement", "/truth", "/error", "/status", "/rotors"];
 /// Topic of the 3D scene (`foxglove.SceneUpdate`).
 pub const SCENE_TOPIC: &str = "/scene";
+/// Topic of the external-wrench channel (scenarios with `[observer]` or `[[push]]`).
+pub const EXTERNAL_WRENCH_TOPIC: &str = "/external_wrench";
 /// Topic of the estimator channel (experiment sensing only).
 pub const ESTIMATOR_TOPIC: &str = "/estimator";
 /// IMU samples at every tick (`[log] sensors = true`).
@@ -138,6 +150,8 @@ pub struct Logger<W: Write + Seek> {
     body_names: Vec<(usize, String)>,
     /// `[log] sensors`: indices in `json` of the IMU, motion-capture and command channels.
     sensor_channels: Option<[usize; 3]>,
+    /// Index in `json` of [`EXTERNAL_WRENCH_TOPIC`].
+    wrench_channel: Option<usize>,
     /// Messages written.
     pub messages: u64,
 }
@@ -198,6 +212,42 @@ fn rotor_names(sim: &Simulation) -> Vec<String> {
         }
         v.push(format!("{}_kt_scale", d.name));
     }
+    v
+}
+
+/// Fields of [`EXTERNAL_WRENCH_TOPIC`] (see the module documentation).
+fn wrench_names(sim: &Simulation) -> Vec<String> {
+    let mut v = Vec::new();
+    let coords = match &sim.observer {
+        Some(o) => o.names(&sim.model),
+        None => sim
+            .model
+            .passive_coordinates
+            .iter()
+            .map(|&c| format!("tau_{}", sim.model.coordinates[c]))
+            .collect(),
+    };
+    let point = sim.observer.as_ref().is_some_and(|o| o.point.is_some());
+    if let Some(o) = &sim.observer {
+        v.extend(coords.iter().cloned());
+        if o.point.is_some() {
+            for f in [
+                "force_x", "force_y", "force_z", "moment_x", "moment_y", "moment_z", "rank", "residual",
+            ] {
+                v.push(f.to_owned());
+            }
+        }
+        v.push("refused".to_owned());
+    }
+    for f in ["true_force_x", "true_force_y", "true_force_z"] {
+        v.push(f.to_owned());
+    }
+    if point {
+        for f in ["true_moment_x", "true_moment_y", "true_moment_z"] {
+            v.push(f.to_owned());
+        }
+    }
+    v.extend(coords.iter().map(|c| format!("true_{c}")));
     v
 }
 
@@ -469,6 +519,10 @@ impl<W: Write + Seek> Logger<W> {
         if sim.sensor.experiment.is_some() {
             groups.push((ESTIMATOR_TOPIC, estimator_names(sim)));
         }
+        let wrench_channel = sim.push_truth.is_some().then(|| {
+            groups.push((EXTERNAL_WRENCH_TOPIC, wrench_names(sim)));
+            groups.len() - 1
+        });
         let sensor_channels = sim.log_sensors.is_some().then(|| {
             let k = groups.len();
             let mut imu = Vec::new();
@@ -548,6 +602,7 @@ impl<W: Write + Seek> Logger<W> {
             values: Vec::with_capacity(256),
             body_names,
             sensor_channels,
+            wrench_channel,
             messages: 0,
         })
     }
@@ -737,6 +792,28 @@ impl<W: Write + Seek> Logger<W> {
                 b(h.ok()),
             ]);
             self.write_json(6, t)?;
+        }
+        if let (Some(k), Some(truth)) = (self.wrench_channel, &sim.push_truth) {
+            self.values.clear();
+            if let Some(o) = &sim.observer {
+                self.values.extend_from_slice(o.state.external());
+                if o.point.is_some() {
+                    match &o.at_point {
+                        Some(w) => {
+                            self.values.extend(w.force.iter().chain(w.moment.iter()));
+                            self.values.extend([w.rank as f64, w.residual]);
+                        }
+                        None => self.values.extend([f64::NAN; 8]),
+                    }
+                }
+                self.values.push(o.refused as f64);
+            }
+            self.values.extend(truth.force.iter());
+            if sim.observer.as_ref().is_some_and(|o| o.point.is_some()) {
+                self.values.extend(truth.moment.iter());
+            }
+            self.values.extend_from_slice(&truth.tau);
+            self.write_json(k, tk)?;
         }
         Ok(())
     }

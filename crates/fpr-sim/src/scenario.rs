@@ -55,6 +55,17 @@
 //! sensors = false                              # also log the experiment's sensors
 //! # (IMU at 1 kHz and motion capture at 250 Hz, figures of `ExperimentSensing::default`)
 //! # and the rotor commands at every tick, for `fpr identify`, whatever the sensing mode
+//! [observer]                                   # optional: the external-wrench observer
+//! model = "decoupled"                          # "decoupled" (M_t on q_p) | "full" (whole tree)
+//! gain = 15.0                                  # K_o, 1/s (default 15)
+//! point = { body = "P", offset = [0.0, 0.1, 0.0] }  # optional: the wrench at this point
+//!                                              # (body frame, m), logged beside τ̂_e
+//! [[push]]                                     # optional, repeatable: a constant force
+//! body = "P"                                   # on a built body of the plant
+//! force = [5.0, 0.0, 0.0]                      # N, world frame
+//! point = [0.0, 0.1, 0.0]                      # m, in the body's frame (default origin)
+//! from = 6.0                                   # s, applied over [from, until)
+//! until = 7.5                                  # s (windows of several pushes must not overlap)
 //! ```
 //!
 //! Files that are not found on disk are looked up by file name among the files
@@ -198,6 +209,11 @@ pub const EMBEDDED: &[(&str, &str, &str)] = &[
     ),
     (
         "scenarios",
+        "push_three_drones.toml",
+        include_str!("../../../scenarios/push_three_drones.toml"),
+    ),
+    (
+        "scenarios",
         "pelican_identification.toml",
         include_str!("../../../scenarios/pelican_identification.toml"),
     ),
@@ -277,6 +293,63 @@ struct File {
     log: LogFile,
     floor: Option<FloorFile>,
     controller: Option<toml::Table>,
+    observer: Option<ObserverFile>,
+    #[serde(default)]
+    push: Vec<PushFile>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ObserverFile {
+    model: Option<String>,
+    gain: Option<f64>,
+    point: Option<PointFile>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PointFile {
+    body: String,
+    offset: Option<[f64; 3]>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PushFile {
+    body: String,
+    force: [f64; 3],
+    point: Option<[f64; 3]>,
+    from: f64,
+    until: f64,
+}
+
+/// `[observer]`: the external-wrench observer run in the closed loop
+/// ([`fpr_core::estimation::wrench_observer`]) on what the controller knows: the estimate
+/// it flies on and the rotor speeds it commanded. Logged on
+/// [`crate::log::EXTERNAL_WRENCH_TOPIC`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObserverOptions {
+    /// Model and gain `K_o` (1/s).
+    pub params: fpr_core::estimation::wrench_observer::WrenchObserverParams,
+    /// The point whose wrench is estimated too: body name (of the robot file) and the
+    /// point in that body's frame, m.
+    pub point: Option<(String, [f64; 3])>,
+}
+
+/// `[[push]]`: a constant world-frame force on a body of the plant over a time window
+/// ([`crate::Plant::set_body_push`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Push {
+    /// Body name (of the plant's robot file).
+    pub body: String,
+    /// Force, N, world frame.
+    pub force: [f64; 3],
+    /// Point of application in the body's frame, m.
+    pub point: [f64; 3],
+    /// Start, s (applied from the first tick at or after it).
+    pub from: f64,
+    /// End, s (not applied from the first tick at or after it).
+    pub until: f64,
 }
 
 #[derive(Debug, Deserialize)]
@@ -424,6 +497,10 @@ pub struct Scenario {
     /// Keys that replace those of the robot file's `[controller]` table (e.g.
     /// `kind = "crossing"`), checked by the law's reader like the file's own.
     pub controller: toml::Table,
+    /// The external-wrench observer (`None`: not run).
+    pub observer: Option<ObserverOptions>,
+    /// Pushes on the plant, in time order, windows disjoint.
+    pub pushes: Vec<Push>,
 }
 
 fn read_source(dir: &str, name: &str, base: Option<&Path>, owner: &str) -> Result<Source, ScenarioError> {
@@ -789,6 +866,80 @@ impl Scenario {
                 })
             }
         };
+        let observer = match &f.observer {
+            None => None,
+            Some(o) => {
+                use fpr_core::estimation::wrench_observer::{ObserverModel, WrenchObserverParams};
+                let model = match o.model.as_deref() {
+                    None | Some("decoupled") => ObserverModel::Decoupled,
+                    Some("full") => ObserverModel::Full,
+                    Some(m) => {
+                        return Err(err(format!(
+                            "field `observer.model` = \"{m}\": expected \"decoupled\" or \"full\""
+                        )));
+                    }
+                };
+                let gain = o.gain.unwrap_or(WrenchObserverParams::DEFAULT.gain);
+                if !(gain.is_finite() && gain > 0.0 && gain <= 1e3) {
+                    return Err(err(format!(
+                        "field `observer.gain` = {gain}: expected a gain K_o in (0, 1000] 1/s"
+                    )));
+                }
+                let point = match &o.point {
+                    None => None,
+                    Some(p) => {
+                        let off = p.offset.unwrap_or([0.0; 3]);
+                        if !off.iter().all(|v| v.is_finite()) {
+                            return Err(err(format!(
+                                "field `observer.point.offset` = {off:?}: expected finite coordinates, m"
+                            )));
+                        }
+                        Some((p.body.clone(), off))
+                    }
+                };
+                Some(ObserverOptions {
+                    params: WrenchObserverParams { gain, model },
+                    point,
+                })
+            }
+        };
+        let mut pushes = Vec::with_capacity(f.push.len());
+        for (k, p) in f.push.iter().enumerate() {
+            if !p.force.iter().all(|v| v.is_finite() && v.abs() <= 1e4) {
+                return Err(err(format!(
+                    "field `push[{k}].force` = {:?}: expected finite components within ±10000 N",
+                    p.force
+                )));
+            }
+            let point = p.point.unwrap_or([0.0; 3]);
+            if !point.iter().all(|v| v.is_finite()) {
+                return Err(err(format!(
+                    "field `push[{k}].point` = {point:?}: expected finite coordinates, m"
+                )));
+            }
+            if !(p.from.is_finite() && p.until.is_finite() && 0.0 <= p.from && p.from < p.until) {
+                return Err(err(format!(
+                    "field `push[{k}]` window from = {}, until = {}: expected 0 <= from < until, s",
+                    p.from, p.until
+                )));
+            }
+            pushes.push(Push {
+                body: p.body.clone(),
+                force: p.force,
+                point,
+                from: p.from,
+                until: p.until,
+            });
+        }
+        pushes.sort_by(|a, b| a.from.total_cmp(&b.from));
+        for w in pushes.windows(2) {
+            if w[1].from < w[0].until {
+                return Err(err(format!(
+                    "field `push`: windows [{}, {}) and [{}, {}) overlap (the plant holds one push at a time)",
+                    w[0].from, w[0].until, w[1].from, w[1].until
+                )));
+            }
+        }
         let log_every = f.log.every.unwrap_or(10);
         if log_every == 0 {
             return Err(err("field `log.every` = 0: expected at least 1".into()));
@@ -821,6 +972,8 @@ impl Scenario {
             log_sensors: f.log.sensors,
             floor,
             controller: f.controller.unwrap_or_default(),
+            observer,
+            pushes,
         })
     }
 

@@ -116,6 +116,9 @@ pub enum SetupError {
         /// The flight's duration, s.
         duration: f64,
     },
+    /// A scenario field that names something of the robot the robot does not have
+    /// (`push[k].body`, `observer.point.body`) or an observer the robot cannot run.
+    Scenario(crate::scenario::ScenarioError),
     /// No hover trim for the start.
     Trim(TrimError),
     /// The plant refused the robot or the initial state.
@@ -183,6 +186,7 @@ impl fmt::Display for SetupError {
                 f,
                 "{scenario}: field `actuators.kt_drift_rate` = {rate} (drone {drone}): the thrust coefficient would reach zero within the {duration} s flight (1 + rate x duration <= 0)"
             ),
+            Self::Scenario(e) => e.fmt(f),
             Self::Trim(e) => e.fmt(f),
             Self::Plant(e) => e.fmt(f),
             Self::Sensing { scenario, error } => write!(f, "{scenario}: {error}"),
@@ -194,6 +198,7 @@ impl std::error::Error for SetupError {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
             Self::Load(e) => Some(e),
+            Self::Scenario(e) => Some(e),
             Self::Trim(e) => Some(e),
             Self::Plant(e) => Some(e),
             Self::Sensing { error, .. } => Some(error),
@@ -208,6 +213,7 @@ impl SetupError {
     pub fn file(&self) -> Option<&str> {
         match self {
             Self::Load(e) => Some(&e.file),
+            Self::Scenario(e) => Some(&e.file),
             Self::Coordinate { file, .. }
             | Self::MissingCoordinates { file, .. }
             | Self::TwoDroneCoordinates { file, .. }
@@ -455,6 +461,16 @@ pub struct Simulation {
     /// controller does not see them): IMU and motion capture of every drone, sampled
     /// after each step, seeded by the scenario's seed + 1.
     pub log_sensors: Option<crate::sensors::Sensors>,
+    /// The external-wrench observer of `[observer]`, run at every tick on the estimate
+    /// and the commanded rotor speeds ([`crate::wrench`]).
+    pub observer: Option<crate::wrench::ClosedLoopObserver>,
+    /// The pushes of `[[push]]`, resolved, in time order.
+    pub pushes: Vec<crate::wrench::ResolvedPush>,
+    /// The truth beside the estimate (with an observer or pushes): the push applied over
+    /// the step that ended at the current tick ([`crate::wrench::PushTruth`]).
+    pub push_truth: Option<crate::wrench::PushTruth>,
+    /// Index in `pushes` of the push applied over the step now running / just run.
+    active_push: Option<usize>,
     data: Data,
     traj_buf: Vec<[f64; 6]>,
     /// Trajectory coordinate → position in the controller's reference vector.
@@ -855,6 +871,10 @@ impl Simulation {
             q_work: vec![0.0; nq],
             qd_work: vec![0.0; nq],
             log_sensors: None,
+            observer: None,
+            pushes: Vec::new(),
+            push_truth: None,
+            active_push: None,
             data: Data::new(&model),
             model,
             plant_model,
@@ -867,6 +887,27 @@ impl Simulation {
         let first = sim.commands.clone();
         sim.actuators = Actuators::new(&sim.plant, sim.scenario.actuators.clone(), dt, duration, &first);
         sim.controller_reset()?;
+        let scenario_error = |message: String| {
+            SetupError::Scenario(crate::scenario::ScenarioError {
+                file: sim.scenario.name.clone(),
+                message,
+            })
+        };
+        let built = |k: usize| sim.plant.body_pose(k).is_some();
+        let pushes =
+            crate::wrench::resolve_pushes(&sim.plant_model, &sim.scenario.pushes, &built).map_err(scenario_error)?;
+        let observer = match &sim.scenario.observer {
+            Some(o) => Some(crate::wrench::ClosedLoopObserver::new(&sim.model, o, &built).map_err(scenario_error)?),
+            None => None,
+        };
+        if observer.is_some() || !pushes.is_empty() {
+            let n = observer
+                .as_ref()
+                .map_or(sim.model.np(), |o| o.params.coordinates(&sim.model));
+            sim.push_truth = Some(crate::wrench::PushTruth::new(&sim.model, n));
+        }
+        sim.pushes = pushes;
+        sim.observer = observer;
         if sim.scenario.log_sensors {
             let f = crate::sensing::ExperimentSensing::default();
             let params = crate::sensors::SensorParams {
@@ -996,6 +1037,10 @@ impl Simulation {
             .step(&self.model, &self.reference.view(), &estimate, self.dt);
         for (c, r) in self.commands.iter_mut().zip(self.controller.rotors()) {
             *c = r.omega;
+        }
+        if let Some(o) = &mut self.observer {
+            let m = &self.sensor.measurement;
+            o.step(&self.model, &m.q, &m.qd, &m.eta, &self.commands, self.dt);
         }
     }
 
@@ -1141,6 +1186,7 @@ impl Simulation {
             }
             self.peaks.add(t, &*self.controller);
         }
+        self.update_pushes(t);
         self.plant.step(self.dt);
         self.sensor.after_step(&self.plant, &self.model, self.dt);
         if let Some(s) = &mut self.log_sensors {
@@ -1161,6 +1207,38 @@ impl Simulation {
                 };
             }
             em.add(&self.estimation_errors);
+        }
+    }
+
+    /// The truth of the step that ended at `t` (the push then applied), then the push of
+    /// the step from `t`: `pushes[k]` over the ticks with `from ≤ t < until`.
+    fn update_pushes(&mut self, t: f64) {
+        if let Some(truth) = &mut self.push_truth {
+            let (point, full) = match &self.observer {
+                Some(o) => (
+                    o.point,
+                    o.params.model == fpr_core::estimation::wrench_observer::ObserverModel::Full,
+                ),
+                None => (None, false),
+            };
+            let push = self.active_push.map(|k| &self.pushes[k]);
+            truth.update(&self.model, &self.plant.state().q, push, point, full);
+        }
+        if self.pushes.is_empty() {
+            return;
+        }
+        let eps = 1e-9;
+        let now = self.pushes.iter().position(|p| p.from - eps <= t && t < p.until - eps);
+        if now != self.active_push {
+            match now {
+                // Resolved against the plant's built bodies, finite: not refused.
+                Some(k) => {
+                    let p = self.pushes[k];
+                    let _ = self.plant.set_body_push(p.body, p.point, p.force);
+                }
+                None => self.plant.clear_body_push(),
+            }
+            self.active_push = now;
         }
     }
 
