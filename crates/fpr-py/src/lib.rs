@@ -37,6 +37,7 @@ pub mod record;
 pub mod results;
 pub mod robot;
 pub mod sim;
+pub mod wrench;
 
 /// The `fpr._fpr` extension module.
 #[pymodule]
@@ -53,6 +54,7 @@ fn _fpr(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<controller::Controller>()?;
     m.add_class::<controller::Status>()?;
     m.add_class::<sim::Run>()?;
+    m.add_class::<wrench::WrenchObserver>()?;
     m.add_class::<plant::Plant>()?;
     m.add_class::<plant::PlantBatch>()?;
     m.add_class::<mcap_read::McapLog>()?;

@@ -67,6 +67,9 @@ struct Recording {
     commands: Buf,
     rotor_speeds: Buf,
     thrust_scale: Buf,
+    wrench: Buf,
+    point_wrench: Buf,
+    push_force: Buf,
     status: Record,
     healthy: bool,
     interrupted: Option<PyErr>,
@@ -99,6 +102,12 @@ fn fly(sim: &mut Simulation, opt: &Options) -> Result<Recording> {
         commands: Buf::new(s, &[n, 4]),
         rotor_speeds: Buf::new(s, &[n, 4]),
         thrust_scale: Buf::new(s, &[n]),
+        wrench: Buf::new(
+            s,
+            &[sim.observer.as_ref().map_or(0, |o| o.params.coordinates(&sim.model))],
+        ),
+        point_wrench: Buf::new(s, &[6]),
+        push_force: Buf::new(s, &[3]),
         status: Record::new(s),
         healthy: true,
         interrupted: None,
@@ -146,6 +155,19 @@ fn fly(sim: &mut Simulation, opt: &Options) -> Result<Recording> {
                 r.rotor_speeds.extend(&sim.actuators.speeds[i]);
             }
             r.thrust_scale.extend(&sim.actuators.thrust_scale);
+            if let Some(o) = &sim.observer {
+                r.wrench.extend(o.state.external());
+                match &o.at_point {
+                    Some(w) => {
+                        r.point_wrench.extend(w.force.as_slice());
+                        r.point_wrench.extend(w.moment.as_slice());
+                    }
+                    None => r.point_wrench.nan(6),
+                }
+            }
+            if let Some(p) = &sim.push_truth {
+                r.push_force.extend(p.force.as_slice());
+            }
             r.status.begin();
             record_status(&mut r.status, &*sim.controller);
         }
@@ -193,6 +215,9 @@ fn fly(sim: &mut Simulation, opt: &Options) -> Result<Recording> {
             &mut r.commands,
             &mut r.rotor_speeds,
             &mut r.thrust_scale,
+            &mut r.wrench,
+            &mut r.point_wrench,
+            &mut r.push_force,
         ] {
             b.truncate_samples(recorded);
         }
@@ -449,6 +474,22 @@ pub struct Run {
     #[pyo3(get)]
     measured_errors: Option<Py<PyAny>>,
     measured: Option<(Vec<f64>, Vec<f64>, u64, String)>,
+    /// The scenario's external-wrench observer (``[observer]``): ``τ̂_e`` at each sample
+    /// (N or N·m, columns :attr:`external_wrench_names`), ``(N, n_e)``; None without one.
+    /// Its estimate at tick ``t[k]`` describes the step before it.
+    #[pyo3(get)]
+    external_wrench: Option<Py<PyAny>>,
+    /// Coordinates of :attr:`external_wrench`'s columns (``q_p``, or ``q`` for the full model).
+    #[pyo3(get)]
+    external_wrench_names: Vec<String>,
+    /// The estimate as a wrench at ``[observer] point``: ``[f_x, f_y, f_z, m_x, m_y,
+    /// m_z]`` (N, N·m about the point, world frame), ``(N, 6)``; None without a point.
+    #[pyo3(get)]
+    point_wrench: Option<Py<PyAny>>,
+    /// The plant's true external force (``[[push]]``, world, N) over the step that ended
+    /// at ``t[k]``, ``(N, 3)``; None without an observer or pushes.
+    #[pyo3(get)]
+    push_force: Option<Py<PyAny>>,
     table: String,
 }
 
@@ -497,6 +538,24 @@ impl Run {
             rotor_speeds: r.rotor_speeds.into_py(py)?,
             thrust_scale: r.thrust_scale.into_py(py)?,
             status: r.status.into_dict(py)?,
+            external_wrench: match &sim.observer {
+                Some(_) => Some(r.wrench.into_py(py)?),
+                None => None,
+            },
+            external_wrench_names: sim.observer.as_ref().map_or_else(Vec::new, |o| {
+                o.names(&sim.model)
+                    .into_iter()
+                    .map(|n| n.trim_start_matches("tau_").to_owned())
+                    .collect()
+            }),
+            point_wrench: match sim.observer.as_ref().and_then(|o| o.point) {
+                Some(_) => Some(r.point_wrench.into_py(py)?),
+                None => None,
+            },
+            push_force: match &sim.push_truth {
+                Some(_) => Some(r.push_force.into_py(py)?),
+                None => None,
+            },
             metrics_sum: m.sum.clone(),
             metrics_max: m.max.clone(),
             metrics_count: m.count,

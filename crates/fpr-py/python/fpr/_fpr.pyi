@@ -650,6 +650,17 @@ class Run:
     metrics_sum: list[float]
     metrics_max: list[float]
     metrics_count: int
+    external_wrench: _FloatArray | None
+    """The scenario's ``[observer]`` estimate ``τ̂_e`` (N or N·m), ``(N, n_e)``, columns
+    :attr:`external_wrench_names`; at ``t[k]`` it describes the step before; None without
+    an observer."""
+    external_wrench_names: list[str]
+    point_wrench: _FloatArray | None
+    """The estimate as a wrench at ``[observer] point``: ``[f_x, f_y, f_z, m_x, m_y, m_z]``
+    (N, N·m about the point, world frame), ``(N, 6)``; None without a point."""
+    push_force: _FloatArray | None
+    """The plant's true external force (``[[push]]``, N, world) over the step that ended at
+    ``t[k]``, ``(N, 3)``; None without an observer or pushes."""
     def summary(self, measured: bool = False) -> dict[str, dict[str, Any]]:
         """T4.6 table: ``{name: {"unit", "mean", "max"}}`` of ``|e|`` from ``metrics_from``
         (true errors, or ``measured`` ones: ValueError with ``thesis`` sensing)."""
@@ -657,6 +668,47 @@ class Run:
         """The T4.6 table as text (true or ``measured``)."""
     def plot(self, kind: Literal["errors", "trajectory", "rotors", "attitude", "thrust", "crossing"] = "errors", **kwargs: Any) -> Any:
         """A matplotlib ``Figure`` (see :func:`fpr.plot.plot_run`)."""
+
+@final
+class WrenchObserver:
+    """External-wrench observer (generalized-momentum residual, fpr-core
+    ``estimation::wrench_observer``): ``model`` ``"decoupled"`` (``M_t`` on ``q_p``, ``n_p``
+    entries) or ``"full"`` (whole tree, rigid drones only, ``n_q`` entries); ``gain`` ``K_o``
+    (1/s): a step of external force is followed as ``1 − e^{−K_o t}``."""
+
+    def __init__(self, robot: Robot, model: Literal["decoupled", "full"] = "decoupled", gain: float = 15.0) -> None: ...
+    @property
+    def model(self) -> Literal["decoupled", "full"]: ...
+    @property
+    def gain(self) -> float:
+        """``K_o``, 1/s."""
+    @property
+    def names(self) -> list[str]:
+        """Coordinates of the estimate's entries."""
+    @property
+    def external(self) -> _FloatArray:
+        """The last ``τ̂_e`` (N or N·m); zeros before the second update."""
+    def reset(self) -> None:
+        """Forget the history (the next update initialises)."""
+    def update(
+        self,
+        q: _ArrayLike,
+        qd: _ArrayLike,
+        forces: _ArrayLike | None = None,
+        moments: _ArrayLike | None = None,
+        dt: float = 0.001,
+        *,
+        omega: _ArrayLike | None = None,
+        eta: _ArrayLike | None = None,
+    ) -> _FloatArray:
+        """One tick: ``q``, ``qd`` ``(n_q,)`` at its end; the thrusts held over the last
+        ``dt`` s as ``forces`` ``(n, 3)`` N and ``moments`` ``(n, 3)`` N·m about each rotor
+        frame's origin, world frame (moments needed by the full model), or as rotor speeds
+        ``omega`` ``(n, 4)`` rad/s at the rotor frames of ``q`` (and ``eta``, the spherical
+        drones' Bryant angles, rad). The first update only initialises. Returns ``τ̂_e``."""
+    def wrench_at(self, body: str, point: _ArrayLike | None = None) -> dict[str, Any]:
+        """The estimate as one wrench at ``point`` (m, frame of ``body``), world frame:
+        ``{"force": (3,) N, "moment": (3,) N·m about the point, "rank": int, "residual": float}``."""
 
 @final
 class McapLog:
