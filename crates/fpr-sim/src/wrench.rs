@@ -173,6 +173,7 @@ impl ClosedLoopObserver {
                 };
             }
             Err(e) => {
+                self.at_point = None;
                 self.refused += 1;
                 self.last_error = Some(e);
             }
