@@ -21,9 +21,9 @@
 //!
 //! [flight]
 //! assembly = "low"        # "low" (q2 > 0) or "high": the assembly mode at start
-//! assembly_tracking = "continuity"  # the mode follows the robot through q2 = 0 by
-//!                         # continuity (fpr_core::estimation::assembly; q jumps at the
-//!                         # switch), or "inertia" (carried on its rate, no jump), or "fixed"
+//! assembly_tracking = "inertia"  # the mode follows the robot through q2 = 0, carried
+//!                         # on its rate (fpr_core::estimation::assembly; no jump in q), or
+//!                         # "continuity" (q jumps at the switch), or "fixed"
 //! takeoff_speed = 0.3     # m/s, peak climb rate of the take-off ramp
 //! takeoff_min_time = 1.0  # s
 //! landing_speed = 0.3     # m/s, peak descent rate
@@ -255,16 +255,21 @@ impl Default for FailsafeConfig {
 pub struct FlightConfig {
     /// `"low"` or `"high"` assembly mode (at start).
     pub assembly: String,
-    /// How the estimator's assembly mode follows the robot: `"continuity"` (default;
-    /// [`fpr_core::estimation::ModeTracking::Continuity`], its zone from the EKF's
+    /// How the estimator's assembly mode follows the robot: `"inertia"` (default, as the
+    /// simulator's; [`fpr_core::estimation::ModeTracking::Inertia`]: the mode carried on
+    /// `q̇_2` through the zone around `q_2 = 0`, `q`, `q̇` continuous through the switch;
+    /// on the crossing plant the daemon's flight core steps `q_2` by 0.0007 rad at the
+    /// switch against 0.254 with continuity), `"continuity"`
+    /// ([`fpr_core::estimation::ModeTracking::Continuity`], its zone from the EKF's
     /// motion-capture figures: the switch after the crossing, `q` jumps by the branch gap
-    /// there), `"inertia"` ([`fpr_core::estimation::ModeTracking::Inertia`]: `q`, `q̇`
-    /// continuous through the switch; not yet the default — with it the real-time SITL
-    /// flight of tests/sitl.rs flipped a drone twice on this machine, open) or `"fixed"`
-    /// (the declared mode for the whole flight). Tracking is the default because it is the fixed mode wherever the robot stays
-    /// away from the singularity (outside the zone, `|q_2|` ≳ 0.2–0.3 rad for the robot
-    /// files, the mode cannot change), while a fixed mode after a crossing is the
-    /// mirrored `q` — a controller acting on it pushes the robot the wrong way.
+    /// there) or `"fixed"` (the declared mode for the whole flight). Tracking is the
+    /// default because it is the fixed mode wherever the robot stays away from the
+    /// singularity (outside the zone, `|q_2|` ≳ 0.2–0.3 rad for the robot files, the mode
+    /// cannot change), while a fixed mode after a crossing is the mirrored `q` — a
+    /// controller acting on it pushes the robot the wrong way. Inertia became the default
+    /// on 2026-12-18 after the real-time SITL flight of tests/sitl.rs passed with it 3 times
+    /// of 3 on a quiet machine (it had flipped a drone twice under load, as the continuity
+    /// tracking's flight also fails there).
     pub assembly_tracking: String,
     /// Take-off peak climb rate, m/s.
     pub takeoff_speed: f64,
@@ -286,7 +291,7 @@ impl Default for FlightConfig {
     fn default() -> Self {
         Self {
             assembly: "low".into(),
-            assembly_tracking: "continuity".into(),
+            assembly_tracking: "inertia".into(),
             takeoff_speed: 0.3,
             takeoff_min_time: 1.0,
             landing_speed: 0.3,
@@ -559,7 +564,7 @@ mod tests {
         assert_eq!(c.flight.trajectory.as_deref(), Some(Path::new("/etc/fpr/t.toml")));
         assert_eq!(c.flight.assembly, "high");
         assert_eq!(c.flight.assembly_tracking, "fixed");
-        assert_eq!(DaemonConfig::default().flight.assembly_tracking, "continuity");
+        assert_eq!(DaemonConfig::default().flight.assembly_tracking, "inertia");
     }
 
     /// `e`'s message names `parts` (file, field, value…).

@@ -5,8 +5,9 @@
 //! Per accepted IMU sample, the drone's EKF predicts over the time since its previous
 //! sample; per accepted motion-capture pose, it corrects (latency compensated by the
 //! filter's history). A [`Flight::tick`] then updates the robot coordinates `(q, q̇)`
-//! ([`ExperimentEstimator`], its assembly mode following the robot through `q_2 = 0` by
-//! continuity, `"inertia"` or `"fixed"` per `flight.assembly_tracking`), runs the mode machine, builds the reference of the mode
+//! ([`ExperimentEstimator`], its assembly mode following the robot through `q_2 = 0`:
+//! `"inertia"` (default), `"continuity"` or `"fixed"` per `flight.assembly_tracking`),
+//! runs the mode machine, builds the reference of the mode
 //! and runs the two-drone controller of `fpr-core` (no control law here), clamping
 //! every command to the rotor limits. Nothing allocates after [`Flight::new`].
 //!

@@ -883,11 +883,17 @@ fn the_daemons_estimator_follows_the_assembly_mode_through_the_crossing() {
         }
         Flight::with_controller(model, ctrl, None, cfg).unwrap()
     };
-    let mut cores = [flight(Some("inertia")), flight(None), flight(Some("fixed"))];
+    let mut cores = [
+        flight(Some("inertia")),
+        flight(Some("continuity")),
+        flight(Some("fixed")),
+    ];
     let names = ["inertia", "continuity", "fixed"];
     let ModeTracking::Inertia(p) = cores[0].estimator().tracking() else {
         panic!("inertia")
     };
+    // The daemon's default is the inertia tracking (as the simulator's).
+    assert_eq!(flight(None).estimator().tracking(), ModeTracking::Inertia(p));
     assert_eq!(cores[1].estimator().tracking(), ModeTracking::Continuity(p));
     assert_eq!(cores[2].estimator().tracking(), ModeTracking::Fixed);
     // Judged where the plant is beyond the zone's entry edge after the crossing (the robot
