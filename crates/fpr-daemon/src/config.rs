@@ -268,8 +268,8 @@ pub struct FlightConfig {
     /// cannot change), while a fixed mode after a crossing is the mirrored `q` — a
     /// controller acting on it pushes the robot the wrong way. Inertia became the default
     /// on 2026-12-18 after the real-time SITL flight of tests/sitl.rs passed with it 3 times
-    /// of 3 on a quiet machine (it had flipped a drone twice under load, as the continuity
-    /// tracking's flight also fails there).
+    /// of 3 on a quiet machine (a drone had flipped twice with it in an earlier session;
+    /// under heavy load the continuity tracking's flight fails too).
     pub assembly_tracking: String,
     /// Take-off peak climb rate, m/s.
     pub takeoff_speed: f64,
