@@ -28,7 +28,16 @@
 //! takeoff_min_time = 1.0  # s
 //! landing_speed = 0.3     # m/s, peak descent rate
 //! landing_min_time = 1.0  # s
-//! touchdown_time = 0.5    # s at ground height before disarming
+//! landing_creep_speed = 0.2  # m/s: the reference goes on down below ground_z after the ramp
+//! landing_creep_depth = 0.3  # m below ground_z at most
+//! land_contact_thrust = 0.9  # ground contact: commanded thrust below this × the weight,
+//! land_vertical_speed = 0.1  # m/s: every drone's estimated |v_z| below this,
+//! land_contact_time = 0.3    # s: both held this long (then no horizontal correction)
+//! land_landed_thrust = 0.8   # maybe landed: thrust below this × the weight,
+//! land_horizontal_speed = 0.3  # m/s: every drone's horizontal speed below this, for
+//!                            # land_contact_time more
+//! touchdown_time = 0.5       # s maybe-landed before landed: disarm (crate::land)
+//! landing_timeout = 10.0     # s after the ramp reached ground_z: disarm anyway
 //! # ground_z = 0.45       # m, joint-point height at touch-down (default: height at take-off)
 //! # trajectory = "../trajectories/experiment_54s.toml"  # relative to this file
 //!
@@ -279,8 +288,25 @@ pub struct FlightConfig {
     pub landing_speed: f64,
     /// Shortest landing, s.
     pub landing_min_time: f64,
-    /// Time at ground height before disarming, s.
+    /// Time maybe-landed must hold before the landing is landed and the robot disarmed,
+    /// s ([`crate::land::LandParams::landed_time`]).
     pub touchdown_time: f64,
+    /// See [`crate::land::LandParams::creep_speed`], m/s.
+    pub landing_creep_speed: f64,
+    /// See [`crate::land::LandParams::creep_depth`], m.
+    pub landing_creep_depth: f64,
+    /// See [`crate::land::LandParams::contact_thrust`] (fraction of the weight).
+    pub land_contact_thrust: f64,
+    /// See [`crate::land::LandParams::landed_thrust`] (fraction of the weight).
+    pub land_landed_thrust: f64,
+    /// See [`crate::land::LandParams::vertical_speed`], m/s.
+    pub land_vertical_speed: f64,
+    /// See [`crate::land::LandParams::horizontal_speed`], m/s.
+    pub land_horizontal_speed: f64,
+    /// See [`crate::land::LandParams::contact_time`], s.
+    pub land_contact_time: f64,
+    /// See [`crate::land::LandParams::timeout`], s.
+    pub landing_timeout: f64,
     /// Joint-point height at touch-down, m (`None`: the height at take-off).
     pub ground_z: Option<f64>,
     /// Trajectory file (relative to the configuration file).
@@ -297,8 +323,33 @@ impl Default for FlightConfig {
             landing_speed: 0.3,
             landing_min_time: 1.0,
             touchdown_time: 0.5,
+            landing_creep_speed: 0.2,
+            landing_creep_depth: 0.3,
+            land_contact_thrust: 0.9,
+            land_landed_thrust: 0.8,
+            land_vertical_speed: 0.1,
+            land_horizontal_speed: 0.3,
+            land_contact_time: 0.3,
+            landing_timeout: 10.0,
             ground_z: None,
             trajectory: None,
+        }
+    }
+}
+
+impl FlightConfig {
+    /// The land detector's constants of these fields.
+    pub fn land_params(&self) -> crate::land::LandParams {
+        crate::land::LandParams {
+            creep_speed: self.landing_creep_speed,
+            creep_depth: self.landing_creep_depth,
+            contact_thrust: self.land_contact_thrust,
+            landed_thrust: self.land_landed_thrust,
+            vertical_speed: self.land_vertical_speed,
+            horizontal_speed: self.land_horizontal_speed,
+            contact_time: self.land_contact_time,
+            landed_time: self.touchdown_time,
+            timeout: self.landing_timeout,
         }
     }
 }
@@ -459,6 +510,12 @@ impl DaemonConfig {
             ("failsafe.max_speed", f.max_speed),
             ("flight.takeoff_speed", fl.takeoff_speed),
             ("flight.landing_speed", fl.landing_speed),
+            ("flight.landing_creep_speed", fl.landing_creep_speed),
+            ("flight.land_contact_thrust", fl.land_contact_thrust),
+            ("flight.land_landed_thrust", fl.land_landed_thrust),
+            ("flight.land_vertical_speed", fl.land_vertical_speed),
+            ("flight.land_horizontal_speed", fl.land_horizontal_speed),
+            ("flight.landing_timeout", fl.landing_timeout),
             ("limits.gyro_max", l.gyro_max),
             ("limits.accel_max", l.accel_max),
             ("limits.position_max", l.position_max),
@@ -479,6 +536,8 @@ impl DaemonConfig {
             ("flight.takeoff_min_time", fl.takeoff_min_time),
             ("flight.landing_min_time", fl.landing_min_time),
             ("flight.touchdown_time", fl.touchdown_time),
+            ("flight.landing_creep_depth", fl.landing_creep_depth),
+            ("flight.land_contact_time", fl.land_contact_time),
             ("limits.imu_max_ahead", l.imu_max_ahead),
         ] {
             if !(v.is_finite() && v >= 0.0) {
@@ -493,6 +552,20 @@ impl DaemonConfig {
                 "loop.wake_margin",
                 format!("{:?}", s.wake_margin),
                 format!("at most loop.period ({:?} s)", s.period),
+            ));
+        }
+        if fl.land_contact_thrust > 1.0 {
+            return Err(bad(
+                "flight.land_contact_thrust",
+                format!("{:?}", fl.land_contact_thrust),
+                "at most 1 (a fraction of the weight: above it the robot climbs)".into(),
+            ));
+        }
+        if fl.land_landed_thrust > fl.land_contact_thrust {
+            return Err(bad(
+                "flight.land_landed_thrust",
+                format!("{:?}", fl.land_landed_thrust),
+                format!("at most flight.land_contact_thrust ({:?})", fl.land_contact_thrust),
             ));
         }
         if let Some(z) = fl.ground_z

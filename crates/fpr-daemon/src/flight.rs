@@ -16,6 +16,7 @@
 //! clock.
 
 use crate::config::DaemonConfig;
+use crate::land::{LandDetector, LandInput, LandParams, LandState};
 use crate::messages::{
     self, DaemonStatus, ImuSample, MAX_DRONES, MocapPose, ModeRequest, Request, Setpoint, SetpointKind,
 };
@@ -147,6 +148,12 @@ pub struct Flight {
     /// The publisher and sequence number of the last accepted setpoint.
     stream_seq: Option<(u128, u64)>,
     ground_z: [f64; 2],
+    /// When the landing is over ([`crate::land`]).
+    land: LandDetector,
+    land_params: LandParams,
+    /// The robot's weight `g Σ m_b` over its bodies (the drones included), N: the land
+    /// detector's thrust scale.
+    weight: f64,
     reference: RefPoint,
     reference_time: f64,
     q_x: [f64; 4],
@@ -283,6 +290,9 @@ impl Flight {
             use_stream: false,
             stream_seq: None,
             ground_z: [0.0; 2],
+            land: LandDetector::default(),
+            land_params: cfg.flight.land_params(),
+            weight: model.gravity.norm() * model.bodies.iter().map(|b| b.inertia.mass).sum::<f64>(),
             reference: RefPoint::default(),
             reference_time: 0.0,
             q_x: [f64::NAN; 4],
@@ -596,11 +606,75 @@ impl Flight {
                 let from = self.reference.q;
                 let to = [from[0], self.ground_z[0], from[2], self.ground_z[1]];
                 self.ramp = Some(Ramp::new(from, to, now, f.landing_speed, f.landing_min_time));
+                self.land.reset();
             }
             Mode::Disarmed | Mode::Armed => {
                 self.ramp = None;
             }
         }
+    }
+
+    /// The landing's reference at `now`: the ramp down to the ground height, then on down
+    /// at the creep rate ([`LandDetector::creep`]); from ground contact on, the horizontal
+    /// coordinates follow the estimate (no horizontal correction on the stands).
+    fn landing_reference(&self, now: f64) -> RefPoint {
+        let Some(r) = self.ramp else {
+            return self.reference;
+        };
+        let mut p = r.eval(now);
+        if now >= r.end() {
+            let (d, rate, acc) = LandDetector::creep(&self.land_params, r.end(), now);
+            for k in [1, 3] {
+                p.q[k] -= d;
+                p.qd[k] = -rate;
+                p.qdd[k] = -acc;
+            }
+        }
+        if self.land.state() != LandState::Airborne && self.q_x.iter().all(|v| v.is_finite()) {
+            for k in [0, 2] {
+                p.q[k] = self.q_x[k];
+                p.qd[k] = 0.0;
+                p.qdd[k] = 0.0;
+            }
+        }
+        p
+    }
+
+    /// One tick of the land detector on this tick's estimate and the thrust commanded at
+    /// the previous tick; whether the landing is over (landed, or timed out).
+    fn land_update(&mut self, now: f64, ramp_end: Option<f64>) -> bool {
+        let (mut vz, mut vh, mut finite) = (0.0f64, 0.0f64, self.q_ok);
+        for i in 0..N {
+            let v = self.est.ekf(i).velocity();
+            finite &= v.iter().all(|x| x.is_finite());
+            vz = vz.max(v[2].abs());
+            vh = vh.max(v.xy().norm());
+        }
+        if !finite {
+            // A non-finite or missing estimate fails every condition of the detector.
+            (vz, vh) = (f64::NAN, f64::NAN);
+        }
+        let thrust: f64 = (0..N)
+            .map(|i| {
+                let k_t = self.model.drones[i].rotors.params.k_t;
+                self.commands[i].iter().map(|w| k_t * w * w).sum::<f64>()
+            })
+            .sum();
+        let input = LandInput {
+            t: now,
+            descended: ramp_end.is_some_and(|e| now >= e),
+            descended_at: ramp_end.unwrap_or(now),
+            vertical_speed: vz,
+            horizontal_speed: vh,
+            thrust_ratio: thrust / self.weight,
+        };
+        self.land.update(&self.land_params, &input);
+        self.land.done()
+    }
+
+    /// The land detector of the current (or last) landing.
+    pub fn land_detector(&self) -> &LandDetector {
+        &self.land
     }
 
     fn joint_points(&mut self) -> Option<[f64; 4]> {
@@ -720,8 +794,7 @@ impl Flight {
                     .trajectory
                     .as_ref()
                     .is_some_and(|t| now - self.track_t0 >= t.span().1),
-            landing_done: self.mode() == Mode::Landing
-                && ramp_end.is_some_and(|e| now >= e + self.cfg.flight.touchdown_time),
+            landing_done: self.mode() == Mode::Landing && self.land_update(now, ramp_end),
         };
         if let Some(t) = self.machine.update(now, &self.obs) {
             self.enter(t, now);
@@ -730,9 +803,13 @@ impl Flight {
         // Reference of the mode.
         let mode = self.mode();
         self.reference = match mode {
-            Mode::TakeOff | Mode::Landing => {
+            Mode::TakeOff => {
                 self.reference_time = now - self.machine.entered();
                 self.ramp.map(|r| r.eval(now)).unwrap_or(self.reference)
+            }
+            Mode::Landing => {
+                self.reference_time = now - self.machine.entered();
+                self.landing_reference(now)
             }
             Mode::Tracking => {
                 if self.use_stream {

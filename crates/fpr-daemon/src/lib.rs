@@ -10,6 +10,7 @@
 //! * [`messages`] — every message type (shared with drivers, simulator and Python);
 //! * [`services`] — service names and how every process opens them;
 //! * [`mode`] — the mode machine and failsafes (pure);
+//! * [`land`] — when a landing has landed (pure);
 //! * [`validate`] — sensor sample rejection and counters (pure);
 //! * [`schedule`] — the loop's deadline arithmetic (pure);
 //! * [`reference`] — take-off, landing and hold references (pure);
@@ -24,6 +25,7 @@ pub mod clock;
 pub mod config;
 pub mod daemon;
 pub mod flight;
+pub mod land;
 pub mod log;
 /// The messages (defined in `fpr_msg`, the message contract).
 pub use fpr_msg::messages;

@@ -2,7 +2,7 @@
 //! time is the daemon time in seconds).
 //!
 //! ```text
-//! Disarmed ──Arm──▶ Armed ──TakeOff──▶ TakeOff ──(ramp done)──▶ Tracking ──(trajectory end | Land)──▶ Landing ──(touch-down)──▶ Disarmed
+//! Disarmed ──Arm──▶ Armed ──TakeOff──▶ TakeOff ──(ramp done)──▶ Tracking ──(trajectory end | Land)──▶ Landing ──(landed)──▶ Disarmed
 //!    ▲                 │Disarm                      any flight mode ──Land──▶ Landing
 //!    └─────────────────┘
 //! ```
@@ -54,7 +54,8 @@ pub struct Observations {
     pub takeoff_done: bool,
     /// The trajectory reached its end.
     pub trajectory_done: bool,
-    /// The landing ramp touched down.
+    /// The land detector says the landing is over: landed on the stands, or timed out
+    /// (`crate::land`).
     pub landing_done: bool,
 }
 

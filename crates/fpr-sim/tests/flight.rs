@@ -767,7 +767,7 @@ fn real_time_imu_gap(start: f64, gap: f64, bridge: bool) -> (f64, f64, Mode, u32
     let mut low = f64::INFINITY;
     let mut z0 = [0.0; 2];
     let target = std::cell::Cell::new(None);
-    let ticks = ((start + gap + 6.0) * 1000.0) as u64;
+    let ticks = ((start + gap + 9.0) * 1000.0) as u64;
     for k in 0..ticks {
         let t = k as f64 * 1e-3;
         if k == 1000 {
@@ -1084,4 +1084,135 @@ fn the_daemons_estimator_follows_the_assembly_mode_through_the_crossing() {
     );
     assert_eq!(cores[2].estimator().health().mode_switches, 0);
     assert_eq!(allocs_in_flight, 0, "the flight core allocated in a tick");
+}
+
+/// One landing of the replica's flight core from 0.4 m above its stands, with
+/// `flight.ground_z` at `ground_offset` m from the true take-off height (`None`: the
+/// default, the height at take-off). Judged on the plant's truth (the drones' frames, the
+/// height of each above where it stood at take-off): the higher of the two drones'
+/// heights above their stands when the flight core disarmed, the largest vertical speed while a
+/// drone was within 2 mm of its stand (the touch-down), the largest tilt, the time from
+/// the touch-down to the disarm, and whether the landing timed out.
+struct Landing {
+    height_at_disarm: f64,
+    touch_speed: f64,
+    tilt: f64,
+    disarm_after_touch: f64,
+    timed_out: bool,
+}
+
+fn land_from_hover(ground_offset: Option<f64>, cfg: impl FnOnce(&mut DaemonConfig)) -> Landing {
+    // The stand height: where the plant's drones rest before arming.
+    let mut probe = Rig::new();
+    probe.run(0.01);
+    let q0 = probe.true_q_x();
+    let z0 = [0, 1].map(|i| probe.rig.sensors.truth(i).position[2]);
+    drop(probe);
+    let mut c = DaemonConfig::default();
+    c.flight.ground_z = ground_offset.map(|d| q0[1] + d);
+    cfg(&mut c);
+    let mut rig = Rig::with(c);
+    rig.run(0.5);
+    assert!(rig.request(Request::Arm));
+    rig.run(0.5);
+    let target = [q0[0], q0[1] + 0.4, q0[2], q0[3] + 0.4];
+    let (mut touch, mut touch_speed, mut tilt) = (None, 0.0f64, 0.0f64);
+    let mut disarm = None;
+    for k in 0..30_000u64 {
+        rig.flight.on_setpoint(&Setpoint {
+            seq: k + 1,
+            kind: SetpointKind::Stream as u32,
+            q_x_m: target,
+            ..Default::default()
+        });
+        if k == 0 {
+            assert!(rig.request(Request::TakeOff));
+        }
+        if k == 6000 {
+            assert_eq!(rig.flight.mode(), Mode::Tracking);
+            assert!(rig.request(Request::Land));
+        }
+        let before = rig.flight.mode();
+        rig.step();
+        let t = rig.rig.k as f64 * 1e-3;
+        let d = [0, 1].map(|i| rig.rig.sensors.truth(i));
+        let h = [0, 1].map(|i| d[i].position[2] - z0[i]);
+        if k > 6000 {
+            for i in 0..2 {
+                tilt = tilt.max(d[i].rotation[(2, 2)].clamp(-1.0, 1.0).acos());
+                if h[i] < 0.002 {
+                    touch_speed = touch_speed.max(d[i].velocity[2].abs());
+                    touch.get_or_insert(t);
+                }
+            }
+        }
+        if before == Mode::Landing && rig.flight.mode() == Mode::Disarmed {
+            disarm = Some((t, h[0].max(h[1])));
+            break;
+        }
+    }
+    let (t_disarm, height) = disarm.expect("the landing never disarmed in 24 s");
+    Landing {
+        height_at_disarm: height,
+        touch_speed,
+        tilt,
+        disarm_after_touch: touch.map_or(f64::NAN, |t| t_disarm - t),
+        timed_out: rig.flight.land_detector().timed_out(),
+    }
+}
+
+/// The landing ends on the land detector (`fpr_daemon::land`: the reference continues
+/// below the ground height, contact shows as low thrust without vertical motion), so the
+/// robot is disarmed on its stands wherever `flight.ground_z` says the ground is: at the
+/// take-off height (the default), 5 cm and 15 cm too high (a user's error, a landing pad
+/// that is not there), 5 cm too low. Judged on the plant's truth: both drones within
+/// 1 mm of their stands at the disarm, touch-down no faster than the 0.2 m/s creep
+/// (+10 %), upright. Before the detector the daemon disarmed 0.5 s after its ramp reached
+/// `ground_z`: the default then disarmed the robot hovering 4–6 mm above its stands (the
+/// estimate read 8 mm high), +5 cm dropped it from 5 cm (this test fails on that rule:
+/// checked by restoring it, heights 0.005 and 0.05 m). The disarm comes 2.7–3.6 s after
+/// the touch-down (the outer loop's integral winds the thrust down to 0.8 × the weight).
+#[test]
+fn the_landing_disarms_on_the_stands_wherever_ground_z_says_the_ground_is() {
+    for offset in [None, Some(0.05), Some(0.15), Some(-0.05)] {
+        let l = land_from_hover(offset, |_| {});
+        eprintln!(
+            "ground_z offset {offset:?}: disarmed {:.2} s after the touch-down, {:+.2} mm above the stands; touch-down {:.3} m/s, tilt {:.3} rad",
+            l.disarm_after_touch,
+            l.height_at_disarm * 1e3,
+            l.touch_speed,
+            l.tilt
+        );
+        assert!(!l.timed_out, "{offset:?}: the detector timed out");
+        assert!(
+            l.height_at_disarm.abs() < 1e-3,
+            "{offset:?}: disarmed {} m above the stands",
+            l.height_at_disarm
+        );
+        assert!(
+            l.touch_speed < 0.22,
+            "{offset:?}: touched down at {} m/s",
+            l.touch_speed
+        );
+        assert!(l.tilt < 0.1, "{offset:?}: tilted {} rad", l.tilt);
+        assert!(
+            l.disarm_after_touch > 0.3 && l.disarm_after_touch < 5.0,
+            "{offset:?}: {}",
+            l.disarm_after_touch
+        );
+    }
+}
+
+/// A detector that can never see the touch-down (contact thrust 0.05 × the weight,
+/// unreachable) ends the landing on its time-out, 2 s here after the reference reached
+/// the ground, and says so; the robot is then on its stands too (the creep took it there).
+#[test]
+fn a_landing_that_never_detects_its_touch_down_ends_on_the_time_out() {
+    let l = land_from_hover(None, |c| {
+        c.flight.land_contact_thrust = 0.05;
+        c.flight.land_landed_thrust = 0.05;
+        c.flight.landing_timeout = 2.0;
+    });
+    assert!(l.timed_out);
+    assert!(l.height_at_disarm.abs() < 1e-3, "{}", l.height_at_disarm);
 }
