@@ -778,6 +778,18 @@ mod tests {
                 "\"inertia\", \"continuity\" or \"fixed\"",
             ],
         );
+        // The land detector's thresholds: fractions of the weight, the landed one the lower.
+        let (e, field, value, _) = value_error("[flight]\nland_contact_thrust = 1.2\n");
+        assert_eq!((field.as_str(), value.as_str()), ("flight.land_contact_thrust", "1.2"));
+        names(&e, &["c.toml", "flight.land_contact_thrust", "1.2", "at most 1"]);
+        let (e, field, value, expected) = value_error("[flight]\nland_landed_thrust = 0.95\n");
+        assert_eq!((field.as_str(), value.as_str()), ("flight.land_landed_thrust", "0.95"));
+        assert!(expected.contains("flight.land_contact_thrust") && expected.contains("0.9"), "{expected}");
+        names(&e, &["c.toml", "flight.land_landed_thrust", "0.95"]);
+        let (_, field, value, _) = value_error("[flight]\nlanding_creep_speed = 0\n");
+        assert_eq!((field.as_str(), value.as_str()), ("flight.landing_creep_speed", "0"));
+        let (_, field, value, _) = value_error("[flight]\nlanding_creep_depth = -0.1\n");
+        assert_eq!((field.as_str(), value.as_str()), ("flight.landing_creep_depth", "-0.1"));
         let (e, field, value, _) = value_error("[log]\nqueue = 0\n");
         assert_eq!((field.as_str(), value.as_str()), ("log.queue", "0"));
         names(&e, &["c.toml", "log.queue", "= 0"]);
