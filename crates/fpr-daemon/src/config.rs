@@ -18,6 +18,8 @@
 //! hold_time = 1.0         # s of hold after a failsafe before landing
 //! max_distance = 20.0     # m: an estimate farther from the origin is a divergence
 //! max_speed = 20.0        # m/s: an estimated speed above is a divergence
+//! max_tilt = 1.0          # rad: a drone's estimated tilt beyond this (the angle of its
+//! tilt_time = 0.3         # thrust axis from the vertical) for tilt_time s → disarm
 //!
 //! [flight]
 //! assembly = "low"        # "low" (q2 > 0) or "high": the assembly mode at start
@@ -243,6 +245,12 @@ pub struct FailsafeConfig {
     pub max_distance: f64,
     /// Divergence: largest plausible estimated speed, m/s.
     pub max_speed: f64,
+    /// Crash: the largest tilt of a drone's thrust axis from the vertical, rad, before the
+    /// tilt failsafe ([`crate::messages::failsafe::TILTED`]) disarms (PX4's attitude
+    /// failure detector: 60° for 0.3 s; the experiment's drones stay within 0.3 rad).
+    pub max_tilt: f64,
+    /// Crash: how long the tilt must stay beyond [`FailsafeConfig::max_tilt`], s.
+    pub tilt_time: f64,
 }
 
 impl Default for FailsafeConfig {
@@ -254,6 +262,8 @@ impl Default for FailsafeConfig {
             hold_time: 1.0,
             max_distance: 20.0,
             max_speed: 20.0,
+            max_tilt: 1.0,
+            tilt_time: 0.3,
         }
     }
 }
@@ -508,6 +518,7 @@ impl DaemonConfig {
             ("failsafe.setpoint_timeout", f.setpoint_timeout),
             ("failsafe.max_distance", f.max_distance),
             ("failsafe.max_speed", f.max_speed),
+            ("failsafe.max_tilt", f.max_tilt),
             ("flight.takeoff_speed", fl.takeoff_speed),
             ("flight.landing_speed", fl.landing_speed),
             ("flight.landing_creep_speed", fl.landing_creep_speed),
@@ -533,6 +544,7 @@ impl DaemonConfig {
             ("loop.grace", s.grace),
             ("loop.wake_margin", s.wake_margin),
             ("failsafe.hold_time", f.hold_time),
+            ("failsafe.tilt_time", f.tilt_time),
             ("flight.takeoff_min_time", fl.takeoff_min_time),
             ("flight.landing_min_time", fl.landing_min_time),
             ("flight.touchdown_time", fl.touchdown_time),
@@ -784,7 +796,10 @@ mod tests {
         names(&e, &["c.toml", "flight.land_contact_thrust", "1.2", "at most 1"]);
         let (e, field, value, expected) = value_error("[flight]\nland_landed_thrust = 0.95\n");
         assert_eq!((field.as_str(), value.as_str()), ("flight.land_landed_thrust", "0.95"));
-        assert!(expected.contains("flight.land_contact_thrust") && expected.contains("0.9"), "{expected}");
+        assert!(
+            expected.contains("flight.land_contact_thrust") && expected.contains("0.9"),
+            "{expected}"
+        );
         names(&e, &["c.toml", "flight.land_landed_thrust", "0.95"]);
         let (_, field, value, _) = value_error("[flight]\nlanding_creep_speed = 0\n");
         assert_eq!((field.as_str(), value.as_str()), ("flight.landing_creep_speed", "0"));

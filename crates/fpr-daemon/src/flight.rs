@@ -148,6 +148,8 @@ pub struct Flight {
     /// The publisher and sequence number of the last accepted setpoint.
     stream_seq: Option<(u128, u64)>,
     ground_z: [f64; 2],
+    /// Since when a drone's estimated tilt has been beyond `failsafe.max_tilt`, s.
+    tilted_since: Option<f64>,
     /// When the landing is over ([`crate::land`]).
     land: LandDetector,
     land_params: LandParams,
@@ -290,6 +292,7 @@ impl Flight {
             use_stream: false,
             stream_seq: None,
             ground_z: [0.0; 2],
+            tilted_since: None,
             land: LandDetector::default(),
             land_params: cfg.flight.land_params(),
             weight: model.gravity.norm() * model.bodies.iter().map(|b| b.inertia.mass).sum::<f64>(),
@@ -614,6 +617,25 @@ impl Flight {
         }
     }
 
+    /// Whether a drone's estimated tilt (the angle of its thrust axis `z_d` from the
+    /// vertical, from its EKF's attitude) has been beyond `failsafe.max_tilt` for
+    /// `failsafe.tilt_time` at `now`. A non-finite attitude counts as not tilted (the
+    /// divergence failsafe owns it).
+    fn tilted(&mut self, now: f64, initialized: bool) -> bool {
+        let f = &self.cfg.failsafe;
+        let beyond = initialized
+            && (0..N).any(|i| {
+                let c = self.est.ekf(i).rotation()[(2, 2)];
+                c.is_finite() && c.clamp(-1.0, 1.0).acos() > f.max_tilt
+            });
+        if !beyond {
+            self.tilted_since = None;
+            return false;
+        }
+        let since = *self.tilted_since.get_or_insert(now);
+        now - since >= f.tilt_time
+    }
+
     /// The landing's reference at `now`: the ramp down to the ground height, then on down
     /// at the creep rate ([`LandDetector::creep`]); from ground contact on, the horizontal
     /// coordinates follow the estimate (no horizontal correction on the stands).
@@ -777,7 +799,9 @@ impl Flight {
             }
         }
         let ramp_end = self.ramp.map(|r| r.end());
+        let tilted = self.tilted(now, initialized);
         self.obs = Observations {
+            tilted,
             estimator_ready: initialized && self.q_ok && h.ok(),
             estimator_diverged: diverged,
             mocap_stale: !initialized || h.stale,

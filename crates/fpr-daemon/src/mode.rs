@@ -14,7 +14,10 @@
 //! * SIGINT/SIGTERM → landing (in flight) or disarm (on the ground); the daemon exits
 //!   once disarmed ([`ModeMachine::exit_requested`]);
 //! * setpoint stream lost while tracking → [`Mode::Hold`] (not latched), back to
-//!   tracking when the stream resumes.
+//!   tracking when the stream resumes;
+//! * a drone tilted beyond `failsafe.max_tilt` (a crash, a flip) → [`Mode::Disarmed`] at
+//!   once, from any mode (latched): rotors that keep spinning on a robot lying on its
+//!   side only do harm.
 
 use crate::messages::{Request, failsafe};
 use core::fmt;
@@ -54,6 +57,9 @@ pub struct Observations {
     pub takeoff_done: bool,
     /// The trajectory reached its end.
     pub trajectory_done: bool,
+    /// A drone's estimated tilt has stayed beyond the crash limit (`failsafe.max_tilt`,
+    /// `failsafe.tilt_time`).
+    pub tilted: bool,
     /// The land detector says the landing is over: landed on the stands, or timed out
     /// (`crate::land`).
     pub landing_done: bool,
@@ -103,7 +109,7 @@ pub struct ModeMachine {
     shutdown: bool,
 }
 
-const LATCHED: u32 = failsafe::MOCAP_STALE | failsafe::ESTIMATOR_DIVERGED | failsafe::DRIVER_LOST;
+const LATCHED: u32 = failsafe::MOCAP_STALE | failsafe::ESTIMATOR_DIVERGED | failsafe::DRIVER_LOST | failsafe::TILTED;
 
 impl ModeMachine {
     /// Disarmed at time 0.
@@ -202,6 +208,10 @@ impl ModeMachine {
             self.failsafe |= failsafe::SETPOINT_LOST;
         } else {
             self.failsafe &= !failsafe::SETPOINT_LOST;
+        }
+        if obs.tilted && (m.flying() || m == Mode::Armed) {
+            self.failsafe |= failsafe::TILTED;
+            return self.go(Mode::Disarmed, now);
         }
         let latched = self.failsafe & LATCHED != 0;
         match m {
@@ -373,6 +383,50 @@ mod tests {
         o.shutdown = true;
         assert_eq!(m.update(0.1, &o).unwrap().to, Mode::Disarmed);
         assert!(m.exit_requested());
+    }
+
+    #[test]
+    fn a_tilted_drone_disarms_at_once_from_every_mode() {
+        for target in [Mode::TakeOff, Mode::Tracking, Mode::Hold, Mode::Landing, Mode::Armed] {
+            let mut m = ModeMachine::new(ModeParams::default());
+            m.request(Request::Arm, 0.0, &ready()).unwrap();
+            if target != Mode::Armed {
+                m.request(Request::TakeOff, 0.1, &ready()).unwrap();
+            }
+            match target {
+                Mode::Tracking => {
+                    let mut o = ready();
+                    o.takeoff_done = true;
+                    m.update(0.2, &o);
+                }
+                Mode::Hold => {
+                    let mut o = ready();
+                    o.mocap_stale = true;
+                    m.update(0.2, &o);
+                }
+                Mode::Landing => {
+                    m.request(Request::Land, 0.2, &ready()).unwrap();
+                }
+                _ => {}
+            }
+            assert_eq!(m.mode(), target);
+            let mut o = ready();
+            o.tilted = true;
+            let t = m.update(0.3, &o).unwrap();
+            assert_eq!((t.from, t.to), (target, Mode::Disarmed));
+            assert_ne!(m.failsafe() & failsafe::TILTED, 0);
+            // Latched until the next arming; disarmed stays disarmed.
+            assert_eq!(m.update(0.4, &ready()), None);
+            assert_ne!(m.failsafe() & failsafe::TILTED, 0);
+            m.request(Request::Arm, 0.5, &ready()).unwrap();
+            assert_eq!(m.failsafe(), 0);
+        }
+        // Disarmed on the ground, a tilt (a robot lying on its side) changes nothing.
+        let mut m = ModeMachine::new(ModeParams::default());
+        let mut o = ready();
+        o.tilted = true;
+        assert_eq!(m.update(0.1, &o), None);
+        assert_eq!(m.failsafe(), 0);
     }
 
     #[test]

@@ -193,6 +193,10 @@ pub mod failsafe {
     pub const SHUTDOWN: u32 = 1 << 3;
     /// Setpoint stream lost (holding position; not latched).
     pub const SETPOINT_LOST: u32 = 1 << 4;
+    /// A drone's estimated tilt stayed beyond `failsafe.max_tilt` for
+    /// `failsafe.tilt_time`: the robot crashed or is flipping; disarmed at once, in any
+    /// mode (latched).
+    pub const TILTED: u32 = 1 << 5;
 }
 
 /// Index of each rejection reason in [`DaemonStatus::rejected_imu`] and

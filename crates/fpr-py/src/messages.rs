@@ -393,6 +393,7 @@ pub fn message_constants(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
         ("DRIVER_LOST", f::DRIVER_LOST),
         ("SHUTDOWN", f::SHUTDOWN),
         ("SETPOINT_LOST", f::SETPOINT_LOST),
+        ("TILTED", f::TILTED),
     ] {
         fs.set_item(n, v)?;
     }

@@ -1216,3 +1216,110 @@ fn a_landing_that_never_detects_its_touch_down_ends_on_the_time_out() {
     assert!(l.timed_out);
     assert!(l.height_at_disarm.abs() < 1e-3, "{}", l.height_at_disarm);
 }
+
+/// A motor failure in flight (every rotor of drone 1 stops at 3 s into the hover, the
+/// plant's actuators fed zeros for it whatever the flight core commands): the robot
+/// falls and tips over; the tilt failsafe (`failsafe.max_tilt` 1 rad for 0.3 s on the
+/// estimated attitude, PX4's attitude failure detector) disarms it, from whatever mode
+/// it is in (here the landing: the failing drone first trips the divergence failsafe),
+/// 0.3 s (−0.05, +0.1: the estimate's lag) after the plant's true tilt went past 1 rad
+/// for good (the falling robot swings past it and back once before), with `TILTED`
+/// raised. Judged on the plant's truth. Without the
+/// failsafe the flight core went on commanding the other drone's rotors on the robot
+/// lying on the floor (the landing's time-out, 10 s, ends it at best).
+#[test]
+fn a_drone_that_tips_over_disarms_the_robot() {
+    let cfg = DaemonConfig::default();
+    let (max_tilt, tilt_time) = (cfg.failsafe.max_tilt, cfg.failsafe.tilt_time);
+    let mut rig = Rig::with(cfg);
+    rig.run(0.5);
+    assert!(rig.request(Request::Arm));
+    rig.run(0.5);
+    let q0 = rig.true_q_x();
+    let target = [q0[0], q0[1] + 0.4, q0[2], q0[3] + 0.4];
+    let (mut tipped, mut disarmed) = (None, None);
+    for k in 0..12_000u64 {
+        rig.flight.on_setpoint(&Setpoint {
+            seq: k + 1,
+            kind: SetpointKind::Stream as u32,
+            q_x_m: target,
+            ..Default::default()
+        });
+        if k == 0 {
+            assert!(rig.request(Request::TakeOff));
+        }
+        let failed = k >= 6000;
+        if k == 6000 {
+            assert_eq!(rig.flight.mode(), Mode::Tracking, "hovering at the point");
+            assert_eq!(rig.flight.status.failsafe, 0);
+        }
+        // One tick, with drone 1's rotors stopped in the plant once failed.
+        let s = rig.rig.sample();
+        for m in &s.imu {
+            rig.rig.flight.on_imu(m);
+        }
+        for m in &s.mocap {
+            rig.rig.flight.on_mocap(m);
+        }
+        let before = rig.rig.flight.mode();
+        rig.rig.flight.tick(false, false);
+        if before != Mode::Disarmed && rig.rig.flight.mode() == Mode::Disarmed && disarmed.is_none() {
+            disarmed = Some((rig.rig.k as f64 * 1e-3, before));
+        }
+        rig.rig.flight.clear_changes();
+        let mut c = *rig.rig.flight.commands();
+        if failed {
+            c[0] = [0.0; 4];
+        }
+        let t = rig.rig.k as f64 * flight_rig::PERIOD;
+        rig.rig.actuators.apply(&mut rig.rig.plant, t, &c);
+        rig.rig.plant.step(flight_rig::PERIOD);
+        rig.rig.k += 1;
+        let tilt = (0..2)
+            .map(|i| rig.rig.sensors.truth(i).rotation[(2, 2)].clamp(-1.0, 1.0).acos())
+            .fold(0.0, f64::max);
+        // Start of the present run of true tilts beyond the limit (a drone swinging
+        // past it and back, as the falling robot does, restarts it).
+        if tilt <= max_tilt && disarmed.is_none() {
+            tipped = None;
+        } else if tipped.is_none() {
+            tipped = Some(t);
+        }
+        if std::env::var("VERBOSE").is_ok() && failed && k % 50 == 0 {
+            let est = (0..2)
+                .map(|i| {
+                    rig.rig.flight.estimator().ekf(i).rotation()[(2, 2)]
+                        .clamp(-1.0, 1.0)
+                        .acos()
+                })
+                .fold(0.0, f64::max);
+            eprintln!(
+                "t {t:.3} truth tilt {tilt:.3} est {est:.3} mode {:?} fs {:#x} rej imu {:?}",
+                rig.rig.flight.mode(),
+                rig.rig.flight.status.failsafe,
+                rig.rig.flight.status.rejected_imu
+            );
+        }
+        if disarmed.is_some() && k > 6000 + 500 {
+            break;
+        }
+    }
+    let tipped = tipped.expect("the robot did not tip over");
+    let (at, from) = disarmed.expect("the tilted robot was not disarmed");
+    eprintln!(
+        "drone 1 failed at {:.3} s: the plant tilted past {max_tilt} rad at {tipped:.3} s, disarmed from {from:?} at {at:.3} s",
+        1.0 + 6.0
+    );
+    assert_ne!(
+        rig.flight.status.failsafe & failsafe::TILTED,
+        0,
+        "{:#x}",
+        rig.flight.status.failsafe
+    );
+    assert!(
+        at >= tipped + tilt_time - 0.05,
+        "disarmed before the tilt lasted: {at} vs {tipped}"
+    );
+    assert!(at <= tipped + tilt_time + 0.1, "disarmed late: {at} vs {tipped}");
+    assert_eq!(*rig.flight.commands(), [[0.0; 4]; 2]);
+}

@@ -331,6 +331,9 @@ class Failsafe(enum.IntFlag):
     """SIGINT/SIGTERM received: landing before exit."""
     SETPOINT_LOST = 1 << 4
     """Setpoint stream lost (holding position; not latched)."""
+    TILTED = 1 << 5
+    """A drone's estimated tilt beyond ``failsafe.max_tilt`` for ``failsafe.tilt_time``:
+    crashed or flipping; disarmed at once, in any mode."""
 
 
 class Reject(enum.IntEnum):
