@@ -205,6 +205,30 @@ pub struct FlyArgs {
     /// No progress bar.
     #[arg(short, long)]
     pub quiet: bool,
+    /// Stream the flight live to Foxglove while it runs: a Foxglove WebSocket server on
+    /// PORT (default 8765) with every channel of the log (open "Foxglove WebSocket",
+    /// ws://localhost:PORT). Paced to --speed.
+    #[arg(long, value_name = "PORT", num_args = 0..=1, default_missing_value = "8765")]
+    pub live: Option<u16>,
+    /// With --live: address the server listens on (0.0.0.0: every interface).
+    #[arg(long, value_name = "HOST", requires = "live", default_value = "127.0.0.1")]
+    pub host: String,
+    /// With --live: simulated seconds per wall-clock second (1: real time; 0: as fast as
+    /// it computes).
+    #[arg(long, value_name = "S", requires = "live", default_value_t = 1.0, value_parser = non_negative)]
+    pub speed: f64,
+    /// With --live: wait for a first client to connect before the flight starts.
+    #[arg(long, requires = "live")]
+    pub wait: bool,
+}
+
+fn non_negative(v: &str) -> Result<f64, String> {
+    let d: f64 = v.parse().map_err(|_| format!("`{v}` is not a number"))?;
+    if d.is_finite() && d >= 0.0 {
+        Ok(d)
+    } else {
+        Err(format!("`{v}`: expected a non-negative number"))
+    }
 }
 
 fn positive_seconds(v: &str) -> Result<f64, String> {
@@ -538,12 +562,47 @@ pub fn fly(a: FlyArgs) -> Result<(), String> {
         sim.duration,
         sim.scenario.seed
     );
-    let flight = match &out {
-        Some(path) => {
-            let f = std::fs::File::create(path).map_err(|e| format!("{path}: cannot create: {e}"))?;
-            crate::run::fly(&mut sim, Some(std::io::BufWriter::new(f)), !a.quiet)
+    let file = match &out {
+        Some(path) => Some(std::io::BufWriter::new(
+            std::fs::File::create(path).map_err(|e| format!("{path}: cannot create: {e}"))?,
+        )),
+        None => None,
+    };
+    let flight = match (file, a.live) {
+        #[cfg(feature = "live")]
+        (file, Some(port)) => {
+            let live = crate::live::Live::start(&a.host, port, 1024).map_err(|e| e.to_string())?;
+            let shown = if a.host == "0.0.0.0" {
+                "localhost"
+            } else {
+                a.host.as_str()
+            };
+            eprintln!(
+                "fpr fly: live view on ws://{shown}:{} (Foxglove: Open connection → Foxglove WebSocket), {}",
+                live.port(),
+                if a.speed > 0.0 {
+                    format!("{} × real time", a.speed)
+                } else {
+                    "unpaced".into()
+                }
+            );
+            if a.wait {
+                eprintln!("fpr fly: waiting for a client…");
+                while live.clients() == 0 {
+                    std::thread::sleep(std::time::Duration::from_millis(50));
+                }
+            }
+            let speed = (a.speed > 0.0).then_some(a.speed);
+            match file {
+                Some(f) => crate::run::fly_live(&mut sim, f, live, speed, !a.quiet),
+                // No file: the log is written to memory for the live view only.
+                None => crate::run::fly_live(&mut sim, std::io::Cursor::new(Vec::new()), live, speed, !a.quiet),
+            }
         }
-        None => crate::run::fly::<std::io::Cursor<Vec<u8>>>(&mut sim, None, !a.quiet),
+        #[cfg(not(feature = "live"))]
+        (_, Some(_)) => return Err("--live: this fpr was built without the `live` feature".into()),
+        (Some(f), None) => crate::run::fly(&mut sim, Some(f), !a.quiet),
+        (None, None) => crate::run::fly::<std::io::Cursor<Vec<u8>>>(&mut sim, None, !a.quiet),
     }
     .map_err(|e| format!("flight failed: {e}"))?;
     println!(

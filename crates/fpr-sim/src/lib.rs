@@ -13,6 +13,8 @@
 //! * [`sim`] — the 1 kHz lock-step closed loop and the T4.6 error table.
 //! * [`log`] — MCAP logs for Foxglove.
 //! * [`run`] — a whole flight (progress, logging), as the `fpr fly` command runs it.
+//! * `live` (feature `live`, default) — the flight streamed to Foxglove while it runs
+//!   (`fpr fly --live`).
 //! * [`sitl`] — the simulator as the hardware driver of `fpr-daemon` (`fpr-sitl`).
 //! * [`rig`] — the daemon's flight core in process against the plant (no IPC).
 //! * [`export_rust`], [`export_replay`] — a robot file as Rust and a recorded flight, for
@@ -29,6 +31,8 @@ pub mod export_replay;
 pub mod export_rust;
 pub mod identify;
 pub mod identify_whole;
+#[cfg(feature = "live")]
+pub mod live;
 pub mod log;
 pub mod log_read;
 pub mod log_scan;

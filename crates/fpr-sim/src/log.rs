@@ -126,6 +126,23 @@ fn push_number(s: &mut String, v: f64) {
     }
 }
 
+/// One channel of a log, as its MCAP records declare it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LogChannel {
+    /// MCAP channel id.
+    pub id: u16,
+    /// Topic, e.g. `/tf`.
+    pub topic: String,
+    /// Message encoding: `protobuf` or `json`.
+    pub encoding: String,
+    /// Schema name, e.g. `foxglove.FrameTransforms`.
+    pub schema_name: String,
+    /// Schema encoding: `protobuf` (a file descriptor set) or `jsonschema`.
+    pub schema_encoding: String,
+    /// Schema data.
+    pub schema: Vec<u8>,
+}
+
 /// An MCAP log being written.
 pub struct Logger<W: Write + Seek> {
     writer: mcap::Writer<W>,
@@ -152,8 +169,13 @@ pub struct Logger<W: Write + Seek> {
     sensor_channels: Option<[usize; 3]>,
     /// Index in `json` of [`EXTERNAL_WRENCH_TOPIC`].
     wrench_channel: Option<usize>,
-    /// Messages written.
+    /// Messages written (to the file; the live view gets the same).
     pub messages: u64,
+    /// The channels written ([`Logger::channels`]).
+    advertised: Vec<LogChannel>,
+    /// The live view the messages are also streamed to ([`Logger::with_live`]).
+    #[cfg(feature = "live")]
+    live: Option<crate::live::Live>,
 }
 
 fn schema_for(names: &[String]) -> String {
@@ -500,10 +522,28 @@ impl<W: Write + Seek> Logger<W> {
         let schema = FrameTransforms::get_schema().ok_or(mcap::McapError::UnexpectedEof)?;
         let sid = writer.add_schema(&schema.name, &schema.encoding, &schema.data)?;
         let mut meta = BTreeMap::new();
+        let mut advertised = Vec::new();
+        let mut advertise = |id: u16, topic: &str, encoding: &str, schema: (&str, &str, &[u8])| {
+            advertised.push(LogChannel {
+                id,
+                topic: topic.into(),
+                encoding: encoding.into(),
+                schema_name: schema.0.into(),
+                schema_encoding: schema.1.into(),
+                schema: schema.2.to_vec(),
+            })
+        };
         let tf = writer.add_channel(sid, "/tf", "protobuf", &meta)?;
+        advertise(tf, "/tf", "protobuf", (&schema.name, &schema.encoding, &schema.data));
         let scene_schema = SceneUpdate::get_schema().ok_or(mcap::McapError::UnexpectedEof)?;
         let scid = writer.add_schema(&scene_schema.name, &scene_schema.encoding, &scene_schema.data)?;
         let scene = writer.add_channel(scid, SCENE_TOPIC, "protobuf", &meta)?;
+        advertise(
+            scene,
+            SCENE_TOPIC,
+            "protobuf",
+            (&scene_schema.name, &scene_schema.encoding, &scene_schema.data),
+        );
         let mut groups: Vec<(&str, Vec<String>)> = JSON_TOPICS
             .iter()
             .copied()
@@ -544,8 +584,10 @@ impl<W: Write + Seek> Logger<W> {
         });
         let mut json = Vec::new();
         for (topic, names) in groups {
-            let s = writer.add_schema(&topic[1..], "jsonschema", schema_for(&names).as_bytes())?;
+            let schema = schema_for(&names);
+            let s = writer.add_schema(&topic[1..], "jsonschema", schema.as_bytes())?;
             let id = writer.add_channel(s, topic, "json", &meta)?;
+            advertise(id, topic, "json", (&topic[1..], "jsonschema", schema.as_bytes()));
             json.push(JsonChannel {
                 id,
                 keys: names.iter().map(|n| format!("\"{n}\":")).collect(),
@@ -604,7 +646,33 @@ impl<W: Write + Seek> Logger<W> {
             sensor_channels,
             wrench_channel,
             messages: 0,
+            advertised,
+            #[cfg(feature = "live")]
+            live: None,
         })
+    }
+
+    /// [`Logger::new`], every message also streamed to `live` (its channels advertised
+    /// now, the same topics, schemas and bytes as the file's; `live` stops when the log
+    /// is finished or dropped).
+    #[cfg(feature = "live")]
+    pub fn with_live(w: W, sim: &Simulation, mut live: crate::live::Live) -> Result<Self, Box<dyn std::error::Error>> {
+        let mut l = Self::new(w, sim)?;
+        for c in &l.advertised {
+            live.add_channel(
+                c.id,
+                &c.topic,
+                &c.encoding,
+                (&c.schema_name, &c.schema_encoding, &c.schema),
+            )?;
+        }
+        l.live = Some(live);
+        Ok(l)
+    }
+
+    /// The channels of the log: id, topic, message encoding, schema.
+    pub fn channels(&self) -> &[LogChannel] {
+        &self.advertised
     }
 
     /// Writes the identification channels of the tick that just ran (call after every
@@ -663,6 +731,10 @@ impl<W: Write + Seek> Logger<W> {
         let h = Self::header(ch.id, ch.seq, t);
         ch.seq += 1;
         self.writer.write_to_known_channel(&h, self.text.as_bytes())?;
+        #[cfg(feature = "live")]
+        if let Some(l) = &self.live {
+            l.log(h.channel_id, self.text.as_bytes(), h.log_time);
+        }
         self.messages += 1;
         Ok(())
     }
@@ -707,6 +779,11 @@ impl<W: Write + Seek> Logger<W> {
         msg.encode(&mut self.buf).map_err(|_| mcap::McapError::UnexpectedEof)?;
         let h = Self::header(self.tf, self.tf_seq, t);
         self.tf_seq += 1;
+        #[cfg(feature = "live")]
+        if let Some(l) = &self.live {
+            l.time(h.log_time);
+            l.log(h.channel_id, &self.buf, h.log_time);
+        }
         self.writer.write_to_known_channel(&h, &self.buf)?;
         self.messages += 1;
         // /scene
@@ -717,6 +794,10 @@ impl<W: Write + Seek> Logger<W> {
             .map_err(|_| mcap::McapError::UnexpectedEof)?;
         let h = Self::header(self.scene, self.scene_seq, t);
         self.scene_seq += 1;
+        #[cfg(feature = "live")]
+        if let Some(l) = &self.live {
+            l.log(h.channel_id, &self.buf, h.log_time);
+        }
         self.writer.write_to_known_channel(&h, &self.buf)?;
         self.messages += 1;
 
@@ -1012,6 +1093,10 @@ impl<W: Write + Seek> Logger<W> {
     /// Finishes the file (summary, indexes) and returns the writer's sink.
     pub fn finish(mut self) -> Result<(), mcap::McapError> {
         self.writer.finish()?;
+        #[cfg(feature = "live")]
+        if let Some(mut l) = self.live.take() {
+            l.stop();
+        }
         Ok(())
     }
 }

@@ -1,5 +1,5 @@
-//! A whole flight: run a [`Simulation`] to its end, optionally logging to MCAP and
-//! showing progress on stderr.
+//! A whole flight: run a [`Simulation`] to its end, optionally logging to MCAP (and
+//! streaming the log live to Foxglove, [`fly_live`]) and showing progress on stderr.
 
 use crate::log::Logger;
 use crate::sim::Simulation;
@@ -34,11 +34,44 @@ pub fn fly<W: Write + Seek>(
     log: Option<W>,
     progress: bool,
 ) -> Result<Flight, Box<dyn std::error::Error>> {
-    let start = Instant::now();
-    let mut logger = match log {
+    let logger = match log {
         Some(w) => Some(Logger::new(w, sim)?),
         None => None,
     };
+    fly_logged(sim, logger, progress, None)
+}
+
+/// [`fly`] with every message of the log also streamed to the Foxglove WebSocket server
+/// `live` while the flight runs ([`crate::live`]), paced to `speed` × real time (`None`:
+/// as fast as it computes). The server stops when the flight ends, after the queued
+/// messages are sent.
+#[cfg(feature = "live")]
+pub fn fly_live<W: Write + Seek>(
+    sim: &mut Simulation,
+    log: W,
+    live: crate::live::Live,
+    speed: Option<f64>,
+    progress: bool,
+) -> Result<Flight, Box<dyn std::error::Error>> {
+    let logger = Logger::with_live(log, sim, live)?;
+    let pacer = speed.map(crate::live::Pacer::new);
+    fly_logged(sim, Some(logger), progress, pacer)
+}
+
+#[cfg(not(feature = "live"))]
+type Pacer = ();
+#[cfg(feature = "live")]
+type Pacer = crate::live::Pacer;
+
+fn fly_logged<W: Write + Seek>(
+    sim: &mut Simulation,
+    mut logger: Option<Logger<W>>,
+    progress: bool,
+    pacer: Option<Pacer>,
+) -> Result<Flight, Box<dyn std::error::Error>> {
+    #[cfg(not(feature = "live"))]
+    let _ = pacer;
+    let start = Instant::now();
     let every = sim.scenario.log_every as u64;
     let total = sim.ticks();
     // indicatif draws on stderr when it is a terminal and stays silent otherwise.
@@ -60,6 +93,10 @@ pub fn fly<W: Write + Seek>(
             l.record_sensors(sim)?;
             if sim.tick.is_multiple_of(every) || sim.done() {
                 l.record(sim)?;
+                #[cfg(feature = "live")]
+                if let Some(p) = &pacer {
+                    p.wait(sim.time());
+                }
             }
         }
         if sim.tick.is_multiple_of(1000) {
