@@ -59,6 +59,15 @@ pub struct Options {
     /// MCAP log file. [default: no log]
     #[arg(long, value_name = "out.mcap")]
     pub log: Option<PathBuf>,
+    /// Live view: a Foxglove WebSocket server on PORT streaming the log's topics during
+    /// the flight (from the log thread: the control loop only queues records, as for the
+    /// file; records dropped on a full queue are counted in the status' `log_dropped`).
+    /// Open "Foxglove WebSocket", ws://localhost:PORT.
+    #[arg(long, value_name = "PORT")]
+    pub foxglove: Option<u16>,
+    /// Address of the --foxglove server (0.0.0.0: every interface).
+    #[arg(long, value_name = "HOST", requires = "foxglove", default_value = "127.0.0.1")]
+    pub foxglove_host: String,
     /// Lock-step (overrides `loop.lockstep`; the driver timeout becomes at least 3 s of
     /// wall clock — a dead driver is still detected within 0.1 s by its node).
     #[arg(long)]
@@ -364,9 +373,33 @@ impl Daemon {
         let _ = SignalHandler::termination_requested();
         let ipc = services::config(o.root.as_deref())?;
         let ports = DaemonPorts::open(&ipc)?;
-        let log = match &o.log {
-            Some(p) => Some(Log::start(p, cfg.log.queue, cfg.log.flush_period)?),
+        let live = match o.foxglove {
+            #[cfg(feature = "live")]
+            Some(port) => {
+                let l = crate::live::Live::start(&o.foxglove_host, port, cfg.log.queue)
+                    .map_err(|e| RunError::Log(LogError::Live(e.to_string())))?;
+                if !o.quiet {
+                    eprintln!("fpr-daemon: live view on ws://{}:{}", o.foxglove_host, l.port());
+                }
+                Some(l)
+            }
+            #[cfg(not(feature = "live"))]
+            Some(_) => {
+                return Err(RunError::Log(LogError::Live(
+                    "--foxglove: this fpr-daemon was built without the `live` feature".into(),
+                )));
+            }
             None => None,
+        };
+        let log = if o.log.is_some() || live.is_some() {
+            Some(Log::start_with(
+                o.log.as_deref(),
+                live,
+                cfg.log.queue,
+                cfg.log.flush_period,
+            )?)
+        } else {
+            None
         };
         let monitor = Monitor::spawn(&ipc).map_err(RunError::Monitor)?;
         if !o.quiet {

@@ -16,6 +16,7 @@
 //! * [`reference`] — take-off, landing and hold references (pure);
 //! * [`config`] — the configuration file;
 //! * [`log`] — the MCAP log thread;
+//! * `live` (feature `live`, default) — the log streamed to Foxglove (`--foxglove`);
 //! * [`clock`] — `CLOCK_MONOTONIC`;
 //! * [`realtime`] — `SCHED_FIFO`, CPU affinity, locked memory, timer slack.
 
@@ -26,6 +27,8 @@ pub mod config;
 pub mod daemon;
 pub mod flight;
 pub mod land;
+#[cfg(feature = "live")]
+pub mod live;
 pub mod log;
 /// The messages (defined in `fpr_msg`, the message contract).
 pub use fpr_msg::messages;

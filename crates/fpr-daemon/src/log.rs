@@ -12,6 +12,12 @@
 //!
 //! Topics: `/imu`, `/mocap`, `/command`, `/estimate`, `/status`, `/mode`, `/request`,
 //! `/setpoint`. Log time: the daemon's `CLOCK_MONOTONIC` at logging, ns.
+//!
+//! With a live view (`--foxglove PORT`, [`Log::start_with`]) the writer thread also hands
+//! each record's JSON to a Foxglove WebSocket server ([`crate::live`]) on the same
+//! topics — from this thread, so the control loop's cost is the same `try_send` with or
+//! without it; a client that cannot keep up loses messages in the server's own
+//! per-client queue, the control loop never waits. The file is then optional.
 
 use crate::messages::{DaemonStatus, ImuSample, MocapPose, ModeRequest, MotorCommand, Setpoint};
 use crate::mode::Mode;
@@ -98,6 +104,9 @@ pub const TOPICS: [&str; 8] = [
     "/request",
     "/setpoint",
 ];
+
+/// Index of `/status` in [`TOPICS`] (its records carry the live view's clock).
+const STATUS_TOPIC: usize = 4;
 
 impl Record {
     fn topic(&self) -> usize {
@@ -267,6 +276,8 @@ pub enum LogError {
     Mcap(String, mcap::McapError),
     /// The writer thread panicked.
     Thread,
+    /// The live view's channels could not be created.
+    Live(String),
 }
 
 impl std::fmt::Display for LogError {
@@ -275,6 +286,7 @@ impl std::fmt::Display for LogError {
             Self::Create(p, e) => write!(f, "log {p}: cannot create: {e}"),
             Self::Mcap(p, e) => write!(f, "log {p}: {e}"),
             Self::Thread => f.write_str("log writer thread panicked"),
+            Self::Live(e) => write!(f, "live view: {e}"),
         }
     }
 }
@@ -300,6 +312,9 @@ pub struct Log {
 
 type McapWriter = mcap::Writer<BufWriter<File>>;
 
+/// The JSON schema of every record (an object; the fields are the record's).
+const RECORD_SCHEMA: &[u8] = br#"{"type":"object"}"#;
+
 fn open(path: &Path) -> Result<(McapWriter, Vec<u16>), LogError> {
     let name = path.display().to_string();
     let f = File::create(path).map_err(|e| LogError::Create(name.clone(), e))?;
@@ -309,7 +324,7 @@ fn open(path: &Path) -> Result<(McapWriter, Vec<u16>), LogError> {
         .create(BufWriter::new(f))
         .map_err(|e| LogError::Mcap(name.clone(), e))?;
     let schema = w
-        .add_schema("fpr.daemon.Record", "jsonschema", br#"{"type":"object"}"#)
+        .add_schema("fpr.daemon.Record", "jsonschema", RECORD_SCHEMA)
         .map_err(|e| LogError::Mcap(name.clone(), e))?;
     let mut ids = Vec::new();
     for t in TOPICS {
@@ -321,12 +336,20 @@ fn open(path: &Path) -> Result<(McapWriter, Vec<u16>), LogError> {
     Ok((w, ids))
 }
 
+/// The live view the writer thread streams to (a unit type without the `live` feature).
+#[cfg(feature = "live")]
+pub type LiveView = crate::live::Live;
+/// The live view the writer thread streams to (a unit type without the `live` feature).
+#[cfg(not(feature = "live"))]
+pub type LiveView = ();
+
 fn writer(
-    mut w: McapWriter,
+    mut w: Option<McapWriter>,
     ids: Vec<u16>,
     rx: Receiver<(u64, Record)>,
     flush: Duration,
     name: String,
+    live: Option<LiveView>,
 ) -> Result<u64, LogError> {
     let err = |e| LogError::Mcap(name.clone(), e);
     let mut text = String::with_capacity(1024);
@@ -339,16 +362,25 @@ fn writer(
             Ok((t, r)) => {
                 to_json(&r, &mut text);
                 let k = r.topic();
-                w.write_to_known_channel(
-                    &MessageHeader {
-                        channel_id: ids[k],
-                        sequence: seq[k],
-                        log_time: t,
-                        publish_time: t,
-                    },
-                    text.as_bytes(),
-                )
-                .map_err(err)?;
+                #[cfg(feature = "live")]
+                if let Some(l) = &live {
+                    if k == STATUS_TOPIC {
+                        l.time(t);
+                    }
+                    l.log(k as u16, text.as_bytes(), t);
+                }
+                if let Some(w) = w.as_mut() {
+                    w.write_to_known_channel(
+                        &MessageHeader {
+                            channel_id: ids[k],
+                            sequence: seq[k],
+                            log_time: t,
+                            publish_time: t,
+                        },
+                        text.as_bytes(),
+                    )
+                    .map_err(err)?;
+                }
                 seq[k] = seq[k].wrapping_add(1);
                 written += 1;
             }
@@ -356,25 +388,62 @@ fn writer(
             Err(RecvTimeoutError::Disconnected) => break,
         }
         if last_flush.elapsed() >= flush {
-            w.flush().map_err(err)?;
+            if let Some(w) = w.as_mut() {
+                w.flush().map_err(err)?;
+            }
             last_flush = Instant::now();
         }
     }
-    w.finish().map_err(err)?;
+    if let Some(w) = w.as_mut() {
+        w.finish().map_err(err)?;
+    }
+    #[cfg(not(feature = "live"))]
+    let _ = live;
+    // (The live view, dropped here, stops its server after the queued messages.)
     Ok(written)
 }
 
 impl Log {
     /// Creates the file and starts the writer thread; `queue` records of capacity.
     pub fn start(path: &Path, queue: usize, flush_period: f64) -> Result<Self, LogError> {
-        let (w, ids) = open(path)?;
+        Self::start_with(Some(path), None, queue, flush_period)
+    }
+
+    /// [`Log::start`] with an optional file and an optional live view (its channels, one
+    /// per topic with the topic's index as id, advertised now; it stops when the log is
+    /// finished). With neither, the records are only counted.
+    pub fn start_with(
+        path: Option<&Path>,
+        live: Option<LiveView>,
+        queue: usize,
+        flush_period: f64,
+    ) -> Result<Self, LogError> {
+        let (w, ids) = match path {
+            Some(p) => {
+                let (w, ids) = open(p)?;
+                (Some(w), ids)
+            }
+            None => (None, (0..TOPICS.len() as u16).collect()),
+        };
+        #[cfg(feature = "live")]
+        let live = match live {
+            Some(mut l) => {
+                for (k, t) in TOPICS.iter().enumerate() {
+                    l.add_channel(k as u16, t, "json", ("fpr.daemon.Record", "jsonschema", RECORD_SCHEMA))
+                        .map_err(|e| LogError::Live(e.to_string()))?;
+                }
+                Some(l)
+            }
+            None => None,
+        };
         let (tx, rx) = sync_channel(queue.max(1));
         let flush = Duration::from_secs_f64(flush_period.max(1e-3));
-        let name = path.display().to_string();
+        let name = path.map_or_else(|| "(live view only)".into(), |p| p.display().to_string());
+        let thread_name = name.clone();
         let thread = std::thread::Builder::new()
             .name("fpr-log".into())
-            .spawn(move || writer(w, ids, rx, flush, name))
-            .map_err(|e| LogError::Create(path.display().to_string(), e))?;
+            .spawn(move || writer(w, ids, rx, flush, thread_name, live))
+            .map_err(|e| LogError::Create(name, e))?;
         Ok(Self {
             tx: Some(tx),
             dropped: Arc::new(AtomicU64::new(0)),

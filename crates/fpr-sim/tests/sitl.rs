@@ -961,3 +961,120 @@ fn real_time_flight_takes_off_tracks_and_lands_on_sigterm() {
         assert!(max[k] < 0.08, "{name}: max error {} m", max[k]);
     }
 }
+
+/// `fpr-daemon --foxglove PORT --log FILE` (the live view): a Foxglove WebSocket client,
+/// written from the protocol (`foxglove.sdk.v1`), connects while the daemon waits for
+/// its driver, subscribes to `/status` and `/mode`, and follows a lock-step flight of
+/// the short trajectory: from its first message on it receives every `/status` and
+/// `/mode` record of the daemon's own log file, bit for bit with the same log times
+/// (the live view is the log, off the control loop), and the modes of a whole flight.
+/// The daemon's tick cost with and without the server is in the note of this change
+/// (`cargo run --release -p fpr-sim --example daemon_latency`).
+#[test]
+fn the_daemon_streams_its_log_live_to_a_foxglove_client() {
+    use tungstenite::Message;
+    use tungstenite::client::IntoClientRequest;
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let root = Root::new("live");
+    let dir = tmpdir("live");
+    let log = dir.join("live.mcap");
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let ps = port.to_string();
+    let mut daemon = spawn_daemon(
+        &root,
+        &short_trajectory(&dir),
+        &[
+            "--auto",
+            "--exit-when-landed",
+            "--foxglove",
+            &ps,
+            "--log",
+            log.to_str().unwrap(),
+        ],
+    );
+    // The server starts with the daemon (before the driver is there: lock-step waits).
+    let t0 = Instant::now();
+    let mut ws = loop {
+        let mut req = format!("ws://127.0.0.1:{port}").into_client_request().unwrap();
+        req.headers_mut()
+            .insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
+        match tungstenite::connect(req) {
+            Ok((ws, _)) => break ws,
+            Err(e) => {
+                assert!(t0.elapsed() < Duration::from_secs(20), "no live server on {port}: {e}");
+                std::thread::sleep(Duration::from_millis(50));
+            }
+        }
+    };
+    let mut ids = std::collections::HashMap::new();
+    while !(ids.contains_key("/status") && ids.contains_key("/mode")) {
+        if let Message::Text(t) = ws.read().unwrap() {
+            let v: serde_json::Value = serde_json::from_str(&t).unwrap();
+            if v["op"] == "advertise" {
+                for c in v["channels"].as_array().unwrap() {
+                    ids.insert(c["topic"].as_str().unwrap().to_owned(), c["id"].as_u64().unwrap());
+                }
+            }
+        }
+    }
+    let subs = serde_json::json!({"op": "subscribe", "subscriptions": [
+        {"id": 1, "channelId": ids["/status"]}, {"id": 2, "channelId": ids["/mode"]}]});
+    ws.send(Message::text(subs.to_string())).unwrap();
+    let client = std::thread::spawn(move || {
+        let mut got: Vec<(u32, u64, Vec<u8>)> = Vec::new();
+        while let Ok(m) = ws.read() {
+            if let Message::Binary(b) = m
+                && b[0] == 0x01
+            {
+                got.push((
+                    u32::from_le_bytes(b[1..5].try_into().unwrap()),
+                    u64::from_le_bytes(b[5..13].try_into().unwrap()),
+                    b[13..].to_vec(),
+                ));
+            }
+        }
+        got
+    });
+    // The subscription reaches the server asynchronously: let it land before the flight.
+    std::thread::sleep(Duration::from_millis(300));
+    let mut sitl = spawn_sitl(&root, &["--exit-on-landed", "--duration", "40"]);
+    let (ok, out) = sitl.wait(Duration::from_secs(240));
+    assert!(ok, "fpr-sitl: {out}");
+    assert!(daemon.wait(Duration::from_secs(30)).0, "the daemon exits 0");
+    let got = client.join().unwrap();
+    let file = fpr_daemon::log::read(&std::fs::read(&log).unwrap());
+    for (sub, topic) in [(1u32, "/status"), (2, "/mode")] {
+        let live: Vec<(u64, String)> = got
+            .iter()
+            .filter(|g| g.0 == sub)
+            .map(|g| (g.1, String::from_utf8(g.2.clone()).unwrap()))
+            .collect();
+        let first = live.first().unwrap_or_else(|| panic!("no {topic} received")).0;
+        let logged: Vec<(u64, String)> = file[topic].iter().filter(|(t, _)| *t >= first).cloned().collect();
+        eprintln!(
+            "live {topic}: {} messages received, the log has {} from the first on ({} in all)",
+            live.len(),
+            logged.len(),
+            file[topic].len()
+        );
+        assert_eq!(live, logged, "{topic}: the live stream is the log");
+    }
+    let modes: Vec<String> = got
+        .iter()
+        .filter(|g| g.0 == 2)
+        .map(|g| {
+            let v: serde_json::Value = serde_json::from_slice(&g.2).unwrap();
+            v["to"].as_str().unwrap_or_default().to_owned()
+        })
+        .collect();
+    assert_eq!(
+        modes,
+        ["armed", "takeoff", "tracking", "landing", "disarmed"],
+        "{modes:?}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
