@@ -2,7 +2,7 @@
 //!
 //! ```sh
 //! cargo run --release -p fpr-sim --example daemon_latency [-- --ticks 10000] [--rt]
-//!     [--config DAEMON.toml] [--spin-us N] [--dump FILE.csv]
+//!     [--config DAEMON.toml] [--spin-us N] [--dump FILE.csv] [--foxglove PORT]
 //! ```
 //! (`-- --help` lists the options.)
 //!
@@ -23,6 +23,9 @@
 //! `crates/fpr-sim/examples/busy_poll.toml` (`loop.wake_margin = 0.00095`: the daemon
 //! wakes 0.95 ms before each tick and busy-polls for the samples). `--spin-us`: the
 //! driver's busy-wait before each sampling instant. `--dump FILE`: per-tick figures as CSV.
+//! `--foxglove PORT`: the daemon streams its log live (`fpr-daemon --foxglove PORT`) and
+//! a Foxglove WebSocket client in this process subscribes to every topic and reads
+//! everything (the live view's cost on the daemon, with a client that keeps up).
 
 use fpr_daemon::clock::monotonic_ns;
 use fpr_daemon::realtime::{self, RealtimeOptions};
@@ -54,6 +57,51 @@ struct Args {
     /// Write the per-tick figures as CSV.
     #[arg(long, value_name = "FILE.csv")]
     dump: Option<PathBuf>,
+    /// The daemon's live view on PORT, with a client here subscribed to every topic.
+    #[arg(long, value_name = "PORT")]
+    foxglove: Option<u16>,
+}
+
+/// A Foxglove WebSocket client subscribed to every topic of the server on `port`
+/// (connects when the server is up); the number of data messages it received, when the
+/// server closes.
+fn live_client(port: u16) -> std::thread::JoinHandle<u64> {
+    use tungstenite::Message;
+    use tungstenite::client::IntoClientRequest;
+    std::thread::spawn(move || {
+        let t0 = Instant::now();
+        let mut ws = loop {
+            let mut req = format!("ws://127.0.0.1:{port}").into_client_request().unwrap();
+            req.headers_mut()
+                .insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
+            match tungstenite::connect(req) {
+                Ok((ws, _)) => break ws,
+                Err(_) if t0.elapsed() < Duration::from_secs(20) => std::thread::sleep(Duration::from_millis(50)),
+                Err(_) => return 0,
+            }
+        };
+        let mut n = 0;
+        while let Ok(m) = ws.read() {
+            match m {
+                Message::Text(t) => {
+                    let v: serde_json::Value = serde_json::from_str(&t).unwrap_or_default();
+                    if v["op"] == "advertise" {
+                        let subs: Vec<_> = v["channels"]
+                            .as_array()
+                            .into_iter()
+                            .flatten()
+                            .map(|c| serde_json::json!({"id": c["id"], "channelId": c["id"]}))
+                            .collect();
+                        let s = serde_json::json!({"op": "subscribe", "subscriptions": subs});
+                        let _ = ws.send(Message::text(s.to_string()));
+                    }
+                }
+                Message::Binary(b) if b.first() == Some(&1) => n += 1,
+                _ => {}
+            }
+        }
+        n
+    })
 }
 
 fn percentile(v: &mut [u64], p: f64) -> u64 {
@@ -172,8 +220,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .arg(ws.join("trajectories/experiment_54s.toml"))
         .args(["--root", &root, "--auto", "--quiet"])
         .args(config.iter().flat_map(|c| ["--config", c.as_str()]))
+        .args(
+            args.foxglove
+                .iter()
+                .flat_map(|p| ["--foxglove".to_owned(), p.to_string()]),
+        )
         .stdout(Stdio::null())
         .spawn()?;
+    let client = args.foxglove.map(live_client);
     let warmup = 10.0;
     let t0 = Instant::now();
     let rep = run(&SitlOptions {
@@ -194,6 +248,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let _ = daemon.kill();
     let _ = daemon.wait();
+    if let Some(c) = client {
+        let n = c.join().unwrap_or(0);
+        println!("live view: the client received {n} messages");
+    }
     fpr_daemon::services::cleanup(&root);
     let rep = rep?;
     // Flying ticks only (take-off = 2 and after), the last `ticks` of them.
