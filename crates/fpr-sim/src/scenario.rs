@@ -565,27 +565,44 @@ pub fn robot_source(name: &str) -> Result<Source, ScenarioError> {
     })
 }
 
+/// A scenario's text as [`Scenario::load`] finds it: the file (a path, or the name of a
+/// shipped scenario) and the directory its paths are relative to (`None`: embedded).
+pub fn scenario_source(name: &str) -> Result<(Source, Option<PathBuf>), ScenarioError> {
+    let p = Path::new(name);
+    if p.exists() {
+        let text = std::fs::read_to_string(p).map_err(|e| ScenarioError {
+            file: name.to_owned(),
+            message: format!("cannot read: {e}"),
+        })?;
+        let source = Source {
+            name: name.to_owned(),
+            text,
+        };
+        return Ok((source, p.parent().map(Path::to_path_buf)));
+    }
+    match embedded("scenarios", name) {
+        Some(t) => Ok((
+            Source {
+                name: format!("embedded:scenarios/{name}"),
+                text: t.to_owned(),
+            },
+            None,
+        )),
+        None => Err(ScenarioError {
+            file: name.to_owned(),
+            message: format!(
+                "no such scenario file, and not a shipped scenario ({})",
+                shipped_scenarios().collect::<Vec<_>>().join(", ")
+            ),
+        }),
+    }
+}
+
 impl Scenario {
     /// Loads a scenario file (a path, or the name of a shipped scenario).
     pub fn load(name: &str) -> Result<Self, ScenarioError> {
-        let p = Path::new(name);
-        if p.exists() {
-            let text = std::fs::read_to_string(p).map_err(|e| ScenarioError {
-                file: name.to_owned(),
-                message: format!("cannot read: {e}"),
-            })?;
-            return Self::parse(&text, name, p.parent());
-        }
-        match embedded("scenarios", name) {
-            Some(t) => Self::parse(t, &format!("embedded:scenarios/{name}"), None),
-            None => Err(ScenarioError {
-                file: name.to_owned(),
-                message: format!(
-                    "no such scenario file, and not a shipped scenario ({})",
-                    shipped_scenarios().collect::<Vec<_>>().join(", ")
-                ),
-            }),
-        }
+        let (src, base) = scenario_source(name)?;
+        Self::parse(&src.text, &src.name, base.as_deref())
     }
 
     /// Parses a scenario's text; `file` names it in errors, `base` resolves its paths

@@ -546,6 +546,18 @@ fn fill_reference(
 impl Simulation {
     /// Sets up the simulation of `scenario` (robot, trajectory, initial state, controller).
     pub fn new(scenario: Scenario) -> Result<Self, SetupError> {
+        Self::build(scenario, None)
+    }
+
+    /// Like [`Simulation::new`] with the plant built from `plant_model` instead of the
+    /// scenario's `plant_robot` (or robot) file: the controller and the estimator keep
+    /// the scenario's robot (a Monte Carlo run's dispersed plant, [`crate::campaign`]).
+    /// Same structure (coordinates, bodies, drones) as the scenario's robot required.
+    pub fn with_plant_model(scenario: Scenario, plant_model: Model) -> Result<Self, SetupError> {
+        Self::build(scenario, Some(plant_model))
+    }
+
+    fn build(scenario: Scenario, plant_override: Option<Model>) -> Result<Self, SetupError> {
         let (model, mut file) = parse::load_str(&scenario.robot.text, &scenario.robot.name)?;
         for (k, v) in &scenario.controller {
             file.controller.insert(k.clone(), v.clone());
@@ -733,10 +745,15 @@ impl Simulation {
         };
         // The plant flies its own robot file when the scenario gives one (an identified
         // file in the controller against the true robot); same structure required.
-        let plant_model = match &scenario.plant_robot {
-            None => model.clone(),
-            Some(src) => {
-                let (pm, _) = parse::load_str(&src.text, &src.name)?;
+        let plant_source = scenario.plant_robot.as_ref().unwrap_or(&scenario.robot);
+        let plant_model = match (plant_override, &scenario.plant_robot) {
+            (None, None) => model.clone(),
+            (o, _) => {
+                let src = plant_source;
+                let pm = match o {
+                    Some(m) => m,
+                    None => parse::load_str(&src.text, &src.name)?.0,
+                };
                 let drones = |m: &Model| m.drones.iter().map(|d| d.name.clone()).collect::<Vec<_>>();
                 let bodies = |m: &Model| m.bodies.iter().map(|b| b.name.clone()).collect::<Vec<_>>();
                 if pm.coordinates != model.coordinates || drones(&pm) != drones(&model) || bodies(&pm) != bodies(&model)

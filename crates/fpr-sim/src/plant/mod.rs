@@ -709,6 +709,20 @@ impl Plant {
         Some(low - f.height)
     }
 
+    /// Like [`Plant::floor_clearance`] over the mechanism's joint spheres only (the
+    /// landing gear left out: the rotor-frame spheres, four per drone, come first in the
+    /// contact list), m; `None` without a floor. Near zero means the mechanism itself
+    /// touches the floor: a crash, not a landing on the gear.
+    pub fn mechanism_floor_clearance(&self) -> Option<f64> {
+        let f = self.options.floor?;
+        let gear = (4 * self.drones.len()).min(self.contacts.len());
+        let low = self.contacts[gear..]
+            .iter()
+            .map(|(li, at)| (self.link_pose(*li) * nalgebra::Point3::from(*at)).z - f.radius)
+            .fold(f64::INFINITY, f64::min);
+        Some(low - f.height)
+    }
+
     /// The state read from rapier after the last step (see [`PlantState`]).
     pub fn state(&self) -> &PlantState {
         &self.state
