@@ -45,6 +45,100 @@ pub enum Command {
     /// Write one flight's page: its error table (thesis T4.6 format) and its figures
     /// (tracking errors, rotor speeds, thrusts, α̂) as a self-contained HTML file.
     Report(ReportArgs),
+    /// Monte Carlo campaign: many flights of one scenario with dispersed plant,
+    /// actuators, sensing and start, one CSV row per run (see fpr_sim::campaign).
+    Campaign(CampaignArgs),
+}
+
+/// Options of `fpr campaign` (see `fpr_sim::campaign`, `fpr_sim::dispersion`).
+#[derive(Debug, Clone, PartialEq, Args)]
+pub struct CampaignArgs {
+    /// Scenario file, or the name of a shipped scenario (`fpr scenarios`).
+    #[arg(value_name = "SCENARIO")]
+    pub scenario: String,
+    /// Number of runs.
+    #[arg(long, value_name = "N", default_value_t = 100)]
+    pub runs: u64,
+    /// A dispersion NAME=DIST, repeatable: robot parameters relative (k_t=normal:0:0.05
+    /// is k_t × (1 + x), x ~ N(0, 0.05²), on the plant only), scenario parameters
+    /// absolute (motor_delay=uniform:0.01:0.03). Names: mass, inertia, k_t, k_d
+    /// (optionally .DRONE), motor_tau, motor_delay, kt_drift_rate[.DRONE], drag, noise,
+    /// mocap_latency, mocap_dropout, mocap_position_noise, mocap_attitude_noise,
+    /// gyro_noise, accel_noise, gyro_bias, accel_bias, drone_tilt, drone_yaw,
+    /// q_offset.COORD. Distributions: fixed:V, normal:MEAN:STD, uniform:LOW:HIGH,
+    /// truncnormal:MEAN:STD:LOW:HIGH.
+    #[arg(long = "dispersion", value_name = "NAME=DIST", value_parser = dispersion)]
+    pub dispersions: Vec<crate::dispersion::Dispersion>,
+    /// Campaign seed: run i's noise seed and draws come from (seed, i) only.
+    #[arg(long, value_name = "S", default_value_t = 1)]
+    pub seed: u64,
+    /// Worker threads. [default: the number of cores]
+    #[arg(short, long, value_name = "J")]
+    pub jobs: Option<usize>,
+    /// The CSV table to write. [default: <scenario name>_campaign.csv]
+    #[arg(short, long, value_name = "FILE.csv")]
+    pub out: Option<std::path::PathBuf>,
+    /// Keep the rows already in --out (checked to be this campaign's) and fly only the
+    /// missing runs.
+    #[arg(long)]
+    pub resume: bool,
+    /// Flight duration of every run, s. [default: the scenario's]
+    #[arg(short, long, value_name = "T", allow_negative_numbers = true, value_parser = positive_seconds)]
+    pub duration: Option<f64>,
+    /// No progress bar.
+    #[arg(short, long)]
+    pub quiet: bool,
+}
+
+fn dispersion(v: &str) -> Result<crate::dispersion::Dispersion, String> {
+    crate::dispersion::Dispersion::parse(v).map_err(|e| e.to_string())
+}
+
+/// `fpr campaign`: the runs missing from the table, then a summary on stdout.
+fn campaign(a: CampaignArgs) -> Result<(), String> {
+    use crate::campaign::{Campaign, CampaignOptions};
+    for (k, d) in a.dispersions.iter().enumerate() {
+        if a.dispersions[..k].iter().any(|o| o.target == d.target) {
+            return Err(crate::dispersion::DispersionError::Duplicate { name: d.name.clone() }.to_string());
+        }
+    }
+    let jobs = a
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let c = Campaign::new(CampaignOptions {
+        scenario: a.scenario.clone(),
+        runs: a.runs,
+        dispersions: a.dispersions,
+        seed: a.seed,
+        duration: a.duration,
+    })
+    .map_err(|e| e.to_string())?;
+    let out = a
+        .out
+        .unwrap_or_else(|| format!("{}_campaign.csv", c.scenario_name()).into());
+    eprintln!(
+        "fpr campaign: scenario {}, {} runs, seed {}, {} dispersions, {jobs} jobs -> {}",
+        c.scenario_name(),
+        a.runs,
+        a.seed,
+        c.options.dispersions.len(),
+        out.display()
+    );
+    let s = crate::campaign::run_campaign(&c, &out, jobs, a.resume, !a.quiet).map_err(|e| e.to_string())?;
+    let per_run = if s.flown > 0 { s.wall_s / s.flown as f64 } else { 0.0 };
+    println!(
+        "campaign {}: {} runs in {} ({} flown now in {:.1} s: {:.2} runs/s with {jobs} jobs, {:.2} s per run per job), {} failed ({:.1} %)",
+        c.scenario_name(),
+        s.runs,
+        out.display(),
+        s.flown,
+        s.wall_s,
+        s.flown as f64 / s.wall_s.max(1e-9),
+        per_run * jobs.min(s.flown.max(1) as usize) as f64,
+        s.failures,
+        100.0 * s.failures as f64 / s.runs.max(1) as f64
+    );
+    Ok(())
 }
 
 /// Options of `fpr report` (see `fpr_sim::report`).
@@ -277,6 +371,7 @@ where
         }) => export_replay(&scenario, preroll, ticks, &out),
         Command::Identify(a) => identify(a),
         Command::Report(a) => report(&a),
+        Command::Campaign(a) => campaign(a),
     };
     match res {
         Ok(()) => 0,

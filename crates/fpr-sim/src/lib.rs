@@ -13,6 +13,8 @@
 //! * [`sim`] — the 1 kHz lock-step closed loop and the T4.6 error table.
 //! * [`log`] — MCAP logs for Foxglove.
 //! * [`run`] — a whole flight (progress, logging), as the `fpr fly` command runs it.
+//! * [`dispersion`], [`campaign`] — Monte Carlo campaigns: dispersions of the plant,
+//!   actuators, sensing and start, one row per flight (`fpr campaign`).
 //! * [`sitl`] — the simulator as the hardware driver of `fpr-daemon` (`fpr-sitl`).
 //! * [`rig`] — the daemon's flight core in process against the plant (no IPC).
 //! * [`export_rust`], [`export_replay`] — a robot file as Rust and a recorded flight, for
@@ -23,8 +25,10 @@
 pub use fpr_core as core;
 
 pub mod actuator;
+pub mod campaign;
 pub mod cli;
 mod convert;
+pub mod dispersion;
 pub mod export_replay;
 pub mod export_rust;
 pub mod identify;
