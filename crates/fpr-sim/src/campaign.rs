@@ -93,6 +93,14 @@ pub enum CampaignError {
         /// The robot's coordinates.
         coordinates: Vec<String>,
     },
+    /// A dispersion of something the scenario's robot does not have (`drone_tilt`,
+    /// `drone_yaw` without spherical drones).
+    NotApplicable {
+        /// The dispersion's name.
+        dispersion: String,
+        /// Why.
+        reason: String,
+    },
     /// A draw makes a robot parameter zero or negative (`1 + x ≤ 0`).
     NonPositive {
         /// The run.
@@ -163,6 +171,7 @@ impl fmt::Display for CampaignError {
                 "dispersion `{dispersion}`: the robot has no coordinate `{coordinate}` ({})",
                 coordinates.join(", ")
             ),
+            Self::NotApplicable { dispersion, reason } => write!(f, "dispersion `{dispersion}`: {reason}"),
             Self::NonPositive { run, dispersion, draw } => write!(
                 f,
                 "dispersion `{dispersion}`: run {run} draws x = {draw}, which makes the parameter zero or negative (1 + x <= 0)"
@@ -322,6 +331,18 @@ impl Campaign {
                         });
                     }
                     None
+                }
+                Target::Scenario {
+                    key: k @ ("drone_tilt" | "drone_yaw"),
+                    ..
+                } if model.n_spherical() == 0 => {
+                    return Err(CampaignError::NotApplicable {
+                        dispersion: d.name.clone(),
+                        reason: format!(
+                            "robot {} has no spherical drone (`initial.{k}` tilts spherical drones only)",
+                            model.name
+                        ),
+                    });
                 }
                 Target::Scenario { .. } => None,
             };

@@ -297,6 +297,12 @@ fn bad_dispersions_are_refused_naming_the_value() {
             &["sensing.mocap_dropout", "= 1"],
         ),
         ("nope", &[], 1, &["nope", "no such scenario"]),
+        (
+            "two_drones_thesis",
+            &["drone_tilt=fixed:0.1"],
+            1,
+            &["`drone_tilt`", "no spherical drone"],
+        ),
     ] {
         let e = new(s, ds, runs);
         for n in names {
