@@ -12,6 +12,7 @@
 //! * [`controller`] — `fpr.Controller` (chapter-2 cascade, two-drone controller);
 //! * [`plant`] — `fpr.Plant`, `fpr.PlantBatch` (fpr-sim's plant stepped from Python);
 //! * [`sim`] — `fpr.simulate` and `fpr.Run` (fpr-sim's closed loop, GIL released);
+//! * [`campaign`] — `fpr.CampaignRunner` (fpr-sim's Monte Carlo campaign one run at a time, for `fpr.campaign`);
 //! * [`cli`] — `python -m fpr`: the `fpr` command line of fpr-sim, the same code;
 //! * [`mcap_read`] — `fpr.read_mcap` and `fpr.McapLog`;
 //! * [`messages`] — the shared-memory messages of `fpr_msg::messages` (re-exported as `fpr_daemon::messages`) seen from Rust
@@ -22,6 +23,7 @@
 
 use pyo3::prelude::*;
 
+pub mod campaign;
 pub mod cli;
 pub mod controller;
 pub mod convert;
@@ -54,6 +56,7 @@ fn _fpr(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<controller::Controller>()?;
     m.add_class::<controller::Status>()?;
     m.add_class::<sim::Run>()?;
+    m.add_class::<campaign::CampaignRunner>()?;
     m.add_class::<wrench::WrenchObserver>()?;
     m.add_class::<plant::Plant>()?;
     m.add_class::<plant::PlantBatch>()?;

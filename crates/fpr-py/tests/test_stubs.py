@@ -44,7 +44,9 @@ def test_module_names_match():
     functions = {n for n, v in vars(ext).items() if inspect.isbuiltin(v) or inspect.isfunction(v)}
     private = {"_cli", "_cleanup", "_message_layouts", "_message_constants", "_message_decode", "_message_encode"}
     assert set(stub_functions()) == functions == {"simulate", "read_mcap", "identify", "identify_whole"} | private
-    assert sorted(fpr.__all__) == sorted([*classes, *(functions - private), "__version__"])
+    # Pure-Python functions of the package (not in the extension's stub).
+    python = {"campaign"}
+    assert sorted(fpr.__all__) == sorted([*classes, *(functions - private), "__version__", *python])
 
 
 def test_function_signatures_match():
@@ -74,7 +76,7 @@ def test_result_fields_match_stub():
         assert list(cls.fields) == classes[cls.__name__][0]
 
 
-@pytest.mark.parametrize("name", ["Robot", "Controller", "Status", "Run", "McapLog", "DaemonClient", "Plant", "PlantBatch"])
+@pytest.mark.parametrize("name", ["Robot", "Controller", "Status", "Run", "McapLog", "DaemonClient", "Plant", "PlantBatch", "CampaignRunner"])
 def test_runtime_properties_are_in_stub(name):
     attrs, methods = stub_classes()[name]
     public = {n for n in dir(getattr(fpr, name)) if not n.startswith("_")}

@@ -272,27 +272,60 @@ pub struct Row {
     pub estimation: Vec<(f64, f64)>,
 }
 
+/// One value of a [`Row`], in the order of [`Campaign::columns`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Cell {
+    /// `run`, `seed`.
+    Int(u64),
+    /// `fpr_version`.
+    Text(&'static str),
+    /// A flag.
+    Bool(bool),
+    /// A number.
+    Float(f64),
+    /// No value (`mechanism_clearance_min_m` without a floor).
+    Missing,
+}
+
+impl fmt::Display for Cell {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Int(v) => write!(f, "{v}"),
+            Self::Text(v) => f.write_str(v),
+            Self::Bool(v) => write!(f, "{v}"),
+            Self::Float(v) => write!(f, "{v}"),
+            Self::Missing => Ok(()),
+        }
+    }
+}
+
 impl Row {
     /// Any failure flag.
     pub fn failed(&self) -> bool {
         self.diverged || self.hit_floor || self.left_workspace
     }
 
+    /// The row's values, in the order of [`Campaign::columns`] (the one layout of the
+    /// CSV line and of Python's table).
+    pub fn cells(&self) -> Vec<Cell> {
+        let mut v = vec![Cell::Int(self.run), Cell::Int(self.seed), Cell::Text(VERSION)];
+        v.extend(self.draws.iter().map(|&x| Cell::Float(x)));
+        v.push(Cell::Float(self.simulated_s));
+        for b in [self.diverged, self.hit_floor, self.left_workspace, self.failed()] {
+            v.push(Cell::Bool(b));
+        }
+        v.push(Cell::Float(self.saturation_s));
+        v.push(self.mechanism_clearance_min_m.map_or(Cell::Missing, Cell::Float));
+        for &(m, x) in self.tracking.iter().chain(&self.estimation) {
+            v.push(Cell::Float(m));
+            v.push(Cell::Float(x));
+        }
+        v
+    }
+
     /// The row as a CSV line (no newline).
     pub fn csv(&self) -> String {
-        let mut v = vec![self.run.to_string(), self.seed.to_string(), VERSION.to_owned()];
-        v.extend(self.draws.iter().map(|x| x.to_string()));
-        v.push(self.simulated_s.to_string());
-        for b in [self.diverged, self.hit_floor, self.left_workspace, self.failed()] {
-            v.push(b.to_string());
-        }
-        v.push(self.saturation_s.to_string());
-        v.push(self.mechanism_clearance_min_m.map_or(String::new(), |c| c.to_string()));
-        for (m, x) in self.tracking.iter().chain(&self.estimation) {
-            v.push(m.to_string());
-            v.push(x.to_string());
-        }
-        v.join(",")
+        self.cells().iter().map(Cell::to_string).collect::<Vec<_>>().join(",")
     }
 }
 

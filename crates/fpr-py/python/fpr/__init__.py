@@ -20,7 +20,9 @@ two-drone controllers, gains from the robot file), :func:`simulate` (a closed-lo
 flight of the simulator, returning a :class:`Run` of numpy arrays with its T4.6
 error table and plots), :func:`read_mcap` (an MCAP log back as numpy arrays),
 :class:`Plant` / :class:`PlantBatch` (fpr-sim's rapier3d plant stepped from Python, one
-or ``N`` at a time, the GIL released; :mod:`fpr.gym`: Gymnasium environments on it).
+or ``N`` at a time, the GIL released; :mod:`fpr.gym`: Gymnasium environments on it),
+:func:`campaign` (a Monte Carlo campaign of dispersed flights to a Parquet table, the
+runs of ``fpr campaign`` through :class:`CampaignRunner`; needs pyarrow).
 
 Flying through shared memory: :mod:`fpr.messages` (numpy dtypes of every message of
 ``fpr_daemon::messages``, the enums of modes, requests, failsafes) and :mod:`fpr.daemon`
@@ -33,6 +35,7 @@ Errors: every exception raised by fpr derives from :class:`FprError`
 """
 
 from ._fpr import (
+    CampaignRunner,
     Controller,
     DaemonClient,
     DaemonError,
@@ -69,8 +72,10 @@ from ._fpr import (
 )
 
 from . import daemon, messages  # noqa: E402  (after the extension: they use it)
+from ._campaign import campaign  # noqa: E402
 
 __all__ = [
+    "CampaignRunner",
     "Controller",
     "DaemonClient",
     "DaemonError",
@@ -100,6 +105,7 @@ __all__ = [
     "WholeIdentification",
     "WrenchObserver",
     "__version__",
+    "campaign",
     "identify",
     "identify_whole",
     "read_mcap",

@@ -599,6 +599,40 @@ class PlantBatch:
         """The reference at each plant's own time: ``{"names", "q", "qd", "qdd": (N, n_r)}``."""
 
 @final
+class CampaignRunner:
+    """A validated Monte Carlo campaign (every run's draws checked, the first flight set
+    up) flying one run per :meth:`run` call, the GIL released; pickles by its arguments.
+    The rows of ``fpr campaign`` (see :func:`fpr.campaign`)."""
+
+    def __init__(
+        self,
+        scenario: str | os.PathLike[str],
+        runs: int,
+        dispersions: list[str] = ...,
+        seed: int = 1,
+        duration: float | None = None,
+    ) -> None: ...
+    @property
+    def scenario(self) -> str: ...
+    @property
+    def scenario_name(self) -> str: ...
+    @property
+    def runs(self) -> int: ...
+    @property
+    def seed(self) -> int: ...
+    @property
+    def dispersions(self) -> list[str]: ...
+    @property
+    def duration(self) -> float | None: ...
+    @property
+    def columns(self) -> list[str]: ...
+    def run_seed(self, index: int) -> int: ...
+    def draws(self, index: int) -> list[float]: ...
+    def run(self, index: int) -> tuple[int | str | bool | float | None, ...]:
+        """Flies run ``index``; its row in the order of :attr:`columns`."""
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]: ...
+
+@final
 class Run:
     """A simulated flight: arrays with a leading axis of ``N`` samples (one every ``every`` ticks)."""
 

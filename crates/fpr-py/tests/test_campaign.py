@@ -1,0 +1,113 @@
+"""fpr.campaign: the rows of `fpr campaign` (same Rust code), the same table for 1 and 2
+workers and after a kill and a resume, invalid dispersions refused before any run."""
+
+import csv
+import os
+import pickle
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+
+import fpr
+
+pa = pytest.importorskip("pyarrow")
+pq = pytest.importorskip("pyarrow.parquet")
+
+DISPERSIONS = {"k_t": "normal:0:0.05", "mass.D2": "uniform:-0.1:0.1", "noise": "truncnormal:0.01:0.005:0:0.02"}
+
+
+def test_one_and_two_workers_and_the_cli_give_the_same_rows(tmp_path):
+    kw = dict(runs=4, dispersions=DISPERSIONS, seed=3, duration=0.3, progress=False)
+    t1 = fpr.campaign("two_drones_thesis", out=tmp_path / "one.parquet", jobs=1, **kw)
+    t2 = fpr.campaign("two_drones_thesis", out=tmp_path / "two.parquet", jobs=2, **kw)
+    assert t1.equals(t2)
+    assert pq.read_table(tmp_path / "one.parquet").equals(t1)
+    assert not (tmp_path / "one.parquet.parts").exists()
+    assert t1.column("run").to_pylist() == [0, 1, 2, 3]
+    assert t1.column_names[:6] == ["run", "seed", "fpr_version", "k_t", "mass.D2", "noise"]
+    assert set(t1.column("fpr_version").to_pylist()) == {fpr.__version__}
+    # The command line's CSV: the same values, bit for bit.
+    args = ["fpr", "campaign", "two_drones_thesis", "--runs", "4", "--seed", "3", "--duration", "0.3", "--jobs", "2"]
+    for k, v in DISPERSIONS.items():
+        args += ["--dispersion", f"{k}={v}"]
+    args += ["--quiet", "--out", str(tmp_path / "cli.csv")]
+    assert fpr._fpr._cli(args) == 0
+    with open(tmp_path / "cli.csv") as f:
+        rows = list(csv.reader(f))
+    assert rows[0] == t1.column_names
+    for r, (k, col) in ((r, kc) for r in range(4) for kc in enumerate(t1.columns)):
+        v, s = col[r].as_py(), rows[r + 1][k]
+        if isinstance(v, bool):
+            assert s == str(v).lower()
+        elif v is None:
+            assert s == ""
+        elif isinstance(v, float):
+            assert float(s) == v, (t1.column_names[k], s, v)
+        else:
+            assert s == str(v)
+
+
+def test_a_killed_campaign_resumes_to_the_same_table(tmp_path):
+    kw = dict(runs=8, dispersions=DISPERSIONS, seed=5, duration=8.0, progress=False)
+    whole = fpr.campaign("two_drones_thesis", out=tmp_path / "whole.parquet", jobs=1, **kw)
+    out = tmp_path / "cut.parquet"
+    script = textwrap.dedent(
+        f"""
+        import fpr
+        fpr.campaign("two_drones_thesis", out={str(out)!r}, jobs=1, **{kw!r})
+        """
+    )
+    p = subprocess.Popen([sys.executable, "-c", script])
+    parts = tmp_path / "cut.parquet.parts"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and p.poll() is None:
+        if parts.exists() and len(list(parts.glob("*.parquet"))) >= 2:
+            break
+        time.sleep(0.005)
+    assert p.poll() is None, "the campaign ended before it could be killed"
+    os.kill(p.pid, signal.SIGKILL)
+    p.wait()
+    kept = len(list(parts.glob("*.parquet")))
+    assert 2 <= kept < 8 and not out.exists(), kept
+    with pytest.raises(FileExistsError):
+        fpr.campaign("two_drones_thesis", out=out, jobs=2, **kw)
+    resumed = fpr.campaign("two_drones_thesis", out=out, jobs=2, resume=True, **kw)
+    assert resumed.equals(whole)
+    assert pq.read_table(out).equals(whole)
+    # Another seed's rows are refused, naming the run.
+    with pytest.raises(ValueError, match="seed"):
+        fpr.campaign("two_drones_thesis", out=out, resume=True, **{**kw, "seed": 6})
+
+
+def test_invalid_dispersions_are_refused_before_any_run(tmp_path):
+    out = tmp_path / "x.parquet"
+    for d, names in [
+        ({"k_t": "normal:0:-0.05"}, ["-0.05"]),
+        ({"foo": "normal:0:1"}, ["foo"]),
+        ({"mass": "fixed:-2"}, ["mass", "-2"]),
+        ({"mass.D7": "fixed:0.1"}, ["D7"]),
+        ({"motor_delay": "fixed:3"}, ["actuators.motor_delay", "3"]),
+    ]:
+        with pytest.raises(fpr.ParameterError) as e:
+            fpr.campaign("two_drones_thesis", runs=3, dispersions=d, out=out, duration=0.1)
+        for n in names:
+            assert n in str(e.value), (d, str(e.value))
+        assert not out.exists() and not (tmp_path / "x.parquet.parts").exists()
+    with pytest.raises(fpr.ScenarioError, match="nope"):
+        fpr.campaign("nope", runs=1, out=out)
+    with pytest.raises(NotImplementedError):
+        fpr.campaign("two_drones_thesis", runs=1, backend="ray", out=out)
+
+
+def test_the_runner_pickles_and_gives_the_same_row():
+    r = fpr.CampaignRunner("two_drones_thesis", 2, ["k_t=normal:0:0.05"], 9, 0.2)
+    back = pickle.loads(pickle.dumps(r))
+    assert back.columns == r.columns and back.dispersions == r.dispersions
+    assert back.run(1) == r.run(1)
+    assert r.run(1)[1] == r.run_seed(1) and list(r.run(1)[3:4]) == r.draws(1)
+    with pytest.raises(ValueError, match="2 runs"):
+        r.run(2)
