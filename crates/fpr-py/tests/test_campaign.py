@@ -111,3 +111,29 @@ def test_the_runner_pickles_and_gives_the_same_row():
     assert r.run(1)[1] == r.run_seed(1) and list(r.run(1)[3:4]) == r.draws(1)
     with pytest.raises(ValueError, match="2 runs"):
         r.run(2)
+
+
+def test_campaign_figures(tmp_path):
+    pytest.importorskip("matplotlib")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from fpr.plot import plot_campaign
+
+    t = fpr.campaign(
+        "two_drones_thesis", runs=6, dispersions=DISPERSIONS, seed=1, duration=0.3, out=tmp_path / "c.parquet", progress=False
+    )
+    n_max = sum(1 for c in t.column_names if c.startswith("max_"))
+    fig = plot_campaign(t)
+    assert sum(ax.get_visible() for ax in fig.axes) == n_max
+    fig = plot_campaign(t, "scatter", metrics=["max_y1", "max_z1"], against="mass.D2")
+    assert [ax.get_xlabel() for ax in fig.axes] == ["mass.D2", "mass.D2"]
+    fig = plot_campaign(t, "failures")
+    assert len(fig.axes[0].patches) == 4
+    # A dict of columns (e.g. the CLI's CSV read by the csv module: strings) draws too.
+    cols = {c: [str(v).lower() if isinstance(v, bool) else v for v in t.column(c).to_pylist()] for c in t.column_names}
+    plot_campaign(cols, "scatter", metrics=["max_y1"])
+    with pytest.raises(fpr.ParameterError, match="against"):
+        plot_campaign(t, "scatter", against="nope")
+    with pytest.raises(fpr.ParameterError, match="kind"):
+        plot_campaign(t, "pie")

@@ -50,7 +50,8 @@ use std::time::Instant;
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
 
 /// A tracking error in metres above this flags the run as having left the workspace, m
-/// (ours: ten times the largest error of the shipped flights).
+/// (ours: far above the few centimetres of the shipped flights, far below the 100 m at
+/// which a flight counts as diverged).
 pub const WORKSPACE_M: f64 = 1.0;
 
 /// The mechanism's clearance below which a run has hit the floor, m.

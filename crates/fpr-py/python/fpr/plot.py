@@ -359,3 +359,130 @@ def plot_singularities(
             ax.set_xlabel("q3 (rad)")
     fig.suptitle(f"{robot.name}: |det D| < {threshold:g} (black), sign of det D (shade); red: [-π/2, 0]²")
     return fig
+
+
+_CAMPAIGN_KINDS = ("histograms", "scatter", "failures")
+_FLAGS = ("diverged", "hit_floor", "left_workspace", "failed")
+
+
+def _table_columns(table: Any) -> dict[str, npt.NDArray[Any]]:
+    """A campaign table's columns as numpy arrays: a ``pyarrow.Table`` (:func:`fpr.campaign`),
+    a ``pandas.DataFrame`` (e.g. ``fpr campaign``'s CSV read by pandas) or a dict of columns."""
+    if hasattr(table, "column_names") and hasattr(table, "column"):
+        names = list(table.column_names)
+        get = lambda c: table.column(c).to_pylist()  # noqa: E731
+    elif isinstance(table, dict):
+        names = list(table)
+        get = lambda c: table[c]  # noqa: E731
+    else:
+        names = [str(c) for c in table.columns]
+        get = lambda c: table[c]  # noqa: E731
+    out = {}
+    for c in names:
+        v = list(get(c))
+        if c in _FLAGS:
+            out[c] = np.array([str(x).lower() == "true" if isinstance(x, str) else bool(x) for x in v])
+        elif c == "fpr_version":
+            out[c] = np.array(v, dtype=object)
+        else:
+            out[c] = np.array([np.nan if x is None or x == "" else float(x) for x in v], dtype=float)
+    return out
+
+
+def _bad(field: str, value: Any, message: str) -> ParameterError:
+    err = ParameterError(f"`{field}` = {value!r}: {message}")
+    err.field, err.value = field, repr(value)
+    return err
+
+
+def plot_campaign(
+    table: Any,
+    kind: str = "histograms",
+    *,
+    metrics: list[str] | None = None,
+    against: str | None = None,
+    bins: int = 20,
+    figsize: tuple[float, float] | None = None,
+) -> Any:
+    """Figures of a Monte Carlo campaign's table (:func:`fpr.campaign`'s ``pyarrow.Table``,
+    or ``fpr campaign``'s CSV read by pandas, or a dict of columns).
+
+    ``kind``:
+
+    * ``"histograms"`` — one histogram per metric (``metrics``, default: the ``max_``
+      columns of the tracking errors), failed runs stacked in red on the others;
+    * ``"scatter"`` — each metric against the dispersed parameter ``against`` (default: the
+      first dispersion column), failed runs in red;
+    * ``"failures"`` — the rate of each failure flag (``diverged``, ``hit_floor``,
+      ``left_workspace``, ``failed``) with its binomial standard error ``√(p(1−p)/n)``.
+
+    Returns the ``matplotlib.figure.Figure`` (Agg backend is enough).
+    """
+    try:
+        import matplotlib.pyplot as plt
+    except ImportError as e:
+        raise ImportError('plot_campaign needs matplotlib: pip install "fpr[plot]" (or matplotlib)') from e
+    cols = _table_columns(table)
+    names = list(cols)
+    if "fpr_version" not in cols or "simulated_s" not in cols:
+        raise _bad("table", type(table).__name__, "not a campaign table (no fpr_version / simulated_s column)")
+    draws = names[names.index("fpr_version") + 1 : names.index("simulated_s")]
+    failed = cols["failed"]
+    n = len(failed)
+    if metrics is None:
+        metrics = [c for c in names if c.startswith("max_")]
+    for m in metrics:
+        if m not in cols or m in _FLAGS or m == "fpr_version":
+            raise _bad("metrics", m, f"not a numeric column of the table ({', '.join(names)})")
+    if kind == "histograms":
+        k = max(1, len(metrics))
+        ncol = min(3, k)
+        fig, axes = plt.subplots((k + ncol - 1) // ncol, ncol, figsize=figsize, squeeze=False)
+        for ax, m in zip(axes.flat, metrics):
+            v = cols[m]
+            ok = v[~failed & np.isfinite(v)]
+            bad = v[failed & np.isfinite(v)]
+            ax.hist([ok, bad], bins=bins, stacked=True, color=["C0", "C3"], label=["ok", "failed"])
+            ax.set_xlabel(m)
+            ax.set_ylabel("runs")
+            ax.grid(True, alpha=0.3)
+        for ax in list(axes.flat)[len(metrics) :]:
+            ax.set_visible(False)
+        axes[0, 0].legend(fontsize="x-small")
+        title = f"{n} runs: metrics"
+    elif kind == "scatter":
+        if against is None:
+            if not draws:
+                raise _bad("against", None, "the campaign has no dispersion column")
+            against = draws[0]
+        if against not in cols or against in _FLAGS or against == "fpr_version":
+            raise _bad("against", against, f"not a numeric column of the table (dispersions: {', '.join(draws)})")
+        x = cols[against]
+        k = max(1, len(metrics))
+        ncol = min(3, k)
+        fig, axes = plt.subplots((k + ncol - 1) // ncol, ncol, figsize=figsize, squeeze=False)
+        for ax, m in zip(axes.flat, metrics):
+            y = cols[m]
+            ax.scatter(x[~failed], y[~failed], s=8, color="C0", label="ok")
+            ax.scatter(x[failed], y[failed], s=8, color="C3", label="failed")
+            ax.set_xlabel(against)
+            ax.set_ylabel(m)
+            ax.grid(True, alpha=0.3)
+        for ax in list(axes.flat)[len(metrics) :]:
+            ax.set_visible(False)
+        axes[0, 0].legend(fontsize="x-small")
+        title = f"{n} runs: metrics against {against}"
+    elif kind == "failures":
+        fig, axes = plt.subplots(1, 1, figsize=figsize, squeeze=False)
+        ax = axes[0, 0]
+        p = np.array([cols[f].mean() if n else 0.0 for f in _FLAGS])
+        se = np.sqrt(p * (1 - p) / max(n, 1))
+        ax.bar(_FLAGS, p, yerr=se, color=["C1", "C2", "C4", "C3"], capsize=4)
+        ax.set_ylabel("rate")
+        ax.set_ylim(0, max(0.05, float((p + se).max()) * 1.2))
+        ax.grid(True, axis="y", alpha=0.3)
+        title = f"{n} runs: failure rates"
+    else:
+        raise _bad("kind", kind, f"unknown campaign plot kind (kinds: {', '.join(_CAMPAIGN_KINDS)})")
+    fig.suptitle(title)
+    return fig
