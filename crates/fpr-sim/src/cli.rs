@@ -1,4 +1,4 @@
-//! The `fpr` command line: `fpr fly`, `fpr scenarios`, `fpr robots`.
+//! The `fpr` command line: `fpr fly`, `fpr scenarios`, `fpr robots`, `fpr campaign`, …
 //!
 //! One implementation for the `fpr` binary and for `python -m fpr` (the Python package
 //! calls [`run`] with its own arguments), so both accept exactly the same options.
