@@ -73,7 +73,7 @@ pub struct CampaignArgs {
     #[arg(long, value_name = "S", default_value_t = 1)]
     pub seed: u64,
     /// Worker threads. [default: the number of cores]
-    #[arg(short, long, value_name = "J")]
+    #[arg(short, long, value_name = "J", value_parser = at_least_one)]
     pub jobs: Option<usize>,
     /// The CSV table to write. [default: <scenario name>_campaign.csv]
     #[arg(short, long, value_name = "FILE.csv")]
@@ -88,6 +88,13 @@ pub struct CampaignArgs {
     /// No progress bar.
     #[arg(short, long)]
     pub quiet: bool,
+}
+
+fn at_least_one(v: &str) -> Result<usize, String> {
+    match v.parse::<usize>() {
+        Ok(n) if n >= 1 => Ok(n),
+        _ => Err(format!("`{v}`: expected a whole number >= 1")),
+    }
 }
 
 fn dispersion(v: &str) -> Result<crate::dispersion::Dispersion, String> {
