@@ -15,6 +15,8 @@
 //! * [`run`] — a whole flight (progress, logging), as the `fpr fly` command runs it.
 //! * `live` (feature `live`, default) — the flight streamed to Foxglove while it runs
 //!   (`fpr fly --live`).
+//! * [`dispersion`], [`campaign`] — Monte Carlo campaigns: dispersions of the plant,
+//!   actuators, sensing and start, one row per flight (`fpr campaign`).
 //! * [`sitl`] — the simulator as the hardware driver of `fpr-daemon` (`fpr-sitl`).
 //! * [`rig`] — the daemon's flight core in process against the plant (no IPC).
 //! * [`export_rust`], [`export_replay`] — a robot file as Rust and a recorded flight, for
@@ -25,8 +27,10 @@
 pub use fpr_core as core;
 
 pub mod actuator;
+pub mod campaign;
 pub mod cli;
 mod convert;
+pub mod dispersion;
 pub mod export_replay;
 pub mod export_rust;
 pub mod identify;
