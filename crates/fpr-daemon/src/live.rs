@@ -14,11 +14,12 @@
 //! Not hand-written: the server and the protocol are the foxglove crate's (tokio), built
 //! with this crate's `live` feature (default).
 
-use foxglove::websocket::Capability;
+use foxglove::websocket::{Capability, ChannelView, Client, ServerListener};
 use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer, WebSocketServerHandle};
 use std::collections::BTreeMap;
 use std::fmt;
 use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// Why the live server could not start.
 #[derive(Debug)]
@@ -40,6 +41,7 @@ impl std::error::Error for LiveError {}
 /// The live server and its channels (see the [module documentation](self)).
 pub struct Live {
     ctx: Arc<Context>,
+    subscriptions: Arc<Subscriptions>,
     server: Option<WebSocketServerHandle>,
     /// Indexed by the MCAP channel id of the log.
     channels: Vec<Option<Arc<RawChannel>>>,
@@ -53,13 +55,28 @@ impl fmt::Debug for Live {
     }
 }
 
+/// Counts the clients' subscriptions (the server's listener).
+#[derive(Debug, Default)]
+struct Subscriptions(AtomicUsize);
+
+impl ServerListener for Subscriptions {
+    fn on_subscribe(&self, _client: Client, _channel: ChannelView) {
+        self.0.fetch_add(1, Ordering::Relaxed);
+    }
+    fn on_unsubscribe(&self, _client: Client, _channel: ChannelView) {
+        self.0.fetch_sub(1, Ordering::Relaxed);
+    }
+}
+
 impl Live {
     /// Starts a server on `host:port` (`port` 0: any free port, see [`Live::port`]),
     /// named `fpr`, with the time capability (clients follow the flight's simulated
     /// time) and a backlog of `backlog` messages per client.
     pub fn start(host: &str, port: u16, backlog: usize) -> Result<Self, LiveError> {
         let ctx = Context::new();
+        let subscriptions = Arc::new(Subscriptions::default());
         let server = WebSocketServer::new()
+            .listener(subscriptions.clone())
             .name("fpr")
             .bind(host, port)
             .capabilities([Capability::Time])
@@ -72,6 +89,7 @@ impl Live {
             })?;
         Ok(Self {
             ctx,
+            subscriptions,
             server: Some(server),
             channels: Vec::new(),
         })
@@ -85,6 +103,11 @@ impl Live {
     /// Connected clients.
     pub fn clients(&self) -> usize {
         self.server.as_ref().map_or(0, |s| s.client_count())
+    }
+
+    /// Subscriptions of the connected clients to channels (one per client and channel).
+    pub fn subscriptions(&self) -> usize {
+        self.subscriptions.0.load(Ordering::Relaxed)
     }
 
     /// Advertises the log channel `id` (`topic`, message `encoding`, schema `name`,

@@ -318,7 +318,7 @@ pub struct FlyArgs {
     /// it computes).
     #[arg(long, value_name = "S", requires = "live", default_value_t = 1.0, value_parser = non_negative)]
     pub speed: f64,
-    /// With --live: wait for a first client to connect before the flight starts.
+    /// With --live: wait for a client to subscribe before the flight starts.
     #[arg(long, requires = "live")]
     pub wait: bool,
 }
@@ -689,16 +689,20 @@ pub fn fly(a: FlyArgs) -> Result<(), String> {
                 }
             );
             if a.wait {
-                eprintln!("fpr fly: waiting for a client…");
-                while live.clients() == 0 {
-                    std::thread::sleep(std::time::Duration::from_millis(50));
-                }
+                eprintln!("fpr fly: waiting for a client to subscribe…");
             }
             let speed = (a.speed > 0.0).then_some(a.speed);
             match file {
-                Some(f) => crate::run::fly_live(&mut sim, f, live, speed, !a.quiet),
+                Some(f) => crate::run::fly_live(&mut sim, f, live, speed, a.wait, !a.quiet),
                 // No file: the log is written to memory for the live view only.
-                None => crate::run::fly_live(&mut sim, std::io::Cursor::new(Vec::new()), live, speed, !a.quiet),
+                None => crate::run::fly_live(
+                    &mut sim,
+                    std::io::Cursor::new(Vec::new()),
+                    live,
+                    speed,
+                    a.wait,
+                    !a.quiet,
+                ),
             }
         }
         #[cfg(not(feature = "live"))]

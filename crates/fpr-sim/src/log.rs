@@ -670,6 +670,12 @@ impl<W: Write + Seek> Logger<W> {
         Ok(l)
     }
 
+    /// The live view the messages are streamed to, if any.
+    #[cfg(feature = "live")]
+    pub fn live(&self) -> Option<&crate::live::Live> {
+        self.live.as_ref()
+    }
+
     /// The channels of the log: id, topic, message encoding, schema.
     pub fn channels(&self) -> &[LogChannel] {
         &self.advertised

@@ -43,17 +43,25 @@ pub fn fly<W: Write + Seek>(
 
 /// [`fly`] with every message of the log also streamed to the Foxglove WebSocket server
 /// `live` while the flight runs ([`crate::live`]), paced to `speed` × real time (`None`:
-/// as fast as it computes). The server stops when the flight ends, after the queued
-/// messages are sent.
+/// as fast as it computes). `wait`: once the channels are advertised, wait for a client
+/// to subscribe to one (then 0.2 s for its other subscriptions) before flying. The
+/// server stops when the flight ends, after the queued messages are sent.
 #[cfg(feature = "live")]
 pub fn fly_live<W: Write + Seek>(
     sim: &mut Simulation,
     log: W,
     live: crate::live::Live,
     speed: Option<f64>,
+    wait: bool,
     progress: bool,
 ) -> Result<Flight, Box<dyn std::error::Error>> {
     let logger = Logger::with_live(log, sim, live)?;
+    if wait && let Some(l) = logger.live() {
+        while l.subscriptions() == 0 {
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(200));
+    }
     let pacer = speed.map(crate::live::Pacer::new);
     fly_logged(sim, Some(logger), progress, pacer)
 }

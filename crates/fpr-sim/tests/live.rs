@@ -231,7 +231,7 @@ fn a_client_sees_the_flight_in_progress_as_the_plant_flies_it() {
 }
 
 /// `fpr fly --live 0 --wait --speed 0` as a user runs it: the command prints the
-/// server's address, waits for a client, then flies; the client subscribed to `/tf`
+/// server's address, waits for a client to subscribe, then flies (unpaced: 0.2 s); the client subscribed to `/tf`
 /// receives one message per log record of the 1 s flight (100 at the scenario's
 /// `[log] every = 10`), then the command exits 0 with its error table.
 #[test]
@@ -273,10 +273,10 @@ fn fpr_fly_live_streams_the_flight_to_a_client() {
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("tracking errors of the plant's true state"), "{stdout}");
     let tf: Vec<u64> = got.data.iter().filter(|d| d.0 == 7).map(|d| d.1).collect();
-    // The flight waited for the client, but the subscription can still reach the server
-    // a few records after the first; from the first received on, none is missing.
+    // The flight waited for the subscription: every record, from the first.
     let first = *tf.first().expect("no /tf received");
-    let expected = (first / 10_000_000..=100).count();
+    assert_eq!(first, 10_000_000, "the first record (tick 10)");
+    let expected = 100;
     eprintln!(
         "fpr fly --live: {} /tf messages from {first} ns ({expected} records from then)",
         tf.len()
