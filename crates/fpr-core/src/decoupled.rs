@@ -20,7 +20,7 @@ use crate::attitude;
 use crate::data::Data;
 use crate::dynamics::{mass_matrix, rnea, sub_block, sub_vector};
 use crate::error::{DimensionError, check_len};
-use crate::kinematics::{joint_jacobians, update};
+use crate::kinematics::{forward_kinematics, joint_jacobians, joint_point_jacobians, update};
 use crate::model::{Attachment, InertiaSet, Model};
 use crate::rotation::bryant_xyz;
 use nalgebra::Vector3;
@@ -152,6 +152,30 @@ pub fn evaluate(
     update(model, data, q, qd)?;
     joint_jacobians(model, data);
     lumped_dynamics(model, data, qd);
+    passive_jacobian(model, data);
+    drone_rotations(model, data, eta)?;
+    attitude::attitude_dynamics(model, data, eta, eta_dot)?;
+    Ok(())
+}
+
+/// The velocity-independent part of [`evaluate`] at `q` and drone attitudes `(η, η̇)`:
+/// forward kinematics, `O_i`, `J_i`, `M_t`, `J_p`, `R_i`, `R_r`, `M_a`, `c_a` — the same
+/// numbers, without the velocity pass, `J̇_i q̇` and `c_t` (left as they were), for a
+/// caller that evaluates those at another `q̇` (the crossing law at its blended `q̇_p`,
+/// with [`crate::kinematics::velocities`], [`crate::kinematics::joint_jdot_qdots`] and
+/// [`lumped_bias`]). No allocation.
+pub fn evaluate_configuration(
+    model: &Model,
+    data: &mut Data,
+    q: &[f64],
+    eta: &[f64],
+    eta_dot: &[f64],
+) -> Result<(), DimensionError> {
+    check_len("eta", 3 * model.n_spherical(), eta.len())?;
+    check_len("eta_dot", 3 * model.n_spherical(), eta_dot.len())?;
+    forward_kinematics(model, data, q)?;
+    joint_point_jacobians(model, data);
+    lumped_mass_matrix(model, data);
     passive_jacobian(model, data);
     drone_rotations(model, data, eta)?;
     attitude::attitude_dynamics(model, data, eta, eta_dot)?;

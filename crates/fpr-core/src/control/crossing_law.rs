@@ -322,10 +322,7 @@ impl CrossingLaw {
         alpha: &[f64],
     ) -> bool {
         let np = model.np();
-        let backend_data = match &self.backend {
-            Backend::TwoDrone(t) => &t.state.data,
-            Backend::Cascade(c) => &c.state.data,
-        };
+        let backend_data = data_of(&self.backend);
         let crit = match self.params.space {
             TrackingSpace::Drones => {
                 jp_times(
@@ -345,17 +342,20 @@ impl CrossingLaw {
                     nu_x: &nu_track[..model.n_force_rows()],
                 };
                 // The backend evaluated the model at the estimate: its kinematics, J_p and
-                // M_t are copied instead of evaluated again (the same numbers).
-                if !self.data.copy_configuration_from(backend_data) {
-                    return false;
-                }
-                match drone_coordinate_step_configured(
-                    model,
-                    &mut self.data,
-                    &mut self.ws,
-                    &self.params.crossing,
-                    &input,
-                ) {
+                // M_t are used instead of evaluated again (the same numbers). The cascade
+                // left the velocity terms to this step (nothing after ν_J reads them): in
+                // its own data. The two-drone law's full model needs the measured
+                // velocities after ν_J (centre-of-mass rate): a copy.
+                let step_data = match &mut self.backend {
+                    Backend::Cascade(c) => &mut c.state.data,
+                    Backend::TwoDrone(t) => {
+                        if !self.data.copy_configuration_from(&t.state.data) {
+                            return false;
+                        }
+                        &mut self.data
+                    }
+                };
+                match drone_coordinate_step_configured(model, step_data, &mut self.ws, &self.params.crossing, &input) {
                     Ok(c) => c,
                     Err(_) => return false,
                 }
@@ -392,9 +392,18 @@ impl CrossingLaw {
             let a = alpha.get(k / na).copied().unwrap_or(1.0);
             *v = self.ws.nu_j[k] / a;
         }
+        let backend_data = data_of(&self.backend);
         st.det_jp = determinant(&backend_data.j_p, &mut self.lu);
         st.det_d = platform_det_d(model, backend_data).unwrap_or(0.0);
         st.nu_j.iter().all(|v| v.is_finite())
+    }
+}
+
+/// The backend's model workspace (evaluated at the estimate).
+fn data_of(b: &Backend) -> &Data {
+    match b {
+        Backend::TwoDrone(t) => &t.state.data,
+        Backend::Cascade(c) => &c.state.data,
     }
 }
 
@@ -460,7 +469,11 @@ impl Controller for CrossingLaw {
                 let headings = [r.psi, r.psi_d, r.psi_dd]
                     .iter()
                     .all(|v| scalar(v).is_some_and(f64::is_finite));
-                if !headings || nf != 4 || np != 4 || !two_drone::prepare(model, &mut t.state, e.q, e.qd) {
+                if !headings
+                    || nf != 4
+                    || np != 4
+                    || !two_drone::prepare(model, &mut t.state, e.q, e.qd, space == TrackingSpace::Passive)
+                {
                     return self.hold();
                 }
             }
@@ -470,11 +483,17 @@ impl Controller for CrossingLaw {
                     && finite(r.psi)
                     && finite(r.psi_d)
                     && finite(r.psi_dd);
-                if !heading_ok
-                    || e.eta.len() != 3 * n
-                    || e.eta_dot.len() != 3 * n
-                    || decoupled::evaluate(model, &mut c.state.data, e.q, e.qd, e.eta, e.eta_dot).is_err()
-                {
+                // Drone coordinates: the velocity terms are evaluated by the crossing step
+                // at its blended q̇_p, in the same data (nothing after ν_J reads them).
+                let evaluated = match space {
+                    TrackingSpace::Drones => {
+                        decoupled::evaluate_configuration(model, &mut c.state.data, e.q, e.eta, e.eta_dot)
+                    }
+                    TrackingSpace::Passive => {
+                        decoupled::evaluate(model, &mut c.state.data, e.q, e.qd, e.eta, e.eta_dot)
+                    }
+                };
+                if !heading_ok || e.eta.len() != 3 * n || e.eta_dot.len() != 3 * n || evaluated.is_err() {
                     return self.hold();
                 }
             }

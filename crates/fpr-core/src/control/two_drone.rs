@@ -641,7 +641,7 @@ pub fn step(
         && dt > 0.0
         && sp_ok
         && q.iter().chain(qd).all(|x| x.is_finite());
-    if !ok || !prepare(model, s, q, qd) {
+    if !ok || !prepare(model, s, q, qd, true) {
         flags.invalid_input = true;
         s.status.flags = flags;
         return flags;
@@ -718,12 +718,17 @@ pub fn step(
 
 /// The full model at `(q, q̇)` and the decoupled planar model at the same kinematics
 /// (no second forward pass) into `s.data`; `false` if the model cannot be evaluated.
-pub(crate) fn prepare(model: &Model, s: &mut TwoDroneState, q: &[f64], qd: &[f64]) -> bool {
+/// `with_c_t = false` skips `c_t` (left as it was: the crossing law in drone coordinates
+/// evaluates it at its blended `q̇_p` instead, and [`finish_from_nu_j`] does not read it).
+pub(crate) fn prepare(model: &Model, s: &mut TwoDroneState, q: &[f64], qd: &[f64], with_c_t: bool) -> bool {
     if full_model::evaluate_with(model, &mut s.data, q, qd, false).is_err() {
         return false;
     }
     kinematics::joint_jacobians(model, &mut s.data);
-    decoupled::lumped_dynamics(model, &mut s.data, qd);
+    decoupled::lumped_mass_matrix(model, &mut s.data);
+    if with_c_t {
+        decoupled::lumped_bias(model, &mut s.data, qd);
+    }
     decoupled::passive_jacobian(model, &mut s.data);
     decoupled::drone_rotations(model, &mut s.data, &[]).is_ok()
 }
