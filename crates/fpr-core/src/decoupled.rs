@@ -70,10 +70,16 @@ pub fn lumped_bias(model: &Model, data: &mut Data, qd: &[f64]) {
 /// into `data.j_p`. Needs [`joint_jacobians`].
 pub fn passive_jacobian(model: &Model, data: &mut Data) {
     let na = model.force_axes.len();
-    for i in 0..model.n_drones() {
-        for (ai, &axis) in model.force_axes.iter().enumerate() {
-            for (col, &c) in model.passive_coordinates.iter().enumerate() {
-                data.j_p[(i * na + ai, col)] = data.joint_jacobians[i][(axis, c)];
+    let nf = data.j_p.nrows();
+    // Column-major slices: J_p column `col` is q_p's coordinate `c`, column `c` of J_i.
+    let jp = data.j_p.as_mut_slice();
+    for (i, ji) in data.joint_jacobians.iter().enumerate().take(model.n_drones()) {
+        let ji = ji.as_slice();
+        for (col, &c) in model.passive_coordinates.iter().enumerate() {
+            let src = &ji[6 * c..6 * c + 6];
+            let dst = &mut jp[col * nf + i * na..col * nf + (i + 1) * na];
+            for (o, &axis) in dst.iter_mut().zip(&model.force_axes) {
+                *o = src[axis];
             }
         }
     }

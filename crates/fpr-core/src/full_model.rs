@@ -86,9 +86,10 @@ pub fn evaluate_with(
     check_len("q", model.nq(), q.len())?;
     update(model, data, q, qd)?;
     mass_matrix(model, data, InertiaSet::Full);
-    data.m.copy_from(&data.mass_matrix);
+    // Slice copies (memcpy): nalgebra's `copy_from` copies entry by entry.
+    data.m.as_mut_slice().copy_from_slice(data.mass_matrix.as_slice());
     bias_forces(model, data, InertiaSet::Full, qd);
-    data.c.copy_from(&data.tau);
+    data.c.as_mut_slice().copy_from_slice(data.tau.as_slice());
     fill_rotor_jacobians(model, data);
     let nq = model.nq();
     cholesky(&data.m, &mut data.chol).map_err(FullModelError::Singular)?;
@@ -96,14 +97,16 @@ pub fn evaluate_with(
     data.minv_psit.tr_copy_from(&model.psi);
     cholesky_solve_mat(&data.chol, &mut data.minv_psit);
     let (na, n3) = data.a_m.shape();
+    // Column-major slices: (M⁻¹Ψᵀ)(k, r) at r·n_q + k, J_ω(c, k) at k·3n + c.
+    let (mp, jw, am) = (data.minv_psit.as_slice(), data.j_w.as_slice(), data.a_m.as_mut_slice());
     for r in 0..na {
-        let col = data.minv_psit.column(r);
+        let col = &mp[r * nq..(r + 1) * nq];
         for c in 0..n3 {
             let mut acc = 0.0;
-            for k in 0..nq {
-                acc += col[k] * data.j_w[(c, k)];
+            for (k, x) in col.iter().enumerate() {
+                acc += x * jw[k * n3 + c];
             }
-            data.a_m[(r, c)] = acc;
+            am[c * na + r] = acc;
         }
     }
     if with_minv {
@@ -157,16 +160,18 @@ fn fill_rotor_jacobians(model: &Model, data: &mut Data) {
         // World twist Jacobian at D, then rotate both halves into F_d.
         let mut jw = core::mem::take(&mut data.joint_jacobians[i]);
         point_jacobian(model, data, body, &d, &mut jw);
+        let (n6, n3) = (data.j.nrows(), data.j_v.nrows());
         for c in 0..nq {
-            let lin = Vector3::new(jw[(0, c)], jw[(1, c)], jw[(2, c)]);
-            let ang = Vector3::new(jw[(3, c)], jw[(4, c)], jw[(5, c)]);
+            let s = &jw.as_slice()[6 * c..6 * c + 6];
+            let lin = Vector3::new(s[0], s[1], s[2]);
+            let ang = Vector3::new(s[3], s[4], s[5]);
             let (l, a) = (r.transpose() * lin, r.transpose() * ang);
-            for k in 0..3 {
-                data.j[(6 * i + k, c)] = l[k];
-                data.j[(6 * i + 3 + k, c)] = a[k];
-                data.j_v[(3 * i + k, c)] = l[k];
-                data.j_w[(3 * i + k, c)] = a[k];
-            }
+            // Column-major slices: (row, c) at c·rows + row.
+            let jc = &mut data.j.as_mut_slice()[c * n6 + 6 * i..c * n6 + 6 * i + 6];
+            jc[..3].copy_from_slice(l.as_slice());
+            jc[3..].copy_from_slice(a.as_slice());
+            data.j_v.as_mut_slice()[c * n3 + 3 * i..c * n3 + 3 * i + 3].copy_from_slice(l.as_slice());
+            data.j_w.as_mut_slice()[c * n3 + 3 * i..c * n3 + 3 * i + 3].copy_from_slice(a.as_slice());
         }
         data.joint_jacobians[i] = jw;
     }

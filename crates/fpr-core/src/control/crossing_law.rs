@@ -218,9 +218,69 @@ fn finite(x: &[f64]) -> bool {
 }
 
 /// Determinant of the square `a` by Gaussian elimination with partial pivoting in the
+/// scratch `lu` (same size); no allocation. For the shipped robots' sizes (4×4, 9×9)
+/// on a stack array ([`determinant_fixed`], the same operations: the same result to the
+/// bit, unit test below), else [`determinant_dynamic`].
+fn determinant(a: &DMatrix<f64>, lu: &mut DMatrix<f64>) -> f64 {
+    match a.shape() {
+        (4, 4) => determinant_fixed::<4>(a.as_slice()),
+        (9, 9) => determinant_fixed::<9>(a.as_slice()),
+        _ => determinant_dynamic(a, lu),
+    }
+}
+
+/// [`determinant_dynamic`] of the column-major `N × N` matrix `a` (length `N²`) on stack
+/// columns `x[c][r]`: the same operations in the same order, with the sizes known at
+/// compile time (no bounds checks, unrolled inner loops).
+fn determinant_fixed<const N: usize>(a: &[f64]) -> f64 {
+    if a.len() != N * N {
+        return 0.0;
+    }
+    let mut x = [[0.0; N]; N];
+    for (c, col) in x.iter_mut().enumerate() {
+        col.copy_from_slice(&a[c * N..(c + 1) * N]);
+    }
+    let mut det = 1.0;
+    for k in 0..N {
+        let mut p = k;
+        for r in k + 1..N {
+            if abs(x[k][r]) > abs(x[k][p]) {
+                p = r;
+            }
+        }
+        if x[k][p] == 0.0 {
+            return 0.0;
+        }
+        if p != k {
+            for col in x.iter_mut() {
+                col.swap(p, k);
+            }
+            det = -det;
+        }
+        let piv = x[k][k];
+        det *= piv;
+        for r in k + 1..N {
+            x[k][r] /= piv;
+        }
+        let (left, right) = x.split_at_mut(k + 1);
+        let f = &left[k];
+        for col in right.iter_mut() {
+            let v = col[k];
+            for r in k + 1..N {
+                let fr = f[r];
+                if fr != 0.0 {
+                    col[r] -= fr * v;
+                }
+            }
+        }
+    }
+    det
+}
+
+/// Determinant of the square `a` by Gaussian elimination with partial pivoting in the
 /// scratch `lu` (same size); no allocation. Works on the column-major slice, column by
 /// column (each entry receives the same operations as in row order: the same result).
-fn determinant(a: &DMatrix<f64>, lu: &mut DMatrix<f64>) -> f64 {
+fn determinant_dynamic(a: &DMatrix<f64>, lu: &mut DMatrix<f64>) -> f64 {
     if a.nrows() != a.ncols() || lu.shape() != a.shape() {
         return 0.0;
     }
@@ -276,10 +336,12 @@ fn drone_points(model: &Model, data: &Data, out: &mut [f64]) {
 /// `out = J_p v_p + (J̇_p q̇ on the force axes if `with_jdot`)`, `v_p` on `q_p`.
 fn jp_times(model: &Model, data: &Data, v_p: &[f64], with_jdot: bool, out: &mut [f64]) {
     let na = model.force_axes.len();
+    let nf = data.j_p.nrows();
+    let jp = data.j_p.as_slice(); // column-major: (k, c) at c·n_f + k
     for (k, o) in out.iter_mut().enumerate() {
         let mut acc = 0.0;
         for (c, v) in v_p.iter().enumerate() {
-            acc += data.j_p[(k, c)] * v;
+            acc += jp[c * nf + k] * v;
         }
         if with_jdot {
             acc += data.joint_jdot_qdot[k / na][model.force_axes[k % na]];
@@ -699,5 +761,51 @@ impl Controller for CrossingLaw {
 
     fn boxed_clone(&self) -> Box<dyn Controller> {
         Box::new(self.clone())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Deterministic entries in [−1, 1) (a linear congruential generator).
+    fn entries(seed: &mut u64, n: usize) -> Vec<f64> {
+        (0..n)
+            .map(|_| {
+                *seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                ((*seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+            })
+            .collect()
+    }
+
+    fn same<const N: usize>(seed: &mut u64) {
+        let mut a = DMatrix::from_column_slice(N, N, &entries(seed, N * N));
+        let mut lu = DMatrix::zeros(N, N);
+        let d = determinant_dynamic(&a, &mut lu);
+        assert_eq!(determinant_fixed::<N>(a.as_slice()).to_bits(), d.to_bits(), "{N}×{N}");
+        assert_eq!(determinant(&a, &mut lu).to_bits(), d.to_bits());
+        // Independent value (nalgebra's LU), to rounding.
+        let r = a.clone().determinant();
+        assert!((d - r).abs() <= 1e-12 * r.abs().max(1.0), "{d} vs {r}");
+        // Exact zeros (a zero column below the pivot, a singular matrix) take the same path.
+        for i in 0..N {
+            a[(i, N - 1)] = 0.5 * a[(i, 0)];
+        }
+        a[(N - 1, 0)] = 0.0;
+        let d = determinant_dynamic(&a, &mut lu);
+        assert_eq!(
+            determinant_fixed::<N>(a.as_slice()).to_bits(),
+            d.to_bits(),
+            "{N}×{N} singular"
+        );
+    }
+
+    #[test]
+    fn fixed_size_determinant_is_the_dynamic_one_to_the_bit() {
+        let mut seed = 2026;
+        for _ in 0..200 {
+            same::<4>(&mut seed);
+            same::<9>(&mut seed);
+        }
     }
 }
