@@ -49,12 +49,59 @@ pub fn gram(a: &DMatrix<f64>, out: &mut DMatrix<f64>) -> Result<(), LinalgError>
 }
 
 /// Cholesky factorisation `A = L Lᵀ` of the symmetric positive-definite `a` into the
-/// lower triangle of `l` (same size; upper triangle zeroed).
+/// lower triangle of `l` (same size; upper triangle zeroed). For the orders of the
+/// shipped robots' models (4, 9, 10) with the size known at compile time
+/// ([`cholesky_fixed`]: the same operations, bit-identical, unit test below).
 pub fn cholesky(a: &DMatrix<f64>, l: &mut DMatrix<f64>) -> Result<(), LinalgError> {
     let n = a.nrows();
     if a.ncols() != n || l.shape() != (n, n) {
         return Err(LinalgError::Dimension);
     }
+    match n {
+        4 => cholesky_fixed::<4>(a.as_slice(), l.as_mut_slice()),
+        9 => cholesky_fixed::<9>(a.as_slice(), l.as_mut_slice()),
+        10 => cholesky_fixed::<10>(a.as_slice(), l.as_mut_slice()),
+        _ => cholesky_dynamic(a, l),
+    }
+}
+
+/// [`cholesky_dynamic`] of the column-major `N × N` `av` into `lv` (both length `N²`):
+/// the same loops with `N` a constant (no bounds checks, unrolled).
+fn cholesky_fixed<const N: usize>(av: &[f64], lv: &mut [f64]) -> Result<(), LinalgError> {
+    let (Some(av), Some(lv)) = (av.get(..N * N), lv.get_mut(..N * N)) else {
+        return Err(LinalgError::Dimension);
+    };
+    for j in 0..N {
+        let (done, rest) = lv.split_at_mut(j * N);
+        let col = &mut rest[..N];
+        col[..j].fill(0.0);
+        col[j..].copy_from_slice(&av[j * N + j..(j + 1) * N]);
+        for k in 0..j {
+            let ck = &done[k * N..(k + 1) * N];
+            let ljk = ck[j];
+            if ljk != 0.0 {
+                for (ci, lk) in col[j..].iter_mut().zip(&ck[j..]) {
+                    *ci -= ljk * lk;
+                }
+            }
+        }
+        let d = col[j];
+        if d.is_nan() || d <= 0.0 {
+            return Err(LinalgError::NotPositiveDefinite);
+        }
+        let d = sqrt(d);
+        col[j] = d;
+        let inv = 1.0 / d;
+        for c in col[j + 1..].iter_mut() {
+            *c *= inv;
+        }
+    }
+    Ok(())
+}
+
+/// [`cholesky`] for any order (sizes checked by the caller).
+fn cholesky_dynamic(a: &DMatrix<f64>, l: &mut DMatrix<f64>) -> Result<(), LinalgError> {
+    let n = a.nrows();
     // Left-looking, column by column: every inner loop is an axpy on contiguous
     // columns of the column-major factor.
     let av = a.as_slice();
@@ -97,6 +144,47 @@ const RECIPROCALS: usize = 32;
 /// reciprocals are computed once: the divisions leave the dependency chains.
 #[inline]
 fn llt_solve_columns(l: &[f64], n: usize, x: &mut [f64]) {
+    match n {
+        4 => llt_solve_columns_fixed::<4>(l, x),
+        9 => llt_solve_columns_fixed::<9>(l, x),
+        10 => llt_solve_columns_fixed::<10>(l, x),
+        _ => llt_solve_columns_dynamic(l, n, x),
+    }
+}
+
+/// [`llt_solve_columns_dynamic`] with the order `N ≤ 32` a constant: the same
+/// operations in the same order (bit-identical, unit test below).
+fn llt_solve_columns_fixed<const N: usize>(l: &[f64], x: &mut [f64]) {
+    let Some(l) = l.get(..N * N) else {
+        return;
+    };
+    let cols = x.len() / N;
+    let x = &mut x[..cols * N];
+    let mut inv = [0.0; N];
+    for k in 0..N {
+        inv[k] = 1.0 / l[k * N + k];
+    }
+    for k in 0..N {
+        let col = &l[k * N + k + 1..(k + 1) * N];
+        for c in x.chunks_exact_mut(N) {
+            let xk = c[k] * inv[k];
+            c[k] = xk;
+            for (xi, li) in c[k + 1..].iter_mut().zip(col) {
+                *xi -= li * xk;
+            }
+        }
+    }
+    for i in (0..N).rev() {
+        let col = &l[i * N + i + 1..(i + 1) * N];
+        for c in x.chunks_exact_mut(N) {
+            let dot: f64 = col.iter().zip(&c[i + 1..]).map(|(a, b)| a * b).sum();
+            c[i] = (c[i] - dot) * inv[i];
+        }
+    }
+}
+
+/// [`llt_solve_columns`] for any order.
+fn llt_solve_columns_dynamic(l: &[f64], n: usize, x: &mut [f64]) {
     if n == 0 {
         return;
     }
@@ -468,6 +556,44 @@ mod tests {
         let bad = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0]);
         let mut l2 = DMatrix::zeros(2, 2);
         assert_eq!(cholesky(&bad, &mut l2), Err(LinalgError::NotPositiveDefinite));
+    }
+
+    #[test]
+    fn fixed_size_cholesky_and_solves_are_the_dynamic_ones_to_the_bit() {
+        let mut seed = 0x2026_u64;
+        let mut r = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for n in [4usize, 9, 10] {
+            for _ in 0..50 {
+                let g = DMatrix::from_fn(n, n, |_, _| r());
+                let mut a = &g * g.transpose() + DMatrix::identity(n, n) * 0.1;
+                a[(n - 1, 0)] = 0.0; // an exact zero in the factor's first column
+                a[(0, n - 1)] = 0.0;
+                let (mut l1, mut l2) = (DMatrix::zeros(n, n), DMatrix::zeros(n, n));
+                let r1 = cholesky_dynamic(&a, &mut l1);
+                let r2 = cholesky(&a, &mut l2);
+                assert_eq!(r1, r2);
+                if r1.is_err() {
+                    continue;
+                }
+                assert_eq!(l1, l2, "n = {n}");
+                // Independent check: L Lᵀ = A to rounding.
+                assert!((&l2 * l2.transpose() - &a).norm() <= 1e-12 * a.norm());
+                let b = DMatrix::from_fn(n, 5, |_, _| r());
+                let (mut x1, mut x2) = (b.clone(), b.clone());
+                llt_solve_columns_dynamic(l1.as_slice(), n, x1.as_mut_slice());
+                cholesky_solve_mat(&l2, &mut x2);
+                assert_eq!(x1, x2, "n = {n}");
+            }
+            // Not positive definite: the same refusal.
+            let bad = -DMatrix::<f64>::identity(n, n);
+            let mut l = DMatrix::zeros(n, n);
+            assert_eq!(cholesky(&bad, &mut l), Err(LinalgError::NotPositiveDefinite));
+        }
     }
 
     #[test]
