@@ -71,13 +71,29 @@ fn cholesky_fixed<const N: usize>(av: &[f64], lv: &mut [f64]) -> Result<(), Lina
     let (Some(av), Some(lv)) = (av.get(..N * N), lv.get_mut(..N * N)) else {
         return Err(LinalgError::Dimension);
     };
+    // On stack columns (copied out at the end, also on failure: the dynamic version
+    // leaves the columns it reached in `l`).
+    let mut lc = [[0.0; N]; N];
+    let r = cholesky_columns::<N>(av, &mut lc);
+    let written = match r {
+        Ok(()) => N,
+        Err(j) => j + 1,
+    };
+    for (dst, src) in lv.chunks_exact_mut(N).zip(&lc).take(written) {
+        dst.copy_from_slice(src);
+    }
+    r.map_err(|_| LinalgError::NotPositiveDefinite)
+}
+
+/// The loops of [`cholesky_fixed`] on stack columns `lc[j]`; `Err(j)`: the pivot of
+/// column `j` is not positive.
+fn cholesky_columns<const N: usize>(av: &[f64], lc: &mut [[f64; N]; N]) -> Result<(), usize> {
     for j in 0..N {
-        let (done, rest) = lv.split_at_mut(j * N);
-        let col = &mut rest[..N];
+        let (done, rest) = lc.split_at_mut(j);
+        let col = &mut rest[0];
         col[..j].fill(0.0);
         col[j..].copy_from_slice(&av[j * N + j..(j + 1) * N]);
-        for k in 0..j {
-            let ck = &done[k * N..(k + 1) * N];
+        for ck in done.iter() {
             let ljk = ck[j];
             if ljk != 0.0 {
                 for (ci, lk) in col[j..].iter_mut().zip(&ck[j..]) {
@@ -87,7 +103,7 @@ fn cholesky_fixed<const N: usize>(av: &[f64], lv: &mut [f64]) -> Result<(), Lina
         }
         let d = col[j];
         if d.is_nan() || d <= 0.0 {
-            return Err(LinalgError::NotPositiveDefinite);
+            return Err(j);
         }
         let d = sqrt(d);
         col[j] = d;
@@ -158,28 +174,29 @@ fn llt_solve_columns_fixed<const N: usize>(l: &[f64], x: &mut [f64]) {
     let Some(l) = l.get(..N * N) else {
         return;
     };
-    let cols = x.len() / N;
-    let x = &mut x[..cols * N];
     let mut inv = [0.0; N];
     for k in 0..N {
         inv[k] = 1.0 / l[k * N + k];
     }
-    for k in 0..N {
-        let col = &l[k * N + k + 1..(k + 1) * N];
-        for c in x.chunks_exact_mut(N) {
-            let xk = c[k] * inv[k];
-            c[k] = xk;
-            for (xi, li) in c[k + 1..].iter_mut().zip(col) {
+    // Column by column on a stack copy: each entry receives the operations of the
+    // dynamic version in the same order (the columns are independent).
+    for c in x.chunks_exact_mut(N) {
+        let mut y = [0.0; N];
+        y.copy_from_slice(c);
+        for k in 0..N {
+            let col = &l[k * N + k + 1..(k + 1) * N];
+            let xk = y[k] * inv[k];
+            y[k] = xk;
+            for (xi, li) in y[k + 1..].iter_mut().zip(col) {
                 *xi -= li * xk;
             }
         }
-    }
-    for i in (0..N).rev() {
-        let col = &l[i * N + i + 1..(i + 1) * N];
-        for c in x.chunks_exact_mut(N) {
-            let dot: f64 = col.iter().zip(&c[i + 1..]).map(|(a, b)| a * b).sum();
-            c[i] = (c[i] - dot) * inv[i];
+        for i in (0..N).rev() {
+            let col = &l[i * N + i + 1..(i + 1) * N];
+            let dot: f64 = col.iter().zip(&y[i + 1..]).map(|(a, b)| a * b).sum();
+            y[i] = (y[i] - dot) * inv[i];
         }
+        c.copy_from_slice(&y);
     }
 }
 
@@ -589,10 +606,16 @@ mod tests {
                 cholesky_solve_mat(&l2, &mut x2);
                 assert_eq!(x1, x2, "n = {n}");
             }
-            // Not positive definite: the same refusal.
-            let bad = -DMatrix::<f64>::identity(n, n);
-            let mut l = DMatrix::zeros(n, n);
-            assert_eq!(cholesky(&bad, &mut l), Err(LinalgError::NotPositiveDefinite));
+            // Not positive definite (at a middle column): the same refusal, the same
+            // columns written.
+            let mut bad = DMatrix::<f64>::identity(n, n) * 2.0;
+            bad[(n / 2, n / 2)] = -1.0;
+            bad[(n / 2, 0)] = 0.5;
+            bad[(0, n / 2)] = 0.5;
+            let (mut l1, mut l2) = (DMatrix::from_element(n, n, 7.0), DMatrix::from_element(n, n, 7.0));
+            assert_eq!(cholesky(&bad, &mut l2), Err(LinalgError::NotPositiveDefinite));
+            assert_eq!(cholesky_dynamic(&bad, &mut l1), Err(LinalgError::NotPositiveDefinite));
+            assert_eq!(l1, l2, "n = {n}, refused");
         }
     }
 
