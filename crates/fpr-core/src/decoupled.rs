@@ -20,7 +20,7 @@ use crate::attitude;
 use crate::data::Data;
 use crate::dynamics::{mass_matrix, rnea, sub_block, sub_vector};
 use crate::error::{DimensionError, check_len};
-use crate::kinematics::{forward_kinematics, joint_jacobians, joint_point_jacobians, update};
+use crate::kinematics::{forward_kinematics, joint_jacobians, update};
 use crate::model::{Attachment, InertiaSet, Model};
 use crate::rotation::bryant_xyz;
 use nalgebra::Vector3;
@@ -92,6 +92,14 @@ pub fn passive_jacobian(model: &Model, data: &mut Data) {
 /// formula (`v = v_O + ω × p` of each ancestor's subspace), bit for bit. For a caller that
 /// needs `J_p` alone (the crossing law's reference). Needs [`update`].
 pub fn passive_jacobian_direct(model: &Model, data: &mut Data) {
+    passive_jacobian_points(model, data);
+    crate::kinematics::joint_jdot_qdots(model, data);
+}
+
+/// The configuration part of [`passive_jacobian_direct`]: `J_p` and the joint points
+/// `O_i` (into `data.j_p`, `data.joint_points`), neither the full joint Jacobians nor
+/// `J̇_i q̇` (both left as they were). Needs forward kinematics only.
+pub fn passive_jacobian_points(model: &Model, data: &mut Data) {
     let na = model.force_axes.len();
     let nf = data.j_p.nrows();
     data.j_p.as_mut_slice().fill(0.0);
@@ -111,7 +119,6 @@ pub fn passive_jacobian_direct(model: &Model, data: &mut Data) {
                 out[i * na + ai] = v[axis];
             }
         }
-        data.joint_jdot_qdot[i] = crate::kinematics::point_jdot_qdot(data, d.joint_body, &p);
     }
 }
 
@@ -165,11 +172,12 @@ pub fn evaluate(
 }
 
 /// The velocity-independent part of [`evaluate`] at `q` and drone attitudes `(η, η̇)`:
-/// forward kinematics, `O_i`, `J_i`, `M_t`, `J_p`, `R_i`, `R_r`, `M_a`, `c_a` — the same
-/// numbers, without the velocity pass, `J̇_i q̇` and `c_t` (left as they were), for a
-/// caller that evaluates those at another `q̇` (the crossing law at its blended `q̇_p`,
-/// with [`crate::kinematics::velocities`], [`crate::kinematics::joint_jdot_qdots`] and
-/// [`lumped_bias`]). No allocation.
+/// forward kinematics, `O_i`, `M_t`, `J_p` (by [`passive_jacobian_points`]), `R_i`,
+/// `R_r`, `M_a`, `c_a` — the same numbers, without the velocity pass, `J̇_i q̇`, `c_t`
+/// and the full `6 × n_q` `J_i` (left as they were), for a caller that evaluates the
+/// velocity terms at another `q̇` (the crossing law at its blended `q̇_p`, with
+/// [`crate::kinematics::velocities`], [`crate::kinematics::joint_jdot_qdots`] and
+/// [`lumped_bias`]) and needs `J_p` alone. No allocation.
 pub fn evaluate_configuration(
     model: &Model,
     data: &mut Data,
@@ -180,9 +188,8 @@ pub fn evaluate_configuration(
     check_len("eta", 3 * model.n_spherical(), eta.len())?;
     check_len("eta_dot", 3 * model.n_spherical(), eta_dot.len())?;
     forward_kinematics(model, data, q)?;
-    joint_point_jacobians(model, data);
+    passive_jacobian_points(model, data);
     lumped_mass_matrix(model, data);
-    passive_jacobian(model, data);
     drone_rotations(model, data, eta)?;
     attitude::attitude_dynamics(model, data, eta, eta_dot)?;
     Ok(())

@@ -135,22 +135,15 @@ pub fn point_jdot_qdot(data: &Data, body: usize, p: &Vector3<f64>) -> Vector6<f6
 
 /// Jacobians `J_i` (E2.3) and `J̇_i q̇` of every drone's joint point `O_i`
 /// (the leg-end points of chapter 2) into `data.joint_jacobians` / `data.joint_jdot_qdot`.
-/// Needs [`update`]. The same numbers as [`joint_point_jacobians`] then [`joint_jdot_qdots`].
+/// Needs [`update`].
 pub fn joint_jacobians(model: &Model, data: &mut Data) {
-    joint_point_jacobians(model, data);
-    joint_jdot_qdots(model, data);
-}
-
-/// The configuration part of [`joint_jacobians`]: the joint points `O_i` and their
-/// Jacobians `J_i` (E2.3) into `data.joint_points` / `data.joint_jacobians`, without
-/// `J̇_i q̇` (`data.joint_jdot_qdot` is left as it was). Needs forward kinematics only.
-pub fn joint_point_jacobians(model: &Model, data: &mut Data) {
     for (i, d) in model.drones.iter().enumerate() {
         let p = body_point(data, d.joint_body, &d.joint_point);
         data.joint_points[i] = p;
         let mut jac = core::mem::take(&mut data.joint_jacobians[i]);
         point_jacobian(model, data, d.joint_body, &p, &mut jac);
         data.joint_jacobians[i] = jac;
+        data.joint_jdot_qdot[i] = point_jdot_qdot(data, d.joint_body, &p);
     }
 }
 

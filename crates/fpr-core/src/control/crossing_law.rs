@@ -387,13 +387,7 @@ impl CrossingLaw {
         let backend_data = data_of(&self.backend);
         let crit = match self.params.space {
             TrackingSpace::Drones => {
-                jp_times(
-                    model,
-                    backend_data,
-                    qp_of(model, e.qd, &mut self.tmp_p),
-                    false,
-                    &mut self.x_dot,
-                );
+                // self.x_dot: q̇_x = J_p q̇_p at the estimate, from the tracking errors.
                 let input = DroneCoordinateInput {
                     q: e.q,
                     qd: e.qd,
@@ -467,14 +461,6 @@ fn data_of(b: &Backend) -> &Data {
         Backend::TwoDrone(t) => &t.state.data,
         Backend::Cascade(c) => &c.state.data,
     }
-}
-
-/// The `q_p` entries of a full `q̇` into `out`.
-fn qp_of<'a>(model: &Model, qd: &[f64], out: &'a mut [f64]) -> &'a [f64] {
-    for (k, &c) in model.passive_coordinates.iter().enumerate() {
-        out[k] = qd[c];
-    }
-    out
 }
 
 fn scalar(v: &[f64]) -> Option<f64> {
@@ -592,6 +578,7 @@ impl Controller for CrossingLaw {
                             }
                             let na = model.force_axes.len();
                             let meas = t.state.data.joint_points[k / na][model.force_axes[k % na]];
+                            self.x_dot[k] = v; // q̇_x = J_p q̇_p for the crossing step
                             (meas, v, self.x_d[k], self.xd_d[k], self.xdd_d[k])
                         }
                         TrackingSpace::Passive => {
@@ -635,6 +622,7 @@ impl Controller for CrossingLaw {
                             }
                             let na = model.force_axes.len();
                             let meas = c.state.data.joint_points[k / na][model.force_axes[k % na]];
+                            self.x_dot[k] = v; // q̇_x = J_p q̇_p for the crossing step
                             (meas, v, self.x_d[k], self.xd_d[k])
                         }
                         TrackingSpace::Passive => {
