@@ -427,23 +427,42 @@ impl CrossingWorkspace {
         if nu_j.len() != self.rows {
             return Err(CrossingError::Dimension("nu_j", self.rows, nu_j.len()));
         }
+        // The same body with the shipped robots' sizes as constants (unrolled, no bounds
+        // checks; the same operations).
+        match (self.rows, self.cols) {
+            (4, 4) => self.project_sized(4, 4, nu, nu_j),
+            (9, 9) => self.project_sized(9, 9, nu, nu_j),
+            (m, n) => self.project_sized(m, n, nu, nu_j),
+        }
+        Ok(())
+    }
+
+    /// [`CrossingWorkspace::project`] after its checks, on `J_p` of size `m × n`.
+    #[inline(always)]
+    fn project_sized(&self, m: usize, n: usize, nu: &[f64], nu_j: &mut [f64]) {
+        let (us, v, q, s) = (
+            &self.us.as_slice()[..m * n],
+            &self.v.as_slice()[..n * n],
+            &self.q_proj.as_slice()[..n],
+            &self.s.as_slice()[..n],
+        );
+        let (nu, nu_j) = (&nu[..n], &mut nu_j[..m]);
         nu_j.fill(0.0);
-        for j in 0..self.cols {
-            let (qj, sj) = (self.q_proj[j], self.s[j]);
+        for j in 0..n {
+            let (qj, sj) = (q[j], s[j]);
             if qj == 0.0 || sj == 0.0 {
                 continue;
             }
             let mut vt = 0.0;
-            for (v, x) in self.v_col(j).iter().zip(nu) {
+            for (v, x) in v[j * n..(j + 1) * n].iter().zip(nu) {
                 vt += v * x;
             }
             // u_j / s_j = (s_j u_j) / s_j².
             let c = qj * vt / (sj * sj);
-            for (o, u) in nu_j.iter_mut().zip(self.us_col(j)) {
+            for (o, u) in nu_j.iter_mut().zip(&us[j * m..(j + 1) * m]) {
                 *o += u * c;
             }
         }
-        Ok(())
     }
 
     /// The pseudo-inverse `ν_J = (J_pᵀ)⁺ ν = Σ_j u_j (v_jᵀ ν)/s_j` over the singular
@@ -485,32 +504,48 @@ impl CrossingWorkspace {
         if out.len() != self.cols {
             return Err(CrossingError::Dimension("qp_dot", self.cols, out.len()));
         }
-        let n = self.cols;
+        match (self.rows, self.cols) {
+            (4, 4) => self.joint_velocity_sized(4, 4, qx_dot, qp_dot_desired, out),
+            (9, 9) => self.joint_velocity_sized(9, 9, qx_dot, qp_dot_desired, out),
+            (m, n) => self.joint_velocity_sized(m, n, qx_dot, qp_dot_desired, out),
+        }
+        Ok(())
+    }
+
+    /// [`CrossingWorkspace::joint_velocity`] after its checks, on `J_p` of size `m × n`.
+    #[inline(always)]
+    fn joint_velocity_sized(&self, m: usize, n: usize, qx_dot: &[f64], qp_dot_desired: &[f64], out: &mut [f64]) {
+        let (us, v, s) = (
+            &self.us.as_slice()[..m * n],
+            &self.v.as_slice()[..n * n],
+            &self.s.as_slice()[..n],
+        );
+        let (qx_dot, qp_dot_desired, out) = (&qx_dot[..m], &qp_dot_desired[..n], &mut out[..n]);
         let b = self.analysis.blend_kinematics;
         out.fill(0.0);
         for j in 0..n {
-            let sj = self.s[j];
+            let sj = s[j];
+            let vj = &v[j * n..(j + 1) * n];
             let mut coef = 0.0;
             let w = if j + 1 == n { b } else { 1.0 };
             if w > 0.0 && sj > 0.0 {
                 let mut ut = 0.0;
-                for (u, x) in self.us_col(j).iter().zip(qx_dot) {
+                for (u, x) in us[j * m..(j + 1) * m].iter().zip(qx_dot) {
                     ut += u * x;
                 }
                 coef = w * ut / (sj * sj);
             }
             if j + 1 == n && b < 1.0 {
                 let mut vd = 0.0;
-                for (v, x) in self.v_col(j).iter().zip(qp_dot_desired) {
+                for (v, x) in vj.iter().zip(qp_dot_desired) {
                     vd += v * x;
                 }
                 coef += (1.0 - b) * vd;
             }
-            for (o, v) in out.iter_mut().zip(self.v_col(j)) {
+            for (o, v) in out.iter_mut().zip(vj) {
                 *o += v * coef;
             }
         }
-        Ok(())
     }
 
     /// Second-order kinematics through the singularity (E5.20 with `q̈_p` on the left):
@@ -551,20 +586,10 @@ impl CrossingWorkspace {
         let b = self.analysis.blend_kinematics;
         out.fill(0.0);
         if b > 0.0 {
-            // Regular: J_p⁻¹ r = Σ v_j (s_j u_jᵀ r)/s_j².
-            for j in 0..n {
-                let sj = self.s[j];
-                if sj == 0.0 {
-                    continue;
-                }
-                let mut ut = 0.0;
-                for (u, x) in self.us_col(j).iter().zip(self.tmp_f.as_slice()) {
-                    ut += u * x;
-                }
-                let c = b * ut / (sj * sj);
-                for (o, v) in out.iter_mut().zip(self.v_col(j)) {
-                    *o += v * c;
-                }
+            match n {
+                4 => self.regular_acceleration(4, b, out),
+                9 => self.regular_acceleration(9, b, out),
+                n => self.regular_acceleration(n, b, out),
             }
         }
         if b < 1.0 {
@@ -592,6 +617,35 @@ impl CrossingWorkspace {
             }
         }
         Ok(())
+    }
+}
+
+impl CrossingWorkspace {
+    /// The regular part of [`CrossingWorkspace::joint_acceleration`] (square `J_p`,
+    /// `n × n`): `out += b J_p⁻¹ r = Σ v_j b (s_j u_jᵀ r)/s_j²` with `r` in `tmp_f`.
+    #[inline(always)]
+    fn regular_acceleration(&self, n: usize, b: f64, out: &mut [f64]) {
+        let (us, v, s, r) = (
+            &self.us.as_slice()[..n * n],
+            &self.v.as_slice()[..n * n],
+            &self.s.as_slice()[..n],
+            &self.tmp_f.as_slice()[..n],
+        );
+        let out = &mut out[..n];
+        for j in 0..n {
+            let sj = s[j];
+            if sj == 0.0 {
+                continue;
+            }
+            let mut ut = 0.0;
+            for (u, x) in us[j * n..(j + 1) * n].iter().zip(r) {
+                ut += u * x;
+            }
+            let c = b * ut / (sj * sj);
+            for (o, v) in out.iter_mut().zip(&v[j * n..(j + 1) * n]) {
+                *o += v * c;
+            }
+        }
     }
 }
 
