@@ -596,15 +596,11 @@ impl CrossingWorkspace {
             // Singular: (J_pᵀJ_p + w wᵀ) q̈ = J_pᵀ r + w β, w = M_t q̇_s, β = −q̇_sᵀ c_t.
             self.tmp_p.gemv(1.0, &data.m_t, &self.kernel, 0.0);
             let beta = -self.kernel.dot(&data.c_t);
-            for j in 0..n {
-                for i in j..n {
-                    let mut acc = self.tmp_p[i] * self.tmp_p[j];
-                    for r in 0..m {
-                        acc += data.j_p[(r, i)] * data.j_p[(r, j)];
-                    }
-                    self.normal[(i, j)] = acc;
-                    self.normal[(j, i)] = acc;
-                }
+            let (jp, w, nm) = (data.j_p.as_slice(), self.tmp_p.as_slice(), self.normal.as_mut_slice());
+            match n {
+                4 => normal_matrix(4, jp, w, nm),
+                9 => normal_matrix(9, jp, w, nm),
+                n => normal_matrix(n, jp, w, nm),
             }
             if cholesky(&self.normal, &mut self.chol).is_err() {
                 return Err(CrossingError::ExtendedSingular);
@@ -645,6 +641,26 @@ impl CrossingWorkspace {
             for (o, v) in out.iter_mut().zip(&v[j * n..(j + 1) * n]) {
                 *o += v * c;
             }
+        }
+    }
+}
+
+/// `J_pᵀJ_p + w wᵀ` of the square column-major `jp` (`n × n`) into `out` (`n × n`):
+/// entry `(i, j)`, `i ≥ j`, is `w_i w_j + Σ_r J_p(r, i) J_p(r, j)` summed in `r` order,
+/// mirrored (exactly symmetric).
+#[inline(always)]
+fn normal_matrix(n: usize, jp: &[f64], w: &[f64], out: &mut [f64]) {
+    let (jp, w, out) = (&jp[..n * n], &w[..n], &mut out[..n * n]);
+    for j in 0..n {
+        let cj = &jp[j * n..(j + 1) * n];
+        for i in j..n {
+            let ci = &jp[i * n..(i + 1) * n];
+            let mut acc = w[i] * w[j];
+            for (a, b) in ci.iter().zip(cj) {
+                acc += a * b;
+            }
+            out[j * n + i] = acc;
+            out[i * n + j] = acc;
         }
     }
 }
@@ -1068,6 +1084,29 @@ mod tests {
             let d = entries(seed, N * N);
             for (x, e) in a.as_mut_slice().iter_mut().zip(d) {
                 *x += 1e-3 * e;
+            }
+        }
+    }
+
+    #[test]
+    fn normal_matrix_is_the_dense_product() {
+        let mut seed = 7;
+        for n in [1usize, 4, 9, 10] {
+            for _ in 0..20 {
+                let jp = DMatrix::from_column_slice(n, n, &entries(&mut seed, n * n));
+                let w = DVector::from_column_slice(&entries(&mut seed, n));
+                let dense = jp.transpose() * &jp + &w * w.transpose();
+                let mut out = DMatrix::from_element(n, n, f64::NAN);
+                match n {
+                    4 => normal_matrix(4, jp.as_slice(), w.as_slice(), out.as_mut_slice()),
+                    9 => normal_matrix(9, jp.as_slice(), w.as_slice(), out.as_mut_slice()),
+                    n => normal_matrix(n, jp.as_slice(), w.as_slice(), out.as_mut_slice()),
+                }
+                assert!(
+                    (&out - &dense).amax() <= 1e-12 * dense.amax(),
+                    "n = {n}: {out} vs {dense}"
+                );
+                assert_eq!(out, out.transpose(), "n = {n}: exactly symmetric");
             }
         }
     }
