@@ -40,8 +40,8 @@
 //!
 //! | tick                                       | main 927c142          | tick1                 |
 //! |--------------------------------------------|-----------------------|-----------------------|
-//! | two_drones_sim crossing far/blend/singular | 73.0 / 75.8 / 75.0 k  | 60.5 / 61.5 / 61.1 k  |
-//! | three_drones crossing far/near/singular    | 62.8 / 71.8 / 71.7 k  | 52.8 / 57.9 / 57.8 k  |
+//! | two_drones_sim crossing far/blend/singular | 73.0 / 75.8 / 75.0 k  | 60.3 / 61.3 / 60.9 k  |
+//! | three_drones crossing far/near/singular    | 62.8 / 71.8 / 71.7 k  | 52.1 / 57.1 / 57.1 k  |
 //! | two_drones_sim regular two-drone law       | 60.5 k                | 50.1 k                |
 //! | three_drones regular cascade               | 36.7 k                | 34.4 k                |
 //! | 9×9 `analyse` (warm Jacobi SVD)            | 7.7 k                 | 7.7 k                 |
@@ -64,25 +64,26 @@
 //! An estimate only: the quiet run quoted in issue 13 (2026-12-18, load ~1: crossing ticks
 //! 5.9–7.4 µs at 62.8–75.8 k, two-drone law 5.4 µs at 60.5 k, cascade 3.2 µs at 36.7 k)
 //! implies 10.2–11.5 instructions/ns; at that rate the crossing ticks would take
-//! ~4.6–5.2 µs (three_drones far), ~5.0–5.7 µs (three_drones near/singular) and
-//! ~5.3–6.0 µs (two_drones_sim): the ≤ 5 µs target is not shown met; to be measured on a
+//! ~4.5–5.1 µs (three_drones far), ~5.0–5.6 µs (three_drones near/singular) and
+//! ~5.2–6.0 µs (two_drones_sim): the ≤ 5 µs target is not shown met; to be measured on a
 //! quiet machine.
 //!
 //! Removed: in drone coordinates the backend's `c_t` at the estimate (nothing after `ν_J`
 //! reads it; the crossing step evaluates `c_t` at its blended `q̇_p`); for the cascade
 //! backend also its velocity pass, `J̇_i q̇` and the full `6 × n_q` `J_i`
 //! (`decoupled::evaluate_configuration`), the crossing step running in its data without
-//! the copy; `q̇_x = J_p q̇_p` summed twice. Made cheaper, the same operations: `det J_p`,
+//! the copy; `q̇_x = J_p q̇_p` summed twice; the `J_p` products of the reference with the
+//! sizes as constants. Made cheaper, the same operations: `det J_p`,
 //! Cholesky factor and solves (`linalg`, for orders 4, 9, 10: also the regular laws'
 //! `M`, `M_t`), `project`, `joint_velocity`, `joint_acceleration` (its normal matrix on
 //! column slices) with the shipped sizes as constants; bounds-checked `(r, c)` indexing
 //! replaced by column slices in the `J_p` products, `passive_jacobian`, the full model's
 //! `A_m` and rotor Jacobians. Remaining, three_drones far: the backend's configuration
 //! terms 13.6 k (`M_t` 5.7 k, `J_p` 2.7 k, forward kinematics 2.6 k), the crossing step
-//! 17 k (SVD 7.8 k, `c_t` 3 k, velocities 1.5 k), the reference's kinematics 9.6 k, the
+//! 17 k (SVD 7.8 k, `c_t` 3 k, velocities 1.5 k), the reference's kinematics 9.1 k, the
 //! cascade after `ν_J` 4.7 k; two_drones_sim far: the backend's full and planar models
 //! 31 k (full model 23.8 k: both `M` 10 k, as in the regular law), the law after `ν_J`
-//! 11.8 k, the crossing step 8 k (`c_t` 3 k), the reference 6.7 k.
+//! 11.8 k, the crossing step 8 k (`c_t` 3 k), the reference 6.5 k.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use fpr_core::control::crossing::{CrossingParams, CrossingWorkspace, DroneCoordinateInput, drone_coordinate_step};

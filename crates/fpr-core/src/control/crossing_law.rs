@@ -333,10 +333,21 @@ fn drone_points(model: &Model, data: &Data, out: &mut [f64]) {
     }
 }
 
-/// `out = J_p v_p + (J̇_p q̇ on the force axes if `with_jdot`)`, `v_p` on `q_p`.
+/// `out = J_p v_p + (J̇_p q̇ on the force axes if `with_jdot`)`, `v_p` on `q_p`. The
+/// shipped robots' square sizes (4, 9) run the same body with the lengths as constants.
 fn jp_times(model: &Model, data: &Data, v_p: &[f64], with_jdot: bool, out: &mut [f64]) {
-    let na = model.force_axes.len();
     let nf = data.j_p.nrows();
+    match (data.j_p.shape(), v_p.len(), out.len()) {
+        ((4, 4), 4, 4) => jp_times_sized(model, data, 4, &v_p[..4], with_jdot, &mut out[..4]),
+        ((9, 9), 9, 9) => jp_times_sized(model, data, 9, &v_p[..9], with_jdot, &mut out[..9]),
+        _ => jp_times_sized(model, data, nf, v_p, with_jdot, out),
+    }
+}
+
+/// The body of [`jp_times`], `nf` the rows of `J_p`.
+#[inline(always)]
+fn jp_times_sized(model: &Model, data: &Data, nf: usize, v_p: &[f64], with_jdot: bool, out: &mut [f64]) {
+    let na = model.force_axes.len();
     let jp = data.j_p.as_slice(); // column-major: (k, c) at c·n_f + k
     for (k, o) in out.iter_mut().enumerate() {
         let mut acc = 0.0;
@@ -572,9 +583,10 @@ impl Controller for CrossingLaw {
                 for k in 0..4 {
                     let (meas, meas_rate, des, des_rate, ff) = match space {
                         TrackingSpace::Drones => {
+                            let (jp, nfj) = (t.state.data.j_p.as_slice(), t.state.data.j_p.nrows());
                             let mut v = 0.0;
                             for (c, &ci) in model.passive_coordinates.iter().enumerate() {
-                                v += t.state.data.j_p[(k, c)] * e.qd[ci];
+                                v += jp[c * nfj + k] * e.qd[ci];
                             }
                             let na = model.force_axes.len();
                             let meas = t.state.data.joint_points[k / na][model.force_axes[k % na]];
@@ -616,9 +628,10 @@ impl Controller for CrossingLaw {
                 for k in 0..n_track {
                     let (meas, meas_rate, des, des_rate) = match space {
                         TrackingSpace::Drones => {
+                            let (jp, nfj) = (c.state.data.j_p.as_slice(), c.state.data.j_p.nrows());
                             let mut v = 0.0;
                             for (cc, &ci) in model.passive_coordinates.iter().enumerate() {
-                                v += c.state.data.j_p[(k, cc)] * e.qd[ci];
+                                v += jp[cc * nfj + k] * e.qd[ci];
                             }
                             let na = model.force_axes.len();
                             let meas = c.state.data.joint_points[k / na][model.force_axes[k % na]];
