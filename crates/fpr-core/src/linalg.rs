@@ -51,7 +51,7 @@ pub fn gram(a: &DMatrix<f64>, out: &mut DMatrix<f64>) -> Result<(), LinalgError>
 /// Cholesky factorisation `A = L Lᵀ` of the symmetric positive-definite `a` into the
 /// lower triangle of `l` (same size; upper triangle zeroed). For the orders of the
 /// shipped robots' models (4, 9, 10) with the size known at compile time
-/// ([`cholesky_fixed`]: the same operations, bit-identical, unit test below).
+/// (`cholesky_fixed`: the same operations, bit-identical, unit test below).
 pub fn cholesky(a: &DMatrix<f64>, l: &mut DMatrix<f64>) -> Result<(), LinalgError> {
     let n = a.nrows();
     if a.ncols() != n || l.shape() != (n, n) {

@@ -1002,8 +1002,10 @@ fn check_step(model: &Model, ws: &CrossingWorkspace, input: &DroneCoordinateInpu
 }
 
 /// [`drone_coordinate_step`] with `data` already holding the forward kinematics, the
-/// joint Jacobians, `J_p` and `M_t` at `input.q` (e.g. copied from another workspace by
-/// `Data::copy_configuration_from`): the same results without evaluating them again.
+/// joint points `O_i`, `J_p` and `M_t` at `input.q` (e.g. copied from another workspace by
+/// `Data::copy_configuration_from`, or from [`decoupled::evaluate_configuration`]; the
+/// full joint Jacobians are not read): the same results without evaluating them again.
+/// Writes the velocities, `J̇_i q̇` and `c_t` at the blended `q̇` into `data`.
 pub(crate) fn drone_coordinate_step_configured(
     model: &Model,
     data: &mut Data,
