@@ -46,27 +46,24 @@
 //! | three_drones regular cascade               | 36.7 k                | 34.4 k                |
 //! | 9×9 `analyse` (warm Jacobi SVD)            | 7.7 k                 | 7.7 k                 |
 //!
-//! Wall time (criterion's estimate, µs) could not be measured on a quiet machine today:
-//! load average 3–4.5 (another session's real-time test), runs of unchanged code ±50 %.
-//! Two interleaved runs of each binary (main 927c142 | tick1), `--bench tick`:
+//! Wall time (criterion's estimate, µs), two interleaved runs of each binary (main
+//! 927c142 | tick1), `--bench tick`, 10:26–10:32 UTC at load average 1.8–2.7 (the other
+//! session on the other core: main's figures reproduce the quiet run quoted in issue 13;
+//! an earlier pair at load 3–4.5 scattered ±50 % and is not kept):
 //!
 //! | tick                                  | main 927c142  | tick1         |
 //! |---------------------------------------|---------------|---------------|
-//! | two_drones_sim crossing far           | 9.9, 10.8     | 9.7, 6.9      |
-//! | two_drones_sim crossing blend         | 12.1, 13.5    | 7.4, 9.5      |
-//! | two_drones_sim crossing singular      | 8.2, 13.1     | 6.9, 12.9     |
-//! | two_drones_sim regular two-drone law  | 7.9, 5.7      | 6.0, 6.8      |
-//! | three_drones crossing far             | 12.1, 9.8     | 6.4, 10.1     |
-//! | three_drones crossing near            | 9.1, 8.5      | 6.4, 11.2     |
-//! | three_drones crossing singular        | 7.6, 10.0     | 8.1, 10.2     |
-//! | three_drones regular cascade          | 3.8, 5.5      | 3.6, 3.6      |
+//! | two_drones_sim crossing far           | 7.0, 6.6      | 5.6, 5.7      |
+//! | two_drones_sim crossing blend         | 6.9, 6.7      | 5.8, 5.9      |
+//! | two_drones_sim crossing singular      | 6.7, 6.7      | 5.7, 5.9      |
+//! | two_drones_sim regular two-drone law  | 5.3, 5.3      | 4.5, 4.9      |
+//! | three_drones crossing far             | 5.9, 5.7      | 5.5, 4.9      |
+//! | three_drones crossing near            | 6.6, 6.3      | 5.9, 5.4      |
+//! | three_drones crossing singular        | 6.3, 6.3      | 5.5, 5.7      |
+//! | three_drones regular cascade          | 3.5, 3.1      | 2.9, 3.0      |
 //!
-//! An estimate only: the quiet run quoted in issue 13 (2026-12-18, load ~1: crossing ticks
-//! 5.9–7.4 µs at 62.8–75.8 k, two-drone law 5.4 µs at 60.5 k, cascade 3.2 µs at 36.7 k)
-//! implies 10.2–11.5 instructions/ns; at that rate the crossing ticks would take
-//! ~4.5–5.1 µs (three_drones far), ~5.0–5.6 µs (three_drones near/singular) and
-//! ~5.2–6.0 µs (two_drones_sim): the ≤ 5 µs target is not shown met; to be measured on a
-//! quiet machine.
+//! Target (≤ 5 µs per crossing tick) not met: ~15 % faster on both robots, three_drones
+//! far at the limit, two_drones_sim ~0.7 µs above it (its regular law alone is 4.5–4.9 µs).
 //!
 //! Removed: in drone coordinates the backend's `c_t` at the estimate (nothing after `ν_J`
 //! reads it; the crossing step evaluates `c_t` at its blended `q̇_p`); for the cascade
