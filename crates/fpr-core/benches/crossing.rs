@@ -32,10 +32,55 @@
 //! `Data::copy_configuration_from`, the same numbers) and `M_t` and the full `J_i` again
 //! at the blended velocity (only `c_t` and `J̇_i q̇` depend on it); the SVD ran on dynamic
 //! sizes (now stack arrays for 4×4 and 9×9, bit-identical); the reference built the full
-//! `6 × n_q` joint Jacobians for `J_p`. Remaining, three_drones far: the backend's model
-//! at the estimate 18.7 k, the crossing step 19 k (SVD 7.4 k, `c_t` 3 k), the reference's
-//! kinematics 9 k, the cascade after `ν_J` 4.7 k; two_drones_sim: the backend's full
-//! and planar models 40 k (as in the regular law), the law after `ν_J` 12.8 k.
+//! `6 × n_q` joint Jacobians for `J_p`.
+//!
+//! 2026-12-18 (branch tick1, same method; every law output bit-identical to main 927c142
+//! over a 1500-tick sweep through the singularity: both robots in drone coordinates,
+//! three_drones also in passive coordinates):
+//!
+//! | tick                                       | main 927c142          | tick1                 |
+//! |--------------------------------------------|-----------------------|-----------------------|
+//! | two_drones_sim crossing far/blend/singular | 73.0 / 75.8 / 75.0 k  | 60.3 / 61.3 / 60.9 k  |
+//! | three_drones crossing far/near/singular    | 62.8 / 71.8 / 71.7 k  | 52.1 / 57.1 / 57.1 k  |
+//! | two_drones_sim regular two-drone law       | 60.5 k                | 50.1 k                |
+//! | three_drones regular cascade               | 36.7 k                | 34.4 k                |
+//! | 9×9 `analyse` (warm Jacobi SVD)            | 7.7 k                 | 7.7 k                 |
+//!
+//! Wall time (criterion's estimate, µs), two interleaved runs of each binary (main
+//! 927c142 | tick1), `--bench tick`, 10:26–10:32 UTC at load average 1.8–2.7 (the other
+//! session on the other core: main's figures reproduce the quiet run quoted in issue 13;
+//! an earlier pair at load 3–4.5 scattered ±50 % and is not kept):
+//!
+//! | tick                                  | main 927c142  | tick1         |
+//! |---------------------------------------|---------------|---------------|
+//! | two_drones_sim crossing far           | 7.0, 6.6      | 5.6, 5.7      |
+//! | two_drones_sim crossing blend         | 6.9, 6.7      | 5.8, 5.9      |
+//! | two_drones_sim crossing singular      | 6.7, 6.7      | 5.7, 5.9      |
+//! | two_drones_sim regular two-drone law  | 5.3, 5.3      | 4.5, 4.9      |
+//! | three_drones crossing far             | 5.9, 5.7      | 5.5, 4.9      |
+//! | three_drones crossing near            | 6.6, 6.3      | 5.9, 5.4      |
+//! | three_drones crossing singular        | 6.3, 6.3      | 5.5, 5.7      |
+//! | three_drones regular cascade          | 3.5, 3.1      | 2.9, 3.0      |
+//!
+//! Target (≤ 5 µs per crossing tick) not met: ~15 % faster on both robots, three_drones
+//! far at the limit, two_drones_sim ~0.7 µs above it (its regular law alone is 4.5–4.9 µs).
+//!
+//! Removed: in drone coordinates the backend's `c_t` at the estimate (nothing after `ν_J`
+//! reads it; the crossing step evaluates `c_t` at its blended `q̇_p`); for the cascade
+//! backend also its velocity pass, `J̇_i q̇` and the full `6 × n_q` `J_i`
+//! (`decoupled::evaluate_configuration`), the crossing step running in its data without
+//! the copy; `q̇_x = J_p q̇_p` summed twice; the `J_p` products of the reference with the
+//! sizes as constants. Made cheaper, the same operations: `det J_p`,
+//! Cholesky factor and solves (`linalg`, for orders 4, 9, 10: also the regular laws'
+//! `M`, `M_t`), `project`, `joint_velocity`, `joint_acceleration` (its normal matrix on
+//! column slices) with the shipped sizes as constants; bounds-checked `(r, c)` indexing
+//! replaced by column slices in the `J_p` products, `passive_jacobian`, the full model's
+//! `A_m` and rotor Jacobians. Remaining, three_drones far: the backend's configuration
+//! terms 13.6 k (`M_t` 5.7 k, `J_p` 2.7 k, forward kinematics 2.6 k), the crossing step
+//! 17 k (SVD 7.8 k, `c_t` 3 k, velocities 1.5 k), the reference's kinematics 9.1 k, the
+//! cascade after `ν_J` 4.7 k; two_drones_sim far: the backend's full and planar models
+//! 31 k (full model 23.8 k: both `M` 10 k, as in the regular law), the law after `ν_J`
+//! 11.8 k, the crossing step 8 k (`c_t` 3 k), the reference 6.5 k.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use fpr_core::control::crossing::{CrossingParams, CrossingWorkspace, DroneCoordinateInput, drone_coordinate_step};

@@ -218,9 +218,69 @@ fn finite(x: &[f64]) -> bool {
 }
 
 /// Determinant of the square `a` by Gaussian elimination with partial pivoting in the
+/// scratch `lu` (same size); no allocation. For the shipped robots' sizes (4×4, 9×9)
+/// on a stack array ([`determinant_fixed`], the same operations: the same result to the
+/// bit, unit test below), else [`determinant_dynamic`].
+fn determinant(a: &DMatrix<f64>, lu: &mut DMatrix<f64>) -> f64 {
+    match a.shape() {
+        (4, 4) => determinant_fixed::<4>(a.as_slice()),
+        (9, 9) => determinant_fixed::<9>(a.as_slice()),
+        _ => determinant_dynamic(a, lu),
+    }
+}
+
+/// [`determinant_dynamic`] of the column-major `N × N` matrix `a` (length `N²`) on stack
+/// columns `x[c][r]`: the same operations in the same order, with the sizes known at
+/// compile time (no bounds checks, unrolled inner loops).
+fn determinant_fixed<const N: usize>(a: &[f64]) -> f64 {
+    if a.len() != N * N {
+        return 0.0;
+    }
+    let mut x = [[0.0; N]; N];
+    for (c, col) in x.iter_mut().enumerate() {
+        col.copy_from_slice(&a[c * N..(c + 1) * N]);
+    }
+    let mut det = 1.0;
+    for k in 0..N {
+        let mut p = k;
+        for r in k + 1..N {
+            if abs(x[k][r]) > abs(x[k][p]) {
+                p = r;
+            }
+        }
+        if x[k][p] == 0.0 {
+            return 0.0;
+        }
+        if p != k {
+            for col in x.iter_mut() {
+                col.swap(p, k);
+            }
+            det = -det;
+        }
+        let piv = x[k][k];
+        det *= piv;
+        for r in k + 1..N {
+            x[k][r] /= piv;
+        }
+        let (left, right) = x.split_at_mut(k + 1);
+        let f = &left[k];
+        for col in right.iter_mut() {
+            let v = col[k];
+            for r in k + 1..N {
+                let fr = f[r];
+                if fr != 0.0 {
+                    col[r] -= fr * v;
+                }
+            }
+        }
+    }
+    det
+}
+
+/// Determinant of the square `a` by Gaussian elimination with partial pivoting in the
 /// scratch `lu` (same size); no allocation. Works on the column-major slice, column by
 /// column (each entry receives the same operations as in row order: the same result).
-fn determinant(a: &DMatrix<f64>, lu: &mut DMatrix<f64>) -> f64 {
+fn determinant_dynamic(a: &DMatrix<f64>, lu: &mut DMatrix<f64>) -> f64 {
     if a.nrows() != a.ncols() || lu.shape() != a.shape() {
         return 0.0;
     }
@@ -273,13 +333,26 @@ fn drone_points(model: &Model, data: &Data, out: &mut [f64]) {
     }
 }
 
-/// `out = J_p v_p + (J̇_p q̇ on the force axes if `with_jdot`)`, `v_p` on `q_p`.
+/// `out = J_p v_p + (J̇_p q̇ on the force axes if `with_jdot`)`, `v_p` on `q_p`. The
+/// shipped robots' square sizes (4, 9) run the same body with the lengths as constants.
 fn jp_times(model: &Model, data: &Data, v_p: &[f64], with_jdot: bool, out: &mut [f64]) {
+    let nf = data.j_p.nrows();
+    match (data.j_p.shape(), v_p.len(), out.len()) {
+        ((4, 4), 4, 4) => jp_times_sized(model, data, 4, &v_p[..4], with_jdot, &mut out[..4]),
+        ((9, 9), 9, 9) => jp_times_sized(model, data, 9, &v_p[..9], with_jdot, &mut out[..9]),
+        _ => jp_times_sized(model, data, nf, v_p, with_jdot, out),
+    }
+}
+
+/// The body of [`jp_times`], `nf` the rows of `J_p`.
+#[inline(always)]
+fn jp_times_sized(model: &Model, data: &Data, nf: usize, v_p: &[f64], with_jdot: bool, out: &mut [f64]) {
     let na = model.force_axes.len();
+    let jp = data.j_p.as_slice(); // column-major: (k, c) at c·n_f + k
     for (k, o) in out.iter_mut().enumerate() {
         let mut acc = 0.0;
         for (c, v) in v_p.iter().enumerate() {
-            acc += data.j_p[(k, c)] * v;
+            acc += jp[c * nf + k] * v;
         }
         if with_jdot {
             acc += data.joint_jdot_qdot[k / na][model.force_axes[k % na]];
@@ -322,19 +395,10 @@ impl CrossingLaw {
         alpha: &[f64],
     ) -> bool {
         let np = model.np();
-        let backend_data = match &self.backend {
-            Backend::TwoDrone(t) => &t.state.data,
-            Backend::Cascade(c) => &c.state.data,
-        };
+        let backend_data = data_of(&self.backend);
         let crit = match self.params.space {
             TrackingSpace::Drones => {
-                jp_times(
-                    model,
-                    backend_data,
-                    qp_of(model, e.qd, &mut self.tmp_p),
-                    false,
-                    &mut self.x_dot,
-                );
+                // self.x_dot: q̇_x = J_p q̇_p at the estimate, from the tracking errors.
                 let input = DroneCoordinateInput {
                     q: e.q,
                     qd: e.qd,
@@ -345,17 +409,20 @@ impl CrossingLaw {
                     nu_x: &nu_track[..model.n_force_rows()],
                 };
                 // The backend evaluated the model at the estimate: its kinematics, J_p and
-                // M_t are copied instead of evaluated again (the same numbers).
-                if !self.data.copy_configuration_from(backend_data) {
-                    return false;
-                }
-                match drone_coordinate_step_configured(
-                    model,
-                    &mut self.data,
-                    &mut self.ws,
-                    &self.params.crossing,
-                    &input,
-                ) {
+                // M_t are used instead of evaluated again (the same numbers). The cascade
+                // left the velocity terms to this step (nothing after ν_J reads them): in
+                // its own data. The two-drone law's full model needs the measured
+                // velocities after ν_J (centre-of-mass rate): a copy.
+                let step_data = match &mut self.backend {
+                    Backend::Cascade(c) => &mut c.state.data,
+                    Backend::TwoDrone(t) => {
+                        if !self.data.copy_configuration_from(&t.state.data) {
+                            return false;
+                        }
+                        &mut self.data
+                    }
+                };
+                match drone_coordinate_step_configured(model, step_data, &mut self.ws, &self.params.crossing, &input) {
                     Ok(c) => c,
                     Err(_) => return false,
                 }
@@ -392,18 +459,19 @@ impl CrossingLaw {
             let a = alpha.get(k / na).copied().unwrap_or(1.0);
             *v = self.ws.nu_j[k] / a;
         }
+        let backend_data = data_of(&self.backend);
         st.det_jp = determinant(&backend_data.j_p, &mut self.lu);
         st.det_d = platform_det_d(model, backend_data).unwrap_or(0.0);
         st.nu_j.iter().all(|v| v.is_finite())
     }
 }
 
-/// The `q_p` entries of a full `q̇` into `out`.
-fn qp_of<'a>(model: &Model, qd: &[f64], out: &'a mut [f64]) -> &'a [f64] {
-    for (k, &c) in model.passive_coordinates.iter().enumerate() {
-        out[k] = qd[c];
+/// The backend's model workspace (evaluated at the estimate).
+fn data_of(b: &Backend) -> &Data {
+    match b {
+        Backend::TwoDrone(t) => &t.state.data,
+        Backend::Cascade(c) => &c.state.data,
     }
-    out
 }
 
 fn scalar(v: &[f64]) -> Option<f64> {
@@ -460,7 +528,11 @@ impl Controller for CrossingLaw {
                 let headings = [r.psi, r.psi_d, r.psi_dd]
                     .iter()
                     .all(|v| scalar(v).is_some_and(f64::is_finite));
-                if !headings || nf != 4 || np != 4 || !two_drone::prepare(model, &mut t.state, e.q, e.qd) {
+                if !headings
+                    || nf != 4
+                    || np != 4
+                    || !two_drone::prepare(model, &mut t.state, e.q, e.qd, space == TrackingSpace::Passive)
+                {
                     return self.hold();
                 }
             }
@@ -470,11 +542,17 @@ impl Controller for CrossingLaw {
                     && finite(r.psi)
                     && finite(r.psi_d)
                     && finite(r.psi_dd);
-                if !heading_ok
-                    || e.eta.len() != 3 * n
-                    || e.eta_dot.len() != 3 * n
-                    || decoupled::evaluate(model, &mut c.state.data, e.q, e.qd, e.eta, e.eta_dot).is_err()
-                {
+                // Drone coordinates: the velocity terms are evaluated by the crossing step
+                // at its blended q̇_p, in the same data (nothing after ν_J reads them).
+                let evaluated = match space {
+                    TrackingSpace::Drones => {
+                        decoupled::evaluate_configuration(model, &mut c.state.data, e.q, e.eta, e.eta_dot)
+                    }
+                    TrackingSpace::Passive => {
+                        decoupled::evaluate(model, &mut c.state.data, e.q, e.qd, e.eta, e.eta_dot)
+                    }
+                };
+                if !heading_ok || e.eta.len() != 3 * n || e.eta_dot.len() != 3 * n || evaluated.is_err() {
                     return self.hold();
                 }
             }
@@ -505,12 +583,14 @@ impl Controller for CrossingLaw {
                 for k in 0..4 {
                     let (meas, meas_rate, des, des_rate, ff) = match space {
                         TrackingSpace::Drones => {
+                            let (jp, nfj) = (t.state.data.j_p.as_slice(), t.state.data.j_p.nrows());
                             let mut v = 0.0;
                             for (c, &ci) in model.passive_coordinates.iter().enumerate() {
-                                v += t.state.data.j_p[(k, c)] * e.qd[ci];
+                                v += jp[c * nfj + k] * e.qd[ci];
                             }
                             let na = model.force_axes.len();
                             let meas = t.state.data.joint_points[k / na][model.force_axes[k % na]];
+                            self.x_dot[k] = v; // q̇_x = J_p q̇_p for the crossing step
                             (meas, v, self.x_d[k], self.xd_d[k], self.xdd_d[k])
                         }
                         TrackingSpace::Passive => {
@@ -548,12 +628,14 @@ impl Controller for CrossingLaw {
                 for k in 0..n_track {
                     let (meas, meas_rate, des, des_rate) = match space {
                         TrackingSpace::Drones => {
+                            let (jp, nfj) = (c.state.data.j_p.as_slice(), c.state.data.j_p.nrows());
                             let mut v = 0.0;
                             for (cc, &ci) in model.passive_coordinates.iter().enumerate() {
-                                v += c.state.data.j_p[(k, cc)] * e.qd[ci];
+                                v += jp[cc * nfj + k] * e.qd[ci];
                             }
                             let na = model.force_axes.len();
                             let meas = c.state.data.joint_points[k / na][model.force_axes[k % na]];
+                            self.x_dot[k] = v; // q̇_x = J_p q̇_p for the crossing step
                             (meas, v, self.x_d[k], self.xd_d[k])
                         }
                         TrackingSpace::Passive => {
@@ -680,5 +762,51 @@ impl Controller for CrossingLaw {
 
     fn boxed_clone(&self) -> Box<dyn Controller> {
         Box::new(self.clone())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Deterministic entries in [−1, 1) (a linear congruential generator).
+    fn entries(seed: &mut u64, n: usize) -> Vec<f64> {
+        (0..n)
+            .map(|_| {
+                *seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                ((*seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+            })
+            .collect()
+    }
+
+    fn same<const N: usize>(seed: &mut u64) {
+        let mut a = DMatrix::from_column_slice(N, N, &entries(seed, N * N));
+        let mut lu = DMatrix::zeros(N, N);
+        let d = determinant_dynamic(&a, &mut lu);
+        assert_eq!(determinant_fixed::<N>(a.as_slice()).to_bits(), d.to_bits(), "{N}×{N}");
+        assert_eq!(determinant(&a, &mut lu).to_bits(), d.to_bits());
+        // Independent value (nalgebra's LU), to rounding.
+        let r = a.clone().determinant();
+        assert!((d - r).abs() <= 1e-12 * r.abs().max(1.0), "{d} vs {r}");
+        // Exact zeros (a zero column below the pivot, a singular matrix) take the same path.
+        for i in 0..N {
+            a[(i, N - 1)] = 0.5 * a[(i, 0)];
+        }
+        a[(N - 1, 0)] = 0.0;
+        let d = determinant_dynamic(&a, &mut lu);
+        assert_eq!(
+            determinant_fixed::<N>(a.as_slice()).to_bits(),
+            d.to_bits(),
+            "{N}×{N} singular"
+        );
+    }
+
+    #[test]
+    fn fixed_size_determinant_is_the_dynamic_one_to_the_bit() {
+        let mut seed = 2026;
+        for _ in 0..200 {
+            same::<4>(&mut seed);
+            same::<9>(&mut seed);
+        }
     }
 }
