@@ -13,6 +13,12 @@ rows are written to ``OUT`` in run order and the parts are removed. ``resume=Tru
 keeps the rows of ``OUT`` and of ``OUT.parts`` (checked to be this campaign's: same
 columns, each run's seed and draws) and flies only the missing runs; the table is the
 same as an uninterrupted campaign's.
+
+Backends: ``local`` flies the runs on threads of this process (each run releases the
+GIL); ``ray`` ships the same :class:`fpr.CampaignRunner` (it pickles) to Ray tasks and
+collects their rows with ``ray.wait`` as they finish. A run's row depends on the
+campaign's seed and the run's index only, so every backend and every number of workers
+gives the same table, bit for bit.
 """
 
 from __future__ import annotations
@@ -22,7 +28,7 @@ import sys
 import time
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Iterator, Mapping, Sequence
 
 from ._fpr import CampaignRunner
 
@@ -79,6 +85,88 @@ def _check(runner: CampaignRunner, table: Any, where: Path) -> list[tuple]:
     return rows
 
 
+def _fly_local(runner: CampaignRunner, missing: Sequence[int], jobs: int) -> Iterator[tuple]:
+    """The rows of runs ``missing``, flown on ``jobs`` threads, in the order they finish."""
+    if not missing:
+        return
+    pool = ThreadPoolExecutor(max_workers=max(1, min(jobs, len(missing))))
+    try:
+        it = iter(missing)
+        pending = set()
+        for i in it:
+            pending.add(pool.submit(runner.run, i))
+            if len(pending) >= jobs:
+                break
+        while pending:
+            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                yield fut.result()
+                nxt = next(it, None)
+                if nxt is not None:
+                    pending.add(pool.submit(runner.run, nxt))
+    finally:
+        pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _ray_run(runner: CampaignRunner, index: int) -> tuple:
+    """A Ray task: run ``index`` of ``runner`` (unpickled on the worker), its row."""
+    return runner.run(index)
+
+
+def _import_ray() -> Any:
+    try:
+        import ray
+    except ImportError as e:
+        raise ImportError("backend='ray' needs Ray: pip install 'fpr[ray]' (or pip install ray)") from e
+    return ray
+
+
+def _start_ray(ray: Any, address: str | None, ray_init_kwargs: Mapping[str, Any] | None) -> bool:
+    """``ray.init(address=address, **ray_init_kwargs)`` unless this process already has
+    (then its cluster is used as it is); whether it started Ray."""
+    if ray.is_initialized():
+        if address is not None or ray_init_kwargs:
+            raise ValueError(
+                "Ray is already initialised in this process: address= and ray_init_kwargs= apply only "
+                "when fpr.campaign starts it (leave them out, or call ray.shutdown() first)"
+            )
+        return False
+    ray.init(address=address, **dict(ray_init_kwargs or {}))
+    return True
+
+
+def _fly_ray(ray: Any, runner: CampaignRunner, missing: Sequence[int], jobs: int | None, started: bool) -> Iterator[tuple]:
+    """The rows of runs ``missing``, flown as Ray tasks (at most ``jobs`` at once; default:
+    the cluster's CPUs), in the order they finish; shuts Ray down at the end if
+    ``started`` (by :func:`_start_ray`)."""
+    pending: list = []
+    try:
+        if jobs is None:
+            jobs = max(1, int(ray.cluster_resources().get("CPU", 1)))
+        fly = ray.remote(num_cpus=1, max_retries=0)(_ray_run)
+        ref = ray.put(runner)
+        it = iter(missing)
+        for i in it:
+            pending.append(fly.remote(ref, i))
+            if len(pending) >= jobs:
+                break
+        while pending:
+            finished, pending = ray.wait(pending, num_returns=1)
+            for r in finished:
+                yield ray.get(r)
+                nxt = next(it, None)
+                if nxt is not None:
+                    pending.append(fly.remote(ref, nxt))
+    finally:
+        for r in pending:
+            try:
+                ray.cancel(r)
+            except Exception:  # pragma: no cover - best effort on the way out
+                pass
+        if started:
+            ray.shutdown()
+
+
 def campaign(
     scenario: str | os.PathLike[str],
     runs: int = 100,
@@ -91,6 +179,8 @@ def campaign(
     duration: float | None = None,
     resume: bool = False,
     progress: bool | None = None,
+    address: str | None = None,
+    ray_init_kwargs: Mapping[str, Any] | None = None,
 ) -> Any:
     """A Monte Carlo campaign of ``runs`` flights of ``scenario``; returns the table
     (a ``pyarrow.Table``, one row per run, in run order) and writes it to ``out`` (Parquet).
@@ -100,24 +190,35 @@ def campaign(
     parameters relative on the plant only, scenario parameters absolute. Refused before any
     run flies (:class:`fpr.ParameterError` naming the parameter and value). ``seed``: run
     ``i``'s noise seed and draws come from ``(seed, i)`` only, so the table is the same
-    whatever ``jobs`` or a resume. ``backend="local"``: ``jobs`` threads of this process
-    (default: the number of cores; each run releases the GIL). ``duration``: flight
+    whatever the backend, ``jobs`` or a resume. ``backend="local"``: ``jobs`` threads of
+    this process (default: the number of cores; each run releases the GIL).
+    ``backend="ray"`` (``pip install 'fpr[ray]'``): each run a Ray task, at most ``jobs``
+    at once (default: the cluster's CPUs); ``ray.init(address=address,
+    **ray_init_kwargs)`` unless this process has already initialised Ray (then its
+    cluster is used as it is, and left running) — a local Ray cluster by default,
+    ``address="auto"`` or ``"ray://HOST:10001"`` for a real one (the workers need the
+    same fpr, and a scenario file at the same path). ``duration``: flight
     duration of every run, s. ``resume``: keep the rows already in ``out`` and its parts,
     fly the missing runs (without it, an existing ``out`` is refused). ``progress``: a
     line on stderr with runs done, failures and ETA (default: when stderr is a terminal).
     """
-    if backend == "ray":
-        raise NotImplementedError("backend='ray' is not implemented yet (issue 15): use backend='local'")
-    if backend != "local":
-        raise ValueError(f"backend={backend!r}: expected 'local' (or 'ray', not yet implemented)")
+    if backend not in ("local", "ray"):
+        raise ValueError(f"backend={backend!r}: expected 'local' or 'ray'")
+    if backend == "local" and (address is not None or ray_init_kwargs):
+        raise ValueError("address= and ray_init_kwargs= are for backend='ray'")
     try:
         import pyarrow as pa
         import pyarrow.parquet as pq
     except ImportError as e:  # pragma: no cover - depends on the environment
         raise ImportError("fpr.campaign writes Parquet with pyarrow: pip install pyarrow") from e
-    runner = CampaignRunner(os.fspath(scenario), runs, _texts(dispersions), seed, duration)
-    jobs = jobs if jobs is not None else (os.cpu_count() or 1)
-    if jobs < 1:
+    scenario = os.fspath(scenario)
+    if backend == "ray" and os.path.isfile(scenario):
+        scenario = os.path.abspath(scenario)  # Ray's workers do not run in this directory
+    runner = CampaignRunner(scenario, runs, _texts(dispersions), seed, duration)
+    ray = _import_ray() if backend == "ray" else None
+    if backend == "local" and jobs is None:
+        jobs = os.cpu_count() or 1
+    if jobs is not None and jobs < 1:
         raise ValueError(f"jobs={jobs}: expected at least one worker")
     out = Path(out)
     parts = out.with_name(out.name + ".parts")
@@ -136,8 +237,19 @@ def campaign(
                     continue
                 for r in _check(runner, pq.read_table(f), f):
                     done[r[0]] = r
-    parts.mkdir(parents=True, exist_ok=True)
     missing = [i for i in range(runs) if i not in done]
+    made = not parts.exists()
+    parts.mkdir(parents=True, exist_ok=True)
+    if backend == "ray" and missing:
+        try:
+            started = _start_ray(ray, address, ray_init_kwargs)
+        except BaseException:
+            if made:
+                parts.rmdir()
+            raise
+        rows_in = _fly_ray(ray, runner, missing, jobs, started)
+    else:
+        rows_in = _fly_local(runner, missing, jobs or 1)
     show = sys.stderr.isatty() if progress is None else progress
     failed = runner.columns.index("failed")
     failures = sum(1 for r in done.values() if r[failed])
@@ -160,28 +272,15 @@ def campaign(
         os.replace(tmp, final)
 
     report()
-    pool = ThreadPoolExecutor(max_workers=max(1, min(jobs, len(missing))))
     try:
-        it = iter(missing)
-        pending = set()
-        for i in it:
-            pending.add(pool.submit(runner.run, i))
-            if len(pending) >= jobs:
-                break
-        while pending:
-            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for fut in finished:
-                row = fut.result()
-                write_part(row)
-                done[row[0]] = row
-                flown += 1
-                failures += bool(row[failed])
-                report()
-                nxt = next(it, None)
-                if nxt is not None:
-                    pending.add(pool.submit(runner.run, nxt))
+        for row in rows_in:
+            write_part(row)
+            done[row[0]] = row
+            flown += 1
+            failures += bool(row[failed])
+            report()
     finally:
-        pool.shutdown(wait=False, cancel_futures=True)
+        rows_in.close()
     if show:
         print(file=sys.stderr)
     rows = [done[i] for i in sorted(done)]
