@@ -64,14 +64,15 @@ fi
 step "Python package fpr: wheel (maturin build --release, abi3), fresh venv, python -m fpr fly, pytest"
 # The test venv (target/pyenv) is kept between runs; the wheel build only rebuilds what
 # changed. Needs PyPI once (maturin, numpy, pytest, matplotlib for the plotting tests,
-# pin for the Pinocchio comparisons, gymnasium for fpr.gym, pyarrow for fpr.campaign).
+# pin for the Pinocchio comparisons, gymnasium for fpr.gym, pyarrow for fpr.campaign, ray
+# for its Ray backend: with CI=true its test fails rather than skips without Ray).
 # A clean release build of the extension (fpr-core + fpr-sim + rapier3d + iceoryx2
 # through fpr-daemon) takes ~5-7 min on 2 cores.
 PYENV="$PWD/target/pyenv"
 if [ ! -x "$PYENV/bin/python" ]; then
     python3 -m venv "$PYENV"
 fi
-"$PYENV/bin/python" -m pip install -q --disable-pip-version-check "maturin>=1.9,<2" numpy pytest matplotlib pin gymnasium pyarrow
+"$PYENV/bin/python" -m pip install -q --disable-pip-version-check "maturin>=1.9,<2" numpy pytest matplotlib pin gymnasium pyarrow ray
 rm -rf target/wheels
 (cd crates/fpr-py && "$PYENV/bin/maturin" build --release --out ../../target/wheels)
 WHEEL=$(ls target/wheels/fpr-*.whl)

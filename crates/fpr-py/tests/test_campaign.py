@@ -1,5 +1,5 @@
 """fpr.campaign: the rows of `fpr campaign` (same Rust code), the same table for 1 and 2
-workers and after a kill and a resume, invalid dispersions refused before any run."""
+workers, on Ray and after a kill and a resume, invalid dispersions refused before any run."""
 
 import csv
 import os
@@ -99,8 +99,14 @@ def test_invalid_dispersions_are_refused_before_any_run(tmp_path):
         assert not out.exists() and not (tmp_path / "x.parquet.parts").exists()
     with pytest.raises(fpr.ScenarioError, match="nope"):
         fpr.campaign("nope", runs=1, out=out)
-    with pytest.raises(NotImplementedError):
-        fpr.campaign("two_drones_thesis", runs=1, backend="ray", out=out)
+    # On Ray too, before Ray is imported or started.
+    with pytest.raises(fpr.ParameterError, match="foo"):
+        fpr.campaign("two_drones_thesis", runs=3, dispersions={"foo": "normal:0:1"}, backend="ray", out=out)
+    with pytest.raises(ValueError, match="'local' or 'ray'"):
+        fpr.campaign("two_drones_thesis", runs=1, backend="dask", out=out)
+    with pytest.raises(ValueError, match="backend='ray'"):
+        fpr.campaign("two_drones_thesis", runs=1, address="auto", out=out)
+    assert not out.exists() and not (tmp_path / "x.parquet.parts").exists()
 
 
 def test_the_runner_pickles_and_gives_the_same_row():
@@ -137,3 +143,62 @@ def test_campaign_figures(tmp_path):
         plot_campaign(t, "scatter", against="nope")
     with pytest.raises(fpr.ParameterError, match="kind"):
         plot_campaign(t, "pie")
+
+
+def _ray():
+    """Ray, or a visible skip without it; CI (CI=true) installs it and fails without."""
+    if os.environ.get("CI") == "true":
+        import ray  # scripts/test-all.sh installs Ray in the test venv
+
+        return ray
+    return pytest.importorskip("ray", reason="backend='ray' needs Ray (pip install 'fpr[ray]'); CI runs this test")
+
+
+def _same_values(a, b):
+    assert a.schema.equals(b.schema)
+    for c in a.column_names:
+        assert a.column(c).to_pylist() == b.column(c).to_pylist(), c
+    assert a.equals(b)
+
+
+def test_ray_gives_the_rows_of_one_local_worker(tmp_path, capfd):
+    ray = _ray()
+    kw = dict(runs=4, dispersions=DISPERSIONS, seed=3, duration=0.3)
+    local = fpr.campaign("two_drones_thesis", out=tmp_path / "local.parquet", jobs=1, progress=False, **kw)
+    # fpr.campaign starts a local Ray cluster of 2 CPUs, flies 2 runs at a time, stops it.
+    on_ray = fpr.campaign(
+        "two_drones_thesis",
+        backend="ray",
+        ray_init_kwargs={"num_cpus": 2, "include_dashboard": False},
+        out=tmp_path / "ray.parquet",
+        progress=True,
+        **kw,
+    )
+    assert not ray.is_initialized()
+    _same_values(local, on_ray)
+    assert pq.read_table(tmp_path / "ray.parquet").equals(local)
+    assert not (tmp_path / "ray.parquet.parts").exists()
+    assert "4/4 runs, 0 failed" in capfd.readouterr().err
+
+
+def test_ray_resumes_local_parts_on_a_running_cluster(tmp_path):
+    ray = _ray()
+    kw = dict(runs=6, dispersions=DISPERSIONS, seed=4, duration=0.3, progress=False)
+    whole = fpr.campaign("two_drones_thesis", out=tmp_path / "whole.parquet", jobs=2, **kw)
+    # A campaign cut after runs 0 and 3 (its parts, as fpr.campaign writes them).
+    out = tmp_path / "cut.parquet"
+    parts = tmp_path / "cut.parquet.parts"
+    parts.mkdir()
+    for i in (0, 3):
+        pq.write_table(whole.slice(i, 1), parts / f"run-{i:08d}.parquet")
+    ray.init(num_cpus=2, include_dashboard=False)
+    try:
+        # A cluster already up is used as it is (and left running); its options cannot change.
+        with pytest.raises(ValueError, match="already initialised"):
+            fpr.campaign("two_drones_thesis", out=out, backend="ray", resume=True, address="auto", **kw)
+        resumed = fpr.campaign("two_drones_thesis", out=out, backend="ray", resume=True, **kw)
+        assert ray.is_initialized()
+    finally:
+        ray.shutdown()
+    _same_values(whole, resumed)
+    assert pq.read_table(out).equals(whole)
