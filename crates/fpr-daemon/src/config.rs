@@ -60,6 +60,14 @@
 //! [log]
 //! queue = 8192            # records; a full queue drops (and counts) records
 //! flush_period = 0.2      # s between flushes: at most that much is lost on a kill
+//!
+//! [observer]              # external-wrench observer (fpr_core::estimation::wrench_observer),
+//!                         # run after the commands are out; its estimate in DaemonStatus.v3
+//! model = "full"          # "full" (the whole tree: rigid drones off their pivots, the
+//!                         # two-drone robots), "decoupled" (M_t, c_t on q_p) or "off"
+//! gain = 15.0             # 1/s, K_o: a step of force shows as 1 − e^(−K_o t)
+//! # body = "arm2"         # the wrench at a point of this body (a robot file's body name)
+//! # point = [0.0, 0.0, 0.0]  # m, the point in that body's frame
 //! ```
 
 use crate::validate::Limits;
@@ -437,6 +445,48 @@ impl Default for LogConfig {
     }
 }
 
+/// `[observer]`: the external-wrench observer.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ObserverConfig {
+    /// `"full"` ([`fpr_core::estimation::wrench_observer::ObserverModel::Full`], the
+    /// default: the daemon's two-drone robots have rigid drones 25 cm off their pivots,
+    /// whose inertia the decoupled model lacks — 1.6 N of phantom force in free flight on
+    /// the prototype), `"decoupled"` or `"off"`.
+    pub model: String,
+    /// Gain `K_o`, 1/s (the core's default, 15: 95 % of a step within 0.2 s).
+    pub gain: f64,
+    /// Name of the body (robot file) whose point's wrench is reported; `None`: none.
+    pub body: Option<String>,
+    /// The point in that body's DHKK frame, m.
+    pub point: [f64; 3],
+}
+
+impl Default for ObserverConfig {
+    fn default() -> Self {
+        Self {
+            model: "full".into(),
+            gain: fpr_core::estimation::wrench_observer::WrenchObserverParams::DEFAULT.gain,
+            body: None,
+            point: [0.0; 3],
+        }
+    }
+}
+
+impl ObserverConfig {
+    /// The observer's parameters; `None` for `"off"`. The model name is checked by
+    /// [`DaemonConfig::validate`].
+    pub fn params(&self) -> Option<fpr_core::estimation::wrench_observer::WrenchObserverParams> {
+        use fpr_core::estimation::wrench_observer::{ObserverModel, WrenchObserverParams};
+        let model = match self.model.as_str() {
+            "full" => ObserverModel::Full,
+            "decoupled" => ObserverModel::Decoupled,
+            _ => return None,
+        };
+        Some(WrenchObserverParams { gain: self.gain, model })
+    }
+}
+
 /// The whole configuration.
 #[derive(Debug, Clone, PartialEq, Default, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -452,6 +502,8 @@ pub struct DaemonConfig {
     pub limits: LimitsConfig,
     /// `[log]`.
     pub log: LogConfig,
+    /// `[observer]`.
+    pub observer: ObserverConfig,
 }
 
 impl DaemonConfig {
@@ -535,6 +587,7 @@ impl DaemonConfig {
             ("limits.max_ahead", l.max_ahead),
             ("limits.imu_max_jump", l.imu_max_jump),
             ("log.flush_period", self.log.flush_period),
+            ("observer.gain", self.observer.gain),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(bad(name, format!("{v:?}"), "positive and finite".into()));
@@ -597,6 +650,20 @@ impl DaemonConfig {
                 "flight.assembly_tracking",
                 format!("{:?}", fl.assembly_tracking),
                 "\"inertia\", \"continuity\" or \"fixed\"".into(),
+            ));
+        }
+        if !["full", "decoupled", "off"].contains(&self.observer.model.as_str()) {
+            return Err(bad(
+                "observer.model",
+                format!("{:?}", self.observer.model),
+                "\"full\", \"decoupled\" or \"off\"".into(),
+            ));
+        }
+        if !self.observer.point.iter().all(|v| v.is_finite()) {
+            return Err(bad(
+                "observer.point",
+                format!("{:?}", self.observer.point),
+                "finite coordinates, m".into(),
             ));
         }
         if self.log.queue == 0 {
@@ -818,6 +885,22 @@ mod tests {
             "{expected}"
         );
         names(&e, &["c.toml", "loop.wake_margin", "0.01", "loop.period"]);
+        // The observer's table.
+        let (e, field, value, _) = value_error("[observer]\nmodel = \"kalman\"\n");
+        assert_eq!((field.as_str(), value.as_str()), ("observer.model", "\"kalman\""));
+        names(&e, &["c.toml", "observer.model", "\"full\", \"decoupled\" or \"off\""]);
+        let (_, field, value, _) = value_error("[observer]\ngain = -15\n");
+        assert_eq!((field.as_str(), value.as_str()), ("observer.gain", "-15"));
+        let (_, field, value, _) = value_error("[observer]\npoint = [0.0, inf, 0.0]\n");
+        assert_eq!((field.as_str(), value.as_str()), ("observer.point", "[0.0, inf, 0.0]"));
+        let c = DaemonConfig::parse("[observer]\nmodel = \"off\"\n", "c.toml", None).unwrap();
+        assert_eq!(c.observer.params(), None);
+        let c = DaemonConfig::parse("[observer]\nmodel = \"decoupled\"\ngain = 5\n", "c.toml", None).unwrap();
+        let p = c.observer.params().unwrap();
+        assert_eq!(
+            (p.model, p.gain),
+            (fpr_core::estimation::wrench_observer::ObserverModel::Decoupled, 5.0)
+        );
     }
 
     #[test]

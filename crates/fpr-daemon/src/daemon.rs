@@ -506,6 +506,7 @@ impl Daemon {
         self.jitter_max = self.jitter_max.max(jitter);
         let (sent, tick, commands_out) = self.critical_path(start);
         // Deferred work: acts on the next tick.
+        self.flight.observe();
         self.flown |= self.flight.mode().flying();
         for &(t, s, ok) in &self.imu_rec[..n_imu] {
             self.lg(t, Record::Imu(s, ok));

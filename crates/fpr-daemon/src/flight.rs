@@ -28,6 +28,7 @@ use fpr_core::control::trajectory::Trajectory;
 use fpr_core::control::two_drone::{TwoDrone, TwoDroneParams, TwoDroneParamsError};
 use fpr_core::control::{Controller, Estimate, Reference, ReferenceSpace};
 use fpr_core::estimation::experiment::{ExperimentEstimator, ExperimentEstimatorError, HealthLimits};
+use fpr_core::estimation::wrench_observer::CommandedObserver;
 use fpr_core::estimation::{self as est, ContinuityParams, EkfParams, ModeTracking};
 use fpr_core::two_drone::{AssemblyMode, Q_X};
 use fpr_core::{Data, Model, kinematics};
@@ -69,6 +70,15 @@ pub enum FlightError {
     Controller(TwoDroneParamsError),
     /// The controller does not track `q_x = [y1 z1 y2 z2]` (its name).
     ReferenceSpace(&'static str),
+    /// The `[observer]` table does not fit the robot: the field, its value, why.
+    Observer {
+        /// Dotted field, e.g. `observer.body`.
+        field: &'static str,
+        /// The value, as configured.
+        value: String,
+        /// Why it was refused.
+        why: String,
+    },
 }
 
 impl fmt::Display for FlightError {
@@ -89,6 +99,7 @@ impl fmt::Display for FlightError {
                 f,
                 "controller `{name}` does not track q_x = [y1 z1 y2 z2], the daemon's reference"
             ),
+            Self::Observer { field, value, why } => write!(f, "field `{field}` = {value}: {why}"),
         }
     }
 }
@@ -167,6 +178,8 @@ pub struct Flight {
     idle: [[f64; 4]; N],
     driver_lost: bool,
     obs: Observations,
+    /// The external-wrench observer (`[observer]`; `None`: off).
+    observer: Option<CommandedObserver>,
     changes: Changes,
     /// The status of the last tick.
     pub status: DaemonStatus,
@@ -185,6 +198,40 @@ fn quat_rotation(q: &[f64; 4]) -> nalgebra::Matrix3<f64> {
     UnitQuaternion::from_quaternion(Quaternion::new(q[3], q[0], q[1], q[2]))
         .to_rotation_matrix()
         .into_inner()
+}
+
+/// The observer of `[observer]` on `model` (`None` for `"off"`).
+fn observer(model: &Model, o: &crate::config::ObserverConfig) -> Result<Option<CommandedObserver>, FlightError> {
+    let Some(params) = o.params() else {
+        return Ok(None);
+    };
+    let point = match &o.body {
+        None => None,
+        Some(name) => {
+            let b = model.body_index(name).ok_or_else(|| FlightError::Observer {
+                field: "observer.body",
+                value: format!("{name:?}"),
+                why: format!(
+                    "robot {} has no body of that name (bodies: {})",
+                    model.name,
+                    model
+                        .bodies
+                        .iter()
+                        .map(|b| b.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            })?;
+            Some((b, Vector3::from(o.point)))
+        }
+    };
+    CommandedObserver::new(model, params, point)
+        .map(Some)
+        .map_err(|e| FlightError::Observer {
+            field: "observer.model",
+            value: format!("{:?}", o.model),
+            why: format!("robot {}: {e}", model.name),
+        })
 }
 
 /// What the flight core needs of the robot and the trajectory.
@@ -265,6 +312,7 @@ impl Flight {
             (r.speed_min, r.speed_max)
         });
         let idle = core::array::from_fn(|i| RotorCommand::idle(&model.drones[i].rotors).omega);
+        let observer = observer(&model, &cfg.observer)?;
         let l = cfg.limits.limits();
         Ok(Self {
             ctrl,
@@ -307,6 +355,7 @@ impl Flight {
             idle,
             driver_lost: false,
             obs: Observations::default(),
+            observer,
             changes: Changes::default(),
             status: DaemonStatus::default(),
             model,
@@ -913,6 +962,50 @@ impl Flight {
         };
         s.mode_switches = self.est.health().mode_switches;
         self.sync_counters();
+    }
+
+    /// The external-wrench observer's tick (`[observer]`; nothing when off), after
+    /// [`Flight::tick`]: the estimate of this tick with the wrenches commanded at the last
+    /// one, then this tick's commands for the next. The daemon runs it with the deferred
+    /// work, after the commands are out (off the critical path). Its figures go into
+    /// [`Flight::status`] (`external_*`, `observer*`). While the robot's coordinates are
+    /// not estimated the observer is reset (it initialises again on the next estimate). No
+    /// allocation, no panic.
+    pub fn observe(&mut self) {
+        use messages::observer as bit;
+        let Some(o) = &mut self.observer else {
+            return;
+        };
+        let n = self.model.nq();
+        let s = &mut self.status;
+        s.observer = bit::RUNNING;
+        s.external_len = o.params.coordinates(&self.model) as u32;
+        if !self.q_ok {
+            o.reset();
+            s.external_tau = [0.0; 12];
+            s.external_force_n = [0.0; 3];
+            s.external_moment_nm = [0.0; 3];
+            return;
+        }
+        let accepted = o.step(&self.model, &self.q[..n], &self.qd[..n], &[], &self.commands, self.dt);
+        s.observer_refused = o.refused;
+        let tau = o.external();
+        s.external_tau = [0.0; 12];
+        s.external_tau[..tau.len()].copy_from_slice(tau);
+        if accepted {
+            s.observer |= bit::VALID;
+        }
+        match o.at_point {
+            Some(w) => {
+                s.observer |= bit::POINT;
+                s.external_force_n = w.force.into();
+                s.external_moment_nm = w.moment.into();
+            }
+            None => {
+                s.external_force_n = [0.0; 3];
+                s.external_moment_nm = [0.0; 3];
+            }
+        }
     }
 
     /// Copies the validators' sample counters into [`Flight::status`] (`accepted_*`,

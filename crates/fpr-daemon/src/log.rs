@@ -225,13 +225,22 @@ pub fn to_json(r: &Record, s: &mut String) {
             uarr(s, "rejected_mocap", &m.rejected_mocap);
             let _ = write!(
                 s,
-                "\"rejected_requests\":{},\"log_dropped\":{},\"driver_reattached\":{},\"estimator_rejections\":{},\"assembly\":{},\"mode_switches\":{}",
+                "\"rejected_requests\":{},\"log_dropped\":{},\"driver_reattached\":{},\"estimator_rejections\":{},\"assembly\":{},\"mode_switches\":{},",
                 m.rejected_requests,
                 m.log_dropped,
                 m.driver_reattached,
                 m.estimator_rejections,
                 m.assembly,
                 m.mode_switches
+            );
+            let n = (m.external_len as usize).min(m.external_tau.len());
+            arr(s, "external_tau", &m.external_tau[..n]);
+            arr(s, "external_force_n", &m.external_force_n);
+            arr(s, "external_moment_nm", &m.external_moment_nm);
+            let _ = write!(
+                s,
+                "\"observer\":{},\"observer_refused\":{}",
+                m.observer, m.observer_refused
             );
         }
         Record::Mode(m) => {

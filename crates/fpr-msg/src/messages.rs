@@ -199,6 +199,18 @@ pub mod failsafe {
     pub const TILTED: u32 = 1 << 5;
 }
 
+/// Bits of [`DaemonStatus::observer`] (the external-wrench observer). (v3)
+pub mod observer {
+    /// The observer runs (`[observer] model` is not `"off"`).
+    pub const RUNNING: u32 = 1;
+    /// [`super::DaemonStatus::external_tau`] is this tick's estimate (the robot's
+    /// coordinates were estimated and the observer is initialised).
+    pub const VALID: u32 = 1 << 1;
+    /// [`super::DaemonStatus::external_force_n`] and `external_moment_nm` are this tick's
+    /// wrench at `[observer] point`.
+    pub const POINT: u32 = 1 << 2;
+}
+
 /// Index of each rejection reason in [`DaemonStatus::rejected_imu`] and
 /// [`DaemonStatus::rejected_mocap`].
 pub mod reject {
@@ -219,7 +231,7 @@ pub mod reject {
 /// Daemon status / heartbeat, published every tick.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[repr(C)]
-#[type_name("fpr::DaemonStatus.v2")]
+#[type_name("fpr::DaemonStatus.v3")]
 pub struct DaemonStatus {
     /// Publication instant, ns, the daemon's `CLOCK_MONOTONIC`.
     pub timestamp_ns: u64,
@@ -284,6 +296,27 @@ pub struct DaemonStatus {
     /// Assembly-mode switches the estimator's tracking made since start (each crossing of
     /// `q_2 = 0` it followed; `flight.assembly_tracking`). (v2)
     pub mode_switches: u64,
+    /// External generalized forces the daemon's wrench observer estimates (config
+    /// `[observer]`, `fpr_core::estimation::wrench_observer`), N for prismatic and N·m
+    /// for revolute coordinates: model `"full"` one per coordinate of `q` in the robot
+    /// file's order, `"decoupled"` one per passive coordinate; the first
+    /// [`DaemonStatus::external_len`] entries are used, the rest 0. Everything the
+    /// controller's model does not explain counts (contact, pushes, payload, and the
+    /// actuators' errors: motor lag, thrust coefficient). (v3)
+    pub external_tau: [f64; 12],
+    /// Entries of [`DaemonStatus::external_tau`] in use (0: observer off). (v3)
+    pub external_len: u32,
+    /// Observer flags ([`observer`] bits): running, estimate valid this tick, the wrench
+    /// at `[observer] point` valid. (v3)
+    pub observer: u32,
+    /// The estimate as one force at `[observer] point`, N, world frame `F_o` (least
+    /// squares; 0 without a point). (v3)
+    pub external_force_n: [f64; 3],
+    /// The estimate's moment about `[observer] point`, N·m, world frame `F_o` (0 without
+    /// a point). (v3)
+    pub external_moment_nm: [f64; 3],
+    /// Ticks the observer refused (non-finite estimate; it holds its last value). (v3)
+    pub observer_refused: u64,
 }
 
 #[cfg(test)]
@@ -309,10 +342,16 @@ mod tests {
         assert_eq!(offset_of!(ImuSample, gyro_rad_s), 24);
         assert_eq!(offset_of!(MotorCommand, rotor_rad_s), 40);
         // v1's 296 bytes, then v2's assembly (i32), reserved (u32), mode_switches (u64).
-        assert_eq!(size_of::<DaemonStatus>(), 296 + 4 + 4 + 8);
+        assert_eq!(offset_of!(DaemonStatus, mode_switches) + 8, 296 + 4 + 4 + 8);
         assert_eq!(offset_of!(DaemonStatus, estimator_rejections), 288);
         assert_eq!(offset_of!(DaemonStatus, assembly), 296);
         assert_eq!(offset_of!(DaemonStatus, mode_switches), 304);
+        // v3: external_tau (12 f64), external_len, observer (u32), force, moment, refused.
+        assert_eq!(size_of::<DaemonStatus>(), 312 + 96 + 4 + 4 + 24 + 24 + 8);
+        assert_eq!(offset_of!(DaemonStatus, external_tau), 312);
+        assert_eq!(offset_of!(DaemonStatus, external_len), 408);
+        assert_eq!(offset_of!(DaemonStatus, external_force_n), 416);
+        assert_eq!(offset_of!(DaemonStatus, observer_refused), 464);
     }
 
     #[test]

@@ -302,7 +302,13 @@ message!(DaemonStatus {
     estimator_rejections,
     assembly,
     reserved,
-    mode_switches
+    mode_switches,
+    external_tau,
+    external_len,
+    observer,
+    external_force_n,
+    external_moment_nm,
+    observer_refused
 });
 
 /// Every message type name (Rust), in the order of `fpr_msg::messages`.
@@ -398,6 +404,15 @@ pub fn message_constants(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
         fs.set_item(n, v)?;
     }
     d.set_item("Failsafe", fs)?;
+    let ob = PyDict::new(py);
+    for (n, v) in [
+        ("RUNNING", m::observer::RUNNING),
+        ("VALID", m::observer::VALID),
+        ("POINT", m::observer::POINT),
+    ] {
+        ob.set_item(n, v)?;
+    }
+    d.set_item("ObserverFlags", ob)?;
     let rj = PyDict::new(py);
     use m::reject as r;
     for (n, v) in [

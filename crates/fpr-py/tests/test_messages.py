@@ -98,6 +98,7 @@ def test_enums_match_rust():
     assert enum_members(fm.SetpointKind) == CONST["SetpointKind"]
     assert {k: v for k, v in enum_members(fm.Failsafe).items()} == CONST["Failsafe"]
     assert enum_members(fm.Reject) == CONST["Reject"]
+    assert enum_members(fm.ObserverFlags) == CONST["ObserverFlags"]
     assert fm.REJECT_COUNT == CONST["REJECT_COUNT"] == len(fm.Reject)
     assert fm.DaemonStatus.fields["rejected_imu"][0].shape == (fm.REJECT_COUNT,)
     assert fm.MAX_DRONES == CONST["MAX_DRONES"]

@@ -140,8 +140,11 @@ impl Rig {
         messages(&self.sensors, self.k)
     }
 
-    /// Applies the flight core's commands and steps the plant 1 ms.
+    /// The flight core's deferred work of the tick (its wrench observer, as the daemon
+    /// runs it after the commands are out), then its commands applied and the plant
+    /// stepped 1 ms.
     pub fn advance(&mut self) {
+        self.flight.observe();
         self.flight.clear_changes();
         let c = *self.flight.commands();
         self.actuators.apply(&mut self.plant, self.k as f64 * PERIOD, &c);

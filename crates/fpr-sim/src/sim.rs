@@ -914,7 +914,7 @@ impl Simulation {
         let pushes =
             crate::wrench::resolve_pushes(&sim.plant_model, &sim.scenario.pushes, &built).map_err(scenario_error)?;
         let observer = match &sim.scenario.observer {
-            Some(o) => Some(crate::wrench::ClosedLoopObserver::new(&sim.model, o, &built).map_err(scenario_error)?),
+            Some(o) => Some(crate::wrench::closed_loop_observer(&sim.model, o, &built).map_err(scenario_error)?),
             None => None,
         };
         if observer.is_some() || !pushes.is_empty() {

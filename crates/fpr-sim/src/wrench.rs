@@ -1,13 +1,14 @@
 //! The external-wrench observer in the simulated closed loop (scenario `[observer]`) and
 //! the scenario's pushes (`[[push]]`, [`crate::Plant::set_body_push`]).
 //!
-//! The observer ([`fpr_core::estimation::wrench_observer`]) runs on what the controller
-//! knows, never on the plant: at tick `k` it takes the estimate the controller flew on
-//! (`q`, `q̇` at `t_k`, and the spherical drones' `η`) and the rotor speeds the controller
-//! commanded at tick `k − 1`, turned into each drone's wrench (`Q Ω`, E1.4, at `D` in
-//! `F_d`) and into the world with the rotor frame of the estimate at `t_{k−1}` (the plant
-//! holds each force fixed over its step). Motor lag, delay and thrust-coefficient errors
-//! of the plant are therefore seen as external force, as on the robot.
+//! The observer ([`fpr_core::estimation::wrench_observer::CommandedObserver`]) runs on
+//! what the controller knows, never on the plant: at tick `k` it takes the estimate the
+//! controller flew on (`q`, `q̇` at `t_k`, and the spherical drones' `η`) and the rotor
+//! speeds the controller commanded at tick `k − 1`, turned into each drone's wrench
+//! (`Q Ω`, E1.4, at `D` in `F_d`) and into the world with the rotor frame of the estimate
+//! at `t_{k−1}` (the plant holds each force fixed over its step). Motor lag, delay and
+//! thrust-coefficient errors of the plant are therefore seen as external force, as on the
+//! robot.
 //!
 //! The truth beside it is the push the plant applied over the step that ended at `t_k`
 //! (the interval the estimate of tick `k` describes): its world force, its moment about
@@ -15,13 +16,10 @@
 //! at the plant's true `q` (the model's kinematics).
 
 use crate::scenario::{ObserverOptions, Push};
-use fpr_core::decoupled::drone_rotations;
-use fpr_core::estimation::wrench_observer::{
-    self, ObserverModel, PointWrench, WrenchObserverError, WrenchObserverParams, WrenchObserverState,
-};
+use fpr_core::estimation::wrench_observer::{CommandedObserver, ObserverModel};
 use fpr_core::kinematics::{body_point, forward_kinematics, point_jacobian};
 use fpr_core::{Data, Model};
-use nalgebra::{DMatrix, Vector3, Vector4};
+use nalgebra::{DMatrix, Vector3};
 
 /// A push resolved to the model's body index.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -79,119 +77,37 @@ fn body_named(model: &Model, name: &str, built: &dyn Fn(usize) -> bool) -> Resul
     }
 }
 
-/// The observer of a flight and what it estimated at the last tick.
-#[derive(Debug, Clone)]
-pub struct ClosedLoopObserver {
-    /// Model and gain.
-    pub params: WrenchObserverParams,
-    /// The observer's state ([`WrenchObserverState::external`]: τ̂_e, N or N·m).
-    pub state: WrenchObserverState,
-    /// The point of `[observer] point`: body index and the point in its frame, m.
-    pub point: Option<(usize, Vector3<f64>)>,
-    /// The wrench at the point at the last tick (world frame; `None` before the first
-    /// tick, without a point, or when the tick was refused).
-    pub at_point: Option<PointWrench>,
-    /// Ticks the observer refused (non-finite estimate); the estimate is held.
-    pub refused: u64,
-    /// The last refusal.
-    pub last_error: Option<WrenchObserverError>,
-    forces: Vec<f64>,
-    moments: Vec<f64>,
-    data: Data,
-}
+/// The observer of a flight ([`CommandedObserver`]: on the estimate and the commanded
+/// rotor speeds) and what it estimated at the last tick.
+pub type ClosedLoopObserver = CommandedObserver;
 
-impl ClosedLoopObserver {
-    /// The observer of `[observer]` on `model`; the error message names the field and the value.
-    /// `built(k)`: whether the plant builds body `k`.
-    pub fn new(model: &Model, o: &ObserverOptions, built: &dyn Fn(usize) -> bool) -> Result<Self, String> {
-        o.params.validate(model).map_err(|e| {
-            format!(
-                "field `observer.model` = \"{}\": {e}",
-                match o.params.model {
-                    ObserverModel::Decoupled => "decoupled",
-                    ObserverModel::Full => "full",
-                }
-            )
-        })?;
-        let point = match &o.point {
-            None => None,
-            Some((name, off)) => {
-                let b = body_named(model, name, built).map_err(|list| {
-                    format!(
-                        "field `observer.point.body` = \"{name}\": robot {} has no built body of that name (bodies: {list})",
-                        model.name
-                    )
-                })?;
-                Some((b, Vector3::from(*off)))
-            }
-        };
-        let n = 3 * model.n_drones();
-        Ok(Self {
-            params: o.params,
-            state: WrenchObserverState::new(model),
-            point,
-            at_point: None,
-            refused: 0,
-            last_error: None,
-            forces: vec![0.0; n],
-            moments: vec![0.0; n],
-            data: Data::new(model),
-        })
-    }
-
-    /// Names of τ̂_e's entries: `tau_<coordinate>` (the passive coordinates for the
-    /// decoupled model, all of `q` for the full one).
-    pub fn names(&self, model: &Model) -> Vec<String> {
-        match self.params.model {
-            ObserverModel::Decoupled => model
-                .passive_coordinates
-                .iter()
-                .map(|&c| format!("tau_{}", model.coordinates[c]))
-                .collect(),
-            ObserverModel::Full => model.coordinates.iter().map(|c| format!("tau_{c}")).collect(),
+/// The observer of `[observer]` on `model`; the error message names the field and the value.
+/// `built(k)`: whether the plant builds body `k`.
+pub fn closed_loop_observer(
+    model: &Model,
+    o: &ObserverOptions,
+    built: &dyn Fn(usize) -> bool,
+) -> Result<ClosedLoopObserver, String> {
+    let model_name = match o.params.model {
+        ObserverModel::Decoupled => "decoupled",
+        ObserverModel::Full => "full",
+    };
+    o.params
+        .validate(model)
+        .map_err(|e| format!("field `observer.model` = \"{model_name}\": {e}"))?;
+    let point = match &o.point {
+        None => None,
+        Some((name, off)) => {
+            let b = body_named(model, name, built).map_err(|list| {
+                format!(
+                    "field `observer.point.body` = \"{name}\": robot {} has no built body of that name (bodies: {list})",
+                    model.name
+                )
+            })?;
+            Some((b, Vector3::from(*off)))
         }
-    }
-
-    /// One tick: the estimate at `t_k` (`q`, `q̇`, `η`) with the thrusts held since the
-    /// last tick, then the thrusts of `commands` (rad/s, the rotor speeds just commanded)
-    /// at the estimate's attitude for the next one. No allocation, no panic.
-    pub fn step(&mut self, model: &Model, q: &[f64], qd: &[f64], eta: &[f64], commands: &[[f64; 4]], dt: f64) {
-        match wrench_observer::step(
-            &self.params,
-            model,
-            &mut self.state,
-            q,
-            qd,
-            &self.forces,
-            &self.moments,
-            dt,
-        ) {
-            Ok(_) => {
-                self.at_point = match self.point {
-                    Some((b, p)) => wrench_observer::wrench_at(model, &mut self.state, b, &p).ok(),
-                    None => None,
-                };
-            }
-            Err(e) => {
-                self.at_point = None;
-                self.refused += 1;
-                self.last_error = Some(e);
-            }
-        }
-        if forward_kinematics(model, &mut self.data, q).is_err() || drone_rotations(model, &mut self.data, eta).is_err()
-        {
-            return;
-        }
-        for (i, (d, w)) in model.drones.iter().zip(commands).enumerate() {
-            let om = Vector4::new(w[0] * w[0], w[1] * w[1], w[2] * w[2], w[3] * w[3]);
-            let wrench = d.rotors.allocation * om;
-            let r = self.data.drone_rotations[i];
-            let f = r * wrench.fixed_rows::<3>(0);
-            let m = r * wrench.fixed_rows::<3>(3);
-            self.forces[3 * i..3 * i + 3].copy_from_slice(f.as_slice());
-            self.moments[3 * i..3 * i + 3].copy_from_slice(m.as_slice());
-        }
-    }
+    };
+    CommandedObserver::new(model, o.params, point).map_err(|e| format!("field `observer`: {e}"))
 }
 
 /// The truth beside the estimate: world force (N), moment about the observer's point

@@ -1323,3 +1323,156 @@ fn a_drone_that_tips_over_disarms_the_robot() {
     assert!(at <= tipped + tilt_time + 0.1, "disarmed late: {at} vs {tipped}");
     assert_eq!(*rig.flight.commands(), [[0.0; 4]; 2]);
 }
+
+/// What [`push_under_the_daemon`] measured, N (world frame).
+struct PushFigures {
+    /// Mean estimated force at the point over the free second before the push.
+    free_mean: nalgebra::Vector3<f64>,
+    /// Largest deviation from that mean over the same second.
+    free_spread: f64,
+    /// Mean over [8.3, 10) s less the free mean.
+    step: nalgebra::Vector3<f64>,
+}
+
+/// The flight core hovers the prototype (streamed setpoint) in the replica's plant with
+/// `actuators`; a push `push` (N, world) on body `B1` from 8 s to 10 s
+/// (`Plant::set_body_push`); `[observer] body = "B1"` at the push's point.
+fn push_under_the_daemon(actuators: fpr_sim::actuator::ActuatorOptions, push: nalgebra::Vector3<f64>) -> PushFigures {
+    use fpr_daemon::messages::observer as bit;
+    use nalgebra::Vector3;
+    let mut c = DaemonConfig::default();
+    c.observer.body = Some("B1".into());
+    let robot = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../robots/two_drones_prototype.toml");
+    let mut scenario = fpr_sim::scenario::Scenario::load("experiment_54s_low").unwrap();
+    scenario.actuators = actuators;
+    let mut rig = Rig {
+        rig: flight_rig::Rig::new(scenario, &robot, c, 3, 12.0).unwrap_or_else(|e| panic!("{e}")),
+        flight_allocs: 0,
+    };
+    let b1 = rig.flight.model().body_index("B1").unwrap();
+    let nq = rig.flight.model().nq();
+    rig.run(0.5);
+    assert!(rig.request(Request::Arm));
+    rig.run(0.5);
+    let q0 = rig.true_q_x();
+    let target = [q0[0], q0[1] + 0.4, q0[2], q0[3] + 0.4];
+    let (mut free, mut pushed) = (vec![], vec![]);
+    for k in 0..10_000u64 {
+        rig.flight.on_setpoint(&Setpoint {
+            seq: k + 1,
+            kind: SetpointKind::Stream as u32,
+            q_x_m: target,
+            ..Default::default()
+        });
+        if k == 0 {
+            assert!(rig.request(Request::TakeOff));
+        }
+        let t = rig.rig.k as f64 * 1e-3;
+        if (t - 8.0).abs() < 1e-9 {
+            rig.rig.plant.set_body_push(b1, Vector3::zeros(), push).unwrap();
+        }
+        if (t - 10.0).abs() < 1e-9 {
+            rig.rig.plant.clear_body_push();
+        }
+        rig.step();
+        let s = rig.flight.status;
+        assert_eq!(s.external_len as usize, nq, "the full model: one entry per coordinate");
+        assert!(s.observer & bit::RUNNING != 0);
+        if t > 2.0 {
+            assert_eq!(s.observer, bit::RUNNING | bit::VALID | bit::POINT, "t = {t:.3} s");
+            assert!(s.external_tau[nq..].iter().all(|v| *v == 0.0));
+        }
+        let f = Vector3::from(s.external_force_n);
+        if (7.0..8.0).contains(&t) {
+            free.push(f);
+        }
+        if (8.3..10.0).contains(&t) {
+            pushed.push(f);
+        }
+    }
+    assert_eq!(rig.flight.mode(), Mode::Tracking);
+    assert_eq!(rig.flight.status.observer_refused, 0);
+    assert_eq!(rig.flight_allocs, 0, "the flight core allocated");
+    let mean = |v: &[Vector3<f64>]| v.iter().sum::<Vector3<f64>>() / v.len() as f64;
+    let (f0, f1) = (mean(&free), mean(&pushed));
+    PushFigures {
+        free_mean: f0,
+        free_spread: free.iter().map(|f| (f - f0).norm()).fold(0.0, f64::max),
+        step: f1 - f0,
+    }
+}
+
+/// The daemon's wrench observer (`[observer]`, `DaemonStatus.v3`) on the experiment's
+/// sensing, judged by the force the plant applies: a 5 N push along `y` on the
+/// mechanism's body `B1` while the flight core hovers, the observer's point at the push's
+/// point. What is judged is the step the push makes in the estimated force — the mean
+/// over [8.3, 10) s less the mean over the free second before — and the status's bits
+/// and sizes.
+/// * Ideal actuators (the controller's model is the plant's): the step within 5 % of the
+///   push in `y` and 0.25 N across it, the free-flight mean within 0.3 N of zero.
+/// * The replica's actuators (motor lag 30 ms and delay 20 ms, k_t 3 % high and
+///   drifting, drag): the observer runs on the commanded rotor speeds, so their errors
+///   are external force to it, as on the robot. Measured 2026-12-18: free-flight mean
+///   (−0.06, 0.02, 0.55) N, deviations up to 1.34 N, step (0.09, 4.68, −0.33) N; bounded
+///   here at 10 % in `y`, 0.5 N across, 0.85 N mean (about 1.5× those).
+///
+/// Off, the status carries nothing; a body the robot does not have is refused. (Deliberate
+/// bug: the held wrenches rotated by the transposed rotor frames — the step then is far
+/// from the push.)
+#[test]
+fn the_daemons_observer_estimates_a_push_on_the_mechanism() {
+    use fpr_sim::actuator::ActuatorOptions;
+    use nalgebra::Vector3;
+    let push = Vector3::new(0.0, 5.0, 0.0);
+    let ideal = push_under_the_daemon(ActuatorOptions::default(), push);
+    let replica = push_under_the_daemon(
+        fpr_sim::scenario::Scenario::load("experiment_54s_low")
+            .unwrap()
+            .actuators,
+        push,
+    );
+    for (name, f) in [("ideal actuators", &ideal), ("the replica's actuators", &replica)] {
+        println!(
+            "daemon observer, {name}: free-flight mean force {:.3?} N (largest deviation {:.3} N), \
+             step at the push {:.3?} N for {push:?} N",
+            f.free_mean, f.free_spread, f.step
+        );
+    }
+    let f = &ideal;
+    assert!((f.step.y - push.y).abs() < 0.05 * push.y, "ideal: step {:?} N", f.step);
+    assert!(
+        f.step.x.abs() < 0.25 && f.step.z.abs() < 0.25,
+        "ideal: step {:?} N",
+        f.step
+    );
+    assert!(f.free_mean.norm() < 0.3, "ideal: free-flight mean {:?} N", f.free_mean);
+    let f = &replica;
+    assert!((f.step.y - push.y).abs() < 0.1 * push.y, "replica: step {:?} N", f.step);
+    assert!(
+        f.step.x.abs() < 0.5 && f.step.z.abs() < 0.5,
+        "replica: step {:?} N",
+        f.step
+    );
+    assert!(
+        f.free_mean.norm() < 0.85,
+        "replica: free-flight mean {:?} N",
+        f.free_mean
+    );
+    // Off: nothing in the status.
+    let mut c = DaemonConfig::default();
+    c.observer.model = "off".into();
+    let mut off = Rig::with(c);
+    off.run(0.5);
+    assert_eq!((off.flight.status.observer, off.flight.status.external_len), (0, 0));
+    // A body the robot does not have is refused, naming the field and the bodies.
+    let mut c = DaemonConfig::default();
+    c.observer.body = Some("tool".into());
+    let e = match flight_rig::Rig::experiment_replica_with(c, 1.0) {
+        Ok(_) => panic!("a body the robot does not have was accepted"),
+        Err(e) => e.to_string(),
+    };
+    assert!(
+        e.contains("observer.body") && e.contains("\"tool\"") && e.contains("B1"),
+        "{e}"
+    );
+}

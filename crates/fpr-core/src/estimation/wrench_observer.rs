@@ -544,3 +544,140 @@ pub fn wrench_at(
         residual: crate::fmath::sqrt(res2),
     })
 }
+
+/// The observer in a closed loop, on what a controller knows: the estimate it flew on and
+/// the rotor speeds it commanded (the simulator's scenario `[observer]` and the daemon's
+/// `[observer]` run this one).
+///
+/// At tick `k`, [`CommandedObserver::step`] takes the estimate at `t_k` (`q`, `q̇`, the
+/// spherical drones' `η`) with the drones' wrenches held since tick `k − 1`, then turns
+/// the rotor speeds just commanded into each drone's wrench (`Q Ω`, E1.4, at `D` in
+/// `F_d`), rotated into `F_o` with the estimate's rotor frames at `t_k`, for the next
+/// tick (the rotors hold the command over the period). Motor lag, delay and
+/// thrust-coefficient errors are therefore seen as external force, as on the robot.
+#[derive(Debug, Clone)]
+pub struct CommandedObserver {
+    /// Model and gain.
+    pub params: WrenchObserverParams,
+    /// The observer's state ([`WrenchObserverState::external`]: τ̂_e, N or N·m).
+    pub state: WrenchObserverState,
+    /// The point whose wrench is reported: body index and the point in the body's DHKK
+    /// frame, m (`None`: none).
+    pub point: Option<(usize, Vector3<f64>)>,
+    /// The wrench at the point at the last tick (world frame; `None` before the first
+    /// tick, without a point, or when the tick was refused).
+    pub at_point: Option<PointWrench>,
+    /// Ticks the observer refused (non-finite or mis-sized estimate); the estimate is held.
+    pub refused: u64,
+    /// The last refusal.
+    pub last_error: Option<WrenchObserverError>,
+    forces: Vec<f64>,
+    moments: Vec<f64>,
+    data: Data,
+}
+
+impl CommandedObserver {
+    /// The observer of `params` on `model`, reporting the wrench at `point` (body index,
+    /// point in its frame, m). Allocates everything it will use.
+    pub fn new(
+        model: &Model,
+        params: WrenchObserverParams,
+        point: Option<(usize, Vector3<f64>)>,
+    ) -> Result<Self, WrenchObserverError> {
+        params.validate(model)?;
+        if let Some((b, p)) = point {
+            if b >= model.bodies.len() {
+                return Err(WrenchObserverError::UnknownBody(b, model.bodies.len()));
+            }
+            if !p.iter().all(|x| x.is_finite()) {
+                return Err(WrenchObserverError::NonFinite("point"));
+            }
+        }
+        let n = 3 * model.n_drones();
+        Ok(Self {
+            params,
+            state: WrenchObserverState::new(model),
+            point,
+            at_point: None,
+            refused: 0,
+            last_error: None,
+            forces: vec![0.0; n],
+            moments: vec![0.0; n],
+            data: Data::new(model),
+        })
+    }
+
+    /// Names of τ̂_e's entries: `tau_<coordinate>` (the passive coordinates for the
+    /// decoupled model, all of `q` for the full one).
+    pub fn names(&self, model: &Model) -> Vec<alloc::string::String> {
+        match self.params.model {
+            ObserverModel::Decoupled => model
+                .passive_coordinates
+                .iter()
+                .map(|&c| alloc::format!("tau_{}", model.coordinates[c]))
+                .collect(),
+            ObserverModel::Full => model.coordinates.iter().map(|c| alloc::format!("tau_{c}")).collect(),
+        }
+    }
+
+    /// τ̂_e of the last tick (N or N·m per coordinate; zeros before the second tick).
+    pub fn external(&self) -> &[f64] {
+        self.state.external()
+    }
+
+    /// Forgets the estimate (the next tick initialises) and the held wrenches.
+    pub fn reset(&mut self) {
+        self.state.reset();
+        self.at_point = None;
+        self.forces.fill(0.0);
+        self.moments.fill(0.0);
+    }
+
+    /// One tick: the estimate at `t_k` (`q`, `q̇` of length `n_q`, `η` of length
+    /// `3 n_spherical`) with the wrenches held since the last tick, then the wrenches of
+    /// `commands` (rad/s, the rotor speeds just commanded, one row per drone) at the
+    /// estimate's attitude for the next one. A refused tick holds the estimate and
+    /// counts in [`CommandedObserver::refused`]. Returns whether the tick was accepted.
+    /// No allocation, no panic.
+    pub fn step(&mut self, model: &Model, q: &[f64], qd: &[f64], eta: &[f64], commands: &[[f64; 4]], dt: f64) -> bool {
+        let accepted = match step(
+            &self.params,
+            model,
+            &mut self.state,
+            q,
+            qd,
+            &self.forces,
+            &self.moments,
+            dt,
+        ) {
+            Ok(_) => {
+                self.at_point = match self.point {
+                    Some((b, p)) => wrench_at(model, &mut self.state, b, &p).ok(),
+                    None => None,
+                };
+                true
+            }
+            Err(e) => {
+                self.at_point = None;
+                self.refused += 1;
+                self.last_error = Some(e);
+                false
+            }
+        };
+        if forward_kinematics(model, &mut self.data, q).is_err()
+            || crate::decoupled::drone_rotations(model, &mut self.data, eta).is_err()
+        {
+            return accepted;
+        }
+        for (i, (d, w)) in model.drones.iter().zip(commands).enumerate() {
+            let om = nalgebra::Vector4::new(w[0] * w[0], w[1] * w[1], w[2] * w[2], w[3] * w[3]);
+            let wrench = d.rotors.allocation * om;
+            let r = self.data.drone_rotations[i];
+            let f = r * wrench.fixed_rows::<3>(0);
+            let m = r * wrench.fixed_rows::<3>(3);
+            self.forces[3 * i..3 * i + 3].copy_from_slice(f.as_slice());
+            self.moments[3 * i..3 * i + 3].copy_from_slice(m.as_slice());
+        }
+        accepted
+    }
+}

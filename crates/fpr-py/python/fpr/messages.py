@@ -46,6 +46,7 @@ __all__ = [
     "Mode",
     "ModeRequest",
     "MotorCommand",
+    "ObserverFlags",
     "REJECT_COUNT",
     "ROOT_DIR",
     "Reject",
@@ -185,7 +186,7 @@ Setpoint = _dtype(
     120,
 )
 
-#: ``fpr::DaemonStatus.v2`` — daemon status / heartbeat, published every tick, 312 bytes.
+#: ``fpr::DaemonStatus.v3`` — daemon status / heartbeat, published every tick, 472 bytes.
 #:
 #: * ``timestamp_ns`` u64: publication instant, ns, the daemon's ``CLOCK_MONOTONIC``;
 #: * ``seq`` u64: tick number;
@@ -207,7 +208,15 @@ Setpoint = _dtype(
 #: * ``estimator_rejections`` u64: motion-capture corrections rejected by the estimator's gate;
 #: * ``assembly`` i32: the estimator's assembly mode, +1 the branch ``q_2 > 0`` ("low"), -1
 #:   ``q_2 < 0`` ("high"), 0 before the first tick; ``reserved`` u32: 0 (v2);
-#: * ``mode_switches`` u64: assembly-mode switches of the estimator's tracking since start (v2).
+#: * ``mode_switches`` u64: assembly-mode switches of the estimator's tracking since start (v2);
+#: * ``external_tau`` f64[12]: the wrench observer's external generalized forces (config
+#:   ``[observer]``), N or N·m per coordinate (``"full"``: every coordinate of ``q`` in the
+#:   robot file's order; ``"decoupled"``: the passive ones), the first ``external_len`` used;
+#:   ``external_len`` u32 (0: observer off); ``observer`` u32: bit 0 running, bit 1 estimate
+#:   valid, bit 2 the point's wrench valid (v3);
+#: * ``external_force_n`` f64[3], ``external_moment_nm`` f64[3]: the estimate as a force (N)
+#:   at ``[observer] point`` and the moment about it (N·m), world frame ``F_o`` (v3);
+#: * ``observer_refused`` u64: ticks the observer refused (v3).
 DaemonStatus = _dtype(
     [
         ("timestamp_ns", _U8, 0),
@@ -238,8 +247,14 @@ DaemonStatus = _dtype(
         ("assembly", _I4, 296),
         ("reserved", _U4, 300),
         ("mode_switches", _U8, 304),
+        ("external_tau", (_F8, (12,)), 312),
+        ("external_len", _U4, 408),
+        ("observer", _U4, 412),
+        ("external_force_n", (_F8, (3,)), 416),
+        ("external_moment_nm", (_F8, (3,)), 440),
+        ("observer_refused", _U8, 464),
     ],
-    312,
+    472,
 )
 
 #: Every message dtype by (Rust) type name.
@@ -260,7 +275,7 @@ TYPE_NAMES: dict[str, str] = {
     "MotorCommand": "fpr::MotorCommand.v1",
     "ModeRequest": "fpr::ModeRequest.v1",
     "Setpoint": "fpr::Setpoint.v1",
-    "DaemonStatus": "fpr::DaemonStatus.v2",
+    "DaemonStatus": "fpr::DaemonStatus.v3",
 }
 
 #: The iceoryx2 services and their payload type (publisher → subscribers).
@@ -376,6 +391,17 @@ class ControllerFlags(enum.IntFlag):
     VERTICAL_THRUST_CLAMPED = 1 << 2
     ROTOR_SATURATED = 1 << 3
     NEAR_SINGULAR = 1 << 4
+
+
+class ObserverFlags(enum.IntFlag):
+    """External-wrench observer bits of ``DaemonStatus.observer`` (``fpr_msg::messages::observer``)."""
+
+    RUNNING = 1
+    """The observer runs (``[observer] model`` is not ``"off"``)."""
+    VALID = 1 << 1
+    """``external_tau`` is this tick's estimate."""
+    POINT = 1 << 2
+    """``external_force_n`` / ``external_moment_nm`` are this tick's wrench at the point."""
 
 
 def _parameter_error(field: str, value: Any, why: str) -> Exception:
