@@ -300,6 +300,92 @@ fn reports_its_demanded_thrust(k: &Case) {
     }
 }
 
+/// The joint forces `ν_J` the law computed at its last tick (its own status).
+fn nu_j_of(c: &dyn Controller) -> Vec<f64> {
+    use fpr_core::control::cascade::Cascade;
+    use fpr_core::control::two_drone::TwoDrone;
+    if let Some(c) = c.as_any().downcast_ref::<Cascade>() {
+        return c.state.status.nu_j.clone();
+    }
+    if let Some(c) = c.as_any().downcast_ref::<TwoDrone>() {
+        return c.state.status.nu_j.to_vec();
+    }
+    panic!(
+        "{}: a law with an inner loop of its own that this suite does not know",
+        c.name()
+    )
+}
+
+/// `step_inner` is exactly what `step` does after its outer loop: a second controller fed
+/// the first one's `ν_J` at every tick of a perturbed flight gives the same rotor commands
+/// bit for bit (same filters, sliding surfaces, allocation), without allocating; a NaN
+/// force or a wrong length holds the last command and flags it. A law without an inner
+/// loop of its own says so (`inner_forces` 0, `step_inner` None) and changes nothing.
+fn inner_loop_is_the_step_after_its_outer_loop(k: &Case) {
+    let mut a = k.controller();
+    let mut b = k.controller();
+    let n = b.inner_forces(&k.model);
+    let r = k.q_ref.clone();
+    let z = vec![0.0; r.len()];
+    let none = Reference::default();
+    if n == 0 {
+        let e = Estimate {
+            q: &k.q,
+            qd: &vec![0.0; k.model.nq()],
+            eta: &k.eta,
+            eta_dot: &k.eta,
+        };
+        let before = Case::omegas(&*b);
+        assert_eq!(b.step_inner(&k.model, &[], &none, &e, 1e-3), None);
+        assert_eq!(Case::omegas(&*b), before);
+        return;
+    }
+    let mut rng = Rng(0x5eed_1234_abcd);
+    let mut allocs = 0;
+    for tick in 0..200 {
+        let dq: Vec<f64> = (0..k.model.nq()).map(|_| 0.02 * rng.next()).collect();
+        let q: Vec<f64> = k.q.iter().zip(&dq).map(|(a, b)| a + b).collect();
+        let e = Estimate {
+            q: &q,
+            qd: &dq,
+            eta: &k.eta,
+            eta_dot: &k.eta,
+        };
+        let fa = a.step(&k.model, &Reference::new(&r, &z, &z), &e, 1e-3);
+        let nu_j = nu_j_of(&*a);
+        assert_eq!(nu_j.len(), n);
+        let mut fb = None;
+        allocs += allocations(|| fb = b.step_inner(&k.model, &nu_j, &none, &e, 1e-3));
+        let fb = fb.expect("an inner loop");
+        assert!(!fb.invalid_input, "tick {tick}");
+        assert_eq!(fb.rotor_saturated, fa.rotor_saturated, "tick {tick}");
+        assert_eq!(Case::omegas(&*b), Case::omegas(&*a), "{}: tick {tick}", k.model.name);
+        assert_eq!(b.attitude_setpoint(), a.attitude_setpoint(), "tick {tick}");
+    }
+    assert_eq!(allocs, 0, "{}: step_inner allocated", c_name(&*b));
+    let held = Case::omegas(&*b);
+    let e = Estimate {
+        q: &k.q,
+        qd: &vec![0.0; k.model.nq()],
+        eta: &k.eta,
+        eta_dot: &k.eta,
+    };
+    let mut bad = nu_j_of(&*a);
+    bad[0] = f64::NAN;
+    assert!(b.step_inner(&k.model, &bad, &none, &e, 1e-3).unwrap().invalid_input);
+    assert_eq!(Case::omegas(&*b), held);
+    assert!(
+        b.step_inner(&k.model, &bad[1..], &none, &e, 1e-3)
+            .unwrap()
+            .invalid_input
+    );
+    assert_eq!(Case::omegas(&*b), held);
+}
+
+fn c_name(c: &dyn Controller) -> &'static str {
+    c.name()
+}
+
 /// The suite for one law on one robot.
 macro_rules! conformance {
     ($law:ident, $robot:literal, $name:literal) => {
@@ -334,6 +420,10 @@ macro_rules! conformance {
             #[test]
             fn reset_restores_the_initial_state() {
                 super::reset_restores_the_initial_state(&case());
+            }
+            #[test]
+            fn inner_loop_is_the_step_after_its_outer_loop() {
+                super::inner_loop_is_the_step_after_its_outer_loop(&case());
             }
         }
     };

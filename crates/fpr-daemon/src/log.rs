@@ -52,7 +52,7 @@ pub struct Estimate {
     /// Reference `q_x`, m.
     pub reference_q_x: [f64; 4],
     /// Assembly mode of the estimator: +1 (`q_2 > 0`, "low") or −1 (`q_2 < 0`, "high";
-    /// 0 in a default record), at every tick (`DaemonStatus.v2` carries it too, in the
+    /// 0 in a default record), at every tick (`DaemonStatus` carries it too since v2, in the
     /// status records written every 10 ticks).
     pub assembly: i8,
     /// Assembly-mode switches made by the estimator's tracking since start.

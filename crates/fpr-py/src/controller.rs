@@ -719,6 +719,118 @@ impl Controller {
         Ok((omega.into_py(py)?, status))
     }
 
+    /// The inner loop alone, for a caller that computes the outer loop's output itself
+    /// (an agent, another outer law): ``forces`` are the joint forces ``ν_J`` (N) —
+    /// ``(3 n,)`` world ``[x, y, z]`` at each joint point ``O_i`` for the chapter-2
+    /// cascade, ``(4,)`` ``[y1, z1, y2, z2]`` in the robot plane at ``O_1``, ``O_3`` for the
+    /// two-drone controller (:attr:`inner_forces` gives the length) — turned into each
+    /// drone's thrust and attitude setpoint, filtered, flown by the sliding-mode attitude
+    /// loop and allocated to rotor speeds, exactly as :meth:`step` does after its outer
+    /// loop. ``headings``: optional mapping of ``psi``, ``psi_d``, ``psi_dd`` (per drone
+    /// for the cascade, scalars for two drones) and ``x_g`` (two drones: the lateral laws'
+    /// reference, m). Returns ``(omega, status)`` as :meth:`step`; the outer loop's
+    /// integrators are left as they are.
+    #[pyo3(signature = (estimate, forces, headings = None, dt = None))]
+    fn step_inner(
+        &mut self,
+        py: Python<'_>,
+        estimate: &Bound<'_, PyAny>,
+        forces: crate::convert::ArrayArg<'_>,
+        headings: Option<&Bound<'_, PyAny>>,
+        dt: Option<f64>,
+    ) -> PyResult<(Py<PyAny>, Status)> {
+        let dt = self.tick_dt(dt)?;
+        let model = &*self.model;
+        let n = self.law.inner_forces(model);
+        if n == 0 {
+            return Err(Error::parameter(
+                "controller",
+                Some(self.law.name().to_string()),
+                "this law has no inner loop of its own",
+            )
+            .into());
+        }
+        let forces = crate::convert::vector(&forces, "forces", n)?;
+        let empty = PyDict::new(py);
+        let headings = headings.unwrap_or(empty.as_any());
+        let nd = model.n_drones();
+        let two = self.law.reference_space() == ReferenceSpace::TwoDroneJoints;
+        let spec = if two {
+            vec![
+                e("x_g", Shape::Scalar, false),
+                e("psi", Shape::Scalar, false),
+                e("psi_d", Shape::Scalar, false),
+                e("psi_dd", Shape::Scalar, false),
+            ]
+        } else {
+            vec![
+                e("psi", Shape::Vec(nd), false),
+                e("psi_d", Shape::Vec(nd), false),
+                e("psi_dd", Shape::Vec(nd), false),
+            ]
+        };
+        let (_, h) = read_mapping(headings, "headings", &spec, false, None)?;
+        let est = if two {
+            read_mapping(estimate, "estimate", &two_drone_spec(model).0, false, None)?.1
+        } else {
+            read_mapping(estimate, "estimate", &cascade_spec(model).0, false, None)?.1
+        };
+        let (reference, estimate) = if two {
+            (
+                Reference {
+                    x_g: h[0][0],
+                    psi: &h[1],
+                    psi_d: &h[2],
+                    psi_dd: &h[3],
+                    ..Reference::default()
+                },
+                Estimate {
+                    q: &est[0],
+                    qd: &est[1],
+                    eta: &[],
+                    eta_dot: &[],
+                },
+            )
+        } else {
+            (
+                Reference {
+                    psi: &h[0],
+                    psi_d: &h[1],
+                    psi_dd: &h[2],
+                    ..Reference::default()
+                },
+                Estimate {
+                    q: &est[0],
+                    qd: &est[1],
+                    eta: &est[2],
+                    eta_dot: &est[3],
+                },
+            )
+        };
+        if self.law.step_inner(model, &forces, &reference, &estimate, dt).is_none() {
+            return Err(Error::parameter(
+                "controller",
+                Some(self.law.name().to_string()),
+                "this law has no inner loop of its own",
+            )
+            .into());
+        }
+        let mut omega_buf = Buf::new(None, &[nd, 4]);
+        omega(&*self.law, &mut omega_buf);
+        let status = Status {
+            data: StatusData::of(&*self.law),
+            dict: pyo3::sync::PyOnceLock::new(),
+        };
+        Ok((omega_buf.into_py(py)?, status))
+    }
+
+    /// Length of the joint forces :meth:`step_inner` takes (``3 n`` for the cascade, 4
+    /// for the two-drone controller; 0: no inner loop of its own).
+    #[getter]
+    fn inner_forces(&self) -> usize {
+        self.law.inner_forces(&self.model)
+    }
+
     /// ``N`` consecutive ticks in one call (e.g. replaying a log), the GIL released:
     /// every entry of ``estimates`` and ``setpoints`` gets a leading axis ``N``
     /// (scalars become ``(N,)``). Returns ``omega`` ``(N, n, 4)`` and the status dict

@@ -16,7 +16,7 @@ IDS = list(fg.ENVIRONMENTS)
 
 
 @pytest.mark.parametrize("env_id", IDS)
-@pytest.mark.parametrize("action", ["rotor_speeds", "acceleration"])
+@pytest.mark.parametrize("action", ["rotor_speeds", "acceleration", "forces"])
 def test_check_env_passes_strictly(env_id, action):
     env = gymnasium.make(env_id, action=action)
     with warnings.catch_warnings(record=True) as caught:
@@ -50,7 +50,10 @@ def test_spaces_match_the_documentation(env_id):
     np.testing.assert_allclose(env._omega(-ones), [[d.speed_min] * 4 for d in r.drones])
     acc = gymnasium.make(env_id, action="acceleration").unwrapped
     assert acc.action_space.shape == (nr,)
-    with pytest.raises(ValueError, match="inner loop"):
+    inner = gymnasium.make(env_id, action="forces").unwrapped
+    assert inner.action_space.shape == (3 * r.n_drones if r.n_spherical else 4,)
+    assert inner.hover_forces.shape == inner.action_space.shape
+    with pytest.raises(ValueError, match="expected one of"):
         gymnasium.make(env_id, action="thrust_attitude")
 
 
@@ -230,3 +233,81 @@ def test_acceleration_action_is_the_reference_acceleration():
     _, yd1 = env._track.y(env.plant.q, env.plant.qd)
     np.testing.assert_allclose(yd1 - yd0, [0, 0.5, 0, 0.5], atol=0.02)
     assert info["failure"] is None
+
+
+def _static_residual(robot, q, eta, forces):
+    """``J_pᵀ F − c_t`` at rest: zero for forces that hold the robot (E2.17 with q̈ = q̇ = 0)."""
+    d = robot.dynamics(q, np.zeros_like(q), eta, np.zeros_like(eta))
+    return d.j_p.T @ forces - d.c_t
+
+
+@pytest.mark.parametrize("scenario", ["two_drones_thesis", "three_drones_thesis"])
+def test_forces_level_hover_forces_hold_the_robot(scenario):
+    """The inner-loop action level on the rapier plant: ``a = 0`` (the static equilibrium
+    of the start's configuration, ``J_pᵀ F = c_t``, checked against the model's statics)
+    holds the robot, from rest, for 2 s; 2 N less per vertical force makes it sink — the
+    inner loop delivers the forces it is given. The spherical drones start at the
+    attitude those forces need (the thesis's tilted start would make a transient that
+    constant forces, with no outer loop, cannot recover); the two-drone robot starts as
+    its scenario does."""
+    env = fg.FprEnv(scenario, action="forces", init_noise=0.0)
+    env.reset(seed=0)
+    r = env.robot
+    st = env.plant.state
+    q = st["q"]
+    res = _static_residual(r, q, st["eta"], env.hover_forces)
+    assert np.max(np.abs(res)) < 1e-9 * np.max(np.abs(env.hover_forces)), res
+    if r.n_spherical:
+        probe = fpr.Controller(r, dt=env.plant.dt)
+        _, s = probe.step_inner({"q": q, "qd": 0 * q, "eta": st["eta"], "eta_dot": 0 * st["eta"]}, env.hover_forces)
+        eta = np.asarray(s["qa_desired_raw"])
+        env.plant.reset(q, 0 * q, eta, 0 * eta)
+    else:
+        env.plant.reset(q, 0 * q)
+    env.controller.reset()
+    y0, _ = env._track.y(env.plant.q, env.plant.qd)
+    zero = np.zeros(env.action_space.shape, np.float32)
+    for _ in range(200):
+        *_, info = env.step(zero)
+        # (The scenario's reference moves on: its tracking error is not the point here.)
+        assert info["failure"] in (None, "lost_track"), info["failure"]
+    y1, _ = env._track.y(env.plant.q, env.plant.qd)
+    drift = np.max(np.abs(y1 - y0))
+    print(f"{scenario}: hover forces for 2 s from rest, largest drift of the reference coordinates {drift:.2e} (m, rad)")
+    assert drift < HOVER_DRIFT[scenario], (y1 - y0)
+    # Less vertical force: the robot sinks.
+    env.reset(seed=0)
+    a = np.zeros(env.action_space.shape)
+    vertical = slice(1, None, 2) if r.n_spherical == 0 else slice(2, None, 3)
+    a[vertical] = -2.0 / env.force_scale
+    for _ in range(100):
+        env.step(a.astype(np.float32))
+    assert env.plant.q[2] < q[2] - 0.05, (env.plant.q[2], q[2])
+
+
+#: Largest drift (m or rad) of the reference coordinates over 2 s at the hover forces
+#: from rest, measured on 2026-12-18: two drones 0.041 (the drones' attitude transient
+#: from the scenario's start; bound 1.2x), three drones 6e-13 (started in equilibrium:
+#: the rapier plant stays at the model's static equilibrium; bound at 1e-9, rounding).
+HOVER_DRIFT = {"two_drones_thesis": 0.05, "three_drones_thesis": 1e-9}
+
+
+def test_forces_level_a_lateral_force_accelerates_the_robot_as_newton_says():
+    """Two drones at hover forces, then +1 N along y on both joint points for 2 s: the
+    robot's centre of mass gains ``2 N / m_total × t`` in y (the lumped mass of the
+    decoupled model is the whole robot), less what the attitude filters' lag takes
+    (the drones must tilt first): measured 94.7 % (2026-12-18), bounded to 85–100 %."""
+    env = fg.FprEnv("two_drones_thesis", action="forces", init_noise=0.0)
+    env.reset(seed=0)
+    zero = np.zeros(4, np.float32)
+    for _ in range(50):
+        env.step(zero)
+    mass = env.plant.total_mass
+    p0 = np.asarray(env.plant.linear_momentum)
+    a = np.array([1.0, 0.0, 1.0, 0.0]) / env.force_scale
+    for _ in range(200):
+        env.step(a.astype(np.float32))
+    dv = (np.asarray(env.plant.linear_momentum)[1] - p0[1]) / mass
+    expected = 2.0 / mass * 2.0
+    print(f"lateral 2 N for 2 s: centre-of-mass y velocity gained {dv:.4f} m/s, impulse/mass {expected:.4f} m/s")
+    assert 0.85 * expected < dv < 1.0 * expected

@@ -53,7 +53,7 @@ def mismatches(name, dt, rust):
 def test_dtype_matches_rust_layout(name):
     rust = RUST[name]
     assert mismatches(name, fm.DTYPES[name], rust) == []
-    version = {"DaemonStatus": 2}.get(name, 1)
+    version = {"DaemonStatus": 3}.get(name, 1)
     assert fm.TYPE_NAMES[name] == rust["type_name"] == f"fpr::{name}.v{version}"
     # No implicit padding: the fields tile the struct; the timestamp comes first.
     ends = [f["offset"] + f["size"] for f in rust["fields"]]

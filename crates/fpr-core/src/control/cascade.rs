@@ -403,6 +403,58 @@ pub fn step(
     finish_from_nu_j(p, model, s, sp, est, dt, flags)
 }
 
+/// The inner loop alone (steps 3–6 of the module docs) on given joint forces `nu_j`
+/// (length `3n`: world force at each `O_i`, N, the `ν_J` of E2.29): thrust and tilt per
+/// drone, filters, sliding mode, rotor speeds. Of `sp` only the headings are read. The
+/// outer loop's state is untouched (no adaptation step) and its signals (`e_p`, `ν_p`,
+/// `ν`, `σ_p`) read 0. Returns the flags; no allocation, no panic (an invalid input holds
+/// the last command and raises [`CascadeFlags::invalid_input`]).
+pub fn step_inner(
+    p: &CascadeParams,
+    model: &Model,
+    s: &mut CascadeState,
+    nu_j: &[f64],
+    sp: &CascadeSetpoint<'_>,
+    est: &CascadeEstimate<'_>,
+    dt: f64,
+) -> CascadeFlags {
+    let (n, nq) = (model.n_drones(), model.nq());
+    let mut flags = CascadeFlags::default();
+    let ok = nu_j.len() == 3 * n
+        && sp.psi.len() == n
+        && sp.psi_d.len() == n
+        && sp.psi_dd.len() == n
+        && est.q.len() == nq
+        && est.qd.len() == nq
+        && est.eta.len() == 3 * n
+        && est.eta_dot.len() == 3 * n
+        && s.status.rotors.len() == n
+        && dt.is_finite()
+        && dt > 0.0
+        && finite(nu_j)
+        && finite(sp.psi)
+        && finite(sp.psi_d)
+        && finite(sp.psi_dd)
+        && finite(est.q)
+        && finite(est.qd)
+        && finite(est.eta)
+        && finite(est.eta_dot);
+    if !ok || decoupled::evaluate(model, &mut s.data, est.q, est.qd, est.eta, est.eta_dot).is_err() {
+        flags.invalid_input = true;
+        s.status.flags = flags;
+        return flags;
+    }
+    let st = &mut s.status;
+    for v in [&mut st.e_p, &mut st.ed_p, &mut st.nu_p, &mut st.nu, &mut st.sigma_p] {
+        v.fill(0.0);
+    }
+    set_nu_j(s, nu_j);
+    let mut f = finish_from_nu_j(p, model, s, sp, est, dt, flags);
+    f.near_singular = false;
+    s.status.flags = f;
+    f
+}
+
 /// `α̂_i` of the adaptive outer law (ones before any adaptation or for PID).
 pub(crate) fn alpha_hat(s: &CascadeState) -> &[f64] {
     &s.adaptive.alpha_hat
@@ -623,6 +675,36 @@ impl Controller for Cascade {
 
     fn boxed_clone(&self) -> Box<dyn Controller> {
         Box::new(self.clone())
+    }
+
+    fn inner_forces(&self, model: &Model) -> usize {
+        3 * model.n_drones()
+    }
+
+    fn step_inner(
+        &mut self,
+        model: &Model,
+        nu_j: &[f64],
+        r: &Reference<'_>,
+        e: &Estimate<'_>,
+        dt: f64,
+    ) -> Option<Flags> {
+        let z = &self.zeros[..];
+        let sp = CascadeSetpoint {
+            q: &[],
+            qd: &[],
+            qdd: &[],
+            psi: or_zeros(r.psi, z),
+            psi_d: or_zeros(r.psi_d, z),
+            psi_dd: or_zeros(r.psi_dd, z),
+        };
+        let est = CascadeEstimate {
+            q: e.q,
+            qd: e.qd,
+            eta: e.eta,
+            eta_dot: e.eta_dot,
+        };
+        Some(step_inner(&self.params, model, &mut self.state, nu_j, &sp, &est, dt))
     }
 }
 

@@ -168,6 +168,39 @@ pub trait Controller: core::fmt::Debug + Send + Sync {
 
     /// A boxed copy (parameters and state).
     fn boxed_clone(&self) -> Box<dyn Controller>;
+
+    /// Entries of the joint forces `ν_J` that [`step_inner`](Controller::step_inner)
+    /// takes: `3n` for the chapter-2 cascade (world `[x, y, z]` force at each joint
+    /// point `O_i`, N), 4 for the two-drone controller (`[y, z]` at `O_1`, `O_3` in the
+    /// robot plane, N); 0 when the law has no inner loop of its own.
+    fn inner_forces(&self, model: &Model) -> usize {
+        let _ = model;
+        0
+    }
+
+    /// The inner loop alone, the outer loop's output given: from the joint forces `nu_j`
+    /// (what the outer loop computes as `ν_J = (J_pᵀ)⁺ ν`, E2.29; layout in
+    /// [`inner_forces`](Controller::inner_forces)), each drone's thrust and attitude
+    /// setpoint (E2.31–E2.32, E3.69–E3.70), the attitude filters, the sliding-mode
+    /// attitude loop and the rotor speeds with saturation — everything [`step`] does
+    /// after `ν_J`. Of `reference` only the headings `ψ^d` (and, for the two-drone
+    /// controller, `x_G^d` with its lateral laws) are read. The outer loop's integrators
+    /// and estimates are left as they are; its signals in the status read 0. `None`
+    /// when the law has no separable inner loop (nothing changes). No allocation, no
+    /// panic; an invalid input holds the last command as [`step`] does.
+    ///
+    /// [`step`]: Controller::step
+    fn step_inner(
+        &mut self,
+        model: &Model,
+        nu_j: &[f64],
+        reference: &Reference<'_>,
+        estimate: &Estimate<'_>,
+        dt: f64,
+    ) -> Option<Flags> {
+        let _ = (model, nu_j, reference, estimate, dt);
+        None
+    }
 }
 
 impl Clone for Box<dyn Controller> {

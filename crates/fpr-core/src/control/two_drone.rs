@@ -566,6 +566,49 @@ impl Controller for TwoDrone {
         step(&self.params, model, &mut self.state, &sp, e.q, e.qd, dt)
     }
 
+    fn inner_forces(&self, _model: &Model) -> usize {
+        4
+    }
+
+    fn step_inner(
+        &mut self,
+        model: &Model,
+        nu_j: &[f64],
+        r: &Reference<'_>,
+        e: &Estimate<'_>,
+        dt: f64,
+    ) -> Option<Flags> {
+        let (Some(nu_j), Some(psi), Some(psi_d), Some(psi_dd)) =
+            (four(nu_j), scalar(r.psi), scalar(r.psi_d), scalar(r.psi_dd))
+        else {
+            let flags = Flags {
+                invalid_input: true,
+                ..Flags::default()
+            };
+            self.state.status.flags = flags;
+            return Some(flags);
+        };
+        let sp = TwoDroneSetpoint {
+            q: [0.0; 4],
+            qd: [0.0; 4],
+            qdd: [0.0; 4],
+            x_g: r.x_g,
+            psi,
+            psi_d,
+            psi_dd,
+        };
+        Some(step_inner(
+            &self.params,
+            model,
+            &mut self.state,
+            &nu_j,
+            &sp,
+            e.q,
+            e.qd,
+            dt,
+        ))
+    }
+
     fn rotors(&self) -> &[RotorCommand] {
         &self.state.status.rotors
     }
@@ -714,6 +757,55 @@ pub fn step(
         st.nu_j[k] = s.nuj4[k];
     }
     finish(p, model, s, sp, q, qd, dt, flags, lay)
+}
+
+/// The inner loop alone (steps 2–6 of the module docs) on given joint forces `nu_j =
+/// [ν_{y,1}, ν_{z,1}, ν_{y,2}, ν_{z,2}]` (N, in the robot plane at `O_1`, `O_3`: the
+/// `ν_J` of E3.61), with the lateral laws on `sp.x_g` and the heading `sp.psi` (the
+/// rest of `sp` is not read): thrust and angles per drone, filters, sliding mode,
+/// rotor speeds. The outer loop's state is untouched (no adaptation step) and its
+/// signals (`e_x`, `ν_x`, `ν`, `σ_x`) read 0. No allocation, no panic (an invalid input
+/// holds the last command and raises the flag).
+pub fn step_inner(
+    p: &TwoDroneParams,
+    model: &Model,
+    s: &mut TwoDroneState,
+    nu_j: &[f64; 4],
+    sp: &TwoDroneSetpoint,
+    q: &[f64],
+    qd: &[f64],
+    dt: f64,
+) -> TwoDroneFlags {
+    let mut flags = TwoDroneFlags::default();
+    let nq = model.nq();
+    let ok = s.layout.is_some()
+        && q.len() == nq
+        && qd.len() == nq
+        && dt.is_finite()
+        && dt > 0.0
+        && nu_j
+            .iter()
+            .chain(&[sp.x_g, sp.psi, sp.psi_d, sp.psi_dd])
+            .chain(q)
+            .chain(qd)
+            .all(|x| x.is_finite());
+    if !ok || !prepare(model, s, q, qd, false) {
+        flags.invalid_input = true;
+        s.status.flags = flags;
+        return flags;
+    }
+    let st = &mut s.status;
+    for i in 0..2 {
+        st.q_x[2 * i] = s.data.joint_points[i][1];
+        st.q_x[2 * i + 1] = s.data.joint_points[i][2];
+    }
+    st.e_x = [0.0; 4];
+    st.ed_x = [0.0; 4];
+    st.sigma_x = [0.0; 4];
+    st.nu_x = [0.0; 4];
+    st.nu = [0.0; 4];
+    st.nu_j = *nu_j;
+    finish_from_nu_j(p, model, s, sp, q, qd, dt, flags)
 }
 
 /// The full model at `(q, q̇)` and the decoupled planar model at the same kinematics

@@ -415,6 +415,19 @@ class Controller:
         self, estimates: Mapping[str, _ArrayLike], setpoints: Mapping[str, _ArrayLike], dt: float | None = None
     ) -> tuple[_FloatArray, _Status]:
         """``N`` consecutive ticks (leading axis ``N`` on every input and output); releases the GIL."""
+    def step_inner(
+        self,
+        estimate: Mapping[str, _ArrayLike],
+        forces: _ArrayLike,
+        headings: Mapping[str, _ArrayLike] | None = None,
+        dt: float | None = None,
+    ) -> tuple[_FloatArray, Status]:
+        """The inner loop alone on joint forces ``ν_J`` (N; ``(inner_forces,)``) → rotor speeds
+        ``(n, 4)`` rad/s and the tick's :class:`Status`; ``headings``: ``psi``, ``psi_d``,
+        ``psi_dd`` (and ``x_g`` for two drones)."""
+    @property
+    def inner_forces(self) -> int:
+        """Length of the joint forces :meth:`step_inner` takes (``3 n`` cascade, 4 two drones)."""
     def reset(self) -> None:
         """Clears integrators, filters and estimates."""
 

@@ -43,9 +43,17 @@ Action (``Box`` of float32 in ``[-1, 1]``), ``action=``:
   that setpoint: outside them the command is no longer a pure acceleration. Velocities
   are not corrected (``a = 0`` holds them): from the three-drone scenario's tilted start
   the robot drifts away unless the agent acts.
-* Thrust + attitude setpoints for the inner loop alone are **not offered**:
-  :class:`fpr.Controller` exposes the whole cascade only (reference in, rotor speeds out),
-  not its inner loop.
+* ``"forces"``, ``(n_f,)``: the thesis's inner loop alone (:meth:`fpr.Controller.step_inner`)
+  — the agent is the outer loop. The action is the joint forces ``ν_J`` the outer loop
+  would compute (E2.29, E3.61), ``F_hover + a · force_scale`` (N, default 5 N):
+  ``F_hover`` the static equilibrium at the scenario's start (``J_pᵀ F = c_t`` at rest,
+  least squares), then ``(3 n,)`` world ``[x, y, z]`` per joint point for the cascade,
+  ``(4,)`` ``[y1, z1, y2, z2]`` in the robot plane for two drones. The controller turns
+  each drone's force into its thrust and attitude setpoint (E2.31–E2.32, E3.69–E3.70),
+  filters it and flies it by the sliding-mode attitude loop and the rotor allocation, at
+  every plant tick; headings ``ψ^d = 0`` (and ``x_G^d = 0`` for two drones). ``a = 0``
+  holds the start's weight: the robot stays nearly still from rest, and drifts where
+  the state moves it.
 
 Reward: ``reward(info) -> float``, replaceable; default :func:`tracking_reward`,
 ``-(|e|² + 0.1 |ė|²)`` (a perfect tracker gets 0). ``info`` (also returned by ``step``):
@@ -78,7 +86,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 
 from . import Controller, Plant, PlantBatch
 
-__all__ = ["FprEnv", "FprVectorEnv", "tracking_reward", "ENVIRONMENTS"]
+__all__ = ["FprEnv", "FprVectorEnv", "tracking_reward", "hover_forces", "ENVIRONMENTS"]
 
 #: Registered ids and their scenarios.
 ENVIRONMENTS = {
@@ -87,7 +95,7 @@ ENVIRONMENTS = {
     "fpr/Experiment-v0": "experiment_26s_low",
 }
 
-ACTIONS = ("rotor_speeds", "acceleration")
+ACTIONS = ("rotor_speeds", "acceleration", "forces")
 
 
 def tracking_reward(info: dict[str, Any]) -> float:
@@ -118,6 +126,18 @@ class _Tracking:
         y = p[..., :2, 1:3].reshape(*q.shape[:-1], 4)
         yd = v[..., :2, 1:3].reshape(*q.shape[:-1], 4)
         return y, yd
+
+
+def hover_forces(robot, state: dict[str, np.ndarray]) -> np.ndarray:
+    """The joint forces ``ν_J`` (N) that hold ``robot`` at rest in ``state``'s configuration
+    (``q``; the spherical drones' ``eta``): the least-squares solution of ``J_pᵀ F = c_t``
+    with ``q̇ = 0`` (E2.17 in static equilibrium), laid out as
+    :meth:`fpr.Controller.step_inner` takes them."""
+    q = np.asarray(state["q"], dtype=np.float64)
+    eta = np.asarray(state.get("eta", np.zeros(3 * robot.n_spherical)), dtype=np.float64)
+    d = robot.dynamics(q, np.zeros_like(q), eta, np.zeros_like(eta))
+    f, *_ = np.linalg.lstsq(d.j_p.T, d.c_t, rcond=None)
+    return f
 
 
 def _rotor_limits(robot) -> tuple[np.ndarray, np.ndarray]:
@@ -158,14 +178,12 @@ class FprEnv(gymnasium.Env):
         max_error: float = 1.0,
         init_noise: float = 0.05,
         accel_scale: float = 5.0,
+        force_scale: float = 5.0,
         robot=None,
         render_mode: str | None = None,
     ):
         if action not in ACTIONS:
-            raise ValueError(
-                f"action={action!r}: expected one of {ACTIONS} (thrust + attitude setpoints are not offered: "
-                "fpr.Controller exposes the whole cascade, not its inner loop)"
-            )
+            raise ValueError(f"action={action!r}: expected one of {ACTIONS}")
         if frame_skip < 1:
             raise ValueError(f"frame_skip={frame_skip}: expected at least 1 plant tick per step")
         self.plant = Plant.from_scenario(scenario, robot)
@@ -177,6 +195,7 @@ class FprEnv(gymnasium.Env):
         self.max_error = float(max_error)
         self.init_noise = float(init_noise)
         self.accel_scale = float(accel_scale)
+        self.force_scale = float(force_scale)
         self.render_mode = render_mode
         self.dt = self.plant.dt * self.frame_skip
         self.duration = float(self.plant.duration)
@@ -188,9 +207,13 @@ class FprEnv(gymnasium.Env):
         n = self.robot.n_drones
         if action == "rotor_speeds":
             self.action_space = spaces.Box(-1.0, 1.0, (4 * n,), np.float32)
-        else:
+        elif action == "acceleration":
             self.action_space = spaces.Box(-1.0, 1.0, (len(self.reference_names),), np.float32)
             self.controller = Controller(self.robot, dt=self.plant.dt)
+        else:
+            self.controller = Controller(self.robot, dt=self.plant.dt)
+            self.hover_forces = hover_forces(self.robot, self.plant.state)
+            self.action_space = spaces.Box(-1.0, 1.0, (self.controller.inner_forces,), np.float32)
         self._lo, self._hi = _rotor_limits(self.robot)
         self._floor = (self.plant.floor or {}).get("height", 0.0)
 
@@ -210,6 +233,17 @@ class FprEnv(gymnasium.Env):
         else:
             est = {"q": q, "qd": qd, "eta": p.eta, "eta_dot": p.eta_dot}
         omega, _ = self.controller.step(est, {"q": y, "qd": yd, "qdd": acc})
+        return omega
+
+    def _inner_omega(self, action: np.ndarray) -> np.ndarray:
+        p = self.plant
+        a = np.clip(np.asarray(action, dtype=np.float64).reshape(-1), -1.0, 1.0)
+        forces = self.hover_forces + a * self.force_scale
+        if self._track.two_drone:
+            est = {"q": p.q, "qd": p.qd}
+        else:
+            est = {"q": p.q, "qd": p.qd, "eta": p.eta, "eta_dot": p.eta_dot}
+        omega, _ = self.controller.step_inner(est, forces)
         return omega
 
     def _observe(self) -> tuple[np.ndarray, dict[str, Any]]:
@@ -248,7 +282,7 @@ class FprEnv(gymnasium.Env):
         if self.init_noise > 0:
             qd = st["qd"] + self.np_random.uniform(-self.init_noise, self.init_noise, st["qd"].shape)
             self.plant.reset(st["q"], qd, st["eta"], st["eta_dot"], omega=self.plant.rotor_speeds)
-        if self.action_level == "acceleration":
+        if self.action_level != "rotor_speeds":
             self.controller.reset()
         obs, info = self._observe()
         return obs, info
@@ -260,8 +294,9 @@ class FprEnv(gymnasium.Env):
         else:
             # The controller runs at every plant tick (its inner loop needs the 1 kHz of
             # the thesis), the acceleration command held over the env step.
+            law = self._controller_omega if self.action_level == "acceleration" else self._inner_omega
             for _ in range(self.frame_skip):
-                omega = self._controller_omega(action)
+                omega = law(action)
                 self.plant.step(omega)
         obs, info = self._observe()
         info["omega"] = omega
