@@ -2,7 +2,8 @@
 //! simulator's sensor models: the cost of the **critical path** (both IMU samples →
 //! [`Flight::on_imu`] → [`Flight::tick`] → commands), and of the **deferred** work (a
 //! motion-capture pose → [`Flight::on_mocap`]: the EKF's delayed-measurement correction
-//! with its 8 ms re-integration), which the daemon runs after the commands are out.
+//! with its 8 ms re-integration; the external-wrench observer, [`Flight::observe`], on
+//! the whole tree), which the daemon runs after the commands are out.
 //!
 //! Run with `cargo bench -p fpr-sim --bench daemon_tick`. The latency through shared
 //! memory is measured by `cargo run --release -p fpr-sim --example daemon_latency`.
@@ -20,6 +21,7 @@ struct Spent {
     critical: Duration,
     mocap: Duration,
     poses: u64,
+    observer: Duration,
 }
 
 /// One tick, the critical path and the deferred mocap corrections timed apart.
@@ -36,8 +38,15 @@ fn step(rig: &mut Rig, spent: &mut Spent) {
         rig.flight.on_mocap(m);
     }
     let t2 = Instant::now();
+    // Timed here; `Rig::advance` runs it once more (the observer then steps twice per
+    // tick: its estimate is meaningless in this bench, its cost is the same).
+    let t3 = Instant::now();
+    rig.flight.observe();
+    let t4 = Instant::now();
+    std::hint::black_box(&rig.flight.status);
     spent.critical += t1 - t0;
     spent.mocap += t2 - t1;
+    spent.observer += t4 - t3;
     spent.poses += s.mocap.len() as u64;
     rig.advance();
 }
@@ -82,6 +91,15 @@ fn benches(c: &mut Criterion) {
                 step(&mut rig, &mut s);
             }
             s.mocap.mul_f64(iters as f64 / s.poses as f64)
+        })
+    });
+    g.bench_function("deferred: the wrench observer (full tree, K_o 15/s)", |b| {
+        b.iter_custom(|iters| {
+            let mut s = Spent::default();
+            for _ in 0..iters {
+                step(&mut rig, &mut s);
+            }
+            s.observer
         })
     });
     g.finish();
