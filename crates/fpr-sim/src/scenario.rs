@@ -214,6 +214,11 @@ pub const EMBEDDED: &[(&str, &str, &str)] = &[
     ),
     (
         "scenarios",
+        "push_two_drones.toml",
+        include_str!("../../../scenarios/push_two_drones.toml"),
+    ),
+    (
+        "scenarios",
         "pelican_identification.toml",
         include_str!("../../../scenarios/pelican_identification.toml"),
     ),

@@ -9,11 +9,11 @@ use fpr_sim::log::EXTERNAL_WRENCH_TOPIC;
 use fpr_sim::scenario::Scenario;
 use fpr_sim::sim::Simulation;
 
-/// Flies `push_three_drones` with its log into a temporary file; returns the log read back.
-fn fly_logged() -> fpr_sim::log_read::LogRead {
-    let sc = Scenario::load("push_three_drones").unwrap();
+/// Flies the scenario `name` with its log into a temporary file; returns the log read back.
+fn fly_logged(name: &str) -> fpr_sim::log_read::LogRead {
+    let sc = Scenario::load(name).unwrap();
     let mut sim = Simulation::new(sc).unwrap();
-    let dir = std::env::temp_dir().join(format!("fpr-sim-push-{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("fpr-sim-push-{name}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("push.mcap");
     let f = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
@@ -25,9 +25,77 @@ fn fly_logged() -> fpr_sim::log_read::LogRead {
     log
 }
 
+/// `push_two_drones`: the prototype on the experiment's sensing (the observer on the EKFs'
+/// estimate, the whole tree), 5 N along y on body B1 over [10, 11.5) s, read back from the
+/// MCAP file. The truth is the scenario's push. The sensing noise reaches the estimate
+/// through `K_o`: judged are the mean error over the push from 0.3 s in (within 5 % of
+/// the push, issue 17's figure), over the free second before it, and the largest errors
+/// (logged every 10 ticks), bounded at about 1.5× what the flight gives today
+/// (2026-12-18: means 0.054 N free, 0.021 N pushed; maxima 0.78 N free, 0.92 N pushed —
+/// issue 17's 0.2 N in free flight is not met on this sensing: the motion-capture
+/// velocity noise through K_o = 15 /s). A deliberate bug — the scenario's observer on the
+/// decoupled model — fails the maxima (2.7 N free, 6.3 N pushed: the drones' off-pivot
+/// inertia, as they tilt, reads as an external force).
+#[test]
+fn two_drones_push_on_the_experiments_sensing_is_estimated() {
+    let log = fly_logged("push_two_drones");
+    let ch = log.topic(EXTERNAL_WRENCH_TOPIC).expect("no /external_wrench channel");
+    let get = |n: &str| ch.field(n).unwrap_or_else(|| panic!("no field {n}: {:?}", ch.fields()));
+    let (fx, fy, fz) = (get("force_x"), get("force_y"), get("force_z"));
+    let (tx, ty, tz) = (get("true_force_x"), get("true_force_y"), get("true_force_z"));
+    let (t_on, t_off) = (10.0, 11.5);
+    let (mut free, mut push) = (vec![], vec![]);
+    for (k, &t) in ch.t.iter().enumerate() {
+        let want = if t > t_on + 1e-6 && t < t_off + 0.5e-3 {
+            5.0
+        } else {
+            0.0
+        };
+        assert!(
+            tx[k].abs() < 1e-9 && (ty[k] - want).abs() < 1e-9 && tz[k].abs() < 1e-9,
+            "truth at {t} s: [{}, {}, {}] N, the scenario says [0, {want}, 0]",
+            tx[k],
+            ty[k],
+            tz[k]
+        );
+        let e = [fx[k] - tx[k], fy[k] - ty[k], fz[k] - tz[k]];
+        if (9.0..t_on).contains(&t) {
+            free.push(e);
+        }
+        if t >= t_on + 0.3 && t < t_off {
+            push.push(e);
+        }
+    }
+    let stats = |v: &[[f64; 3]]| {
+        let n = v.len() as f64;
+        let mean: Vec<f64> = (0..3).map(|i| v.iter().map(|e| e[i]).sum::<f64>() / n).collect();
+        let max = v
+            .iter()
+            .map(|e| (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt())
+            .fold(0.0, f64::max);
+        (mean, max)
+    };
+    let (free_mean, free_max) = stats(&free);
+    let (push_mean, push_max) = stats(&push);
+    eprintln!(
+        "push_two_drones from the MCAP log: f̂ − F free flight mean {free_mean:.3?} N, max |.| {free_max:.3} N; \
+         from 0.3 s after the push mean {push_mean:.3?} N, max |.| {push_max:.3} N ({} records)",
+        push.len()
+    );
+    assert!(push.len() > 100 && free.len() > 50);
+    let norm = |m: &[f64]| (m[0] * m[0] + m[1] * m[1] + m[2] * m[2]).sqrt();
+    assert!(norm(&free_mean) < 0.08, "free flight mean {free_mean:?} N");
+    assert!(
+        norm(&push_mean) < 0.05 * 5.0,
+        "mean error during the push {push_mean:?} N"
+    );
+    assert!(free_max < 1.2, "{free_max}");
+    assert!(push_max < 1.4, "{push_max}");
+}
+
 #[test]
 fn logged_estimate_follows_the_logged_push() {
-    let log = fly_logged();
+    let log = fly_logged("push_three_drones");
     let ch = log.topic(EXTERNAL_WRENCH_TOPIC).expect("no /external_wrench channel");
     let get = |n: &str| ch.field(n).unwrap_or_else(|| panic!("no field {n}: {:?}", ch.fields()));
     let (fx, fy, fz) = (get("force_x"), get("force_y"), get("force_z"));
