@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import fpr
-from conftest import Q3, QD3
+from conftest import Q3, QD3, robot_path
 
 Q_HOVER = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0, -0.5, -0.5, -0.5])
 
@@ -116,6 +116,33 @@ def test_hover_closed_form(three):
     np.testing.assert_allclose(st["qa_desired"], eta, atol=1e-12)
     np.testing.assert_allclose(st["moment"], 0.0, atol=1e-9)
     assert not any(st[k] for k in ("invalid_input", "rotor_saturated", "setpoint_clamped"))
+
+
+def test_inner_loop_alone_closed_form(three, proto):
+    """``step_inner`` on the static forces (numpy's solve of ``J_pᵀ f = c_t``), the drones
+    along them: every rotor at ``ω = sqrt(|f_i| / (4 k_t))``, the desired attitude the
+    forces' directions, no moment — with no outer loop involved. Wrong lengths and a law
+    without an inner loop are refused, naming the argument."""
+    f = static_forces(three, Q_HOVER)
+    eta = np.concatenate([hover_attitude(fi) for fi in f])
+    c = fpr.Controller(three)
+    assert c.inner_forces == 9
+    est = {"q": Q_HOVER, "qd": np.zeros(9), "eta": eta, "eta_dot": np.zeros(9)}
+    omega, st = c.step_inner(est, f.ravel())
+    kt = np.array([d.k_t for d in three.drones])
+    expected = np.sqrt(np.linalg.norm(f, axis=1) / (4 * kt))
+    np.testing.assert_allclose(omega, np.repeat(expected[:, None], 4, axis=1), rtol=1e-7)
+    np.testing.assert_allclose(st["qa_desired"], eta, atol=1e-12)
+    np.testing.assert_allclose(st["moment"], 0.0, atol=1e-9)
+    np.testing.assert_array_equal(st["nu_j"], f.ravel())
+    assert not st["invalid_input"]
+    with pytest.raises(fpr.DimensionError, match="forces"):
+        c.step_inner(est, f.ravel()[:8])
+    assert fpr.Controller(proto).inner_forces == 4
+    single = fpr.Controller(fpr.Robot.load(robot_path("pelican_single")))
+    assert single.inner_forces == 0
+    with pytest.raises(fpr.ParameterError, match="inner loop"):
+        single.step_inner({"q": np.zeros(single.robot.n_q), "qd": np.zeros(single.robot.n_q)}, [])
 
 
 def test_accelerations_equal_nu_p(three):
