@@ -30,7 +30,10 @@
 //!   the duration ([`Simulation::reference_at`], the controller's reference). Entity
 //!   `reference_pose` (every update, when it has a configuration): the reference pose
 //!   as a translucent green ghost ([`GHOST_COLOR`]) — every segment of the robot
-//!   (mechanism and rotor arms) at the configuration of [`ghost_configuration`];
+//!   (mechanism and rotor arms) at the configuration of [`ghost_configuration`]. Entity
+//!   `rotor_thrust` (every update, last): each rotor's thrust `s_i k_t ω_j²` as a thin
+//!   arrow from its disc centre along `z_d`, at the same [`THRUST_ARROW_SCALE`] (a
+//!   drone's four add up to its arrow), coloured by spin as the discs;
 //! * JSON channels (JSON schema) for the Plot panel, one named number per field:
 //!   `/reference` (setpoint), `/measurement` (what the controller saw), `/truth` (the
 //!   plant's state), `/error` (true tracking errors, T4.6 names), `/status`
@@ -1090,6 +1093,35 @@ impl<W: Write + Seek> Logger<W> {
                 ..entity("reference_path")
             });
         }
+        // Each rotor's thrust `s_i k_t ω_j²` as an arrow from its disc along `z_d`, at the
+        // drones' scale (the four of a drone add up to its arrow's length), coloured by spin.
+        let mut rotor_arrows = Vec::with_capacity(self.geometry.rotors.len());
+        for (i, d) in sim.plant_model.drones.iter().enumerate() {
+            let f = sim.plant.rotor_frame(i);
+            let along_z = nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Vector3::y_axis(), -FRAC_PI_2);
+            let k = sim.actuators.thrust_scale[i] * d.rotors.params.k_t;
+            for disc in self.geometry.rotors.iter().filter(|c| c.drone == i) {
+                let w = sim.actuators.speeds[i][disc.rotor];
+                let length = THRUST_ARROW_SCALE * k * w * w;
+                let (cr, cg, cb) = if d.rotors.params.spin[disc.rotor] > 0 {
+                    SPIN_DIRECT_COLOR
+                } else {
+                    SPIN_OPPOSITE_COLOR
+                };
+                rotor_arrows.push(ArrowPrimitive {
+                    pose: Some(pose(&world(&f, &disc.centre), &(f.rotation * along_z))),
+                    shaft_length: 0.8 * length,
+                    shaft_diameter: 0.006,
+                    head_length: 0.2 * length,
+                    head_diameter: 0.015,
+                    color: color(cr, cg, cb),
+                });
+            }
+        }
+        entities.push(SceneEntity {
+            arrows: rotor_arrows,
+            ..entity("rotor_thrust")
+        });
         SceneUpdate {
             deletions: vec![],
             entities,

@@ -591,9 +591,9 @@ fn logging_does_not_change_the_flight_and_every_channel_has_content() {
                 let first = per[&topic] == 1;
                 let ids: Vec<&str> = sc.entities.iter().map(|e| e.id.as_str()).collect();
                 let want: &[&str] = if first {
-                    &["robot", "reference_pose", "reference_path"]
+                    &["robot", "reference_pose", "reference_path", "rotor_thrust"]
                 } else {
-                    &["robot", "reference_pose"]
+                    &["robot", "reference_pose", "rotor_thrust"]
                 };
                 assert_eq!(ids, want, "{name}: {topic}");
                 let e = &sc.entities[0];

@@ -726,6 +726,61 @@ fn thrust_arrows_are_the_logged_thrusts_along_z_d() {
     }
 }
 
+/// Issue 19 §1 (each rotor's thrust): entity `rotor_thrust` holds one arrow per rotor, its
+/// tail on the model's rotor position `D + R_d D_j`, along `z_d`, of length
+/// `THRUST_ARROW_SCALE` × `s_i k_t ω_j²` from the log's `/rotors`; a drone's four add up to
+/// its own arrow in `robot`.
+#[test]
+fn rotor_arrows_are_each_rotors_logged_thrust() {
+    use fpr_sim::log::THRUST_ARROW_SCALE;
+    for file in robot_files() {
+        let s = snapshot(&file);
+        let robot = &s.model.name;
+        let frames = rotor_frames(&s);
+        let e = s
+            .scene
+            .entities
+            .iter()
+            .find(|e| e.id == "rotor_thrust")
+            .unwrap_or_else(|| panic!("{robot}: no entity rotor_thrust"));
+        assert_eq!(e.arrows.len(), 4 * s.model.drones.len(), "{robot}: one arrow per rotor");
+        let drone_arrows = &robot_entity(&s).arrows;
+        for (i, d) in s.model.drones.iter().enumerate() {
+            let (r, o) = &frames[i];
+            let mut sum = 0.0;
+            for j in 0..4 {
+                let a = &e.arrows[4 * i + j];
+                let (p, ra) = pose_of(a.pose.as_ref().unwrap());
+                let centre = o + r * d.rotors.positions[j];
+                assert!(
+                    (p - centre).norm() < 1e-6,
+                    "{robot} {} rotor {j}: tail {p:?}, rotor {centre:?}",
+                    d.name
+                );
+                assert!(
+                    (ra.column(0).into_owned() - r.column(2)).norm() < 1e-6,
+                    "{robot}: along z_d"
+                );
+                let w = s.rotors[&format!("{}_omega_{}", d.name, j + 1)];
+                let thrust = s.rotors[&format!("{}_kt_scale", d.name)] * d.rotors.params.k_t * w * w;
+                let length = a.shaft_length + a.head_length;
+                assert!(
+                    (length - THRUST_ARROW_SCALE * thrust).abs() < 1e-9,
+                    "{robot} {} rotor {j}: arrow {length} m, thrust {thrust} N",
+                    d.name
+                );
+                sum += length;
+            }
+            let whole = drone_arrows[i].shaft_length + drone_arrows[i].head_length;
+            assert!(
+                (sum - whole).abs() < 1e-9,
+                "{robot} {}: rotors {sum} m, drone {whole} m",
+                d.name
+            );
+        }
+    }
+}
+
 /// Issue 19 §1: the reference path is one line strip per reference point (the platform
 /// or joint ① position `x y z`, or the two-drone joint points `y1 z1`, `y2 z2` in the
 /// plane x = 0), sampled every `PATH_SAMPLE_PERIOD` over the flight: its points equal
