@@ -16,7 +16,7 @@ IDS = list(fg.ENVIRONMENTS)
 
 
 @pytest.mark.parametrize("env_id", IDS)
-@pytest.mark.parametrize("action", ["rotor_speeds", "acceleration", "forces"])
+@pytest.mark.parametrize("action", ["rotor_speeds", "acceleration", "forces", "thrust_attitude"])
 def test_check_env_passes_strictly(env_id, action):
     env = gymnasium.make(env_id, action=action)
     with warnings.catch_warnings(record=True) as caught:
@@ -53,8 +53,10 @@ def test_spaces_match_the_documentation(env_id):
     inner = gymnasium.make(env_id, action="forces").unwrapped
     assert inner.action_space.shape == (3 * r.n_drones if r.n_spherical else 4,)
     assert inner.hover_forces.shape == inner.action_space.shape
+    ta = gymnasium.make(env_id, action="thrust_attitude").unwrapped
+    assert ta.action_space.shape == inner.action_space.shape
     with pytest.raises(ValueError, match="expected one of"):
-        gymnasium.make(env_id, action="thrust_attitude")
+        gymnasium.make(env_id, action="moments")
 
 
 def test_seeding_reproduces_episodes():
@@ -311,3 +313,43 @@ def test_forces_level_a_lateral_force_accelerates_the_robot_as_newton_says():
     expected = 2.0 / mass * 2.0
     print(f"lateral 2 N for 2 s: centre-of-mass y velocity gained {dv:.4f} m/s, impulse/mass {expected:.4f} m/s")
     assert 0.85 * expected < dv < 1.0 * expected
+
+
+@pytest.mark.parametrize("scenario", ["three_drones_thesis", "two_drones_thesis"])
+def test_thrust_attitude_level_is_the_inner_loops_setpoint(scenario):
+    """``action="thrust_attitude"``: the thrusts and angles commanded are the setpoints the
+    inner loop flies — its status shows each drone's thrust ``f_i`` as its desired thrust
+    and, for spherical drones, ``(φ_i, θ_i)`` as its unfiltered attitude setpoint (E2.32
+    applied to the forces of :func:`forces_from_thrust_attitude`: the map and its inverse
+    agree with the controller's own, not only with each other)."""
+    env = fg.FprEnv(scenario, action="thrust_attitude", init_noise=0.0)
+    env.reset(seed=0)
+    r = env.robot
+    rng = np.random.default_rng(3)
+    a = rng.uniform(-0.3, 0.3, env.action_space.shape)
+    values = env.hover_thrust_attitude + a * env._ta_scale
+    forces = fg.forces_from_thrust_attitude(r, values)
+    np.testing.assert_allclose(fg.thrust_attitude_from_forces(r, forces), values, atol=1e-12)
+    c = fpr.Controller(r, dt=env.plant.dt)
+    p = env.plant
+    est = {"q": p.q, "qd": p.qd} if r.n_spherical == 0 else {"q": p.q, "qd": p.qd, "eta": p.eta, "eta_dot": p.eta_dot}
+    omega, st = c.step_inner(est, forces)
+    per = 3 if r.n_spherical else 2
+    # (Two drones: the lateral laws' small force along x adds to the thrust, ~1e-8 here.)
+    np.testing.assert_allclose(st["thrust_desired"], values[0::per], rtol=1e-12 if r.n_spherical else 1e-6)
+    if r.n_spherical:
+        raw = np.asarray(st["qa_desired_raw"]).reshape(-1, 3)
+        np.testing.assert_allclose(raw[:, 0], values[1::3], atol=1e-12)
+        np.testing.assert_allclose(raw[:, 1], values[2::3], atol=1e-12)
+    else:
+        # The rows of q_a other than ψ, in the robot file's order; φ_i^d = α_i for a drone
+        # whose rotor axis is its z, π + α_i for the reversed one: equal modulo π.
+        rows = [n for n in r.attitude_coordinates if n != "psi"]
+        raw = np.asarray(st["qa_desired_raw"])
+        for i, name in enumerate(["phi1", "phi2"]):
+            assert abs(np.sin(raw[rows.index(name)] - values[2 * i + 1])) < 1e-9, (name, raw, values)
+    # The env applies the same command (one plant tick, frame skip 1).
+    env1 = fg.FprEnv(scenario, action="thrust_attitude", init_noise=0.0, frame_skip=1)
+    env1.reset(seed=0)
+    *_, info = env1.step(a.astype(np.float32))
+    np.testing.assert_allclose(info["omega"], omega, rtol=1e-6)

@@ -54,6 +54,16 @@ Action (``Box`` of float32 in ``[-1, 1]``), ``action=``:
   every plant tick; headings ``ψ^d = 0`` (and ``x_G^d = 0`` for two drones). ``a = 0``
   holds the start's weight: the robot stays nearly still from rest, and drifts where
   the state moves it.
+* ``"thrust_attitude"``: the same inner loop given each drone's thrust and attitude
+  setpoint instead of its force — spherical drones ``(3 n,)`` ``[f_i, φ_i^d, θ_i^d]`` per
+  drone (``R_x(φ) R_y(θ)`` at ``ψ^d = 0``, the cascade's convention, E2.32); two-drone
+  robots ``(4,)`` ``[f_1, α_1, f_2, α_2]``: thrust and its tilt from the vertical in the
+  robot plane, positive towards ``−y`` (the drone's ``φ^d`` for a drone whose rotor axis
+  is its frame's ``z``, ``φ^d = π + α`` for a reversed one, E3.69–E3.70; the lateral laws
+  keep ``θ_i`` and ``x_G``). Each is ``hover + a · scale`` (``force_scale``
+  N for thrusts, ``angle_scale`` rad, default 0.5, for angles), the hover values those of
+  ``F_hover``; :func:`forces_from_thrust_attitude` is the map to the joint forces
+  (the inverse of E2.32 / E3.69–E3.70, which the inner loop then applies).
 
 Reward: ``reward(info) -> float``, replaceable; default :func:`tracking_reward`,
 ``-(|e|² + 0.1 |ė|²)`` (a perfect tracker gets 0). ``info`` (also returned by ``step``):
@@ -86,7 +96,15 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 
 from . import Controller, Plant, PlantBatch
 
-__all__ = ["FprEnv", "FprVectorEnv", "tracking_reward", "hover_forces", "ENVIRONMENTS"]
+__all__ = [
+    "FprEnv",
+    "FprVectorEnv",
+    "tracking_reward",
+    "hover_forces",
+    "forces_from_thrust_attitude",
+    "thrust_attitude_from_forces",
+    "ENVIRONMENTS",
+]
 
 #: Registered ids and their scenarios.
 ENVIRONMENTS = {
@@ -95,7 +113,7 @@ ENVIRONMENTS = {
     "fpr/Experiment-v0": "experiment_26s_low",
 }
 
-ACTIONS = ("rotor_speeds", "acceleration", "forces")
+ACTIONS = ("rotor_speeds", "acceleration", "forces", "thrust_attitude")
 
 
 def tracking_reward(info: dict[str, Any]) -> float:
@@ -140,6 +158,33 @@ def hover_forces(robot, state: dict[str, np.ndarray]) -> np.ndarray:
     return f
 
 
+def forces_from_thrust_attitude(robot, values: np.ndarray) -> np.ndarray:
+    """The joint forces ``ν_J`` (N) of thrusts and attitude setpoints: spherical drones
+    ``[f, φ, θ]`` per drone → ``f · R_x(φ) R_y(θ) e_z = f [sθ, −sφ cθ, cφ cθ]`` (E2.32's
+    inverse); two-drone robots ``[f_1, α_1, f_2, α_2]`` → ``[y, z]`` per joint point,
+    ``f (−sin α, cos α)`` (thrust tilted by ``α`` from the vertical in the robot plane)."""
+    v = np.asarray(values, dtype=np.float64).reshape(-1)
+    if robot.n_spherical > 0:
+        f, phi, theta = v[0::3], v[1::3], v[2::3]
+        out = np.stack([f * np.sin(theta), -f * np.sin(phi) * np.cos(theta), f * np.cos(phi) * np.cos(theta)], axis=1)
+        return out.reshape(-1)
+    f, alpha = v[0::2], v[1::2]
+    return np.stack([-f * np.sin(alpha), f * np.cos(alpha)], axis=1).reshape(-1)
+
+
+def thrust_attitude_from_forces(robot, forces: np.ndarray) -> np.ndarray:
+    """The inverse of :func:`forces_from_thrust_attitude` (the thrust and angles the inner
+    loop computes from ``ν_J``, E2.32 / E3.69–E3.70 at ``f_x = 0``)."""
+    F = np.asarray(forces, dtype=np.float64).reshape(robot.n_drones, -1)
+    f = np.linalg.norm(F, axis=1)
+    if robot.n_spherical > 0:
+        phi = -np.arctan2(F[:, 1], F[:, 2])
+        theta = np.arcsin(F[:, 0] / f)
+        return np.stack([f, phi, theta], axis=1).reshape(-1)
+    alpha = np.arctan2(-F[:, 0], F[:, 1])
+    return np.stack([f, alpha], axis=1).reshape(-1)
+
+
 def _rotor_limits(robot) -> tuple[np.ndarray, np.ndarray]:
     lo = np.repeat([d.speed_min for d in robot.drones], 4)
     hi = np.repeat([d.speed_max for d in robot.drones], 4)
@@ -179,6 +224,7 @@ class FprEnv(gymnasium.Env):
         init_noise: float = 0.05,
         accel_scale: float = 5.0,
         force_scale: float = 5.0,
+        angle_scale: float = 0.5,
         robot=None,
         render_mode: str | None = None,
     ):
@@ -196,6 +242,7 @@ class FprEnv(gymnasium.Env):
         self.init_noise = float(init_noise)
         self.accel_scale = float(accel_scale)
         self.force_scale = float(force_scale)
+        self.angle_scale = float(angle_scale)
         self.render_mode = render_mode
         self.dt = self.plant.dt * self.frame_skip
         self.duration = float(self.plant.duration)
@@ -214,6 +261,11 @@ class FprEnv(gymnasium.Env):
             self.controller = Controller(self.robot, dt=self.plant.dt)
             self.hover_forces = hover_forces(self.robot, self.plant.state)
             self.action_space = spaces.Box(-1.0, 1.0, (self.controller.inner_forces,), np.float32)
+            if action == "thrust_attitude":
+                self.hover_thrust_attitude = thrust_attitude_from_forces(self.robot, self.hover_forces)
+                spherical = self.robot.n_spherical > 0
+                per = np.array([self.force_scale, self.angle_scale, self.angle_scale] if spherical else [self.force_scale, self.angle_scale])
+                self._ta_scale = np.tile(per, self.robot.n_drones)
         self._lo, self._hi = _rotor_limits(self.robot)
         self._floor = (self.plant.floor or {}).get("height", 0.0)
 
@@ -238,7 +290,10 @@ class FprEnv(gymnasium.Env):
     def _inner_omega(self, action: np.ndarray) -> np.ndarray:
         p = self.plant
         a = np.clip(np.asarray(action, dtype=np.float64).reshape(-1), -1.0, 1.0)
-        forces = self.hover_forces + a * self.force_scale
+        if self.action_level == "thrust_attitude":
+            forces = forces_from_thrust_attitude(self.robot, self.hover_thrust_attitude + a * self._ta_scale)
+        else:
+            forces = self.hover_forces + a * self.force_scale
         if self._track.two_drone:
             est = {"q": p.q, "qd": p.qd}
         else:
