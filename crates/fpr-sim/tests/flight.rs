@@ -1393,6 +1393,13 @@ fn push_under_the_daemon(actuators: fpr_sim::actuator::ActuatorOptions, push: na
     assert_eq!(rig.flight.mode(), Mode::Tracking);
     assert_eq!(rig.flight.status.observer_refused, 0);
     assert_eq!(rig.flight_allocs, 0, "the flight core allocated");
+    // The observer's tick (the daemon's deferred work; the rig runs it in `advance`,
+    // outside the counted calls) allocates nothing either.
+    let a0 = allocs();
+    for _ in 0..100 {
+        rig.flight.observe();
+    }
+    assert_eq!(allocs() - a0, 0, "Flight::observe allocated");
     let mean = |v: &[Vector3<f64>]| v.iter().sum::<Vector3<f64>>() / v.len() as f64;
     let (f0, f1) = (mean(&free), mean(&pushed));
     PushFigures {
